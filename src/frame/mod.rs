@@ -1,12 +1,10 @@
-//! Device frames: bytes in, [`Sample`]s out. Pure code, no I/O, no clock, no logging.
+//! Device frames: bytes in, [`Sample`](crate::sample::Sample)s out. Pure code, no I/O, no clock, no logging.
 //!
 //! Each serial protocol is a [`tokio_util::codec::Decoder`] that yields [`Record`]s, never
 //! consumes bytes it has not decoded, caps the frame length, and resynchronises after garbage or
 //! a bad checksum by skipping one byte and counting it ([`FrameCounts`]). Decoding problems are
 //! counted, never returned as errors: the codec's error type is `io::Error` only so that it fits
 //! `Framed`. CAN frames are decoded through a DBC ([`dbc`]); candump logs are read by [`candump`].
-
-use crate::sample::Sample;
 
 /// Frame counts by kind, since the decoder was made. The daemon publishes them as `frames`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

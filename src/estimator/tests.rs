@@ -1,0 +1,402 @@
+use super::*;
+use crate::physics::{EARTH_RATE_RAD_S, normal_gravity};
+use crate::sim::{Grade, ImuSpec, Scenario, Simulator, Turn};
+
+fn config() -> EstimatorConfig {
+    EstimatorConfig {
+        window_s: 0.0,
+        ..EstimatorConfig::default()
+    }
+    .without_floors()
+}
+
+/// The default config with a grade's datasheet figures as the floors.
+fn with_floors_of(grade: Grade) -> EstimatorConfig {
+    let [arw, bi, vrw, abi] = grade.figures();
+    EstimatorConfig {
+        gyro_arw: crate::physics::arw_deg_rt_h_to_rad_rt_s(arw),
+        gyro_bias_instability: crate::physics::deg_h_to_rad_s(bi),
+        accel_vrw: crate::physics::vrw_m_s_rt_h_to_m_s_rt_s(vrw),
+        accel_bias_instability: abi,
+        ..EstimatorConfig::default()
+    }
+}
+
+/// Runs a simulated IMU for `duration_s` and returns the final estimate.
+fn run(
+    spec: ImuSpec,
+    scenario: Scenario,
+    rate_hz: f64,
+    seed: u64,
+    config: EstimatorConfig,
+    duration_s: f64,
+) -> Estimate {
+    let mut est = Estimator::new(config);
+    let n = (duration_s * rate_hz).round() as usize;
+    for s in Simulator::new(spec, scenario, rate_hz, seed).take(n) {
+        est.push(&s);
+    }
+    est.estimate()
+}
+
+/// A random attitude from a seed, so that each run sees the IMU differently mounted.
+fn attitude(seed: u64) -> (f64, f64, f64) {
+    let x = (seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 11) as f64 / (1u64 << 53) as f64;
+    let y = (seed.wrapping_mul(0xC2B2_AE3D_27D4_EB4F) >> 11) as f64 / (1u64 << 53) as f64;
+    let z = (seed.wrapping_mul(0x1656_67B1_9E37_79F9) >> 11) as f64 / (1u64 << 53) as f64;
+    (x * 360.0 - 180.0, y * 160.0 - 80.0, z * 360.0)
+}
+
+#[test]
+fn white_noise_attains_the_bound_and_sigma_is_honest() {
+    // 1000 seeded runs of 100 s at 10 Hz, tactical white noise only, random attitude.
+    let grade = Grade::Tactical;
+    let spec = ImuSpec::white_only(grade);
+    let (lat, t, rate, runs) = (40.0, 100.0, 10.0, 1000);
+    let mut sq = 0.0;
+    let mut covered = 0;
+    for seed in 0..runs {
+        let (r, p, h) = attitude(seed);
+        let e = run(spec, Scenario::still(lat, r, p, h), rate, seed, config(), t);
+        let err = e.lat_deg.unwrap() - lat;
+        sq += err * err;
+        if err.abs() <= 2.0 * e.sigma_deg.unwrap() {
+            covered += 1;
+        }
+    }
+    let rms = (sq / runs as f64).sqrt();
+    let g = normal_gravity(lat.to_radians(), 0.0);
+    let bound = ((spec.gyro.white / EARTH_RATE_RAD_S).powi(2) / t
+        + (spec.accel.white / g).powi(2) / t)
+        .sqrt()
+        .to_degrees();
+    eprintln!(
+        "rms/bound {} coverage {}",
+        rms / bound,
+        covered as f64 / runs as f64
+    );
+    assert!((rms / bound - 1.0).abs() < 0.10, "rms {rms} bound {bound}");
+    let coverage = covered as f64 / runs as f64;
+    assert!((0.90..=0.98).contains(&coverage), "coverage {coverage}");
+}
+
+#[test]
+fn constant_biases_shift_the_latitude_as_the_error_model_says() {
+    let lat = 50.0f64;
+    let (r, p, h) = (5.0, -3.0, 70.0);
+    let scenario = Scenario::still(lat, r, p, h);
+    let ideal =
+        Simulator::new(ImuSpec::grade(Grade::Ideal), scenario.clone(), 10.0, 1).next_sample();
+    let truth = crate::physics::solve(&ideal.gyro, &ideal.accel).unwrap();
+
+    // Gyro: 0.05 °/h along each body axis in turn; the shift is b⊥ / Ω.
+    for axis in 0..3 {
+        let mut spec = ImuSpec::grade(Grade::Ideal);
+        spec.gyro.bias[axis] = crate::physics::deg_h_to_rad_s(0.05);
+        let e = run(spec, scenario.clone(), 10.0, 1, config(), 20.0);
+        let want = truth.gyro_sensitive_axis().dot(&spec.gyro.bias) / EARTH_RATE_RAD_S;
+        let got = (e.lat_deg.unwrap() - lat).to_radians();
+        assert!(
+            (got / want - 1.0).abs() < 0.02,
+            "axis {axis}: {got} vs {want}"
+        );
+    }
+    // Accelerometer: 1 mg along body north shifts by b_N / g; along east or up, by nothing.
+    let g = truth.gravity;
+    let east = truth.up.cross(&truth.north) * -1.0;
+    for (dir, shifts) in [(truth.north, true), (east, false), (truth.up, false)] {
+        let mut spec = ImuSpec::grade(Grade::Ideal);
+        spec.accel.bias = dir * 0.0098;
+        let e = run(spec, scenario.clone(), 10.0, 1, config(), 20.0);
+        let got = (e.lat_deg.unwrap() - lat).to_radians();
+        if shifts {
+            assert!((got / (0.0098 / g) - 1.0).abs() < 0.02, "{got}");
+        } else {
+            // Second order only: a hundredth of the north shift.
+            assert!(got.abs() < 0.01 * 0.0098 / g, "{got}");
+        }
+    }
+}
+
+#[test]
+fn a_turn_drops_the_window_and_averaging_restarts_after_settling() {
+    let lat = 35.0;
+    let mut scenario = Scenario::still(lat, 1.0, 2.0, 40.0);
+    let (turn_start, turn_s) = (100.0, 3.0);
+    scenario.turns.push(Turn {
+        start_s: turn_start,
+        duration_s: turn_s,
+        delta_deg: 30.0,
+    });
+    let cfg = EstimatorConfig {
+        window_s: 300.0,
+        ..EstimatorConfig::default()
+    }
+    .without_floors();
+    let rate = 100.0;
+    let mut est = Estimator::new(cfg);
+    let mut history = Vec::new();
+    for s in Simulator::new(ImuSpec::white_only(Grade::Navigation), scenario, rate, 5)
+        .take((250.0 * rate) as usize)
+    {
+        est.push(&s);
+        history.push((s.time_s, est.estimate()));
+    }
+    let at = |t: f64| history.iter().find(|(time, _)| *time >= t).unwrap().1;
+    assert_eq!(at(turn_start - 1.0).status, Status::Converged);
+    assert!(at(turn_start - 1.0).window_s > 90.0);
+    // Moving within half a second of the start, through the turn and the settle time.
+    let first_moving = history
+        .iter()
+        .find(|(_, e)| e.status == Status::Moving)
+        .unwrap()
+        .0;
+    assert!(
+        first_moving > turn_start && first_moving < turn_start + 0.5,
+        "{first_moving}"
+    );
+    let turn_end = turn_start + turn_s;
+    for (t, e) in &history {
+        if *t > first_moving && *t < turn_end + cfg.settle_s - 0.5 {
+            assert_eq!(e.status, Status::Moving, "at {t}");
+            assert_eq!(e.lat_deg, None);
+        }
+    }
+    // Averaging restarts from nothing once still for settle_s.
+    let restart = history
+        .iter()
+        .find(|(t, e)| *t > first_moving && e.status == Status::Converging)
+        .unwrap();
+    assert!(
+        restart.0 >= turn_end + cfg.settle_s - 0.5 && restart.0 < turn_end + cfg.settle_s + 1.0,
+        "{}",
+        restart.0
+    );
+    assert!(restart.1.window_s < 1.0);
+    // No converged fix until min_duration_s of data after the restart; then a right one.
+    let reconverged = history
+        .iter()
+        .find(|(t, e)| *t > first_moving && e.status == Status::Converged)
+        .unwrap();
+    assert!(
+        reconverged.0 >= restart.0 + cfg.min_duration_s,
+        "{}",
+        reconverged.0
+    );
+    let last = history.last().unwrap().1;
+    assert_eq!(last.status, Status::Converged);
+    assert!((last.lat_deg.unwrap() - lat).abs() < 3.0 * last.sigma_deg.unwrap());
+    assert!(
+        (last.heading_deg.unwrap() - 70.0).abs() < 1.0,
+        "{:?}",
+        last.heading_deg
+    );
+}
+
+#[test]
+fn memory_is_bounded_by_blocks_not_samples() {
+    // 600 s window, 1 s blocks, 5 kHz for 20 simulated minutes: 6 M samples.
+    let cfg = EstimatorConfig {
+        window_s: 600.0,
+        block_s: 1.0,
+        ..EstimatorConfig::default()
+    };
+    let mut est = Estimator::new(cfg);
+    let capacity = est.blocks_capacity();
+    assert!(capacity <= 610, "{capacity}");
+    let sim = Simulator::new(
+        ImuSpec::grade(Grade::Ideal),
+        Scenario::still(45.0, 0.0, 0.0, 0.0),
+        5000.0,
+        1,
+    );
+    let mut max_held = 0;
+    for s in sim.take(5000 * 1200) {
+        est.push(&s);
+        max_held = max_held.max(est.blocks_held());
+    }
+    assert!(max_held <= 601, "{max_held}");
+    assert_eq!(est.blocks_capacity(), capacity, "the block store grew");
+    let e = est.estimate();
+    assert!((e.window_s - 600.0).abs() < 1.0, "{}", e.window_s);
+    assert_eq!(e.samples, 600 * 5000);
+    assert!((e.lat_deg.unwrap() - 45.0).abs() < 1e-9);
+    // Estimator itself is a fixed-size value: its size does not depend on the stream.
+    assert!(std::mem::size_of::<Estimator>() < 4096);
+}
+
+#[test]
+fn a_gyro_scale_error_fails_the_earth_rate_check() {
+    let mut spec = ImuSpec::white_only(Grade::Navigation);
+    spec.gyro.matrix *= 1.1;
+    let e = run(
+        spec,
+        Scenario::still(45.0, 0.0, 0.0, 0.0),
+        10.0,
+        1,
+        config(),
+        60.0,
+    );
+    assert_eq!(e.status, Status::Fault);
+    assert!(e.faults.contains(Fault::EarthRate));
+    assert!(!e.faults.contains(Fault::Gravity));
+    // The atan2 form is immune to a common scale error; the number is still right.
+    assert!((e.lat_deg.unwrap() - 45.0).abs() < 0.5);
+}
+
+#[test]
+fn accelerations_in_g_read_as_m_s2_fail_the_gravity_check() {
+    let mut spec = ImuSpec::white_only(Grade::Navigation);
+    spec.accel.matrix /= crate::physics::STANDARD_GRAVITY;
+    let e = run(
+        spec,
+        Scenario::still(45.0, 0.0, 0.0, 0.0),
+        10.0,
+        1,
+        config(),
+        60.0,
+    );
+    assert_eq!(e.status, Status::Fault);
+    assert!(e.faults.contains(Fault::Gravity));
+    assert!(!e.faults.contains(Fault::EarthRate));
+}
+
+#[test]
+fn status_from_no_data_to_converged_and_reset() {
+    let cfg = EstimatorConfig {
+        window_s: 300.0,
+        ..with_floors_of(Grade::Navigation)
+    };
+    let mut est = Estimator::new(cfg);
+    assert_eq!(est.status(), Status::NoData);
+    let mut sim = Simulator::new(
+        ImuSpec::grade(Grade::Navigation),
+        Scenario::still(50.45, 0.0, 0.0, 0.0),
+        100.0,
+        2,
+    );
+    est.push(&sim.next_sample());
+    assert_eq!(est.status(), Status::Converging);
+    assert_eq!(est.estimate().lat_deg, None);
+    let mut etas = Vec::new();
+    for k in 0..6000 {
+        est.push(&sim.next_sample());
+        if k % 500 == 499 && est.status() == Status::Converging {
+            etas.push(est.estimate().eta_s.unwrap());
+        }
+    }
+    assert_eq!(est.status(), Status::Converged);
+    assert_eq!(est.estimate().eta_s, Some(0.0));
+    // ETA counts down while converging.
+    assert!(etas.windows(2).all(|w| w[1] < w[0]), "{etas:?}");
+    est.reset();
+    assert_eq!(est.status(), Status::NoData);
+    assert_eq!(est.estimate().lat_deg, None);
+    est.push(&sim.next_sample());
+    assert_eq!(est.status(), Status::Converging);
+}
+
+#[test]
+fn bias_floor_can_make_the_target_unreachable() {
+    // The tactical datasheet floor (0.05 °/h → 0.19°) is above a 0.1° target: never converged,
+    // and no ETA.
+    let cfg = EstimatorConfig::default();
+    let e = run(
+        ImuSpec::grade(Grade::Tactical),
+        Scenario::still(45.0, 0.0, 0.0, 0.0),
+        10.0,
+        1,
+        cfg,
+        400.0,
+    );
+    assert_eq!(e.status, Status::Converging);
+    assert_eq!(e.eta_s, None);
+    assert!(e.sigma_deg.unwrap() >= 0.19);
+}
+
+#[test]
+fn invalid_samples_raise_sensor_status_and_are_not_averaged() {
+    let mut est = Estimator::new(config());
+    let mut sim = Simulator::new(
+        ImuSpec::grade(Grade::Ideal),
+        Scenario::still(20.0, 0.0, 0.0, 0.0),
+        100.0,
+        1,
+    );
+    for _ in 0..4000 {
+        est.push(&sim.next_sample());
+    }
+    assert_eq!(est.status(), Status::Converged);
+    let mut bad = sim.next_sample();
+    bad.status.gyro_valid[1] = false;
+    bad.gyro *= 1000.0;
+    est.push(&bad);
+    assert_eq!(est.status(), Status::Fault);
+    assert!(est.estimate().faults.contains(Fault::SensorStatus));
+    // A second of good data clears it; the bad sample never reached the mean.
+    for _ in 0..150 {
+        est.push(&sim.next_sample());
+    }
+    assert_eq!(est.status(), Status::Converged);
+    assert!((est.estimate().lat_deg.unwrap() - 20.0).abs() < 1e-9);
+    est.push_bit(false);
+    assert_eq!(est.status(), Status::Fault);
+    est.push_bit(true);
+    assert_eq!(est.status(), Status::Converged);
+}
+
+#[test]
+fn non_finite_samples_are_refused() {
+    let mut est = Estimator::new(config());
+    let mut sim = Simulator::new(
+        ImuSpec::grade(Grade::Ideal),
+        Scenario::still(-33.0, 0.0, 0.0, 0.0),
+        100.0,
+        1,
+    );
+    for k in 0..1000 {
+        let mut s = sim.next_sample();
+        if k % 10 == 0 {
+            s.accel.y = f64::NAN;
+        }
+        if k % 10 == 1 {
+            s.gyro.x = f64::INFINITY;
+        }
+        if k % 10 == 2 {
+            s.dt_s = 0.0;
+        }
+        est.push(&s);
+    }
+    assert_eq!(est.rejected(), 300);
+    assert!((est.estimate().lat_deg.unwrap() + 33.0).abs() < 1e-9);
+}
+
+#[test]
+fn sliding_window_forgets_old_data() {
+    // 60 s at one latitude's vectors, then 60 s at another's: a 30 s window reports the second.
+    let cfg = EstimatorConfig {
+        window_s: 30.0,
+        ..EstimatorConfig::default()
+    }
+    .without_floors();
+    let mut est = Estimator::new(cfg);
+    let a = Simulator::new(
+        ImuSpec::grade(Grade::Ideal),
+        Scenario::still(10.0, 0.0, 0.0, 0.0),
+        10.0,
+        1,
+    );
+    let b = Simulator::new(
+        ImuSpec::grade(Grade::Ideal),
+        Scenario::still(10.3, 0.0, 0.0, 0.0),
+        10.0,
+        1,
+    );
+    for s in a.take(600).chain(b.take(600)) {
+        est.push(&s);
+    }
+    let e = est.estimate();
+    assert!((e.lat_deg.unwrap() - 10.3).abs() < 1e-9);
+    assert!((e.window_s - 30.0).abs() < 1e-6, "{}", e.window_s);
+    assert_eq!(e.samples, 300);
+}

@@ -1,0 +1,511 @@
+//! The IMU model: what an IMU at a known latitude and attitude would output, with the errors a
+//! real one has. For the tests, the built-in simulator source, `gyrolat simulate` and the
+//! evaluation. Pure and seeded: the same seed gives the same samples, bit for bit.
+//!
+//! The truth is exact: the WGS-84 Earth rate and Somigliana's normal gravity in body axes, and,
+//! while the scenario moves the body, the exact rotation increment over each sample interval.
+//! The errors, per triad: a constant bias, a bias instability (first-order Gauss–Markov), a
+//! scale-factor and misalignment matrix, white noise (angle / velocity random walk), and the
+//! quantisation of increments with the residual carried over, as a real device does.
+
+use crate::physics::{self, EARTH_RATE_RAD_S, arw_deg_rt_h_to_rad_rt_s, deg_h_to_rad_s};
+use crate::sample::Sample;
+use nalgebra::{Matrix3, Rotation3, Vector3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use std::f64::consts::PI;
+
+/// Correlation time of the modelled bias instability, seconds. Bias instability is flicker
+/// noise; a Gauss–Markov process with a correlation time as long as a typical window behaves
+/// like it over that window.
+pub const BIAS_CORRELATION_S: f64 = 300.0;
+
+/// A sensor grade: the noise figures of physics §4.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Grade {
+    /// No errors at all.
+    Ideal,
+    /// A navigation-grade ring-laser gyro IMU: 0.002 °/√h, 0.003 °/h.
+    Navigation,
+    /// A tactical fibre-optic IMU, KVH 1750 class: 0.012 °/√h, 0.05 °/h.
+    Tactical,
+    /// A MEMS IMU, STIM300 class: 0.15 °/√h, 0.5 °/h.
+    Mems,
+}
+
+impl Grade {
+    /// Every grade.
+    pub const ALL: [Grade; 4] = [
+        Grade::Ideal,
+        Grade::Navigation,
+        Grade::Tactical,
+        Grade::Mems,
+    ];
+
+    /// The config's name for it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Grade::Ideal => "ideal",
+            Grade::Navigation => "navigation",
+            Grade::Tactical => "tactical",
+            Grade::Mems => "mems",
+        }
+    }
+
+    /// The datasheet figures: gyro ARW °/√h, gyro bias instability °/h, accelerometer VRW
+    /// m/s/√h, accelerometer bias instability m/s². The gyro figures are physics §4's; the
+    /// accelerometer ones are typical of the same classes (navigation: 20 µg; KVH 1750 and
+    /// STIM300: 0.05 mg).
+    pub fn figures(self) -> [f64; 4] {
+        match self {
+            Grade::Ideal => [0.0, 0.0, 0.0, 0.0],
+            Grade::Navigation => [0.002, 0.003, 0.01, 0.0002],
+            Grade::Tactical => [0.012, 0.05, 0.03, 0.0005],
+            Grade::Mems => [0.15, 0.5, 0.07, 0.0005],
+        }
+    }
+}
+
+impl std::str::FromStr for Grade {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Grade::ALL
+            .into_iter()
+            .find(|g| g.as_str() == s)
+            .ok_or_else(|| format!("unknown grade {s:?} (ideal, navigation, tactical, mems)"))
+    }
+}
+
+/// The error model of one triad, SI units.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TriadErrors {
+    /// White noise density: rad/√s for gyros (ARW), m/s/√s for accelerometers (VRW).
+    pub white: f64,
+    /// Constant (turn-on) bias: rad/s or m/s².
+    pub bias: Vector3<f64>,
+    /// Bias instability, the Gauss–Markov σ: rad/s or m/s².
+    pub bias_instability: f64,
+    /// Gauss–Markov correlation time, seconds.
+    pub bias_correlation_s: f64,
+    /// Measured = `matrix · true`: scale factors on the diagonal, misalignment off it.
+    pub matrix: Matrix3<f64>,
+    /// Increment quantum (rad or m/s); 0 = none.
+    pub quantum: f64,
+}
+
+impl TriadErrors {
+    /// No error.
+    pub const NONE: TriadErrors = TriadErrors {
+        white: 0.0,
+        bias: Vector3::new(0.0, 0.0, 0.0),
+        bias_instability: 0.0,
+        bias_correlation_s: BIAS_CORRELATION_S,
+        matrix: Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+        quantum: 0.0,
+    };
+}
+
+/// The whole IMU's error model.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImuSpec {
+    /// Gyro errors.
+    pub gyro: TriadErrors,
+    /// Accelerometer errors.
+    pub accel: TriadErrors,
+}
+
+impl ImuSpec {
+    /// The noise figures of a grade: white noise and bias instability, no constant bias, no
+    /// scale or misalignment error, no quantisation.
+    pub fn grade(grade: Grade) -> Self {
+        let [arw, bi, vrw, abi] = grade.figures();
+        ImuSpec {
+            gyro: TriadErrors {
+                white: arw_deg_rt_h_to_rad_rt_s(arw),
+                bias_instability: deg_h_to_rad_s(bi),
+                ..TriadErrors::NONE
+            },
+            accel: TriadErrors {
+                white: physics::vrw_m_s_rt_h_to_m_s_rt_s(vrw),
+                bias_instability: abi,
+                ..TriadErrors::NONE
+            },
+        }
+    }
+
+    /// White noise only: the grade's ARW and VRW, nothing else.
+    pub fn white_only(grade: Grade) -> Self {
+        let mut s = ImuSpec::grade(grade);
+        s.gyro.bias_instability = 0.0;
+        s.accel.bias_instability = 0.0;
+        s
+    }
+}
+
+/// A heading change: a smooth (cosine) ramp of `delta_deg` over `duration_s` from `start_s`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Turn {
+    /// Start, seconds of simulated time.
+    pub start_s: f64,
+    /// Duration, seconds (> 0).
+    pub duration_s: f64,
+    /// Heading change, degrees.
+    pub delta_deg: f64,
+}
+
+/// Quasi-static sway: roll and pitch wander as a sum of sinusoids, like wind on a parked
+/// vehicle. Frequencies and phases are drawn from the simulator's seed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sway {
+    /// Peak tilt, degrees, per axis.
+    pub amplitude_deg: f64,
+    /// Lowest frequency, Hz.
+    pub min_hz: f64,
+    /// Highest frequency, Hz.
+    pub max_hz: f64,
+}
+
+impl Sway {
+    /// ±0.05° at 0.2–2 Hz.
+    pub const WIND: Sway = Sway {
+        amplitude_deg: 0.05,
+        min_hz: 0.2,
+        max_hz: 2.0,
+    };
+}
+
+/// Where the IMU is and how it moves.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scenario {
+    /// Latitude, degrees.
+    pub latitude_deg: f64,
+    /// Height, metres (normal gravity).
+    pub height_m: f64,
+    /// Initial roll, degrees.
+    pub roll_deg: f64,
+    /// Initial pitch, degrees.
+    pub pitch_deg: f64,
+    /// Initial heading, degrees.
+    pub heading_deg: f64,
+    /// Sway, if any.
+    pub sway: Option<Sway>,
+    /// Heading changes, in time order.
+    pub turns: Vec<Turn>,
+}
+
+impl Scenario {
+    /// Still at a latitude, in an attitude.
+    pub fn still(latitude_deg: f64, roll_deg: f64, pitch_deg: f64, heading_deg: f64) -> Self {
+        Scenario {
+            latitude_deg,
+            height_m: 0.0,
+            roll_deg,
+            pitch_deg,
+            heading_deg,
+            sway: None,
+            turns: Vec::new(),
+        }
+    }
+
+    /// Still positions `step_deg` apart in heading, `dwell_s` each, turning for `turn_s`
+    /// between them (the paper's Fig. 3 experiment uses 30° steps).
+    pub fn steps(mut self, count: usize, step_deg: f64, dwell_s: f64, turn_s: f64) -> Self {
+        self.turns = (1..count)
+            .map(|i| Turn {
+                start_s: i as f64 * dwell_s + (i - 1) as f64 * turn_s,
+                duration_s: turn_s,
+                delta_deg: step_deg,
+            })
+            .collect();
+        self
+    }
+
+    fn moves(&self) -> bool {
+        self.sway.is_some() || !self.turns.is_empty()
+    }
+}
+
+/// One sinusoid of the sway.
+#[derive(Clone, Copy, Debug)]
+struct Wave {
+    amplitude: f64,
+    omega: f64,
+    phase: f64,
+}
+
+/// Sinusoids per axis in the sway.
+const SWAY_WAVES: usize = 3;
+
+/// The IMU model: an endless stream of [`Sample`]s.
+#[derive(Clone, Debug)]
+pub struct Simulator {
+    spec: ImuSpec,
+    scenario: Scenario,
+    dt: f64,
+    rng: ChaCha8Rng,
+    k: u64,
+    earth_rate_nav: Vector3<f64>,
+    force_nav: Vector3<f64>,
+    /// Truth in body axes when the body does not move.
+    still: Option<(Vector3<f64>, Vector3<f64>)>,
+    sway: [[Wave; SWAY_WAVES]; 2],
+    gyro_gm: Vector3<f64>,
+    accel_gm: Vector3<f64>,
+    gyro_residual: Vector3<f64>,
+    accel_residual: Vector3<f64>,
+}
+
+impl Simulator {
+    /// A simulator at `rate_hz` samples per second, seeded.
+    pub fn new(spec: ImuSpec, scenario: Scenario, rate_hz: f64, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let lat = scenario.latitude_deg.to_radians();
+        let earth_rate_nav = EARTH_RATE_RAD_S * Vector3::new(lat.cos(), 0.0, -lat.sin());
+        let force_nav = Vector3::new(0.0, 0.0, -physics::normal_gravity(lat, scenario.height_m));
+        let mut sway = [[Wave {
+            amplitude: 0.0,
+            omega: 0.0,
+            phase: 0.0,
+        }; SWAY_WAVES]; 2];
+        if let Some(s) = scenario.sway {
+            for axis in &mut sway {
+                for w in axis.iter_mut() {
+                    let hz = rng.random_range(s.min_hz..=s.max_hz);
+                    *w = Wave {
+                        // Peak of the sum is at most the amplitude.
+                        amplitude: s.amplitude_deg.to_radians() / SWAY_WAVES as f64,
+                        omega: 2.0 * PI * hz,
+                        phase: rng.random_range(0.0..2.0 * PI),
+                    };
+                }
+            }
+        }
+        // Start the bias instability in its stationary distribution.
+        let gyro_gm = normal3(&mut rng) * spec.gyro.bias_instability;
+        let accel_gm = normal3(&mut rng) * spec.accel.bias_instability;
+        let mut sim = Simulator {
+            spec,
+            dt: 1.0 / rate_hz,
+            rng,
+            k: 0,
+            earth_rate_nav,
+            force_nav,
+            still: None,
+            sway,
+            gyro_gm,
+            accel_gm,
+            gyro_residual: Vector3::zeros(),
+            accel_residual: Vector3::zeros(),
+            scenario,
+        };
+        if !sim.scenario.moves() {
+            let c = sim.attitude(0.0);
+            sim.still = Some((c.inverse() * earth_rate_nav, c.inverse() * force_nav));
+        }
+        sim
+    }
+
+    /// The sample interval, seconds.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// The scenario.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// Body-to-NED rotation at time `t`.
+    pub fn attitude(&self, t: f64) -> Rotation3<f64> {
+        let s = &self.scenario;
+        let wave = |axis: &[Wave; SWAY_WAVES]| -> f64 {
+            axis.iter()
+                .map(|w| w.amplitude * (w.omega * t + w.phase).sin())
+                .sum()
+        };
+        let heading = s.heading_deg
+            + s.turns
+                .iter()
+                .map(|turn| {
+                    let x = ((t - turn.start_s) / turn.duration_s).clamp(0.0, 1.0);
+                    turn.delta_deg * (1.0 - (PI * x).cos()) / 2.0
+                })
+                .sum::<f64>();
+        Rotation3::from_euler_angles(
+            s.roll_deg.to_radians() + wave(&self.sway[0]),
+            s.pitch_deg.to_radians() + wave(&self.sway[1]),
+            heading.to_radians(),
+        )
+    }
+
+    /// True body rate (rad/s) and specific force (m/s²) over the interval from `t0` to
+    /// `t0 + dt`.
+    fn truth(&self, t0: f64) -> (Vector3<f64>, Vector3<f64>) {
+        if let Some(still) = self.still {
+            return still;
+        }
+        let c0 = self.attitude(t0);
+        let c1 = self.attitude(t0 + self.dt);
+        // Rotation of the body relative to NED over the interval, in body axes.
+        let turned = (c0.inverse() * c1).scaled_axis() / self.dt;
+        let c_mid = c0.slerp(&c1, 0.5);
+        let omega = c_mid.inverse() * self.earth_rate_nav + turned;
+        let f = (c0.inverse() * self.force_nav + c1.inverse() * self.force_nav) / 2.0;
+        (omega, f)
+    }
+
+    /// The next sample.
+    pub fn next_sample(&mut self) -> Sample {
+        let t0 = self.k as f64 * self.dt;
+        let (omega, f) = self.truth(t0);
+        let gyro = measure(
+            &self.spec.gyro,
+            &omega,
+            self.dt,
+            &mut self.gyro_gm,
+            &mut self.gyro_residual,
+            &mut self.rng,
+        );
+        let accel = measure(
+            &self.spec.accel,
+            &f,
+            self.dt,
+            &mut self.accel_gm,
+            &mut self.accel_residual,
+            &mut self.rng,
+        );
+        let mut s = Sample::new(t0 + self.dt, self.dt, gyro, accel);
+        s.sequence = Some(self.k as u32);
+        self.k += 1;
+        s
+    }
+}
+
+impl Iterator for Simulator {
+    type Item = Sample;
+    fn next(&mut self) -> Option<Sample> {
+        Some(self.next_sample())
+    }
+}
+
+fn normal3(rng: &mut ChaCha8Rng) -> Vector3<f64> {
+    Vector3::new(
+        rng.sample(StandardNormal),
+        rng.sample(StandardNormal),
+        rng.sample(StandardNormal),
+    )
+}
+
+/// One triad's output for a true input over `dt`.
+fn measure(
+    e: &TriadErrors,
+    truth: &Vector3<f64>,
+    dt: f64,
+    gm: &mut Vector3<f64>,
+    residual: &mut Vector3<f64>,
+    rng: &mut ChaCha8Rng,
+) -> Vector3<f64> {
+    let mut out = e.matrix * truth + e.bias;
+    if e.bias_instability > 0.0 {
+        let a = (-dt / e.bias_correlation_s).exp();
+        *gm = *gm * a + normal3(rng) * (e.bias_instability * (1.0 - a * a).sqrt());
+        out += *gm;
+    }
+    if e.white > 0.0 {
+        out += normal3(rng) * (e.white / dt.sqrt());
+    }
+    if e.quantum > 0.0 {
+        let increment = out * dt + *residual;
+        let q = increment.map(|x| (x / e.quantum).round() * e.quantum);
+        *residual = increment - q;
+        out = q / dt;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ideal_still_gives_the_exact_vectors() {
+        let mut sim = Simulator::new(
+            ImuSpec::grade(Grade::Ideal),
+            Scenario::still(50.45, 3.0, -2.0, 123.0),
+            100.0,
+            1,
+        );
+        let s = sim.next_sample();
+        let sol = physics::solve(&s.gyro, &s.accel).unwrap();
+        assert!((sol.latitude.to_degrees() - 50.45).abs() < 1e-12);
+        assert!((sol.earth_rate - EARTH_RATE_RAD_S).abs() < 1e-18);
+        assert!((sol.gravity - physics::normal_gravity(50.45f64.to_radians(), 0.0)).abs() < 1e-12);
+        let att = sol.attitude();
+        assert!((att.roll.to_degrees() - 3.0).abs() < 1e-9);
+        assert!((att.pitch.to_degrees() + 2.0).abs() < 1e-9);
+        assert!((att.heading.unwrap().to_degrees() - 123.0).abs() < 1e-9);
+        assert!((s.time_s - 0.01).abs() < 1e-15 && s.dt_s == 0.01);
+    }
+
+    #[test]
+    fn seeded_and_reproducible() {
+        let make = |seed| {
+            let mut sc = Scenario::still(10.0, 0.0, 0.0, 0.0);
+            sc.sway = Some(Sway::WIND);
+            Simulator::new(ImuSpec::grade(Grade::Mems), sc, 200.0, seed)
+                .take(500)
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(make(7), make(7));
+        assert_ne!(make(7), make(8));
+    }
+
+    #[test]
+    fn white_noise_has_the_datasheet_density() {
+        let spec = ImuSpec::white_only(Grade::Tactical);
+        let rate = 100.0;
+        let n = 200_000;
+        let sim = Simulator::new(spec, Scenario::still(0.0, 0.0, 0.0, 0.0), rate, 3);
+        let truth = EARTH_RATE_RAD_S;
+        let var: f64 = sim.take(n).map(|s| (s.gyro.x - truth).powi(2)).sum::<f64>() / n as f64;
+        let want = spec.gyro.white.powi(2) * rate;
+        assert!((var / want - 1.0).abs() < 0.02, "{var} vs {want}");
+    }
+
+    #[test]
+    fn a_turn_turns_the_body_by_its_angle() {
+        let mut sc = Scenario::still(45.0, 0.0, 0.0, 10.0);
+        sc.turns.push(Turn {
+            start_s: 1.0,
+            duration_s: 3.0,
+            delta_deg: 30.0,
+        });
+        let sim = Simulator::new(ImuSpec::grade(Grade::Ideal), sc, 100.0, 1);
+        let earth = sim.attitude(0.0).inverse() * sim.earth_rate_nav;
+        // Integrate the body rate less the Earth rate (small over 5 s) about z: 30°.
+        let angle: f64 = sim.take(500).map(|s| (s.gyro.z - earth.z) * s.dt_s).sum();
+        assert!(
+            (angle.to_degrees() - 30.0).abs() < 0.01,
+            "{}",
+            angle.to_degrees()
+        );
+    }
+
+    #[test]
+    fn quantisation_keeps_the_sum() {
+        let mut spec = ImuSpec::grade(Grade::Ideal);
+        spec.gyro.quantum = 1e-6;
+        let sim = Simulator::new(spec, Scenario::still(60.0, 0.0, 0.0, 0.0), 1000.0, 1);
+        let samples: Vec<_> = sim.take(10_000).collect();
+        // Each increment is a whole number of quanta, yet the sum is exact to one quantum.
+        for s in &samples[..10] {
+            let q = s.gyro.x * s.dt_s / 1e-6;
+            assert!((q - q.round()).abs() < 1e-6);
+        }
+        let total: f64 = samples.iter().map(|s| s.gyro.x * s.dt_s).sum();
+        let want = EARTH_RATE_RAD_S * 60f64.to_radians().cos() * 10.0;
+        assert!((total - want).abs() <= 1e-6, "{total} vs {want}");
+    }
+}
