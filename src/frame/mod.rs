@@ -4,9 +4,66 @@
 //! consumes bytes it has not decoded, caps the frame length, and resynchronises after garbage or
 //! a bad checksum by skipping one byte and counting it ([`FrameCounts`]). Decoding problems are
 //! counted, never returned as errors: the codec's error type is `io::Error` only so that it fits
-//! `Framed`. CAN frames are decoded through a DBC ([`dbc`]); candump logs are read by [`candump`].
+//! `Framed`.
+//!
+//! | module | device | wire |
+//! |---|---|---|
+//! | [`kvh`] | KVH 1750 / 1775 (FOG) | RS-422 binary, Formats A/B/C and BIT messages |
+//! | [`stim300`] | Sensonor STIM300 (MEMS) | RS-422 binary datagrams |
+//! | [`text`] | anything that prints lines | ASCII `t gx gy gz ax ay az [*hh]` |
+//!
+//! Every decoder also has an encoder (the inverse, with the format's quantisation), used by the
+//! simulator and by the round-trip tests.
+//!
+//! # How the counts are defined
+//!
+//! The same rules hold for every codec, so the numbers can be added and compared:
+//!
+//! - `good` counts records yielded (samples and BIT reports).
+//! - A frame whose header or id matched and whose checksum failed counts **one** `crc`; the
+//!   decoder then skips **one** byte and searches again, so a bad frame's bytes end up in
+//!   `garbage_bytes`, not lost with it. A checksummed frame is thus never counted twice unless a
+//!   second header happens to sit inside it.
+//! - `garbage_bytes` counts every byte consumed that was not part of a yielded record, except
+//!   benign separators (STIM300 CR LF, blank and `#` lines of the text protocol). So for any
+//!   stream: bytes in = bytes of good records + `garbage_bytes` + separators.
+//! - `length`: a frame cut short by the end of the stream, a text line over its cap, a CAN frame
+//!   shorter than its DBC message.
+//! - `parse`: a frame that passed its checksum but holds an impossible value (a non-finite
+//!   float, a KVH sequence number over 127), or a text line that does not parse.
+//! - `dropped`: samples the device sent that never arrived, from sequence and counter gaps (and
+//!   CAN samples that lost their partner message). See each module for how a counter is read.
 
 use crate::sample::Sample;
+
+pub mod kvh;
+pub mod stim300;
+pub mod text;
+
+mod counter;
+
+use bytes::BytesMut;
+use tokio_util::codec::Decoder;
+
+/// Standard gravity, m/s², the conversion factor from g: 9.80665 exactly, as defined by the 3rd
+/// CGPM (1901) and ISO 80000-3. The STIM300 datasheet (TS1524) calls it k0 and uses the same
+/// value; the KVH drivers (TRECVT/ros_kvh1750 `types.h`) too.
+pub const STANDARD_GRAVITY_M_S2: f64 = 9.80665;
+
+/// Degrees to radians.
+pub(crate) const DEG: f64 = std::f64::consts::PI / 180.0;
+
+/// The CRC-32/MPEG-2 used by both KVH and STIM300 (protocols.md): poly `0x04C11DB7`, init
+/// `0xFFFFFFFF`, no reflection, no xor-out. From the `crc` crate, with its 16-lane ("slice-by-16")
+/// table: 16 KiB, computed at compile time, and several times faster than the one-lane table on
+/// 32-byte frames.
+pub static CRC32_MPEG2: crc::Crc<u32, crc::Table<16>> =
+    crc::Crc::<u32, crc::Table<16>>::new(&crc::CRC_32_MPEG_2);
+
+/// CRC-32/MPEG-2 of `bytes` (see [`CRC32_MPEG2`]).
+pub fn crc32_mpeg2(bytes: &[u8]) -> u32 {
+    CRC32_MPEG2.checksum(bytes)
+}
 
 /// Frame counts by kind, since the decoder was made. The daemon publishes them as `frames`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -44,5 +101,184 @@ impl FrameCounts {
         self.parse += other.parse;
         self.garbage_bytes += other.garbage_bytes;
         self.dropped += other.dropped;
+    }
+}
+
+/// One decoded record from a serial stream.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Record {
+    /// An IMU sample, in SI units.
+    Sample(Sample),
+    /// A built-in-test report (KVH extended BIT messages).
+    Bit(BitReport),
+}
+
+/// A built-in-test report. The KVH 1750/1775 sends one at power-on and on request (`?bit`,
+/// `?bit,2`): a bit per test, 1 = pass (KVH 1775 technical manual 56-0298 rev. B, §5.3,
+/// tables 5-11 to 5-20).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BitReport {
+    /// Every test passed: each result byte has bits 0–6 set (`0x7F`; bit 7 is always 0 so that
+    /// no byte can look like a header).
+    pub ok: bool,
+    /// Which BIT message this was.
+    pub message: kvh::BitMessage,
+    /// The test-result bytes as sent (6 for `?bit`, 8 for `?bit,2`), without header and checksum.
+    pub results: Vec<u8>,
+}
+
+impl BitReport {
+    /// The numbers of the tests that failed, as the manual numbers them (byte × 8 + bit).
+    pub fn failed_tests(&self) -> impl Iterator<Item = usize> + '_ {
+        self.results.iter().enumerate().flat_map(|(i, &byte)| {
+            (0..7).filter(move |bit| byte & (1 << bit) == 0).map(move |bit| i * 8 + bit)
+        })
+    }
+}
+
+/// The serial protocols, with their device settings (config `[source] protocol` and the
+/// matching `[source.<protocol>]` table).
+#[derive(Clone, Debug, PartialEq)]
+pub enum SerialProtocol {
+    /// KVH 1750 / 1775.
+    Kvh1750(kvh::KvhSettings),
+    /// Sensonor STIM300.
+    Stim300(stim300::Stim300Settings),
+    /// The line-based text protocol.
+    Text(text::TextSettings),
+}
+
+/// A decoder for any [`SerialProtocol`], for `Framed::new(port, codec)`.
+#[derive(Clone, Debug)]
+pub enum SerialCodec {
+    /// KVH 1750 / 1775.
+    Kvh1750(kvh::KvhCodec),
+    /// Sensonor STIM300.
+    Stim300(stim300::Stim300Codec),
+    /// Text lines.
+    Text(text::TextCodec),
+}
+
+impl SerialCodec {
+    /// A fresh decoder for `protocol` (counts at zero, no sequence history).
+    pub fn new(protocol: &SerialProtocol) -> SerialCodec {
+        match protocol {
+            SerialProtocol::Kvh1750(s) => SerialCodec::Kvh1750(kvh::KvhCodec::new(s)),
+            SerialProtocol::Stim300(s) => SerialCodec::Stim300(stim300::Stim300Codec::new(s)),
+            SerialProtocol::Text(s) => SerialCodec::Text(text::TextCodec::new(s)),
+        }
+    }
+
+    /// The counts since this decoder was made.
+    pub fn counts(&self) -> FrameCounts {
+        match self {
+            SerialCodec::Kvh1750(c) => c.counts(),
+            SerialCodec::Stim300(c) => c.counts(),
+            SerialCodec::Text(c) => c.counts(),
+        }
+    }
+}
+
+impl Decoder for SerialCodec {
+    type Item = Record;
+    type Error = std::io::Error;
+
+    fn decode(&mut self, buf: &mut BytesMut) -> Result<Option<Record>, std::io::Error> {
+        match self {
+            SerialCodec::Kvh1750(c) => c.decode(buf),
+            SerialCodec::Stim300(c) => c.decode(buf),
+            SerialCodec::Text(c) => c.decode(buf),
+        }
+    }
+
+    fn decode_eof(&mut self, buf: &mut BytesMut) -> Result<Option<Record>, std::io::Error> {
+        match self {
+            SerialCodec::Kvh1750(c) => c.decode_eof(buf),
+            SerialCodec::Stim300(c) => c.decode_eof(buf),
+            SerialCodec::Text(c) => c.decode_eof(buf),
+        }
+    }
+}
+
+/// An error in a device-settings value, naming the config key (relative to its
+/// `[source.<protocol>]` table).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{key}: {message}")]
+pub struct SettingsError {
+    /// The key, e.g. `rate_hz`.
+    pub key: &'static str,
+    /// What is wrong with it.
+    pub message: String,
+}
+
+/// Checks a sample rate setting: finite and positive.
+pub(crate) fn check_rate(key: &'static str, rate_hz: f64) -> Result<(), SettingsError> {
+    if rate_hz.is_finite() && rate_hz > 0.0 {
+        Ok(())
+    } else {
+        Err(SettingsError {
+            key,
+            message: format!("must be a positive number of samples per second, not {rate_hz}"),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The check value of CRC-32/MPEG-2 (protocols.md, and the CRC catalogue): if the crate's
+    /// parameters or our table choice were wrong, every device frame would fail.
+    #[test]
+    fn crc32_mpeg2_check_value() {
+        assert_eq!(crc32_mpeg2(b"123456789"), 0x0376_E6E7);
+        // The one-lane table of the same algorithm agrees (the 16-lane table is only faster).
+        let one_lane = crc::Crc::<u32>::new(&crc::CRC_32_MPEG_2);
+        let data: Vec<u8> = (0..=255u8).cycle().take(1000).collect();
+        for len in 0..data.len() {
+            assert_eq!(crc32_mpeg2(&data[..len]), one_lane.checksum(&data[..len]));
+        }
+    }
+
+    #[test]
+    fn bit_report_lists_failed_tests() {
+        let report = BitReport {
+            ok: false,
+            message: kvh::BitMessage::Bit,
+            results: vec![0x77, 0x7F, 0x7B, 0x7F, 0x7F, 0x7F],
+        };
+        assert_eq!(report.failed_tests().collect::<Vec<_>>(), vec![3, 18]);
+    }
+
+    #[test]
+    fn counts_add_and_bad() {
+        let mut a = FrameCounts {
+            good: 1,
+            crc: 2,
+            length: 3,
+            unknown_id: 4,
+            parse: 5,
+            garbage_bytes: 6,
+            dropped: 7,
+        };
+        assert_eq!(a.bad(), 14);
+        let b = a;
+        a.add(&b);
+        assert_eq!(a.good, 2);
+        assert_eq!(a.dropped, 14);
+    }
+
+    #[test]
+    fn serial_codec_dispatches() {
+        use std::io::Write;
+        let settings = text::TextSettings::default();
+        let mut codec = SerialCodec::new(&SerialProtocol::Text(settings));
+        let mut buf = BytesMut::new();
+        let mut line = Vec::new();
+        writeln!(line, "1.0 0 0 0 0 0 9.8").unwrap();
+        buf.extend_from_slice(&line);
+        let rec = codec.decode(&mut buf).unwrap();
+        assert!(matches!(rec, Some(Record::Sample(_))));
+        assert_eq!(codec.counts().good, 1);
     }
 }
