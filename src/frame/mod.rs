@@ -4,13 +4,16 @@
 //! consumes bytes it has not decoded, caps the frame length, and resynchronises after garbage or
 //! a bad checksum by skipping one byte and counting it ([`FrameCounts`]). Decoding problems are
 //! counted, never returned as errors: the codec's error type is `io::Error` only so that it fits
-//! `Framed`.
+//! `Framed`. CAN frames are decoded through a DBC ([`dbc`]); candump logs are read by [`candump`].
 //!
 //! | module | device | wire |
 //! |---|---|---|
 //! | [`kvh`] | KVH 1750 / 1775 (FOG) | RS-422 binary, Formats A/B/C and BIT messages |
 //! | [`stim300`] | Sensonor STIM300 (MEMS) | RS-422 binary datagrams |
 //! | [`text`] | anything that prints lines | ASCII `t gx gy gz ax ay az [*hh]` |
+//! | [`dbc`] | a CAN IMU described by a DBC file | CAN / CAN FD frames |
+//! | [`candump`] | can-utils logs | `(t) can0 123#DEADBEEF` lines |
+//! | [`can`] | (shared) | the pure [`can::CanFrame`] type both of the above use |
 //!
 //! Every decoder also has an encoder (the inverse, with the format's quantisation), used by the
 //! simulator and by the round-trip tests.
@@ -36,6 +39,9 @@
 
 use crate::sample::Sample;
 
+pub mod can;
+pub mod candump;
+pub mod dbc;
 pub mod kvh;
 pub mod stim300;
 pub mod text;
