@@ -1,1 +1,39 @@
-fn main() {}
+//! `gyrolat`: watch the daemon, solve and budget by hand, simulate an IMU (interface §4).
+
+use clap::{Parser, Subcommand};
+use gyrolat::cli;
+
+#[derive(Parser)]
+#[command(
+    version,
+    about = "Latitude from an IMU: watch gyrolatd, solve and budget by hand, simulate"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Watch the daemon's reports.
+    Watch(cli::watch::WatchArgs),
+    /// Latitude from averaged gyro and accelerometer vectors.
+    Solve(cli::solve::SolveArgs),
+    /// The sensor accuracy a latitude error needs.
+    Budget(cli::budget::BudgetArgs),
+    /// Run the daemon's pipeline over a capture and print the final report.
+    Replay(cli::replay::ReplayArgs),
+    /// Write a synthetic IMU stream in any protocol.
+    Simulate(cli::simulate::SimulateArgs),
+}
+
+fn main() {
+    let code = match Cli::parse().command {
+        Command::Solve(a) => cli::solve::run(&a),
+        Command::Budget(a) => cli::budget::run(&a),
+        Command::Watch(a) => cli::watch::run(&a),
+        Command::Replay(a) => cli::replay::run(&a),
+        Command::Simulate(a) => cli::simulate::run(&a),
+    };
+    std::process::exit(code);
+}

@@ -744,7 +744,11 @@ mod tests {
         let rot = [-9.71993e-08, 8.92009e-09, 1.25219e-09];
         let acc = [-0.00109460, 0.000644767, 0.995298];
         for i in 0..3 {
-            assert!(close(f64::from(f.rotation[i]), rot[i], 1e-5), "{:?}", f.rotation);
+            assert!(
+                close(f64::from(f.rotation[i]), rot[i], 1e-5),
+                "{:?}",
+                f.rotation
+            );
             assert!(close(f64::from(f.acceleration[i]), acc[i], 1e-5));
         }
         assert_eq!(f.status, 0x77);
@@ -844,7 +848,9 @@ mod tests {
     fn manual_sample_bit_with_wrong_checksum_is_counted() {
         // 56-0298 §5.3.1 prints `FE 81 00 AA 77 7F 7B 7F 7F 7F 1E`, but those bytes sum to
         // 0x17: the manual's example checksum is wrong, and we must not accept it.
-        let bytes = [0xFE, 0x81, 0x00, 0xAA, 0x77, 0x7F, 0x7B, 0x7F, 0x7F, 0x7F, 0x1E];
+        let bytes = [
+            0xFE, 0x81, 0x00, 0xAA, 0x77, 0x7F, 0x7B, 0x7F, 0x7F, 0x7F, 0x1E,
+        ];
         assert_eq!(
             parse(&bytes),
             Err(KvhError::Checksum {
@@ -877,7 +883,12 @@ mod tests {
         let mut bytes = Vec::new();
         let base = f64::from(u32::MAX) * 1e-6 - 0.0015;
         for (i, seq) in (0..4u8).enumerate() {
-            let s = Sample::new(base + i as f64 * 1e-3, 1e-3, Vector3::zeros(), Vector3::zeros());
+            let s = Sample::new(
+                base + i as f64 * 1e-3,
+                1e-3,
+                Vector3::zeros(),
+                Vector3::zeros(),
+            );
             encode(&s, &settings, KvhFormat::B, seq, &mut bytes);
         }
         let mut codec = KvhCodec::new(&settings);
@@ -937,7 +948,12 @@ mod tests {
     fn non_finite_and_bad_sequence_count_as_parse() {
         let settings = KvhSettings::default();
         let mut bytes = Vec::new();
-        let nan = Sample::new(0.0, 1e-3, Vector3::new(f64::NAN, 0.0, 0.0), Vector3::zeros());
+        let nan = Sample::new(
+            0.0,
+            1e-3,
+            Vector3::new(f64::NAN, 0.0, 0.0),
+            Vector3::zeros(),
+        );
         encode(&nan, &settings, KvhFormat::A, 1, &mut bytes);
         // A sequence of 200 with a valid CRC.
         let mut f = REAL_A;
@@ -997,9 +1013,10 @@ mod tests {
 
     #[test]
     fn settings_parse_with_the_config_spellings() {
-        let s: KvhSettings =
-            toml::from_str("rotation = \"rate_deg_s\"\nacceleration = \"delta_m_s\"\nrate_hz = 200.0")
-                .unwrap();
+        let s: KvhSettings = toml::from_str(
+            "rotation = \"rate_deg_s\"\nacceleration = \"delta_m_s\"\nrate_hz = 200.0",
+        )
+        .unwrap();
         assert_eq!(s.rotation, KvhRotation::RateDegS);
         assert_eq!(s.acceleration, KvhAcceleration::DeltaMS);
         assert_eq!(s.rate_hz, 200.0);

@@ -137,7 +137,9 @@ impl BitReport {
     /// The numbers of the tests that failed, as the manual numbers them (byte × 8 + bit).
     pub fn failed_tests(&self) -> impl Iterator<Item = usize> + '_ {
         self.results.iter().enumerate().flat_map(|(i, &byte)| {
-            (0..7).filter(move |bit| byte & (1 << bit) == 0).map(move |bit| i * 8 + bit)
+            (0..7)
+                .filter(move |bit| byte & (1 << bit) == 0)
+                .map(move |bit| i * 8 + bit)
         })
     }
 }

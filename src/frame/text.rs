@@ -350,10 +350,7 @@ impl Decoder for TextCodec {
                 }
             }
             // Look no further than the cap: a long line is dropped, never buffered whole.
-            let newline = buf
-                .iter()
-                .take(MAX_LINE_LEN + 1)
-                .position(|&b| b == b'\n');
+            let newline = buf.iter().take(MAX_LINE_LEN + 1).position(|&b| b == b'\n');
             match newline {
                 Some(i) => {
                     let record = self.line(&buf[..i], i + 1);
@@ -500,8 +497,14 @@ mod tests {
                 found: x ^ 1
             })
         );
-        assert_eq!(parse_line(b"1 2 3 4 5 6 7*G1"), Err(TextError::ChecksumField));
-        assert_eq!(parse_line(b"1 2 3 4 5 6 7*1"), Err(TextError::ChecksumField));
+        assert_eq!(
+            parse_line(b"1 2 3 4 5 6 7*G1"),
+            Err(TextError::ChecksumField)
+        );
+        assert_eq!(
+            parse_line(b"1 2 3 4 5 6 7*1"),
+            Err(TextError::ChecksumField)
+        );
     }
 
     #[test]
@@ -539,7 +542,10 @@ mod tests {
         assert!((out[5].dt_s - 0.01).abs() < 1e-9);
         // A first step that spans a gap is corrected by the next normal one.
         let mut codec = TextCodec::new(&TextSettings::default());
-        let out = decode_all(&mut codec, b"0 0 0 0 0 0 0\n0.03 0 0 0 0 0 0\n0.04 0 0 0 0 0 0\n0.05 0 0 0 0 0 0\n");
+        let out = decode_all(
+            &mut codec,
+            b"0 0 0 0 0 0 0\n0.03 0 0 0 0 0 0\n0.04 0 0 0 0 0 0\n0.05 0 0 0 0 0 0\n",
+        );
         assert!((out[3].dt_s - 0.01).abs() < 1e-9);
         assert_eq!(codec.counts().dropped, 0);
     }
@@ -602,7 +608,10 @@ mod tests {
         let s: TextSettings = toml::from_str("gyro_unit = \"rad/s\"\naccel_unit = \"g\"").unwrap();
         assert_eq!(s.gyro_unit, GyroUnit::RadS);
         assert_eq!(s.accel_unit, AccelUnit::G);
-        assert_eq!(toml::from_str::<TextSettings>("").unwrap(), TextSettings::default());
+        assert_eq!(
+            toml::from_str::<TextSettings>("").unwrap(),
+            TextSettings::default()
+        );
         assert_eq!(TextSettings::default().gyro_unit, GyroUnit::DegH);
         assert!(toml::from_str::<TextSettings>("gyro_unit = \"deg/min\"").is_err());
         assert!(toml::from_str::<TextSettings>("unit = \"g\"").is_err());

@@ -1,0 +1,42 @@
+//! The `gyrolat` tool's subcommands (interface §4). Each module has a clap `Args` struct and a
+//! `run` that returns the process exit code; `src/bin/gyrolat.rs` only dispatches.
+
+pub mod budget;
+pub mod replay;
+pub mod simulate;
+pub mod solve;
+pub mod watch;
+
+/// Parses `X,Y,Z` (commas and/or spaces) into three numbers.
+pub fn parse_triple(s: &str) -> Result<[f64; 3], String> {
+    let parts: Vec<&str> = s
+        .split(|c: char| c == ',' || c.is_whitespace())
+        .filter(|p| !p.is_empty())
+        .collect();
+    if parts.len() != 3 {
+        return Err(format!("expected X,Y,Z (three numbers), got {s:?}"));
+    }
+    let mut out = [0.0; 3];
+    for (o, p) in out.iter_mut().zip(parts) {
+        *o = p
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| format!("{p:?} is not a finite number"))?;
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn triples() {
+        assert_eq!(parse_triple("1,2,3").unwrap(), [1.0, 2.0, 3.0]);
+        assert_eq!(parse_triple(" -1.5 , 2e-3 4").unwrap(), [-1.5, 0.002, 4.0]);
+        assert!(parse_triple("1,2").is_err());
+        assert!(parse_triple("1,2,x").is_err());
+        assert!(parse_triple("1,2,nan").is_err());
+    }
+}

@@ -1,0 +1,89 @@
+//! `gyrolat replay`: the daemon's own pipeline (decode, calibrate, estimate) over a capture, as
+//! fast as possible, no socket; prints the final `LATITUDE` report.
+
+use crate::config::{Config, SourceConfig};
+use crate::pipeline::Pipeline;
+use crate::publish::protocol::{Latitude, Snapshot};
+use crate::source::replay::ReplayReader;
+use clap::Args;
+use std::path::PathBuf;
+use std::time::SystemTime;
+
+/// `gyrolat replay`.
+#[derive(Args, Debug)]
+pub struct ReplayArgs {
+    /// A gyrolatd config: its protocol settings, calibration and averaging are used.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// The capture (default: the config's replay `file`).
+    #[arg(long)]
+    pub file: Option<PathBuf>,
+    /// Print the report as one JSON line.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs the pipeline over a capture and returns the final report.
+pub fn replay(config: &Config, file: &std::path::Path) -> Result<Latitude, String> {
+    let input = config
+        .capture
+        .as_ref()
+        .ok_or("the config's protocol cannot read a capture (candump needs source.dbc)")?;
+    let mut reader =
+        ReplayReader::open(file, input).map_err(|e| format!("{}: {e}", file.display()))?;
+    let mut pipeline = Pipeline::new(config.calibration, config.estimator);
+    let mut batch = Vec::with_capacity(crate::source::BATCH);
+    loop {
+        batch.clear();
+        batch.extend(reader.by_ref().take(crate::source::BATCH));
+        if batch.is_empty() {
+            break;
+        }
+        pipeline.feed(&batch);
+    }
+    if let Some(e) = reader.error() {
+        return Err(format!("{}: {e}", file.display()));
+    }
+    pipeline.set_counts(reader.counts());
+    let snap = Snapshot {
+        estimate: pipeline.estimate(),
+        frames: pipeline.frames(),
+    };
+    Ok(Latitude::new(&snap, SystemTime::now()))
+}
+
+/// Runs the subcommand; returns the exit code.
+pub fn run(args: &ReplayArgs) -> i32 {
+    let config = match Config::load(&args.config) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("gyrolat replay: invalid config: {e}");
+            return 78;
+        }
+    };
+    let file = match (&args.file, &config.source) {
+        (Some(f), _) => f.clone(),
+        (None, SourceConfig::Replay { file, .. }) => file.clone(),
+        (None, _) => {
+            eprintln!("gyrolat replay: the config has no replay file: give --file");
+            return 2;
+        }
+    };
+    match replay(&config, &file) {
+        Ok(report) if args.json => {
+            println!(
+                "{}",
+                serde_json::to_string(&report).expect("reports serialise")
+            );
+            0
+        }
+        Ok(report) => {
+            println!("{}", super::watch::render(&report));
+            0
+        }
+        Err(e) => {
+            eprintln!("gyrolat replay: {e}");
+            1
+        }
+    }
+}

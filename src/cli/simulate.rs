@@ -1,0 +1,356 @@
+//! `gyrolat simulate`: a synthetic IMU stream in any protocol, to a file, a serial device or pty,
+//! or stdout, at a given speed.
+
+use crate::config::Config;
+use crate::frame::candump;
+use crate::frame::dbc::DbcMapping;
+use crate::frame::kvh::{self, KvhFormat, KvhSettings};
+use crate::frame::stim300::{self, Stim300Settings};
+use crate::frame::text::{self, TextSettings};
+use crate::sample::Sample;
+use crate::sim::{Grade, ImuSpec, Scenario, Simulator, Sway, Turn};
+use clap::{Args, ValueEnum};
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// Output protocol.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum OutProtocol {
+    /// KVH 1750/1775 frames.
+    Kvh1750,
+    /// STIM300 datagrams.
+    Stim300,
+    /// Text lines.
+    Text,
+    /// A candump log of the DBC's CAN frames.
+    Candump,
+}
+
+/// What the simulated vehicle does.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ScenarioArg {
+    /// Parked, still.
+    Still,
+    /// Parked in the wind: quasi-static tilts (±--sway-deg at 0.2–2 Hz).
+    Sway,
+    /// One turn of --turn-deg at --turn-at seconds.
+    Turn,
+    /// Still positions --turn-deg apart, --dwell seconds each (the paper's Fig. 3 experiment).
+    Steps,
+}
+
+/// KVH message format.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum FormatArg {
+    /// Format A.
+    A,
+    /// Format B (timestamp).
+    B,
+    /// Format C (rotating aux field).
+    C,
+}
+
+/// `gyrolat simulate`.
+#[derive(Args, Debug)]
+pub struct SimulateArgs {
+    /// Latitude, degrees.
+    #[arg(long, default_value_t = crate::config::DEFAULT_SIM_LATITUDE_DEG, allow_hyphen_values = true)]
+    pub latitude: f64,
+    /// Roll, degrees.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub roll: f64,
+    /// Pitch, degrees.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub pitch: f64,
+    /// Heading, degrees.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub heading: f64,
+    /// Height, metres.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub height: f64,
+    /// Sensor grade.
+    #[arg(long, default_value = "navigation")]
+    pub grade: Grade,
+    /// Samples per second (default 1000; for candump, the DBC's cycle time).
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// RNG seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output protocol.
+    #[arg(long, value_enum)]
+    pub protocol: OutProtocol,
+    /// The DBC for candump output.
+    #[arg(long)]
+    pub dbc: Option<PathBuf>,
+    /// Take the protocol settings (and DBC, signals) from a gyrolatd config.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Simulated seconds.
+    #[arg(long)]
+    pub duration: f64,
+    /// Simulated seconds per wall-clock second; 0 = as fast as possible.
+    #[arg(long, default_value_t = 0.0)]
+    pub speed: f64,
+    /// A file, a serial device or pty, or - for stdout.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Baud rate when --out is a serial device.
+    #[arg(long, default_value_t = crate::config::DEFAULT_BAUD)]
+    pub baud: u32,
+    /// What the vehicle does.
+    #[arg(long, value_enum, default_value = "still")]
+    pub scenario: ScenarioArg,
+    /// Sway amplitude, degrees.
+    #[arg(long, default_value_t = Sway::WIND.amplitude_deg)]
+    pub sway_deg: f64,
+    /// Heading change of a turn or step, degrees.
+    #[arg(long, default_value_t = 30.0, allow_hyphen_values = true)]
+    pub turn_deg: f64,
+    /// When the turn starts, seconds (default: half the duration).
+    #[arg(long)]
+    pub turn_at: Option<f64>,
+    /// How long a turn takes, seconds.
+    #[arg(long, default_value_t = 3.0)]
+    pub turn_s: f64,
+    /// Seconds at each still position (steps).
+    #[arg(long, default_value_t = 60.0)]
+    pub dwell: f64,
+    /// KVH format.
+    #[arg(long, value_enum, default_value = "a")]
+    pub kvh_format: FormatArg,
+    /// STIM300 datagram id (hex like 0x93 or decimal).
+    #[arg(long, default_value = "0x93", value_parser = parse_id)]
+    pub stim_id: u8,
+    /// STIM300: end datagrams with CR LF.
+    #[arg(long)]
+    pub crlf: bool,
+    /// Text: add the `*hh` checksum.
+    #[arg(long)]
+    pub checksum: bool,
+    /// candump: the interface name in the log.
+    #[arg(long, default_value = "can0")]
+    pub iface: String,
+}
+
+fn parse_id(s: &str) -> Result<u8, String> {
+    let r = match s.strip_prefix("0x").or_else(|| s.strip_prefix("0X")) {
+        Some(hex) => u8::from_str_radix(hex, 16),
+        None => s.parse(),
+    };
+    r.map_err(|e| format!("{s:?}: {e}"))
+}
+
+/// Turns samples into the protocol's bytes.
+pub enum Encoder {
+    /// KVH frames.
+    Kvh(KvhSettings, KvhFormat),
+    /// STIM300 datagrams.
+    Stim(Stim300Settings, u8, bool, u8),
+    /// Text lines.
+    Text(TextSettings, bool),
+    /// candump lines of the DBC's frames.
+    Candump(Box<DbcMapping>, String),
+}
+
+/// Base of candump timestamps: a fixed epoch, so the same seed gives the same file.
+pub const CANDUMP_EPOCH_S: f64 = 1_700_000_000.0;
+
+impl Encoder {
+    /// Appends the bytes of sample number `i`.
+    pub fn encode(&self, i: u64, s: &Sample, out: &mut Vec<u8>) {
+        match self {
+            Encoder::Kvh(settings, format) => {
+                kvh::encode(s, settings, *format, (i % 128) as u8, out)
+            }
+            Encoder::Stim(settings, id, crlf, step) => {
+                let counter = (i.wrapping_mul(u64::from(*step)) % 256) as u8;
+                stim300::encode(s, settings, *id, counter, *crlf, out).expect("the id was checked");
+            }
+            Encoder::Text(settings, checksum) => text::encode(s, settings, *checksum, out),
+            Encoder::Candump(map, iface) => {
+                let mut shifted = *s;
+                shifted.time_s += CANDUMP_EPOCH_S;
+                for f in map.encode(&shifted, i) {
+                    out.extend_from_slice(candump::format_line(&f, iface).as_bytes());
+                    out.push(b'\n');
+                }
+            }
+        }
+    }
+}
+
+/// Builds the encoder and the sample rate from the arguments.
+fn encoder(args: &SimulateArgs) -> Result<(Encoder, f64), String> {
+    let config = match &args.config {
+        Some(p) => Some(Config::load(p).map_err(|e| e.to_string())?),
+        None => None,
+    };
+    let raw = config
+        .as_ref()
+        .map(|c| c.raw.source.clone())
+        .unwrap_or_default();
+    let rate = args.rate.unwrap_or(crate::config::DEFAULT_SIM_RATE_HZ);
+    if !(rate.is_finite() && rate > 0.0) {
+        return Err(format!("--rate {rate}: must be positive"));
+    }
+    Ok(match args.protocol {
+        OutProtocol::Kvh1750 => {
+            let format = match args.kvh_format {
+                FormatArg::A => KvhFormat::A,
+                FormatArg::B => KvhFormat::B,
+                FormatArg::C => KvhFormat::C,
+            };
+            let settings = KvhSettings {
+                rate_hz: rate,
+                ..raw.kvh1750
+            };
+            (Encoder::Kvh(settings, format), rate)
+        }
+        OutProtocol::Stim300 => {
+            if stim300::Layout::of(args.stim_id).is_none() {
+                return Err(format!(
+                    "--stim-id {:#04x} is not a STIM300 datagram id",
+                    args.stim_id
+                ));
+            }
+            let settings = Stim300Settings {
+                rate_hz: rate,
+                ..raw.stim300
+            };
+            // The counter counts the internal 2000 samples/s (protocols.md).
+            let step = (2000.0 / rate).round().clamp(1.0, 255.0) as u8;
+            (Encoder::Stim(settings, args.stim_id, args.crlf, step), rate)
+        }
+        OutProtocol::Text => (Encoder::Text(raw.text, args.checksum), rate),
+        OutProtocol::Candump => {
+            let (text, signals) = match (&args.dbc, &config) {
+                (Some(p), _) => (
+                    std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?,
+                    raw.can_signals.clone().unwrap_or_default(),
+                ),
+                (None, Some(c)) => match c.capture.as_ref() {
+                    Some(crate::config::ReplayInput::Candump(can)) => {
+                        (can.dbc_text.clone(), can.signals.clone())
+                    }
+                    _ => return Err("the config has no DBC: give --dbc".into()),
+                },
+                (None, None) => return Err("candump output needs --dbc (or --config)".into()),
+            };
+            let map = DbcMapping::new(&text, &signals, args.rate).map_err(|e| e.to_string())?;
+            let rate = 1.0 / map.period_s();
+            (Encoder::Candump(Box::new(map), args.iface.clone()), rate)
+        }
+    })
+}
+
+/// The scenario from the arguments.
+fn scenario(args: &SimulateArgs) -> Scenario {
+    let mut s = Scenario::still(args.latitude, args.roll, args.pitch, args.heading);
+    s.height_m = args.height;
+    match args.scenario {
+        ScenarioArg::Still => {}
+        ScenarioArg::Sway => {
+            s.sway = Some(Sway {
+                amplitude_deg: args.sway_deg,
+                ..Sway::WIND
+            })
+        }
+        ScenarioArg::Turn => s.turns.push(Turn {
+            start_s: args.turn_at.unwrap_or(args.duration / 2.0),
+            duration_s: args.turn_s,
+            delta_deg: args.turn_deg,
+        }),
+        ScenarioArg::Steps => {
+            let count = ((args.duration + args.turn_s) / (args.dwell + args.turn_s))
+                .floor()
+                .max(1.0) as usize;
+            s = s.steps(count, args.turn_deg, args.dwell, args.turn_s);
+        }
+    }
+    s
+}
+
+/// Opens the output: stdout, a serial device (raw, at `baud`), or a file.
+fn open(args: &SimulateArgs) -> Result<Box<dyn Write>, String> {
+    if args.out.as_os_str() == "-" {
+        return Ok(Box::new(std::io::stdout().lock()));
+    }
+    use std::os::unix::fs::FileTypeExt;
+    let is_char = std::fs::metadata(&args.out)
+        .map(|m| m.file_type().is_char_device())
+        .unwrap_or(false);
+    if is_char {
+        let port = tokio_serial::new(args.out.to_string_lossy(), args.baud)
+            .timeout(Duration::from_secs(3600))
+            .open()
+            .map_err(|e| format!("{}: {e}", args.out.display()))?;
+        Ok(Box::new(port))
+    } else {
+        let f =
+            std::fs::File::create(&args.out).map_err(|e| format!("{}: {e}", args.out.display()))?;
+        Ok(Box::new(std::io::BufWriter::new(f)))
+    }
+}
+
+/// Runs the subcommand; returns the exit code.
+pub fn run(args: &SimulateArgs) -> i32 {
+    let fail = |e: String| {
+        eprintln!("gyrolat simulate: {e}");
+        2
+    };
+    if !(-90.0..=90.0).contains(&args.latitude) {
+        return fail(format!("--latitude {} is outside ±90°", args.latitude));
+    }
+    if !(args.duration.is_finite()
+        && args.duration >= 0.0
+        && args.speed.is_finite()
+        && args.speed >= 0.0)
+    {
+        return fail("--duration and --speed must be 0 or more".into());
+    }
+    let (enc, rate) = match encoder(args) {
+        Ok(x) => x,
+        Err(e) => return fail(e),
+    };
+    let mut out = match open(args) {
+        Ok(o) => o,
+        Err(e) => return fail(e),
+    };
+    let mut sim = Simulator::new(ImuSpec::grade(args.grade), scenario(args), rate, args.seed);
+    let n = (args.duration * rate).round() as u64;
+    let start = Instant::now();
+    let mut buf = Vec::with_capacity(64 * 1024);
+    let mut written = 0u64;
+    for i in 0..n {
+        let s = sim.next_sample();
+        enc.encode(i, &s, &mut buf);
+        let last = i + 1 == n;
+        // Write in chunks: at least every 10 ms of simulated time when paced, 64 kB otherwise.
+        let paced_flush = args.speed > 0.0 && (i + 1) % ((rate / 100.0).ceil() as u64).max(1) == 0;
+        if last || paced_flush || buf.len() >= 60 * 1024 {
+            if args.speed > 0.0 {
+                let due = start + Duration::from_secs_f64(s.time_s / args.speed);
+                if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                    std::thread::sleep(wait);
+                }
+            }
+            if let Err(e) = out.write_all(&buf).and_then(|_| out.flush()) {
+                if e.kind() == std::io::ErrorKind::BrokenPipe {
+                    return 0;
+                }
+                return fail(format!("writing: {e}"));
+            }
+            written += buf.len() as u64;
+            buf.clear();
+        }
+    }
+    eprintln!(
+        "gyrolat simulate: {n} samples ({written} bytes) of a {} IMU at {}°, {:?}",
+        args.grade.as_str(),
+        args.latitude,
+        args.protocol
+    );
+    0
+}

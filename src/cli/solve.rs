@@ -1,0 +1,151 @@
+//! `gyrolat solve`: the latitude from averaged vectors, by hand (physics §2).
+
+use crate::physics::{self, Form, STANDARD_GRAVITY, format_dms};
+use clap::{Args, ValueEnum};
+use nalgebra::Vector3;
+
+/// Units of `--gyro`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum GyroUnit {
+    /// Degrees per hour.
+    #[value(name = "deg/h")]
+    DegH,
+    /// Degrees per second.
+    #[value(name = "deg/s")]
+    DegS,
+    /// Radians per second.
+    #[value(name = "rad/s")]
+    RadS,
+}
+
+impl GyroUnit {
+    /// rad/s per unit.
+    pub fn to_rad_s(self) -> f64 {
+        match self {
+            GyroUnit::DegH => physics::deg_h_to_rad_s(1.0),
+            GyroUnit::DegS => 1f64.to_radians(),
+            GyroUnit::RadS => 1.0,
+        }
+    }
+}
+
+/// Units of `--accel`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum AccelUnit {
+    /// Metres per second squared.
+    #[value(name = "m/s2")]
+    MS2,
+    /// Standard gravities (9.80665 m/s²).
+    #[value(name = "g")]
+    G,
+}
+
+impl AccelUnit {
+    /// m/s² per unit.
+    pub fn to_m_s2(self) -> f64 {
+        match self {
+            AccelUnit::MS2 => 1.0,
+            AccelUnit::G => STANDARD_GRAVITY,
+        }
+    }
+}
+
+/// Which formula, for the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum FormArg {
+    /// atan2(v, h) with measured norms (physics §2).
+    Atan2,
+    /// The paper's arcsin with nominal 9.81 m/s² and 15.04 °/h.
+    Paper,
+}
+
+impl From<FormArg> for Form {
+    fn from(f: FormArg) -> Form {
+        match f {
+            FormArg::Atan2 => Form::Atan2,
+            FormArg::Paper => Form::Paper,
+        }
+    }
+}
+
+/// `gyrolat solve`.
+#[derive(Args, Debug)]
+pub struct SolveArgs {
+    /// Mean angular rate X,Y,Z.
+    #[arg(long, value_parser = super::parse_triple, allow_hyphen_values = true)]
+    pub gyro: [f64; 3],
+    /// Mean specific force X,Y,Z.
+    #[arg(long, value_parser = super::parse_triple, allow_hyphen_values = true)]
+    pub accel: [f64; 3],
+    /// Unit of --gyro.
+    #[arg(long, value_enum, default_value = "deg/h")]
+    pub gyro_unit: GyroUnit,
+    /// Unit of --accel.
+    #[arg(long, value_enum, default_value = "m/s2")]
+    pub accel_unit: AccelUnit,
+    /// Latitude formula.
+    #[arg(long, value_enum, default_value = "atan2")]
+    pub form: FormArg,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// What `solve` prints.
+#[derive(Debug, serde::Serialize)]
+pub struct SolveOutput {
+    /// Latitude, degrees.
+    pub lat_deg: f64,
+    /// Latitude in degrees, minutes, seconds.
+    pub lat_dms: String,
+    /// `|ω|`, °/h.
+    pub earth_rate_deg_h: f64,
+    /// `|f|`, m/s².
+    pub gravity_m_s2: f64,
+}
+
+/// Computes the output, or the reason there is none.
+pub fn solve(args: &SolveArgs) -> Result<SolveOutput, physics::SolveError> {
+    let omega = Vector3::from(args.gyro) * args.gyro_unit.to_rad_s();
+    let f = Vector3::from(args.accel) * args.accel_unit.to_m_s2();
+    let sol = physics::solve(&omega, &f)?;
+    let lat = match Form::from(args.form) {
+        Form::Atan2 => sol.latitude,
+        Form::Paper => physics::solve_paper(&omega, &f)?,
+    };
+    let lat_deg = lat.to_degrees();
+    Ok(SolveOutput {
+        lat_deg,
+        lat_dms: format_dms(lat_deg).unwrap_or_default(),
+        earth_rate_deg_h: physics::rad_s_to_deg_h(sol.earth_rate),
+        gravity_m_s2: sol.gravity,
+    })
+}
+
+/// Runs the subcommand; returns the exit code.
+pub fn run(args: &SolveArgs) -> i32 {
+    match solve(args) {
+        Ok(out) if args.json => {
+            println!(
+                "{}",
+                serde_json::to_string(&out).expect("plain numbers serialise")
+            );
+            0
+        }
+        Ok(out) => {
+            println!(
+                "latitude {:.6}° ({})\n|ω| {:.4} °/h (Earth rate {:.4} °/h)\n|f| {:.5} m/s²",
+                out.lat_deg,
+                out.lat_dms,
+                out.earth_rate_deg_h,
+                physics::EARTH_RATE_DEG_H,
+                out.gravity_m_s2
+            );
+            0
+        }
+        Err(e) => {
+            eprintln!("gyrolat solve: {e}");
+            1
+        }
+    }
+}

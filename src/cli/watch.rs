@@ -1,0 +1,137 @@
+//! `gyrolat watch`: a live view of the daemon's reports; reconnects when the daemon restarts.
+
+use crate::publish::protocol::Latitude;
+use clap::Args;
+use std::io::{BufRead, BufReader, Write};
+use std::os::unix::net::UnixStream;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// Exit code when `--timeout` passes before a `converged` report.
+pub const EXIT_TIMEOUT: i32 = 3;
+/// How often a lost daemon is tried again.
+const RECONNECT: Duration = Duration::from_millis(500);
+
+/// `gyrolat watch`.
+#[derive(Args, Debug)]
+pub struct WatchArgs {
+    /// The daemon's socket.
+    #[arg(long, default_value = crate::config::DEFAULT_SOCKET)]
+    pub socket: PathBuf,
+    /// Print the raw JSON lines.
+    #[arg(long)]
+    pub json: bool,
+    /// Exit 0 at the first `converged` report.
+    #[arg(long)]
+    pub until_converged: bool,
+    /// Give up after this many seconds (exit 3 with --until-converged).
+    #[arg(long)]
+    pub timeout: Option<f64>,
+}
+
+/// One report, readably.
+pub fn render(r: &Latitude) -> String {
+    let num = |v: Option<f64>, prec: usize| v.map_or("-".to_string(), |x| format!("{x:.prec$}"));
+    let mut s = format!("{}  {:<10}", r.time, r.status.as_str());
+    match (&r.lat_deg, &r.lat_dms) {
+        (Some(lat), Some(dms)) => s += &format!(" {lat:>9.4}° {dms:<15}"),
+        _ => s += &format!(" {:>9}  {:<15}", "-", ""),
+    }
+    s += &format!(" ±{:<7}°", num(r.sigma_deg, 4));
+    s += &format!("  window {:>5.0} s", r.window_s);
+    s += &format!("  eta {:>5} s", num(r.eta_s, 0));
+    s += &format!(
+        "  |ω| {} °/h  |f| {} m/s²",
+        num(r.earth_rate_deg_h, 3),
+        num(r.gravity_m_s2, 4)
+    );
+    s += &format!(
+        "  frames {}/{}/{}",
+        r.frames.good, r.frames.bad, r.frames.dropped
+    );
+    if !r.faults.is_empty() {
+        s += &format!("  faults {}", r.faults.join(","));
+    }
+    s
+}
+
+/// Runs the subcommand; returns the exit code.
+pub fn run(args: &WatchArgs) -> i32 {
+    let deadline = args
+        .timeout
+        .map(|t| Instant::now() + Duration::from_secs_f64(t.max(0.0)));
+    let left = || deadline.map(|d| d.saturating_duration_since(Instant::now()));
+    let timed_out = || {
+        if args.until_converged {
+            eprintln!("gyrolat watch: no converged report within the timeout");
+            EXIT_TIMEOUT
+        } else {
+            0
+        }
+    };
+    let mut said_waiting = false;
+    let stdout = std::io::stdout();
+    loop {
+        if left() == Some(Duration::ZERO) {
+            return timed_out();
+        }
+        let stream = match UnixStream::connect(&args.socket) {
+            Ok(s) => s,
+            Err(e) => {
+                if !said_waiting {
+                    eprintln!(
+                        "gyrolat watch: {}: {e}; waiting for the daemon",
+                        args.socket.display()
+                    );
+                    said_waiting = true;
+                }
+                std::thread::sleep(left().map_or(RECONNECT, |l| l.min(RECONNECT)));
+                continue;
+            }
+        };
+        said_waiting = false;
+        let mut reader = BufReader::new(stream);
+        let mut line = String::new();
+        loop {
+            if let Some(l) = left() {
+                if l.is_zero() {
+                    return timed_out();
+                }
+                let _ = reader.get_ref().set_read_timeout(Some(l));
+            }
+            line.clear();
+            match reader.read_line(&mut line) {
+                Ok(0) => break,
+                Ok(_) => {}
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) =>
+                {
+                    return timed_out();
+                }
+                Err(_) => break,
+            }
+            let report: Option<Latitude> = serde_json::from_str(line.trim_end()).ok();
+            let mut out = stdout.lock();
+            let written = if args.json {
+                out.write_all(line.as_bytes())
+            } else if let Some(r) = &report {
+                writeln!(out, "{}", render(r))
+            } else {
+                Ok(())
+            };
+            if written.and_then(|_| out.flush()).is_err() {
+                return 0; // stdout closed (a pipe to `head`): nothing more to do.
+            }
+            if args.until_converged
+                && report.is_some_and(|r| r.status == crate::estimator::Status::Converged)
+            {
+                return 0;
+            }
+        }
+        eprintln!("gyrolat watch: the daemon closed the connection; reconnecting");
+        std::thread::sleep(RECONNECT);
+    }
+}

@@ -1,0 +1,88 @@
+//! The pure middle of the daemon: decoded records in, calibrated, averaged, counted. Shared by
+//! `gyrolatd` and `gyrolat replay` so that both compute the same estimate from the same bytes.
+
+use crate::calibration::Calibration;
+use crate::estimator::{Estimate, Estimator, EstimatorConfig};
+use crate::frame::{FrameCounts, Record};
+
+/// Calibration, estimator and frame counts.
+#[derive(Clone, Debug)]
+pub struct Pipeline {
+    calibration: Calibration,
+    estimator: Estimator,
+    /// Counts of decoders that have finished (closed sessions).
+    closed: FrameCounts,
+    /// Counts of the decoder serving now.
+    current: FrameCounts,
+}
+
+impl Pipeline {
+    /// A pipeline with nothing averaged.
+    pub fn new(calibration: Calibration, estimator: EstimatorConfig) -> Self {
+        Pipeline {
+            calibration,
+            estimator: Estimator::new(estimator),
+            closed: FrameCounts::default(),
+            current: FrameCounts::default(),
+        }
+    }
+
+    /// Calibrates and averages records; BIT reports go to the estimator's sensor check.
+    pub fn feed(&mut self, records: &[Record]) {
+        for r in records {
+            match r {
+                Record::Sample(s) => {
+                    let mut s = *s;
+                    self.calibration.apply(&mut s);
+                    self.estimator.push(&s);
+                }
+                Record::Bit(b) => self.estimator.push_bit(b.ok),
+            }
+        }
+    }
+
+    /// The running counts of the decoder serving now.
+    pub fn set_counts(&mut self, counts: FrameCounts) {
+        self.current = counts;
+    }
+
+    /// The decoder has finished with these counts (its device closed).
+    pub fn end_session(&mut self, counts: FrameCounts) {
+        self.current = counts;
+        self.close_session();
+    }
+
+    /// The decoder serving now is done with; its counts join the totals.
+    pub fn close_session(&mut self) {
+        self.closed.add(&self.current);
+        self.current = FrameCounts::default();
+    }
+
+    /// Counts since the pipeline was made.
+    pub fn frames(&self) -> FrameCounts {
+        let mut c = self.closed;
+        c.add(&self.current);
+        c
+    }
+
+    /// The estimate now.
+    pub fn estimate(&self) -> Estimate {
+        self.estimator.estimate()
+    }
+
+    /// Restarts averaging.
+    pub fn reset(&mut self) {
+        self.estimator.reset();
+    }
+
+    /// New calibration and estimator settings; averaging restarts. Counts are kept.
+    pub fn reconfigure(&mut self, calibration: Calibration, estimator: EstimatorConfig) {
+        self.calibration = calibration;
+        self.estimator = Estimator::new(estimator);
+    }
+
+    /// The estimator.
+    pub fn estimator(&self) -> &Estimator {
+        &self.estimator
+    }
+}

@@ -1,0 +1,308 @@
+//! The socket protocol's messages (interface §3): newline-delimited JSON, one object a line, at
+//! most [`MAX_LINE`] bytes, every server object with a `class`. Pure: the time of a report is an
+//! argument.
+
+use crate::estimator::{Estimate, Status};
+use crate::frame::FrameCounts;
+use crate::physics::format_dms;
+use serde::Serialize;
+use std::time::SystemTime;
+
+/// Longest line either side may send, bytes, without the newline.
+pub const MAX_LINE: usize = 4096;
+/// Protocol version, major: changes that break clients.
+pub const PROTO_MAJOR: u32 = 1;
+/// Protocol version, minor: additions.
+pub const PROTO_MINOR: u32 = 0;
+
+/// `{"class":"VERSION",...}`, sent on connect.
+pub fn version_line() -> String {
+    #[derive(Serialize)]
+    struct Version {
+        class: &'static str,
+        release: &'static str,
+        proto_major: u32,
+        proto_minor: u32,
+    }
+    to_line(&Version {
+        class: "VERSION",
+        release: env!("CARGO_PKG_VERSION"),
+        proto_major: PROTO_MAJOR,
+        proto_minor: PROTO_MINOR,
+    })
+}
+
+/// What a `LATITUDE` report is made from: the estimate as the daemon publishes it (its status
+/// and faults already include the daemon's own view: source closed, stale) and the frame counts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Snapshot {
+    /// The estimate.
+    pub estimate: Estimate,
+    /// Frame counts since start.
+    pub frames: FrameCounts,
+}
+
+impl Snapshot {
+    /// No data yet.
+    pub const EMPTY: Snapshot = Snapshot {
+        estimate: Estimate::EMPTY,
+        frames: FrameCounts {
+            good: 0,
+            crc: 0,
+            length: 0,
+            unknown_id: 0,
+            parse: 0,
+            garbage_bytes: 0,
+            dropped: 0,
+        },
+    };
+}
+
+/// The `frames` object.
+#[derive(Serialize, Debug, PartialEq, serde::Deserialize)]
+pub struct Frames {
+    /// Frames decoded and used.
+    pub good: u64,
+    /// Frames seen but unusable (CRC, length, unknown id, parse).
+    pub bad: u64,
+    /// Samples lost, from sequence gaps.
+    pub dropped: u64,
+}
+
+/// A `LATITUDE` report, as sent and as a client reads it.
+#[derive(Serialize, Debug, PartialEq, serde::Deserialize)]
+pub struct Latitude {
+    /// `"LATITUDE"`.
+    pub class: String,
+    /// RFC 3339 UTC time of the report.
+    pub time: String,
+    /// Convergence status.
+    pub status: Status,
+    /// Latitude, degrees; null until there is an estimate.
+    pub lat_deg: Option<f64>,
+    /// Latitude as degrees, minutes, seconds and hemisphere.
+    pub lat_dms: Option<String>,
+    /// 1-σ uncertainty, degrees.
+    pub sigma_deg: Option<f64>,
+    /// Seconds of still data behind the estimate.
+    pub window_s: f64,
+    /// Samples behind the estimate.
+    pub samples: u64,
+    /// Seconds until converged; null if unknown or unreachable.
+    pub eta_s: Option<f64>,
+    /// `|ω̄|`, °/h.
+    pub earth_rate_deg_h: Option<f64>,
+    /// `|f̄|`, m/s².
+    pub gravity_m_s2: Option<f64>,
+    /// Failing checks.
+    pub faults: Vec<String>,
+    /// Frame counts since start.
+    pub frames: Frames,
+    /// The paper's form of the latitude (nominal constants), degrees; an addition.
+    pub lat_paper_deg: Option<f64>,
+    /// Roll of the IMU, degrees (physics §9); an addition.
+    pub roll_deg: Option<f64>,
+    /// Pitch of the IMU, degrees; an addition.
+    pub pitch_deg: Option<f64>,
+    /// True heading of the IMU's x-axis, degrees; an addition.
+    pub heading_deg: Option<f64>,
+}
+
+impl Latitude {
+    /// The report for a snapshot at `time`.
+    pub fn new(s: &Snapshot, time: SystemTime) -> Self {
+        let e = &s.estimate;
+        Latitude {
+            class: "LATITUDE".into(),
+            time: rfc3339(time),
+            status: e.status,
+            lat_deg: e.lat_deg,
+            lat_dms: e.lat_deg.and_then(format_dms),
+            sigma_deg: e.sigma_deg,
+            window_s: e.window_s,
+            samples: e.samples,
+            eta_s: e.eta_s,
+            earth_rate_deg_h: e.earth_rate_deg_h,
+            gravity_m_s2: e.gravity_m_s2,
+            faults: e.faults.iter().map(|f| f.as_str().to_owned()).collect(),
+            frames: Frames {
+                good: s.frames.good,
+                bad: s.frames.bad(),
+                dropped: s.frames.dropped,
+            },
+            lat_paper_deg: e.paper_lat_deg,
+            roll_deg: e.roll_deg,
+            pitch_deg: e.pitch_deg,
+            heading_deg: e.heading_deg,
+        }
+    }
+}
+
+/// The `LATITUDE` line for a snapshot at `time`.
+pub fn latitude_line(s: &Snapshot, time: SystemTime) -> String {
+    to_line(&Latitude::new(s, time))
+}
+
+/// `{"class":"ACK","cmd":...}`.
+pub fn ack_line(cmd: &str) -> String {
+    to_line(&serde_json::json!({"class": "ACK", "cmd": cmd}))
+}
+
+/// `{"class":"ERROR","message":...}`.
+pub fn error_line(message: &str) -> String {
+    to_line(&serde_json::json!({"class": "ERROR", "message": message}))
+}
+
+fn to_line<T: Serialize>(v: &T) -> String {
+    // Only numbers that are finite (Options of f64 from the estimator) and strings go in, so
+    // serialising cannot fail.
+    serde_json::to_string(v).expect("protocol messages serialise")
+}
+
+/// A client's request.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Request {
+    /// `{"cmd":"poll"}`: one `LATITUDE` now.
+    Poll,
+    /// `{"cmd":"reset"}`: averaging restarts.
+    Reset,
+}
+
+/// Why a request line was refused; the text goes into the `ERROR` reply.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum RequestError {
+    /// Not JSON.
+    #[error("invalid JSON: {0}")]
+    Json(String),
+    /// JSON, but not an object with a string `cmd`.
+    #[error("a request is an object with a string \"cmd\", e.g. {{\"cmd\":\"poll\"}}")]
+    Shape,
+    /// A `cmd` the server does not know.
+    #[error("unknown command {0:?} (poll, reset)")]
+    Unknown(String),
+    /// Over [`MAX_LINE`] bytes.
+    #[error("request line longer than {MAX_LINE} bytes")]
+    TooLong,
+}
+
+/// Parses one request line (without its newline).
+pub fn parse_request(line: &str) -> Result<Request, RequestError> {
+    if line.len() > MAX_LINE {
+        return Err(RequestError::TooLong);
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(line).map_err(|e| RequestError::Json(e.to_string()))?;
+    let cmd = v
+        .get("cmd")
+        .and_then(|c| c.as_str())
+        .ok_or(RequestError::Shape)?;
+    match cmd {
+        "poll" => Ok(Request::Poll),
+        "reset" => Ok(Request::Reset),
+        other => Err(RequestError::Unknown(other.chars().take(64).collect())),
+    }
+}
+
+/// RFC 3339 UTC with milliseconds: `2026-12-13T08:48:35.123Z`.
+pub fn rfc3339(t: SystemTime) -> String {
+    let t = time::OffsetDateTime::from(t);
+    let format = time::macros::format_description!(
+        "[year]-[month]-[day]T[hour]:[minute]:[second].[subsecond digits:3]Z"
+    );
+    t.format(&format)
+        .unwrap_or_else(|_| "1970-01-01T00:00:00.000Z".into())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::estimator::{Fault, Faults};
+    use std::time::{Duration, UNIX_EPOCH};
+
+    #[test]
+    fn version() {
+        let v: serde_json::Value = serde_json::from_str(&version_line()).unwrap();
+        assert_eq!(v["class"], "VERSION");
+        assert_eq!(v["release"], env!("CARGO_PKG_VERSION"));
+        assert_eq!(v["proto_major"], 1);
+        assert_eq!(v["proto_minor"], 0);
+    }
+
+    #[test]
+    fn latitude_fields() {
+        let t = UNIX_EPOCH + Duration::from_millis(1_765_615_715_123);
+        let empty = latitude_line(&Snapshot::EMPTY, t);
+        let v: serde_json::Value = serde_json::from_str(&empty).unwrap();
+        assert_eq!(v["class"], "LATITUDE");
+        assert_eq!(v["time"], "2025-12-13T08:48:35.123Z");
+        assert_eq!(v["status"], "no_data");
+        assert!(v["lat_deg"].is_null() && v["lat_dms"].is_null() && v["sigma_deg"].is_null());
+        assert!(
+            v["eta_s"].is_null() && v["earth_rate_deg_h"].is_null() && v["gravity_m_s2"].is_null()
+        );
+        assert_eq!(v["window_s"], 0.0);
+        assert_eq!(v["samples"], 0);
+        assert_eq!(v["faults"], serde_json::json!([]));
+        assert_eq!(
+            v["frames"],
+            serde_json::json!({"good": 0, "bad": 0, "dropped": 0})
+        );
+
+        let mut faults = Faults::default();
+        faults.insert(Fault::Gravity);
+        faults.insert(Fault::EarthRate);
+        let s = Snapshot {
+            estimate: Estimate {
+                status: Status::Fault,
+                lat_deg: Some(50.45),
+                sigma_deg: Some(0.05),
+                faults,
+                ..Estimate::EMPTY
+            },
+            frames: FrameCounts {
+                good: 10,
+                crc: 2,
+                parse: 1,
+                dropped: 3,
+                ..FrameCounts::default()
+            },
+        };
+        let v: serde_json::Value = serde_json::from_str(&latitude_line(&s, t)).unwrap();
+        assert_eq!(v["status"], "fault");
+        assert_eq!(v["lat_dms"], "50°27'00.0\"N");
+        assert_eq!(v["faults"], serde_json::json!(["earth_rate", "gravity"]));
+        assert_eq!(
+            v["frames"],
+            serde_json::json!({"good": 10, "bad": 3, "dropped": 3})
+        );
+        assert!(latitude_line(&s, t).len() < MAX_LINE);
+    }
+
+    #[test]
+    fn requests() {
+        assert_eq!(parse_request(r#"{"cmd":"poll"}"#), Ok(Request::Poll));
+        assert_eq!(
+            parse_request(r#" {"cmd" : "reset", "x": 1} "#),
+            Ok(Request::Reset)
+        );
+        assert!(matches!(
+            parse_request("{cmd:poll}"),
+            Err(RequestError::Json(_))
+        ));
+        assert_eq!(parse_request(r#"{"cmd":5}"#), Err(RequestError::Shape));
+        assert_eq!(parse_request(r#"["poll"]"#), Err(RequestError::Shape));
+        assert_eq!(
+            parse_request(r#"{"cmd":"fly"}"#),
+            Err(RequestError::Unknown("fly".into()))
+        );
+        assert_eq!(
+            parse_request(&"x".repeat(MAX_LINE + 1)),
+            Err(RequestError::TooLong)
+        );
+        let err = error_line(&RequestError::Unknown("fly".into()).to_string());
+        let v: serde_json::Value = serde_json::from_str(&err).unwrap();
+        assert_eq!(v["class"], "ERROR");
+        assert!(v["message"].as_str().unwrap().contains("fly"));
+        assert_eq!(ack_line("reset"), r#"{"class":"ACK","cmd":"reset"}"#);
+    }
+}

@@ -1,0 +1,408 @@
+//! The Unix-socket server: socket hygiene, socket activation, and a bounded queue per client.
+//!
+//! Fan-out is by [`Hub::broadcast`]: each client has its own bounded queue and its own task
+//! writing it to the socket. A client that stops reading fills its socket buffer, then its
+//! queue; the next report that does not fit drops it. Nobody else waits for it.
+
+use super::protocol::{self, MAX_LINE, Request, RequestError, Snapshot};
+use bytes::BytesMut;
+use futures::StreamExt;
+use std::collections::HashMap;
+use std::io;
+use std::os::unix::fs::{FileTypeExt, MetadataExt, PermissionsExt};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::SystemTime;
+use tokio::io::AsyncWriteExt;
+use tokio::net::{UnixListener, UnixStream};
+use tokio::sync::{mpsc, watch};
+use tokio_util::codec::{Decoder, FramedRead, LinesCodec, LinesCodecError};
+use tokio_util::sync::CancellationToken;
+use tokio_util::task::TaskTracker;
+
+/// Reports a client may have queued before it counts as not reading. With the socket's own
+/// buffer ([`CLIENT_SEND_BUFFER`]) in front, a client is dropped a few hundred reports behind.
+pub const CLIENT_QUEUE: usize = 64;
+/// Socket send buffer asked for each client, bytes (the kernel doubles it).
+pub const CLIENT_SEND_BUFFER: usize = 32 * 1024;
+/// Backlog of the listening socket.
+const BACKLOG: i32 = 128;
+
+/// Why the socket could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum BindError {
+    /// Another process is serving on the path.
+    #[error("{0}: another gyrolatd is listening on this socket")]
+    InUse(PathBuf),
+    /// The path exists and is not a socket: we do not delete other people's files.
+    #[error("{0}: exists and is not a socket; refusing to replace it")]
+    NotASocket(PathBuf),
+    /// A system call failed.
+    #[error("{path}: {what}: {source}")]
+    Io {
+        /// The socket path.
+        path: PathBuf,
+        /// What was being done.
+        what: &'static str,
+        /// The error.
+        source: io::Error,
+    },
+}
+
+/// The socket file we made; removed when dropped, if it is still ours.
+#[derive(Debug)]
+pub struct SocketFile {
+    path: PathBuf,
+    dev: u64,
+    ino: u64,
+}
+
+impl SocketFile {
+    /// The path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Drop for SocketFile {
+    fn drop(&mut self) {
+        // Only remove the file if it is the socket we bound: another instance may have taken
+        // the path over since.
+        if let Ok(m) = std::fs::symlink_metadata(&self.path)
+            && m.dev() == self.dev
+            && m.ino() == self.ino
+        {
+            let _ = std::fs::remove_file(&self.path);
+        }
+    }
+}
+
+/// Binds the listening socket at `path` with permissions `mode`, the careful way: if the path
+/// exists and is a socket someone answers on, refuse; if nobody answers, it is stale: replace
+/// it; if it is not a socket, refuse. The mode is set after `bind` and before `listen`, so no
+/// one can connect before it applies.
+pub fn bind(path: &Path, mode: u32) -> Result<(UnixListener, SocketFile), BindError> {
+    let io_err = |what| {
+        let path = path.to_path_buf();
+        move |source| BindError::Io { path, what, source }
+    };
+    match std::fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_socket() => match std::os::unix::net::UnixStream::connect(path) {
+            Ok(_) => return Err(BindError::InUse(path.to_path_buf())),
+            Err(_) => std::fs::remove_file(path).map_err(io_err("removing the stale socket"))?,
+        },
+        Ok(_) => return Err(BindError::NotASocket(path.to_path_buf())),
+        Err(e) if e.kind() == io::ErrorKind::NotFound => {}
+        Err(e) => return Err(io_err("checking the path")(e)),
+    }
+    use socket2::{Domain, SockAddr, Socket, Type};
+    let socket =
+        Socket::new(Domain::UNIX, Type::STREAM, None).map_err(io_err("creating the socket"))?;
+    let addr = SockAddr::unix(path).map_err(io_err("making the address"))?;
+    socket.bind(&addr).map_err(io_err("binding"))?;
+    let meta = std::fs::symlink_metadata(path).map_err(io_err("checking the new socket"))?;
+    let file = SocketFile {
+        path: path.to_path_buf(),
+        dev: meta.dev(),
+        ino: meta.ino(),
+    };
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode))
+        .map_err(io_err("setting the mode"))?;
+    socket.listen(BACKLOG).map_err(io_err("listening"))?;
+    socket
+        .set_nonblocking(true)
+        .map_err(io_err("setting non-blocking"))?;
+    let listener =
+        UnixListener::from_std(socket.into()).map_err(io_err("registering with tokio"))?;
+    Ok((listener, file))
+}
+
+/// The listening socket systemd passed (socket activation, `LISTEN_FDS`/`LISTEN_PID`), if any.
+pub fn from_systemd() -> io::Result<Option<UnixListener>> {
+    let Some(fd) = sd_notify::listen_fds()?.next() else {
+        return Ok(None);
+    };
+    use std::os::fd::FromRawFd;
+    // SAFETY: systemd hands this process the descriptors from 3 on, and nothing else in the
+    // process owns fd 3 (listen_fds checked LISTEN_PID is ours); we take it exactly once.
+    let socket = unsafe { socket2::Socket::from_raw_fd(fd) };
+    if socket.domain()? != socket2::Domain::UNIX || socket.r#type()? != socket2::Type::STREAM {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            "the socket systemd passed is not a Unix stream socket",
+        ));
+    }
+    socket.set_nonblocking(true)?;
+    Ok(Some(UnixListener::from_std(socket.into())?))
+}
+
+/// A command from a client to the daemon.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Command {
+    /// Restart averaging.
+    Reset,
+}
+
+struct Client {
+    queue: mpsc::Sender<Arc<str>>,
+    stop: CancellationToken,
+}
+
+/// The set of connected clients.
+pub struct Hub {
+    clients: Mutex<HashMap<u64, Client>>,
+    next_id: AtomicU64,
+    max_clients: AtomicUsize,
+    snapshot: watch::Receiver<Snapshot>,
+    commands: mpsc::Sender<Command>,
+}
+
+impl Hub {
+    /// A hub serving `snapshot` for polls and forwarding client commands to `commands`.
+    pub fn new(
+        max_clients: usize,
+        snapshot: watch::Receiver<Snapshot>,
+        commands: mpsc::Sender<Command>,
+    ) -> Arc<Hub> {
+        Arc::new(Hub {
+            clients: Mutex::new(HashMap::new()),
+            next_id: AtomicU64::new(1),
+            max_clients: AtomicUsize::new(max_clients),
+            snapshot,
+            commands,
+        })
+    }
+
+    /// Changes the client limit (on reload). Clients already connected stay.
+    pub fn set_max_clients(&self, n: usize) {
+        self.max_clients.store(n, Ordering::Relaxed);
+    }
+
+    /// Connected clients.
+    pub fn clients(&self) -> usize {
+        self.lock().len()
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<u64, Client>> {
+        // A poisoned lock only means a panic elsewhere while holding it; the map is still
+        // consistent (every operation on it is a single insert or remove).
+        self.clients.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Queues a line for every client. A client whose queue is full is not reading: it is
+    /// dropped, and the others are not delayed.
+    pub fn broadcast(&self, line: &str) {
+        let line: Arc<str> = Arc::from(line);
+        self.lock()
+            .retain(|id, c| match c.queue.try_send(line.clone()) {
+                Ok(()) => true,
+                Err(mpsc::error::TrySendError::Full(_)) => {
+                    tracing::warn!(
+                        client = id,
+                        "dropping a client that is not reading its reports"
+                    );
+                    c.stop.cancel();
+                    false
+                }
+                Err(mpsc::error::TrySendError::Closed(_)) => false,
+            });
+    }
+
+    /// Queues a line for one client; drops it if its queue is full.
+    fn send_to(&self, id: u64, line: String) {
+        let mut clients = self.lock();
+        if let Some(c) = clients.get(&id)
+            && c.queue.try_send(Arc::from(line)).is_err()
+        {
+            tracing::warn!(
+                client = id,
+                "dropping a client that is not reading its replies"
+            );
+            c.stop.cancel();
+            clients.remove(&id);
+        }
+    }
+}
+
+/// Accepts clients until `cancel`; each client runs in a task on `tracker`.
+pub async fn serve(
+    listener: UnixListener,
+    hub: Arc<Hub>,
+    cancel: CancellationToken,
+    tracker: TaskTracker,
+) {
+    loop {
+        let stream = tokio::select! {
+            _ = cancel.cancelled() => return,
+            r = listener.accept() => match r {
+                Ok((stream, _)) => stream,
+                Err(e) => {
+                    // Out of descriptors and the like: wait a little rather than spin.
+                    tracing::warn!("accepting a client: {e}");
+                    tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+                    continue;
+                }
+            },
+        };
+        let _ = socket2::SockRef::from(&stream).set_send_buffer_size(CLIENT_SEND_BUFFER);
+        let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
+        let stop = cancel.child_token();
+        let id = hub.next_id.fetch_add(1, Ordering::Relaxed);
+        let admitted = {
+            let mut clients = hub.lock();
+            if clients.len() >= hub.max_clients.load(Ordering::Relaxed) {
+                false
+            } else {
+                // The VERSION greeting is the first thing in the queue.
+                let _ = tx.try_send(Arc::from(protocol::version_line()));
+                clients.insert(
+                    id,
+                    Client {
+                        queue: tx,
+                        stop: stop.clone(),
+                    },
+                );
+                true
+            }
+        };
+        if admitted {
+            tracing::debug!(client = id, "client connected");
+            tracker.spawn(client(stream, id, hub.clone(), rx, stop));
+        } else {
+            tracing::warn!(
+                "refusing a client: already {} connected (max_clients)",
+                hub.clients()
+            );
+            tracker.spawn(refuse(stream, hub.max_clients.load(Ordering::Relaxed)));
+        }
+    }
+}
+
+/// Tells a client over the limit why, and closes.
+async fn refuse(mut stream: UnixStream, max: usize) {
+    let line = protocol::error_line(&format!("too many clients (max_clients = {max})")) + "\n";
+    let write = async {
+        stream.write_all(line.as_bytes()).await?;
+        stream.shutdown().await
+    };
+    let _ = tokio::time::timeout(std::time::Duration::from_secs(1), write).await;
+}
+
+/// Request lines, capped at [`MAX_LINE`]; an over-long line or bad UTF-8 becomes an item (to be
+/// answered with ERROR) instead of ending the stream as a codec error would.
+struct RequestCodec(LinesCodec);
+
+impl Decoder for RequestCodec {
+    type Item = Result<String, RequestError>;
+    type Error = io::Error;
+
+    fn decode(&mut self, buf: &mut BytesMut) -> io::Result<Option<Self::Item>> {
+        match self.0.decode(buf) {
+            Ok(line) => Ok(line.map(Ok)),
+            Err(LinesCodecError::MaxLineLengthExceeded) => Ok(Some(Err(RequestError::TooLong))),
+            Err(LinesCodecError::Io(e)) if e.kind() == io::ErrorKind::InvalidData => {
+                Ok(Some(Err(RequestError::Json("not UTF-8".into()))))
+            }
+            Err(LinesCodecError::Io(e)) => Err(e),
+        }
+    }
+}
+
+async fn client(
+    stream: UnixStream,
+    id: u64,
+    hub: Arc<Hub>,
+    mut queue: mpsc::Receiver<Arc<str>>,
+    stop: CancellationToken,
+) {
+    let (rd, mut wr) = stream.into_split();
+    let mut requests = FramedRead::new(rd, RequestCodec(LinesCodec::new_with_max_length(MAX_LINE)));
+    loop {
+        tokio::select! {
+            _ = stop.cancelled() => break,
+            line = queue.recv() => {
+                let Some(line) = line else { break };
+                // The write itself can block on a client that does not read; it must still end
+                // when the client is dropped or the daemon stops.
+                let write = async {
+                    wr.write_all(line.as_bytes()).await?;
+                    wr.write_all(b"\n").await
+                };
+                tokio::select! {
+                    _ = stop.cancelled() => break,
+                    r = write => if r.is_err() { break },
+                }
+            }
+            req = requests.next() => {
+                let reply = match req {
+                    None | Some(Err(_)) => break,
+                    Some(Ok(line)) => line.and_then(|l| protocol::parse_request(&l)),
+                };
+                let reply = match reply {
+                    Ok(Request::Poll) => protocol::latitude_line(&hub.snapshot.borrow(), SystemTime::now()),
+                    Ok(Request::Reset) => {
+                        if hub.commands.send(Command::Reset).await.is_err() {
+                            break;
+                        }
+                        protocol::ack_line("reset")
+                    }
+                    Err(e) => protocol::error_line(&e.to_string()),
+                };
+                hub.send_to(id, reply);
+            }
+        }
+    }
+    hub.lock().remove(&id);
+    tracing::debug!(client = id, "client gone");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::os::unix::fs::PermissionsExt;
+
+    #[tokio::test]
+    async fn hygiene() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.sock");
+        let (listener, file) = bind(&path, 0o640).unwrap();
+        let mode = std::fs::metadata(&path).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode, 0o640);
+        // Live: refused.
+        assert!(matches!(bind(&path, 0o640), Err(BindError::InUse(_))));
+        drop(listener);
+        // Stale (the file stays, nobody listens): replaced.
+        drop(file);
+        std::os::unix::net::UnixListener::bind(&path)
+            .map(drop)
+            .unwrap();
+        let (_l2, file2) = bind(&path, 0o600).unwrap();
+        drop(file2);
+        assert!(!path.exists());
+        // Not a socket: refused, and left alone.
+        std::fs::write(&path, b"precious").unwrap();
+        assert!(matches!(bind(&path, 0o600), Err(BindError::NotASocket(_))));
+        assert_eq!(std::fs::read(&path).unwrap(), b"precious");
+    }
+
+    #[test]
+    fn request_codec_survives_long_lines_and_bad_utf8() {
+        let mut c = RequestCodec(LinesCodec::new_with_max_length(MAX_LINE));
+        let mut buf = BytesMut::new();
+        buf.extend_from_slice(&vec![b'x'; 10_000]);
+        buf.extend_from_slice(b"\n{\"cmd\":\"poll\"}\n\xff\xfe\n");
+        let mut items = Vec::new();
+        while let Some(item) = c.decode(&mut buf).unwrap() {
+            items.push(item);
+        }
+        assert_eq!(
+            items,
+            vec![
+                Err(RequestError::TooLong),
+                Ok("{\"cmd\":\"poll\"}".to_string()),
+                Err(RequestError::Json("not UTF-8".into()))
+            ]
+        );
+    }
+}

@@ -1,0 +1,201 @@
+//! The replay source: a recorded capture, raw bytes in a serial protocol or a candump log, read
+//! at `speed` × the recorded pace (by the samples' own times) or as fast as possible. The same
+//! [`ReplayReader`] serves `gyrolat replay`, so a replay and a live run of the same bytes decode
+//! the same samples.
+
+use super::{BATCH, Sink, SourceEvent};
+use crate::config::ReplayInput;
+use crate::frame::candump::CandumpCodec;
+use crate::frame::dbc::DbcDecoder;
+use crate::frame::{FrameCounts, Record, SerialCodec};
+use bytes::BytesMut;
+use std::io::Read;
+use std::path::Path;
+use std::time::{Duration, Instant};
+use tokio_util::codec::Decoder;
+
+/// Bytes read from a capture at a time.
+const CHUNK: usize = 64 * 1024;
+
+enum Input {
+    Serial(SerialCodec),
+    Candump {
+        lines: CandumpCodec,
+        dbc: Box<DbcDecoder>,
+    },
+}
+
+/// Decodes a capture file record by record, streaming (memory does not grow with the file).
+pub struct ReplayReader {
+    file: std::fs::File,
+    buf: BytesMut,
+    eof: bool,
+    input: Input,
+    /// A read error ends the replay early; kept for the report.
+    error: Option<std::io::Error>,
+}
+
+impl ReplayReader {
+    /// Opens a capture.
+    pub fn open(path: &Path, input: &ReplayInput) -> std::io::Result<ReplayReader> {
+        let input = match input {
+            ReplayInput::Serial(p) => Input::Serial(SerialCodec::new(p)),
+            ReplayInput::Candump(can) => Input::Candump {
+                lines: CandumpCodec::new(),
+                dbc: Box::new(can.decoder()),
+            },
+        };
+        Ok(ReplayReader {
+            file: std::fs::File::open(path)?,
+            buf: BytesMut::with_capacity(2 * CHUNK),
+            eof: false,
+            input,
+            error: None,
+        })
+    }
+
+    /// Frame counts so far: for a candump log, the DBC decoder's (samples, unknown ids,
+    /// unpaired messages) plus the log's bad lines.
+    pub fn counts(&self) -> FrameCounts {
+        match &self.input {
+            Input::Serial(codec) => codec.counts(),
+            Input::Candump { lines, dbc } => {
+                let (mut c, l) = (dbc.counts(), lines.counts());
+                c.parse += l.parse;
+                c.length += l.length;
+                c.garbage_bytes += l.garbage_bytes;
+                c
+            }
+        }
+    }
+
+    /// The read error that ended the replay early, if any.
+    pub fn error(&self) -> Option<&std::io::Error> {
+        self.error.as_ref()
+    }
+
+    /// Reads the next chunk; false at the end of the file.
+    fn fill(&mut self) -> bool {
+        if self.eof {
+            return false;
+        }
+        let start = self.buf.len();
+        self.buf.resize(start + CHUNK, 0);
+        match self.file.read(&mut self.buf[start..]) {
+            Ok(n) => {
+                self.buf.truncate(start + n);
+                self.eof = n == 0;
+            }
+            Err(e) => {
+                self.buf.truncate(start);
+                self.error = Some(e);
+                self.eof = true;
+            }
+        }
+        true
+    }
+}
+
+impl Iterator for ReplayReader {
+    type Item = Record;
+
+    fn next(&mut self) -> Option<Record> {
+        loop {
+            // The codecs report only io errors, and a buffer has none.
+            let eof = self.eof;
+            let record = match &mut self.input {
+                Input::Serial(codec) => {
+                    let r = if eof {
+                        codec.decode_eof(&mut self.buf)
+                    } else {
+                        codec.decode(&mut self.buf)
+                    };
+                    r.ok().flatten()
+                }
+                Input::Candump { lines, dbc } => loop {
+                    let r = if eof {
+                        lines.decode_eof(&mut self.buf)
+                    } else {
+                        lines.decode(&mut self.buf)
+                    };
+                    match r.ok().flatten() {
+                        Some(frame) => {
+                            if let Some(s) = dbc.push(&frame) {
+                                break Some(Record::Sample(s));
+                            }
+                        }
+                        None => {
+                            if eof {
+                                dbc.finish();
+                            }
+                            break None;
+                        }
+                    }
+                },
+            };
+            if record.is_some() {
+                return record;
+            }
+            if !self.fill() {
+                return None;
+            }
+        }
+    }
+}
+
+/// Reads the capture on a blocking thread, paced by the samples' times.
+pub async fn run(file: &Path, speed: f64, input: &ReplayInput, sink: Sink) {
+    let (file, input) = (file.to_path_buf(), input.clone());
+    let name = file.display().to_string();
+    let mut reader = match ReplayReader::open(&file, &input) {
+        Ok(r) => r,
+        Err(e) => {
+            tracing::error!("{name}: cannot open the capture: {e}");
+            let _ = sink.send(SourceEvent::Ended(FrameCounts::default())).await;
+            return;
+        }
+    };
+    if !sink
+        .send(SourceEvent::Opened(format!(
+            "replay of {name} at speed {speed}"
+        )))
+        .await
+    {
+        return;
+    }
+    let handle = tokio::runtime::Handle::current();
+    let blocking = tokio::task::spawn_blocking(move || {
+        let start = Instant::now();
+        let mut first_time = None;
+        loop {
+            let batch: Vec<Record> = reader.by_ref().take(BATCH).collect();
+            if batch.is_empty() {
+                break;
+            }
+            if speed > 0.0 {
+                // Wait until the last sample of the batch is due at `speed` × the recorded pace.
+                if let Some(t) = batch.iter().rev().find_map(|r| match r {
+                    Record::Sample(s) => Some(s.time_s),
+                    _ => None,
+                }) {
+                    let t0 = *first_time.get_or_insert(t);
+                    let due = start + Duration::from_secs_f64(((t - t0) / speed).max(0.0));
+                    let now = Instant::now();
+                    if due > now {
+                        std::thread::sleep(due - now);
+                    }
+                }
+            }
+            if !handle.block_on(sink.send(SourceEvent::Records(batch, reader.counts()))) {
+                return;
+            }
+        }
+        if let Some(e) = reader.error() {
+            tracing::error!("{name}: reading stopped early: {e}");
+        } else {
+            tracing::info!("{name}: end of the capture; serving the final estimate");
+        }
+        let _ = handle.block_on(sink.send(SourceEvent::Ended(reader.counts())));
+    });
+    let _ = blocking.await;
+}

@@ -1,0 +1,275 @@
+//! Helpers for the integration tests: the real `gyrolatd` in a temporary directory, real
+//! subscribers on its real socket, real ptys.
+#![allow(dead_code)]
+
+use serde_json::Value;
+use std::io::{BufRead, BufReader, Write};
+use std::os::fd::{AsRawFd, OwnedFd};
+use std::os::unix::net::UnixStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+pub const GYROLATD: &str = env!("CARGO_BIN_EXE_gyrolatd");
+pub const GYROLAT: &str = env!("CARGO_BIN_EXE_gyrolat");
+
+/// A running daemon; killed (SIGKILL) on drop if still running.
+pub struct Daemon {
+    pub child: Child,
+    pub dir: tempfile::TempDir,
+    pub socket: PathBuf,
+    pub config: PathBuf,
+    pub log: PathBuf,
+}
+
+impl Daemon {
+    /// Writes `config` (with `{dir}` replaced by the temp dir) and starts gyrolatd on it; waits
+    /// until its socket answers.
+    pub fn start(config: &str) -> Daemon {
+        Daemon::start_in(tempfile::tempdir().unwrap(), config, &[])
+    }
+
+    pub fn start_in(dir: tempfile::TempDir, config: &str, env: &[(&str, &str)]) -> Daemon {
+        let d = Daemon::spawn(dir, config, env);
+        d.wait_for_socket();
+        d
+    }
+
+    /// Starts without waiting for the socket.
+    pub fn spawn(dir: tempfile::TempDir, config: &str, env: &[(&str, &str)]) -> Daemon {
+        let socket = dir.path().join("gyrolat.sock");
+        let text = config.replace("{dir}", dir.path().to_str().unwrap());
+        let text = if text.contains("[publish]") {
+            text
+        } else {
+            format!("{text}\n[publish]\nsocket = \"{}\"\n", socket.display())
+        };
+        let config = dir.path().join("gyrolatd.toml");
+        std::fs::write(&config, text).unwrap();
+        let log = dir.path().join("gyrolatd.log");
+        let mut cmd = Command::new(GYROLATD);
+        cmd.arg("--config")
+            .arg(&config)
+            .env("RUST_LOG", "debug")
+            .env_remove("NOTIFY_SOCKET")
+            .env_remove("LISTEN_FDS")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap());
+        for (k, v) in env {
+            cmd.env(k, v);
+        }
+        let child = cmd.spawn().unwrap();
+        Daemon {
+            child,
+            dir,
+            socket,
+            config,
+            log,
+        }
+    }
+
+    pub fn wait_for_socket(&self) {
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while Instant::now() < deadline {
+            if UnixStream::connect(&self.socket).is_ok() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        panic!(
+            "gyrolatd did not listen on {}; log:\n{}",
+            self.socket.display(),
+            self.log_text()
+        );
+    }
+
+    pub fn pid(&self) -> i32 {
+        self.child.id() as i32
+    }
+
+    pub fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    pub fn client(&self) -> Client {
+        Client::connect(&self.socket)
+    }
+
+    pub fn signal(&self, sig: nix::sys::signal::Signal) {
+        nix::sys::signal::kill(nix::unistd::Pid::from_raw(self.pid()), sig).unwrap();
+    }
+
+    /// SIGTERM, then the exit status (panics after 10 s).
+    pub fn stop(&mut self) -> std::process::ExitStatus {
+        self.signal(nix::sys::signal::Signal::SIGTERM);
+        self.wait(Duration::from_secs(10))
+    }
+
+    pub fn wait(&mut self, timeout: Duration) -> std::process::ExitStatus {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return status;
+            }
+            if Instant::now() > deadline {
+                panic!("gyrolatd did not exit; log:\n{}", self.log_text());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Open file descriptors of the daemon.
+    pub fn fd_count(&self) -> usize {
+        std::fs::read_dir(format!("/proc/{}/fd", self.pid()))
+            .unwrap()
+            .count()
+    }
+
+    /// Resident memory, kB.
+    pub fn rss_kb(&self) -> u64 {
+        let status = std::fs::read_to_string(format!("/proc/{}/status", self.pid())).unwrap();
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix("VmRSS:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+            .unwrap()
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A subscriber: reads lines with a timeout.
+pub struct Client {
+    pub reader: BufReader<UnixStream>,
+    pub writer: UnixStream,
+}
+
+impl Client {
+    pub fn connect(path: &Path) -> Client {
+        let s = UnixStream::connect(path).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+        Client {
+            writer: s.try_clone().unwrap(),
+            reader: BufReader::new(s),
+        }
+    }
+
+    /// The next JSON line; None at EOF or timeout.
+    pub fn next(&mut self) -> Option<Value> {
+        let mut line = String::new();
+        match self.reader.read_line(&mut line) {
+            Ok(0) | Err(_) => None,
+            Ok(_) => Some(
+                serde_json::from_str(&line).unwrap_or_else(|e| panic!("bad line {line:?}: {e}")),
+            ),
+        }
+    }
+
+    pub fn send(&mut self, line: &str) {
+        self.writer.write_all(line.as_bytes()).unwrap();
+        self.writer.write_all(b"\n").unwrap();
+    }
+
+    /// Reads until a message satisfies `pred`, within `timeout`; returns it and what came before.
+    pub fn until(
+        &mut self,
+        timeout: Duration,
+        mut pred: impl FnMut(&Value) -> bool,
+    ) -> (Value, Vec<Value>) {
+        let deadline = Instant::now() + timeout;
+        let mut seen = Vec::new();
+        while Instant::now() < deadline {
+            match self.next() {
+                Some(v) if pred(&v) => return (v, seen),
+                Some(v) => seen.push(v),
+                None => break,
+            }
+        }
+        panic!(
+            "no matching message within {timeout:?}; last: {:?}",
+            seen.iter().rev().take(3).collect::<Vec<_>>()
+        );
+    }
+
+    /// Polls until a LATITUDE report satisfies `pred`.
+    pub fn poll_until(&mut self, timeout: Duration, mut pred: impl FnMut(&Value) -> bool) -> Value {
+        let deadline = Instant::now() + timeout;
+        let mut last = None;
+        while Instant::now() < deadline {
+            self.send(r#"{"cmd":"poll"}"#);
+            loop {
+                let v = self.next().expect("connection closed");
+                if v["class"] == "LATITUDE" {
+                    if pred(&v) {
+                        return v;
+                    }
+                    last = Some(v);
+                    break;
+                }
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        panic!("poll: condition not met within {timeout:?}; last {last:?}");
+    }
+}
+
+pub fn status(v: &Value) -> &str {
+    v["status"].as_str().unwrap_or("")
+}
+
+/// A pty whose slave end is reachable through a symlink at `link` (as udev's
+/// /dev/serial/by-id links are), so that "unplugging" (closing the master) and "plugging in"
+/// (a new pty) keep the path the daemon opens.
+pub struct Pty {
+    pub master: std::fs::File,
+    _slave: OwnedFd,
+}
+
+impl Pty {
+    pub fn open(link: &Path) -> Pty {
+        let pty = nix::pty::openpty(None, None).unwrap();
+        // openpty(3) does not set close-on-exec: without it a daemon spawned later would hold
+        // the master open, and closing it here would not unplug anything.
+        for fd in [&pty.master, &pty.slave] {
+            nix::fcntl::fcntl(
+                fd,
+                nix::fcntl::FcntlArg::F_SETFD(nix::fcntl::FdFlag::FD_CLOEXEC),
+            )
+            .unwrap();
+        }
+        // Raw mode on the slave so that bytes written before the daemon opens it are not
+        // line-edited or echoed.
+        let mut t = nix::sys::termios::tcgetattr(&pty.slave).unwrap();
+        nix::sys::termios::cfmakeraw(&mut t);
+        nix::sys::termios::tcsetattr(&pty.slave, nix::sys::termios::SetArg::TCSANOW, &t).unwrap();
+        let name = std::fs::read_link(format!("/proc/self/fd/{}", pty.slave.as_raw_fd())).unwrap();
+        let tmp = link.with_extension("new");
+        let _ = std::fs::remove_file(&tmp);
+        std::os::unix::fs::symlink(&name, &tmp).unwrap();
+        std::fs::rename(&tmp, link).unwrap();
+        Pty {
+            master: std::fs::File::from(pty.master),
+            _slave: pty.slave,
+        }
+    }
+
+    pub fn write(&mut self, bytes: &[u8]) {
+        self.master.write_all(bytes).unwrap();
+    }
+}
+
+/// Runs a command, returning (exit code, stdout, stderr).
+pub fn run(cmd: &mut Command) -> (i32, String, String) {
+    let out = cmd.output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}

@@ -1,0 +1,221 @@
+//! gyrolatd end to end over real ptys: KVH frames and text lines in, a subscriber's reports out.
+
+mod common;
+
+use common::{Daemon, Pty, status};
+use gyrolat::frame::kvh::{self, KvhFormat, KvhSettings};
+use gyrolat::frame::text::{self, TextSettings};
+use gyrolat::sim::{Grade, ImuSpec, Scenario, Simulator};
+use rand::{RngExt, SeedableRng};
+use std::time::Duration;
+
+const RATE_HZ: f64 = 200.0;
+
+/// Navigation-grade IMU frames at `lat` in a seeded random attitude, `seconds` long.
+fn samples(lat: f64, seconds: f64, seed: u64) -> Vec<gyrolat::sample::Sample> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let scenario = Scenario::still(
+        lat,
+        rng.random_range(-30.0..30.0),
+        rng.random_range(-30.0..30.0),
+        rng.random_range(0.0..360.0),
+    );
+    Simulator::new(ImuSpec::grade(Grade::Navigation), scenario, RATE_HZ, seed)
+        .take((seconds * RATE_HZ) as usize)
+        .collect()
+}
+
+fn kvh_bytes(samples: &[gyrolat::sample::Sample]) -> Vec<u8> {
+    let settings = KvhSettings {
+        rate_hz: RATE_HZ,
+        ..KvhSettings::default()
+    };
+    let mut out = Vec::new();
+    for (i, s) in samples.iter().enumerate() {
+        kvh::encode(s, &settings, KvhFormat::A, (i % 128) as u8, &mut out);
+    }
+    out
+}
+
+fn config(protocol: &str) -> String {
+    format!(
+        r#"
+[source]
+kind = "serial"
+device = "{{dir}}/imu"
+protocol = "{protocol}"
+[source.kvh1750]
+rate_hz = {RATE_HZ}
+[averaging]
+window_s = 60.0
+min_duration_s = 10.0
+[sensor]
+gyro_arw_deg_rt_h = 0.002
+gyro_bias_instability_deg_h = 0.003
+accel_vrw_m_s_rt_h = 0.01
+accel_bias_instability_m_s2 = 0.0002
+[checks]
+stale_s = 10.0
+"#
+    )
+}
+
+/// Writes `bytes` to a fresh pty at the daemon's device path, then watches a subscriber see
+/// `converging` then `converged`; returns the final report (after all frames are counted).
+fn run_pty(protocol: &str, bytes: &[u8], frames: u64, lat: f64) -> serde_json::Value {
+    let dir = tempfile::tempdir().unwrap();
+    let mut pty = Pty::open(&dir.path().join("imu"));
+    let daemon = Daemon::start_in(dir, &config(protocol), &[]);
+    let mut sub = daemon.client();
+    let (version, _) = sub.until(Duration::from_secs(5), |v| v["class"] == "VERSION");
+    assert_eq!(version["proto_major"], 1);
+    let writer = std::thread::spawn({
+        let bytes = bytes.to_vec();
+        move || {
+            for chunk in bytes.chunks(4096) {
+                pty.write(chunk);
+            }
+            pty
+        }
+    });
+    let (_, before) = sub.until(Duration::from_secs(60), |v| status(v) == "converged");
+    assert!(
+        before.iter().any(|v| status(v) == "converging"),
+        "no converging before converged: {before:?}"
+    );
+    let _pty = writer.join().unwrap();
+    let last = sub.poll_until(Duration::from_secs(20), |v| {
+        v["frames"]["good"].as_u64() == Some(frames)
+    });
+    assert_eq!(status(&last), "converged", "{last}\n{}", daemon.log_text());
+    let (got, sigma) = (
+        last["lat_deg"].as_f64().unwrap(),
+        last["sigma_deg"].as_f64().unwrap(),
+    );
+    assert!(
+        (got - lat).abs() <= 3.0 * sigma,
+        "lat {got} ± {sigma} vs {lat}"
+    );
+    last
+}
+
+#[test]
+fn kvh_frames_over_a_pty_converge() {
+    let lat = 47.3;
+    let s = samples(lat, 40.0, 11);
+    let last = run_pty("kvh1750", &kvh_bytes(&s), s.len() as u64, lat);
+    assert_eq!(last["frames"]["bad"], 0);
+    assert_eq!(last["frames"]["dropped"], 0);
+}
+
+#[test]
+fn text_lines_over_a_pty_converge() {
+    let lat = -23.5;
+    let s = samples(lat, 40.0, 12);
+    let mut bytes = b"# t gx gy gz ax ay az (deg/h, m/s2)\n".to_vec();
+    for (i, x) in s.iter().enumerate() {
+        text::encode(x, &TextSettings::default(), i % 2 == 0, &mut bytes);
+    }
+    run_pty("text", &bytes, s.len() as u64, lat);
+}
+
+#[test]
+fn corrupted_bytes_lose_only_the_frames_they_hit() {
+    let lat = 61.0;
+    let s = samples(lat, 40.0, 13);
+    let mut bytes = kvh_bytes(&s);
+    let frame_len = bytes.len() / s.len();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
+    let mut hit = std::collections::BTreeSet::new();
+    for _ in 0..bytes.len() / 100 {
+        let i = rng.random_range(0..bytes.len());
+        bytes[i] ^= rng.random_range(1..=255u8);
+        hit.insert(i / frame_len);
+    }
+    let intact = s.len() as u64 - hit.len() as u64;
+    let last = run_pty("kvh1750", &bytes, intact, lat);
+    assert!(last["frames"]["bad"].as_u64().unwrap() > 0, "{last}");
+    // Every lost frame shows up as a sequence gap.
+    assert_eq!(
+        last["frames"]["dropped"].as_u64().unwrap(),
+        hit.len() as u64,
+        "{last}"
+    );
+}
+
+#[test]
+fn unplug_and_replug_twenty_times_without_leaking() {
+    let dir = tempfile::tempdir().unwrap();
+    let link = dir.path().join("imu");
+    let mut pty = Some(Pty::open(&link));
+    let daemon = Daemon::start_in(dir, &config("kvh1750"), &[]);
+    let mut sub = daemon.client();
+    let bytes = kvh_bytes(&samples(40.0, 5.0, 14));
+    let mut fds = Vec::new();
+    for cycle in 0..20 {
+        pty.as_mut().unwrap().write(&bytes);
+        sub.until(Duration::from_secs(10), |v| status(v) == "converging");
+        // Unplug: the master goes away.
+        drop(pty.take());
+        let t = std::time::Instant::now();
+        sub.until(Duration::from_secs(2), |v| status(v) == "no_data");
+        assert!(t.elapsed() < Duration::from_secs(2), "cycle {cycle}");
+        fds.push(daemon.fd_count());
+        pty = Some(Pty::open(&link));
+    }
+    assert!(
+        fds.iter().all(|&n| n == fds[0]),
+        "descriptors changed over the cycles: {fds:?}"
+    );
+    let log = daemon.log_text();
+    // One warning per outage, not one per retry.
+    let outages = log.matches("closed (").count();
+    assert_eq!(outages, 20, "{log}");
+}
+
+#[test]
+fn a_replay_of_the_bytes_gives_the_live_latitude() {
+    let lat = 33.3;
+    let s = samples(lat, 40.0, 15);
+    let bytes = kvh_bytes(&s);
+    let live = run_pty("kvh1750", &bytes, s.len() as u64, lat);
+
+    let dir = tempfile::tempdir().unwrap();
+    let capture = dir.path().join("capture.bin");
+    std::fs::write(&capture, &bytes).unwrap();
+    let cfg = dir.path().join("replay.toml");
+    let replay_cfg = config("kvh1750").replace(
+        "kind = \"serial\"\ndevice = \"{dir}/imu\"",
+        "kind = \"replay\"\nfile = \"capture.bin\"\nspeed = 0.0",
+    );
+    std::fs::write(&cfg, &replay_cfg).unwrap();
+    // The tool, as fast as possible.
+    let (code, out, err) = common::run(std::process::Command::new(common::GYROLAT).args([
+        "replay",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(code, 0, "{err}");
+    let report: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(report["lat_deg"], live["lat_deg"], "{report}\n{live}");
+    assert_eq!(report["sigma_deg"], live["sigma_deg"]);
+    assert_eq!(report["frames"]["good"], live["frames"]["good"]);
+
+    // The daemon on a replay source: ends the file, keeps serving the same final estimate.
+    let replay_dir = tempfile::tempdir().unwrap();
+    std::fs::write(replay_dir.path().join("capture.bin"), &bytes).unwrap();
+    let daemon = Daemon::start_in(replay_dir, &replay_cfg, &[]);
+    let mut sub = daemon.client();
+    let first = sub.poll_until(Duration::from_secs(20), |v| {
+        v["frames"]["good"] == live["frames"]["good"]
+    });
+    assert_eq!(first["lat_deg"], live["lat_deg"]);
+    std::thread::sleep(Duration::from_secs(3));
+    let later = sub.poll_until(Duration::from_secs(5), |_| true);
+    assert_eq!(
+        later["lat_deg"], live["lat_deg"],
+        "the final estimate changed"
+    );
+    assert_eq!(status(&later), "converged", "{later}");
+}
