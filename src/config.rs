@@ -502,10 +502,11 @@ impl Config {
             let mut key = e.path().to_string();
             let inner = e.inner();
             let message = inner.message().to_owned();
-            // For an unknown key the path stops at its table; name the key itself.
+            // For an unknown key the path may stop at its table; name the key itself.
             if let Some(name) = message
                 .strip_prefix("unknown field `")
                 .and_then(|rest| rest.split('`').next())
+                && key.rsplit('.').next() != Some(name)
             {
                 key = if key == "." || key.is_empty() {
                     name.to_owned()
@@ -844,7 +845,7 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
     if p.max_clients == 0 {
         return Err(invalid("publish.max_clients", "must be at least 1"));
     }
-    if tracing_subscriber::EnvFilter::try_new(&raw.log.level).is_err() {
+    if !is_log_filter(&raw.log.level) {
         return Err(invalid(
             "log.level",
             format!(
@@ -871,6 +872,25 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
         capture,
         raw,
     })
+}
+
+/// A level (`info`) or a list of `target=level` directives (`info,gyrolat=debug`). Stricter
+/// than `EnvFilter`, which takes any word as a target name and so accepts typos.
+fn is_log_filter(s: &str) -> bool {
+    const LEVELS: [&str; 6] = ["off", "error", "warn", "info", "debug", "trace"];
+    let level = |l: &str| LEVELS.contains(&l.to_ascii_lowercase().as_str());
+    !s.is_empty()
+        && s.split(',').all(|d| match d.trim().split_once('=') {
+            None => level(d.trim()),
+            Some((target, l)) => {
+                !target.is_empty()
+                    && target
+                        .chars()
+                        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == ':')
+                    && level(l)
+            }
+        })
+        && tracing_subscriber::EnvFilter::try_new(s).is_ok()
 }
 
 fn finite(key: &str, v: f64) -> Result<(), Invalid> {

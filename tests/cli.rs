@@ -1,0 +1,334 @@
+//! The `gyrolat` tool: solve, budget, watch, simulate → replay.
+
+mod common;
+
+use common::{Daemon, GYROLAT, run};
+use serde_json::Value;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn gyrolat(args: &[&str]) -> (i32, String, String) {
+    run(Command::new(GYROLAT).args(args))
+}
+
+fn json(args: &[&str]) -> Value {
+    let (code, out, err) = gyrolat(args);
+    assert_eq!(code, 0, "{args:?}: {err}");
+    serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{args:?}: {e}: {out}"))
+}
+
+#[test]
+fn solve_reproduces_the_papers_inputs_computed_not_printed() {
+    let v = json(&[
+        "solve",
+        "--gyro",
+        "9.426,11.663,1.055",
+        "--accel",
+        "0.0437,9.8117,0.0070",
+        "--json",
+    ]);
+    assert!(
+        (v["lat_deg"].as_f64().unwrap() - 51.138646).abs() < 1e-6,
+        "{v}"
+    );
+    assert_eq!(v["lat_dms"], "51°08'19.1\"N");
+    assert!((v["earth_rate_deg_h"].as_f64().unwrap() - 15.0329).abs() < 1e-4);
+    assert!((v["gravity_m_s2"].as_f64().unwrap() - 9.81180).abs() < 1e-5);
+    let v = json(&[
+        "solve",
+        "--gyro",
+        "9.556,11.460,0.057",
+        "--accel",
+        "0.0236,9.8092,0.0626",
+        "--form",
+        "paper",
+        "--json",
+    ]);
+    assert!(
+        (v["lat_deg"].as_f64().unwrap() - 49.770061).abs() < 1e-6,
+        "{v}"
+    );
+    // Units: the same vector in rad/s and g.
+    let w = [9.426f64, 11.663, 1.055].map(|x| (x / 3600.0).to_radians());
+    let f = [0.0437f64, 9.8117, 0.0070].map(|x| x / 9.80665);
+    let g = format!("{},{},{}", w[0], w[1], w[2]);
+    let a = format!("{},{},{}", f[0], f[1], f[2]);
+    let v = json(&[
+        "solve",
+        "--gyro",
+        &g,
+        "--gyro-unit",
+        "rad/s",
+        "--accel",
+        &a,
+        "--accel-unit",
+        "g",
+        "--json",
+    ]);
+    assert!(
+        (v["lat_deg"].as_f64().unwrap() - 51.138646).abs() < 1e-6,
+        "{v}"
+    );
+    // Southern hemisphere, negative numbers.
+    let v = json(&["solve", "--gyro", "10,0,8", "--accel", "0,0,-9.8", "--json"]);
+    assert!(v["lat_deg"].as_f64().unwrap() < 0.0 && v["lat_dms"].as_str().unwrap().ends_with('S'));
+}
+
+#[test]
+fn solve_reports_the_papers_form_out_of_its_domain_as_an_error() {
+    let (code, out, err) = gyrolat(&[
+        "solve", "--gyro", "0,0,17", "--accel", "0,0,9.9", "--form", "paper",
+    ]);
+    assert_eq!(code, 1, "{out}");
+    assert!(err.contains("outside [-1, 1]"), "{err}");
+    assert!(!out.contains("NaN"));
+}
+
+#[test]
+fn budget_check_values_and_the_papers_table() {
+    let v = json(&[
+        "budget",
+        "--latitude",
+        "60",
+        "--error-deg",
+        "1",
+        "--form",
+        "paper",
+        "--json",
+    ]);
+    assert_eq!(
+        format!("{:.2}", v["gyro_drift_deg_h"].as_f64().unwrap()),
+        "0.13"
+    );
+    let v = json(&[
+        "budget",
+        "--latitude",
+        "60",
+        "--error-deg",
+        "0.1",
+        "--form",
+        "paper",
+        "--json",
+    ]);
+    assert_eq!(
+        format!("{:.4}", v["accel_error_m_s2"].as_f64().unwrap()),
+        "0.0086"
+    );
+    // Metres and arc minutes are the same error as degrees.
+    let m = json(&["budget", "--latitude", "60", "--error-m", "1000", "--json"]);
+    let d = json(&[
+        "budget",
+        "--latitude",
+        "60",
+        "--error-deg",
+        &(1000.0f64 / 6_371_000.0).to_degrees().to_string(),
+        "--json",
+    ]);
+    assert!(
+        (m["gyro_drift_deg_h"].as_f64().unwrap() / d["gyro_drift_deg_h"].as_f64().unwrap() - 1.0)
+            .abs()
+            < 1e-12
+    );
+    let table = json(&["budget", "--paper-table", "--json"]);
+    let rows = table.as_array().unwrap();
+    let printed = [
+        (50.0, 0.000449868, 0.026992053, 5.88577e-05, 3.92384e-06),
+        (100.0, 0.000899735, 0.053984106, 0.000117715, 7.84769e-06),
+        (200.0, 0.00179947, 0.107968213, 0.000235431, 1.56954e-05),
+        (300.0, 0.002699205, 0.161952319, 0.000353146, 2.35431e-05),
+        (500.0, 0.004498676, 0.269920532, 0.000588577, 3.92384e-05),
+        (1000.0, 0.008997351, 0.539841063, 0.001177153, 7.84769e-05),
+        (2000.0, 0.017994702, 1.079682126, 0.002354307, 0.000156954),
+    ];
+    assert_eq!(rows.len(), printed.len());
+    for (r, p) in rows.iter().zip(printed) {
+        assert_eq!(r["error_m"].as_f64().unwrap(), p.0);
+        for (field, want) in [
+            ("error_deg", p.1),
+            ("error_arcmin", p.2),
+            ("gyro_drift_deg_h", p.3),
+            ("accel_error_g", p.4),
+        ] {
+            let got = r[field].as_f64().unwrap();
+            assert!((got / want - 1.0).abs() < 0.005, "{field}: {got} vs {want}");
+        }
+        assert!(r["accel_error_m_s2"].as_f64().unwrap() > 0.0);
+    }
+    let (code, out, _) = gyrolat(&["budget", "--paper-table"]);
+    assert_eq!(code, 0);
+    assert!(out.contains("2000") && out.contains("1.079"), "{out}");
+}
+
+#[test]
+fn watch_until_converged_and_timeout_and_reconnect() {
+    let cfg = r#"
+[source]
+kind = "simulator"
+latitude_deg = 12.0
+rate_hz = 100.0
+speed = 10.0
+[averaging]
+min_duration_s = 5.0
+[sensor]
+gyro_arw_deg_rt_h = 0.002
+gyro_bias_instability_deg_h = 0.003
+"#;
+    let mut daemon = Daemon::start(cfg);
+    let socket = daemon.socket.to_str().unwrap().to_owned();
+    let (code, out, err) = gyrolat(&[
+        "watch",
+        "--socket",
+        &socket,
+        "--until-converged",
+        "--timeout",
+        "60",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let last = out.lines().last().unwrap();
+    assert!(last.contains("converged") && last.contains("12.0"), "{out}");
+    // --json: raw lines, the VERSION first.
+    let (code, out, _) = gyrolat(&["watch", "--socket", &socket, "--json", "--timeout", "1.5"]);
+    assert_eq!(code, 0);
+    let first: Value = serde_json::from_str(out.lines().next().unwrap()).unwrap();
+    assert_eq!(first["class"], "VERSION");
+    // A timeout before converged exits 3: restart with a target that cannot be met.
+    daemon.stop();
+    let unreachable = cfg.replace(
+        "[averaging]",
+        "[convergence]\ntarget_sigma_deg = 0.0001\n[averaging]",
+    );
+    let daemon = Daemon::start(&unreachable);
+    let socket = daemon.socket.to_str().unwrap().to_owned();
+    let t = Instant::now();
+    let (code, _, _) = gyrolat(&[
+        "watch",
+        "--socket",
+        &socket,
+        "--until-converged",
+        "--timeout",
+        "2",
+    ]);
+    assert_eq!(code, 3);
+    assert!(t.elapsed() < Duration::from_secs(5));
+    // Reconnects: started before the daemon, it waits and then sees it converge.
+    let dir = tempfile::tempdir().unwrap();
+    let later = dir.path().join("gyrolat.sock");
+    let watcher = std::process::Command::new(GYROLAT)
+        .args([
+            "watch",
+            "--socket",
+            later.to_str().unwrap(),
+            "--until-converged",
+            "--timeout",
+            "60",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(1));
+    let _d = Daemon::start_in(dir, cfg, &[]);
+    let out = watcher.wait_with_output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn simulate_then_replay_every_serial_protocol() {
+    let dir = tempfile::tempdir().unwrap();
+    for (protocol, extra) in [
+        ("kvh1750", vec!["--kvh-format", "b"]),
+        ("stim300", vec!["--stim-id", "0xA7", "--crlf"]),
+        ("text", vec!["--checksum"]),
+    ] {
+        let capture = dir.path().join(format!("{protocol}.cap"));
+        let mut args = vec![
+            "simulate",
+            "--latitude",
+            "-41.3",
+            "--roll",
+            "3",
+            "--pitch",
+            "-4",
+            "--heading",
+            "200",
+            "--grade",
+            "navigation",
+            "--rate",
+            "100",
+            "--seed",
+            "5",
+            "--protocol",
+            protocol,
+            "--duration",
+            "60",
+            "--out",
+            capture.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        let (code, _, err) = gyrolat(&args);
+        assert_eq!(code, 0, "{protocol}: {err}");
+        let cfg = dir.path().join(format!("{protocol}.toml"));
+        std::fs::write(
+            &cfg,
+            format!(
+                "[source]\nkind = \"replay\"\nprotocol = \"{protocol}\"\nfile = \"{protocol}.cap\"\n\
+                 [source.kvh1750]\nrate_hz = 100.0\n[source.stim300]\nrate_hz = 100.0\n\
+                 [sensor]\ngyro_arw_deg_rt_h = 0.002\ngyro_bias_instability_deg_h = 0.003\n"
+            ),
+        )
+        .unwrap();
+        let v = json(&["replay", "--config", cfg.to_str().unwrap(), "--json"]);
+        assert_eq!(v["frames"]["good"], 6000, "{protocol}: {v}");
+        assert_eq!(v["frames"]["bad"], 0, "{protocol}: {v}");
+        assert_eq!(v["frames"]["dropped"], 0, "{protocol}: {v}");
+        let lat = v["lat_deg"].as_f64().unwrap();
+        let sigma = v["sigma_deg"].as_f64().unwrap();
+        assert!(
+            (lat + 41.3).abs() < 3.0 * sigma,
+            "{protocol}: {lat} ± {sigma}"
+        );
+        assert_eq!(v["status"], "converged", "{protocol}: {v}");
+    }
+}
+
+#[test]
+fn simulate_is_reproducible_and_writes_candump() {
+    let dir = tempfile::tempdir().unwrap();
+    let dbc = concat!(env!("CARGO_MANIFEST_DIR"), "/config/imu.dbc");
+    let out = |name: &str, seed: &str| {
+        let p = dir.path().join(name);
+        let (code, _, err) = gyrolat(&[
+            "simulate",
+            "--protocol",
+            "candump",
+            "--dbc",
+            dbc,
+            "--duration",
+            "5",
+            "--seed",
+            seed,
+            "--out",
+            p.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        std::fs::read_to_string(p).unwrap()
+    };
+    let (a, b, c) = (out("a.log", "1"), out("b.log", "1"), out("c.log", "2"));
+    assert_eq!(a, b);
+    assert_ne!(a, c);
+    let first = a.lines().next().unwrap();
+    assert!(
+        first.starts_with('(') && first.contains(" can0 ") && first.contains("##"),
+        "{first}"
+    );
+    assert_eq!(
+        a.lines().count(),
+        2 * 5 * 200,
+        "two FD frames a sample at the DBC's 200 Hz"
+    );
+}

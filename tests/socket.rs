@@ -1,0 +1,257 @@
+//! The socket protocol and its hygiene, against the real daemon on the simulator.
+
+mod common;
+
+use common::{Client, Daemon, status};
+use std::io::{Read, Write};
+use std::os::unix::fs::PermissionsExt;
+use std::time::{Duration, Instant};
+
+/// A fast simulator config: converges in a few seconds of wall time.
+fn sim_config(extra: &str) -> String {
+    format!(
+        r#"
+[source]
+kind = "simulator"
+latitude_deg = 45.0
+grade = "navigation"
+rate_hz = 100.0
+speed = 10.0
+[averaging]
+window_s = 60.0
+min_duration_s = 5.0
+[sensor]
+gyro_arw_deg_rt_h = 0.002
+gyro_bias_instability_deg_h = 0.003
+accel_vrw_m_s_rt_h = 0.01
+accel_bias_instability_m_s2 = 0.0002
+{extra}
+"#
+    )
+}
+
+fn publish(dir: &std::path::Path, extra: &str) -> String {
+    format!(
+        "[publish]\nsocket = \"{}/gyrolat.sock\"\n{extra}",
+        dir.display()
+    )
+}
+
+#[test]
+fn requests_are_answered_and_the_connection_kept() {
+    let daemon = Daemon::start(&sim_config(""));
+    let mut c = daemon.client();
+    let (v, _) = c.until(Duration::from_secs(5), |v| v["class"] == "VERSION");
+    assert_eq!(v["release"], env!("CARGO_PKG_VERSION"));
+    assert_eq!(v["proto_minor"], 0);
+    let is_reply = |v: &serde_json::Value| v["class"] != "LATITUDE";
+
+    // poll: one LATITUDE now (it may be preceded by a periodic one; the reply comes at once).
+    c.send(r#"{"cmd":"poll"}"#);
+    let t = Instant::now();
+    let (v, _) = c.until(Duration::from_secs(2), |v| v["class"] == "LATITUDE");
+    assert!(t.elapsed() < Duration::from_millis(900));
+    for key in [
+        "time",
+        "status",
+        "lat_deg",
+        "lat_dms",
+        "sigma_deg",
+        "window_s",
+        "samples",
+        "eta_s",
+        "earth_rate_deg_h",
+        "gravity_m_s2",
+        "faults",
+        "frames",
+    ] {
+        assert!(v.get(key).is_some(), "LATITUDE lacks {key}: {v}");
+    }
+
+    c.until(Duration::from_secs(20), |v| status(v) == "converged");
+    c.send(r#"{"cmd":"reset"}"#);
+    let (ack, _) = c.until(Duration::from_secs(2), is_reply);
+    assert_eq!(ack, serde_json::json!({"class": "ACK", "cmd": "reset"}));
+    // The reset shows at once: averaging restarts, so the status leaves converged.
+    let (after, _) = c.until(Duration::from_secs(2), |v| v["class"] == "LATITUDE");
+    assert_ne!(status(&after), "converged", "{after}");
+    assert!(after["window_s"].as_f64().unwrap() < 2.0, "{after}");
+
+    for bad in [
+        r#"{"cmd":"fly"}"#,
+        "{not json",
+        r#"["poll"]"#,
+        &"x".repeat(10_000),
+    ] {
+        c.send(bad);
+        let (err, _) = c.until(Duration::from_secs(2), is_reply);
+        assert_eq!(err["class"], "ERROR", "{bad:.40}: {err}");
+        assert!(!err["message"].as_str().unwrap().is_empty());
+    }
+    // Still connected and served.
+    c.send(r#"{"cmd":"poll"}"#);
+    c.until(Duration::from_secs(2), |v| v["class"] == "LATITUDE");
+}
+
+#[test]
+fn sixty_four_subscribers_get_every_report_and_a_stalled_one_is_dropped() {
+    let dir = tempfile::tempdir().unwrap();
+    let extra = publish(dir.path(), "interval_s = 0.02\nmax_clients = 80");
+    let daemon = Daemon::start_in(dir, &sim_config(&extra), &[]);
+    // One that connects and never reads.
+    let stalled = std::os::unix::net::UnixStream::connect(&daemon.socket).unwrap();
+    let run_for = Duration::from_secs(30);
+    let rss_start = daemon.rss_kb();
+    let readers: Vec<_> = (0..64)
+        .map(|_| {
+            let mut c = daemon.client();
+            std::thread::spawn(move || {
+                let start = Instant::now();
+                let mut times = Vec::new();
+                while start.elapsed() < run_for {
+                    let v = c.next().expect("a reading subscriber lost its connection");
+                    if v["class"] == "LATITUDE" {
+                        times.push(v["time"].as_str().unwrap().to_string());
+                    }
+                }
+                times
+            })
+        })
+        .collect();
+    std::thread::sleep(run_for / 2);
+    let rss_mid = daemon.rss_kb();
+    let got: Vec<Vec<String>> = readers.into_iter().map(|r| r.join().unwrap()).collect();
+    let rss_end = daemon.rss_kb();
+    // Every subscriber saw the same reports, in order, with no gaps: compare the report times
+    // over the span all of them were connected for.
+    let first = got.iter().map(|t| t[0].clone()).max().unwrap();
+    let last = got.iter().map(|t| t.last().unwrap().clone()).min().unwrap();
+    let span = |t: &Vec<String>| -> Vec<String> {
+        t.iter()
+            .filter(|x| **x >= first && **x <= last)
+            .cloned()
+            .collect()
+    };
+    let reference = span(&got[0]);
+    assert!(
+        reference.len() > 1000,
+        "only {} reports in 30 s at 50/s",
+        reference.len()
+    );
+    for (i, t) in got.iter().enumerate() {
+        assert_eq!(
+            span(t),
+            reference,
+            "subscriber {i} missed or reordered reports"
+        );
+    }
+    // The stalled client was dropped: what it has buffered ends in EOF, not a timeout.
+    stalled
+        .set_read_timeout(Some(Duration::from_secs(5)))
+        .unwrap();
+    let mut sink = Vec::new();
+    (&stalled)
+        .read_to_end(&mut sink)
+        .expect("the stalled client was not dropped");
+    assert!(
+        daemon.log_text().contains("not reading"),
+        "{}",
+        daemon.log_text()
+    );
+    // Memory stays bounded: no growth from the middle to the end of the run.
+    assert!(
+        rss_end < rss_mid + 4096,
+        "RSS {rss_start} → {rss_mid} → {rss_end} kB"
+    );
+}
+
+#[test]
+fn a_client_beyond_max_clients_is_told_and_closed() {
+    let dir = tempfile::tempdir().unwrap();
+    let extra = publish(dir.path(), "max_clients = 2");
+    let daemon = Daemon::start_in(dir, &sim_config(&extra), &[]);
+    let mut a = daemon.client();
+    let mut b = daemon.client();
+    a.until(Duration::from_secs(5), |v| v["class"] == "VERSION");
+    b.until(Duration::from_secs(5), |v| v["class"] == "VERSION");
+    let mut c = daemon.client();
+    let v = c.next().unwrap();
+    assert_eq!(v["class"], "ERROR");
+    assert!(
+        v["message"].as_str().unwrap().contains("too many clients"),
+        "{v}"
+    );
+    assert!(c.next().is_none(), "the extra client was not closed");
+    // The two admitted ones are unaffected; once one leaves, a new one gets in.
+    drop(a);
+    std::thread::sleep(Duration::from_millis(200));
+    let mut d = daemon.client();
+    assert_eq!(d.next().unwrap()["class"], "VERSION");
+    b.send(r#"{"cmd":"poll"}"#);
+    b.until(Duration::from_secs(2), |v| v["class"] == "LATITUDE");
+}
+
+#[test]
+fn socket_mode_and_removal_on_exit() {
+    let dir = tempfile::tempdir().unwrap();
+    let extra = publish(dir.path(), "socket_mode = \"0640\"");
+    let mut daemon = Daemon::start_in(dir, &sim_config(&extra), &[]);
+    let mode = std::fs::metadata(&daemon.socket)
+        .unwrap()
+        .permissions()
+        .mode()
+        & 0o777;
+    assert_eq!(mode, 0o640);
+    let status = daemon.stop();
+    assert_eq!(status.code(), Some(0), "{}", daemon.log_text());
+    assert!(!daemon.socket.exists(), "the socket file was left behind");
+}
+
+#[test]
+fn a_live_socket_is_not_taken_over() {
+    let dir = tempfile::tempdir().unwrap();
+    let extra = publish(dir.path(), "");
+    let first = Daemon::start_in(dir, &sim_config(&extra), &[]);
+    let second_dir = tempfile::tempdir().unwrap();
+    let mut second = Daemon::spawn(second_dir, &sim_config(&extra), &[]);
+    let status = second.wait(Duration::from_secs(10));
+    assert_eq!(status.code(), Some(1));
+    assert!(
+        second.log_text().contains("another gyrolatd is listening"),
+        "{}",
+        second.log_text()
+    );
+    // The first one still serves.
+    let mut c = Client::connect(&first.socket);
+    assert_eq!(c.next().unwrap()["class"], "VERSION");
+}
+
+#[test]
+fn a_stale_socket_is_replaced() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("gyrolat.sock");
+    drop(std::os::unix::net::UnixListener::bind(&path).unwrap()); // left behind by a crash
+    let extra = publish(dir.path(), "");
+    let daemon = Daemon::start_in(dir, &sim_config(&extra), &[]);
+    assert_eq!(daemon.client().next().unwrap()["class"], "VERSION");
+}
+
+#[test]
+fn a_file_that_is_not_a_socket_is_left_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("gyrolat.sock");
+    std::fs::File::create(&path)
+        .unwrap()
+        .write_all(b"not yours")
+        .unwrap();
+    let extra = publish(dir.path(), "");
+    let mut daemon = Daemon::spawn(dir, &sim_config(&extra), &[]);
+    let status = daemon.wait(Duration::from_secs(10));
+    assert_eq!(status.code(), Some(1));
+    assert!(
+        daemon.log_text().contains("not a socket"),
+        "{}",
+        daemon.log_text()
+    );
+    assert_eq!(std::fs::read(&path).unwrap(), b"not yours");
+}

@@ -1,0 +1,193 @@
+//! gyrolatd as systemd runs it: sd_notify, socket activation, SIGHUP reload, signals.
+
+mod common;
+
+use common::{Daemon, status};
+use nix::sys::signal::Signal;
+use std::os::unix::net::UnixDatagram;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const SIM: &str = r#"
+[source]
+kind = "simulator"
+latitude_deg = 10.0
+rate_hz = 100.0
+speed = 10.0
+[averaging]
+min_duration_s = 5.0
+[sensor]
+gyro_arw_deg_rt_h = 0.002
+gyro_bias_instability_deg_h = 0.003
+"#;
+
+/// Collects notification datagrams until `until` holds for the set so far.
+fn collect(
+    sock: &UnixDatagram,
+    timeout: Duration,
+    until: impl Fn(&[String]) -> bool,
+) -> Vec<String> {
+    sock.set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    let deadline = Instant::now() + timeout;
+    let mut got = Vec::new();
+    let mut buf = [0u8; 4096];
+    while Instant::now() < deadline && !until(&got) {
+        if let Ok(n) = sock.recv(&mut buf) {
+            got.extend(
+                String::from_utf8_lossy(&buf[..n])
+                    .lines()
+                    .map(str::to_owned),
+            );
+        }
+    }
+    got
+}
+
+fn has(lines: &[String], prefix: &str) -> bool {
+    lines.iter().any(|l| l.starts_with(prefix))
+}
+
+#[test]
+fn notifies_ready_status_watchdog_and_stopping() {
+    let dir = tempfile::tempdir().unwrap();
+    let notify_path = dir.path().join("notify.sock");
+    let notify = UnixDatagram::bind(&notify_path).unwrap();
+    let env = [
+        ("NOTIFY_SOCKET", notify_path.to_str().unwrap()),
+        ("WATCHDOG_USEC", "400000"),
+    ];
+    let mut daemon = Daemon::start_in(dir, SIM, &env);
+    let got = collect(&notify, Duration::from_secs(10), |l| {
+        has(l, "READY=1")
+            && has(l, "STATUS=")
+            && l.iter().filter(|x| *x == "WATCHDOG=1").count() >= 3
+    });
+    assert!(has(&got, "READY=1"), "{got:?}");
+    assert!(has(&got, "STATUS="), "{got:?}");
+    // Half of WatchdogSec: 0.2 s, so three pings within about a second.
+    assert!(
+        got.iter().filter(|x| *x == "WATCHDOG=1").count() >= 3,
+        "{got:?}"
+    );
+    // The socket is listening by the time READY=1 is sent.
+    assert!(daemon.socket.exists());
+    // Status changes update STATUS=.
+    let got = collect(&notify, Duration::from_secs(20), |l| {
+        l.iter().any(|x| x.starts_with("STATUS=converged"))
+    });
+    assert!(
+        got.iter().any(|x| x.starts_with("STATUS=converged")),
+        "{got:?}"
+    );
+    daemon.signal(Signal::SIGTERM);
+    let got = collect(&notify, Duration::from_secs(10), |l| has(l, "STOPPING=1"));
+    assert!(has(&got, "STOPPING=1"), "{got:?}");
+    assert_eq!(daemon.wait(Duration::from_secs(10)).code(), Some(0));
+}
+
+#[test]
+fn takes_the_socket_systemd_passes() {
+    let dir = tempfile::tempdir().unwrap();
+    let socket = dir.path().join("activated.sock");
+    let config = dir.path().join("gyrolatd.toml");
+    // The config names another path: under socket activation the passed socket wins.
+    std::fs::write(
+        &config,
+        format!(
+            "{SIM}\n[publish]\nsocket = \"{}/unused.sock\"\n",
+            dir.path().display()
+        ),
+    )
+    .unwrap();
+    let mut child = Command::new("systemd-socket-activate")
+        .arg("-l")
+        .arg(&socket)
+        .arg(common::GYROLATD)
+        .arg("--config")
+        .arg(&config)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("systemd-socket-activate (from the systemd package) is needed");
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !socket.exists() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // The first connection starts the daemon, which serves it on the passed socket.
+    let mut c = common::Client::connect(&socket);
+    assert_eq!(c.next().unwrap()["class"], "VERSION");
+    c.until(Duration::from_secs(10), |v| v["class"] == "LATITUDE");
+    assert!(
+        !dir.path().join("unused.sock").exists(),
+        "bound its own socket too"
+    );
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(child.id() as i32),
+        Signal::SIGTERM,
+    )
+    .unwrap();
+    let _ = child.wait();
+}
+
+#[test]
+fn sighup_reloads_and_keeps_the_old_config_if_the_new_one_is_bad() {
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start_in(dir, SIM, &[]);
+    let mut c = daemon.client();
+    c.until(Duration::from_secs(20), |v| status(v) == "converged");
+
+    // An invalid file: logged, the daemon keeps running on the old config.
+    std::fs::write(&daemon.config, "[source]\nkind = \"warp\"\n").unwrap();
+    daemon.signal(Signal::SIGHUP);
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(
+        daemon.log_text().contains("reload failed"),
+        "{}",
+        daemon.log_text()
+    );
+    c.send(r#"{"cmd":"poll"}"#);
+    let (v, _) = c.until(Duration::from_secs(2), |v| v["class"] == "LATITUDE");
+    assert_eq!(status(&v), "converged");
+
+    // A valid one at another latitude: the source restarts and the estimate follows.
+    let moved = SIM.replace("latitude_deg = 10.0", "latitude_deg = -35.0");
+    std::fs::write(
+        &daemon.config,
+        format!(
+            "{moved}\n[publish]\nsocket = \"{}\"\n",
+            daemon.socket.display()
+        ),
+    )
+    .unwrap();
+    daemon.signal(Signal::SIGHUP);
+    let (v, _) = c.until(Duration::from_secs(30), |v| {
+        status(v) == "converged" && v["lat_deg"].as_f64().is_some_and(|l| l < 0.0)
+    });
+    assert!((v["lat_deg"].as_f64().unwrap() + 35.0).abs() < 1.0, "{v}");
+    assert!(daemon.log_text().contains("config reloaded"));
+}
+
+#[test]
+fn sigint_is_graceful_too() {
+    let mut daemon = Daemon::start(SIM);
+    daemon.signal(Signal::SIGINT);
+    assert_eq!(daemon.wait(Duration::from_secs(10)).code(), Some(0));
+    assert!(!daemon.socket.exists());
+}
+
+#[test]
+fn journald_logs_carry_no_timestamp() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut daemon = Daemon::start_in(dir, SIM, &[("JOURNAL_STREAM", "8:1234")]);
+    std::thread::sleep(Duration::from_millis(300));
+    daemon.stop();
+    let log = daemon.log_text();
+    let first = log.lines().next().unwrap_or_default();
+    assert!(
+        !first.starts_with("20"),
+        "a timestamp under journald: {first}"
+    );
+    assert!(log.contains("listening on"), "{log}");
+    assert!(!log.contains('\u{1b}'), "colour codes under journald");
+}
