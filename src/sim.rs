@@ -317,7 +317,9 @@ impl Simulator {
         &self.scenario
     }
 
-    /// Body-to-NED rotation at time `t`.
+    /// Body-to-NED rotation at time `t`: the initial attitude, turned about the vertical by the
+    /// turns so far, then tilted about the horizontal north and east axes by the sway (wind
+    /// rocks a parked vehicle about horizontal axes, whatever the IMU's own mounting).
     pub fn attitude(&self, t: f64) -> Rotation3<f64> {
         let s = &self.scenario;
         let wave = |axis: &[Wave; SWAY_WAVES]| -> f64 {
@@ -325,19 +327,26 @@ impl Simulator {
                 .map(|w| w.amplitude * (w.omega * t + w.phase).sin())
                 .sum()
         };
-        let heading = s.heading_deg
-            + s.turns
-                .iter()
-                .map(|turn| {
-                    let x = ((t - turn.start_s) / turn.duration_s).clamp(0.0, 1.0);
-                    turn.delta_deg * (1.0 - (PI * x).cos()) / 2.0
-                })
-                .sum::<f64>();
-        Rotation3::from_euler_angles(
-            s.roll_deg.to_radians() + wave(&self.sway[0]),
-            s.pitch_deg.to_radians() + wave(&self.sway[1]),
-            heading.to_radians(),
-        )
+        let turned: f64 = s
+            .turns
+            .iter()
+            .map(|turn| {
+                let x = ((t - turn.start_s) / turn.duration_s).clamp(0.0, 1.0);
+                turn.delta_deg * (1.0 - (PI * x).cos()) / 2.0
+            })
+            .sum();
+        let base = Rotation3::from_euler_angles(
+            s.roll_deg.to_radians(),
+            s.pitch_deg.to_radians(),
+            s.heading_deg.to_radians(),
+        );
+        let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), turned.to_radians());
+        let sway = Rotation3::from_scaled_axis(Vector3::new(
+            wave(&self.sway[0]),
+            wave(&self.sway[1]),
+            0.0,
+        ));
+        sway * turn * base
     }
 
     /// True body rate (rad/s) and specific force (m/s²) over the interval from `t0` to

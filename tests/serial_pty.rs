@@ -155,12 +155,13 @@ fn unplug_and_replug_twenty_times_without_leaking() {
     for cycle in 0..20 {
         pty.as_mut().unwrap().write(&bytes);
         sub.until(Duration::from_secs(10), |v| status(v) == "converging");
+        // Counted while the port is open and in use, the same moment every cycle.
+        fds.push(daemon.fd_count());
         // Unplug: the master goes away.
         drop(pty.take());
         let t = std::time::Instant::now();
         sub.until(Duration::from_secs(2), |v| status(v) == "no_data");
         assert!(t.elapsed() < Duration::from_secs(2), "cycle {cycle}");
-        fds.push(daemon.fd_count());
         pty = Some(Pty::open(&link));
     }
     assert!(

@@ -8,6 +8,7 @@
 //! physics §4, floored by the datasheet figures. The status machine is interface §3.
 
 pub mod motion;
+pub mod sway;
 pub mod window;
 
 use crate::physics::{self, Solution};
@@ -244,6 +245,8 @@ pub struct Estimate {
     pub pitch_deg: Option<f64>,
     /// True heading of the body x-axis, degrees, 0…360; `None` at a pole.
     pub heading_deg: Option<f64>,
+    /// The window sways (wind on a parked vehicle) and the estimate is sway-compensated.
+    pub sway: bool,
 }
 
 impl Estimate {
@@ -262,6 +265,7 @@ impl Estimate {
         roll_deg: None,
         pitch_deg: None,
         heading_deg: None,
+        sway: false,
     };
 }
 
@@ -509,28 +513,48 @@ impl Estimator {
             return;
         };
         let m = stats.mean();
-        let omega = Vector3::new(m[0], m[1], m[2]);
+        let mut omega = Vector3::new(m[0], m[1], m[2]);
         let f = Vector3::new(m[3], m[4], m[5]);
-        let Ok(sol) = physics::solve(&omega, &f) else {
+        let Ok(mut sol) = physics::solve(&omega, &f) else {
             // All-zero means: no sensible vectors at all. Both checks fail.
             e.faults.insert(Fault::EarthRate);
             e.faults.insert(Fault::Gravity);
             self.solved = e;
             return;
         };
-        self.earth_rate_body = omega;
         let c = &self.config;
         let t = stats.weight;
+        let accel_up_var =
+            (sol.up.transpose() * cov.fixed_view::<3, 3>(3, 3) * sol.up)[(0, 0)].max(0.0);
+        let sway = sway::analyse(stats, &omega, &sol.up, sol.gravity, accel_up_var)
+            .filter(|s| s.swaying());
+        if let Some(s) = &sway
+            && let Ok(corrected) = physics::solve(&(omega + s.correction), &f)
+        {
+            omega += s.correction;
+            sol = corrected;
+        }
+        self.earth_rate_body = omega;
 
-        // σ² = max(data, datasheet white noise) + bias-instability floor (physics §4).
+        // σ² = max(data, datasheet white noise) + bias-instability floor (physics §4). The data
+        // part is the block spread through the Jacobian, or, under sway, the sway-proof noise
+        // levels through the corrected estimator.
         let j = sol.jacobian();
-        let data = (j.transpose() * cov * j)[(0, 0)].max(0.0);
+        let data = match &sway {
+            None => (j.transpose() * cov * j)[(0, 0)].max(0.0),
+            Some(s) => {
+                let (cos, sin) = (sol.latitude.cos(), sol.latitude.sin());
+                (cos * cos * s.vertical_var + sin * sin * s.horizontal_var) / sol.earth_rate.powi(2)
+                    + accel_up_var / sol.gravity.powi(2)
+            }
+        };
         let white =
             (c.gyro_arw / sol.earth_rate).powi(2) / t + (c.accel_vrw / sol.gravity).powi(2) / t;
         let floor = (c.gyro_bias_instability / sol.earth_rate).powi(2)
             + (c.accel_bias_instability / sol.gravity).powi(2);
         let white_var = data.max(white);
         let sigma = (white_var + floor).sqrt();
+        e.sway = sway.is_some();
 
         e.faults = scalar_checks(&sol, &omega, &cov, c);
         e.lat_deg = Some(sol.latitude.to_degrees());

@@ -63,6 +63,7 @@ fn white_noise_attains_the_bound_and_sigma_is_honest() {
         if err.abs() <= 2.0 * e.sigma_deg.unwrap() {
             covered += 1;
         }
+        assert!(!e.sway, "seed {seed}: sway seen in still data");
     }
     let rms = (sq / runs as f64).sqrt();
     let g = normal_gravity(lat.to_radians(), 0.0);
@@ -399,4 +400,37 @@ fn sliding_window_forgets_old_data() {
     assert!((e.lat_deg.unwrap() - 10.3).abs() < 1e-9);
     assert!((e.window_s - 30.0).abs() < 1e-6, "{}", e.window_s);
     assert_eq!(e.samples, 300);
+}
+
+#[test]
+fn sway_is_compensated_and_sigma_stays_honest() {
+    // ±0.05° of wind sway at 0.2–2 Hz: uncorrected, the net tilt over the window puts the
+    // latitude degrees off; corrected, it stays near the white-noise bound and σ covers it.
+    use crate::sim::Sway;
+    let (lat, t, rate, runs) = (50.0, 120.0, 20.0, 300);
+    let spec = ImuSpec::white_only(Grade::Navigation);
+    let (mut sq, mut covered) = (0.0, 0);
+    for seed in 0..runs {
+        let (r, p, h) = attitude(seed);
+        let mut scenario = Scenario::still(lat, r / 4.0, p / 4.0, h);
+        scenario.sway = Some(Sway::WIND);
+        let e = run(spec, scenario, rate, seed, config(), t);
+        assert!(e.sway, "seed {seed}: sway not detected");
+        assert_ne!(
+            e.status,
+            Status::Moving,
+            "seed {seed}: sway taken for motion"
+        );
+        let err = e.lat_deg.unwrap() - lat;
+        sq += err * err;
+        if err.abs() <= 2.0 * e.sigma_deg.unwrap() {
+            covered += 1;
+        }
+    }
+    let rms = (sq / runs as f64).sqrt();
+    let bound = (spec.gyro.white / EARTH_RATE_RAD_S / t.sqrt()).to_degrees();
+    let coverage = covered as f64 / runs as f64;
+    eprintln!("sway: rms/bound {} coverage {coverage}", rms / bound);
+    assert!(rms < 1.6 * bound, "rms {rms} bound {bound}");
+    assert!((0.90..=0.99).contains(&coverage), "coverage {coverage}");
 }

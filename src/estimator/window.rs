@@ -1,10 +1,11 @@
 //! Block sums and their statistics: what the estimator keeps instead of samples.
 //!
-//! Samples are summed into [`Accum`]s (a block's `Σ x·dt`, `Σ dt`, count). Completed blocks are
-//! kept in a sliding window, or merged into one running [`BlockStats`] when the window is
-//! unbounded, so memory is O(window / block), never O(samples).
+//! Samples are summed into [`Accum`]s (a block's `Σ x·dt`, `Σ dt`, count, and two integrals of
+//! the turn within the block that sway compensation needs). Completed blocks are kept in a
+//! sliding window, or merged into one running [`BlockStats`] when the window is unbounded, so
+//! memory is O(window / block), never O(samples).
 
-use nalgebra::{SMatrix, SVector, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 /// A 6-vector: gyro mean (rad/s) then accelerometer mean (m/s²).
 pub type Vec6 = SVector<f64, 6>;
@@ -22,20 +23,34 @@ pub struct Accum {
     pub accel: Vector3<f64>,
     /// Number of samples.
     pub samples: u64,
+    /// `∫ α dt`, with `α(t)` the gyro integral from the start of the run: rad·s. Its mean over
+    /// the run, `inner / weight`, places the run's mean accelerometer direction in time.
+    pub inner: Vector3<f64>,
+    /// `∫ ω × α dt`, rad: the coning integral, which takes the part of a horizontal sway that
+    /// leaks into a fixed vertical axis out of the noise estimate.
+    pub coning: Vector3<f64>,
 }
 
 impl Accum {
     /// Adds one sample's rates over `dt`.
     #[inline]
     pub fn add(&mut self, dt: f64, gyro: &Vector3<f64>, accel: &Vector3<f64>) {
+        let turn = gyro * dt;
+        // α at the middle of the sample interval.
+        let mid = self.gyro + turn * 0.5;
+        self.inner += mid * dt;
+        self.coning += gyro.cross(&mid) * dt;
         self.weight += dt;
-        self.gyro += gyro * dt;
+        self.gyro += turn;
         self.accel += accel * dt;
         self.samples += 1;
     }
 
-    /// Adds another run.
+    /// Adds another run that follows this one.
     pub fn merge(&mut self, other: &Accum) {
+        // The later run's α starts where this one's ends.
+        self.inner += other.inner + self.gyro * other.weight;
+        self.coning += other.coning + other.gyro.cross(&self.gyro);
         self.weight += other.weight;
         self.gyro += other.gyro;
         self.accel += other.accel;
@@ -60,6 +75,15 @@ impl Accum {
         }
     }
 
+    /// Mean of the run's own gyro integral `α` over the run, rad.
+    pub fn mean_turn(&self) -> Vector3<f64> {
+        if self.weight > 0.0 {
+            self.inner / self.weight
+        } else {
+            Vector3::zeros()
+        }
+    }
+
     /// Both means as one 6-vector.
     pub fn mean6(&self) -> Vec6 {
         let (g, a) = (self.gyro_mean(), self.accel_mean());
@@ -69,7 +93,8 @@ impl Accum {
 
 /// Weighted statistics of block means (West's incremental algorithm, weights = block seconds):
 /// the window mean, and the covariance of that mean estimated from the spread of the blocks
-/// (physics §4), which does not assume white noise at the sample rate.
+/// (physics §4), which does not assume white noise at the sample rate. Also the sums a sway
+/// compensation needs ([`SwaySums`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BlockStats {
     /// Number of blocks.
@@ -81,6 +106,149 @@ pub struct BlockStats {
     mean: Vec6,
     /// `Σ wₖ (mₖ − m̄)(mₖ − m̄)ᵀ`.
     scatter: Mat6,
+    /// Sums over blocks for the sway regression and the sway-proof noise estimate.
+    pub sway: SwaySums,
+}
+
+/// Weighted sums over blocks, each block `k` at its mean time `tₖ` (seconds from the first
+/// block's start) with `Cₖ` the raw gyro integral from the start to that time and `uₖ` its
+/// accelerometer direction. All linear in the blocks, so they add up in an unbounded window;
+/// the final mean rate and up direction are applied afterwards.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SwaySums {
+    /// Seconds so far (the next block starts here).
+    pub elapsed: f64,
+    /// Raw gyro integral so far, rad.
+    pub turned: Vector3<f64>,
+    /// `Σ w t`.
+    pub t: f64,
+    /// `Σ w t²`.
+    pub tt: f64,
+    /// `Σ w C`.
+    pub c: Vector3<f64>,
+    /// `Σ w t C`.
+    pub tc: Vector3<f64>,
+    /// `Σ w C Cᵀ`.
+    pub cc: Matrix3<f64>,
+    /// `Σ w u`.
+    pub u: Vector3<f64>,
+    /// `Σ w t u`.
+    pub tu: Vector3<f64>,
+    /// The blocks' turns about their own measured vertical, in batches.
+    pub vertical: VerticalBatches,
+    /// The same, block by block: weighted Welford (count, mean rate, Σ w (r − r̄)²).
+    pub vertical_blocks: (usize, f64, f64),
+}
+
+/// Most batches [`VerticalBatches`] keeps; when full, neighbours merge and batches double.
+pub const MAX_VERTICAL_BATCHES: usize = 32;
+
+/// The turn about the vertical, summed in batches of consecutive blocks that double in length
+/// as the window grows, so that there are always 16 to 32 of them.
+///
+/// Why batches, not blocks: a rocking vehicle also turns a little about the vertical (two tilts
+/// in sequence make a small yaw, the coning), a bounded jitter whose variance falls as 1/L² with
+/// the averaging length L, against 1/L for white noise. Over 1 s blocks it can be half the white
+/// noise of a navigation-grade gyro; over the longer batches it fades, while 16–32 batches keep
+/// the estimate's own spread small.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct VerticalBatches {
+    /// (seconds, vertical turn) of each full batch.
+    batches: [(f64, f64); MAX_VERTICAL_BATCHES],
+    full: usize,
+    /// Blocks per batch.
+    len: usize,
+    /// The batch being filled: seconds, turn, blocks.
+    pending: (f64, f64, usize),
+}
+
+impl VerticalBatches {
+    fn push(&mut self, weight: f64, turn: f64) {
+        self.len = self.len.max(1);
+        self.pending.0 += weight;
+        self.pending.1 += turn;
+        self.pending.2 += 1;
+        if self.pending.2 < self.len {
+            return;
+        }
+        self.batches[self.full] = (self.pending.0, self.pending.1);
+        self.full += 1;
+        self.pending = (0.0, 0.0, 0);
+        if self.full == MAX_VERTICAL_BATCHES {
+            for i in 0..MAX_VERTICAL_BATCHES / 2 {
+                let (a, b) = (self.batches[2 * i], self.batches[2 * i + 1]);
+                self.batches[i] = (a.0 + b.0, a.1 + b.1);
+            }
+            self.full = MAX_VERTICAL_BATCHES / 2;
+            self.len *= 2;
+        }
+    }
+
+    /// Variance of the window's mean vertical rate from the spread of the batch rates (the
+    /// partial batch included, by its weight). `None` under 2 batches.
+    pub fn variance_of_mean(&self) -> Option<f64> {
+        let partial = (self.pending.2 > 0).then_some((self.pending.0, self.pending.1));
+        let all = self.batches[..self.full].iter().copied().chain(partial);
+        let (mut n, mut total, mut mean, mut m2) = (0usize, 0.0, 0.0, 0.0);
+        for (w, turn) in all.filter(|(w, _)| *w > 0.0) {
+            let rate = turn / w;
+            n += 1;
+            total += w;
+            let delta = rate - mean;
+            mean += delta * w / total;
+            m2 += w * delta * (rate - mean);
+        }
+        (n >= 2).then(|| m2 / ((n - 1) as f64 * total))
+    }
+}
+
+impl SwaySums {
+    fn push(&mut self, block: &Accum) {
+        let w = block.weight;
+        let t = self.elapsed + w / 2.0;
+        let c = self.turned + block.mean_turn();
+        let f = block.accel.norm();
+        let u = if f > 0.0 {
+            block.accel / f
+        } else {
+            Vector3::zeros()
+        };
+        self.t += w * t;
+        self.tt += w * t * t;
+        self.c += c * w;
+        self.tc += c * (w * t);
+        self.cc += (c * c.transpose()) * w;
+        self.u += u * w;
+        self.tu += u * (w * t);
+        // The turn about the block's own vertical: the gyro along u, corrected for the block's
+        // coning (a horizontal sway turns about axes that are horizontal at each instant, not
+        // about one fixed axis).
+        let vertical =
+            block.gyro.dot(&u) - u.dot(&(block.coning - block.gyro.cross(&block.mean_turn())));
+        self.vertical.push(w, vertical);
+        let (n, mean, m2) = &mut self.vertical_blocks;
+        let rate = vertical / w;
+        *n += 1;
+        let delta = rate - *mean;
+        *mean += delta * w / (self.elapsed + w);
+        *m2 += w * delta * (rate - *mean);
+        self.elapsed += w;
+        self.turned += block.gyro;
+    }
+
+    /// Variance of the window's mean vertical rate, from the blocks' sway-proof vertical rates:
+    /// the gyro white-noise level with no sway in it, `N_g² / T`. `None` under 2 blocks.
+    pub fn vertical_variance_of_mean(&self) -> Option<f64> {
+        self.vertical.variance_of_mean()
+    }
+
+    /// The same from single blocks: more degrees of freedom, but a rocking vehicle's small
+    /// coning yaw inflates it (see [`VerticalBatches`]); the sway test uses it, as a
+    /// conservative noise level that does not wobble with few batches.
+    pub fn vertical_block_variance_of_mean(&self) -> Option<f64> {
+        let (n, _, m2) = self.vertical_blocks;
+        (n >= 2).then(|| m2 / ((n - 1) as f64 * self.elapsed))
+    }
 }
 
 impl BlockStats {
@@ -96,6 +264,7 @@ impl BlockStats {
         let delta = x - self.mean;
         self.mean += delta * (block.weight / self.weight);
         self.scatter += (delta * (x - self.mean).transpose()) * block.weight;
+        self.sway.push(block);
     }
 
     /// The statistics of a run of blocks.
@@ -153,6 +322,32 @@ mod tests {
         let c = BlockStats::of(&blocks).covariance_of_mean().unwrap();
         let want = 1e-12 * 1000.0 / 999.0 / 1000.0;
         assert!((c[(0, 0)] / want - 1.0).abs() < 1e-3, "{}", c[(0, 0)]);
+    }
+
+    #[test]
+    fn merged_runs_keep_the_turn_integrals() {
+        // Samples added one by one, or in two runs merged, give the same α and coning sums.
+        let rate = |i: usize| {
+            Vector3::new(
+                (i as f64 * 0.3).sin(),
+                (i as f64 * 0.7).cos(),
+                0.1 * i as f64,
+            )
+        };
+        let mut whole = Accum::default();
+        let (mut a, mut b) = (Accum::default(), Accum::default());
+        for i in 0..20 {
+            whole.add(0.01, &rate(i), &Vector3::z());
+            if i < 8 {
+                a.add(0.01, &rate(i), &Vector3::z())
+            } else {
+                b.add(0.01, &rate(i), &Vector3::z())
+            }
+        }
+        a.merge(&b);
+        assert!((a.inner - whole.inner).norm() < 1e-15);
+        assert!((a.coning - whole.coning).norm() < 1e-15);
+        assert!((a.gyro - whole.gyro).norm() < 1e-15);
     }
 
     #[test]

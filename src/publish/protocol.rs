@@ -106,6 +106,9 @@ pub struct Latitude {
     pub pitch_deg: Option<f64>,
     /// True heading of the IMU's x-axis, degrees; an addition.
     pub heading_deg: Option<f64>,
+    /// The base sways (wind) and the estimate is sway-compensated; an addition.
+    #[serde(default)]
+    pub sway: bool,
 }
 
 impl Latitude {
@@ -134,6 +137,7 @@ impl Latitude {
             roll_deg: e.roll_deg,
             pitch_deg: e.pitch_deg,
             heading_deg: e.heading_deg,
+            sway: e.sway,
         }
     }
 }

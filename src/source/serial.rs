@@ -52,6 +52,8 @@ pub async fn run(device: &Path, baud: u32, protocol: &SerialProtocol, sink: Sink
                     }
                 };
                 let counts = frames.get_ref().decoder().counts();
+                // Closed means closed: let go of the port before saying so.
+                drop(frames);
                 tracing::warn!("{name}: closed ({reason}); trying again every {RETRY_INTERVAL:?}");
                 in_outage = true;
                 if !sink.send(SourceEvent::Closed { reason, counts }).await {

@@ -1,0 +1,101 @@
+//! Sway compensation: a parked vehicle rocking in the wind.
+//!
+//! A tilt of the body turns the gyros, and the window's mean rate carries the net turn over the
+//! window: `ω̄ = ω_E + (x(T) − x(0)) / T`. Sway of ±0.05° is tiny as an angle but, over a
+//! 5-minute window, a net turn of 0.05° is 1.2 °/h, a tenth of the Earth rate: the latitude
+//! would be off by degrees. Averaging does not remove it fast enough (it falls as 1/T, and the
+//! block spread, which assumes independent blocks, overstates it a hundredfold).
+//!
+//! Sway is about horizontal axes, and a tilt is what accelerometers see. So the tilt `x(t)` is
+//! measured twice: by the gyros, integrated (`C(t) − ω̄ t`, a Brownian bridge under white noise
+//! alone), and by the accelerometers, block by block (`uₖ × ū`). Their difference has no sway in
+//! it, only the horizontal Earth-rate error as a slope in time:
+//!
+//! ```text
+//! d(t) = P (C(t) − ω̄ t) − u(t) × ū = −x(0) + P (ω_E − ω̄) t + noise
+//! ```
+//!
+//! The weighted least-squares slope of `d` is the correction. It costs a little precision (the
+//! slope of a random walk has 6/5 the variance of its endpoint difference, and the accelerometer
+//! noise adds a little), so it is applied only when the gyro integral wanders far more than
+//! the white gyro noise can: when there is sway to remove.
+//!
+//! The gyro noise level for that test, and for σ, comes from each block's turn about its own
+//! measured vertical with the coning leak taken out: a horizontal sway does not reach it, to
+//! first order. (To second order a two-axis rocking does turn about the vertical, a slow yaw
+//! that the noise level picks up: σ under sway errs a little on the large side.)
+
+use super::window::BlockStats;
+use nalgebra::{Matrix3, Vector3};
+
+/// Sway is declared when the gyro integral's mean-square wander exceeds what white gyro noise
+/// gives by this factor. Under white noise alone the ratio averages 1 and exceeds 10 with a
+/// probability under 1e-7.
+pub const DETECT_RATIO: f64 = 10.0;
+/// Blocks needed before sway is looked for.
+pub const MIN_BLOCKS: usize = 10;
+/// Variance of the least-squares slope of a random walk over that of its endpoint difference.
+const RANDOM_WALK_SLOPE: f64 = 1.2;
+
+/// The outcome of the sway analysis of a window.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SwayAnalysis {
+    /// Mean-square wander of the gyro integral over what white gyro noise explains.
+    pub ratio: f64,
+    /// Rate to add to the mean gyro vector to take the sway out, rad/s (horizontal).
+    pub correction: Vector3<f64>,
+    /// Variance of the mean vertical rate: the white gyro noise, `N_g² / T`, rad²/s².
+    pub vertical_var: f64,
+    /// Variance of each horizontal component of the corrected rate, rad²/s².
+    pub horizontal_var: f64,
+}
+
+impl SwayAnalysis {
+    /// Whether the window sways enough to correct.
+    pub fn swaying(&self) -> bool {
+        self.ratio > DETECT_RATIO
+    }
+}
+
+/// Analyses a window: `omega` its mean gyro vector, `up` its mean up direction (unit), `g` the
+/// mean specific force's norm and `accel_up_var` the variance of the mean specific force along
+/// up (the accelerometer white noise, `N_a² / T`, which no tilt reaches).
+pub fn analyse(
+    stats: &BlockStats,
+    omega: &Vector3<f64>,
+    up: &Vector3<f64>,
+    g: f64,
+    accel_up_var: f64,
+) -> Option<SwayAnalysis> {
+    let s = &stats.sway;
+    let total = s.elapsed;
+    let vertical_var = s.vertical_variance_of_mean()?;
+    let detect_var = s.vertical_block_variance_of_mean()?;
+    if stats.blocks < MIN_BLOCKS || total <= 0.0 || vertical_var <= 0.0 || detect_var <= 0.0 {
+        return None;
+    }
+    let p = Matrix3::identity() - up * up.transpose();
+    let mean_t = s.t / total;
+    let var_t = s.tt / total - mean_t * mean_t;
+    if var_t <= 0.0 {
+        return None;
+    }
+    // The bridge P(C − ω̄t): its weighted mean square, from the sums.
+    let pw = p * omega;
+    let wander = ((p * s.cc).trace() - 2.0 * pw.dot(&s.tc) + pw.dot(omega) * s.tt) / total;
+    // White gyro noise of density N_g² = var · T gives a bridge of mean square N_g² T / 6 per
+    // horizontal axis.
+    let expected = detect_var * total * total / 3.0;
+    let ratio = wander.max(0.0) / expected;
+
+    let sum_d = p * (s.c - omega * s.t) - s.u.cross(up);
+    let sum_td = p * (s.tc - omega * s.tt) - s.tu.cross(up);
+    let slope = p * ((sum_td - sum_d * mean_t) / (total * var_t));
+    let horizontal_var = RANDOM_WALK_SLOPE * vertical_var + accel_up_var / (g * g * var_t);
+    Some(SwayAnalysis {
+        ratio,
+        correction: slope,
+        vertical_var,
+        horizontal_var,
+    })
+}
