@@ -1,0 +1,905 @@
+//! The accuracy evaluation: many seeded simulations through the real path (the IMU model's
+//! samples encoded as KVH 1750 frames, decoded, calibrated, averaged) and what comes out,
+//! against the physics. Writes `docs/accuracy/results.md` and PNG plots, and exits non-zero if
+//! an acceptance figure fails.
+//!
+//!     cargo run --release --example evaluate            # the full evaluation (a few minutes)
+//!     cargo run --release --example evaluate -- --quick # a tenth of the runs, to try changes
+//!
+//! The same seeds give the same table, bit for bit: every run is seeded by its index, and
+//! results are gathered in index order whatever the threads did.
+
+use bytes::BytesMut;
+use gyrolat::calibration::Calibration;
+use gyrolat::estimator::{Estimate, EstimatorConfig, Status};
+use gyrolat::frame::kvh::{self, KvhFormat, KvhSettings};
+use gyrolat::frame::{Record, SerialCodec, SerialProtocol};
+use gyrolat::physics::{self, EARTH_RATE_RAD_S};
+use gyrolat::pipeline::Pipeline;
+use gyrolat::sim::{Grade, ImuSpec, Scenario, Simulator, Sway, Turn};
+use plotters::prelude::*;
+use std::fmt::Write as _;
+use std::path::Path;
+use tokio_util::codec::Decoder;
+
+/// Sample rate of the simulated IMU. White-noise statistics of the window means do not depend
+/// on it; a low rate keeps the evaluation short.
+const RATE_HZ: f64 = 20.0;
+const OUT: &str = "docs/accuracy";
+
+/// The estimator settings of a deployed daemon for a grade: the datasheet figures as floors
+/// (`with_bias_floor` adds the bias instability), a window since the last reset.
+fn config(grade: Grade, with_bias_floor: bool) -> EstimatorConfig {
+    let [arw, bi, vrw, abi] = grade.figures();
+    EstimatorConfig {
+        window_s: 0.0,
+        gyro_arw: physics::arw_deg_rt_h_to_rad_rt_s(arw),
+        accel_vrw: physics::vrw_m_s_rt_h_to_m_s_rt_s(vrw),
+        gyro_bias_instability: if with_bias_floor {
+            physics::deg_h_to_rad_s(bi)
+        } else {
+            0.0
+        },
+        accel_bias_instability: if with_bias_floor { abi } else { 0.0 },
+        ..EstimatorConfig::default()
+    }
+}
+
+/// One simulated session through encode → decode → calibrate → estimate; `observe` sees the
+/// estimate after every second of data.
+fn session(
+    spec: ImuSpec,
+    scenario: Scenario,
+    seed: u64,
+    est: EstimatorConfig,
+    duration_s: f64,
+    mut observe: impl FnMut(f64, &Estimate),
+) {
+    let settings = KvhSettings {
+        rate_hz: RATE_HZ,
+        ..KvhSettings::default()
+    };
+    let mut sim = Simulator::new(spec, scenario, RATE_HZ, seed);
+    let mut codec = SerialCodec::new(&SerialProtocol::Kvh1750(settings.clone()));
+    let mut pipeline = Pipeline::new(Calibration::IDENTITY, est);
+    let mut bytes = Vec::new();
+    let mut buf = BytesMut::new();
+    let mut records = Vec::new();
+    let per_second = RATE_HZ as usize;
+    let mut k = 0u64;
+    for second in 1..=(duration_s as usize) {
+        bytes.clear();
+        for _ in 0..per_second {
+            kvh::encode(
+                &sim.next_sample(),
+                &settings,
+                KvhFormat::A,
+                (k % 128) as u8,
+                &mut bytes,
+            );
+            k += 1;
+        }
+        buf.extend_from_slice(&bytes);
+        records.clear();
+        while let Some(r) = codec
+            .decode(&mut buf)
+            .expect("decoding a buffer cannot fail")
+        {
+            records.push(r);
+        }
+        pipeline.feed(&records);
+        observe(second as f64, &pipeline.estimate());
+    }
+    assert_eq!(
+        codec.counts().bad(),
+        0,
+        "the codec rejected simulated frames"
+    );
+    let _ = Record::Bit; // (only samples here)
+}
+
+/// `f(i)` for i in 0..n on two threads, in index order.
+fn par_map<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    let threads = std::thread::available_parallelism()
+        .map_or(2, |p| p.get())
+        .min(8);
+    let mut slots: Vec<Option<T>> = (0..n).map(|_| None).collect();
+    std::thread::scope(|s| {
+        let chunks: Vec<_> = slots
+            .chunks_mut(n.div_ceil(threads).max(1))
+            .enumerate()
+            .collect();
+        let size = n.div_ceil(threads).max(1);
+        for (c, chunk) in chunks {
+            let f = &f;
+            s.spawn(move || {
+                for (j, slot) in chunk.iter_mut().enumerate() {
+                    *slot = Some(f(c * size + j));
+                }
+            });
+        }
+    });
+    slots
+        .into_iter()
+        .map(|x| x.expect("every slot filled"))
+        .collect()
+}
+
+/// A seeded random attitude: each run sees the IMU mounted differently.
+fn attitude(seed: u64) -> (f64, f64, f64) {
+    let u = |k: u64| {
+        ((seed.wrapping_add(k).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 11) as f64)
+            / (1u64 << 53) as f64
+    };
+    (u(1) * 60.0 - 30.0, u(2) * 60.0 - 30.0, u(3) * 360.0)
+}
+
+fn rms(xs: &[f64]) -> f64 {
+    (xs.iter().map(|x| x * x).sum::<f64>() / xs.len() as f64).sqrt()
+}
+
+fn mean(xs: &[f64]) -> f64 {
+    xs.iter().sum::<f64>() / xs.len() as f64
+}
+
+/// The Cramér–Rao bound of physics §4 for white noise, degrees.
+fn bound_deg(grade: Grade, t: f64, lat: f64) -> f64 {
+    let spec = ImuSpec::white_only(grade);
+    let g = physics::normal_gravity(lat.to_radians(), 0.0);
+    ((spec.gyro.white / EARTH_RATE_RAD_S).powi(2) / t + (spec.accel.white / g).powi(2) / t)
+        .sqrt()
+        .to_degrees()
+}
+
+struct Check {
+    name: String,
+    value: String,
+    pass: bool,
+}
+
+struct Report {
+    md: String,
+    checks: Vec<Check>,
+}
+
+impl Report {
+    fn check(&mut self, name: impl Into<String>, value: String, pass: bool) {
+        self.checks.push(Check {
+            name: name.into(),
+            value,
+            pass,
+        });
+    }
+}
+
+const COLORS: [RGBColor; 4] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+];
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "--quick");
+    let scale = |n: usize| if quick { (n / 10).max(20) } else { n };
+    register_font();
+    std::fs::create_dir_all(OUT).expect("creating docs/accuracy");
+    let started = std::time::Instant::now();
+    let mut r = Report {
+        md: String::new(),
+        checks: Vec::new(),
+    };
+    let _ = writeln!(
+        r.md,
+        "# Accuracy results\n\nGenerated by `cargo run --release --example evaluate`{}. Every run is a simulated \
+         IMU at {RATE_HZ} Hz whose samples are encoded as KVH 1750 Format A frames, decoded, \
+         calibrated and averaged by the daemon's own pipeline (1 s blocks, a window since the last \
+         reset, σ floored by the grade's datasheet figures). Seeds are the run numbers: the same \
+         command gives the same tables. See `docs/ACCURACY.md` for what they mean.\n",
+        if quick {
+            " -- --quick (a tenth of the runs)"
+        } else {
+            ""
+        }
+    );
+    convergence_vs_time(&mut r, scale(2000));
+    forms_vs_latitude(&mut r, scale(1000));
+    heading_steps(&mut r, scale(40));
+    time_to_converge(&mut r, scale(200));
+    sway_and_turn(&mut r, scale(2000));
+
+    let _ = writeln!(r.md, "## Acceptance\n\n| check | value | |\n|---|---|---|");
+    for c in &r.checks {
+        let _ = writeln!(
+            r.md,
+            "| {} | {} | {} |",
+            c.name,
+            c.value,
+            if c.pass { "pass" } else { "**FAIL**" }
+        );
+    }
+    std::fs::write(Path::new(OUT).join("results.md"), &r.md).expect("writing results.md");
+    println!("{}", r.md);
+    eprintln!("evaluation took {:.0} s", started.elapsed().as_secs_f64());
+    if r.checks.iter().any(|c| !c.pass) && !quick {
+        std::process::exit(1);
+    }
+}
+
+fn register_font() {
+    for path in [
+        "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+        "/usr/share/fonts/TTF/DejaVuSans.ttf",
+        "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+    ] {
+        if let Ok(bytes) = std::fs::read(path) {
+            let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+            if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
+                return;
+            }
+        }
+    }
+    panic!("no DejaVuSans.ttf found for the plots: apt-get install fonts-dejavu-core");
+}
+
+/// (a) RMS error and mean σ against averaging time, per grade, with the bound; (c) coverage.
+fn convergence_vs_time(r: &mut Report, runs: usize) {
+    let times = [30.0, 60.0, 120.0, 300.0, 600.0];
+    let lat = 50.45;
+    let _ = writeln!(
+        r.md,
+        "## (a) Error against averaging time, white noise\n\n{runs} runs per grade (navigation; a quarter of that for \
+         the others), latitude {lat}°, random attitude. Bound: `N_g / (Ω √T)` with the accelerometer term.\n\n\
+         | grade | T s | RMS error ° | mean σ ° | bound ° | RMS / bound | 1σ | 2σ | 3σ |\n|---|---|---|---|---|---|---|---|---|"
+    );
+    let mut series = Vec::new();
+    for (gi, grade) in [Grade::Navigation, Grade::Tactical, Grade::Mems]
+        .into_iter()
+        .enumerate()
+    {
+        let n = if grade == Grade::Navigation {
+            runs
+        } else {
+            runs / 4
+        };
+        let per_run: Vec<Vec<(f64, f64)>> = par_map(n, |i| {
+            let (ro, pi, he) = attitude(i as u64);
+            let mut out = Vec::new();
+            session(
+                ImuSpec::white_only(grade),
+                Scenario::still(lat, ro, pi, he),
+                i as u64,
+                config(grade, false),
+                600.0,
+                |t, e| {
+                    if times.contains(&t) {
+                        out.push((e.lat_deg.unwrap() - lat, e.sigma_deg.unwrap()));
+                    }
+                },
+            );
+            out
+        });
+        let mut pts = Vec::new();
+        for (ti, &t) in times.iter().enumerate() {
+            let errs: Vec<f64> = per_run.iter().map(|v| v[ti].0).collect();
+            let sig: Vec<f64> = per_run.iter().map(|v| v[ti].1).collect();
+            let cover = |k: f64| {
+                errs.iter()
+                    .zip(&sig)
+                    .filter(|(e, s)| e.abs() <= k * **s)
+                    .count() as f64
+                    / n as f64
+            };
+            let (rm, b) = (rms(&errs), bound_deg(grade, t, lat));
+            let _ = writeln!(
+                r.md,
+                "| {} | {t} | {rm:.4} | {:.4} | {b:.4} | {:.3} | {:.1} % | {:.1} % | {:.1} % |",
+                grade.as_str(),
+                mean(&sig),
+                rm / b,
+                100.0 * cover(1.0),
+                100.0 * cover(2.0),
+                100.0 * cover(3.0)
+            );
+            pts.push((t, rm, mean(&sig), b));
+            if grade == Grade::Navigation && [60.0, 300.0, 600.0].contains(&t) {
+                r.check(
+                    format!("navigation, white noise, T = {t} s: RMS / bound ≤ 1.05 ({n} runs)"),
+                    format!("{:.3}", rm / b),
+                    rm / b <= 1.05,
+                );
+                r.check(
+                    format!("navigation, white noise, T = {t} s: 2σ coverage 93–97 %"),
+                    format!("{:.1} %", 100.0 * cover(2.0)),
+                    (0.93..=0.97).contains(&cover(2.0)),
+                );
+            }
+        }
+        series.push((grade, gi, pts));
+    }
+    let _ = writeln!(r.md, "\n![error against time](convergence.png)\n");
+    plot_loglog(
+        "convergence.png",
+        "RMS error (points), mean σ (dashed) and the bound (line)",
+        "averaging time, s",
+        "latitude error, °",
+        &series,
+    );
+
+    // (c) coverage with bias instability present and configured as the floor.
+    let n = runs;
+    let grade = Grade::Navigation;
+    let per_run: Vec<(f64, f64)> = par_map(n, |i| {
+        let (ro, pi, he) = attitude(i as u64 + 10_000);
+        let mut last = (0.0, 0.0);
+        session(
+            ImuSpec::grade(grade),
+            Scenario::still(lat, ro, pi, he),
+            i as u64 + 10_000,
+            config(grade, true),
+            300.0,
+            |_, e| {
+                if let (Some(l), Some(s)) = (e.lat_deg, e.sigma_deg) {
+                    last = (l - lat, s);
+                }
+            },
+        );
+        last
+    });
+    let cover = |k: f64| per_run.iter().filter(|(e, s)| e.abs() <= k * s).count() as f64 / n as f64;
+    let _ = writeln!(
+        r.md,
+        "## (c) Coverage of the reported σ\n\nThe 1σ/2σ/3σ columns above are for white noise (Gaussian: 68.3 / 95.4 / 99.7 %). \
+         With bias instability present (Gauss–Markov, 300 s) and configured as the floor, navigation grade, T = 300 s, \
+         {n} runs: 1σ {:.1} %, 2σ {:.1} %, 3σ {:.1} %, RMS {:.4}°, mean σ {:.4}°.\n",
+        100.0 * cover(1.0),
+        100.0 * cover(2.0),
+        100.0 * cover(3.0),
+        rms(&per_run.iter().map(|x| x.0).collect::<Vec<_>>()),
+        mean(&per_run.iter().map(|x| x.1).collect::<Vec<_>>())
+    );
+    r.check(
+        format!("navigation with bias instability as the floor: 2σ coverage 90–99 % ({n} runs)"),
+        format!("{:.1} %", 100.0 * cover(2.0)),
+        (0.90..=0.99).contains(&cover(2.0)),
+    );
+}
+
+/// (b) The atan2 form against the paper's form, 0–85°, on the same data.
+fn forms_vs_latitude(r: &mut Report, runs: usize) {
+    let t = 300.0;
+    let grade = Grade::Navigation;
+    let lats: Vec<f64> = (0..=17).map(|k| k as f64 * 5.0).collect();
+    let _ = writeln!(
+        r.md,
+        "## (b) The atan2 form against the paper's form\n\nNavigation grade, white noise, T = {t} s, the same runs for both \
+         forms; {runs} runs at 60°, a fifth of that elsewhere. The paper's form divides by nominal 9.81 m/s² and 15.04 °/h \
+         and by cos φ. Its error has two parts, shown apart: a bias from the nominal constants (the mean) and \
+         noise amplified by 1/cos φ (the std, against the atan2 form's).\n\n\
+         | latitude ° | atan2 RMS ° | paper RMS ° | ratio | paper mean ° | paper std ° | std ratio |\n|---|---|---|---|---|---|---|"
+    );
+    let mut a_pts = Vec::new();
+    let mut p_pts = Vec::new();
+    for &lat in &lats {
+        let n = if lat == 60.0 { runs } else { runs / 5 };
+        let res: Vec<(f64, Option<f64>)> = par_map(n, |i| {
+            let seed = 20_000 + i as u64 + (lat as u64) * 100_000;
+            let (ro, pi, he) = attitude(seed);
+            let mut last = (0.0, None);
+            session(
+                ImuSpec::white_only(grade),
+                Scenario::still(lat, ro, pi, he),
+                seed,
+                config(grade, false),
+                t,
+                |_, e| {
+                    if let Some(l) = e.lat_deg {
+                        last = (l - lat, e.paper_lat_deg.map(|p| p - lat));
+                    }
+                },
+            );
+            last
+        });
+        let a = rms(&res.iter().map(|x| x.0).collect::<Vec<_>>());
+        let defined: Vec<f64> = res.iter().filter_map(|x| x.1).collect();
+        let undefined = n - defined.len();
+        let p = rms(&defined);
+        let pm = mean(&defined);
+        let psd = (defined.iter().map(|x| (x - pm).powi(2)).sum::<f64>()
+            / (defined.len() - 1) as f64)
+            .sqrt();
+        let undefined = if undefined > 0 {
+            format!(" ({undefined} undefined)")
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            r.md,
+            "| {lat} | {a:.4} | {p:.4}{undefined} | {:.3} | {pm:+.4} | {psd:.4} | {:.2} |",
+            a / p,
+            psd / a
+        );
+        a_pts.push((lat, a));
+        p_pts.push((lat, p));
+        if lat == 60.0 {
+            r.check(
+                format!("at 60°, atan2 RMS ≤ 0.55 × the paper form's ({n} runs)"),
+                format!("{:.3}", a / p),
+                a / p <= 0.55,
+            );
+        }
+    }
+    let _ = writeln!(r.md, "\n![forms against latitude](forms.png)\n");
+    let path = Path::new(OUT).join("forms.png");
+    let root = BitMapBackend::new(&path, (900, 560)).into_drawing_area();
+    root.fill(&WHITE).unwrap();
+    let ymax = p_pts.iter().chain(&a_pts).map(|p| p.1).fold(0.0, f64::max) * 1.5;
+    let ymin = a_pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min) / 1.5;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "RMS latitude error: atan2 form and the paper's form (navigation, 300 s)",
+            ("sans-serif", 20),
+        )
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0f64..85f64, (ymin..ymax).log_scale())
+        .unwrap();
+    chart
+        .configure_mesh()
+        .x_desc("latitude, °")
+        .y_desc("RMS error, °")
+        .label_style(("sans-serif", 15))
+        .draw()
+        .unwrap();
+    for (pts, name, c) in [
+        (&a_pts, "atan2 (ours)", COLORS[0]),
+        (&p_pts, "paper's form", COLORS[1]),
+    ] {
+        chart
+            .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
+            .unwrap()
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        chart
+            .draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled())))
+            .unwrap();
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE)
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw()
+        .unwrap();
+    root.present().unwrap();
+}
+
+/// (d) The paper's Fig. 3 experiment: still positions 30° apart about the vertical, a biased IMU.
+fn heading_steps(r: &mut Report, runs: usize) {
+    let (lat, dwell, turn_s) = (50.45, 300.0, 5.0);
+    let grade = Grade::Navigation;
+    let mut spec = ImuSpec::grade(grade);
+    spec.gyro.bias = nalgebra::Vector3::new(0.03, -0.02, 0.04).map(physics::deg_h_to_rad_s);
+    spec.accel.bias = nalgebra::Vector3::new(5e-4, -3e-4, 2e-4);
+    let positions = 12;
+    let scenario = Scenario::still(lat, 2.0, -1.0, 0.0).steps(positions, 30.0, dwell, turn_s);
+    let duration = positions as f64 * dwell + (positions - 1) as f64 * turn_s;
+    let results: Vec<Vec<(f64, f64, bool)>> = par_map(runs, |i| {
+        let mut at_end = Vec::new();
+        let mut saw_moving = 0;
+        let mut last: Option<Estimate> = None;
+        session(
+            spec,
+            scenario.clone(),
+            30_000 + i as u64,
+            config(grade, true),
+            duration,
+            |t, e| {
+                if e.status == Status::Moving && last.is_some_and(|l| l.status != Status::Moving) {
+                    saw_moving += 1;
+                }
+                // The estimate at the end of each dwell, just before the next turn.
+                let k = ((t + turn_s) / (dwell + turn_s)).round() as usize;
+                let end_of_dwell = k as f64 * (dwell + turn_s) - turn_s;
+                if (t - end_of_dwell).abs() < 0.5 && k >= 1 && k <= positions {
+                    at_end.push((
+                        e.lat_deg.unwrap_or(f64::NAN) - lat,
+                        e.paper_lat_deg.unwrap_or(f64::NAN) - lat,
+                        e.status == Status::Converged,
+                    ));
+                }
+                last = Some(*e);
+            },
+        );
+        assert_eq!(saw_moving, positions - 1, "run {i}: a turn was not seen");
+        at_end
+    });
+    // The error model's prediction for each heading: b⊥/Ω + b_N/g.
+    let sim = Simulator::new(spec, scenario.clone(), RATE_HZ, 0);
+    let prediction: Vec<f64> = (0..positions)
+        .map(|k| {
+            let t = k as f64 * (dwell + turn_s) + dwell / 2.0;
+            let c = sim.attitude(t);
+            let w = c.inverse()
+                * (EARTH_RATE_RAD_S
+                    * nalgebra::Vector3::new(lat.to_radians().cos(), 0.0, -lat.to_radians().sin()));
+            let f = c.inverse()
+                * nalgebra::Vector3::new(0.0, 0.0, -physics::normal_gravity(lat.to_radians(), 0.0));
+            let sol = physics::solve(&w, &f).unwrap();
+            sol.error(&spec.gyro.bias, &spec.accel.bias).to_degrees()
+        })
+        .collect();
+    let _ = writeln!(
+        r.md,
+        "## (d) Error against heading: the paper's Fig. 3 experiment, simulated\n\nNavigation grade with constant biases \
+         (gyro 0.03, −0.02, 0.04 °/h; accelerometer 0.5, −0.3, 0.2 mm/s²) and bias instability, {positions} still \
+         positions 30° apart about the vertical, {dwell} s each, turned in {turn_s} s; {runs} runs. The daemon's motion \
+         detection drops the window at every turn ({} of {} turns seen in every run) and averaging restarts. Errors at \
+         the end of each position:\n\n| heading ° | atan2 mean error ° | ± std | predicted b⊥/Ω + b_N/g ° | paper form mean error ° | converged |\n|---|---|---|---|---|---|",
+        positions - 1,
+        positions - 1
+    );
+    let mut pts = Vec::new();
+    for k in 0..positions {
+        let errs: Vec<f64> = results.iter().map(|v| v[k].0).collect();
+        let paper: Vec<f64> = results.iter().map(|v| v[k].1).collect();
+        let conv = results.iter().filter(|v| v[k].2).count();
+        let m = mean(&errs);
+        let sd = (errs.iter().map(|e| (e - m).powi(2)).sum::<f64>()
+            / (errs.len() - 1).max(1) as f64)
+            .sqrt();
+        let _ = writeln!(
+            r.md,
+            "| {} | {m:+.4} | {sd:.4} | {:+.4} | {:+.4} | {conv}/{runs} |",
+            k * 30,
+            prediction[k],
+            mean(&paper)
+        );
+        pts.push((k as f64 * 30.0, m, sd, prediction[k], mean(&paper)));
+    }
+    let worst = pts
+        .iter()
+        .map(|p| (p.1 - p.3).abs() / (p.2 / (runs as f64).sqrt()).max(1e-9))
+        .fold(0.0, f64::max);
+    r.check(
+        "heading steps: mean error follows the bias model (within 4 standard errors at every heading)",
+        format!("worst {worst:.1} standard errors"),
+        worst < 4.0,
+    );
+    let _ = writeln!(r.md, "\n![error against heading](heading.png)\n");
+    let path = Path::new(OUT).join("heading.png");
+    let root = BitMapBackend::new(&path, (900, 560)).into_drawing_area();
+    root.fill(&WHITE).unwrap();
+    let span = pts
+        .iter()
+        .flat_map(|p| [p.1.abs() + p.2, p.3.abs(), p.4.abs()])
+        .fold(0.0, f64::max)
+        * 1.3;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("Latitude error against heading, biased navigation IMU (Fig. 3 of the paper, simulated)", ("sans-serif", 18))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-10f64..340f64, -span..span)
+        .unwrap();
+    chart
+        .configure_mesh()
+        .x_desc("heading, °")
+        .y_desc("latitude error, °")
+        .label_style(("sans-serif", 15))
+        .draw()
+        .unwrap();
+    chart
+        .draw_series(LineSeries::new(
+            pts.iter().map(|p| (p.0, p.3)),
+            COLORS[2].stroke_width(2),
+        ))
+        .unwrap()
+        .label("error model: b⊥/Ω + b_N/g")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], COLORS[2].stroke_width(2)));
+    chart
+        .draw_series(
+            pts.iter()
+                .map(|p| EmptyElement::at((p.0, p.1)) + Circle::new((0, 0), 4, COLORS[0].filled())),
+        )
+        .unwrap()
+        .label("atan2 form: mean ± std")
+        .legend(|(x, y)| Circle::new((x + 10, y), 4, COLORS[0].filled()));
+    chart
+        .draw_series(
+            pts.iter()
+                .map(|p| Cross::new((p.0, p.4), 5, COLORS[1].stroke_width(2))),
+        )
+        .unwrap()
+        .label("paper's form: mean")
+        .legend(|(x, y)| Cross::new((x + 10, y), 5, COLORS[1].stroke_width(2)));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE)
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw()
+        .unwrap();
+    root.present().unwrap();
+}
+
+/// (e) Time to converge per grade, against theory: to 0.1°, and to a target each grade can reach.
+fn time_to_converge(r: &mut Report, runs: usize) {
+    let lat = 50.45f64;
+    let _ = writeln!(
+        r.md,
+        "## (e) Time to converge\n\nDatasheet floors configured (white noise and bias instability), \
+         `min_duration_s` 30, window since reset, up to 1800 s; {runs} runs per line. Theory: `T* = N_g² / (Ω² (σ*² − floor²))` \
+         with the floor `(B_g/Ω)² + (B_a/g)²`, at least `min_duration_s`; unreachable when the floor is at or above the target.\n\n\
+         | grade | target ° | theory s | median s | 10–90 % s | converged runs | latitude RMS at convergence ° |\n|---|---|---|---|---|---|---|"
+    );
+    for (grade, target) in [
+        (Grade::Navigation, 0.1f64),
+        (Grade::Tactical, 0.1),
+        (Grade::Tactical, 0.3),
+        (Grade::Mems, 0.1),
+        (Grade::Mems, 3.0),
+    ] {
+        let [arw, bi, vrw, abi] = grade.figures();
+        let g = physics::normal_gravity(lat.to_radians(), 0.0);
+        let ng = physics::arw_deg_rt_h_to_rad_rt_s(arw);
+        let floor = (physics::deg_h_to_rad_s(bi) / EARTH_RATE_RAD_S).powi(2) + (abi / g).powi(2);
+        let white =
+            (ng / EARTH_RATE_RAD_S).powi(2) + (physics::vrw_m_s_rt_h_to_m_s_rt_s(vrw) / g).powi(2);
+        let t2 = target.to_radians().powi(2);
+        let theory = (floor < t2).then(|| (white / (t2 - floor)).max(30.0));
+        let res: Vec<Option<(f64, f64)>> = par_map(runs, |i| {
+            let seed = 40_000 + i as u64;
+            let (ro, pi, he) = attitude(seed);
+            let mut hit = None;
+            let cfg = EstimatorConfig {
+                target_sigma: target.to_radians(),
+                ..config(grade, true)
+            };
+            let duration = theory.map_or(1800.0, |t| (3.0 * t).max(120.0));
+            session(
+                ImuSpec::grade(grade),
+                Scenario::still(lat, ro, pi, he),
+                seed,
+                cfg,
+                duration,
+                |t, e| {
+                    if hit.is_none() && e.status == Status::Converged {
+                        hit = Some((t, e.lat_deg.unwrap() - lat));
+                    }
+                },
+            );
+            hit
+        });
+        let mut times: Vec<f64> = res.iter().flatten().map(|x| x.0).collect();
+        times.sort_by(f64::total_cmp);
+        let q = |p: f64| {
+            times
+                .get(((times.len() as f64 - 1.0) * p).round() as usize)
+                .copied()
+        };
+        let fmt = |x: Option<f64>| x.map_or("—".to_string(), |v| format!("{v:.0}"));
+        let errs: Vec<f64> = res.iter().flatten().map(|x| x.1).collect();
+        let _ = writeln!(
+            r.md,
+            "| {} | {target} | {} | {} | {}–{} | {}/{runs} | {} |",
+            grade.as_str(),
+            theory.map_or("unreachable".to_string(), |t| format!("{t:.0}")),
+            fmt(q(0.5)),
+            fmt(q(0.1)),
+            fmt(q(0.9)),
+            times.len(),
+            if errs.is_empty() {
+                "—".into()
+            } else {
+                format!("{:.4}", rms(&errs))
+            }
+        );
+        match theory {
+            Some(t) => {
+                let median = q(0.5).unwrap_or(f64::INFINITY);
+                r.check(
+                    format!(
+                        "{} to {target}°: median time within 25 % of theory, every run converged",
+                        grade.as_str()
+                    ),
+                    format!("{median:.0} s vs {t:.0} s, {}/{runs}", times.len()),
+                    (median / t - 1.0).abs() <= 0.25 && times.len() == runs,
+                );
+            }
+            None => r.check(
+                format!(
+                    "{} to {target}°: never converged (the floor is above the target)",
+                    grade.as_str()
+                ),
+                format!("{} of {runs} converged", times.len()),
+                times.is_empty(),
+            ),
+        }
+    }
+    let _ = writeln!(r.md);
+}
+
+/// Sway (coverage stays honest) and a turn (moving, no converged fix across it).
+fn sway_and_turn(r: &mut Report, runs: usize) {
+    let lat = 50.45;
+    let _ = writeln!(
+        r.md,
+        "## Sway and turns\n\nSway: ±{}° of quasi-static tilt at {}–{} Hz about horizontal axes (wind on a parked \
+         vehicle), white-noise IMU, T = 300 s.\n\n| grade | runs | compensated | RMS ° | mean σ ° | bound ° | 2σ coverage |\n|---|---|---|---|---|---|---|",
+        Sway::WIND.amplitude_deg,
+        Sway::WIND.min_hz,
+        Sway::WIND.max_hz
+    );
+    for grade in [Grade::Navigation, Grade::Tactical] {
+        let n = if grade == Grade::Navigation {
+            runs
+        } else {
+            runs / 4
+        };
+        let res: Vec<(f64, f64, bool)> = par_map(n, |i| {
+            let seed = 50_000 + i as u64;
+            let (ro, pi, he) = attitude(seed);
+            let mut sc = Scenario::still(lat, ro, pi, he);
+            sc.sway = Some(Sway::WIND);
+            let mut last = (0.0, 0.0, false);
+            session(
+                ImuSpec::white_only(grade),
+                sc,
+                seed,
+                config(grade, false),
+                300.0,
+                |_, e| {
+                    if let (Some(l), Some(s)) = (e.lat_deg, e.sigma_deg) {
+                        last = (l - lat, s, e.sway);
+                    }
+                },
+            );
+            last
+        });
+        let cover = res.iter().filter(|x| x.0.abs() <= 2.0 * x.1).count() as f64 / n as f64;
+        let comp = res.iter().filter(|x| x.2).count();
+        let _ = writeln!(
+            r.md,
+            "| {} | {n} | {comp} | {:.4} | {:.4} | {:.4} | {:.1} % |",
+            grade.as_str(),
+            rms(&res.iter().map(|x| x.0).collect::<Vec<_>>()),
+            mean(&res.iter().map(|x| x.1).collect::<Vec<_>>()),
+            bound_deg(grade, 300.0, lat),
+            100.0 * cover
+        );
+        r.check(
+            format!("sway, {}: 2σ coverage 93–97 % ({n} runs)", grade.as_str()),
+            format!("{:.1} %", 100.0 * cover),
+            (0.93..=0.97).contains(&cover),
+        );
+    }
+
+    // A 30° turn in the middle of a 300 s window.
+    let n = runs / 10;
+    let (turn_at, turn_s) = (150.0, 5.0);
+    let res: Vec<(bool, f64, usize)> = par_map(n, |i| {
+        let seed = 60_000 + i as u64;
+        let (ro, pi, he) = attitude(seed);
+        let mut sc = Scenario::still(lat, ro, pi, he);
+        sc.turns.push(Turn {
+            start_s: turn_at,
+            duration_s: turn_s,
+            delta_deg: 30.0,
+        });
+        let mut moving = false;
+        // The longest window behind a converged fix after the turn began, less the time since
+        // the turn ended: positive would mean data from before the turn.
+        let mut worst_mix = f64::NEG_INFINITY;
+        let mut converged_during = 0;
+        let cfg = EstimatorConfig {
+            window_s: 300.0,
+            ..config(Grade::Navigation, true)
+        };
+        session(
+            ImuSpec::grade(Grade::Navigation),
+            sc,
+            seed,
+            cfg,
+            400.0,
+            |t, e| {
+                moving |= e.status == Status::Moving;
+                if t > turn_at && e.status == Status::Converged {
+                    if t < turn_at + turn_s {
+                        converged_during += 1;
+                    }
+                    worst_mix = worst_mix.max(e.window_s - (t - (turn_at + turn_s)));
+                }
+            },
+        );
+        (moving, worst_mix, converged_during)
+    });
+    let all_moving = res.iter().all(|x| x.0);
+    let worst = res.iter().map(|x| x.1).fold(f64::NEG_INFINITY, f64::max);
+    let during: usize = res.iter().map(|x| x.2).sum();
+    let _ = writeln!(
+        r.md,
+        "\nTurn: 30° about the vertical at {turn_at} s over {turn_s} s in a 300 s window, {n} runs: `moving` reported in \
+         {} runs; converged fixes during the turn: {during}; the oldest data behind any converged fix after the turn is \
+         {:.1} s after the turn ended (negative: none from before it).\n",
+        res.iter().filter(|x| x.0).count(),
+        -worst
+    );
+    r.check(
+        "turn: moving reported in every run",
+        format!("{}/{n}", res.iter().filter(|x| x.0).count()),
+        all_moving,
+    );
+    r.check(
+        "turn: no converged fix mixes data from before and after it",
+        format!("margin {:.1} s", -worst),
+        worst <= 0.0 && during == 0,
+    );
+}
+
+/// A log–log plot of (T, RMS, mean σ, bound) per grade.
+fn plot_loglog(
+    file: &str,
+    caption: &str,
+    xdesc: &str,
+    ydesc: &str,
+    series: &[(Grade, usize, Vec<(f64, f64, f64, f64)>)],
+) {
+    let path = Path::new(OUT).join(file);
+    let root = BitMapBackend::new(&path, (900, 600)).into_drawing_area();
+    root.fill(&WHITE).unwrap();
+    let all = series
+        .iter()
+        .flat_map(|s| s.2.iter().flat_map(|p| [p.1, p.2, p.3]));
+    let (lo, hi) = all.fold((f64::INFINITY, 0.0f64), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    });
+    let mut chart = ChartBuilder::on(&root)
+        .caption(caption, ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(
+            (20f64..800f64).log_scale(),
+            (lo / 1.5..hi * 1.5).log_scale(),
+        )
+        .unwrap();
+    chart
+        .configure_mesh()
+        .x_desc(xdesc)
+        .y_desc(ydesc)
+        .label_style(("sans-serif", 15))
+        .draw()
+        .unwrap();
+    for (grade, i, pts) in series {
+        let c = COLORS[*i];
+        chart
+            .draw_series(LineSeries::new(
+                pts.iter().map(|p| (p.0, p.3)),
+                c.stroke_width(2),
+            ))
+            .unwrap()
+            .label(grade.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        chart
+            .draw_series(pts.iter().map(|p| Circle::new((p.0, p.1), 4, c.filled())))
+            .unwrap();
+        chart
+            .draw_series(DashedLineSeries::new(
+                pts.iter().map(|p| (p.0, p.2)),
+                6,
+                4,
+                c.stroke_width(1),
+            ))
+            .unwrap();
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE)
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw()
+        .unwrap();
+    root.present().unwrap();
+}
