@@ -332,3 +332,79 @@ fn simulate_is_reproducible_and_writes_candump() {
         "two FD frames a sample at the DBC's 200 Hz"
     );
 }
+
+#[test]
+fn simulate_writes_to_a_pty_and_to_stdout() {
+    use bytes::BytesMut;
+    use gyrolat::frame::{Record, SerialCodec, SerialProtocol, kvh::KvhSettings};
+    use std::io::Read;
+    use tokio_util::codec::Decoder;
+    let decode = |bytes: &[u8]| {
+        let settings = KvhSettings {
+            rate_hz: 100.0,
+            ..KvhSettings::default()
+        };
+        let mut codec = SerialCodec::new(&SerialProtocol::Kvh1750(settings));
+        let mut buf = BytesMut::from(bytes);
+        let mut n = 0;
+        while let Some(r) = codec.decode_eof(&mut buf).unwrap() {
+            assert!(matches!(r, Record::Sample(_)));
+            n += 1;
+        }
+        (n, codec.counts())
+    };
+    // To a pty, at real pace: the tool opens the tty (raw, at the baud) and writes to it.
+    let dir = tempfile::tempdir().unwrap();
+    let link = dir.path().join("tty");
+    let mut pty = common::Pty::open(&link);
+    let t = Instant::now();
+    let child = Command::new(GYROLAT)
+        .args([
+            "simulate",
+            "--protocol",
+            "kvh1750",
+            "--rate",
+            "100",
+            "--duration",
+            "2",
+            "--speed",
+            "2",
+            "--out",
+        ])
+        .arg(&link)
+        .spawn()
+        .unwrap();
+    let mut bytes = Vec::new();
+    let mut chunk = [0u8; 4096];
+    while bytes.len() < 200 * 36 {
+        let n = pty.master.read(&mut chunk).unwrap();
+        bytes.extend_from_slice(&chunk[..n]);
+    }
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success());
+    assert!(
+        t.elapsed() >= Duration::from_millis(900),
+        "not paced: {:?}",
+        t.elapsed()
+    );
+    let (n, counts) = decode(&bytes);
+    assert_eq!((n, counts.bad(), counts.dropped), (200, 0, 0));
+    // To stdout, as fast as possible.
+    let out = Command::new(GYROLAT)
+        .args([
+            "simulate",
+            "--protocol",
+            "kvh1750",
+            "--rate",
+            "100",
+            "--duration",
+            "3",
+            "--out",
+            "-",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let (n, counts) = decode(&out.stdout);
+    assert_eq!((n, counts.bad()), (300, 0));
+}
