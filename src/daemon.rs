@@ -180,9 +180,8 @@ impl Core {
         stale_check.set_missed_tick_behavior(MissedTickBehavior::Skip);
         let watchdog_every = self.notifier.watchdog_interval();
         let mut watchdog = interval(watchdog_every.unwrap_or(Duration::from_secs(3600)));
-        let summary_every = self.config.summary;
-        let mut summary = interval(summary_every.unwrap_or(Duration::from_secs(3600)));
-        summary.tick().await;
+        let mut summary_every = self.config.summary;
+        let mut summary = interval_after(summary_every);
         loop {
             tokio::select! {
                 _ = shutdown.cancelled() => return,
@@ -210,6 +209,8 @@ impl Core {
                     self.reload(hooks);
                     publish = interval(self.config.publish.interval);
                     publish.set_missed_tick_behavior(MissedTickBehavior::Delay);
+                    summary_every = self.config.summary;
+                    summary = interval_after(summary_every);
                 }
             }
         }
@@ -359,6 +360,15 @@ impl Core {
         }
         self.notifier.ready(&self.status_line());
     }
+}
+
+/// An interval whose first tick is one period from now (an hour when there is none: the
+/// branch using it is disabled then).
+fn interval_after(period: Option<Duration>) -> tokio::time::Interval {
+    let period = period.unwrap_or(Duration::from_secs(3600));
+    let mut i = tokio::time::interval_at(Instant::now() + period, period);
+    i.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    i
 }
 
 /// Whether a reload must restart the source: the raw settings are compared by the caller; this

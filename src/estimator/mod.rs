@@ -245,6 +245,11 @@ pub struct Estimate {
     pub pitch_deg: Option<f64>,
     /// True heading of the body x-axis, degrees, 0…360; `None` at a pole.
     pub heading_deg: Option<f64>,
+    /// 1-σ of roll and pitch, degrees: the accelerometers' horizontal noise over g.
+    pub tilt_sigma_deg: Option<f64>,
+    /// 1-σ of the heading, degrees: the east gyro noise (and bias floor) over the horizontal
+    /// Earth rate `Ω cos φ`, so poor near the poles (physics §9).
+    pub heading_sigma_deg: Option<f64>,
     /// The window sways (wind on a parked vehicle) and the estimate is sway-compensated.
     pub sway: bool,
 }
@@ -265,6 +270,8 @@ impl Estimate {
         roll_deg: None,
         pitch_deg: None,
         heading_deg: None,
+        tilt_sigma_deg: None,
+        heading_sigma_deg: None,
         sway: false,
     };
 }
@@ -566,6 +573,16 @@ impl Estimator {
         e.roll_deg = Some(att.roll.to_degrees());
         e.pitch_deg = Some(att.pitch.to_degrees());
         e.heading_deg = att.heading.map(f64::to_degrees);
+        // Physics §9: heading error ≈ δω_east / (Ω cos φ); tilt error ≈ δf_horizontal / g.
+        let east = sol.north.cross(&sol.up);
+        let var_east = (east.transpose() * cov.fixed_view::<3, 3>(0, 0) * east)[(0, 0)].max(0.0);
+        let var_north_f =
+            (sol.north.transpose() * cov.fixed_view::<3, 3>(3, 3) * sol.north)[(0, 0)].max(0.0);
+        let var_east_f = (east.transpose() * cov.fixed_view::<3, 3>(3, 3) * east)[(0, 0)].max(0.0);
+        e.tilt_sigma_deg = Some((var_north_f.max(var_east_f).sqrt() / sol.gravity).to_degrees());
+        e.heading_sigma_deg = att.heading.map(|_| {
+            ((var_east + c.gyro_bias_instability.powi(2)).sqrt() / sol.horizontal_rate).to_degrees()
+        });
         e.eta_s = eta(t, white_var, floor, c);
         self.solved = e;
     }

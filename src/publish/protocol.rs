@@ -106,6 +106,10 @@ pub struct Latitude {
     pub pitch_deg: Option<f64>,
     /// True heading of the IMU's x-axis, degrees; an addition.
     pub heading_deg: Option<f64>,
+    /// 1-σ of roll and pitch, degrees; an addition.
+    pub tilt_sigma_deg: Option<f64>,
+    /// 1-σ of the heading, degrees (large near the poles); an addition.
+    pub heading_sigma_deg: Option<f64>,
     /// The base sways (wind) and the estimate is sway-compensated; an addition.
     #[serde(default)]
     pub sway: bool,
@@ -137,6 +141,8 @@ impl Latitude {
             roll_deg: e.roll_deg,
             pitch_deg: e.pitch_deg,
             heading_deg: e.heading_deg,
+            tilt_sigma_deg: e.tilt_sigma_deg,
+            heading_sigma_deg: e.heading_sigma_deg,
             sway: e.sway,
         }
     }
