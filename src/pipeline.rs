@@ -1,4 +1,6 @@
-//! The pure middle of the daemon: decoded records in, calibrated, averaged, counted. Shared by
+//! The pure middle of the daemon: decoded records in, calibrated, averaged, counted. (The
+//! estimator applies the calibration to its sums, once per sub-block: see
+//! [`Estimator::with_calibration`].) Shared by
 //! `gyrolatd` and `gyrolat replay` so that both compute the same estimate from the same bytes.
 
 use crate::calibration::Calibration;
@@ -8,7 +10,6 @@ use crate::frame::{FrameCounts, Record};
 /// Calibration, estimator and frame counts.
 #[derive(Clone, Debug)]
 pub struct Pipeline {
-    calibration: Calibration,
     estimator: Estimator,
     /// Counts of decoders that have finished (closed sessions).
     closed: FrameCounts,
@@ -20,8 +21,7 @@ impl Pipeline {
     /// A pipeline with nothing averaged.
     pub fn new(calibration: Calibration, estimator: EstimatorConfig) -> Self {
         Pipeline {
-            calibration,
-            estimator: Estimator::new(estimator),
+            estimator: Estimator::new(estimator).with_calibration(calibration),
             closed: FrameCounts::default(),
             current: FrameCounts::default(),
         }
@@ -31,11 +31,7 @@ impl Pipeline {
     pub fn feed(&mut self, records: &[Record]) {
         for r in records {
             match r {
-                Record::Sample(s) => {
-                    let mut s = *s;
-                    self.calibration.apply(&mut s);
-                    self.estimator.push(&s);
-                }
+                Record::Sample(s) => self.estimator.push(s),
                 Record::Bit(b) => self.estimator.push_bit(b.ok),
             }
         }
@@ -77,8 +73,7 @@ impl Pipeline {
 
     /// New calibration and estimator settings; averaging restarts. Counts are kept.
     pub fn reconfigure(&mut self, calibration: Calibration, estimator: EstimatorConfig) {
-        self.calibration = calibration;
-        self.estimator = Estimator::new(estimator);
+        self.estimator = Estimator::new(estimator).with_calibration(calibration);
     }
 
     /// The estimator.

@@ -11,6 +11,7 @@ pub mod motion;
 pub mod sway;
 pub mod window;
 
+use crate::calibration::Calibration;
 use crate::physics::{self, Solution};
 use crate::sample::Sample;
 use motion::{MotionConfig, MotionDetector, SUB_BLOCK_S};
@@ -290,7 +291,9 @@ enum Phase {
 #[derive(Clone, Debug)]
 pub struct Estimator {
     config: EstimatorConfig,
-    /// Sub-block being filled.
+    /// Applied to each sub-block's sums (calibration is linear), not to each sample.
+    calibration: Calibration,
+    /// Sub-block being filled, uncalibrated.
     sub: Accum,
     sub_close: f64,
     /// Block being filled from sub-blocks.
@@ -331,6 +334,7 @@ impl Estimator {
             0
         };
         Estimator {
+            calibration: Calibration::IDENTITY,
             sub: Accum::default(),
             sub_close: close(sub_s),
             block: Accum::default(),
@@ -359,12 +363,18 @@ impl Estimator {
         }
     }
 
+    /// The same estimator, taking decoded samples and applying `calibration` (physics §6).
+    pub fn with_calibration(mut self, calibration: Calibration) -> Self {
+        self.calibration = calibration;
+        self
+    }
+
     /// The settings.
     pub fn config(&self) -> &EstimatorConfig {
         &self.config
     }
 
-    /// Adds one calibrated sample.
+    /// Adds one decoded sample (calibrated here, in the sums: see [`Estimator::with_calibration`]).
     #[inline]
     pub fn push(&mut self, s: &Sample) {
         // One sum tests all six for NaN and infinity; a sample that would poison the window is
@@ -452,7 +462,7 @@ impl Estimator {
     }
 
     fn close_sub(&mut self) {
-        let sub = std::mem::take(&mut self.sub);
+        let sub = std::mem::take(&mut self.sub).calibrated(&self.calibration);
         if self.motion.check(&sub, &self.earth_rate_body) {
             self.drop_window();
             self.phase = Phase::Settling { still_s: 0.0 };

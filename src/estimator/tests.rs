@@ -434,3 +434,44 @@ fn sway_is_compensated_and_sigma_stays_honest() {
     assert!(rms < 1.6 * bound, "rms {rms} bound {bound}");
     assert!((0.90..=0.99).contains(&coverage), "coverage {coverage}");
 }
+
+#[test]
+fn calibration_in_the_sums_equals_calibrating_each_sample() {
+    use crate::calibration::Calibration;
+    let cal = Calibration::from_config(
+        [0.3, -0.2, 0.1],
+        [
+            [1.001, 0.0002, -0.0001],
+            [0.0, 0.999, 0.0003],
+            [0.0001, 0.0, 1.002],
+        ],
+        [0.01, -0.02, 0.005],
+        [
+            [0.998, 0.0, 0.0004],
+            [0.0002, 1.003, 0.0],
+            [0.0, -0.0003, 1.0],
+        ],
+    );
+    let sim = Simulator::new(
+        ImuSpec::grade(Grade::Tactical),
+        Scenario::still(41.0, 2.0, 3.0, 50.0),
+        100.0,
+        4,
+    );
+    let samples: Vec<_> = sim.take(20_000).collect();
+    let mut in_sums = Estimator::new(config()).with_calibration(cal);
+    let mut each = Estimator::new(config());
+    for s in &samples {
+        in_sums.push(s);
+        let mut c = *s;
+        cal.apply(&mut c);
+        each.push(&c);
+    }
+    let (a, b) = (in_sums.estimate(), each.estimate());
+    assert!(
+        (a.lat_deg.unwrap() - b.lat_deg.unwrap()).abs() < 1e-9,
+        "{a:?}\n{b:?}"
+    );
+    assert!((a.sigma_deg.unwrap() / b.sigma_deg.unwrap() - 1.0).abs() < 1e-6);
+    assert_eq!(a.samples, b.samples);
+}

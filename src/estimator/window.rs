@@ -27,7 +27,10 @@ pub struct Accum {
     /// the run, `inner / weight`, places the run's mean accelerometer direction in time.
     pub inner: Vector3<f64>,
     /// `∫ ω × α dt`, rad: the coning integral, which takes the part of a horizontal sway that
-    /// leaks into a fixed vertical axis out of the noise estimate.
+    /// leaks into a fixed vertical axis out of the noise estimate. Summed at the resolution of
+    /// the runs merged into this one (sub-blocks of 0.1 s), not per sample: within 0.1 s a
+    /// sway's coning is a few percent of a navigation gyro's noise, and the per-sample cross
+    /// product would be the costliest part of the hot path.
     pub coning: Vector3<f64>,
 }
 
@@ -37,9 +40,7 @@ impl Accum {
     pub fn add(&mut self, dt: f64, gyro: &Vector3<f64>, accel: &Vector3<f64>) {
         let turn = gyro * dt;
         // α at the middle of the sample interval.
-        let mid = self.gyro + turn * 0.5;
-        self.inner += mid * dt;
-        self.coning += gyro.cross(&mid) * dt;
+        self.inner += (self.gyro + turn * 0.5) * dt;
         self.weight += dt;
         self.gyro += turn;
         self.accel += accel * dt;
@@ -72,6 +73,22 @@ impl Accum {
             self.accel / self.weight
         } else {
             Vector3::zeros()
+        }
+    }
+
+    /// These sums with a calibration applied. Calibration is linear (`M (x − b)`), so it can be
+    /// applied to the sums of a run instead of to each sample: once per sub-block instead of a
+    /// thousand times. The coning integral is not carried over (a sub-block has none).
+    pub fn calibrated(&self, cal: &crate::calibration::Calibration) -> Accum {
+        let w = self.weight;
+        Accum {
+            weight: w,
+            gyro: cal.gyro_matrix * (self.gyro - cal.gyro_bias * w),
+            accel: cal.accel_matrix * (self.accel - cal.accel_bias * w),
+            samples: self.samples,
+            // ∫ M (α − b t) dt = M (∫ α dt − b w² / 2).
+            inner: cal.gyro_matrix * (self.inner - cal.gyro_bias * (w * w / 2.0)),
+            coning: Vector3::zeros(),
         }
     }
 
@@ -326,7 +343,7 @@ mod tests {
 
     #[test]
     fn merged_runs_keep_the_turn_integrals() {
-        // Samples added one by one, or in two runs merged, give the same α and coning sums.
+        // Samples added one by one, or in two runs merged, give the same α sums.
         let rate = |i: usize| {
             Vector3::new(
                 (i as f64 * 0.3).sin(),
@@ -344,10 +361,13 @@ mod tests {
                 b.add(0.01, &rate(i), &Vector3::z())
             }
         }
+        let b_gyro = b.gyro;
+        let a_gyro = a.gyro;
         a.merge(&b);
         assert!((a.inner - whole.inner).norm() < 1e-15);
-        assert!((a.coning - whole.coning).norm() < 1e-15);
         assert!((a.gyro - whole.gyro).norm() < 1e-15);
+        // The coning of a merge: the later run turning on top of the earlier one's α.
+        assert!((a.coning - b_gyro.cross(&a_gyro)).norm() < 1e-15);
     }
 
     #[test]
