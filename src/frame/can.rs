@@ -210,7 +210,10 @@ mod tests {
         assert_eq!((r.len(), r.data()), (4, &[][..]));
         assert!(CanFrame::new_remote(1, false, 9, 0.0).is_err());
         let f = CanFrame::new(0x123, false, &[0xDE, 0xAD], 1.5).unwrap();
-        assert_eq!((f.id(), f.is_extended(), f.data(), f.time_s()), (0x123, false, &[0xDE, 0xAD][..], 1.5));
+        assert_eq!(
+            (f.id(), f.is_extended(), f.data(), f.time_s()),
+            (0x123, false, &[0xDE, 0xAD][..], 1.5)
+        );
         assert_eq!(f.with_time(2.0).time_s(), 2.0);
     }
 }

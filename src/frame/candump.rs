@@ -21,8 +21,8 @@ use std::io;
 use bytes::{Buf, BytesMut};
 use tokio_util::codec::Decoder;
 
-pub use super::can::{CAN_MAX_LEN, CanFrame, CanFrameError, CanKind};
 use super::FrameCounts;
+pub use super::can::{CAN_MAX_LEN, CanFrame, CanFrameError, CanKind};
 
 /// The longest line accepted, bytes, without its newline. The longest real line (a 64-byte
 /// CAN FD frame, a 9-digit timestamp, a 15-character interface name, a direction) is about 180.
@@ -294,10 +294,7 @@ impl Decoder for CandumpCodec {
                     }
                 }
             }
-            let newline = buf
-                .iter()
-                .take(MAX_LINE_LEN + 1)
-                .position(|&b| b == b'\n');
+            let newline = buf.iter().take(MAX_LINE_LEN + 1).position(|&b| b == b'\n');
             match newline {
                 Some(i) => {
                     let frame = self.line(&buf[..i], i + 1);
@@ -343,12 +340,19 @@ mod tests {
 
     #[test]
     fn parses_every_form() {
-        let f = parse_line("(1436509052.249713) can0 123#DEADBEEF").unwrap().unwrap();
-        assert_eq!((f.id(), f.is_extended(), f.kind()), (0x123, false, CanKind::Data));
+        let f = parse_line("(1436509052.249713) can0 123#DEADBEEF")
+            .unwrap()
+            .unwrap();
+        assert_eq!(
+            (f.id(), f.is_extended(), f.kind()),
+            (0x123, false, CanKind::Data)
+        );
         assert_eq!(f.data(), &[0xDE, 0xAD, 0xBE, 0xEF]);
         assert!((f.time_s() - 1_436_509_052.249_713).abs() < 1e-6);
 
-        let f = parse_line("(1.000000001) vcan0 1FFFFFFF#0102").unwrap().unwrap();
+        let f = parse_line("(1.000000001) vcan0 1FFFFFFF#0102")
+            .unwrap()
+            .unwrap();
         assert_eq!((f.id(), f.is_extended()), (0x1FFF_FFFF, true));
         assert!((f.time_s() - 1.000_000_001).abs() < 1e-12);
 
@@ -360,17 +364,25 @@ mod tests {
         let f = parse_line("(1.000000) can1 110#R4").unwrap().unwrap();
         assert_eq!((f.kind(), f.len(), f.data()), (CanKind::Remote, 4, &[][..]));
 
-        let f = parse_line("(1.000000) can0 120##500112233445566778899AABB").unwrap().unwrap();
+        let f = parse_line("(1.000000) can0 120##500112233445566778899AABB")
+            .unwrap()
+            .unwrap();
         assert_eq!(f.kind(), CanKind::Fd { flags: 5 });
         assert_eq!(f.len(), 12);
         assert_eq!(f.data()[11], 0xBB);
 
-        let f = parse_line("(1.000000) can0 20000004#000C000000000000").unwrap().unwrap();
+        let f = parse_line("(1.000000) can0 20000004#000C000000000000")
+            .unwrap()
+            .unwrap();
         assert_eq!((f.kind(), f.id()), (CanKind::Error, 4));
 
-        let f = parse_line("(1.000000) can0 123#11.22.33 T").unwrap().unwrap();
+        let f = parse_line("(1.000000) can0 123#11.22.33 T")
+            .unwrap()
+            .unwrap();
         assert_eq!(f.data(), &[0x11, 0x22, 0x33]);
-        let f = parse_line("(1.000000) can0 123#1122334455667788_E\r").unwrap().unwrap();
+        let f = parse_line("(1.000000) can0 123#1122334455667788_E\r")
+            .unwrap()
+            .unwrap();
         assert_eq!(f.len(), 8);
 
         assert_eq!(parse_line("# a comment"), Ok(None));
@@ -380,20 +392,20 @@ mod tests {
     #[test]
     fn rejects_malformed_lines() {
         for bad in [
-            "(1.00000) can0 123#00",          // 5 fractional digits
-            "(1.000000 can0 123#00",          // no ')'
-            "(1.000000) can0",                // no frame
-            "(1.000000) can0 123#00 X",       // bad direction
-            "(1.000000) can0 123#00 R extra", // extra field
-            "(1.000000) can0 1234#00",        // 4-digit id
-            "(1.000000) can0 800#00",         // 11-bit overflow
-            "(1.000000) can0 12G#00",         // not hex
-            "(1.000000) can0 123#0",          // odd digits
-            "(1.000000) can0 123#112233445566778899", // 9 bytes classical
+            "(1.00000) can0 123#00",                       // 5 fractional digits
+            "(1.000000 can0 123#00",                       // no ')'
+            "(1.000000) can0",                             // no frame
+            "(1.000000) can0 123#00 X",                    // bad direction
+            "(1.000000) can0 123#00 R extra",              // extra field
+            "(1.000000) can0 1234#00",                     // 4-digit id
+            "(1.000000) can0 800#00",                      // 11-bit overflow
+            "(1.000000) can0 12G#00",                      // not hex
+            "(1.000000) can0 123#0",                       // odd digits
+            "(1.000000) can0 123#112233445566778899",      // 9 bytes classical
             "(1.000000) can0 123##5001122334455667788990", // 10 bytes is not an FD length
-            "(1.000000) can0 123##",          // no flags
-            "(1.000000) can0 123#R9",         // remote DLC 9
-            "(1.000000) can0 123#1122_E",     // raw DLC on a short frame... is payload ok?
+            "(1.000000) can0 123##",                       // no flags
+            "(1.000000) can0 123#R9",                      // remote DLC 9
+            "(1.000000) can0 123#1122_E", // raw DLC on a short frame... is payload ok?
             "(1.000000) can0 123#11223344556677_8",
             "(1.000000) averyveryverylongname 123#00",
             "(-1.000000) can0 123#00",
@@ -401,7 +413,10 @@ mod tests {
             assert!(parse_line(bad).is_err(), "{bad}");
         }
         let long = format!("(1.000000) can0 123#{}", "0".repeat(300));
-        assert!(matches!(parse_line(&long), Err(CandumpError::TooLong { .. })));
+        assert!(matches!(
+            parse_line(&long),
+            Err(CandumpError::TooLong { .. })
+        ));
     }
 
     #[test]
@@ -441,9 +456,15 @@ mod tests {
         while let Some(f) = codec.decode_eof(&mut buf).unwrap() {
             frames.push(f);
         }
-        assert_eq!(frames.iter().map(|f| f.id()).collect::<Vec<_>>(), [0x123, 0x124]);
+        assert_eq!(
+            frames.iter().map(|f| f.id()).collect::<Vec<_>>(),
+            [0x123, 0x124]
+        );
         let c = codec.counts();
-        assert_eq!((c.good, c.parse, c.length, c.garbage_bytes), (2, 1, 1, 16 + 1001));
+        assert_eq!(
+            (c.good, c.parse, c.length, c.garbage_bytes),
+            (2, 1, 1, 16 + 1001)
+        );
     }
 
     proptest! {

@@ -66,6 +66,25 @@ impl Counter {
         self.step
     }
 
+    /// [`Counter::observe`] for a counter made with `fixed(bits, 1)`: the same rules, with the
+    /// step-learning branches left out (the KVH hot path).
+    #[inline(always)]
+    pub fn observe_unit(&mut self, value: u64) -> Advance {
+        debug_assert!(!self.learn && self.step == Some(1));
+        let value = value & self.mask;
+        let Some(last) = self.last.replace(value) else {
+            self.ticks = value;
+            return Advance { missing: 0 };
+        };
+        let diff = value.wrapping_sub(last) & self.mask;
+        if diff == 0 || diff > self.mask.div_ceil(2) {
+            self.ticks = self.ticks.saturating_add(1);
+            return Advance { missing: 0 };
+        }
+        self.ticks = self.ticks.saturating_add(diff);
+        Advance { missing: diff - 1 }
+    }
+
     /// Takes the next counter value (reduced modulo the modulus).
     #[inline]
     pub fn observe(&mut self, value: u64) -> Advance {
@@ -113,6 +132,21 @@ mod tests {
         assert_eq!(c.observe(126).missing, 0);
         assert_eq!(c.observe(1).missing, 2); // 127 and 0 lost
         assert_eq!(c.ticks(), 129);
+    }
+
+    #[test]
+    fn observe_unit_agrees_with_observe() {
+        let (mut a, mut b) = (Counter::fixed(7, 1), Counter::fixed(7, 1));
+        let mut x = 12345u64;
+        for _ in 0..10_000 {
+            // A random walk with repeats, gaps and steps back.
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let v = (x >> 33) % 128;
+            assert_eq!(a.observe(v), b.observe_unit(v));
+            assert_eq!(a.ticks(), b.ticks());
+        }
     }
 
     #[test]

@@ -154,7 +154,9 @@ pub enum DbcError {
         expected: &'static [&'static str],
     },
     /// The three axes of a triad are not in one message.
-    #[error("{key}: in message {found:?}, but {first_key} is in {first:?}; a triad must be in one message")]
+    #[error(
+        "{key}: in message {found:?}, but {first_key} is in {first:?}; a triad must be in one message"
+    )]
     Split {
         /// The config key that strays.
         key: &'static str,
@@ -194,7 +196,9 @@ pub enum DbcError {
         message: String,
     },
     /// The gyro and accelerometer messages have different cycle times.
-    #[error("{CYCLE_TIME_ATTRIBUTE} differs: {gyro_ms} ms for the gyro message, {accel_ms} ms for the accelerometer one")]
+    #[error(
+        "{CYCLE_TIME_ATTRIBUTE} differs: {gyro_ms} ms for the gyro message, {accel_ms} ms for the accelerometer one"
+    )]
     CycleTime {
         /// Gyro message cycle time, ms.
         gyro_ms: f64,
@@ -280,7 +284,10 @@ impl Field {
             return Err(layout(format!("size {size} is not 1 to 64 bits")));
         }
         if sig.start_bit >= 512 {
-            return Err(layout(format!("start bit {} is past 64 bytes", sig.start_bit)));
+            return Err(layout(format!(
+                "start bit {} is past 64 bytes",
+                sig.start_bit
+            )));
         }
         let kind = match dbc.extended_value_type_for_signal(msg.id, &sig.name) {
             Some(SignalExtendedValueType::IEEEfloat32Bit) => Kind::F32,
@@ -475,11 +482,7 @@ fn split_name(key: &'static str, value: &str) -> Result<(String, String), DbcErr
     }
 }
 
-fn find_message<'a>(
-    dbc: &'a Dbc,
-    key: &'static str,
-    name: &str,
-) -> Result<&'a Message, DbcError> {
+fn find_message<'a>(dbc: &'a Dbc, key: &'static str, name: &str) -> Result<&'a Message, DbcError> {
     dbc.messages
         .iter()
         .find(|m| m.name == name)
@@ -535,23 +538,24 @@ impl DbcMapping {
             let message = find_message(&dbc, key, &m)?;
             Ok((message, find_signal(key, message, &sig)?))
         };
-        let triad = |keys: [(&'static str, &String); 3]| -> Result<(&Message, [&Signal; 3]), DbcError> {
-            let [x, y, z] = keys.map(|(key, value)| resolve(key, value));
-            let (xm, xs) = x?;
-            let (ym, ys) = y?;
-            let (zm, zs) = z?;
-            for (i, m) in [(1, ym), (2, zm)] {
-                if m.name != xm.name {
-                    return Err(DbcError::Split {
-                        key: keys[i].0,
-                        found: m.name.clone(),
-                        first_key: keys[0].0,
-                        first: xm.name.clone(),
-                    });
+        let triad =
+            |keys: [(&'static str, &String); 3]| -> Result<(&Message, [&Signal; 3]), DbcError> {
+                let [x, y, z] = keys.map(|(key, value)| resolve(key, value));
+                let (xm, xs) = x?;
+                let (ym, ys) = y?;
+                let (zm, zs) = z?;
+                for (i, m) in [(1, ym), (2, zm)] {
+                    if m.name != xm.name {
+                        return Err(DbcError::Split {
+                            key: keys[i].0,
+                            found: m.name.clone(),
+                            first_key: keys[0].0,
+                            first: xm.name.clone(),
+                        });
+                    }
                 }
-            }
-            Ok((xm, [xs, ys, zs]))
-        };
+                Ok((xm, [xs, ys, zs]))
+            };
         let (gm, gs) = triad([
             ("gyro_x", &signals.gyro_x),
             ("gyro_y", &signals.gyro_y),
@@ -705,7 +709,13 @@ impl DbcMapping {
             let frame = if msg.size <= 8 {
                 CanFrame::new(msg.id, msg.extended, &data[..len], sample.time_s)
             } else {
-                CanFrame::new_fd(msg.id, msg.extended, ENCODE_FD_FLAGS, &data[..len], sample.time_s)
+                CanFrame::new_fd(
+                    msg.id,
+                    msg.extended,
+                    ENCODE_FD_FLAGS,
+                    &data[..len],
+                    sample.time_s,
+                )
             };
             // The mapping was checked: the id fits its format and the length is a valid one.
             if let Ok(f) = frame {
@@ -1014,8 +1024,13 @@ SIG_VALTYPE_ 512 F : 1;
     /// GX = 1000 → 1 °/s, GY = −500 → −0.5 °/s, GZ = 32000 − 32000 → 0, counter 5;
     /// AX = AY = 0.0, AZ = 1.0 g (float), counter 5; accelerometer on extended id 0x100.
     fn hand_frames(t: f64) -> (CanFrame, CanFrame) {
-        let g = CanFrame::new(0x100, false, &[0xE8, 0x03, 0xFE, 0x0C, 0x00, 0x7D, 0x05, 0x00], t)
-            .unwrap();
+        let g = CanFrame::new(
+            0x100,
+            false,
+            &[0xE8, 0x03, 0xFE, 0x0C, 0x00, 0x7D, 0x05, 0x00],
+            t,
+        )
+        .unwrap();
         let mut a = [0u8; 16];
         a[8..12].copy_from_slice(&1.0f32.to_le_bytes());
         a[12] = 0x05;
@@ -1057,7 +1072,12 @@ SIG_VALTYPE_ 512 F : 1;
         let mut d = DbcDecoder::from_mapping(map.clone());
         let mut n = 0;
         for c in 0..40u64 {
-            let s = Sample::new(0.0, 0.01, Vector3::new(0.01, 0.0, 0.0), Vector3::new(0.0, 0.0, 9.8));
+            let s = Sample::new(
+                0.0,
+                0.01,
+                Vector3::new(0.01, 0.0, 0.0),
+                Vector3::new(0.0, 0.0, 9.8),
+            );
             let frames = map.encode(&s, c);
             assert_eq!(frames.len(), 2);
             // Sample 5 loses its accelerometer, 9 its gyro, 20 and 21 both.
@@ -1079,7 +1099,12 @@ SIG_VALTYPE_ 512 F : 1;
         let mut out = Vec::new();
         for k in 0..20u32 {
             let t = f64::from(k) * 0.01;
-            let s = Sample::new(t, 0.01, Vector3::new(f64::from(k) * 1e-3, 0.0, 0.0), Vector3::new(0.0, 0.0, 9.8));
+            let s = Sample::new(
+                t,
+                0.01,
+                Vector3::new(f64::from(k) * 1e-3, 0.0, 0.0),
+                Vector3::new(0.0, 0.0, 9.8),
+            );
             for (i, f) in map.encode(&s, 0).into_iter().enumerate() {
                 if (k == 3 && i == 0) || (k == 7 && i == 1) {
                     continue;
@@ -1116,26 +1141,47 @@ SIG_VALTYPE_ 512 F : 1;
             Err(DbcError::NoMessage { key: "gyro_y", .. })
         ));
         s.gyro_y = "GY".into();
-        assert!(matches!(DbcMapping::new(TEST_DBC, &s, None), Err(DbcError::Name { key: "gyro_y", .. })));
+        assert!(matches!(
+            DbcMapping::new(TEST_DBC, &s, None),
+            Err(DbcError::Name { key: "gyro_y", .. })
+        ));
         s.gyro_y = "OTHER.F".into();
-        assert!(matches!(DbcMapping::new(TEST_DBC, &s, None), Err(DbcError::Split { key: "gyro_y", .. })));
+        assert!(matches!(
+            DbcMapping::new(TEST_DBC, &s, None),
+            Err(DbcError::Split { key: "gyro_y", .. })
+        ));
         let mut s = test_signals(false);
         s.gyro_x = "OTHER.BAD".into();
         s.gyro_y = "OTHER.BAD".into();
         s.gyro_z = "OTHER.BAD".into();
         let e = DbcMapping::new(TEST_DBC, &s, Some(100.0)).unwrap_err();
-        assert!(e.to_string().contains("gyro_x") && e.to_string().contains("furlong"), "{e}");
+        assert!(
+            e.to_string().contains("gyro_x") && e.to_string().contains("furlong"),
+            "{e}"
+        );
         let mut s = test_signals(false);
         s.accel_x = "GYRO.GX".into();
         s.accel_y = "GYRO.GY".into();
         s.accel_z = "GYRO.GZ".into();
-        assert!(matches!(DbcMapping::new(TEST_DBC, &s, None), Err(DbcError::Unit { key: "accel_x", .. })));
+        assert!(matches!(
+            DbcMapping::new(TEST_DBC, &s, None),
+            Err(DbcError::Unit { key: "accel_x", .. })
+        ));
         let mut s = test_signals(true);
         s.counter = Some("OTHER.M".into());
-        assert!(matches!(DbcMapping::new(TEST_DBC, &s, None), Err(DbcError::Counter { .. })));
+        assert!(matches!(
+            DbcMapping::new(TEST_DBC, &s, None),
+            Err(DbcError::Counter { .. })
+        ));
         s.counter = Some("GYRO.GX".into());
-        assert!(matches!(DbcMapping::new(TEST_DBC, &s, None), Err(DbcError::NoSignal { key: "counter", .. })));
-        assert!(matches!(DbcMapping::new("BO_ nonsense", &s, None), Err(DbcError::Parse(_))));
+        assert!(matches!(
+            DbcMapping::new(TEST_DBC, &s, None),
+            Err(DbcError::NoSignal { key: "counter", .. })
+        ));
+        assert!(matches!(
+            DbcMapping::new("BO_ nonsense", &s, None),
+            Err(DbcError::Parse(_))
+        ));
     }
 
     #[test]
@@ -1152,11 +1198,20 @@ SIG_VALTYPE_ 512 F : 1;
     #[test]
     fn short_frames_and_non_finite_floats_are_counted() {
         let mut d = DbcDecoder::new(TEST_DBC, &test_signals(false), None).unwrap();
-        assert_eq!(d.push(&CanFrame::new(0x100, false, &[0; 4], 0.0).unwrap()), None);
+        assert_eq!(
+            d.push(&CanFrame::new(0x100, false, &[0; 4], 0.0).unwrap()),
+            None
+        );
         let mut a = [0u8; 16];
         a[8..12].copy_from_slice(&f32::NAN.to_le_bytes());
-        assert_eq!(d.push(&CanFrame::new_fd(0x100, true, 5, &a, 0.0).unwrap()), None);
-        assert_eq!(d.push(&CanFrame::new_remote(0x100, false, 8, 0.0).unwrap()), None);
+        assert_eq!(
+            d.push(&CanFrame::new_fd(0x100, true, 5, &a, 0.0).unwrap()),
+            None
+        );
+        assert_eq!(
+            d.push(&CanFrame::new_remote(0x100, false, 8, 0.0).unwrap()),
+            None
+        );
         let c = d.counts();
         assert_eq!((c.length, c.parse, c.good, c.unknown_id), (1, 1, 0, 0));
     }
@@ -1181,11 +1236,20 @@ SIG_VALTYPE_ 512 F : 1;
             assert!(f.factor * f.to_si <= 1e-6, "accelerometer resolution");
         }
         let earth = 7.292_115e-5;
-        let s = Sample::new(0.0, 0.005, Vector3::new(earth, -earth / 2.0, 0.3), Vector3::new(0.01, -0.02, 9.81));
+        let s = Sample::new(
+            0.0,
+            0.005,
+            Vector3::new(earth, -earth / 2.0, 0.3),
+            Vector3::new(0.01, -0.02, 9.81),
+        );
         let mut d = DbcDecoder::from_mapping(map.clone());
         let frames = map.encode(&s, 7);
         assert_eq!(frames.len(), 2);
-        assert!(frames.iter().all(|f| matches!(f.kind(), CanKind::Fd { .. })));
+        assert!(
+            frames
+                .iter()
+                .all(|f| matches!(f.kind(), CanKind::Fd { .. }))
+        );
         let out: Vec<Sample> = frames.iter().filter_map(|f| d.push(f)).collect();
         assert_eq!(out.len(), 1);
         let max_err = 0.01 * DEG / 3600.0;
@@ -1203,7 +1267,10 @@ SIG_VALTYPE_ 512 F : 1;
         assert_eq!(s.gyro_x, "A.B");
         assert_eq!(s.gyro_y, DEFAULT_GYRO_Y);
         assert_eq!(s.counter.as_deref(), Some("A.C"));
-        assert_eq!(toml::from_str::<CanSignals>("").unwrap(), CanSignals::default());
+        assert_eq!(
+            toml::from_str::<CanSignals>("").unwrap(),
+            CanSignals::default()
+        );
         assert!(toml::from_str::<CanSignals>("gyro_w = \"A.B\"").is_err());
     }
 
@@ -1212,11 +1279,20 @@ SIG_VALTYPE_ 512 F : 1;
         (1u32..=64, any::<bool>(), any::<bool>()).prop_flat_map(|(size, motorola, signed)| {
             let starts: Vec<u32> = (0..64)
                 .filter(|&s| {
-                    let last = if motorola { (s / 8) * 8 + (7 - s % 8) + size - 1 } else { s + size - 1 };
+                    let last = if motorola {
+                        (s / 8) * 8 + (7 - s % 8) + size - 1
+                    } else {
+                        s + size - 1
+                    };
                     last < 64
                 })
                 .collect();
-            (proptest::sample::select(starts), Just(size), Just(motorola), Just(signed))
+            (
+                proptest::sample::select(starts),
+                Just(size),
+                Just(motorola),
+                Just(signed),
+            )
         })
     }
 

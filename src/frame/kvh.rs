@@ -86,6 +86,24 @@ pub const BIT_ALL_PASS: u8 = 0x7F;
 /// Temperature written by [`encode`] (the `Sample` carries none), °C.
 pub const ENCODE_TEMPERATURE_C: i16 = 25;
 
+/// The device status of every status byte: bits 0–2 gyro X/Y/Z valid, bits 4–6 accelerometer
+/// X/Y/Z valid (manual table 5-8). A table, because one 12-byte copy is cheaper than six bit
+/// tests on the hot path.
+static STATUS: [DeviceStatus; 256] = {
+    let mut table = [DeviceStatus::OK; 256];
+    let mut i = 0;
+    while i < 256 {
+        let s = i as u8;
+        table[i] = DeviceStatus {
+            gyro_valid: [s & 0x01 != 0, s & 0x02 != 0, s & 0x04 != 0],
+            accel_valid: [s & 0x10 != 0, s & 0x20 != 0, s & 0x40 != 0],
+            raw: s as u32,
+        };
+        i += 1;
+    }
+    table
+};
+
 const HEADERS: [[u8; 4]; 5] = [
     HEADER_FORMAT_A,
     HEADER_FORMAT_B,
@@ -244,6 +262,11 @@ impl BitMessage {
             BitMessage::Bit2 => LEN_BIT2,
         }
     }
+
+    /// Result bytes between header and checksum: 6 or 8.
+    pub fn result_len(self) -> usize {
+        self.frame_len() - 5
+    }
 }
 
 /// One IMU frame, as sent: raw values in the device's units, CRC checked.
@@ -271,7 +294,7 @@ pub struct KvhFrame {
 }
 
 /// One KVH message.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum KvhMessage {
     /// An IMU frame.
     Imu(KvhFrame),
@@ -384,12 +407,7 @@ fn parse_bit(message: BitMessage, frame: &[u8]) -> Result<BitReport, KvhError> {
     if computed != found {
         return Err(KvhError::Checksum { computed, found });
     }
-    let results = frame[4..len - 1].to_vec();
-    Ok(BitReport {
-        ok: results.iter().all(|&b| b & BIT_ALL_PASS == BIT_ALL_PASS),
-        message,
-        results,
-    })
+    Ok(BitReport::new(message, &frame[4..len - 1]))
 }
 
 /// Parses the KVH message at the start of `bytes` (two-phase, like mini-redis: first checks that
@@ -479,7 +497,7 @@ impl KvhCodec {
     /// Converts a checked frame to a sample and advances the sequence and clock.
     #[inline(always)]
     fn sample(&mut self, f: &KvhFrame) -> Sample {
-        let advance = self.sequence.observe(u64::from(f.sequence));
+        let advance = self.sequence.observe_unit(u64::from(f.sequence));
         self.counts.dropped += advance.missing;
         let time_s = match f.timestamp_us {
             Some(ts) => {
@@ -487,21 +505,22 @@ impl KvhCodec {
                     None => u64::from(ts),
                     Some((last, ticks)) => {
                         let diff = ts.wrapping_sub(last);
+                        // Saturating: a nonsense rate_hz (validate() refuses it) must not panic.
                         if diff == 0 || diff > u32::MAX / 2 {
-                            ticks + self.period_us
+                            ticks.saturating_add(self.period_us)
                         } else {
-                            ticks + u64::from(diff)
+                            ticks.saturating_add(u64::from(diff))
                         }
                     }
                 };
                 self.clock = Some((ts, ticks));
-                ticks as f64 * 1e-6
+                ticks as i64 as f64 * 1e-6
             }
-            None => self.sequence.ticks() as f64 * self.period_s,
+            // Through i64: one instruction, where u64 → f64 takes several.
+            None => self.sequence.ticks() as i64 as f64 * self.period_s,
         };
         let g = self.gyro_scale;
         let a = self.accel_scale;
-        let s = f.status;
         Sample {
             time_s,
             dt_s: self.period_s,
@@ -515,11 +534,7 @@ impl KvhCodec {
                 f64::from(f.acceleration[1]) * a,
                 f64::from(f.acceleration[2]) * a,
             ),
-            status: DeviceStatus {
-                gyro_valid: [s & 0x01 != 0, s & 0x02 != 0, s & 0x04 != 0],
-                accel_valid: [s & 0x10 != 0, s & 0x20 != 0, s & 0x40 != 0],
-                raw: u32::from(s),
-            },
+            status: STATUS[usize::from(f.status)],
             sequence: Some(u32::from(f.sequence)),
         }
     }
@@ -534,7 +549,47 @@ impl Decoder for KvhCodec {
     type Item = Record;
     type Error = io::Error;
 
+    #[inline]
     fn decode(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
+        // The steady state of a default-configured device: a whole Format A frame at the start.
+        // Checked with a fixed-size array, so the compiler sees every offset and the
+        // intermediate frame struct vanishes (docs/BENCHMARKS.md).
+        if let Some(frame) = buf.first_chunk::<LEN_FORMAT_A>()
+            && frame[..4] == HEADER_FORMAT_A
+            && let Ok(f) = parse_imu(KvhFormat::A, frame)
+        {
+            let sample = self.sample(&f);
+            buf.advance(LEN_FORMAT_A);
+            self.counts.good += 1;
+            return Ok(Some(Record::Sample(sample)));
+        }
+        self.decode_slow(buf)
+    }
+
+    fn decode_eof(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
+        // The tail is searched byte by byte, but counts one `length` at most.
+        let mut counted = false;
+        loop {
+            if let Some(record) = self.decode(buf)? {
+                return Ok(Some(record));
+            }
+            if buf.is_empty() {
+                return Ok(None);
+            }
+            // What is left is a message cut short by the end of the stream (or a header prefix).
+            if !counted && buf.len() >= 4 {
+                self.counts.length += 1;
+                counted = true;
+            }
+            self.skip(buf, 1);
+        }
+    }
+}
+
+impl KvhCodec {
+    /// Everything but the fast path: other formats, BIT messages, garbage, bad frames.
+    #[inline(never)]
+    fn decode_slow(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
         loop {
             // Garbage before the next possible header goes in one step.
             if buf.first() != Some(&SYNC) {
@@ -574,25 +629,6 @@ impl Decoder for KvhCodec {
                     self.skip(buf, len.min(buf.len()));
                 }
             }
-        }
-    }
-
-    fn decode_eof(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
-        // The tail is searched byte by byte, but counts one `length` at most.
-        let mut counted = false;
-        loop {
-            if let Some(record) = self.decode(buf)? {
-                return Ok(Some(record));
-            }
-            if buf.is_empty() {
-                return Ok(None);
-            }
-            // What is left is a message cut short by the end of the stream (or a header prefix).
-            if !counted && buf.len() >= 4 {
-                self.counts.length += 1;
-                counted = true;
-            }
-            self.skip(buf, 1);
         }
     }
 }
@@ -656,7 +692,7 @@ pub fn encode(
 pub fn encode_bit(message: BitMessage, results: &[u8], out: &mut Vec<u8>) {
     let start = out.len();
     out.extend_from_slice(&message.header());
-    let n = message.frame_len() - 5;
+    let n = message.result_len();
     for i in 0..n {
         out.push(results.get(i).copied().unwrap_or(BIT_ALL_PASS));
     }
@@ -744,7 +780,11 @@ mod tests {
         let rot = [-9.71993e-08, 8.92009e-09, 1.25219e-09];
         let acc = [-0.00109460, 0.000644767, 0.995298];
         for i in 0..3 {
-            assert!(close(f64::from(f.rotation[i]), rot[i], 1e-5), "{:?}", f.rotation);
+            assert!(
+                close(f64::from(f.rotation[i]), rot[i], 1e-5),
+                "{:?}",
+                f.rotation
+            );
             assert!(close(f64::from(f.acceleration[i]), acc[i], 1e-5));
         }
         assert_eq!(f.status, 0x77);
@@ -826,7 +866,7 @@ mod tests {
         let Record::Bit(a) = &out[0] else { panic!() };
         assert!(a.ok);
         assert_eq!(a.message, BitMessage::Bit);
-        assert_eq!(a.results, vec![0x7F; 6]);
+        assert_eq!(a.results(), &[0x7F; 6]);
         let Record::Bit(b) = &out[1] else { panic!() };
         assert!(!b.ok);
         assert_eq!(b.message, BitMessage::Bit2);
@@ -844,7 +884,9 @@ mod tests {
     fn manual_sample_bit_with_wrong_checksum_is_counted() {
         // 56-0298 §5.3.1 prints `FE 81 00 AA 77 7F 7B 7F 7F 7F 1E`, but those bytes sum to
         // 0x17: the manual's example checksum is wrong, and we must not accept it.
-        let bytes = [0xFE, 0x81, 0x00, 0xAA, 0x77, 0x7F, 0x7B, 0x7F, 0x7F, 0x7F, 0x1E];
+        let bytes = [
+            0xFE, 0x81, 0x00, 0xAA, 0x77, 0x7F, 0x7B, 0x7F, 0x7F, 0x7F, 0x1E,
+        ];
         assert_eq!(
             parse(&bytes),
             Err(KvhError::Checksum {
@@ -877,7 +919,12 @@ mod tests {
         let mut bytes = Vec::new();
         let base = f64::from(u32::MAX) * 1e-6 - 0.0015;
         for (i, seq) in (0..4u8).enumerate() {
-            let s = Sample::new(base + i as f64 * 1e-3, 1e-3, Vector3::zeros(), Vector3::zeros());
+            let s = Sample::new(
+                base + i as f64 * 1e-3,
+                1e-3,
+                Vector3::zeros(),
+                Vector3::zeros(),
+            );
             encode(&s, &settings, KvhFormat::B, seq, &mut bytes);
         }
         let mut codec = KvhCodec::new(&settings);
@@ -937,7 +984,12 @@ mod tests {
     fn non_finite_and_bad_sequence_count_as_parse() {
         let settings = KvhSettings::default();
         let mut bytes = Vec::new();
-        let nan = Sample::new(0.0, 1e-3, Vector3::new(f64::NAN, 0.0, 0.0), Vector3::zeros());
+        let nan = Sample::new(
+            0.0,
+            1e-3,
+            Vector3::new(f64::NAN, 0.0, 0.0),
+            Vector3::zeros(),
+        );
         encode(&nan, &settings, KvhFormat::A, 1, &mut bytes);
         // A sequence of 200 with a valid CRC.
         let mut f = REAL_A;
@@ -997,9 +1049,10 @@ mod tests {
 
     #[test]
     fn settings_parse_with_the_config_spellings() {
-        let s: KvhSettings =
-            toml::from_str("rotation = \"rate_deg_s\"\nacceleration = \"delta_m_s\"\nrate_hz = 200.0")
-                .unwrap();
+        let s: KvhSettings = toml::from_str(
+            "rotation = \"rate_deg_s\"\nacceleration = \"delta_m_s\"\nrate_hz = 200.0",
+        )
+        .unwrap();
         assert_eq!(s.rotation, KvhRotation::RateDegS);
         assert_eq!(s.acceleration, KvhAcceleration::DeltaMS);
         assert_eq!(s.rate_hz, 200.0);

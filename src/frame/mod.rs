@@ -62,11 +62,14 @@ pub(crate) const DEG: f64 = std::f64::consts::PI / 180.0;
 /// The CRC-32/MPEG-2 used by both KVH and STIM300 (protocols.md): poly `0x04C11DB7`, init
 /// `0xFFFFFFFF`, no reflection, no xor-out. From the `crc` crate, with its 16-lane ("slice-by-16")
 /// table: 16 KiB, computed at compile time, and several times faster than the one-lane table on
-/// 32-byte frames.
-pub static CRC32_MPEG2: crc::Crc<u32, crc::Table<16>> =
+/// 32-byte frames. A `const`, not a `static`, on purpose: the crate reads the algorithm's
+/// parameters at run time, and only a `const` lets the compiler fold them away in every crate
+/// that inlines a decoder (measured: docs/BENCHMARKS.md).
+pub const CRC32_MPEG2: crc::Crc<u32, crc::Table<16>> =
     crc::Crc::<u32, crc::Table<16>>::new(&crc::CRC_32_MPEG_2);
 
 /// CRC-32/MPEG-2 of `bytes` (see [`CRC32_MPEG2`]).
+#[inline]
 pub fn crc32_mpeg2(bytes: &[u8]) -> u32 {
     CRC32_MPEG2.checksum(bytes)
 }
@@ -110,8 +113,8 @@ impl FrameCounts {
     }
 }
 
-/// One decoded record from a serial stream.
-#[derive(Clone, Debug, PartialEq)]
+/// One decoded record from a serial stream. `Copy`: no allocation, no drop glue.
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Record {
     /// An IMU sample, in SI units.
     Sample(Sample),
@@ -122,22 +125,43 @@ pub enum Record {
 /// A built-in-test report. The KVH 1750/1775 sends one at power-on and on request (`?bit`,
 /// `?bit,2`): a bit per test, 1 = pass (KVH 1775 technical manual 56-0298 rev. B, §5.3,
 /// tables 5-11 to 5-20).
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct BitReport {
     /// Every test passed: each result byte has bits 0–6 set (`0x7F`; bit 7 is always 0 so that
     /// no byte can look like a header).
     pub ok: bool,
     /// Which BIT message this was.
     pub message: kvh::BitMessage,
-    /// The test-result bytes as sent (6 for `?bit`, 8 for `?bit,2`), without header and checksum.
-    pub results: Vec<u8>,
+    /// The result bytes, zero-padded to 8.
+    results: [u8; 8],
 }
 
 impl BitReport {
+    /// A report from the test-result bytes (at most 8 are kept).
+    pub fn new(message: kvh::BitMessage, results: &[u8]) -> BitReport {
+        let mut r = [0u8; 8];
+        let n = results.len().min(8).min(message.result_len());
+        r[..n].copy_from_slice(&results[..n]);
+        BitReport {
+            ok: r[..message.result_len()]
+                .iter()
+                .all(|&b| b & kvh::BIT_ALL_PASS == kvh::BIT_ALL_PASS),
+            message,
+            results: r,
+        }
+    }
+
+    /// The test-result bytes as sent (6 for `?bit`, 8 for `?bit,2`), without header and checksum.
+    pub fn results(&self) -> &[u8] {
+        &self.results[..self.message.result_len()]
+    }
+
     /// The numbers of the tests that failed, as the manual numbers them (byte × 8 + bit).
     pub fn failed_tests(&self) -> impl Iterator<Item = usize> + '_ {
-        self.results.iter().enumerate().flat_map(|(i, &byte)| {
-            (0..7).filter(move |bit| byte & (1 << bit) == 0).map(move |bit| i * 8 + bit)
+        self.results().iter().enumerate().flat_map(|(i, &byte)| {
+            (0..7)
+                .filter(move |bit| byte & (1 << bit) == 0)
+                .map(move |bit| i * 8 + bit)
         })
     }
 }
@@ -189,6 +213,7 @@ impl Decoder for SerialCodec {
     type Item = Record;
     type Error = std::io::Error;
 
+    #[inline]
     fn decode(&mut self, buf: &mut BytesMut) -> Result<Option<Record>, std::io::Error> {
         match self {
             SerialCodec::Kvh1750(c) => c.decode(buf),
@@ -248,12 +273,12 @@ mod tests {
 
     #[test]
     fn bit_report_lists_failed_tests() {
-        let report = BitReport {
-            ok: false,
-            message: kvh::BitMessage::Bit,
-            results: vec![0x77, 0x7F, 0x7B, 0x7F, 0x7F, 0x7F],
-        };
+        let report = BitReport::new(kvh::BitMessage::Bit, &[0x77, 0x7F, 0x7B, 0x7F, 0x7F, 0x7F]);
+        assert!(!report.ok);
         assert_eq!(report.failed_tests().collect::<Vec<_>>(), vec![3, 18]);
+        assert!(BitReport::new(kvh::BitMessage::Bit2, &[0x7F; 8]).ok);
+        // A short report is padded with zeros: failed, not passed.
+        assert!(!BitReport::new(kvh::BitMessage::Bit2, &[0x7F; 6]).ok);
     }
 
     #[test]

@@ -128,7 +128,9 @@ impl TryFrom<u32> for AccelRange {
             10 => Ok(AccelRange::G10),
             30 => Ok(AccelRange::G30),
             80 => Ok(AccelRange::G80),
-            _ => Err(format!("accelerometer range must be 5, 10, 30 or 80 g, not {g}")),
+            _ => Err(format!(
+                "accelerometer range must be 5, 10, 30 or 80 g, not {g}"
+            )),
         }
     }
 }
@@ -280,7 +282,11 @@ impl Layout {
 
     /// The datagram's length without CR LF, bytes.
     pub fn frame_len(&self) -> usize {
-        let temps = if self.temperature { 7 * self.groups() } else { 0 };
+        let temps = if self.temperature {
+            7 * self.groups()
+        } else {
+            0
+        };
         1 + 10 * self.groups() + temps + if self.aux { 4 } else { 0 } + 1 + 2 + 4
     }
 }
@@ -578,7 +584,8 @@ impl Decoder for Stim300Codec {
             if buf.is_empty() {
                 return Ok(None);
             }
-            if !counted && !(self.crlf_may_follow && buf[..] == b"\r"[..]) {
+            let lone_cr = self.crlf_may_follow && buf[..] == b"\r"[..];
+            if !counted && !lone_cr {
                 // A datagram cut short by the end of the stream (a lone CR is just garbage).
                 self.counts.length += 1;
                 counted = true;
@@ -685,7 +692,11 @@ mod tests {
         d.extend_from_slice(&[0x01, 0x2C]); // latency 300 µs
         let mut covered = d.clone();
         covered.extend(std::iter::repeat_n(0u8, dummies));
-        assert_eq!(covered.len() % 4, 0, "covered length must be a multiple of 4");
+        assert_eq!(
+            covered.len() % 4,
+            0,
+            "covered length must be a multiple of 4"
+        );
         let crc = crc::Crc::<u32>::new(&crc::CRC_32_MPEG_2).checksum(&covered);
         d.extend_from_slice(&crc.to_be_bytes());
         d
@@ -780,10 +791,20 @@ mod tests {
             assert_eq!((l.frame_len() - 4 + l.dummy_bytes) % 4, 0, "{id:#04x}");
         }
         // Twins: same groups plus PPS/AUX, same dummies.
-        for (twin, base) in [(0xF0, 0x90), (0xF5, 0xA5), (0xF7, 0xA7), (0x98, 0x90), (0x9C, 0x94), (0xAF, 0xA7)] {
+        for (twin, base) in [
+            (0xF0, 0x90),
+            (0xF5, 0xA5),
+            (0xF7, 0xA7),
+            (0x98, 0x90),
+            (0x9C, 0x94),
+            (0xAF, 0xA7),
+        ] {
             let (t, b) = (Layout::of(twin).unwrap(), Layout::of(base).unwrap());
             assert!(t.aux && !b.aux);
-            assert_eq!((t.accel, t.incl, t.temperature, t.dummy_bytes), (b.accel, b.incl, b.temperature, b.dummy_bytes));
+            assert_eq!(
+                (t.accel, t.incl, t.temperature, t.dummy_bytes),
+                (b.accel, b.incl, b.temperature, b.dummy_bytes)
+            );
             assert_eq!(t.frame_len(), b.frame_len() + 4);
         }
         assert_eq!(Layout::of(0x95), None);
@@ -870,7 +891,10 @@ mod tests {
             a[6..9].copy_from_slice(&raw.to_be_bytes()[1..]);
             let bytes = datasheet_datagram(0x91, &[&GYRO, &a], 0, 0);
             let out = decode_all(&mut Stim300Codec::new(&s), &bytes);
-            assert!((out[0].accel.z - STANDARD_GRAVITY_M_S2).abs() < 1e-12, "{range} g");
+            assert!(
+                (out[0].accel.z - STANDARD_GRAVITY_M_S2).abs() < 1e-12,
+                "{range} g"
+            );
         }
     }
 
@@ -894,7 +918,12 @@ mod tests {
     #[test]
     fn split_at_every_boundary_decodes_the_same() {
         let s = Stim300Settings::default();
-        let sample = Sample::new(0.0, 5e-4, Vector3::new(0.01, -0.02, 0.03), Vector3::new(0.1, 0.2, 9.8));
+        let sample = Sample::new(
+            0.0,
+            5e-4,
+            Vector3::new(0.01, -0.02, 0.03),
+            Vector3::new(0.1, 0.2, 9.8),
+        );
         let mut stream = Vec::new();
         encode(&sample, &s, 0x90, 0, true, &mut stream).unwrap();
         encode(&sample, &s, 0xA7, 1, false, &mut stream).unwrap();
@@ -924,15 +953,25 @@ mod tests {
     fn arb_settings() -> impl Strategy<Value = Stim300Settings> {
         (
             prop_oneof![Just(GyroOutput::Rate), Just(GyroOutput::Increment)],
-            prop_oneof![Just(AccelOutput::Acceleration), Just(AccelOutput::Increment)],
-            prop_oneof![Just(AccelRange::G5), Just(AccelRange::G10), Just(AccelRange::G30), Just(AccelRange::G80)],
+            prop_oneof![
+                Just(AccelOutput::Acceleration),
+                Just(AccelOutput::Increment)
+            ],
+            prop_oneof![
+                Just(AccelRange::G5),
+                Just(AccelRange::G10),
+                Just(AccelRange::G30),
+                Just(AccelRange::G80)
+            ],
             prop_oneof![Just(125.0), Just(500.0), Just(2000.0)],
         )
-            .prop_map(|(gyro_output, accel_output, accel_range_g, rate_hz)| Stim300Settings {
-                gyro_output,
-                accel_output,
-                accel_range_g,
-                rate_hz,
+            .prop_map(|(gyro_output, accel_output, accel_range_g, rate_hz)| {
+                Stim300Settings {
+                    gyro_output,
+                    accel_output,
+                    accel_range_g,
+                    rate_hz,
+                }
             })
     }
 

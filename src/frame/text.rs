@@ -174,6 +174,14 @@ pub enum TextError {
         /// The previous good line's.
         previous: f64,
     },
+    /// The step from the previous time overflows (|t| near the f64 limit).
+    #[error("time step from {previous} to {t} overflows")]
+    TimeStep {
+        /// This line's time.
+        t: f64,
+        /// The previous good line's.
+        previous: f64,
+    },
 }
 
 /// Parses one line (without its LF; a trailing CR is ignored). `Ok(None)` for a blank or `#`
@@ -296,14 +304,21 @@ impl TextCodec {
                 if step.is_nan() || step <= 0.0 {
                     return Err(TextError::NonIncreasing { t: l.t, previous });
                 }
+                if !step.is_finite() {
+                    return Err(TextError::TimeStep { t: l.t, previous });
+                }
                 match self.period {
                     None => {
                         self.period = Some(step);
                         step
                     }
                     Some(p) if step > GAP_FACTOR * p => {
-                        let samples = (step / p).round();
-                        self.counts.dropped += (samples as u64).saturating_sub(1);
+                        // Saturating: absurd times must not overflow the count.
+                        let samples = (step / p).round() as u64;
+                        self.counts.dropped = self
+                            .counts
+                            .dropped
+                            .saturating_add(samples.saturating_sub(1));
                         p
                     }
                     Some(p) if step * GAP_FACTOR < p => {
@@ -350,10 +365,7 @@ impl Decoder for TextCodec {
                 }
             }
             // Look no further than the cap: a long line is dropped, never buffered whole.
-            let newline = buf
-                .iter()
-                .take(MAX_LINE_LEN + 1)
-                .position(|&b| b == b'\n');
+            let newline = buf.iter().take(MAX_LINE_LEN + 1).position(|&b| b == b'\n');
             match newline {
                 Some(i) => {
                     let record = self.line(&buf[..i], i + 1);
@@ -500,8 +512,14 @@ mod tests {
                 found: x ^ 1
             })
         );
-        assert_eq!(parse_line(b"1 2 3 4 5 6 7*G1"), Err(TextError::ChecksumField));
-        assert_eq!(parse_line(b"1 2 3 4 5 6 7*1"), Err(TextError::ChecksumField));
+        assert_eq!(
+            parse_line(b"1 2 3 4 5 6 7*G1"),
+            Err(TextError::ChecksumField)
+        );
+        assert_eq!(
+            parse_line(b"1 2 3 4 5 6 7*1"),
+            Err(TextError::ChecksumField)
+        );
     }
 
     #[test]
@@ -526,6 +544,20 @@ mod tests {
     }
 
     #[test]
+    fn absurd_times_do_not_overflow() {
+        let input = b"-1e308 0 0 0 0 0 0
+1e308 0 0 0 0 0 0
+-1e308 0 0 0 0 0 0
+1e-300 0 0 0 0 0 0
+1e308 0 0 0 0 0 0
+";
+        let mut codec = TextCodec::new(&TextSettings::default());
+        let out = decode_all(&mut codec, input);
+        assert_eq!(out.len(), 3);
+        assert!(out.iter().all(|s| s.dt_s.is_finite()));
+    }
+
+    #[test]
     fn gaps_count_dropped_and_use_the_period() {
         let mut input = String::new();
         for t in [0.0, 0.01, 0.02, 0.03, 0.07, 0.08] {
@@ -539,7 +571,10 @@ mod tests {
         assert!((out[5].dt_s - 0.01).abs() < 1e-9);
         // A first step that spans a gap is corrected by the next normal one.
         let mut codec = TextCodec::new(&TextSettings::default());
-        let out = decode_all(&mut codec, b"0 0 0 0 0 0 0\n0.03 0 0 0 0 0 0\n0.04 0 0 0 0 0 0\n0.05 0 0 0 0 0 0\n");
+        let out = decode_all(
+            &mut codec,
+            b"0 0 0 0 0 0 0\n0.03 0 0 0 0 0 0\n0.04 0 0 0 0 0 0\n0.05 0 0 0 0 0 0\n",
+        );
         assert!((out[3].dt_s - 0.01).abs() < 1e-9);
         assert_eq!(codec.counts().dropped, 0);
     }
@@ -602,7 +637,10 @@ mod tests {
         let s: TextSettings = toml::from_str("gyro_unit = \"rad/s\"\naccel_unit = \"g\"").unwrap();
         assert_eq!(s.gyro_unit, GyroUnit::RadS);
         assert_eq!(s.accel_unit, AccelUnit::G);
-        assert_eq!(toml::from_str::<TextSettings>("").unwrap(), TextSettings::default());
+        assert_eq!(
+            toml::from_str::<TextSettings>("").unwrap(),
+            TextSettings::default()
+        );
         assert_eq!(TextSettings::default().gyro_unit, GyroUnit::DegH);
         assert!(toml::from_str::<TextSettings>("gyro_unit = \"deg/min\"").is_err());
         assert!(toml::from_str::<TextSettings>("unit = \"g\"").is_err());
