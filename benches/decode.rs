@@ -1,0 +1,175 @@
+//! Decode throughput for the serial protocols, with the CRC alone over the same bytes as the
+//! yardstick (docs/BENCHMARKS.md, "Decoding").
+//!
+//!     cargo bench --bench decode
+//!
+//! Each protocol gets a group with the same stream of frames, built once:
+//!
+//! - `crc_alone`: CRC-32/MPEG-2 of each frame's covered bytes (the least any checked decoder
+//!   must do), summed so nothing is optimised away;
+//! - `crc_whole_buffer`: one CRC over the whole stream, the crate's best case;
+//! - `decode`: [`SerialCodec`] over a `BytesMut`, every sample handed to a [`Stage`].
+//!
+//! Stages are the extension point: `decode` runs [`Discard`]; a calibrate-and-accumulate stage
+//! is one more `impl Stage` and one more `bench_pipeline` line in `bench_protocol`.
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use bytes::BytesMut;
+use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
+use gyrolat::frame::{Record, SerialCodec, SerialProtocol, crc32_mpeg2, kvh, stim300};
+use gyrolat::sample::Sample;
+use nalgebra::Vector3;
+use tokio_util::codec::Decoder;
+
+/// Frames per stream: 10 000 KVH frames are 360 kB, which stays in L2 like a serial buffer does.
+const FRAMES: usize = 10_000;
+
+/// What happens to each decoded sample.
+trait Stage {
+    fn push(&mut self, sample: &Sample);
+}
+
+/// The decode-only stage: keeps each sample alive, nothing more.
+struct Discard;
+
+impl Stage for Discard {
+    #[inline]
+    fn push(&mut self, sample: &Sample) {
+        black_box(sample);
+    }
+}
+
+/// A protocol's benchmark input.
+struct Stream {
+    name: &'static str,
+    protocol: SerialProtocol,
+    bytes: Vec<u8>,
+    /// (offset, covered length) of each frame's CRC-covered bytes.
+    covered: Vec<(usize, usize)>,
+}
+
+/// Slowly varying rates and forces near the Earth-rate level, so the floats are not all alike.
+fn sample(i: usize) -> Sample {
+    let x = i as f64 * 1e-3;
+    Sample::new(
+        x,
+        1e-3,
+        Vector3::new(7.29e-5 * x.cos(), 1e-6 * x.sin(), -3e-5),
+        Vector3::new(0.01 * x.sin(), -0.02, 9.81 + 1e-4 * x.cos()),
+    )
+}
+
+fn kvh_stream() -> Stream {
+    let settings = kvh::KvhSettings::default();
+    let mut bytes = Vec::with_capacity(FRAMES * kvh::LEN_FORMAT_A);
+    let mut covered = Vec::with_capacity(FRAMES);
+    for i in 0..FRAMES {
+        let at = bytes.len();
+        kvh::encode(
+            &sample(i),
+            &settings,
+            kvh::KvhFormat::A,
+            (i % 128) as u8,
+            &mut bytes,
+        );
+        covered.push((at, kvh::LEN_FORMAT_A - 4));
+    }
+    Stream {
+        name: "kvh_format_a",
+        protocol: SerialProtocol::Kvh1750(settings),
+        bytes,
+        covered,
+    }
+}
+
+fn stim_stream() -> Stream {
+    let settings = stim300::Stim300Settings::default();
+    let id = 0x93; // rate + accel + incl, the usual navigation setting: 38 bytes
+    let layout = stim300::Layout::of(id).expect("a known id");
+    let mut bytes = Vec::with_capacity(FRAMES * (layout.frame_len() + 2));
+    let mut covered = Vec::with_capacity(FRAMES);
+    for i in 0..FRAMES {
+        let at = bytes.len();
+        stim300::encode(&sample(i), &settings, id, i as u8, true, &mut bytes).expect("a known id");
+        covered.push((at, layout.frame_len() - 4));
+    }
+    Stream {
+        name: "stim300_0x93",
+        protocol: SerialProtocol::Stim300(settings),
+        bytes,
+        covered,
+    }
+}
+
+/// Decodes the whole stream, handing every sample to `stage`; returns the records seen.
+fn pipeline<S: Stage>(codec: &mut SerialCodec, buf: &mut BytesMut, stage: &mut S) -> usize {
+    let mut n = 0;
+    loop {
+        // Move the record out of the Result, so the Result needs no drop call per frame.
+        let record = match codec.decode(buf) {
+            Ok(Some(record)) => record,
+            _ => return n,
+        };
+        if let Record::Sample(sample) = &record {
+            stage.push(sample);
+        }
+        n += 1;
+    }
+}
+
+fn bench_pipeline<S: Stage>(
+    group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: &str,
+    stream: &Stream,
+    mut make_stage: impl FnMut() -> S,
+) {
+    group.bench_function(name, |b| {
+        b.iter_batched_ref(
+            || {
+                (
+                    SerialCodec::new(&stream.protocol),
+                    BytesMut::from(&stream.bytes[..]),
+                    make_stage(),
+                )
+            },
+            |(codec, buf, stage)| {
+                let n = pipeline(codec, buf, stage);
+                assert_eq!(n, FRAMES);
+            },
+            BatchSize::LargeInput,
+        )
+    });
+}
+
+fn bench_protocol(c: &mut Criterion, stream: &Stream) {
+    let mut group = c.benchmark_group(stream.name);
+    group.throughput(Throughput::Elements(FRAMES as u64));
+    group.bench_function("crc_alone", |b| {
+        b.iter(|| {
+            let bytes = black_box(&stream.bytes[..]);
+            stream
+                .covered
+                .iter()
+                .fold(0u32, |x, &(at, len)| x ^ crc32_mpeg2(&bytes[at..at + len]))
+        })
+    });
+    group.bench_function("crc_whole_buffer", |b| {
+        b.iter(|| crc32_mpeg2(black_box(&stream.bytes[..])))
+    });
+    bench_pipeline(&mut group, "decode", stream, || Discard);
+    group.finish();
+}
+
+fn decode(c: &mut Criterion) {
+    bench_protocol(c, &kvh_stream());
+    bench_protocol(c, &stim_stream());
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().measurement_time(Duration::from_secs(5));
+    targets = decode
+}
+criterion_main!(benches);
