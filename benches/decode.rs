@@ -107,13 +107,12 @@ fn stim_stream() -> Stream {
 fn pipeline<S: Stage>(codec: &mut SerialCodec, buf: &mut BytesMut, stage: &mut S) -> usize {
     let mut n = 0;
     loop {
-        // Move the record out of the Result, so the Result needs no drop call per frame.
-        let record = match codec.decode(buf) {
-            Ok(Some(record)) => record,
+        // Borrow the sample where decode left it: moving the record out first costs a copy
+        // (and a store-forwarding stall) that belongs to no stage.
+        match codec.decode(buf) {
+            Ok(Some(Record::Sample(ref sample))) => stage.push(sample),
+            Ok(Some(Record::Bit(_))) => {}
             _ => return n,
-        };
-        if let Record::Sample(sample) = &record {
-            stage.push(sample);
         }
         n += 1;
     }

@@ -77,12 +77,11 @@ impl Counter {
             return Advance { missing: 0 };
         };
         let diff = value.wrapping_sub(last) & self.mask;
-        if diff == 0 || diff > self.mask.div_ceil(2) {
-            self.ticks = self.ticks.saturating_add(1);
-            return Advance { missing: 0 };
-        }
-        self.ticks = self.ticks.saturating_add(diff);
-        Advance { missing: diff - 1 }
+        // One branch for the common case: 1 ≤ diff ≤ M/2 (diff − 1 wraps for a repeat).
+        let forward = diff.wrapping_sub(1) < self.mask.div_ceil(2);
+        let (advance, missing) = if forward { (diff, diff - 1) } else { (1, 0) };
+        self.ticks = self.ticks.saturating_add(advance);
+        Advance { missing }
     }
 
     /// Takes the next counter value (reduced modulo the modulus).

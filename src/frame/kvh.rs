@@ -270,6 +270,13 @@ impl BitMessage {
 }
 
 /// One IMU frame, as sent: raw values in the device's units, CRC checked.
+///
+/// ```text
+///        0     4            16           28        32    34    36    38    40
+/// A:     |head | rot XYZ    | acc XYZ    |st sq tmp|CRC  |
+/// B:     |head | rot XYZ    | acc XYZ    |time µs  |st sq|tmp  |CRC        |
+/// C:     |head | rot XYZ    | acc XYZ    |aux f32  |st sq|CRC        |
+/// ```
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct KvhFrame {
     /// Which format.
@@ -360,32 +367,53 @@ fn be_u32(b: &[u8], at: usize) -> u32 {
     u32::from_be_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]])
 }
 
-/// Parses one IMU frame of `format` from exactly `frame` (`format.frame_len()` bytes).
+/// Checks one IMU frame of `format` in exactly `frame` (`format.frame_len()` bytes): the CRC,
+/// then the values a good CRC can still carry but a sample cannot.
 #[inline(always)]
-fn parse_imu(format: KvhFormat, frame: &[u8]) -> Result<KvhFrame, KvhError> {
+fn check_imu(format: KvhFormat, frame: &[u8]) -> Result<(), KvhError> {
     let len = format.frame_len();
     let found = be_u32(frame, len - 4);
     let computed = CRC32_MPEG2.checksum(&frame[..len - 4]);
     if computed != found {
         return Err(KvhError::Crc { computed, found });
     }
-    let rotation = [be_f32(frame, 4), be_f32(frame, 8), be_f32(frame, 12)];
-    let acceleration = [be_f32(frame, 16), be_f32(frame, 20), be_f32(frame, 24)];
-    if !rotation.iter().chain(&acceleration).all(|v| v.is_finite()) {
+    // An f32 whose exponent is all ones is NaN or infinite. Tested on the bytes as they lie
+    // (big-endian, read little-endian: the exponent is then bits 0–6 and 15), no byte swap.
+    if (4..28).step_by(4).any(|at| {
+        u32::from_le_bytes([frame[at], frame[at + 1], frame[at + 2], frame[at + 3]]) & 0x807F
+            == 0x807F
+    }) {
         return Err(KvhError::NonFinite);
     }
-    let at = format.status_at();
-    let (status, sequence) = (frame[at], frame[at + 1]);
+    let sequence = frame[format.status_at() + 1];
     if u32::from(sequence) >= SEQUENCE_MODULUS {
         return Err(KvhError::Sequence(sequence));
     }
+    Ok(())
+}
+
+/// Parses one IMU frame of `format` from exactly `frame` (`format.frame_len()` bytes).
+#[inline(always)]
+fn parse_imu(format: KvhFormat, frame: &[u8]) -> Result<KvhFrame, KvhError> {
+    check_imu(format, frame)?;
+    Ok(read_imu(format, frame))
+}
+
+/// Reads the fields of an IMU frame that [`check_imu`] passed.
+#[inline(always)]
+fn read_imu(format: KvhFormat, frame: &[u8]) -> KvhFrame {
+    let len = format.frame_len();
+    let rotation = [be_f32(frame, 4), be_f32(frame, 8), be_f32(frame, 12)];
+    let acceleration = [be_f32(frame, 16), be_f32(frame, 20), be_f32(frame, 24)];
+    let at = format.status_at();
+    let (status, sequence) = (frame[at], frame[at + 1]);
     let temp = || i16::from_be_bytes([frame[at + 2], frame[at + 3]]);
     let (temperature, timestamp_us, aux) = match format {
         KvhFormat::A => (Some(temp()), None, None),
         KvhFormat::B => (Some(temp()), Some(be_u32(frame, 28)), None),
         KvhFormat::C => (None, None, Some(be_f32(frame, 28))),
     };
-    Ok(KvhFrame {
+    KvhFrame {
         format,
         rotation,
         acceleration,
@@ -394,8 +422,8 @@ fn parse_imu(format: KvhFormat, frame: &[u8]) -> Result<KvhFrame, KvhError> {
         temperature,
         timestamp_us,
         aux,
-        crc: found,
-    })
+        crc: be_u32(frame, len - 4),
+    }
 }
 
 fn parse_bit(message: BitMessage, frame: &[u8]) -> Result<BitReport, KvhError> {
@@ -552,16 +580,17 @@ impl Decoder for KvhCodec {
     #[inline]
     fn decode(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
         // The steady state of a default-configured device: a whole Format A frame at the start.
-        // Checked with a fixed-size array, so the compiler sees every offset and the
-        // intermediate frame struct vanishes (docs/BENCHMARKS.md).
-        if let Some(frame) = buf.first_chunk::<LEN_FORMAT_A>()
+        // Copied into a fixed-size array, so the compiler sees every offset, the intermediate
+        // frame struct vanishes, and the buffer can be advanced (an out-of-line call) before
+        // the sample is built, with nothing to spill around it (docs/BENCHMARKS.md).
+        if let Some(&frame) = buf.first_chunk::<LEN_FORMAT_A>()
             && frame[..4] == HEADER_FORMAT_A
-            && let Ok(f) = parse_imu(KvhFormat::A, frame)
+            && check_imu(KvhFormat::A, &frame).is_ok()
         {
-            let sample = self.sample(&f);
             buf.advance(LEN_FORMAT_A);
             self.counts.good += 1;
-            return Ok(Some(Record::Sample(sample)));
+            let f = read_imu(KvhFormat::A, &frame);
+            return Ok(Some(Record::Sample(self.sample(&f))));
         }
         self.decode_slow(buf)
     }
