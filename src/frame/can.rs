@@ -53,6 +53,10 @@ pub enum CanFrameError {
 
 /// A CAN frame and the time it was received. Fields are private so that every frame is a valid
 /// one: the constructors check the id range and the payload length.
+///
+/// ```text
+/// id (11 or 29 bit) | extended? | kind (data, remote, FD + flags, error) | len | data[0..len] | time_s
+/// ```
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CanFrame {
     id: u32,

@@ -467,7 +467,63 @@ mod tests {
         );
     }
 
+    fn read_log(parts: &[&[u8]]) -> (Vec<CanFrame>, FrameCounts) {
+        let mut codec = CandumpCodec::new();
+        let mut buf = BytesMut::new();
+        let mut out = Vec::new();
+        for part in parts {
+            buf.extend_from_slice(part);
+            while let Some(f) = codec.decode(&mut buf).unwrap() {
+                out.push(f);
+            }
+        }
+        while let Some(f) = codec.decode_eof(&mut buf).unwrap() {
+            out.push(f);
+        }
+        assert!(buf.is_empty());
+        (out, codec.counts())
+    }
+
+    #[test]
+    fn split_at_every_boundary_reads_the_same() {
+        let log = b"(1.000000) can0 123#00112233
+# note
+(1.000100) can0 1234ABCD##5DEADBEEF
+(2.000000) can0 7FF#R";
+        let whole = read_log(&[log]);
+        assert_eq!(whole.0.len(), 3);
+        for cut in 0..=log.len() {
+            assert_eq!(read_log(&[&log[..cut], &log[cut..]]), whole, "cut at {cut}");
+        }
+    }
+
     proptest! {
+        #[test]
+        fn garbage_lines_between_frames_lose_nothing(
+            frames in proptest::collection::vec((0u32..0x800, proptest::collection::vec(any::<u8>(), 0..=8)), 1..20),
+            garbage in proptest::collection::vec(proptest::collection::vec(any::<u8>().prop_filter("no newline", |b| *b != b'\n'), 0..300), 20),
+        ) {
+            let mut log = Vec::new();
+            let mut sent = Vec::new();
+            let mut comments = 0;
+            for (i, (id, data)) in frames.iter().enumerate() {
+                let g = &garbage[i];
+                let benign = std::str::from_utf8(g).is_ok_and(|t| matches!(parse_line(t), Ok(None)));
+                let frame_like = std::str::from_utf8(g).is_ok_and(|t| matches!(parse_line(t), Ok(Some(_))));
+                prop_assume!(!frame_like);
+                if benign { comments += 1; }
+                log.extend_from_slice(g);
+                log.push(b'\n');
+                let f = CanFrame::new(*id, false, data, i as f64).unwrap();
+                log.extend_from_slice(format_line(&f, "can0").as_bytes());
+                log.push(b'\n');
+                sent.push(f);
+            }
+            let (out, counts) = read_log(&[&log]);
+            prop_assert_eq!(out, sent);
+            prop_assert_eq!(counts.bad(), frames.len() as u64 - comments);
+        }
+
         #[test]
         fn arbitrary_lines_never_panic(line in "\\PC{0,300}") {
             let _ = parse_line(&line);

@@ -300,7 +300,13 @@ pub struct Triad {
     pub status: u8,
 }
 
-/// One datagram, as sent: raw LSBs, CRC checked.
+/// One datagram, as sent: raw LSBs, CRC checked. For example `0x93` (38 bytes):
+///
+/// ```text
+///  0  1            10 11           20 21           30 31  32   34       38
+///  |ID| gyro XYZ     |st| accel XYZ  |st| incl XYZ   |st|cnt|lat |CRC     |
+///       3 × i24            3 × i24         3 × i24         u8  u16  + 2 dummy bytes in the CRC
+/// ```
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Stim300Frame {
     /// What the ID carries.

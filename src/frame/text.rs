@@ -117,6 +117,11 @@ impl Default for TextSettings {
 }
 
 /// One parsed line, in the line's own units.
+///
+/// ```text
+/// 12.001  0.1  -3.2  15.0 ,  0.01  -0.02  9.81 *5C
+/// t       gx   gy    gz      ax    ay     az    checksum (optional)
+/// ```
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TextLine {
     /// Time, s.
