@@ -1263,6 +1263,12 @@ SIG_VALTYPE_ 512 F : 1;
 
     #[test]
     fn can_signals_parse_with_the_config_spellings() {
+        // What --check-config prints must read back the same.
+        let d = CanSignals::default();
+        assert_eq!(
+            toml::from_str::<CanSignals>(&toml::to_string(&d).unwrap()).unwrap(),
+            d
+        );
         let s: CanSignals = toml::from_str("gyro_x = \"A.B\"\ncounter = \"A.C\"").unwrap();
         assert_eq!(s.gyro_x, "A.B");
         assert_eq!(s.gyro_y, DEFAULT_GYRO_Y);

@@ -1078,6 +1078,12 @@ mod tests {
 
     #[test]
     fn settings_parse_with_the_config_spellings() {
+        // What --check-config prints must read back the same.
+        let d = KvhSettings::default();
+        assert_eq!(
+            toml::from_str::<KvhSettings>(&toml::to_string(&d).unwrap()).unwrap(),
+            d
+        );
         let s: KvhSettings = toml::from_str(
             "rotation = \"rate_deg_s\"\nacceleration = \"delta_m_s\"\nrate_hz = 200.0",
         )

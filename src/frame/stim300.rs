@@ -906,6 +906,12 @@ mod tests {
 
     #[test]
     fn settings_parse_with_the_config_spellings() {
+        // What --check-config prints must read back the same.
+        let d = Stim300Settings::default();
+        assert_eq!(
+            toml::from_str::<Stim300Settings>(&toml::to_string(&d).unwrap()).unwrap(),
+            d
+        );
         let s: Stim300Settings = toml::from_str(
             "gyro_output = \"increment\"\naccel_output = \"increment\"\naccel_range_g = 80\nrate_hz = 250.0",
         )

@@ -639,6 +639,12 @@ mod tests {
 
     #[test]
     fn settings_parse_with_the_config_spellings() {
+        // What --check-config prints must read back the same.
+        let d = TextSettings::default();
+        assert_eq!(
+            toml::from_str::<TextSettings>(&toml::to_string(&d).unwrap()).unwrap(),
+            d
+        );
         let s: TextSettings = toml::from_str("gyro_unit = \"rad/s\"\naccel_unit = \"g\"").unwrap();
         assert_eq!(s.gyro_unit, GyroUnit::RadS);
         assert_eq!(s.accel_unit, AccelUnit::G);
