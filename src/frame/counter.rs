@@ -62,6 +62,7 @@ impl Counter {
     }
 
     /// The step per sample, if known.
+    #[cfg(test)]
     pub fn step(&self) -> Option<u64> {
         self.step
     }

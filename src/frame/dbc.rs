@@ -32,9 +32,10 @@
 //! (or its `BA_DEF_DEF_` default, if positive), else from the `rate_hz` given to
 //! [`DbcMapping::new`].
 //!
-//! Time: with a counter, the unwrapped counter × period (a gap advances time); without, the
-//! receive time of the frame that completed the sample. `dt_s` is the period. Frames with ids
-//! not in the mapping count as `unknown_id`; remote and error frames are ignored.
+//! Time: with a counter, the sample index × period, counted from the first counter value seen
+//! with gaps added (so a gap advances time, and a step learned smaller never steps back);
+//! without, the receive time of the frame that completed the sample. `dt_s` is the period.
+//! Frames with ids not in the mapping count as `unknown_id`; remote and error frames are ignored.
 
 use can_dbc::{
     AttributeValue, ByteOrder, Dbc, Message, MessageId, MultiplexIndicator, Signal,
@@ -755,6 +756,10 @@ pub struct DbcDecoder {
     accel: Option<Half>,
     counter: Option<Counter>,
     last_slot: Option<u64>,
+    /// Samples since the first counter value, gaps included: the clock when a counter is mapped.
+    /// Counted here rather than read from the counter, so that time cannot step back when the
+    /// learned step shrinks.
+    index: u64,
     counts: FrameCounts,
 }
 
@@ -779,6 +784,7 @@ impl DbcDecoder {
             accel: None,
             counter,
             last_slot: None,
+            index: 0,
             counts: FrameCounts::default(),
         }
     }
@@ -844,7 +850,11 @@ impl DbcDecoder {
         if let (Some(c), Some(counter_state)) = (counter, self.counter.as_mut())
             && self.last_slot != Some(c)
         {
-            self.counts.dropped += counter_state.observe(c).missing;
+            let missing = counter_state.observe(c).missing;
+            self.counts.dropped += missing;
+            if self.last_slot.is_some() {
+                self.index = self.index.saturating_add(1 + missing);
+            }
             self.last_slot = Some(c);
         }
         let time_s = frame.time_s();
@@ -886,7 +896,7 @@ impl DbcDecoder {
 
     fn sample(&self, g: [f64; 3], a: [f64; 3], counter: Option<u64>, frame_time: f64) -> Sample {
         let time_s = match &self.counter {
-            Some(c) => c.ticks() as f64 / c.step().unwrap_or(1) as f64 * self.map.period_s,
+            Some(_) => self.index as f64 * self.map.period_s,
             None => frame_time,
         };
         let mut s = Sample::new(
@@ -1053,7 +1063,7 @@ SIG_VALTYPE_ 512 F : 1;
             assert_eq!(s.dt_s, 0.01);
             if counter {
                 assert_eq!(s.sequence, Some(5));
-                assert!((s.time_s - 0.05).abs() < 1e-12);
+                assert_eq!(s.time_s, 0.0);
             } else {
                 assert_eq!(s.time_s, 100.0 + 1e-4);
             }
@@ -1090,6 +1100,27 @@ SIG_VALTYPE_ 512 F : 1;
         }
         assert_eq!(n, 36);
         assert_eq!(d.counts().dropped, 4);
+    }
+
+    #[test]
+    fn counter_time_increases_while_the_step_is_learned() {
+        let map = DbcMapping::new(TEST_DBC, &test_signals(true), None).unwrap();
+        let mut d = DbcDecoder::from_mapping(map.clone());
+        let s = Sample::new(0.0, 0.01, Vector3::zeros(), Vector3::new(0.0, 0.0, 9.8));
+        // A 4-bit counter stepping by 2, first seen after a gap; then counter 12 is lost.
+        let mut times = Vec::new();
+        for c in [4u64, 8, 10, 14, 0, 2] {
+            times.extend(
+                map.encode(&s, c)
+                    .iter()
+                    .filter_map(|f| d.push(f))
+                    .map(|x| x.time_s),
+            );
+        }
+        assert_eq!(times.len(), 6);
+        assert!(times.windows(2).all(|w| w[1] > w[0]), "{times:?}");
+        assert!((times[3] - times[2] - 0.02).abs() < 1e-12, "{times:?}");
+        assert_eq!(d.counts().dropped, 1);
     }
 
     #[test]
