@@ -86,6 +86,24 @@ pub const BIT_ALL_PASS: u8 = 0x7F;
 /// Temperature written by [`encode`] (the `Sample` carries none), °C.
 pub const ENCODE_TEMPERATURE_C: i16 = 25;
 
+/// The device status of every status byte: bits 0–2 gyro X/Y/Z valid, bits 4–6 accelerometer
+/// X/Y/Z valid (manual table 5-8). A table, because one 12-byte copy is cheaper than six bit
+/// tests on the hot path.
+static STATUS: [DeviceStatus; 256] = {
+    let mut table = [DeviceStatus::OK; 256];
+    let mut i = 0;
+    while i < 256 {
+        let s = i as u8;
+        table[i] = DeviceStatus {
+            gyro_valid: [s & 0x01 != 0, s & 0x02 != 0, s & 0x04 != 0],
+            accel_valid: [s & 0x10 != 0, s & 0x20 != 0, s & 0x40 != 0],
+            raw: s as u32,
+        };
+        i += 1;
+    }
+    table
+};
+
 const HEADERS: [[u8; 4]; 5] = [
     HEADER_FORMAT_A,
     HEADER_FORMAT_B,
@@ -244,9 +262,21 @@ impl BitMessage {
             BitMessage::Bit2 => LEN_BIT2,
         }
     }
+
+    /// Result bytes between header and checksum: 6 or 8.
+    pub fn result_len(self) -> usize {
+        self.frame_len() - 5
+    }
 }
 
 /// One IMU frame, as sent: raw values in the device's units, CRC checked.
+///
+/// ```text
+///        0     4            16           28        32    34    36    38    40
+/// A:     |head | rot XYZ    | acc XYZ    |st sq tmp|CRC  |
+/// B:     |head | rot XYZ    | acc XYZ    |time µs  |st sq|tmp  |CRC        |
+/// C:     |head | rot XYZ    | acc XYZ    |aux f32  |st sq|CRC        |
+/// ```
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct KvhFrame {
     /// Which format.
@@ -271,7 +301,7 @@ pub struct KvhFrame {
 }
 
 /// One KVH message.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum KvhMessage {
     /// An IMU frame.
     Imu(KvhFrame),
@@ -337,32 +367,53 @@ fn be_u32(b: &[u8], at: usize) -> u32 {
     u32::from_be_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]])
 }
 
-/// Parses one IMU frame of `format` from exactly `frame` (`format.frame_len()` bytes).
+/// Checks one IMU frame of `format` in exactly `frame` (`format.frame_len()` bytes): the CRC,
+/// then the values a good CRC can still carry but a sample cannot.
 #[inline(always)]
-fn parse_imu(format: KvhFormat, frame: &[u8]) -> Result<KvhFrame, KvhError> {
+fn check_imu(format: KvhFormat, frame: &[u8]) -> Result<(), KvhError> {
     let len = format.frame_len();
     let found = be_u32(frame, len - 4);
     let computed = CRC32_MPEG2.checksum(&frame[..len - 4]);
     if computed != found {
         return Err(KvhError::Crc { computed, found });
     }
-    let rotation = [be_f32(frame, 4), be_f32(frame, 8), be_f32(frame, 12)];
-    let acceleration = [be_f32(frame, 16), be_f32(frame, 20), be_f32(frame, 24)];
-    if !rotation.iter().chain(&acceleration).all(|v| v.is_finite()) {
+    // An f32 whose exponent is all ones is NaN or infinite. Tested on the bytes as they lie
+    // (big-endian, read little-endian: the exponent is then bits 0–6 and 15), no byte swap.
+    if (4..28).step_by(4).any(|at| {
+        u32::from_le_bytes([frame[at], frame[at + 1], frame[at + 2], frame[at + 3]]) & 0x807F
+            == 0x807F
+    }) {
         return Err(KvhError::NonFinite);
     }
-    let at = format.status_at();
-    let (status, sequence) = (frame[at], frame[at + 1]);
+    let sequence = frame[format.status_at() + 1];
     if u32::from(sequence) >= SEQUENCE_MODULUS {
         return Err(KvhError::Sequence(sequence));
     }
+    Ok(())
+}
+
+/// Parses one IMU frame of `format` from exactly `frame` (`format.frame_len()` bytes).
+#[inline(always)]
+fn parse_imu(format: KvhFormat, frame: &[u8]) -> Result<KvhFrame, KvhError> {
+    check_imu(format, frame)?;
+    Ok(read_imu(format, frame))
+}
+
+/// Reads the fields of an IMU frame that [`check_imu`] passed.
+#[inline(always)]
+fn read_imu(format: KvhFormat, frame: &[u8]) -> KvhFrame {
+    let len = format.frame_len();
+    let rotation = [be_f32(frame, 4), be_f32(frame, 8), be_f32(frame, 12)];
+    let acceleration = [be_f32(frame, 16), be_f32(frame, 20), be_f32(frame, 24)];
+    let at = format.status_at();
+    let (status, sequence) = (frame[at], frame[at + 1]);
     let temp = || i16::from_be_bytes([frame[at + 2], frame[at + 3]]);
     let (temperature, timestamp_us, aux) = match format {
         KvhFormat::A => (Some(temp()), None, None),
         KvhFormat::B => (Some(temp()), Some(be_u32(frame, 28)), None),
         KvhFormat::C => (None, None, Some(be_f32(frame, 28))),
     };
-    Ok(KvhFrame {
+    KvhFrame {
         format,
         rotation,
         acceleration,
@@ -371,8 +422,8 @@ fn parse_imu(format: KvhFormat, frame: &[u8]) -> Result<KvhFrame, KvhError> {
         temperature,
         timestamp_us,
         aux,
-        crc: found,
-    })
+        crc: be_u32(frame, len - 4),
+    }
 }
 
 fn parse_bit(message: BitMessage, frame: &[u8]) -> Result<BitReport, KvhError> {
@@ -384,12 +435,7 @@ fn parse_bit(message: BitMessage, frame: &[u8]) -> Result<BitReport, KvhError> {
     if computed != found {
         return Err(KvhError::Checksum { computed, found });
     }
-    let results = frame[4..len - 1].to_vec();
-    Ok(BitReport {
-        ok: results.iter().all(|&b| b & BIT_ALL_PASS == BIT_ALL_PASS),
-        message,
-        results,
-    })
+    Ok(BitReport::new(message, &frame[4..len - 1]))
 }
 
 /// Parses the KVH message at the start of `bytes` (two-phase, like mini-redis: first checks that
@@ -479,7 +525,7 @@ impl KvhCodec {
     /// Converts a checked frame to a sample and advances the sequence and clock.
     #[inline(always)]
     fn sample(&mut self, f: &KvhFrame) -> Sample {
-        let advance = self.sequence.observe(u64::from(f.sequence));
+        let advance = self.sequence.observe_unit(u64::from(f.sequence));
         self.counts.dropped += advance.missing;
         let time_s = match f.timestamp_us {
             Some(ts) => {
@@ -487,21 +533,22 @@ impl KvhCodec {
                     None => u64::from(ts),
                     Some((last, ticks)) => {
                         let diff = ts.wrapping_sub(last);
+                        // Saturating: a nonsense rate_hz (validate() refuses it) must not panic.
                         if diff == 0 || diff > u32::MAX / 2 {
-                            ticks + self.period_us
+                            ticks.saturating_add(self.period_us)
                         } else {
-                            ticks + u64::from(diff)
+                            ticks.saturating_add(u64::from(diff))
                         }
                     }
                 };
                 self.clock = Some((ts, ticks));
-                ticks as f64 * 1e-6
+                ticks as i64 as f64 * 1e-6
             }
-            None => self.sequence.ticks() as f64 * self.period_s,
+            // Through i64: one instruction, where u64 → f64 takes several.
+            None => self.sequence.ticks() as i64 as f64 * self.period_s,
         };
         let g = self.gyro_scale;
         let a = self.accel_scale;
-        let s = f.status;
         Sample {
             time_s,
             dt_s: self.period_s,
@@ -515,11 +562,7 @@ impl KvhCodec {
                 f64::from(f.acceleration[1]) * a,
                 f64::from(f.acceleration[2]) * a,
             ),
-            status: DeviceStatus {
-                gyro_valid: [s & 0x01 != 0, s & 0x02 != 0, s & 0x04 != 0],
-                accel_valid: [s & 0x10 != 0, s & 0x20 != 0, s & 0x40 != 0],
-                raw: u32::from(s),
-            },
+            status: STATUS[usize::from(f.status)],
             sequence: Some(u32::from(f.sequence)),
         }
     }
@@ -534,7 +577,48 @@ impl Decoder for KvhCodec {
     type Item = Record;
     type Error = io::Error;
 
+    #[inline]
     fn decode(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
+        // The steady state of a default-configured device: a whole Format A frame at the start.
+        // Copied into a fixed-size array, so the compiler sees every offset, the intermediate
+        // frame struct vanishes, and the buffer can be advanced (an out-of-line call) before
+        // the sample is built, with nothing to spill around it (docs/BENCHMARKS.md).
+        if let Some(&frame) = buf.first_chunk::<LEN_FORMAT_A>()
+            && frame[..4] == HEADER_FORMAT_A
+            && check_imu(KvhFormat::A, &frame).is_ok()
+        {
+            buf.advance(LEN_FORMAT_A);
+            self.counts.good += 1;
+            let f = read_imu(KvhFormat::A, &frame);
+            return Ok(Some(Record::Sample(self.sample(&f))));
+        }
+        self.decode_slow(buf)
+    }
+
+    fn decode_eof(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
+        // The tail is searched byte by byte, but counts one `length` at most.
+        let mut counted = false;
+        loop {
+            if let Some(record) = self.decode(buf)? {
+                return Ok(Some(record));
+            }
+            if buf.is_empty() {
+                return Ok(None);
+            }
+            // What is left is a message cut short by the end of the stream (or a header prefix).
+            if !counted && buf.len() >= 4 {
+                self.counts.length += 1;
+                counted = true;
+            }
+            self.skip(buf, 1);
+        }
+    }
+}
+
+impl KvhCodec {
+    /// Everything but the fast path: other formats, BIT messages, garbage, bad frames.
+    #[inline(never)]
+    fn decode_slow(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
         loop {
             // Garbage before the next possible header goes in one step.
             if buf.first() != Some(&SYNC) {
@@ -574,25 +658,6 @@ impl Decoder for KvhCodec {
                     self.skip(buf, len.min(buf.len()));
                 }
             }
-        }
-    }
-
-    fn decode_eof(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
-        // The tail is searched byte by byte, but counts one `length` at most.
-        let mut counted = false;
-        loop {
-            if let Some(record) = self.decode(buf)? {
-                return Ok(Some(record));
-            }
-            if buf.is_empty() {
-                return Ok(None);
-            }
-            // What is left is a message cut short by the end of the stream (or a header prefix).
-            if !counted && buf.len() >= 4 {
-                self.counts.length += 1;
-                counted = true;
-            }
-            self.skip(buf, 1);
         }
     }
 }
@@ -656,7 +721,7 @@ pub fn encode(
 pub fn encode_bit(message: BitMessage, results: &[u8], out: &mut Vec<u8>) {
     let start = out.len();
     out.extend_from_slice(&message.header());
-    let n = message.frame_len() - 5;
+    let n = message.result_len();
     for i in 0..n {
         out.push(results.get(i).copied().unwrap_or(BIT_ALL_PASS));
     }
@@ -830,7 +895,7 @@ mod tests {
         let Record::Bit(a) = &out[0] else { panic!() };
         assert!(a.ok);
         assert_eq!(a.message, BitMessage::Bit);
-        assert_eq!(a.results, vec![0x7F; 6]);
+        assert_eq!(a.results(), &[0x7F; 6]);
         let Record::Bit(b) = &out[1] else { panic!() };
         assert!(!b.ok);
         assert_eq!(b.message, BitMessage::Bit2);
@@ -1013,6 +1078,12 @@ mod tests {
 
     #[test]
     fn settings_parse_with_the_config_spellings() {
+        // What --check-config prints must read back the same.
+        let d = KvhSettings::default();
+        assert_eq!(
+            toml::from_str::<KvhSettings>(&toml::to_string(&d).unwrap()).unwrap(),
+            d
+        );
         let s: KvhSettings = toml::from_str(
             "rotation = \"rate_deg_s\"\nacceleration = \"delta_m_s\"\nrate_hz = 200.0",
         )

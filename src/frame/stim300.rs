@@ -300,7 +300,13 @@ pub struct Triad {
     pub status: u8,
 }
 
-/// One datagram, as sent: raw LSBs, CRC checked.
+/// One datagram, as sent: raw LSBs, CRC checked. For example `0x93` (38 bytes):
+///
+/// ```text
+///  0  1            10 11           20 21           30 31  32   34       38
+///  |ID| gyro XYZ     |st| accel XYZ  |st| incl XYZ   |st|cnt|lat |CRC     |
+///       3 × i24            3 × i24         3 × i24         u8  u16  + 2 dummy bytes in the CRC
+/// ```
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Stim300Frame {
     /// What the ID carries.
@@ -584,7 +590,8 @@ impl Decoder for Stim300Codec {
             if buf.is_empty() {
                 return Ok(None);
             }
-            if !counted && !(self.crlf_may_follow && buf[..] == b"\r"[..]) {
+            let lone_cr = self.crlf_may_follow && buf[..] == b"\r"[..];
+            if !counted && !lone_cr {
                 // A datagram cut short by the end of the stream (a lone CR is just garbage).
                 self.counts.length += 1;
                 counted = true;
@@ -899,6 +906,12 @@ mod tests {
 
     #[test]
     fn settings_parse_with_the_config_spellings() {
+        // What --check-config prints must read back the same.
+        let d = Stim300Settings::default();
+        assert_eq!(
+            toml::from_str::<Stim300Settings>(&toml::to_string(&d).unwrap()).unwrap(),
+            d
+        );
         let s: Stim300Settings = toml::from_str(
             "gyro_output = \"increment\"\naccel_output = \"increment\"\naccel_range_g = 80\nrate_hz = 250.0",
         )

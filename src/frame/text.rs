@@ -117,6 +117,11 @@ impl Default for TextSettings {
 }
 
 /// One parsed line, in the line's own units.
+///
+/// ```text
+/// 12.001  0.1  -3.2  15.0 ,  0.01  -0.02  9.81 *5C
+/// t       gx   gy    gz      ax    ay     az    checksum (optional)
+/// ```
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TextLine {
     /// Time, s.
@@ -169,6 +174,14 @@ pub enum TextError {
     /// `t` does not increase.
     #[error("time {t} does not increase (previous {previous})")]
     NonIncreasing {
+        /// This line's time.
+        t: f64,
+        /// The previous good line's.
+        previous: f64,
+    },
+    /// The step from the previous time overflows (|t| near the f64 limit).
+    #[error("time step from {previous} to {t} overflows")]
+    TimeStep {
         /// This line's time.
         t: f64,
         /// The previous good line's.
@@ -296,14 +309,21 @@ impl TextCodec {
                 if step.is_nan() || step <= 0.0 {
                     return Err(TextError::NonIncreasing { t: l.t, previous });
                 }
+                if !step.is_finite() {
+                    return Err(TextError::TimeStep { t: l.t, previous });
+                }
                 match self.period {
                     None => {
                         self.period = Some(step);
                         step
                     }
                     Some(p) if step > GAP_FACTOR * p => {
-                        let samples = (step / p).round();
-                        self.counts.dropped += (samples as u64).saturating_sub(1);
+                        // Saturating: absurd times must not overflow the count.
+                        let samples = (step / p).round() as u64;
+                        self.counts.dropped = self
+                            .counts
+                            .dropped
+                            .saturating_add(samples.saturating_sub(1));
                         p
                     }
                     Some(p) if step * GAP_FACTOR < p => {
@@ -529,6 +549,20 @@ mod tests {
     }
 
     #[test]
+    fn absurd_times_do_not_overflow() {
+        let input = b"-1e308 0 0 0 0 0 0
+1e308 0 0 0 0 0 0
+-1e308 0 0 0 0 0 0
+1e-300 0 0 0 0 0 0
+1e308 0 0 0 0 0 0
+";
+        let mut codec = TextCodec::new(&TextSettings::default());
+        let out = decode_all(&mut codec, input);
+        assert_eq!(out.len(), 3);
+        assert!(out.iter().all(|s| s.dt_s.is_finite()));
+    }
+
+    #[test]
     fn gaps_count_dropped_and_use_the_period() {
         let mut input = String::new();
         for t in [0.0, 0.01, 0.02, 0.03, 0.07, 0.08] {
@@ -605,6 +639,12 @@ mod tests {
 
     #[test]
     fn settings_parse_with_the_config_spellings() {
+        // What --check-config prints must read back the same.
+        let d = TextSettings::default();
+        assert_eq!(
+            toml::from_str::<TextSettings>(&toml::to_string(&d).unwrap()).unwrap(),
+            d
+        );
         let s: TextSettings = toml::from_str("gyro_unit = \"rad/s\"\naccel_unit = \"g\"").unwrap();
         assert_eq!(s.gyro_unit, GyroUnit::RadS);
         assert_eq!(s.accel_unit, AccelUnit::G);
