@@ -10,14 +10,18 @@
 //! - `crc_whole_buffer`: one CRC over the whole stream, the crate's best case;
 //! - `decode`: [`SerialCodec`] over a `BytesMut`, every sample handed to a [`Stage`].
 //!
-//! Stages are the extension point: `decode` runs [`Discard`]; a calibrate-and-accumulate stage
-//! is one more `impl Stage` and one more `bench_pipeline` line in `bench_protocol`.
+//! - `decode_calibrate_accumulate`: the same, every sample pushed into the daemon's
+//!   [`Estimator`] with a full (non-identity) calibration: the daemon's whole per-sample path.
+//!
+//! Stages are the extension point: `decode` runs [`Discard`], the full path an [`Estimator`].
 
 use std::hint::black_box;
 use std::time::Duration;
 
 use bytes::BytesMut;
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
+use gyrolat::calibration::Calibration;
+use gyrolat::estimator::{Estimator, EstimatorConfig};
 use gyrolat::frame::{Record, SerialCodec, SerialProtocol, crc32_mpeg2, kvh, stim300};
 use gyrolat::sample::Sample;
 use nalgebra::Vector3;
@@ -39,6 +43,24 @@ impl Stage for Discard {
     fn push(&mut self, sample: &Sample) {
         black_box(sample);
     }
+}
+
+/// The daemon's path: calibrate (in the sums) and accumulate.
+impl Stage for Estimator {
+    #[inline]
+    fn push(&mut self, sample: &Sample) {
+        Estimator::push(self, sample);
+    }
+}
+
+/// A calibration with every term set, so that none is skipped.
+fn calibration() -> Calibration {
+    Calibration::from_config(
+        [0.02, -0.01, 0.03],
+        [[1.0002, 0.0001, -0.0002], [0.0, 0.9998, 0.0003], [0.0001, 0.0, 1.0001]],
+        [0.001, -0.002, 0.0005],
+        [[0.9999, 0.0, 0.0002], [0.0001, 1.0003, 0.0], [0.0, -0.0002, 1.0]],
+    )
 }
 
 /// A protocol's benchmark input.
@@ -158,6 +180,9 @@ fn bench_protocol(c: &mut Criterion, stream: &Stream) {
         b.iter(|| crc32_mpeg2(black_box(&stream.bytes[..])))
     });
     bench_pipeline(&mut group, "decode", stream, || Discard);
+    bench_pipeline(&mut group, "decode_calibrate_accumulate", stream, || {
+        Estimator::new(EstimatorConfig::default()).with_calibration(calibration())
+    });
     group.finish();
 }
 

@@ -12,7 +12,9 @@ use std::f64::consts::PI;
 pub const EARTH_RATE_RAD_S: f64 = 7.292_115_0e-5;
 /// Earth's rotation rate in °/h (15.041067 °/h).
 pub const EARTH_RATE_DEG_H: f64 = EARTH_RATE_RAD_S * DEG_H_PER_RAD_S;
-/// Standard gravity, m/s² (CGPM 1901): the "g" of accelerometer datasheets and of `g` units.
+/// Standard gravity, m/s², the conversion factor from g: 9.80665 exactly, as defined by the 3rd
+/// CGPM (1901) and ISO 80000-3. The STIM300 datasheet (TS1524) calls it k0 and uses the same
+/// value; the KVH drivers (TRECVT/ros_kvh1750 `types.h`) too.
 pub const STANDARD_GRAVITY: f64 = 9.806_65;
 /// The paper's nominal gravity in its eq. (1.4), m/s².
 pub const PAPER_GRAVITY: f64 = 9.81;

@@ -62,7 +62,8 @@ impl DeviceStatus {
     /// True when every gyro and accelerometer channel is valid. All three axes of both triads
     /// are used by the latitude, so one invalid channel spoils the sample.
     pub fn all_valid(&self) -> bool {
-        self.gyro_valid.iter().chain(&self.accel_valid).all(|&v| v)
+        let (g, a) = (self.gyro_valid, self.accel_valid);
+        g[0] & g[1] & g[2] & a[0] & a[1] & a[2]
     }
 }
 

@@ -1,54 +1,9 @@
 //! `gyrolat solve`: the latitude from averaged vectors, by hand (physics §2).
 
-use crate::physics::{self, Form, STANDARD_GRAVITY, format_dms};
+use crate::frame::text::{AccelUnit, GyroUnit};
+use crate::physics::{self, Form, format_dms};
 use clap::{Args, ValueEnum};
 use nalgebra::Vector3;
-
-/// Units of `--gyro`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum GyroUnit {
-    /// Degrees per hour.
-    #[value(name = "deg/h")]
-    DegH,
-    /// Degrees per second.
-    #[value(name = "deg/s")]
-    DegS,
-    /// Radians per second.
-    #[value(name = "rad/s")]
-    RadS,
-}
-
-impl GyroUnit {
-    /// rad/s per unit.
-    pub fn to_rad_s(self) -> f64 {
-        match self {
-            GyroUnit::DegH => physics::deg_h_to_rad_s(1.0),
-            GyroUnit::DegS => 1f64.to_radians(),
-            GyroUnit::RadS => 1.0,
-        }
-    }
-}
-
-/// Units of `--accel`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum AccelUnit {
-    /// Metres per second squared.
-    #[value(name = "m/s2")]
-    MS2,
-    /// Standard gravities (9.80665 m/s²).
-    #[value(name = "g")]
-    G,
-}
-
-impl AccelUnit {
-    /// m/s² per unit.
-    pub fn to_m_s2(self) -> f64 {
-        match self {
-            AccelUnit::MS2 => 1.0,
-            AccelUnit::G => STANDARD_GRAVITY,
-        }
-    }
-}
 
 /// Which formula, for the command line.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -77,11 +32,11 @@ pub struct SolveArgs {
     /// Mean specific force X,Y,Z.
     #[arg(long, value_parser = super::parse_triple, allow_hyphen_values = true)]
     pub accel: [f64; 3],
-    /// Unit of --gyro.
-    #[arg(long, value_enum, default_value = "deg/h")]
+    /// Unit of --gyro: deg/h, deg/s or rad/s (the text protocol's units).
+    #[arg(long, default_value = "deg/h")]
     pub gyro_unit: GyroUnit,
-    /// Unit of --accel.
-    #[arg(long, value_enum, default_value = "m/s2")]
+    /// Unit of --accel: m/s2 or g.
+    #[arg(long, default_value = "m/s2")]
     pub accel_unit: AccelUnit,
     /// Latitude formula.
     #[arg(long, value_enum, default_value = "atan2")]

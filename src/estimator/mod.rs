@@ -377,9 +377,18 @@ impl Estimator {
     /// Adds one decoded sample (calibrated here, in the sums: see [`Estimator::with_calibration`]).
     #[inline]
     pub fn push(&mut self, s: &Sample) {
-        // One sum tests all six for NaN and infinity; a sample that would poison the window is
-        // refused rather than averaged.
-        if !(s.dt_s > 0.0 && (s.gyro.sum() + s.accel.sum() + s.dt_s).is_finite()) {
+        // A sample that would poison the window (NaN, infinity, no weight) is refused rather
+        // than averaged. Non-short-circuit `&`: seven independent tests, no chain of additions
+        // or branches on the hot path.
+        let (g, a) = (&s.gyro, &s.accel);
+        let finite = g.x.is_finite()
+            & g.y.is_finite()
+            & g.z.is_finite()
+            & a.x.is_finite()
+            & a.y.is_finite()
+            & a.z.is_finite()
+            & s.dt_s.is_finite();
+        if !(finite & (s.dt_s > 0.0)) {
             self.rejected += 1;
             return;
         }

@@ -44,6 +44,10 @@ pub struct MotionDetector {
     sub_s: f64,
     recent: VecDeque<Accum>,
     capacity: usize,
+    /// Running sums of `recent` (seconds, `Σ f dt`), kept as entries come and go so the push
+    /// test is O(1).
+    recent_weight: f64,
+    recent_accel: Vector3<f64>,
 }
 
 impl MotionDetector {
@@ -55,6 +59,8 @@ impl MotionDetector {
             sub_s,
             recent: VecDeque::with_capacity(capacity + 1),
             capacity,
+            recent_weight: 0.0,
+            recent_accel: Vector3::zeros(),
         }
     }
 
@@ -64,11 +70,16 @@ impl MotionDetector {
     pub fn check(&mut self, sub: &Accum, earth_rate: &Vector3<f64>) -> bool {
         let moving = self.turned_too_far(sub, earth_rate) || self.pushed(sub);
         if moving {
-            self.recent.clear();
+            self.clear();
         } else {
-            if self.recent.len() == self.capacity {
-                self.recent.pop_front();
+            if self.recent.len() == self.capacity
+                && let Some(old) = self.recent.pop_front()
+            {
+                self.recent_weight -= old.weight;
+                self.recent_accel -= old.accel;
             }
+            self.recent_weight += sub.weight;
+            self.recent_accel += sub.accel;
             self.recent.push_back(*sub);
         }
         moving
@@ -77,39 +88,50 @@ impl MotionDetector {
     /// Forgets the recent past (after a reset).
     pub fn clear(&mut self) {
         self.recent.clear();
+        self.recent_weight = 0.0;
+        self.recent_accel = Vector3::zeros();
     }
 
+    /// Whether the body turned by more than the threshold over the latest 1, 2, 4, … sub-blocks
+    /// and over the whole horizon. A turn shows over every span that holds it, so spans of
+    /// doubling length catch slow and fast turns alike at O(log n) per sub-block.
     fn turned_too_far(&self, sub: &Accum, earth_rate: &Vector3<f64>) -> bool {
-        let span = self.recent.iter().map(|a| a.weight).sum::<f64>() + sub.weight;
-        let threshold = self
-            .config
-            .angle_rad
-            .max(NOISE_SIGMAS * self.config.gyro_arw * span.sqrt());
         let mut angle = sub.gyro - earth_rate * sub.weight;
-        if angle.norm() > threshold {
+        let mut span = sub.weight;
+        let mut check = |angle: &Vector3<f64>, span: f64| {
+            let threshold = self
+                .config
+                .angle_rad
+                .max(NOISE_SIGMAS * self.config.gyro_arw * span.sqrt());
+            angle.norm_squared() > threshold * threshold
+        };
+        if check(&angle, span) {
             return true;
         }
-        for past in self.recent.iter().rev() {
+        let n = self.recent.len();
+        let mut next = 1;
+        for (i, past) in self.recent.iter().rev().enumerate() {
             angle += past.gyro - earth_rate * past.weight;
-            if angle.norm() > threshold {
-                return true;
+            span += past.weight;
+            if i + 1 == next || i + 1 == n {
+                if check(&angle, span) {
+                    return true;
+                }
+                next *= 2;
             }
         }
         false
     }
 
     fn pushed(&self, sub: &Accum) -> bool {
-        let mut past = Accum::default();
-        for a in &self.recent {
-            past.merge(a);
-        }
-        if past.weight <= 0.0 || sub.weight <= 0.0 {
+        if self.recent_weight <= 0.0 || sub.weight <= 0.0 {
             return false;
         }
-        // Noise of the difference of two means over sub.weight and past.weight seconds.
-        let noise = self.config.accel_vrw * (1.0 / sub.weight + 1.0 / past.weight).sqrt();
+        let past_mean = self.recent_accel / self.recent_weight;
+        // Noise of the difference of two means over sub.weight and the past's seconds.
+        let noise = self.config.accel_vrw * (1.0 / sub.weight + 1.0 / self.recent_weight).sqrt();
         let threshold = self.config.accel_m_s2.max(NOISE_SIGMAS * noise);
-        (sub.accel_mean() - past.accel_mean()).norm() > threshold
+        (sub.accel_mean() - past_mean).norm() > threshold
     }
 
     /// Sub-block length, seconds.

@@ -51,10 +51,9 @@ mod counter;
 use bytes::BytesMut;
 use tokio_util::codec::Decoder;
 
-/// Standard gravity, m/s², the conversion factor from g: 9.80665 exactly, as defined by the 3rd
-/// CGPM (1901) and ISO 80000-3. The STIM300 datasheet (TS1524) calls it k0 and uses the same
-/// value; the KVH drivers (TRECVT/ros_kvh1750 `types.h`) too.
-pub const STANDARD_GRAVITY_M_S2: f64 = 9.80665;
+/// Standard gravity, m/s², the conversion factor from g (the one constant of
+/// [`crate::physics::STANDARD_GRAVITY`]).
+pub const STANDARD_GRAVITY_M_S2: f64 = crate::physics::STANDARD_GRAVITY;
 
 /// Degrees to radians.
 pub(crate) const DEG: f64 = std::f64::consts::PI / 180.0;

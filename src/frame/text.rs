@@ -76,6 +76,19 @@ impl GyroUnit {
     }
 }
 
+impl std::str::FromStr for GyroUnit {
+    type Err = String;
+    /// The config's spellings: `rad/s`, `deg/s`, `deg/h` (for command lines too).
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "rad/s" => Ok(GyroUnit::RadS),
+            "deg/s" => Ok(GyroUnit::DegS),
+            "deg/h" => Ok(GyroUnit::DegH),
+            _ => Err(format!("{s:?}: one of rad/s, deg/s, deg/h")),
+        }
+    }
+}
+
 /// Unit of the accelerometer fields.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Deserialize, Serialize)]
 pub enum AccelUnit {
@@ -93,6 +106,18 @@ impl AccelUnit {
         match self {
             AccelUnit::MS2 => 1.0,
             AccelUnit::G => STANDARD_GRAVITY_M_S2,
+        }
+    }
+}
+
+impl std::str::FromStr for AccelUnit {
+    type Err = String;
+    /// The config's spellings: `m/s2`, `g`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "m/s2" => Ok(AccelUnit::MS2),
+            "g" => Ok(AccelUnit::G),
+            _ => Err(format!("{s:?}: one of m/s2, g")),
         }
     }
 }

@@ -1,0 +1,99 @@
+//! The KVH goals measured so that other jobs on a shared 2-core machine do not blur them:
+//! criterion reports means, which a busy neighbour inflates; this alternates the CRC alone, the
+//! decode, and the daemon's whole per-sample path (decode, calibrate, accumulate) over the same
+//! 10 000 frames, many times, and keeps the fastest run of each (docs/BENCHMARKS.md).
+//!
+//!     cargo bench --bench best_of
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use bytes::BytesMut;
+use gyrolat::calibration::Calibration;
+use gyrolat::estimator::{Estimator, EstimatorConfig};
+use gyrolat::frame::{Record, SerialCodec, SerialProtocol, crc32_mpeg2, kvh};
+use gyrolat::sample::Sample;
+use nalgebra::Vector3;
+use tokio_util::codec::Decoder;
+
+const FRAMES: usize = 10_000;
+const ROUNDS: usize = 400;
+
+fn main() {
+    let settings = kvh::KvhSettings::default();
+    let mut bytes = Vec::with_capacity(FRAMES * kvh::LEN_FORMAT_A);
+    for i in 0..FRAMES {
+        let x = i as f64 * 1e-3;
+        let s = Sample::new(
+            x,
+            1e-3,
+            Vector3::new(7.29e-5 * x.cos(), 1e-6 * x.sin(), -3e-5),
+            Vector3::new(0.01 * x.sin(), -0.02, 9.81),
+        );
+        kvh::encode(&s, &settings, kvh::KvhFormat::A, (i % 128) as u8, &mut bytes);
+    }
+    let protocol = SerialProtocol::Kvh1750(settings);
+    let calibration = Calibration::from_config(
+        [0.02, -0.01, 0.03],
+        [[1.0002, 0.0001, -0.0002], [0.0, 0.9998, 0.0003], [0.0001, 0.0, 1.0001]],
+        [0.001, -0.002, 0.0005],
+        [[0.9999, 0.0, 0.0002], [0.0001, 1.0003, 0.0], [0.0, -0.0002, 1.0]],
+    );
+    let (mut crc_s, mut decode_s, mut full_s) = (f64::MAX, f64::MAX, f64::MAX);
+    for _ in 0..ROUNDS {
+        let t = Instant::now();
+        let x = bytes.chunks(kvh::LEN_FORMAT_A).fold(0u32, |x, f| {
+            x ^ crc32_mpeg2(&black_box(f)[..kvh::LEN_FORMAT_A - 4])
+        });
+        black_box(x);
+        crc_s = crc_s.min(t.elapsed().as_secs_f64());
+
+        let mut codec = SerialCodec::new(&protocol);
+        let mut buf = BytesMut::from(&bytes[..]);
+        let t = Instant::now();
+        let mut n = 0;
+        // Borrow the record where decode left it: moving it out first costs a copy that belongs
+        // to no stage.
+        loop {
+            match codec.decode(&mut buf) {
+                Ok(Some(Record::Sample(ref s))) => {
+                    black_box(s);
+                }
+                Ok(Some(Record::Bit(_))) => {}
+                _ => break,
+            }
+            n += 1;
+        }
+        decode_s = decode_s.min(t.elapsed().as_secs_f64());
+        assert_eq!(n, FRAMES);
+
+        let mut codec = SerialCodec::new(&protocol);
+        let mut buf = BytesMut::from(&bytes[..]);
+        let mut est = Estimator::new(EstimatorConfig::default()).with_calibration(calibration);
+        let t = Instant::now();
+        loop {
+            match codec.decode(&mut buf) {
+                Ok(Some(Record::Sample(ref s))) => est.push(s),
+                Ok(Some(Record::Bit(_))) => {}
+                _ => break,
+            }
+        }
+        full_s = full_s.min(t.elapsed().as_secs_f64());
+        black_box(est.estimate());
+    }
+    let rate = |s: f64| FRAMES as f64 / s / 1e6;
+    println!("KVH Format A, {FRAMES} frames, best of {ROUNDS}:");
+    println!("  CRC alone                    {:7.1} µs  {:6.1} M frames/s", crc_s * 1e6, rate(crc_s));
+    println!(
+        "  decode                       {:7.1} µs  {:6.1} M frames/s  {:.2}× the CRC's time",
+        decode_s * 1e6,
+        rate(decode_s),
+        decode_s / crc_s
+    );
+    println!(
+        "  decode+calibrate+accumulate  {:7.1} µs  {:6.1} M frames/s  {:.2}× the CRC's time",
+        full_s * 1e6,
+        rate(full_s),
+        full_s / crc_s
+    );
+}
