@@ -1,15 +1,37 @@
 //! The SocketCAN source: raw frames, classic and CAN FD, from an interface, decoded through
 //! the DBC. Error frames
-//! are accepted and counted. An interface that goes down or is removed ends the session; it is
-//! tried again every [`RETRY_INTERVAL`] (a socket bound to a down interface simply stays silent,
-//! which the daemon reports as `no_data`/`stale` until frames flow again).
+//! are accepted and counted. An interface that is removed ends the session; it is tried again
+//! every [`RETRY_INTERVAL`] until it exists again. One that goes down keeps its socket: a socket
+//! bound to a down interface simply stays silent, which the daemon reports as `no_data`/`stale`,
+//! and its frames flow again when it comes back up.
+//!
+//! The kernel tells a raw CAN socket about either event only by its pending error (`ENODEV`,
+//! `ENETDOWN`), and wakes no reader for it: a socket whose interface was deleted is unbound and
+//! would wait for ever, even after an interface of the same name is added again. So the session
+//! takes the socket's error every [`HEALTH_CHECK`] as well as reading.
 
 use super::{BATCH, RETRY_INTERVAL, Sink, SourceEvent};
 use crate::config::CanSpec;
 use crate::frame::Record;
 use crate::frame::can::CanFrame;
 use socketcan::{CanAnyFrame, EmbeddedFrame, Frame, SocketOptions};
-use std::time::Instant;
+use std::io::ErrorKind;
+use std::time::{Duration, Instant};
+use tokio::time::MissedTickBehavior;
+
+/// How often an open session takes the socket's pending error.
+pub const HEALTH_CHECK: Duration = Duration::from_secs(1);
+
+/// Takes the socket's pending error (`SO_ERROR`): `ENODEV` once its interface was removed,
+/// `ENETDOWN` once it went down. `getsockopt` failing counts as an error too.
+fn take_error(socket: &socketcan::tokio::CanFdSocket) -> Option<std::io::Error> {
+    use std::os::fd::{AsRawFd, BorrowedFd};
+    // SAFETY: the descriptor is `socket`'s own and stays open for the whole borrow.
+    let fd = unsafe { BorrowedFd::borrow_raw(socket.as_raw_fd()) };
+    socket2::SockRef::from(&fd)
+        .take_error()
+        .unwrap_or_else(Some)
+}
 
 /// Converts a socketcan frame into the pure core's frame, stamped with `time_s`.
 fn convert(frame: &CanAnyFrame, time_s: f64) -> Option<CanFrame> {
@@ -27,6 +49,15 @@ fn convert(frame: &CanAnyFrame, time_s: f64) -> Option<CanFrame> {
             CanFrame::new_remote(f.raw_id(), f.is_extended(), f.dlc() as u8, time_s).ok()
         }
         CanAnyFrame::Error(f) => CanFrame::new_error(f.raw_id(), f.data(), time_s).ok(),
+    }
+}
+
+/// A down interface is no reason to close: the socket stays bound and hears its frames again
+/// once it is up. Logged once per outage.
+fn went_down(interface: &str, down: &mut bool) {
+    if !*down {
+        tracing::warn!("{interface}: down; waiting for it to come up again");
+        *down = true;
     }
 }
 
@@ -51,22 +82,46 @@ pub async fn run(interface: &str, can: &CanSpec, sink: Sink) {
                     return;
                 }
                 let mut decoder = can.decoder();
+                let mut health = tokio::time::interval(HEALTH_CHECK);
+                health.set_missed_tick_behavior(MissedTickBehavior::Delay);
+                let mut down = false;
                 let reason = loop {
                     let first = tokio::select! {
                         _ = sink.cancelled() => return,
+                        _ = health.tick() => match take_error(&socket) {
+                            None => continue,
+                            Some(e) if e.kind() == ErrorKind::NetworkDown => {
+                                went_down(interface, &mut down);
+                                continue;
+                            }
+                            // ENODEV: the interface is gone, and the socket with it.
+                            Some(e) => break e.to_string(),
+                        },
                         r = socket.read_frame() => r,
                     };
                     let mut frames = Vec::with_capacity(16);
                     let mut error = None;
                     match first {
                         Ok(f) => frames.push(f),
+                        Err(e) if e.kind() == ErrorKind::NetworkDown => {
+                            went_down(interface, &mut down);
+                            continue;
+                        }
                         Err(e) => error = Some(e),
+                    }
+                    if down {
+                        tracing::info!("{interface}: up again");
+                        down = false;
                     }
                     // Take what else is waiting without another trip through the reactor.
                     while error.is_none() && frames.len() < BATCH {
                         match socket.try_read_frame() {
                             Ok(f) => frames.push(f),
-                            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
+                            Err(e) if e.kind() == ErrorKind::WouldBlock => break,
+                            Err(e) if e.kind() == ErrorKind::NetworkDown => {
+                                went_down(interface, &mut down);
+                                break;
+                            }
                             Err(e) => error = Some(e),
                         }
                     }
