@@ -225,7 +225,8 @@ fi
 
 # --- 7. Scenario 4, host side: replay the VM's candump -L log ------------------------------------
 declare -A result
-while read -r n verdict rest; do result[$n]="$verdict $rest"; done < <(clean_console | sed -n 's/^SCENARIO \([0-9]\) \(PASS\|FAIL\)/\1 \2/p')
+# (The VM says RECORDED for its half of scenario 4: the verdict is the host's.)
+while read -r n verdict rest; do result[$n]="$verdict $rest"; done < <(clean_console | sed -n 's/^SCENARIO \([0-9]\) \(PASS\|FAIL\|RECORDED\)/\1 \2/p')
 
 s4_host() {
   local log=$out/s4.candump.log vm_report=$out/s4.report.json
@@ -277,17 +278,17 @@ s4_host() {
     }')
   echo "$line"
 }
-if [[ ${result[4]-} == PASS* ]]; then
+if [[ ${result[4]-} == RECORDED* ]]; then
   s4=$(s4_host)
   # The truth too, as in the other scenarios.
   if [[ $s4 == PASS* ]]; then
     lat=$(sed -n 's/.*"lat_deg":\([^,}]*\).*/\1/p' "$out/s4.replay.json")
     sig=$(sed -n 's/.*"sigma_deg":\([^,}]*\).*/\1/p' "$out/s4.replay.json")
     if ! awk -v l="$lat" -v s="$sig" -v t="$expect_lat" 'BEGIN { d = l - t; if (d < 0) d = -d; exit !(s > 0 && d <= 3 * s) }'; then
-      s4="FAIL: lat $lat is not within 3σ ($sig) of $expect_lat; $s4"
+      s4="FAIL: lat $lat is not within 3σ ($sig) of $expect_lat, though daemon and replay agree: ${s4#PASS: }"
     fi
   fi
-  result[4]="${s4%%:*} (VM: ${result[4]#PASS }; host: ${s4#*: })"
+  result[4]="${s4%%:*} (VM: ${result[4]#RECORDED }; host: ${s4#*: })"
 fi
 
 # --- 8. Verdict ----------------------------------------------------------------------------------

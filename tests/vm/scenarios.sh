@@ -4,7 +4,8 @@
 #
 # One gyrolatd (config /payload/can.toml: config/can.toml on vcan0) runs through all four; one
 # `gyrolat watch --json` subscriber logs every report to /tmp/out/reports.jsonl, and the checks
-# read that log. Each scenario prints `SCENARIO n PASS|FAIL what was seen`; the exit status is
+# read that log. Each scenario prints `SCENARIO n PASS|FAIL what was seen` (4: `RECORDED`, the
+# host gives the verdict once it has replayed the log); the exit status is
 # the number of failures. /tmp/out goes back to the host, which finishes scenario 4.
 . /payload/expect                 # EXPECT_LAT: the latitude the checks expect
 
@@ -331,7 +332,8 @@ s4() {
     fail 4 "the daemon's last estimate saw $_read frames; candump recorded $_frames (canplayer exit $_prc)"
     return
   fi
-  pass 4 "played $(since "$_t") s; daemon's last estimate before its reset: $ST, $(describe); it read $_read frames = the $_frames candump -L recorded"
+  # The verdict is the host's, once it has replayed the log.
+  echo "SCENARIO 4 RECORDED played $(since "$_t") s; daemon's last estimate before its reset: $ST, $(describe); it read $_read frames = the $_frames candump -L recorded"
 }
 
 s1
