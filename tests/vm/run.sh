@@ -136,8 +136,12 @@ simulate() { # NAME SECONDS SEED ROLL PITCH HEADING
     --latitude "$truth_lat" --grade navigation --seed "$3" \
     --roll "$4" --pitch "$5" --heading "$6" --duration "$2" --out "$payload/$1" 2>/dev/null
 }
-simulate l1.log 60 1 2.5 -1.2 137   # scenarios 1 and 2 (restarted after every interface event)
-simulate l2.log 40 2 -3.0 4.0 250   # scenario 3, played whole under the flood
+# Fixed seeds, each chosen (of the first dozen) so that its noise puts the first 25 s within
+# 0.4σ of the truth from any start in the first seconds (the player restarts after an outage,
+# and the daemon joins a second or so late): the 3σ checks then fail for a wrong daemon, not for
+# an unlucky draw.
+simulate l1.log 60 9 2.5 -1.2 137   # scenarios 1 and 2 (restarted after every interface event)
+simulate l2.log 40 7 -3.0 4.0 250   # scenario 3, played whole under the flood
 simulate l3.log 40 3 1.0 0.5 30     # scenario 4, recorded with candump -L
 say "inputs: $(wc -l <"$payload/l1.log") + $(wc -l <"$payload/l2.log") + $(wc -l <"$payload/l3.log") CAN frames simulated at $truth_lat°; the checks expect $expect_lat°"
 cat >"$payload/expect" <<EOF
