@@ -18,6 +18,8 @@ use tokio_util::codec::Decoder;
 
 const FRAMES: usize = 10_000;
 const ROUNDS: usize = 400;
+/// Samples averaged at a time, as the daemon's sources batch them.
+const BATCH: usize = gyrolat::source::BATCH;
 
 fn main() {
     let settings = kvh::KvhSettings::default();
@@ -30,15 +32,47 @@ fn main() {
             Vector3::new(7.29e-5 * x.cos(), 1e-6 * x.sin(), -3e-5),
             Vector3::new(0.01 * x.sin(), -0.02, 9.81),
         );
-        kvh::encode(&s, &settings, kvh::KvhFormat::A, (i % 128) as u8, &mut bytes);
+        kvh::encode(
+            &s,
+            &settings,
+            kvh::KvhFormat::A,
+            (i % 128) as u8,
+            &mut bytes,
+        );
     }
     let protocol = SerialProtocol::Kvh1750(settings);
     let calibration = Calibration::from_config(
         [0.02, -0.01, 0.03],
-        [[1.0002, 0.0001, -0.0002], [0.0, 0.9998, 0.0003], [0.0001, 0.0, 1.0001]],
+        [
+            [1.0002, 0.0001, -0.0002],
+            [0.0, 0.9998, 0.0003],
+            [0.0001, 0.0, 1.0001],
+        ],
         [0.001, -0.002, 0.0005],
-        [[0.9999, 0.0, 0.0002], [0.0001, 1.0003, 0.0], [0.0, -0.0002, 1.0]],
+        [
+            [0.9999, 0.0, 0.0002],
+            [0.0001, 1.0003, 0.0],
+            [0.0, -0.0002, 1.0],
+        ],
     );
+    // The estimator as it runs for hours: a full 300 s window of blocks already held, so that
+    // block closes cost what they cost in steady state, not in the first seconds.
+    let warm = {
+        let mut est = Estimator::new(EstimatorConfig::default()).with_calibration(calibration);
+        let mut codec = SerialCodec::new(&protocol);
+        for _ in 0..31 {
+            let mut buf = BytesMut::from(&bytes[..]);
+            loop {
+                match codec.decode(&mut buf) {
+                    Ok(Some(Record::Sample(ref s))) => est.push(s),
+                    Ok(Some(Record::Bit(_))) => {}
+                    _ => break,
+                }
+            }
+        }
+        assert!(est.blocks_held() >= 300, "{}", est.blocks_held());
+        est
+    };
     let (mut crc_s, mut decode_s, mut full_s) = (f64::MAX, f64::MAX, f64::MAX);
     for _ in 0..ROUNDS {
         let t = Instant::now();
@@ -69,21 +103,34 @@ fn main() {
 
         let mut codec = SerialCodec::new(&protocol);
         let mut buf = BytesMut::from(&bytes[..]);
-        let mut est = Estimator::new(EstimatorConfig::default()).with_calibration(calibration);
+        let mut est = warm.clone();
+        // As the daemon does it: records decoded in batches, each batch averaged in one go.
+        let mut batch: Vec<Sample> = Vec::with_capacity(BATCH);
         let t = Instant::now();
         loop {
             match codec.decode(&mut buf) {
-                Ok(Some(Record::Sample(ref s))) => est.push(s),
+                Ok(Some(Record::Sample(s))) => {
+                    batch.push(s);
+                    if batch.len() == BATCH {
+                        est.extend(&batch);
+                        batch.clear();
+                    }
+                }
                 Ok(Some(Record::Bit(_))) => {}
                 _ => break,
             }
         }
+        est.extend(&batch);
         full_s = full_s.min(t.elapsed().as_secs_f64());
         black_box(est.estimate());
     }
     let rate = |s: f64| FRAMES as f64 / s / 1e6;
     println!("KVH Format A, {FRAMES} frames, best of {ROUNDS}:");
-    println!("  CRC alone                    {:7.1} µs  {:6.1} M frames/s", crc_s * 1e6, rate(crc_s));
+    println!(
+        "  CRC alone                    {:7.1} µs  {:6.1} M frames/s",
+        crc_s * 1e6,
+        rate(crc_s)
+    );
     println!(
         "  decode                       {:7.1} µs  {:6.1} M frames/s  {:.2}× the CRC's time",
         decode_s * 1e6,

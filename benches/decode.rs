@@ -45,11 +45,28 @@ impl Stage for Discard {
     }
 }
 
-/// The daemon's path: calibrate (in the sums) and accumulate.
-impl Stage for Estimator {
+/// The daemon's path: samples gathered into batches as its sources do, each batch calibrated
+/// (in the sums) and accumulated in one go.
+struct Averaging {
+    estimator: Estimator,
+    batch: Vec<Sample>,
+}
+
+impl Stage for Averaging {
     #[inline]
     fn push(&mut self, sample: &Sample) {
-        Estimator::push(self, sample);
+        self.batch.push(*sample);
+        if self.batch.len() == gyrolat::source::BATCH {
+            self.estimator.extend(&self.batch);
+            self.batch.clear();
+        }
+    }
+}
+
+impl Drop for Averaging {
+    fn drop(&mut self) {
+        self.estimator.extend(&self.batch);
+        black_box(self.estimator.estimate());
     }
 }
 
@@ -57,9 +74,17 @@ impl Stage for Estimator {
 fn calibration() -> Calibration {
     Calibration::from_config(
         [0.02, -0.01, 0.03],
-        [[1.0002, 0.0001, -0.0002], [0.0, 0.9998, 0.0003], [0.0001, 0.0, 1.0001]],
+        [
+            [1.0002, 0.0001, -0.0002],
+            [0.0, 0.9998, 0.0003],
+            [0.0001, 0.0, 1.0001],
+        ],
         [0.001, -0.002, 0.0005],
-        [[0.9999, 0.0, 0.0002], [0.0001, 1.0003, 0.0], [0.0, -0.0002, 1.0]],
+        [
+            [0.9999, 0.0, 0.0002],
+            [0.0001, 1.0003, 0.0],
+            [0.0, -0.0002, 1.0],
+        ],
     )
 }
 
@@ -180,8 +205,9 @@ fn bench_protocol(c: &mut Criterion, stream: &Stream) {
         b.iter(|| crc32_mpeg2(black_box(&stream.bytes[..])))
     });
     bench_pipeline(&mut group, "decode", stream, || Discard);
-    bench_pipeline(&mut group, "decode_calibrate_accumulate", stream, || {
-        Estimator::new(EstimatorConfig::default()).with_calibration(calibration())
+    bench_pipeline(&mut group, "decode_calibrate_accumulate", stream, || Averaging {
+        estimator: Estimator::new(EstimatorConfig::default()).with_calibration(calibration()),
+        batch: Vec::with_capacity(gyrolat::source::BATCH),
     });
     group.finish();
 }
@@ -193,7 +219,8 @@ fn decode(c: &mut Criterion) {
 
 criterion_group! {
     name = benches;
-    config = Criterion::default().measurement_time(Duration::from_secs(5));
+    // No plots: criterion would draw them with plotters, whose fonts the evaluation registers itself.
+    config = Criterion::default().measurement_time(Duration::from_secs(5)).without_plots();
     targets = decode
 }
 criterion_main!(benches);

@@ -838,14 +838,11 @@ fn sway_and_turn(r: &mut Report, runs: usize) {
     );
 }
 
+/// A grade's points of (T, RMS, mean σ, bound), with its colour index.
+type Series = (Grade, usize, Vec<(f64, f64, f64, f64)>);
+
 /// A log–log plot of (T, RMS, mean σ, bound) per grade.
-fn plot_loglog(
-    file: &str,
-    caption: &str,
-    xdesc: &str,
-    ydesc: &str,
-    series: &[(Grade, usize, Vec<(f64, f64, f64, f64)>)],
-) {
+fn plot_loglog(file: &str, caption: &str, xdesc: &str, ydesc: &str, series: &[Series]) {
     let path = Path::new(OUT).join(file);
     let root = BitMapBackend::new(&path, (900, 600)).into_drawing_area();
     root.fill(&WHITE).unwrap();

@@ -27,13 +27,26 @@ impl Pipeline {
         }
     }
 
-    /// Calibrates and averages records; BIT reports go to the estimator's sensor check.
+    /// Calibrates and averages records; BIT reports go to the estimator's sensor check. Runs of
+    /// samples go to the estimator together (its fast path), in order with the BITs.
     pub fn feed(&mut self, records: &[Record]) {
-        for r in records {
+        fn sample(r: &Record) -> Option<&crate::sample::Sample> {
             match r {
-                Record::Sample(s) => self.estimator.push(s),
-                Record::Bit(b) => self.estimator.push_bit(b.ok),
+                Record::Sample(s) => Some(s),
+                Record::Bit(_) => None,
             }
+        }
+        let mut rest = records;
+        while !rest.is_empty() {
+            let run = rest
+                .iter()
+                .position(|r| matches!(r, Record::Bit(_)))
+                .unwrap_or(rest.len());
+            self.estimator.extend(rest[..run].iter().filter_map(sample));
+            if let Some(Record::Bit(b)) = rest.get(run) {
+                self.estimator.push_bit(b.ok);
+            }
+            rest = &rest[(run + 1).min(rest.len())..];
         }
     }
 

@@ -17,7 +17,7 @@ use crate::sample::Sample;
 use motion::{MotionConfig, MotionDetector, SUB_BLOCK_S};
 use nalgebra::Vector3;
 use std::collections::VecDeque;
-use window::{Accum, BlockStats};
+use window::{Accum, BlockStats, VerticalBatches};
 
 /// Blocks needed before the estimator gives a latitude: two for a spread, one more so that the
 /// first figure is not a two-point guess.
@@ -303,6 +303,11 @@ pub struct Estimator {
     blocks: VecDeque<Accum>,
     /// Statistics of the window's blocks.
     stats: BlockStats,
+    /// Block closes since `stats` was last recomputed from the blocks (sliding window).
+    since_recompute: usize,
+    /// The vertical noise batches of an unbounded window (a sliding one makes them from its
+    /// blocks when it needs them: only under sway).
+    vertical: VerticalBatches,
     motion: MotionDetector,
     phase: Phase,
     /// Body-axes Earth rate from the last window with an estimate, for the motion detector.
@@ -341,6 +346,8 @@ impl Estimator {
             block_close: close(config.block_s),
             blocks: VecDeque::with_capacity(capacity),
             stats: BlockStats::default(),
+            since_recompute: 0,
+            vertical: VerticalBatches::default(),
             motion: MotionDetector::new(
                 MotionConfig {
                     angle_rad: config.motion_angle,
@@ -375,45 +382,51 @@ impl Estimator {
     }
 
     /// Adds one decoded sample (calibrated here, in the sums: see [`Estimator::with_calibration`]).
-    #[inline]
     pub fn push(&mut self, s: &Sample) {
-        // A sample that would poison the window (NaN, infinity, no weight) is refused rather
-        // than averaged. Non-short-circuit `&`: seven independent tests, no chain of additions
-        // or branches on the hot path.
-        let (g, a) = (&s.gyro, &s.accel);
-        let finite = g.x.is_finite()
-            & g.y.is_finite()
-            & g.z.is_finite()
-            & a.x.is_finite()
-            & a.y.is_finite()
-            & a.z.is_finite()
-            & s.dt_s.is_finite();
-        if !(finite & (s.dt_s > 0.0)) {
-            self.rejected += 1;
-            return;
-        }
-        self.latest_time = s.time_s;
-        if !s.status.all_valid() {
-            self.sensor_fault_until = s.time_s + SENSOR_FAULT_HOLD_S;
-            if !self.current.faults.contains(Fault::SensorStatus) {
-                self.refresh();
-            }
-            return;
-        }
-        self.seen += 1;
-        self.sub.add(s.dt_s, &s.gyro, &s.accel);
-        if self.sub.weight >= self.sub_close {
-            self.close_sub();
-        } else if self.seen == 1 {
-            self.refresh();
-        }
+        self.extend(std::iter::once(s));
     }
 
-    /// Adds a sequence of samples.
+    /// Adds a run of decoded samples. The sub-block being filled lives in locals for the run,
+    /// so its sums stay in registers instead of going through memory at every sample: the
+    /// daemon hands over samples in batches, and this is its per-sample path.
     pub fn extend<'a>(&mut self, samples: impl IntoIterator<Item = &'a Sample>) {
+        let mut sub = self.sub;
         for s in samples {
-            self.push(s);
+            // A sample that would poison the window (NaN, infinity, no weight) is refused
+            // rather than averaged. Non-short-circuit `&`: seven independent tests, no chain of
+            // additions or branches.
+            let (g, a) = (&s.gyro, &s.accel);
+            let finite = g.x.is_finite()
+                & g.y.is_finite()
+                & g.z.is_finite()
+                & a.x.is_finite()
+                & a.y.is_finite()
+                & a.z.is_finite()
+                & s.dt_s.is_finite();
+            if !(finite & (s.dt_s > 0.0)) {
+                self.rejected += 1;
+                continue;
+            }
+            self.latest_time = s.time_s;
+            if !s.status.all_valid() {
+                self.sensor_fault_until = s.time_s + SENSOR_FAULT_HOLD_S;
+                if !self.current.faults.contains(Fault::SensorStatus) {
+                    self.sub = sub;
+                    self.refresh();
+                }
+                continue;
+            }
+            self.seen += 1;
+            sub.add(s.dt_s, &s.gyro, &s.accel);
+            if sub.weight >= self.sub_close {
+                self.sub = sub;
+                self.close_sub();
+                sub = self.sub;
+            } else if self.seen == 1 {
+                self.refresh();
+            }
         }
+        self.sub = sub;
     }
 
     /// Records the device's built-in-test result: a failure raises `sensor_status` until a
@@ -470,6 +483,7 @@ impl Estimator {
         })
     }
 
+    #[inline(never)]
     fn close_sub(&mut self) {
         let sub = std::mem::take(&mut self.sub).calibrated(&self.calibration);
         if self.motion.check(&sub, &self.earth_rate_body) {
@@ -499,21 +513,27 @@ impl Estimator {
 
     fn close_block(&mut self) {
         let block = std::mem::take(&mut self.block);
+        self.stats.push(&block);
         if self.config.window_s > 0.0 {
             self.blocks.push_back(block);
-            let mut total: f64 = self.blocks.iter().map(|b| b.weight).sum();
+            // Slide: the oldest blocks go while the rest still fill the window. Removal is the
+            // inverse of adding, O(1); a recompute from the blocks once per window length keeps
+            // rounding from building up, at O(1) per block on average.
             while let Some(front) = self.blocks.front() {
-                if total - front.weight < self.config.window_s * (1.0 - 1e-9) {
+                if self.stats.weight - front.weight < self.config.window_s * (1.0 - 1e-9) {
                     break;
                 }
-                total -= front.weight;
+                let front = *front;
+                self.stats.remove_front(&front);
                 self.blocks.pop_front();
             }
-            // Recomputed from the blocks rather than updated by subtraction, so no rounding
-            // drift builds up over a long run.
-            self.stats = BlockStats::of(&self.blocks);
+            self.since_recompute += 1;
+            if self.since_recompute >= self.blocks.capacity() {
+                self.stats = BlockStats::of(&self.blocks);
+                self.since_recompute = 0;
+            }
         } else {
-            self.stats.push(&block);
+            self.vertical.push_block(&block);
         }
         self.solve();
         self.refresh();
@@ -523,6 +543,7 @@ impl Estimator {
         self.block = Accum::default();
         self.blocks.clear();
         self.stats = BlockStats::default();
+        self.vertical = VerticalBatches::default();
         self.solved = Estimate::EMPTY;
     }
 
@@ -552,7 +573,15 @@ impl Estimator {
         let t = stats.weight;
         let accel_up_var =
             (sol.up.transpose() * cov.fixed_view::<3, 3>(3, 3) * sol.up)[(0, 0)].max(0.0);
-        let sway = sway::analyse(stats, &omega, &sol.up, sol.gravity, accel_up_var)
+        let (blocks, unbounded) = (&self.blocks, &self.vertical);
+        let batch_variance = || {
+            if c.window_s > 0.0 {
+                VerticalBatches::of(blocks).variance_of_mean()
+            } else {
+                unbounded.variance_of_mean()
+            }
+        };
+        let sway = sway::analyse(stats, batch_variance, &omega, &sol.up, sol.gravity, accel_up_var)
             .filter(|s| s.swaying());
         if let Some(s) = &sway
             && let Ok(corrected) = physics::solve(&(omega + s.correction), &f)

@@ -98,7 +98,7 @@ impl MotionDetector {
     fn turned_too_far(&self, sub: &Accum, earth_rate: &Vector3<f64>) -> bool {
         let mut angle = sub.gyro - earth_rate * sub.weight;
         let mut span = sub.weight;
-        let mut check = |angle: &Vector3<f64>, span: f64| {
+        let check = |angle: &Vector3<f64>, span: f64| {
             let threshold = self
                 .config
                 .angle_rad

@@ -57,11 +57,13 @@ impl SwayAnalysis {
     }
 }
 
-/// Analyses a window: `omega` its mean gyro vector, `up` its mean up direction (unit), `g` the
+/// Analyses a window: `batch_variance` gives the vertical noise level from batches (asked for
+/// only if the window sways: it costs a pass over the blocks), `omega` its mean gyro vector, `up` its mean up direction (unit), `g` the
 /// mean specific force's norm and `accel_up_var` the variance of the mean specific force along
 /// up (the accelerometer white noise, `N_a² / T`, which no tilt reaches).
 pub fn analyse(
     stats: &BlockStats,
+    batch_variance: impl FnOnce() -> Option<f64>,
     omega: &Vector3<f64>,
     up: &Vector3<f64>,
     g: f64,
@@ -69,9 +71,8 @@ pub fn analyse(
 ) -> Option<SwayAnalysis> {
     let s = &stats.sway;
     let total = s.elapsed;
-    let vertical_var = s.vertical_variance_of_mean()?;
-    let detect_var = s.vertical_block_variance_of_mean()?;
-    if stats.blocks < MIN_BLOCKS || total <= 0.0 || vertical_var <= 0.0 || detect_var <= 0.0 {
+    let detect_var = stats.vertical.variance_of_mean()?;
+    if stats.blocks < MIN_BLOCKS || total <= 0.0 || detect_var <= 0.0 {
         return None;
     }
     let p = Matrix3::identity() - up * up.transpose();
@@ -87,6 +88,15 @@ pub fn analyse(
     // horizontal axis.
     let expected = detect_var * total * total / 3.0;
     let ratio = wander.max(0.0) / expected;
+    if ratio <= DETECT_RATIO {
+        return Some(SwayAnalysis {
+            ratio,
+            correction: Vector3::zeros(),
+            vertical_var: detect_var,
+            horizontal_var: detect_var,
+        });
+    }
+    let vertical_var = batch_variance().filter(|v| *v > 0.0).unwrap_or(detect_var);
 
     let sum_d = p * (s.c - omega * s.t) - s.u.cross(up);
     let sum_td = p * (s.tc - omega * s.tt) - s.tu.cross(up);

@@ -123,14 +123,17 @@ pub struct BlockStats {
     mean: Vec6,
     /// `Σ wₖ (mₖ − m̄)(mₖ − m̄)ᵀ`.
     scatter: Mat6,
-    /// Sums over blocks for the sway regression and the sway-proof noise estimate.
+    /// Sums over blocks for the sway regression.
     pub sway: SwaySums,
+    /// The blocks' sway-proof vertical rates.
+    pub vertical: VerticalRates,
 }
 
 /// Weighted sums over blocks, each block `k` at its mean time `tₖ` (seconds from the first
 /// block's start) with `Cₖ` the raw gyro integral from the start to that time and `uₖ` its
-/// accelerometer direction. All linear in the blocks, so they add up in an unbounded window;
-/// the final mean rate and up direction are applied afterwards.
+/// accelerometer direction. All linear in the blocks, so they add up in an unbounded window, and
+/// a sliding one takes its oldest block out and moves its origin; the final mean rate and up
+/// direction are applied afterwards.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SwaySums {
     /// Seconds so far (the next block starts here).
@@ -151,10 +154,6 @@ pub struct SwaySums {
     pub u: Vector3<f64>,
     /// `Σ w t u`.
     pub tu: Vector3<f64>,
-    /// The blocks' turns about their own measured vertical, in batches.
-    pub vertical: VerticalBatches,
-    /// The same, block by block: weighted Welford (count, mean rate, Σ w (r − r̄)²).
-    pub vertical_blocks: (usize, f64, f64),
 }
 
 /// Most batches [`VerticalBatches`] keeps; when full, neighbours merge and batches double.
@@ -180,6 +179,22 @@ pub struct VerticalBatches {
 }
 
 impl VerticalBatches {
+    /// Adds the next block.
+    pub fn push_block(&mut self, block: &Accum) {
+        if block.weight > 0.0 {
+            self.push(block.weight, vertical_turn(block));
+        }
+    }
+
+    /// Of a run of blocks.
+    pub fn of<'a>(blocks: impl IntoIterator<Item = &'a Accum>) -> Self {
+        let mut v = VerticalBatches::default();
+        for b in blocks {
+            v.push_block(b);
+        }
+        v
+    }
+
     fn push(&mut self, weight: f64, turn: f64) {
         self.len = self.len.max(1);
         self.pending.0 += weight;
@@ -202,7 +217,8 @@ impl VerticalBatches {
     }
 
     /// Variance of the window's mean vertical rate from the spread of the batch rates (the
-    /// partial batch included, by its weight). `None` under 2 batches.
+    /// partial batch included, by its weight): `N_g² / T` with the slow coning yaw of a rocking
+    /// vehicle faded. `None` under 2 batches.
     pub fn variance_of_mean(&self) -> Option<f64> {
         let partial = (self.pending.2 > 0).then_some((self.pending.0, self.pending.1));
         let all = self.batches[..self.full].iter().copied().chain(partial);
@@ -219,17 +235,17 @@ impl VerticalBatches {
     }
 }
 
+fn unit(v: &Vector3<f64>) -> Vector3<f64> {
+    let n = v.norm();
+    if n > 0.0 { v / n } else { Vector3::zeros() }
+}
+
 impl SwaySums {
     fn push(&mut self, block: &Accum) {
         let w = block.weight;
         let t = self.elapsed + w / 2.0;
         let c = self.turned + block.mean_turn();
-        let f = block.accel.norm();
-        let u = if f > 0.0 {
-            block.accel / f
-        } else {
-            Vector3::zeros()
-        };
+        let u = unit(&block.accel);
         self.t += w * t;
         self.tt += w * t * t;
         self.c += c * w;
@@ -237,34 +253,82 @@ impl SwaySums {
         self.cc += (c * c.transpose()) * w;
         self.u += u * w;
         self.tu += u * (w * t);
-        // The turn about the block's own vertical: the gyro along u, corrected for the block's
-        // coning (a horizontal sway turns about axes that are horizontal at each instant, not
-        // about one fixed axis).
-        let vertical =
-            block.gyro.dot(&u) - u.dot(&(block.coning - block.gyro.cross(&block.mean_turn())));
-        self.vertical.push(w, vertical);
-        let (n, mean, m2) = &mut self.vertical_blocks;
-        let rate = vertical / w;
-        *n += 1;
-        let delta = rate - *mean;
-        *mean += delta * w / (self.elapsed + w);
-        *m2 += w * delta * (rate - *mean);
         self.elapsed += w;
         self.turned += block.gyro;
     }
 
-    /// Variance of the window's mean vertical rate, from the blocks' sway-proof vertical rates:
-    /// the gyro white-noise level with no sway in it, `N_g² / T`. `None` under 2 blocks.
-    pub fn vertical_variance_of_mean(&self) -> Option<f64> {
-        self.vertical.variance_of_mean()
+    /// Takes out `block`, the first of the run, and moves the origin of time and turn to the
+    /// start of the next.
+    fn remove_front(&mut self, block: &Accum) {
+        let w = block.weight;
+        let (t, c, u) = (w / 2.0, block.mean_turn(), unit(&block.accel));
+        self.t -= w * t;
+        self.tt -= w * t * t;
+        self.c -= c * w;
+        self.tc -= c * (w * t);
+        self.cc -= (c * c.transpose()) * w;
+        self.u -= u * w;
+        self.tu -= u * (w * t);
+        // Every remaining block's t falls by d = w and its C by g = the block's turn.
+        let rest = self.elapsed - w;
+        let (d, g) = (-w, -block.gyro);
+        self.tt += 2.0 * d * self.t + d * d * rest;
+        self.tc += self.c * d + g * self.t + g * (d * rest);
+        self.cc += g * self.c.transpose() + self.c * g.transpose() + (g * g.transpose()) * rest;
+        self.t += d * rest;
+        self.c += g * rest;
+        self.tu += self.u * d;
+        self.elapsed = rest;
+        self.turned -= block.gyro;
+    }
+}
+
+/// The turn of a block about its own measured vertical, rad, with the coning leak taken out:
+/// a sway about horizontal axes does not reach it (to first order). The gyro along u, corrected
+/// for the block's coning: a horizontal sway turns about axes that are horizontal at each
+/// instant, not about one fixed axis.
+pub fn vertical_turn(block: &Accum) -> f64 {
+    let u = unit(&block.accel);
+    block.gyro.dot(&u) - u.dot(&(block.coning - block.gyro.cross(&block.mean_turn())))
+}
+
+/// Weighted Welford of the blocks' vertical rates ([`vertical_turn`] / seconds), which a
+/// sliding window can also take blocks out of: (count, seconds, mean, Σ w (r − r̄)²).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct VerticalRates(usize, f64, f64, f64);
+
+impl VerticalRates {
+    fn push(&mut self, block: &Accum) {
+        let (w, rate) = (block.weight, vertical_turn(block) / block.weight);
+        let VerticalRates(n, total, mean, m2) = self;
+        *n += 1;
+        *total += w;
+        let delta = rate - *mean;
+        *mean += delta * w / *total;
+        *m2 += w * delta * (rate - *mean);
     }
 
-    /// The same from single blocks: more degrees of freedom, but a rocking vehicle's small
-    /// coning yaw inflates it (see [`VerticalBatches`]); the sway test uses it, as a
-    /// conservative noise level that does not wobble with few batches.
-    pub fn vertical_block_variance_of_mean(&self) -> Option<f64> {
-        let (n, _, m2) = self.vertical_blocks;
-        (n >= 2).then(|| m2 / ((n - 1) as f64 * self.elapsed))
+    fn remove(&mut self, block: &Accum) {
+        let (w, rate) = (block.weight, vertical_turn(block) / block.weight);
+        let VerticalRates(n, total, mean, m2) = self;
+        if *n <= 1 {
+            *self = VerticalRates::default();
+            return;
+        }
+        let rest = *total - w;
+        let mean_rest = (*mean * *total - rate * w) / rest;
+        *m2 -= w * (rate - mean_rest) * (rate - *mean);
+        *n -= 1;
+        *total = rest;
+        *mean = mean_rest;
+    }
+
+    /// Variance of the window's mean vertical rate from single blocks: `N_g² / T`, with many
+    /// degrees of freedom, but a rocking vehicle's slow coning yaw inflates it (see
+    /// [`VerticalBatches`]); the sway test uses it as a conservative noise level.
+    pub fn variance_of_mean(&self) -> Option<f64> {
+        let VerticalRates(n, total, _, m2) = *self;
+        (n >= 2).then(|| m2.max(0.0) / ((n - 1) as f64 * total))
     }
 }
 
@@ -282,6 +346,31 @@ impl BlockStats {
         self.mean += delta * (block.weight / self.weight);
         self.scatter += (delta * (x - self.mean).transpose()) * block.weight;
         self.sway.push(block);
+        self.vertical.push(block);
+    }
+
+    /// Takes out `block`, which must be the oldest block pushed and not yet removed (a sliding
+    /// window's front): the exact inverse of [`Self::push`], up to rounding, which a caller
+    /// bounds by recomputing with [`Self::of`] now and then.
+    pub fn remove_front(&mut self, block: &Accum) {
+        if block.weight <= 0.0 {
+            return;
+        }
+        if self.blocks <= 1 {
+            *self = BlockStats::default();
+            return;
+        }
+        let x = block.mean6();
+        let rest = self.weight - block.weight;
+        let mean_rest = (self.mean * self.weight - x * block.weight) / rest;
+        let delta = x - mean_rest;
+        self.scatter -= (delta * delta.transpose()) * (block.weight * rest / self.weight);
+        self.mean = mean_rest;
+        self.weight = rest;
+        self.blocks -= 1;
+        self.samples -= block.samples;
+        self.sway.remove_front(block);
+        self.vertical.remove(block);
     }
 
     /// The statistics of a run of blocks.
@@ -368,6 +457,36 @@ mod tests {
         assert!((a.gyro - whole.gyro).norm() < 1e-15);
         // The coning of a merge: the later run turning on top of the earlier one's α.
         assert!((a.coning - b_gyro.cross(&a_gyro)).norm() < 1e-15);
+    }
+
+    #[test]
+    fn removing_the_front_block_is_the_inverse_of_pushing_it() {
+        let blocks: Vec<Accum> = (0..12)
+            .map(|i| {
+                let mut a = Accum::default();
+                for k in 0..10 {
+                    let x = (i * 10 + k) as f64;
+                    a.add(0.1, &Vector3::new(1e-4 * x.sin(), 2e-5 * x.cos(), 7e-5), &Vector3::new(0.01 * x.cos(), -0.02, 9.8 + 1e-3 * x.sin()));
+                }
+                a
+            })
+            .collect();
+        let mut sliding = BlockStats::of(&blocks[..5]);
+        for i in 5..12 {
+            sliding.push(&blocks[i]);
+            sliding.remove_front(&blocks[i - 5]);
+            let exact = BlockStats::of(&blocks[i - 4..=i]);
+            assert_eq!(sliding.blocks, exact.blocks);
+            assert!((sliding.weight - exact.weight).abs() < 1e-12);
+            assert!((sliding.mean() - exact.mean()).norm() < 1e-12);
+            let (a, b) = (sliding.covariance_of_mean().unwrap(), exact.covariance_of_mean().unwrap());
+            assert!((a - b).norm() <= 1e-9 * b.norm(), "{a}\n{b}");
+            let (s, e) = (&sliding.sway, &exact.sway);
+            assert!((s.t - e.t).abs() < 1e-9 && (s.tt - e.tt).abs() < 1e-9);
+            assert!((s.c - e.c).norm() < 1e-12 && (s.tc - e.tc).norm() < 1e-12);
+            assert!((s.cc - e.cc).norm() < 1e-15 && (s.tu - e.tu).norm() < 1e-9);
+            assert!((s.turned - e.turned).norm() < 1e-15 && (s.elapsed - e.elapsed).abs() < 1e-12);
+        }
     }
 
     #[test]

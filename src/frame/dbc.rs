@@ -35,7 +35,8 @@
 //! Time: with a counter, the sample index × period, counted from the first counter value seen
 //! with gaps added (so a gap advances time, and a step learned smaller never steps back);
 //! without, the receive time of the frame that completed the sample. `dt_s` is the period.
-//! Frames with ids not in the mapping count as `unknown_id`; remote and error frames are ignored.
+//! Frames with ids not in the mapping count as `unknown_id`; error frames count as `bus_errors`;
+//! remote frames are ignored.
 
 use can_dbc::{
     AttributeValue, ByteOrder, Dbc, Message, MessageId, MultiplexIndicator, Signal,
@@ -811,8 +812,13 @@ impl DbcDecoder {
 
     /// Takes one frame; returns a sample when this frame completes one.
     pub fn push(&mut self, frame: &CanFrame) -> Option<Sample> {
-        if matches!(frame.kind(), CanKind::Remote | CanKind::Error) {
-            return None;
+        match frame.kind() {
+            CanKind::Error => {
+                self.counts.bus_errors += 1;
+                return None;
+            }
+            CanKind::Remote => return None,
+            _ => {}
         }
         let is_gyro = self.map.gyro_msg.matches(frame);
         let is_accel = self.map.accel_msg.matches(frame);
@@ -1249,6 +1255,18 @@ SIG_VALTYPE_ 512 F : 1;
 
     /// `config/imu.dbc`, the shipped example: loads with the default mapping, resolves Earth rate
     /// (one count ≤ 0.01 °/h), carries a counter and a cycle time, and round-trips.
+    #[test]
+    fn error_frames_are_counted_as_bus_errors() {
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/imu.dbc"))
+            .unwrap();
+        let mut d = DbcDecoder::new(&text, &CanSignals::default(), None).unwrap();
+        let err = CanFrame::new_error(0x004, &[0, 0x10, 0, 0, 0, 0, 0, 0], 1.0).unwrap();
+        assert_eq!(d.push(&err), None);
+        assert_eq!(d.counts().bus_errors, 1);
+        assert_eq!(d.counts().bad(), 1);
+        assert_eq!(d.counts().good, 0);
+    }
+
     #[test]
     fn shipped_example_dbc() {
         let text = include_str!("../../config/imu.dbc");

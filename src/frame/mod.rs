@@ -92,12 +92,16 @@ pub struct FrameCounts {
     /// Samples the device sent that never arrived, from sequence or counter gaps, plus CAN
     /// samples that lost their partner message.
     pub dropped: u64,
+    /// CAN error frames: the bus or controller reporting a frame it could not receive (CRC,
+    /// stuffing, bus-off...). Each stands for a frame lost on the wire.
+    pub bus_errors: u64,
 }
 
 impl FrameCounts {
-    /// Frames that were seen but could not be used: CRC, length, unknown id and parse errors.
+    /// Frames that were seen but could not be used: CRC, length, unknown id and parse errors,
+    /// and CAN error frames.
     pub fn bad(&self) -> u64 {
-        self.crc + self.length + self.unknown_id + self.parse
+        self.crc + self.length + self.unknown_id + self.parse + self.bus_errors
     }
 
     /// Adds another decoder's counts to these (a daemon that reopens its port keeps one total).
@@ -109,6 +113,7 @@ impl FrameCounts {
         self.parse += other.parse;
         self.garbage_bytes += other.garbage_bytes;
         self.dropped += other.dropped;
+        self.bus_errors += other.bus_errors;
     }
 }
 
@@ -290,12 +295,14 @@ mod tests {
             parse: 5,
             garbage_bytes: 6,
             dropped: 7,
+            bus_errors: 8,
         };
-        assert_eq!(a.bad(), 14);
+        assert_eq!(a.bad(), 22);
         let b = a;
         a.add(&b);
         assert_eq!(a.good, 2);
         assert_eq!(a.dropped, 14);
+        assert_eq!(a.bus_errors, 16);
     }
 
     #[test]

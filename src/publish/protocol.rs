@@ -54,6 +54,7 @@ impl Snapshot {
             parse: 0,
             garbage_bytes: 0,
             dropped: 0,
+            bus_errors: 0,
         },
     };
 }

@@ -146,6 +146,8 @@ pub async fn run(interface: &str, can: &CanSpec, sink: Sink) {
                     "{interface}: closed ({reason}); trying again every {RETRY_INTERVAL:?}"
                 );
                 in_outage = true;
+                // Closed means closed: let go of the socket before saying so.
+                drop(socket);
                 decoder.finish();
                 if !sink
                     .send(SourceEvent::Closed {
