@@ -33,6 +33,8 @@ const FRAMES: usize = 10_000;
 /// What happens to each decoded sample.
 trait Stage {
     fn push(&mut self, sample: &Sample);
+    /// The end of the stream (inside the timed part).
+    fn finish(&mut self) {}
 }
 
 /// The decode-only stage: keeps each sample alive, nothing more.
@@ -61,11 +63,10 @@ impl Stage for Averaging {
             self.batch.clear();
         }
     }
-}
 
-impl Drop for Averaging {
-    fn drop(&mut self) {
+    fn finish(&mut self) {
         self.estimator.extend(&self.batch);
+        self.batch.clear();
         black_box(self.estimator.estimate());
     }
 }
@@ -159,7 +160,10 @@ fn pipeline<S: Stage>(codec: &mut SerialCodec, buf: &mut BytesMut, stage: &mut S
         match codec.decode(buf) {
             Ok(Some(Record::Sample(ref sample))) => stage.push(sample),
             Ok(Some(Record::Bit(_))) => {}
-            _ => return n,
+            _ => {
+                stage.finish();
+                return n;
+            }
         }
         n += 1;
     }
@@ -205,9 +209,11 @@ fn bench_protocol(c: &mut Criterion, stream: &Stream) {
         b.iter(|| crc32_mpeg2(black_box(&stream.bytes[..])))
     });
     bench_pipeline(&mut group, "decode", stream, || Discard);
-    bench_pipeline(&mut group, "decode_calibrate_accumulate", stream, || Averaging {
-        estimator: Estimator::new(EstimatorConfig::default()).with_calibration(calibration()),
-        batch: Vec::with_capacity(gyrolat::source::BATCH),
+    bench_pipeline(&mut group, "decode_calibrate_accumulate", stream, || {
+        Averaging {
+            estimator: Estimator::new(EstimatorConfig::default()).with_calibration(calibration()),
+            batch: Vec::with_capacity(gyrolat::source::BATCH),
+        }
     });
     group.finish();
 }

@@ -581,8 +581,15 @@ impl Estimator {
                 unbounded.variance_of_mean()
             }
         };
-        let sway = sway::analyse(stats, batch_variance, &omega, &sol.up, sol.gravity, accel_up_var)
-            .filter(|s| s.swaying());
+        let sway = sway::analyse(
+            stats,
+            batch_variance,
+            &omega,
+            &sol.up,
+            sol.gravity,
+            accel_up_var,
+        )
+        .filter(|s| s.swaying());
         if let Some(s) = &sway
             && let Ok(corrected) = physics::solve(&(omega + s.correction), &f)
         {

@@ -466,7 +466,11 @@ mod tests {
                 let mut a = Accum::default();
                 for k in 0..10 {
                     let x = (i * 10 + k) as f64;
-                    a.add(0.1, &Vector3::new(1e-4 * x.sin(), 2e-5 * x.cos(), 7e-5), &Vector3::new(0.01 * x.cos(), -0.02, 9.8 + 1e-3 * x.sin()));
+                    a.add(
+                        0.1,
+                        &Vector3::new(1e-4 * x.sin(), 2e-5 * x.cos(), 7e-5),
+                        &Vector3::new(0.01 * x.cos(), -0.02, 9.8 + 1e-3 * x.sin()),
+                    );
                 }
                 a
             })
@@ -479,7 +483,10 @@ mod tests {
             assert_eq!(sliding.blocks, exact.blocks);
             assert!((sliding.weight - exact.weight).abs() < 1e-12);
             assert!((sliding.mean() - exact.mean()).norm() < 1e-12);
-            let (a, b) = (sliding.covariance_of_mean().unwrap(), exact.covariance_of_mean().unwrap());
+            let (a, b) = (
+                sliding.covariance_of_mean().unwrap(),
+                exact.covariance_of_mean().unwrap(),
+            );
             assert!((a - b).norm() <= 1e-9 * b.norm(), "{a}\n{b}");
             let (s, e) = (&sliding.sway, &exact.sway);
             assert!((s.t - e.t).abs() < 1e-9 && (s.tt - e.tt).abs() < 1e-9);
