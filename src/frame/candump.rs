@@ -18,7 +18,7 @@
 
 use std::io;
 
-use bytes::{Buf, BytesMut};
+use bytes::BytesMut;
 use tokio_util::codec::Decoder;
 
 use super::FrameCounts;
@@ -274,62 +274,29 @@ impl CandumpCodec {
     }
 }
 
+impl super::lines::LineCodec for CandumpCodec {
+    type Item = CanFrame;
+    const MAX_LINE: usize = MAX_LINE_LEN;
+
+    fn line(&mut self, line: &[u8], consumed: usize) -> Option<CanFrame> {
+        CandumpCodec::line(self, line, consumed)
+    }
+
+    fn framing(&mut self) -> (&mut bool, &mut FrameCounts) {
+        (&mut self.discarding, &mut self.counts)
+    }
+}
+
 impl Decoder for CandumpCodec {
     type Item = CanFrame;
     type Error = io::Error;
 
     fn decode(&mut self, buf: &mut BytesMut) -> io::Result<Option<CanFrame>> {
-        loop {
-            if self.discarding {
-                match buf.iter().position(|&b| b == b'\n') {
-                    Some(i) => {
-                        self.counts.garbage_bytes += i as u64 + 1;
-                        buf.advance(i + 1);
-                        self.discarding = false;
-                    }
-                    None => {
-                        self.counts.garbage_bytes += buf.len() as u64;
-                        buf.clear();
-                        return Ok(None);
-                    }
-                }
-            }
-            let newline = buf.iter().take(MAX_LINE_LEN + 1).position(|&b| b == b'\n');
-            match newline {
-                Some(i) => {
-                    let frame = self.line(&buf[..i], i + 1);
-                    buf.advance(i + 1);
-                    if frame.is_some() {
-                        return Ok(frame);
-                    }
-                }
-                None if buf.len() > MAX_LINE_LEN => {
-                    self.counts.length += 1;
-                    self.discarding = true;
-                }
-                None => return Ok(None),
-            }
-        }
+        Ok(super::lines::decode(self, buf))
     }
 
     fn decode_eof(&mut self, buf: &mut BytesMut) -> io::Result<Option<CanFrame>> {
-        if let Some(frame) = self.decode(buf)? {
-            return Ok(Some(frame));
-        }
-        if buf.is_empty() {
-            return Ok(None);
-        }
-        let n = buf.len();
-        let frame = if self.discarding {
-            self.counts.garbage_bytes += n as u64;
-            self.discarding = false;
-            None
-        } else {
-            let bytes = buf.split().freeze();
-            self.line(&bytes, n)
-        };
-        buf.clear();
-        Ok(frame)
+        Ok(super::lines::decode_eof(self, buf))
     }
 }
 

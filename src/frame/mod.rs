@@ -47,6 +47,7 @@ pub mod stim300;
 pub mod text;
 
 mod counter;
+mod lines;
 
 use bytes::BytesMut;
 use tokio_util::codec::Decoder;

@@ -32,7 +32,7 @@
 
 use std::io;
 
-use bytes::{Buf, BytesMut};
+use bytes::BytesMut;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use tokio_util::codec::Decoder;
@@ -373,65 +373,29 @@ impl TextCodec {
     }
 }
 
+impl super::lines::LineCodec for TextCodec {
+    type Item = Record;
+    const MAX_LINE: usize = MAX_LINE_LEN;
+
+    fn line(&mut self, line: &[u8], consumed: usize) -> Option<Record> {
+        TextCodec::line(self, line, consumed)
+    }
+
+    fn framing(&mut self) -> (&mut bool, &mut FrameCounts) {
+        (&mut self.discarding, &mut self.counts)
+    }
+}
+
 impl Decoder for TextCodec {
     type Item = Record;
     type Error = io::Error;
 
     fn decode(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
-        loop {
-            if self.discarding {
-                match buf.iter().position(|&b| b == b'\n') {
-                    Some(i) => {
-                        self.counts.garbage_bytes += i as u64 + 1;
-                        buf.advance(i + 1);
-                        self.discarding = false;
-                        continue;
-                    }
-                    None => {
-                        self.counts.garbage_bytes += buf.len() as u64;
-                        buf.clear();
-                        return Ok(None);
-                    }
-                }
-            }
-            // Look no further than the cap: a long line is dropped, never buffered whole.
-            let newline = buf.iter().take(MAX_LINE_LEN + 1).position(|&b| b == b'\n');
-            match newline {
-                Some(i) => {
-                    let record = self.line(&buf[..i], i + 1);
-                    buf.advance(i + 1);
-                    if record.is_some() {
-                        return Ok(record);
-                    }
-                }
-                None if buf.len() > MAX_LINE_LEN => {
-                    self.counts.length += 1;
-                    self.discarding = true;
-                }
-                None => return Ok(None),
-            }
-        }
+        Ok(super::lines::decode(self, buf))
     }
 
     fn decode_eof(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
-        if let Some(record) = self.decode(buf)? {
-            return Ok(Some(record));
-        }
-        if buf.is_empty() {
-            return Ok(None);
-        }
-        // The last line, without a newline.
-        let n = buf.len();
-        let record = if self.discarding {
-            self.counts.garbage_bytes += n as u64;
-            self.discarding = false;
-            None
-        } else {
-            let bytes = buf.split().freeze();
-            self.line(&bytes, n)
-        };
-        buf.clear();
-        Ok(record)
+        Ok(super::lines::decode_eof(self, buf))
     }
 }
 
