@@ -13,7 +13,7 @@ use bytes::BytesMut;
 use gyrolat::calibration::Calibration;
 use gyrolat::estimator::{Estimate, EstimatorConfig, Status};
 use gyrolat::frame::kvh::{self, KvhFormat, KvhSettings};
-use gyrolat::frame::{Record, SerialCodec, SerialProtocol};
+use gyrolat::frame::{SerialCodec, SerialProtocol};
 use gyrolat::physics::{self, EARTH_RATE_RAD_S};
 use gyrolat::pipeline::Pipeline;
 use gyrolat::sim::{Grade, ImuSpec, Scenario, Simulator, Sway, Turn};
@@ -95,7 +95,6 @@ fn session(
         0,
         "the codec rejected simulated frames"
     );
-    let _ = Record::Bit; // (only samples here)
 }
 
 /// `f(i)` for i in 0..n on two threads, in index order.

@@ -52,7 +52,9 @@ impl Calibration {
         }
     }
 
-    /// Corrects a sample in place.
+    /// Corrects a sample in place. (The estimator does the same to its sums instead, once per
+    /// sub-block: `estimator::window::Accum::calibrated`; this is the per-sample form, for
+    /// tools and as the reference its tests compare with.)
     #[inline]
     pub fn apply(&self, sample: &mut Sample) {
         sample.gyro = self.gyro_matrix * (sample.gyro - self.gyro_bias);

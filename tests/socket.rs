@@ -170,10 +170,23 @@ fn a_client_beyond_max_clients_is_told_and_closed() {
     let dir = tempfile::tempdir().unwrap();
     let extra = publish(dir.path(), "max_clients = 2");
     let daemon = Daemon::start_in(dir, &sim_config(&extra), &[]);
-    let mut a = daemon.client();
-    let mut b = daemon.client();
-    a.until(Duration::from_secs(5), |v| v["class"] == "VERSION");
-    b.until(Duration::from_secs(5), |v| v["class"] == "VERSION");
+    // The start-up probe's connection counts until the daemon sees it close: wait for a place.
+    let admitted = || {
+        let deadline = std::time::Instant::now() + Duration::from_secs(5);
+        loop {
+            let mut c = daemon.client();
+            if c.next().unwrap()["class"] == "VERSION" {
+                return c;
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "no place for a client"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    };
+    let a = admitted();
+    let mut b = admitted();
     let mut c = daemon.client();
     let v = c.next().unwrap();
     assert_eq!(v["class"], "ERROR");

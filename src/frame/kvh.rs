@@ -703,7 +703,7 @@ pub fn encode(
             out.extend_from_slice(&ENCODE_TEMPERATURE_C.to_be_bytes());
         }
         KvhFormat::C => {
-            let aux = if sequence % 4 == 0 {
+            let aux = if sequence.is_multiple_of(4) {
                 f32::from(ENCODE_TEMPERATURE_C)
             } else {
                 0.0
