@@ -5,18 +5,18 @@
 //!
 //!     cargo bench --bench best_of
 
+mod common;
+
+use common::{FRAMES, calibration, sample};
 use std::hint::black_box;
 use std::time::Instant;
 
 use bytes::BytesMut;
-use gyrolat::calibration::Calibration;
 use gyrolat::estimator::{Estimator, EstimatorConfig};
 use gyrolat::frame::{Record, SerialCodec, SerialProtocol, crc32_mpeg2, kvh};
 use gyrolat::sample::Sample;
-use nalgebra::Vector3;
 use tokio_util::codec::Decoder;
 
-const FRAMES: usize = 10_000;
 const ROUNDS: usize = 400;
 /// Samples averaged at a time, as the daemon's sources batch them.
 const BATCH: usize = gyrolat::source::BATCH;
@@ -25,15 +25,8 @@ fn main() {
     let settings = kvh::KvhSettings::default();
     let mut bytes = Vec::with_capacity(FRAMES * kvh::LEN_FORMAT_A);
     for i in 0..FRAMES {
-        let x = i as f64 * 1e-3;
-        let s = Sample::new(
-            x,
-            1e-3,
-            Vector3::new(7.29e-5 * x.cos(), 1e-6 * x.sin(), -3e-5),
-            Vector3::new(0.01 * x.sin(), -0.02, 9.81),
-        );
         kvh::encode(
-            &s,
+            &sample(i),
             &settings,
             kvh::KvhFormat::A,
             (i % 128) as u8,
@@ -41,20 +34,7 @@ fn main() {
         );
     }
     let protocol = SerialProtocol::Kvh1750(settings);
-    let calibration = Calibration::from_config(
-        [0.02, -0.01, 0.03],
-        [
-            [1.0002, 0.0001, -0.0002],
-            [0.0, 0.9998, 0.0003],
-            [0.0001, 0.0, 1.0001],
-        ],
-        [0.001, -0.002, 0.0005],
-        [
-            [0.9999, 0.0, 0.0002],
-            [0.0001, 1.0003, 0.0],
-            [0.0, -0.0002, 1.0],
-        ],
-    );
+    let calibration = calibration();
     // The estimator as it runs for hours: a full 300 s window of blocks already held, so that
     // block closes cost what they cost in steady state, not in the first seconds.
     let warm = {

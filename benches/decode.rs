@@ -15,20 +15,18 @@
 //!
 //! Stages are the extension point: `decode` runs [`Discard`], the full path an [`Estimator`].
 
+mod common;
+
+use common::{FRAMES, calibration, sample};
 use std::hint::black_box;
 use std::time::Duration;
 
 use bytes::BytesMut;
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
-use gyrolat::calibration::Calibration;
 use gyrolat::estimator::{Estimator, EstimatorConfig};
 use gyrolat::frame::{Record, SerialCodec, SerialProtocol, crc32_mpeg2, kvh, stim300};
 use gyrolat::sample::Sample;
-use nalgebra::Vector3;
 use tokio_util::codec::Decoder;
-
-/// Frames per stream: 10 000 KVH frames are 360 kB, which stays in L2 like a serial buffer does.
-const FRAMES: usize = 10_000;
 
 /// What happens to each decoded sample.
 trait Stage {
@@ -71,24 +69,6 @@ impl Stage for Averaging {
     }
 }
 
-/// A calibration with every term set, so that none is skipped.
-fn calibration() -> Calibration {
-    Calibration::from_config(
-        [0.02, -0.01, 0.03],
-        [
-            [1.0002, 0.0001, -0.0002],
-            [0.0, 0.9998, 0.0003],
-            [0.0001, 0.0, 1.0001],
-        ],
-        [0.001, -0.002, 0.0005],
-        [
-            [0.9999, 0.0, 0.0002],
-            [0.0001, 1.0003, 0.0],
-            [0.0, -0.0002, 1.0],
-        ],
-    )
-}
-
 /// A protocol's benchmark input.
 struct Stream {
     name: &'static str,
@@ -96,17 +76,6 @@ struct Stream {
     bytes: Vec<u8>,
     /// (offset, covered length) of each frame's CRC-covered bytes.
     covered: Vec<(usize, usize)>,
-}
-
-/// Slowly varying rates and forces near the Earth-rate level, so the floats are not all alike.
-fn sample(i: usize) -> Sample {
-    let x = i as f64 * 1e-3;
-    Sample::new(
-        x,
-        1e-3,
-        Vector3::new(7.29e-5 * x.cos(), 1e-6 * x.sin(), -3e-5),
-        Vector3::new(0.01 * x.sin(), -0.02, 9.81 + 1e-4 * x.cos()),
-    )
 }
 
 fn kvh_stream() -> Stream {

@@ -88,9 +88,4 @@ impl Pipeline {
     pub fn reconfigure(&mut self, calibration: Calibration, estimator: EstimatorConfig) {
         self.estimator = Estimator::new(estimator).with_calibration(calibration);
     }
-
-    /// The estimator.
-    pub fn estimator(&self) -> &Estimator {
-        &self.estimator
-    }
 }

@@ -471,18 +471,6 @@ impl Estimator {
         self.rejected
     }
 
-    /// The window's mean gyro (rad/s) and accelerometer (m/s²) vectors, once there is an
-    /// estimate.
-    pub fn window_means(&self) -> Option<(Vector3<f64>, Vector3<f64>)> {
-        (self.stats.blocks >= MIN_BLOCKS).then(|| {
-            let m = self.stats.mean();
-            (
-                Vector3::new(m[0], m[1], m[2]),
-                Vector3::new(m[3], m[4], m[5]),
-            )
-        })
-    }
-
     #[inline(never)]
     fn close_sub(&mut self) {
         let sub = std::mem::take(&mut self.sub).calibrated(&self.calibration);

@@ -41,7 +41,6 @@ pub struct MotionConfig {
 #[derive(Clone, Debug)]
 pub struct MotionDetector {
     config: MotionConfig,
-    sub_s: f64,
     recent: VecDeque<Accum>,
     capacity: usize,
     /// Running sums of `recent` (seconds, `Σ f dt`), kept as entries come and go so the push
@@ -56,7 +55,6 @@ impl MotionDetector {
         let capacity = ((HORIZON_S / sub_s).ceil() as usize).max(1);
         MotionDetector {
             config,
-            sub_s,
             recent: VecDeque::with_capacity(capacity + 1),
             capacity,
             recent_weight: 0.0,
@@ -132,11 +130,6 @@ impl MotionDetector {
         let noise = self.config.accel_vrw * (1.0 / sub.weight + 1.0 / self.recent_weight).sqrt();
         let threshold = self.config.accel_m_s2.max(NOISE_SIGMAS * noise);
         (sub.accel_mean() - past_mean).norm() > threshold
-    }
-
-    /// Sub-block length, seconds.
-    pub fn sub_s(&self) -> f64 {
-        self.sub_s
     }
 }
 

@@ -1,0 +1,38 @@
+//! What the benchmarks share: the input samples and the calibration.
+#![allow(dead_code)]
+
+use gyrolat::calibration::Calibration;
+use gyrolat::sample::Sample;
+use nalgebra::Vector3;
+
+/// Frames per stream: 10 000 KVH frames are 360 kB, which stays in L2 like a serial buffer does.
+pub const FRAMES: usize = 10_000;
+
+/// Slowly varying rates and forces near the Earth-rate level, so the floats are not all alike.
+pub fn sample(i: usize) -> Sample {
+    let x = i as f64 * 1e-3;
+    Sample::new(
+        x,
+        1e-3,
+        Vector3::new(7.29e-5 * x.cos(), 1e-6 * x.sin(), -3e-5),
+        Vector3::new(0.01 * x.sin(), -0.02, 9.81 + 1e-4 * x.cos()),
+    )
+}
+
+/// A calibration with every term set, so that none is skipped.
+pub fn calibration() -> Calibration {
+    Calibration::from_config(
+        [0.02, -0.01, 0.03],
+        [
+            [1.0002, 0.0001, -0.0002],
+            [0.0, 0.9998, 0.0003],
+            [0.0001, 0.0, 1.0001],
+        ],
+        [0.001, -0.002, 0.0005],
+        [
+            [0.9999, 0.0, 0.0002],
+            [0.0001, 1.0003, 0.0],
+            [0.0, -0.0002, 1.0],
+        ],
+    )
+}
