@@ -37,16 +37,44 @@ pub struct MotionConfig {
     pub accel_vrw: f64,
 }
 
-/// The sliding record of recent sub-blocks.
+/// Running totals of sub-blocks: seconds, `Σ ω dt` and `Σ f dt`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Totals {
+    weight: f64,
+    gyro: Vector3<f64>,
+    accel: Vector3<f64>,
+}
+
+impl Totals {
+    fn after(&self, sub: &Accum) -> Totals {
+        Totals {
+            weight: self.weight + sub.weight,
+            gyro: self.gyro + sub.gyro,
+            accel: self.accel + sub.accel,
+        }
+    }
+
+    fn minus(&self, earlier: &Totals) -> Totals {
+        Totals {
+            weight: self.weight - earlier.weight,
+            gyro: self.gyro - earlier.gyro,
+            accel: self.accel - earlier.accel,
+        }
+    }
+}
+
+/// The sliding record of recent sub-blocks, as prefix sums: any span of the latest ones is one
+/// subtraction, so a check costs O(log n) whatever the horizon holds.
 #[derive(Clone, Debug)]
 pub struct MotionDetector {
     config: MotionConfig,
-    recent: VecDeque<Accum>,
+    /// Totals up to and including each recent sub-block, oldest first.
+    recent: VecDeque<Totals>,
+    /// Totals up to the sub-block before the oldest in `recent`.
+    base: Totals,
     capacity: usize,
-    /// Running sums of `recent` (seconds, `Σ f dt`), kept as entries come and go so the push
-    /// test is O(1).
-    recent_weight: f64,
-    recent_accel: Vector3<f64>,
+    /// Sub-blocks since the totals were last moved to a zero origin.
+    since_rebase: usize,
 }
 
 impl MotionDetector {
@@ -56,9 +84,9 @@ impl MotionDetector {
         MotionDetector {
             config,
             recent: VecDeque::with_capacity(capacity + 1),
+            base: Totals::default(),
             capacity,
-            recent_weight: 0.0,
-            recent_accel: Vector3::zeros(),
+            since_rebase: 0,
         }
     }
 
@@ -69,16 +97,25 @@ impl MotionDetector {
         let moving = self.turned_too_far(sub, earth_rate) || self.pushed(sub);
         if moving {
             self.clear();
-        } else {
-            if self.recent.len() == self.capacity
-                && let Some(old) = self.recent.pop_front()
-            {
-                self.recent_weight -= old.weight;
-                self.recent_accel -= old.accel;
+            return true;
+        }
+        let total = self.total().after(sub);
+        if self.recent.len() == self.capacity
+            && let Some(oldest) = self.recent.pop_front()
+        {
+            self.base = oldest;
+        }
+        self.recent.push_back(total);
+        // The totals grow for as long as the vehicle stays still; moving their origin once per
+        // horizon keeps the spans' differences as exact as the sums themselves.
+        self.since_rebase += 1;
+        if self.since_rebase >= self.capacity {
+            let origin = self.base;
+            self.base = Totals::default();
+            for t in &mut self.recent {
+                *t = t.minus(&origin);
             }
-            self.recent_weight += sub.weight;
-            self.recent_accel += sub.accel;
-            self.recent.push_back(*sub);
+            self.since_rebase = 0;
         }
         moving
     }
@@ -86,48 +123,60 @@ impl MotionDetector {
     /// Forgets the recent past (after a reset).
     pub fn clear(&mut self) {
         self.recent.clear();
-        self.recent_weight = 0.0;
-        self.recent_accel = Vector3::zeros();
+        self.base = Totals::default();
+        self.since_rebase = 0;
+    }
+
+    /// Totals up to the latest sub-block.
+    fn total(&self) -> Totals {
+        self.recent.back().copied().unwrap_or(self.base)
+    }
+
+    /// Totals up to the sub-block before the latest `m` (`m` ≤ the number held).
+    fn before_latest(&self, m: usize) -> Totals {
+        let n = self.recent.len();
+        if m >= n {
+            self.base
+        } else {
+            self.recent[n - 1 - m]
+        }
     }
 
     /// Whether the body turned by more than the threshold over the latest 1, 2, 4, … sub-blocks
     /// and over the whole horizon. A turn shows over every span that holds it, so spans of
     /// doubling length catch slow and fast turns alike at O(log n) per sub-block.
     fn turned_too_far(&self, sub: &Accum, earth_rate: &Vector3<f64>) -> bool {
-        let mut angle = sub.gyro - earth_rate * sub.weight;
-        let mut span = sub.weight;
-        let check = |angle: &Vector3<f64>, span: f64| {
+        let check = |gyro: Vector3<f64>, span: f64| {
+            let angle = gyro - earth_rate * span;
             let threshold = self
                 .config
                 .angle_rad
                 .max(NOISE_SIGMAS * self.config.gyro_arw * span.sqrt());
             angle.norm_squared() > threshold * threshold
         };
-        if check(&angle, span) {
+        if check(sub.gyro, sub.weight) {
             return true;
         }
-        let n = self.recent.len();
-        let mut next = 1;
-        for (i, past) in self.recent.iter().rev().enumerate() {
-            angle += past.gyro - earth_rate * past.weight;
-            span += past.weight;
-            if i + 1 == next || i + 1 == n {
-                if check(&angle, span) {
-                    return true;
-                }
-                next *= 2;
+        let (n, total) = (self.recent.len(), self.total());
+        let mut m = 1;
+        while m <= n {
+            let past = total.minus(&self.before_latest(m));
+            if check(sub.gyro + past.gyro, sub.weight + past.weight) {
+                return true;
             }
+            m = if m < n { (2 * m).min(n) } else { n + 1 };
         }
         false
     }
 
     fn pushed(&self, sub: &Accum) -> bool {
-        if self.recent_weight <= 0.0 || sub.weight <= 0.0 {
+        let past = self.total().minus(&self.base);
+        if past.weight <= 0.0 || sub.weight <= 0.0 {
             return false;
         }
-        let past_mean = self.recent_accel / self.recent_weight;
+        let past_mean = past.accel / past.weight;
         // Noise of the difference of two means over sub.weight and the past's seconds.
-        let noise = self.config.accel_vrw * (1.0 / sub.weight + 1.0 / self.recent_weight).sqrt();
+        let noise = self.config.accel_vrw * (1.0 / sub.weight + 1.0 / past.weight).sqrt();
         let threshold = self.config.accel_m_s2.max(NOISE_SIGMAS * noise);
         (sub.accel_mean() - past_mean).norm() > threshold
     }
@@ -177,6 +226,75 @@ mod tests {
                 "{k}"
             );
         }
+    }
+
+    /// The prefix sums give the verdicts of summing each span afresh (the definition), over
+    /// random walks of sub-blocks with turns and pushes in them.
+    #[test]
+    fn prefix_sums_agree_with_summing_each_span() {
+        fn reference(recent: &[Accum], sub: &Accum, e: &Vector3<f64>, c: &MotionConfig) -> bool {
+            let mut spans = vec![];
+            let mut m = 1;
+            while m <= recent.len() {
+                spans.push(m);
+                m *= 2;
+            }
+            spans.push(recent.len());
+            let turned = [0].into_iter().chain(spans).any(|m| {
+                let past = &recent[recent.len() - m..];
+                let span = sub.weight + past.iter().map(|p| p.weight).sum::<f64>();
+                let gyro = sub.gyro + past.iter().map(|p| p.gyro).sum::<Vector3<f64>>();
+                let t = c.angle_rad.max(NOISE_SIGMAS * c.gyro_arw * span.sqrt());
+                (gyro - e * span).norm() > t
+            });
+            let w: f64 = recent.iter().map(|p| p.weight).sum();
+            let f: Vector3<f64> = recent.iter().map(|p| p.accel).sum();
+            let pushed = w > 0.0 && {
+                let noise = c.accel_vrw * (1.0 / sub.weight + 1.0 / w).sqrt();
+                (sub.accel_mean() - f / w).norm() > c.accel_m_s2.max(NOISE_SIGMAS * noise)
+            };
+            turned || pushed
+        }
+        let c = MotionConfig {
+            angle_rad: 0.5f64.to_radians(),
+            accel_m_s2: 0.05,
+            gyro_arw: 1e-4,
+            accel_vrw: 1e-3,
+        };
+        let e = Vector3::new(3e-5, 1e-5, 6e-5);
+        let mut d = MotionDetector::new(c, 0.1);
+        let mut recent: Vec<Accum> = Vec::new();
+        let mut x = 99u64;
+        let mut rand = move || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let (mut moving, mut still, mut full) = (0, 0, 0);
+        for _ in 0..5000 {
+            let rate = Vector3::new(rand(), rand(), rand()) * 2e-3 + e;
+            let f = Vector3::new(0.0, 0.0, 9.8) + Vector3::new(rand(), rand(), 0.0) * 0.08;
+            let s = sub(rate, f);
+            let expected = reference(&recent, &s, &e, &c);
+            assert_eq!(d.check(&s, &e), expected);
+            if expected {
+                recent.clear();
+                moving += 1;
+            } else {
+                if recent.len() == d.capacity {
+                    recent.remove(0);
+                    full += 1;
+                }
+                recent.push(s);
+                still += 1;
+            }
+        }
+        // Both verdicts were exercised, and the horizon filled.
+        assert!(
+            moving > 50 && still > 1000 && full > 100,
+            "{moving} {still} {full}"
+        );
     }
 
     #[test]
