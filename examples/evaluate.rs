@@ -20,7 +20,6 @@ use gyrolat::sim::{Grade, ImuSpec, Scenario, Simulator, Sway, Turn};
 use plotters::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
-use tokio_util::codec::Decoder;
 
 /// Sample rate of the simulated IMU. White-noise statistics of the window means do not depend
 /// on it; a low rate keeps the evaluation short.
@@ -64,7 +63,6 @@ fn session(
     let mut pipeline = Pipeline::new(Calibration::IDENTITY, est);
     let mut bytes = Vec::new();
     let mut buf = BytesMut::new();
-    let mut records = Vec::new();
     let per_second = RATE_HZ as usize;
     let mut k = 0u64;
     for second in 1..=(duration_s as usize) {
@@ -80,14 +78,7 @@ fn session(
             k += 1;
         }
         buf.extend_from_slice(&bytes);
-        records.clear();
-        while let Some(r) = codec
-            .decode(&mut buf)
-            .expect("decoding a buffer cannot fail")
-        {
-            records.push(r);
-        }
-        pipeline.feed(&records);
+        pipeline.feed(codec.drain(&mut buf));
         observe(second as f64, &pipeline.estimate());
     }
     assert_eq!(

@@ -6,6 +6,7 @@
 use crate::calibration::Calibration;
 use crate::estimator::{Estimate, Estimator, EstimatorConfig};
 use crate::frame::{FrameCounts, Record};
+use std::borrow::Borrow;
 
 /// Calibration, estimator and frame counts.
 #[derive(Clone, Debug)]
@@ -27,26 +28,26 @@ impl Pipeline {
         }
     }
 
-    /// Calibrates and averages records; BIT reports go to the estimator's sensor check. Runs of
-    /// samples go to the estimator together (its fast path), in order with the BITs.
-    pub fn feed(&mut self, records: &[Record]) {
-        fn sample(r: &Record) -> Option<&crate::sample::Sample> {
-            match r {
+    /// Calibrates and averages records (a slice, or straight from a decoder such as
+    /// [`crate::frame::SerialCodec::drain`]); BIT reports go to the estimator's sensor check.
+    /// Runs of samples go to the estimator together (its fast path), in order with the BITs.
+    pub fn feed<R: Borrow<Record>>(&mut self, records: impl IntoIterator<Item = R>) {
+        let mut records = records.into_iter();
+        let mut bit = None;
+        loop {
+            // Samples up to the next BIT report, which ends the run.
+            let run = std::iter::from_fn(|| match *records.next()?.borrow() {
                 Record::Sample(s) => Some(s),
-                Record::Bit(_) => None,
+                Record::Bit(b) => {
+                    bit = Some(b.ok);
+                    None
+                }
+            });
+            self.estimator.extend(run);
+            match bit.take() {
+                Some(ok) => self.estimator.push_bit(ok),
+                None => return,
             }
-        }
-        let mut rest = records;
-        while !rest.is_empty() {
-            let run = rest
-                .iter()
-                .position(|r| matches!(r, Record::Bit(_)))
-                .unwrap_or(rest.len());
-            self.estimator.extend(rest[..run].iter().filter_map(sample));
-            if let Some(Record::Bit(b)) = rest.get(run) {
-                self.estimator.push_bit(b.ok);
-            }
-            rest = &rest[(run + 1).min(rest.len())..];
         }
     }
 

@@ -32,15 +32,7 @@ pub fn replay(config: &Config, file: &std::path::Path) -> Result<Latitude, Strin
     let mut reader =
         ReplayReader::open(file, input).map_err(|e| format!("{}: {e}", file.display()))?;
     let mut pipeline = Pipeline::new(config.calibration, config.estimator);
-    let mut batch = Vec::with_capacity(crate::source::BATCH);
-    loop {
-        batch.clear();
-        batch.extend(reader.by_ref().take(crate::source::BATCH));
-        if batch.is_empty() {
-            break;
-        }
-        pipeline.feed(&batch);
-    }
+    pipeline.feed(reader.by_ref());
     if let Some(e) = reader.error() {
         return Err(format!("{}: {e}", file.display()));
     }

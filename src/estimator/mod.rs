@@ -16,8 +16,9 @@ use crate::physics::{self, Solution};
 use crate::sample::Sample;
 use motion::{MotionConfig, MotionDetector, SUB_BLOCK_S};
 use nalgebra::Vector3;
+use std::borrow::Borrow;
 use std::collections::VecDeque;
-use window::{Accum, BlockStats, VerticalBatches};
+use window::{Accum, BlockStats, VerticalBatches, vertical_turn};
 
 /// Blocks needed before the estimator gives a latitude: two for a spread, one more so that the
 /// first figure is not a two-point guess.
@@ -301,6 +302,9 @@ pub struct Estimator {
     block_close: f64,
     /// Completed blocks of a sliding window (empty when the window is unbounded).
     blocks: VecDeque<Accum>,
+    /// Each of `blocks`' seconds and [`vertical_turn`], kept with them so that the sway
+    /// analysis's batches cost a pass of additions, not a vertical per block per close.
+    vertical_turns: VecDeque<(f64, f64)>,
     /// Statistics of the window's blocks.
     stats: BlockStats,
     /// Block closes since `stats` was last recomputed from the blocks (sliding window).
@@ -345,6 +349,7 @@ impl Estimator {
             block: Accum::default(),
             block_close: close(config.block_s),
             blocks: VecDeque::with_capacity(capacity),
+            vertical_turns: VecDeque::with_capacity(capacity),
             stats: BlockStats::default(),
             since_recompute: 0,
             vertical: VerticalBatches::default(),
@@ -386,12 +391,15 @@ impl Estimator {
         self.extend(std::iter::once(s));
     }
 
-    /// Adds a run of decoded samples. The sub-block being filled lives in locals for the run,
-    /// so its sums stay in registers instead of going through memory at every sample: the
-    /// daemon hands over samples in batches, and this is its per-sample path.
-    pub fn extend<'a>(&mut self, samples: impl IntoIterator<Item = &'a Sample>) {
+    /// Adds a run of decoded samples, borrowed from a batch or by value straight from a
+    /// decoder ([`crate::frame::SerialCodec::drain`]). The sub-block being filled lives in
+    /// locals for the run, so its sums can stay in registers instead of going through memory
+    /// at every sample: this is the per-sample path.
+    pub fn extend<S: Borrow<Sample>>(&mut self, samples: impl IntoIterator<Item = S>) {
         let mut sub = self.sub;
+        let (mut seen, mut latest) = (self.seen, self.latest_time);
         for s in samples {
+            let s = s.borrow();
             // A sample that would poison the window (NaN, infinity, no weight) is refused
             // rather than averaged. Non-short-circuit `&`: seven independent tests, no chain of
             // additions or branches.
@@ -407,26 +415,27 @@ impl Estimator {
                 self.rejected += 1;
                 continue;
             }
-            self.latest_time = s.time_s;
+            latest = s.time_s;
             if !s.status.all_valid() {
                 self.sensor_fault_until = s.time_s + SENSOR_FAULT_HOLD_S;
                 if !self.current.faults.contains(Fault::SensorStatus) {
-                    self.sub = sub;
+                    (self.seen, self.latest_time) = (seen, latest);
                     self.refresh();
                 }
                 continue;
             }
-            self.seen += 1;
+            seen += 1;
             sub.add(s.dt_s, &s.gyro, &s.accel);
             if sub.weight >= self.sub_close {
-                self.sub = sub;
+                (self.sub, self.seen, self.latest_time) = (sub, seen, latest);
                 self.close_sub();
                 sub = self.sub;
-            } else if self.seen == 1 {
+            } else if seen == 1 {
+                (self.seen, self.latest_time) = (seen, latest);
                 self.refresh();
             }
         }
-        self.sub = sub;
+        (self.sub, self.seen, self.latest_time) = (sub, seen, latest);
     }
 
     /// Records the device's built-in-test result: a failure raises `sensor_status` until a
@@ -504,6 +513,8 @@ impl Estimator {
         self.stats.push(&block);
         if self.config.window_s > 0.0 {
             self.blocks.push_back(block);
+            self.vertical_turns
+                .push_back((block.weight, vertical_turn(&block)));
             // Slide: the oldest blocks go while the rest still fill the window. Removal is the
             // inverse of adding, O(1); a recompute from the blocks once per window length keeps
             // rounding from building up, at O(1) per block on average.
@@ -514,6 +525,7 @@ impl Estimator {
                 let front = *front;
                 self.stats.remove_front(&front);
                 self.blocks.pop_front();
+                self.vertical_turns.pop_front();
             }
             self.since_recompute += 1;
             if self.since_recompute >= self.blocks.capacity() {
@@ -521,7 +533,7 @@ impl Estimator {
                 self.since_recompute = 0;
             }
         } else {
-            self.vertical.push_block(&block);
+            self.vertical.push(block.weight, vertical_turn(&block));
         }
         self.solve();
         self.refresh();
@@ -530,6 +542,7 @@ impl Estimator {
     fn drop_window(&mut self) {
         self.block = Accum::default();
         self.blocks.clear();
+        self.vertical_turns.clear();
         self.stats = BlockStats::default();
         self.vertical = VerticalBatches::default();
         self.solved = Estimate::EMPTY;
@@ -561,10 +574,10 @@ impl Estimator {
         let t = stats.weight;
         let accel_up_var =
             (sol.up.transpose() * cov.fixed_view::<3, 3>(3, 3) * sol.up)[(0, 0)].max(0.0);
-        let (blocks, unbounded) = (&self.blocks, &self.vertical);
+        let (turns, unbounded) = (&self.vertical_turns, &self.vertical);
         let batch_variance = || {
             if c.window_s > 0.0 {
-                VerticalBatches::of(blocks).variance_of_mean()
+                VerticalBatches::of(turns.iter().copied()).variance_of_mean()
             } else {
                 unbounded.variance_of_mean()
             }

@@ -179,23 +179,20 @@ pub struct VerticalBatches {
 }
 
 impl VerticalBatches {
-    /// Adds the next block.
-    pub fn push_block(&mut self, block: &Accum) {
-        if block.weight > 0.0 {
-            self.push(block.weight, vertical_turn(block));
-        }
-    }
-
-    /// Of a run of blocks.
-    pub fn of<'a>(blocks: impl IntoIterator<Item = &'a Accum>) -> Self {
+    /// Of a run of blocks, each given by its seconds and [`vertical_turn`].
+    pub fn of(blocks: impl IntoIterator<Item = (f64, f64)>) -> Self {
         let mut v = VerticalBatches::default();
-        for b in blocks {
-            v.push_block(b);
+        for (weight, turn) in blocks {
+            v.push(weight, turn);
         }
         v
     }
 
-    fn push(&mut self, weight: f64, turn: f64) {
+    /// Adds the next block, given by its seconds and [`vertical_turn`].
+    pub fn push(&mut self, weight: f64, turn: f64) {
+        if weight <= 0.0 {
+            return;
+        }
         self.len = self.len.max(1);
         self.pending.0 += weight;
         self.pending.1 += turn;

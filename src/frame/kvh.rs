@@ -567,10 +567,36 @@ impl KvhCodec {
         }
     }
 
+    /// Converts a Format A frame that [`valid_run_a`] passed.
+    #[inline(always)]
+    pub(crate) fn format_a(&mut self, frame: &[u8; LEN_FORMAT_A]) -> Sample {
+        self.counts.good += 1;
+        let f = read_imu(KvhFormat::A, frame);
+        self.sample(&f)
+    }
+
     fn skip(&mut self, buf: &mut BytesMut, n: usize) {
         self.counts.garbage_bytes += n as u64;
         buf.advance(n);
     }
+}
+
+/// Frames [`valid_run_a`] checks at a time in [`super::SerialCodec::drain`]: enough that its
+/// call is rare, few enough that a run stays in L1 for the reading that follows.
+pub(crate) const RUN: usize = 64;
+
+/// The number of whole, valid Format A frames back to back at the start of `bytes`, at most
+/// `max`: the fast path's checks (header, CRC, finite values, sequence range) in a loop of their
+/// own. The CRC is an out-of-line call, which makes the caller save every floating-point
+/// register around it; checked here, a run of frames can then be read and averaged in a loop
+/// with no call in it (docs/BENCHMARKS.md).
+#[inline(never)]
+pub(crate) fn valid_run_a(bytes: &[u8], max: usize) -> usize {
+    bytes
+        .chunks_exact(LEN_FORMAT_A)
+        .take(max)
+        .take_while(|f| f[..4] == HEADER_FORMAT_A && check_imu(KvhFormat::A, f).is_ok())
+        .count()
 }
 
 impl Decoder for KvhCodec {
@@ -588,9 +614,7 @@ impl Decoder for KvhCodec {
             && check_imu(KvhFormat::A, &frame).is_ok()
         {
             buf.advance(LEN_FORMAT_A);
-            self.counts.good += 1;
-            let f = read_imu(KvhFormat::A, &frame);
-            return Ok(Some(Record::Sample(self.sample(&f))));
+            return Ok(Some(Record::Sample(self.format_a(&frame))));
         }
         self.decode_slow(buf)
     }

@@ -49,7 +49,7 @@ pub mod text;
 mod counter;
 mod lines;
 
-use bytes::BytesMut;
+use bytes::{Buf, BytesMut};
 use tokio_util::codec::Decoder;
 
 /// Standard gravity, m/s², the conversion factor from g (the one constant of
@@ -214,6 +214,81 @@ impl SerialCodec {
     }
 }
 
+impl SerialCodec {
+    /// Decodes the records in `buf` as an iterator, each when asked for: the same records and
+    /// counts as [`Decoder::decode`], and it stops where `decode` would return `None`. What is
+    /// decoded is taken out of `buf` when the iterator is dropped.
+    ///
+    /// For the KVH's steady state it is the faster way: a run of Format A frames is checked
+    /// first (CRCs and all), then read in place one at a time, so a consumer in the same loop
+    /// (the estimator's) keeps its sums in registers across frames (docs/BENCHMARKS.md).
+    pub fn drain<'a>(&'a mut self, buf: &'a mut BytesMut) -> Drain<'a> {
+        Drain {
+            codec: self,
+            buf,
+            at: 0,
+            checked: 0,
+        }
+    }
+}
+
+/// The iterator of [`SerialCodec::drain`].
+pub struct Drain<'a> {
+    codec: &'a mut SerialCodec,
+    buf: &'a mut BytesMut,
+    /// Bytes decoded but not yet taken out of `buf`.
+    at: usize,
+    /// Valid KVH Format A frames already checked, from `at` on.
+    checked: usize,
+}
+
+impl Iterator for Drain<'_> {
+    type Item = Record;
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<Record> {
+        // Only the read of a checked frame is inline, so that the consumer's loop stays small
+        // enough to keep its sums in registers.
+        if self.checked > 0
+            && let SerialCodec::Kvh1750(c) = self.codec
+            && let Some(frame) = self.buf[self.at..].first_chunk::<{ kvh::LEN_FORMAT_A }>()
+        {
+            self.at += kvh::LEN_FORMAT_A;
+            self.checked -= 1;
+            return Some(Record::Sample(c.format_a(frame)));
+        }
+        self.next_unchecked()
+    }
+}
+
+impl Drain<'_> {
+    /// Checks the next run of KVH frames, or decodes the next record the general way.
+    #[cold]
+    #[inline(never)]
+    fn next_unchecked(&mut self) -> Option<Record> {
+        if let SerialCodec::Kvh1750(c) = self.codec {
+            let bytes = &self.buf[self.at..];
+            self.checked = kvh::valid_run_a(bytes, kvh::RUN);
+            if self.checked > 0
+                && let Some(frame) = bytes.first_chunk::<{ kvh::LEN_FORMAT_A }>()
+            {
+                self.at += kvh::LEN_FORMAT_A;
+                self.checked -= 1;
+                return Some(Record::Sample(c.format_a(frame)));
+            }
+        }
+        self.buf.advance(std::mem::take(&mut self.at));
+        // Serial decoders report bad input in their counts, never as an error.
+        self.codec.decode(self.buf).ok().flatten()
+    }
+}
+
+impl Drop for Drain<'_> {
+    fn drop(&mut self) {
+        self.buf.advance(self.at);
+    }
+}
+
 impl Decoder for SerialCodec {
     type Item = Record;
     type Error = std::io::Error;
@@ -304,6 +379,125 @@ mod tests {
         assert_eq!(a.good, 2);
         assert_eq!(a.dropped, 14);
         assert_eq!(a.bus_errors, 16);
+    }
+
+    /// One KVH stream piece for the drain tests.
+    #[derive(Clone, Debug)]
+    enum Piece {
+        Frame(kvh::KvhFormat, u8),
+        Bit,
+        Garbage(Vec<u8>),
+        /// A Format A frame with one bit flipped.
+        Corrupt(usize),
+    }
+
+    fn kvh_stream(pieces: &[Piece]) -> Vec<u8> {
+        let settings = kvh::KvhSettings::default();
+        let mut out = Vec::new();
+        for (i, p) in pieces.iter().enumerate() {
+            let s = Sample::new(
+                i as f64 * 1e-3,
+                1e-3,
+                nalgebra::Vector3::new(7e-5, -1e-6 * i as f64, 3e-5),
+                nalgebra::Vector3::new(0.01, -0.02, 9.81),
+            );
+            match p {
+                Piece::Frame(format, seq) => kvh::encode(&s, &settings, *format, *seq, &mut out),
+                Piece::Bit => kvh::encode_bit(kvh::BitMessage::Bit, &[], &mut out),
+                Piece::Garbage(g) => out.extend_from_slice(g),
+                Piece::Corrupt(bit) => {
+                    let start = out.len();
+                    kvh::encode(&s, &settings, kvh::KvhFormat::A, i as u8, &mut out);
+                    out[start + bit / 8 % kvh::LEN_FORMAT_A] ^= 1 << (bit % 8);
+                }
+            }
+        }
+        out
+    }
+
+    /// Records from `chunks` fed in turn, by `decode` or by `drain`.
+    fn decode_chunks(chunks: &[&[u8]], drain: bool) -> (Vec<Record>, FrameCounts, BytesMut) {
+        let protocol = SerialProtocol::Kvh1750(kvh::KvhSettings::default());
+        let mut codec = SerialCodec::new(&protocol);
+        let mut buf = BytesMut::new();
+        let mut out = Vec::new();
+        for chunk in chunks {
+            buf.extend_from_slice(chunk);
+            if drain {
+                out.extend(codec.drain(&mut buf));
+            } else {
+                while let Some(r) = codec.decode(&mut buf).unwrap() {
+                    out.push(r);
+                }
+            }
+        }
+        (out, codec.counts(), buf)
+    }
+
+    fn piece() -> impl Strategy<Value = Piece> {
+        use kvh::KvhFormat::{A, B, C};
+        prop_oneof![
+            8 => (0u8..128).prop_map(|q| Piece::Frame(A, q)),
+            1 => (prop_oneof![Just(B), Just(C)], 0u8..128).prop_map(|(f, q)| Piece::Frame(f, q)),
+            1 => Just(Piece::Bit),
+            1 => proptest::collection::vec(any::<u8>(), 1..40).prop_map(Piece::Garbage),
+            1 => (0usize..288).prop_map(Piece::Corrupt),
+        ]
+    }
+
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The drain is the decoder's fast path, not a second decoder: the same records, the
+        /// same counts and the same bytes left, however the stream is cut into reads.
+        #[test]
+        fn drain_decodes_what_decode_decodes(
+            pieces in proptest::collection::vec(piece(), 0..200),
+            cuts in proptest::collection::vec(any::<prop::sample::Index>(), 0..4),
+        ) {
+            let stream = kvh_stream(&pieces);
+            let mut at: Vec<usize> = cuts.iter().map(|c| c.index(stream.len() + 1)).collect();
+            at.sort();
+            let mut chunks = Vec::new();
+            let mut from = 0;
+            for to in at.into_iter().chain([stream.len()]) {
+                chunks.push(&stream[from..to]);
+                from = to;
+            }
+            let by_decode = decode_chunks(&chunks, false);
+            prop_assert_eq!(&decode_chunks(&chunks, true), &by_decode);
+            prop_assert_eq!(decode_chunks(&[&stream[..]], true), by_decode);
+        }
+
+        /// A drain dropped part way takes out of the buffer exactly what it yielded.
+        #[test]
+        fn a_drain_dropped_early_loses_nothing(
+            pieces in proptest::collection::vec(piece(), 0..120),
+            take in 0usize..150,
+        ) {
+            let stream = kvh_stream(&pieces);
+            let (whole, counts, _) = decode_chunks(&[&stream[..]], false);
+            let protocol = SerialProtocol::Kvh1750(kvh::KvhSettings::default());
+            let mut codec = SerialCodec::new(&protocol);
+            let mut buf = BytesMut::from(&stream[..]);
+            let mut out: Vec<Record> = codec.drain(&mut buf).take(take).collect();
+            while let Some(r) = codec.decode(&mut buf).unwrap() {
+                out.push(r);
+            }
+            prop_assert_eq!(out, whole);
+            prop_assert_eq!(codec.counts(), counts);
+        }
+    }
+
+    #[test]
+    fn drain_of_other_protocols_is_decode() {
+        let settings = text::TextSettings::default();
+        let mut codec = SerialCodec::new(&SerialProtocol::Text(settings));
+        let mut buf = BytesMut::from(&b"1.0 0 0 0 0 0 9.8\nnonsense\n1.1 0 0 0 0 0 9.8\n1.2 0"[..]);
+        let out: Vec<Record> = codec.drain(&mut buf).collect();
+        assert_eq!(out.len(), 2);
+        assert_eq!(codec.counts().parse, 1);
+        assert_eq!(&buf[..], b"1.2 0");
     }
 
     #[test]
