@@ -567,7 +567,8 @@ impl KvhCodec {
         }
     }
 
-    /// Converts a Format A frame that [`valid_run_a`] passed.
+    /// Converts a Format A frame that passed the fast path's checks ([`check_imu`], as in
+    /// [`valid_run_a`]).
     #[inline(always)]
     pub(crate) fn format_a(&mut self, frame: &[u8; LEN_FORMAT_A]) -> Sample {
         self.counts.good += 1;

@@ -212,16 +212,15 @@ impl SerialCodec {
             SerialCodec::Text(c) => c.counts(),
         }
     }
-}
 
-impl SerialCodec {
     /// Decodes the records in `buf` as an iterator, each when asked for: the same records and
     /// counts as [`Decoder::decode`], and it stops where `decode` would return `None`. What is
     /// decoded is taken out of `buf` when the iterator is dropped.
     ///
     /// For the KVH's steady state it is the faster way: a run of Format A frames is checked
     /// first (CRCs and all), then read in place one at a time, so a consumer in the same loop
-    /// (the estimator's) keeps its sums in registers across frames (docs/BENCHMARKS.md).
+    /// (the estimator's) keeps its sums in registers across frames (docs/BENCHMARKS.md). For the
+    /// other protocols it is `decode`, one call per record.
     pub fn drain<'a>(&'a mut self, buf: &'a mut BytesMut) -> Drain<'a> {
         Drain {
             codec: self,
