@@ -1,9 +1,20 @@
 //! The KVH goals measured so that other jobs on a shared 2-core machine do not blur them:
-//! criterion reports means, which a busy neighbour inflates; this alternates the CRC alone, the
-//! decode, and the daemon's whole per-sample path (decode, calibrate, accumulate) over the same
-//! 10 000 frames, many times, and keeps the fastest run of each (docs/BENCHMARKS.md).
+//! criterion reports means, which a busy neighbour inflates; this alternates every stage over
+//! the same 10 000 frames, many times, and keeps the fastest run of each (docs/BENCHMARKS.md).
 //!
 //!     cargo bench --bench best_of
+//!
+//! Stages, each from a fresh decoder over the same bytes:
+//!
+//! - the yardstick, the CRC alone: CRC-32/MPEG-2 of each frame's 32 covered bytes, in a plain
+//!   loop (the first version passed each frame through `black_box`, which cost 3 % more);
+//! - `decode`: `SerialCodec` as `tokio_util::codec::Decoder`, one record per call (the daemon's
+//!   serial source, through `FramedRead`);
+//! - `drain`: `SerialCodec::drain`, the same records as an iterator;
+//! - the daemon's path: `decode` into batches of 512, each batch averaged by the estimator
+//!   (calibration in the sums), as the daemon's source and core hand them over;
+//! - the fused path: `drain` straight into the estimator (`gyrolat replay`, the evaluation);
+//! - the estimator alone over the same samples, already decoded.
 
 mod common;
 
@@ -20,6 +31,37 @@ use tokio_util::codec::Decoder;
 const ROUNDS: usize = 400;
 /// Samples averaged at a time, as the daemon's sources batch them.
 const BATCH: usize = gyrolat::source::BATCH;
+const COVERED: usize = kvh::LEN_FORMAT_A - 4;
+
+/// The CRC of every frame.
+#[inline(never)]
+fn crc_loop(bytes: &[u8]) -> u32 {
+    bytes
+        .chunks_exact(kvh::LEN_FORMAT_A)
+        .fold(0, |x, f| x ^ crc32_mpeg2(&f[..COVERED]))
+}
+
+fn samples(r: Record) -> Option<Sample> {
+    match r {
+        Record::Sample(s) => Some(s),
+        Record::Bit(_) => None,
+    }
+}
+
+/// Fastest run of each stage, seconds.
+#[derive(Default)]
+struct Best([f64; 6]);
+
+impl Best {
+    fn time(&mut self, stage: usize, f: impl FnOnce()) {
+        let t = Instant::now();
+        f();
+        let s = t.elapsed().as_secs_f64();
+        if self.0[stage] == 0.0 || s < self.0[stage] {
+            self.0[stage] = s;
+        }
+    }
+}
 
 fn main() {
     let settings = kvh::KvhSettings::default();
@@ -39,88 +81,91 @@ fn main() {
     // block closes cost what they cost in steady state, not in the first seconds.
     let warm = {
         let mut est = Estimator::new(EstimatorConfig::default()).with_calibration(calibration);
-        let mut codec = SerialCodec::new(&protocol);
         for _ in 0..31 {
+            let mut codec = SerialCodec::new(&protocol);
             let mut buf = BytesMut::from(&bytes[..]);
-            loop {
-                match codec.decode(&mut buf) {
-                    Ok(Some(Record::Sample(ref s))) => est.push(s),
-                    Ok(Some(Record::Bit(_))) => {}
-                    _ => break,
-                }
-            }
+            est.extend(codec.drain(&mut buf).filter_map(samples));
         }
         assert!(est.blocks_held() >= 300, "{}", est.blocks_held());
         est
     };
-    let (mut crc_s, mut decode_s, mut full_s) = (f64::MAX, f64::MAX, f64::MAX);
+    let decoded: Vec<Sample> = {
+        let mut codec = SerialCodec::new(&protocol);
+        let mut buf = BytesMut::from(&bytes[..]);
+        codec.drain(&mut buf).filter_map(samples).collect()
+    };
+    let mut best = Best::default();
     for _ in 0..ROUNDS {
-        let t = Instant::now();
-        let x = bytes.chunks(kvh::LEN_FORMAT_A).fold(0u32, |x, f| {
-            x ^ crc32_mpeg2(&black_box(f)[..kvh::LEN_FORMAT_A - 4])
+        best.time(0, || {
+            black_box(crc_loop(black_box(&bytes)));
         });
-        black_box(x);
-        crc_s = crc_s.min(t.elapsed().as_secs_f64());
 
         let mut codec = SerialCodec::new(&protocol);
         let mut buf = BytesMut::from(&bytes[..]);
-        let t = Instant::now();
-        let mut n = 0;
-        // Borrow the record where decode left it: moving it out first costs a copy that belongs
-        // to no stage.
-        loop {
-            match codec.decode(&mut buf) {
-                Ok(Some(Record::Sample(ref s))) => {
-                    black_box(s);
-                }
-                Ok(Some(Record::Bit(_))) => {}
-                _ => break,
+        best.time(1, || {
+            // Borrow the record where decode left it: moving it out first costs a copy that
+            // belongs to no stage.
+            while let Ok(Some(ref r)) = codec.decode(&mut buf) {
+                black_box(r);
             }
-            n += 1;
-        }
-        decode_s = decode_s.min(t.elapsed().as_secs_f64());
-        assert_eq!(n, FRAMES);
+        });
+        assert_eq!(codec.counts().good, FRAMES as u64);
+
+        let mut codec = SerialCodec::new(&protocol);
+        let mut buf = BytesMut::from(&bytes[..]);
+        best.time(2, || {
+            for r in codec.drain(&mut buf) {
+                black_box(&r);
+            }
+        });
+        assert_eq!(codec.counts().good, FRAMES as u64);
+        assert!(buf.is_empty());
 
         let mut codec = SerialCodec::new(&protocol);
         let mut buf = BytesMut::from(&bytes[..]);
         let mut est = warm.clone();
-        // As the daemon does it: records decoded in batches, each batch averaged in one go.
         let mut batch: Vec<Sample> = Vec::with_capacity(BATCH);
-        let t = Instant::now();
-        loop {
-            match codec.decode(&mut buf) {
-                Ok(Some(Record::Sample(s))) => {
-                    batch.push(s);
-                    if batch.len() == BATCH {
-                        est.extend(&batch);
-                        batch.clear();
-                    }
+        best.time(3, || {
+            while let Ok(Some(r)) = codec.decode(&mut buf) {
+                batch.extend(samples(r));
+                if batch.len() == BATCH {
+                    est.extend(&batch);
+                    batch.clear();
                 }
-                Ok(Some(Record::Bit(_))) => {}
-                _ => break,
             }
-        }
-        est.extend(&batch);
-        full_s = full_s.min(t.elapsed().as_secs_f64());
+            est.extend(&batch);
+        });
+        black_box(est.estimate());
+
+        let mut codec = SerialCodec::new(&protocol);
+        let mut buf = BytesMut::from(&bytes[..]);
+        let mut est = warm.clone();
+        best.time(4, || {
+            est.extend(codec.drain(&mut buf).filter_map(samples));
+        });
+        assert!(buf.is_empty());
+        black_box(est.estimate());
+
+        let mut est = warm.clone();
+        best.time(5, || est.extend(&decoded));
         black_box(est.estimate());
     }
-    let rate = |s: f64| FRAMES as f64 / s / 1e6;
+    let yardstick = best.0[0];
     println!("KVH Format A, {FRAMES} frames, best of {ROUNDS}:");
-    println!(
-        "  CRC alone                    {:7.1} µs  {:6.1} M frames/s",
-        crc_s * 1e6,
-        rate(crc_s)
-    );
-    println!(
-        "  decode                       {:7.1} µs  {:6.1} M frames/s  {:.2}× the CRC's time",
-        decode_s * 1e6,
-        rate(decode_s),
-        decode_s / crc_s
-    );
-    println!(
-        "  decode+calibrate+accumulate  {:7.1} µs  {:6.1} M frames/s  {:.2}× the CRC's time",
-        full_s * 1e6,
-        rate(full_s),
-        full_s / crc_s
-    );
+    let names = [
+        "CRC alone",
+        "decode (Decoder::decode)",
+        "decode (drain)",
+        "decode+calibrate+accumulate, daemon (batches)",
+        "decode+calibrate+accumulate, fused (drain)",
+        "calibrate+accumulate alone (decoded samples)",
+    ];
+    for (name, s) in names.iter().zip(best.0) {
+        println!(
+            "  {name:46} {:7.1} µs  {:6.1} M frames/s  {:.2}× the CRC's time",
+            s * 1e6,
+            FRAMES as f64 / s / 1e6,
+            s / yardstick
+        );
+    }
 }

@@ -11,7 +11,10 @@
 //! - `decode`: [`SerialCodec`] over a `BytesMut`, every sample handed to a [`Stage`].
 //!
 //! - `decode_calibrate_accumulate`: the same, every sample pushed into the daemon's
-//!   [`Estimator`] with a full (non-identity) calibration: the daemon's whole per-sample path.
+//!   [`Estimator`] with a full (non-identity) calibration, in batches: the daemon's whole
+//!   per-sample path;
+//! - `decode_calibrate_accumulate_fused`: [`SerialCodec::drain`] straight into the estimator,
+//!   no batch (`gyrolat replay`, the evaluation).
 //!
 //! Stages are the extension point: `decode` runs [`Discard`], the full path an [`Estimator`].
 
@@ -183,6 +186,26 @@ fn bench_protocol(c: &mut Criterion, stream: &Stream) {
             estimator: Estimator::new(EstimatorConfig::default()).with_calibration(calibration()),
             batch: Vec::with_capacity(gyrolat::source::BATCH),
         }
+    });
+    group.bench_function("decode_calibrate_accumulate_fused", |b| {
+        b.iter_batched_ref(
+            || {
+                (
+                    SerialCodec::new(&stream.protocol),
+                    BytesMut::from(&stream.bytes[..]),
+                    Estimator::new(EstimatorConfig::default()).with_calibration(calibration()),
+                )
+            },
+            |(codec, buf, estimator)| {
+                estimator.extend(codec.drain(buf).filter_map(|r| match r {
+                    Record::Sample(s) => Some(s),
+                    Record::Bit(_) => None,
+                }));
+                assert_eq!(codec.counts().good, FRAMES as u64);
+                black_box(estimator.estimate());
+            },
+            BatchSize::LargeInput,
+        )
     });
     group.finish();
 }
