@@ -78,7 +78,7 @@ fn session(
             k += 1;
         }
         buf.extend_from_slice(&bytes);
-        pipeline.feed(codec.drain(&mut buf));
+        pipeline.feed_serial(&mut codec, &mut buf);
         observe(second as f64, &pipeline.estimate());
     }
     assert_eq!(

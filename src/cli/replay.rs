@@ -32,11 +32,10 @@ pub fn replay(config: &Config, file: &std::path::Path) -> Result<Latitude, Strin
     let mut reader =
         ReplayReader::open(file, input).map_err(|e| format!("{}: {e}", file.display()))?;
     let mut pipeline = Pipeline::new(config.calibration, config.estimator);
-    pipeline.feed(reader.by_ref());
+    reader.feed_all(&mut pipeline);
     if let Some(e) = reader.error() {
         return Err(format!("{}: {e}", file.display()));
     }
-    pipeline.set_counts(reader.counts());
     let snap = Snapshot {
         estimate: pipeline.estimate(),
         frames: pipeline.frames(),

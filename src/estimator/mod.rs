@@ -392,7 +392,7 @@ impl Estimator {
     }
 
     /// Adds a run of decoded samples, borrowed from a batch or by value straight from a
-    /// decoder ([`crate::frame::SerialCodec::drain`]). The sub-block being filled lives in
+    /// decoder. The sub-block being filled lives in
     /// locals for the run, so its sums can stay in registers instead of going through memory
     /// at every sample: this is the per-sample path.
     pub fn extend<S: Borrow<Sample>>(&mut self, samples: impl IntoIterator<Item = S>) {
@@ -424,18 +424,56 @@ impl Estimator {
                 }
                 continue;
             }
-            seen += 1;
-            sub.add(s.dt_s, &s.gyro, &s.accel);
-            if sub.weight >= self.sub_close {
-                (self.sub, self.seen, self.latest_time) = (sub, seen, latest);
-                self.close_sub();
-                sub = self.sub;
-            } else if seen == 1 {
-                (self.seen, self.latest_time) = (seen, latest);
-                self.refresh();
-            }
+            self.accept(&mut sub, &mut seen, latest, s.dt_s, &s.gyro, &s.accel);
         }
         (self.sub, self.seen, self.latest_time) = (sub, seen, latest);
+    }
+
+    /// Adds samples known to be usable (finite, every channel valid) of one interval `dt`, as
+    /// (time, rate, specific force): the sums [`Estimator::extend`] makes of them, bit for bit,
+    /// without its per-sample tests. A decoder's steady state
+    /// ([`crate::pipeline::Pipeline::feed_serial`]).
+    pub(crate) fn extend_valid(
+        &mut self,
+        dt: f64,
+        samples: impl IntoIterator<Item = (f64, Vector3<f64>, Vector3<f64>)>,
+    ) {
+        if !(dt.is_finite() && dt > 0.0) {
+            self.rejected += samples.into_iter().count() as u64;
+            return;
+        }
+        let mut sub = self.sub;
+        let (mut seen, mut latest) = (self.seen, self.latest_time);
+        for (time_s, gyro, accel) in samples {
+            debug_assert!(gyro.iter().chain(accel.iter()).all(|v| v.is_finite()));
+            latest = time_s;
+            self.accept(&mut sub, &mut seen, latest, dt, &gyro, &accel);
+        }
+        (self.sub, self.seen, self.latest_time) = (sub, seen, latest);
+    }
+
+    /// Sums one usable sample into the sub-block `sub` (held by the caller's loop) and closes it
+    /// when full; `seen` and `latest` are the caller's copies of those fields.
+    #[inline(always)]
+    fn accept(
+        &mut self,
+        sub: &mut Accum,
+        seen: &mut u64,
+        latest: f64,
+        dt: f64,
+        gyro: &Vector3<f64>,
+        accel: &Vector3<f64>,
+    ) {
+        *seen += 1;
+        sub.add(dt, gyro, accel);
+        if sub.weight >= self.sub_close {
+            (self.sub, self.seen, self.latest_time) = (*sub, *seen, latest);
+            self.close_sub();
+            *sub = self.sub;
+        } else if *seen == 1 {
+            (self.seen, self.latest_time) = (*seen, latest);
+            self.refresh();
+        }
     }
 
     /// Records the device's built-in-test result: a failure raises `sensor_status` until a

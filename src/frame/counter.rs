@@ -61,6 +61,20 @@ impl Counter {
         self.ticks
     }
 
+    /// The last value taken, reduced modulo the modulus.
+    pub fn last(&self) -> Option<u64> {
+        self.last
+    }
+
+    /// What `n` calls of [`Counter::observe_unit`] do with values that each follow on from the
+    /// one before (no gap, none missing), ending at `last`: in one step.
+    pub fn run_of(&mut self, n: u64, last: u64) {
+        if n > 0 {
+            self.ticks = self.ticks.saturating_add(n);
+            self.last = Some(last & self.mask);
+        }
+    }
+
     /// The step per sample, if known.
     #[cfg(test)]
     pub fn step(&self) -> Option<u64> {

@@ -547,33 +547,60 @@ impl KvhCodec {
             // Through i64: one instruction, where u64 → f64 takes several.
             None => self.sequence.ticks() as i64 as f64 * self.period_s,
         };
-        let g = self.gyro_scale;
-        let a = self.accel_scale;
+        let (gyro, accel) = self.si(f.rotation, f.acceleration);
         Sample {
             time_s,
             dt_s: self.period_s,
-            gyro: Vector3::new(
-                f64::from(f.rotation[0]) * g,
-                f64::from(f.rotation[1]) * g,
-                f64::from(f.rotation[2]) * g,
-            ),
-            accel: Vector3::new(
-                f64::from(f.acceleration[0]) * a,
-                f64::from(f.acceleration[1]) * a,
-                f64::from(f.acceleration[2]) * a,
-            ),
+            gyro,
+            accel,
             status: STATUS[usize::from(f.status)],
             sequence: Some(u32::from(f.sequence)),
         }
     }
 
-    /// Converts a Format A frame that passed the fast path's checks ([`check_imu`], as in
-    /// [`valid_run_a`]).
+    /// The length of the steady run at the start of `bytes`, at most `max` frames: see
+    /// [`steady_run_a`]. None before the first frame (its sequence number starts the count).
+    pub(crate) fn steady_len(&self, bytes: &[u8], max: usize) -> usize {
+        match self.sequence.last() {
+            Some(last) => steady_run_a(bytes, max, last as u8),
+            None => 0,
+        }
+    }
+
+    /// Frame `k` (from 0) of a steady run: its time, rate and specific force, bit for bit as
+    /// [`KvhCodec::decode`] gives them.
     #[inline(always)]
-    pub(crate) fn format_a(&mut self, frame: &[u8; LEN_FORMAT_A]) -> Sample {
-        self.counts.good += 1;
+    pub(crate) fn steady_sample(
+        &self,
+        frame: &[u8; LEN_FORMAT_A],
+        k: u64,
+    ) -> (f64, Vector3<f64>, Vector3<f64>) {
+        // The sequence advances by one a frame, and Format A's time is the count × period.
+        let ticks = self.sequence.ticks().saturating_add(k + 1);
         let f = read_imu(KvhFormat::A, frame);
-        self.sample(&f)
+        let (gyro, accel) = self.si(f.rotation, f.acceleration);
+        (ticks as i64 as f64 * self.period_s, gyro, accel)
+    }
+
+    /// A frame's rotation and acceleration fields in SI units, by the device's settings.
+    #[inline(always)]
+    fn si(&self, rotation: [f32; 3], acceleration: [f32; 3]) -> (Vector3<f64>, Vector3<f64>) {
+        let (g, a) = (self.gyro_scale, self.accel_scale);
+        (
+            Vector3::from(rotation.map(|v| f64::from(v) * g)),
+            Vector3::from(acceleration.map(|v| f64::from(v) * a)),
+        )
+    }
+
+    /// Counts `n` frames of a steady run read, the last with sequence number `last`.
+    pub(crate) fn end_steady(&mut self, n: usize, last: u8) {
+        self.counts.good += n as u64;
+        self.sequence.run_of(n as u64, u64::from(last));
+    }
+
+    /// The sample interval, seconds.
+    pub(crate) fn period_s(&self) -> f64 {
+        self.period_s
     }
 
     fn skip(&mut self, buf: &mut BytesMut, n: usize) {
@@ -582,22 +609,27 @@ impl KvhCodec {
     }
 }
 
-/// Frames [`valid_run_a`] checks at a time in [`super::SerialCodec::drain`]: enough that its
-/// call is rare, few enough that a run stays in L1 for the reading that follows.
-pub(crate) const RUN: usize = 64;
-
-/// The number of whole, valid Format A frames back to back at the start of `bytes`, at most
-/// `max`: the fast path's checks (header, CRC, finite values, sequence range) in a loop of their
-/// own. The CRC is an out-of-line call, which makes the caller save every floating-point
-/// register around it; checked here, a run of frames can then be read and averaged in a loop
-/// with no call in it (docs/BENCHMARKS.md).
+/// The number of frames at the start of `bytes`, at most `max`, that are the device's steady
+/// state: whole, valid Format A frames (as [`check_imu`]: header, CRC, finite values) whose
+/// status flags every channel valid and whose sequence number follows on from `last` with no
+/// gap. The checks run in a loop of their own: the CRC is an out-of-line call, which makes the
+/// caller save every floating-point register around it, and so the frames can then be read and
+/// averaged in a loop with no call in it (docs/BENCHMARKS.md).
 #[inline(never)]
-pub(crate) fn valid_run_a(bytes: &[u8], max: usize) -> usize {
-    bytes
-        .chunks_exact(LEN_FORMAT_A)
-        .take(max)
-        .take_while(|f| f[..4] == HEADER_FORMAT_A && check_imu(KvhFormat::A, f).is_ok())
-        .count()
+pub(crate) fn steady_run_a(bytes: &[u8], max: usize, mut last: u8) -> usize {
+    let mut n = 0;
+    for f in bytes.chunks_exact(LEN_FORMAT_A).take(max) {
+        let (status, sequence) = (f[28], f[29]);
+        let steady = f[..4] == HEADER_FORMAT_A
+            && status & STATUS_ALL_VALID == STATUS_ALL_VALID
+            && u32::from(sequence) == (u32::from(last) + 1) % SEQUENCE_MODULUS;
+        if !steady || check_imu(KvhFormat::A, f).is_err() {
+            break;
+        }
+        last = sequence;
+        n += 1;
+    }
+    n
 }
 
 impl Decoder for KvhCodec {
@@ -615,7 +647,9 @@ impl Decoder for KvhCodec {
             && check_imu(KvhFormat::A, &frame).is_ok()
         {
             buf.advance(LEN_FORMAT_A);
-            return Ok(Some(Record::Sample(self.format_a(&frame))));
+            self.counts.good += 1;
+            let f = read_imu(KvhFormat::A, &frame);
+            return Ok(Some(Record::Sample(self.sample(&f))));
         }
         self.decode_slow(buf)
     }

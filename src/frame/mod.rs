@@ -49,7 +49,7 @@ pub mod text;
 mod counter;
 mod lines;
 
-use bytes::{Buf, BytesMut};
+use bytes::BytesMut;
 use tokio_util::codec::Decoder;
 
 /// Standard gravity, m/s², the conversion factor from g (the one constant of
@@ -213,78 +213,76 @@ impl SerialCodec {
         }
     }
 
-    /// Decodes the records in `buf` as an iterator, each when asked for: the same records and
-    /// counts as [`Decoder::decode`], and it stops where `decode` would return `None`. What is
-    /// decoded is taken out of `buf` when the iterator is dropped.
-    ///
-    /// For the KVH's steady state it is the faster way: a run of Format A frames is checked
-    /// first (CRCs and all), then read in place one at a time, so a consumer in the same loop
-    /// (the estimator's) keeps its sums in registers across frames (docs/BENCHMARKS.md). For the
-    /// other protocols it is `decode`, one call per record.
-    pub fn drain<'a>(&'a mut self, buf: &'a mut BytesMut) -> Drain<'a> {
-        Drain {
-            codec: self,
-            buf,
-            at: 0,
-            checked: 0,
-        }
+    /// The device's steady state at the start of `bytes`, up to `max` frames: for a KVH, whole
+    /// valid Format A frames with every channel valid and no sequence gap (what a healthy device
+    /// sends all the time), read as (time, rate, specific force) for
+    /// [`crate::estimator::Estimator::extend_valid`]. `None` when the next bytes are anything
+    /// else, or for a protocol with no such path: `decode` them. The caller takes
+    /// `run.frames_read() * run.frame_len()` bytes out of its buffer when done; the frames are
+    /// counted when the run is dropped.
+    pub(crate) fn steady<'a>(&'a mut self, bytes: &'a [u8], max: usize) -> Option<SteadyRun<'a>> {
+        let SerialCodec::Kvh1750(codec) = self else {
+            return None;
+        };
+        let len = codec.steady_len(bytes, max);
+        (len > 0).then_some(SteadyRun {
+            codec,
+            bytes,
+            len,
+            read: 0,
+            last: 0,
+        })
     }
 }
 
-/// The iterator of [`SerialCodec::drain`].
-pub struct Drain<'a> {
-    codec: &'a mut SerialCodec,
-    buf: &'a mut BytesMut,
-    /// Bytes decoded but not yet taken out of `buf`.
-    at: usize,
-    /// Valid KVH Format A frames already checked, from `at` on.
-    checked: usize,
+/// See [`SerialCodec::steady`].
+pub(crate) struct SteadyRun<'a> {
+    codec: &'a mut kvh::KvhCodec,
+    bytes: &'a [u8],
+    /// Frames in the run.
+    len: usize,
+    /// Frames read so far.
+    read: usize,
+    /// The sequence number of the last frame read.
+    last: u8,
 }
 
-impl Iterator for Drain<'_> {
-    type Item = Record;
+impl SteadyRun<'_> {
+    /// The sample interval, seconds.
+    pub fn dt(&self) -> f64 {
+        self.codec.period_s()
+    }
+
+    /// Frames read so far.
+    pub fn frames_read(&self) -> usize {
+        self.read
+    }
+
+    /// Bytes a frame.
+    pub fn frame_len(&self) -> usize {
+        kvh::LEN_FORMAT_A
+    }
+}
+
+impl Iterator for SteadyRun<'_> {
+    type Item = (f64, nalgebra::Vector3<f64>, nalgebra::Vector3<f64>);
 
     #[inline(always)]
-    fn next(&mut self) -> Option<Record> {
-        // Only the read of a checked frame is inline, so that the consumer's loop stays small
-        // enough to keep its sums in registers.
-        if self.checked > 0
-            && let SerialCodec::Kvh1750(c) = self.codec
-            && let Some(frame) = self.buf[self.at..].first_chunk::<{ kvh::LEN_FORMAT_A }>()
-        {
-            self.at += kvh::LEN_FORMAT_A;
-            self.checked -= 1;
-            return Some(Record::Sample(c.format_a(frame)));
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.read == self.len {
+            return None;
         }
-        self.next_unchecked()
+        let frame = self.bytes[self.read * kvh::LEN_FORMAT_A..].first_chunk()?;
+        let item = self.codec.steady_sample(frame, self.read as u64);
+        self.last = frame[29];
+        self.read += 1;
+        Some(item)
     }
 }
 
-impl Drain<'_> {
-    /// Checks the next run of KVH frames, or decodes the next record the general way.
-    #[cold]
-    #[inline(never)]
-    fn next_unchecked(&mut self) -> Option<Record> {
-        if let SerialCodec::Kvh1750(c) = self.codec {
-            let bytes = &self.buf[self.at..];
-            self.checked = kvh::valid_run_a(bytes, kvh::RUN);
-            if self.checked > 0
-                && let Some(frame) = bytes.first_chunk::<{ kvh::LEN_FORMAT_A }>()
-            {
-                self.at += kvh::LEN_FORMAT_A;
-                self.checked -= 1;
-                return Some(Record::Sample(c.format_a(frame)));
-            }
-        }
-        self.buf.advance(std::mem::take(&mut self.at));
-        // Serial decoders report bad input in their counts, never as an error.
-        self.codec.decode(self.buf).ok().flatten()
-    }
-}
-
-impl Drop for Drain<'_> {
+impl Drop for SteadyRun<'_> {
     fn drop(&mut self) {
-        self.buf.advance(self.at);
+        self.codec.end_steady(self.read, self.last);
     }
 }
 
@@ -380,7 +378,7 @@ mod tests {
         assert_eq!(a.bus_errors, 16);
     }
 
-    /// One KVH stream piece for the drain tests.
+    /// One KVH stream piece for the steady-run tests.
     #[derive(Clone, Debug)]
     enum Piece {
         Frame(kvh::KvhFormat, u8),
@@ -388,6 +386,8 @@ mod tests {
         Garbage(Vec<u8>),
         /// A Format A frame with one bit flipped.
         Corrupt(usize),
+        /// A Format A frame whose status flags the accelerometer's z channel invalid.
+        Invalid,
     }
 
     fn kvh_stream(pieces: &[Piece]) -> Vec<u8> {
@@ -404,6 +404,11 @@ mod tests {
                 Piece::Frame(format, seq) => kvh::encode(&s, &settings, *format, *seq, &mut out),
                 Piece::Bit => kvh::encode_bit(kvh::BitMessage::Bit, &[], &mut out),
                 Piece::Garbage(g) => out.extend_from_slice(g),
+                Piece::Invalid => {
+                    let mut s = s;
+                    s.status.accel_valid[2] = false;
+                    kvh::encode(&s, &settings, kvh::KvhFormat::A, i as u8, &mut out);
+                }
                 Piece::Corrupt(bit) => {
                     let start = out.len();
                     kvh::encode(&s, &settings, kvh::KvhFormat::A, i as u8, &mut out);
@@ -414,23 +419,54 @@ mod tests {
         out
     }
 
-    /// Records from `chunks` fed in turn, by `decode` or by `drain`.
-    fn decode_chunks(chunks: &[&[u8]], drain: bool) -> (Vec<Record>, FrameCounts, BytesMut) {
+    /// What a stream decodes to, compared bit for bit: a sample's time, rate, specific force
+    /// and whether every channel is valid, or a BIT report's verdict.
+    #[derive(Debug, PartialEq)]
+    enum Out {
+        Sample(f64, nalgebra::Vector3<f64>, nalgebra::Vector3<f64>, bool),
+        Bit(bool),
+    }
+
+    fn out(r: Record) -> Out {
+        match r {
+            Record::Sample(s) => Out::Sample(s.time_s, s.gyro, s.accel, s.status.all_valid()),
+            Record::Bit(b) => Out::Bit(b.ok),
+        }
+    }
+
+    /// `chunks` fed in turn, decoded by `decode` alone, or by steady runs (each read for at most
+    /// `take` frames, the rest left for later) and `decode` for everything else, as
+    /// `Pipeline::feed_serial` does.
+    fn decode_chunks(chunks: &[&[u8]], steady: Option<usize>) -> (Vec<Out>, FrameCounts, BytesMut) {
         let protocol = SerialProtocol::Kvh1750(kvh::KvhSettings::default());
         let mut codec = SerialCodec::new(&protocol);
         let mut buf = BytesMut::new();
-        let mut out = Vec::new();
+        let mut outs = Vec::new();
         for chunk in chunks {
             buf.extend_from_slice(chunk);
-            if drain {
-                out.extend(codec.drain(&mut buf));
-            } else {
-                while let Some(r) = codec.decode(&mut buf).unwrap() {
-                    out.push(r);
+            loop {
+                if let Some(take) = steady {
+                    let taken = match codec.steady(&buf[..], 64) {
+                        Some(mut run) => {
+                            assert_eq!(run.dt(), 1e-3);
+                            let samples = run.by_ref().take(take);
+                            outs.extend(samples.map(|(t, g, a)| Out::Sample(t, g, a, true)));
+                            run.frames_read() * run.frame_len()
+                        }
+                        None => 0,
+                    };
+                    if taken > 0 {
+                        bytes::Buf::advance(&mut buf, taken);
+                        continue;
+                    }
+                }
+                match codec.decode(&mut buf).unwrap() {
+                    Some(r) => outs.push(out(r)),
+                    None => break,
                 }
             }
         }
-        (out, codec.counts(), buf)
+        (outs, codec.counts(), buf)
     }
 
     fn piece() -> impl Strategy<Value = Piece> {
@@ -441,18 +477,42 @@ mod tests {
             1 => Just(Piece::Bit),
             1 => proptest::collection::vec(any::<u8>(), 1..40).prop_map(Piece::Garbage),
             1 => (0usize..288).prop_map(Piece::Corrupt),
+            1 => Just(Piece::Invalid),
         ]
+    }
+
+    /// Pieces mostly in sequence, as a device sends them, with the odd gap, repeat or step back.
+    fn pieces() -> impl Strategy<Value = Vec<Piece>> {
+        proptest::collection::vec((piece(), 0u8..20), 0..200).prop_map(|v| {
+            let mut seq = 0u8;
+            v.into_iter()
+                .map(|(p, jump)| match p {
+                    Piece::Frame(format, _) => {
+                        seq = match jump {
+                            0 => seq.wrapping_add(5),
+                            1 => seq,
+                            2 => seq.wrapping_sub(1),
+                            _ => seq.wrapping_add(1),
+                        } % 128;
+                        Piece::Frame(format, seq)
+                    }
+                    other => other,
+                })
+                .collect()
+        })
     }
 
     use proptest::prelude::*;
 
     proptest! {
-        /// The drain is the decoder's fast path, not a second decoder: the same records, the
-        /// same counts and the same bytes left, however the stream is cut into reads.
+        /// The steady runs are the decoder's fast path, not a second decoder: the same samples
+        /// bit for bit, the same counts and the same bytes left, however the stream is cut into
+        /// reads and however much of each run is read at a time.
         #[test]
-        fn drain_decodes_what_decode_decodes(
-            pieces in proptest::collection::vec(piece(), 0..200),
+        fn steady_runs_decode_what_decode_decodes(
+            pieces in pieces(),
             cuts in proptest::collection::vec(any::<prop::sample::Index>(), 0..4),
+            take in prop_oneof![Just(usize::MAX), 1usize..70],
         ) {
             let stream = kvh_stream(&pieces);
             let mut at: Vec<usize> = cuts.iter().map(|c| c.index(stream.len() + 1)).collect();
@@ -463,40 +523,42 @@ mod tests {
                 chunks.push(&stream[from..to]);
                 from = to;
             }
-            let by_decode = decode_chunks(&chunks, false);
-            prop_assert_eq!(&decode_chunks(&chunks, true), &by_decode);
-            prop_assert_eq!(decode_chunks(&[&stream[..]], true), by_decode);
-        }
-
-        /// A drain dropped part way takes out of the buffer exactly what it yielded.
-        #[test]
-        fn a_drain_dropped_early_loses_nothing(
-            pieces in proptest::collection::vec(piece(), 0..120),
-            take in 0usize..150,
-        ) {
-            let stream = kvh_stream(&pieces);
-            let (whole, counts, _) = decode_chunks(&[&stream[..]], false);
-            let protocol = SerialProtocol::Kvh1750(kvh::KvhSettings::default());
-            let mut codec = SerialCodec::new(&protocol);
-            let mut buf = BytesMut::from(&stream[..]);
-            let mut out: Vec<Record> = codec.drain(&mut buf).take(take).collect();
-            while let Some(r) = codec.decode(&mut buf).unwrap() {
-                out.push(r);
-            }
-            prop_assert_eq!(out, whole);
-            prop_assert_eq!(codec.counts(), counts);
+            let by_decode = decode_chunks(&chunks, None);
+            prop_assert_eq!(&decode_chunks(&chunks, Some(take)), &by_decode);
+            prop_assert_eq!(decode_chunks(&[&stream[..]], Some(take)), by_decode);
         }
     }
 
     #[test]
-    fn drain_of_other_protocols_is_decode() {
-        let settings = text::TextSettings::default();
-        let mut codec = SerialCodec::new(&SerialProtocol::Text(settings));
-        let mut buf = BytesMut::from(&b"1.0 0 0 0 0 0 9.8\nnonsense\n1.1 0 0 0 0 0 9.8\n1.2 0"[..]);
-        let out: Vec<Record> = codec.drain(&mut buf).collect();
-        assert_eq!(out.len(), 2);
-        assert_eq!(codec.counts().parse, 1);
-        assert_eq!(&buf[..], b"1.2 0");
+    fn steady_runs_are_most_of_a_clean_stream() {
+        let pieces: Vec<Piece> = (0..1000)
+            .map(|i| Piece::Frame(kvh::KvhFormat::A, (i % 128) as u8))
+            .collect();
+        let stream = kvh_stream(&pieces);
+        let protocol = SerialProtocol::Kvh1750(kvh::KvhSettings::default());
+        let mut codec = SerialCodec::new(&protocol);
+        let mut buf = BytesMut::from(&stream[..]);
+        // The first frame starts the sequence; every other one is in a run.
+        assert!(codec.steady(&buf[..], 64).is_none());
+        codec.decode(&mut buf).unwrap().unwrap();
+        let mut in_runs = 0;
+        loop {
+            let Some(mut run) = codec.steady(&buf[..], 64) else {
+                break;
+            };
+            let n = run.by_ref().count();
+            assert!(n <= 64);
+            in_runs += n;
+            let taken = n * run.frame_len();
+            drop(run);
+            bytes::Buf::advance(&mut buf, taken);
+        }
+        assert_eq!(in_runs, 999);
+        assert!(buf.is_empty());
+        assert_eq!(codec.counts().good, 1000);
+        // No steady path for the other protocols.
+        let mut text = SerialCodec::new(&SerialProtocol::Text(text::TextSettings::default()));
+        assert!(text.steady(b"1.0 0 0 0 0 0 9.8\n", 64).is_none());
     }
 
     #[test]

@@ -8,6 +8,7 @@ use crate::config::ReplayInput;
 use crate::frame::candump::CandumpCodec;
 use crate::frame::dbc::DbcDecoder;
 use crate::frame::{FrameCounts, Record, SerialCodec};
+use crate::pipeline::Pipeline;
 use bytes::BytesMut;
 use std::io::Read;
 use std::path::Path;
@@ -67,6 +68,21 @@ impl ReplayReader {
                 c
             }
         }
+    }
+
+    /// Feeds the rest of the capture to `pipeline`, with the final counts: what feeding it
+    /// every record would give, bit for bit, but a KVH capture goes through
+    /// [`Pipeline::feed_serial`] (`gyrolat replay`).
+    pub fn feed_all(&mut self, pipeline: &mut Pipeline) {
+        while let Input::Serial(codec) = &mut self.input {
+            pipeline.feed_serial(codec, &mut self.buf);
+            if self.eof || !self.fill() {
+                break;
+            }
+        }
+        // The tail of a serial capture (decoded to the end), or every record of a candump log.
+        pipeline.feed(self.by_ref());
+        pipeline.set_counts(self.counts());
     }
 
     /// The read error that ended the replay early, if any.
