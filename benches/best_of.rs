@@ -4,17 +4,19 @@
 //!
 //!     cargo bench --bench best_of
 //!
-//! Stages, each from a fresh decoder over the same bytes:
+//! Stages, each from a fresh decoder over the same bytes, into a copy of one warm pipeline:
 //!
 //! - the yardstick, the CRC alone: CRC-32/MPEG-2 of each frame's 32 covered bytes, in a plain
 //!   loop (the first version passed each frame through `black_box`, which cost 3 % more);
 //! - `decode`: `SerialCodec` as `tokio_util::codec::Decoder`, one record per call (the daemon's
 //!   serial source, through `FramedRead`);
-//! - `drain`: `SerialCodec::drain`, the same records as an iterator;
-//! - the daemon's path: `decode` into batches of 512, each batch averaged by the estimator
-//!   (calibration in the sums), as the daemon's source and core hand them over;
-//! - the fused path: `drain` straight into the estimator (`gyrolat replay`, the evaluation);
-//! - the estimator alone over the same samples, already decoded.
+//! - batches: `decode` into batches of 512 records, each batch fed to the `Pipeline`
+//!   (calibration in the sums, the estimator), as the daemon's source and core hand them over;
+//! - `Pipeline::feed_serial`: the bytes straight into the pipeline, the KVH's steady state summed
+//!   from the frames (`gyrolat replay`, the evaluation);
+//! - the pipeline alone over the same records, already decoded.
+//!
+//! Every way in must give the same estimate, bit for bit: it is asserted on every round.
 
 mod common;
 
@@ -23,9 +25,9 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use bytes::BytesMut;
-use gyrolat::estimator::{Estimator, EstimatorConfig};
+use gyrolat::estimator::EstimatorConfig;
 use gyrolat::frame::{Record, SerialCodec, SerialProtocol, crc32_mpeg2, kvh};
-use gyrolat::sample::Sample;
+use gyrolat::pipeline::Pipeline;
 use tokio_util::codec::Decoder;
 
 const ROUNDS: usize = 400;
@@ -41,16 +43,9 @@ fn crc_loop(bytes: &[u8]) -> u32 {
         .fold(0, |x, f| x ^ crc32_mpeg2(&f[..COVERED]))
 }
 
-fn samples(r: Record) -> Option<Sample> {
-    match r {
-        Record::Sample(s) => Some(s),
-        Record::Bit(_) => None,
-    }
-}
-
 /// Fastest run of each stage, seconds.
 #[derive(Default)]
-struct Best([f64; 6]);
+struct Best([f64; 5]);
 
 impl Best {
     fn time(&mut self, stage: usize, f: impl FnOnce()) {
@@ -76,23 +71,21 @@ fn main() {
         );
     }
     let protocol = SerialProtocol::Kvh1750(settings);
-    let calibration = calibration();
-    // The estimator as it runs for hours: a full 300 s window of blocks already held, so that
+    // The pipeline as it runs for hours: a full 300 s window of blocks already held, so that
     // block closes cost what they cost in steady state, not in the first seconds.
     let warm = {
-        let mut est = Estimator::new(EstimatorConfig::default()).with_calibration(calibration);
+        let mut p = Pipeline::new(calibration(), EstimatorConfig::default());
         for _ in 0..31 {
             let mut codec = SerialCodec::new(&protocol);
-            let mut buf = BytesMut::from(&bytes[..]);
-            est.extend(codec.drain(&mut buf).filter_map(samples));
+            p.feed_serial(&mut codec, &mut BytesMut::from(&bytes[..]));
         }
-        assert!(est.blocks_held() >= 300, "{}", est.blocks_held());
-        est
+        assert!(p.estimate().window_s >= 299.0, "{:?}", p.estimate());
+        p
     };
-    let decoded: Vec<Sample> = {
+    let decoded: Vec<Record> = {
         let mut codec = SerialCodec::new(&protocol);
         let mut buf = BytesMut::from(&bytes[..]);
-        codec.drain(&mut buf).filter_map(samples).collect()
+        std::iter::from_fn(|| codec.decode(&mut buf).unwrap()).collect()
     };
     let mut best = Best::default();
     for _ in 0..ROUNDS {
@@ -113,52 +106,41 @@ fn main() {
 
         let mut codec = SerialCodec::new(&protocol);
         let mut buf = BytesMut::from(&bytes[..]);
+        let mut pipeline = warm.clone();
+        let mut batch: Vec<Record> = Vec::with_capacity(BATCH);
         best.time(2, || {
-            for r in codec.drain(&mut buf) {
-                black_box(&r);
-            }
-        });
-        assert_eq!(codec.counts().good, FRAMES as u64);
-        assert!(buf.is_empty());
-
-        let mut codec = SerialCodec::new(&protocol);
-        let mut buf = BytesMut::from(&bytes[..]);
-        let mut est = warm.clone();
-        let mut batch: Vec<Sample> = Vec::with_capacity(BATCH);
-        best.time(3, || {
             while let Ok(Some(r)) = codec.decode(&mut buf) {
-                batch.extend(samples(r));
+                batch.push(r);
                 if batch.len() == BATCH {
-                    est.extend(&batch);
+                    pipeline.feed(&batch);
                     batch.clear();
                 }
             }
-            est.extend(&batch);
+            pipeline.feed(&batch);
         });
-        black_box(est.estimate());
+        let batches = pipeline.estimate();
 
         let mut codec = SerialCodec::new(&protocol);
         let mut buf = BytesMut::from(&bytes[..]);
-        let mut est = warm.clone();
-        best.time(4, || {
-            est.extend(codec.drain(&mut buf).filter_map(samples));
-        });
+        let mut pipeline = warm.clone();
+        best.time(3, || pipeline.feed_serial(&mut codec, &mut buf));
         assert!(buf.is_empty());
-        black_box(est.estimate());
+        assert_eq!(codec.counts().good, FRAMES as u64);
+        // The same result, bit for bit, whichever way in.
+        assert_eq!(pipeline.estimate(), batches);
 
-        let mut est = warm.clone();
-        best.time(5, || est.extend(&decoded));
-        black_box(est.estimate());
+        let mut pipeline = warm.clone();
+        best.time(4, || pipeline.feed(&decoded));
+        assert_eq!(pipeline.estimate(), batches);
     }
     let yardstick = best.0[0];
     println!("KVH Format A, {FRAMES} frames, best of {ROUNDS}:");
     let names = [
         "CRC alone",
         "decode (Decoder::decode)",
-        "decode (drain)",
-        "decode+calibrate+accumulate, daemon (batches)",
-        "decode+calibrate+accumulate, fused (drain)",
-        "calibrate+accumulate alone (decoded samples)",
+        "decode+calibrate+accumulate, batches",
+        "decode+calibrate+accumulate, feed_serial",
+        "calibrate+accumulate alone (decoded records)",
     ];
     for (name, s) in names.iter().zip(best.0) {
         println!(

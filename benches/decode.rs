@@ -13,8 +13,8 @@
 //! - `decode_calibrate_accumulate`: the same, every sample pushed into the daemon's
 //!   [`Estimator`] with a full (non-identity) calibration, in batches: the daemon's whole
 //!   per-sample path;
-//! - `decode_calibrate_accumulate_fused`: [`SerialCodec::drain`] straight into the estimator,
-//!   no batch (`gyrolat replay`, the evaluation).
+//! - `decode_calibrate_accumulate_fused`: the bytes straight into the pipeline,
+//!   [`Pipeline::feed_serial`], no batch (`gyrolat replay`, the evaluation).
 //!
 //! Stages are the extension point: `decode` runs [`Discard`], the full path an [`Estimator`].
 
@@ -28,6 +28,7 @@ use bytes::BytesMut;
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use gyrolat::estimator::{Estimator, EstimatorConfig};
 use gyrolat::frame::{Record, SerialCodec, SerialProtocol, crc32_mpeg2, kvh, stim300};
+use gyrolat::pipeline::Pipeline;
 use gyrolat::sample::Sample;
 use tokio_util::codec::Decoder;
 
@@ -193,16 +194,13 @@ fn bench_protocol(c: &mut Criterion, stream: &Stream) {
                 (
                     SerialCodec::new(&stream.protocol),
                     BytesMut::from(&stream.bytes[..]),
-                    Estimator::new(EstimatorConfig::default()).with_calibration(calibration()),
+                    Pipeline::new(calibration(), EstimatorConfig::default()),
                 )
             },
-            |(codec, buf, estimator)| {
-                estimator.extend(codec.drain(buf).filter_map(|r| match r {
-                    Record::Sample(s) => Some(s),
-                    Record::Bit(_) => None,
-                }));
+            |(codec, buf, pipeline)| {
+                pipeline.feed_serial(codec, buf);
                 assert_eq!(codec.counts().good, FRAMES as u64);
-                black_box(estimator.estimate());
+                black_box(pipeline.estimate());
             },
             BatchSize::LargeInput,
         )
