@@ -164,9 +164,18 @@ fn unplug_and_replug_twenty_times_without_leaking() {
         assert!(t.elapsed() < Duration::from_secs(2), "cycle {cycle}");
         pty = Some(Pty::open(&link));
     }
+    // A leak raises the count for good (by one a cycle for a lost port); a descriptor the
+    // runtime holds for a moment can show in one sample (seen once in CI under load: 14, then
+    // one 15). So: the floor of the later cycles is the first count, and no sample is far above.
+    let floor = fds[10..].iter().min().copied();
+    assert_eq!(
+        floor,
+        Some(fds[0]),
+        "descriptors grew over the cycles: {fds:?}"
+    );
     assert!(
-        fds.iter().all(|&n| n == fds[0]),
-        "descriptors changed over the cycles: {fds:?}"
+        fds.iter().all(|&n| n <= fds[0] + 2),
+        "descriptors grew over the cycles: {fds:?}"
     );
     let log = daemon.log_text();
     // One warning per outage, not one per retry.
