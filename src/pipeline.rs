@@ -1,12 +1,12 @@
-//! The pure middle of the daemon: decoded records in, calibrated, averaged, counted. (The
-//! estimator applies the calibration to its sums, once per sub-block: see
-//! [`Estimator::with_calibration`].) Shared by
-//! `gyrolatd` and `gyrolat replay` so that both compute the same estimate from the same bytes.
+//! The pure middle of the daemon: decoded records (or a serial stream's bytes) in, calibrated,
+//! averaged, counted. (The estimator applies the calibration to its sums, once per sub-block:
+//! see [`Estimator::with_calibration`].) Shared by `gyrolatd` and `gyrolat replay` so that both
+//! compute the same estimate from the same bytes.
 
 use crate::calibration::Calibration;
 use crate::estimator::{Estimate, Estimator, EstimatorConfig};
 use crate::frame::{FrameCounts, Record, SerialCodec};
-use bytes::{Buf, BytesMut};
+use bytes::BytesMut;
 use std::borrow::Borrow;
 use tokio_util::codec::Decoder;
 
@@ -62,28 +62,28 @@ impl Pipeline {
         /// Frames checked at a time: a run stays in L1 between its check and its reading.
         const RUN: usize = 64;
         loop {
-            let taken = match codec.steady(&buf[..], RUN) {
-                Some(mut run) => {
-                    let dt = run.dt();
-                    self.estimator.extend_valid(dt, &mut run);
-                    run.frames_read() * run.frame_len()
-                }
-                None => 0,
-            };
-            if taken > 0 {
-                buf.advance(taken);
+            let estimator = &mut self.estimator;
+            if codec
+                .steady(buf, RUN, |dt, run| estimator.extend_valid(dt, run))
+                .is_some()
+            {
                 continue;
             }
-            if !matches!(codec, SerialCodec::Kvh1750(_)) {
-                // No steady path: every record the general way, in one go.
-                self.feed(std::iter::from_fn(|| codec.decode(buf).ok().flatten()));
+            // Anything else (another protocol; for a KVH the first frame, a gap, a flagged
+            // channel, a BIT message, garbage) the general way, as one run of records, up to
+            // the next steady frame or the end of the bytes. (Serial decoders report bad input
+            // in their counts, never as an error.)
+            let mut fed = false;
+            self.feed(std::iter::from_fn(|| {
+                if fed && codec.is_steady(buf) {
+                    return None;
+                }
+                let record = codec.decode(buf).ok().flatten()?;
+                fed = true;
+                Some(record)
+            }));
+            if !fed {
                 return;
-            }
-            // A KVH frame out of the steady state (the first, a gap, a flagged channel, a BIT
-            // message, garbage): decoded alone.
-            match codec.decode(buf) {
-                Ok(Some(record)) => self.feed([record]),
-                _ => return,
             }
         }
     }
@@ -135,7 +135,8 @@ mod tests {
     use crate::sim::{Grade, ImuSpec, Scenario, Simulator};
 
     /// 60 s of a tactical IMU at 1 kHz as KVH Format A bytes, with what goes wrong on a real
-    /// line: a corrupted frame, a channel flagged invalid, a sequence gap, BIT messages, noise.
+    /// line: a corrupted frame, a channel flagged invalid, a sequence gap, BIT messages (one
+    /// failed), noise, a frame in another format.
     fn capture() -> Vec<u8> {
         let settings = kvh::KvhSettings::default();
         let scenario = Scenario::still(50.45, 1.0, -2.0, 30.0);
@@ -157,6 +158,28 @@ mod tests {
             if i == 40_000 {
                 kvh::encode_bit(kvh::BitMessage::Bit, &[], &mut out);
                 out.extend_from_slice(b"garbage");
+            }
+            if i == 45_000 {
+                // A failed test: sensor_status until the next passing report.
+                kvh::encode_bit(
+                    kvh::BitMessage::Bit,
+                    &[0x7F, 0x77, 0x7F, 0x7F, 0x7F, 0x7F],
+                    &mut out,
+                );
+            }
+            if i == 46_000 {
+                kvh::encode_bit(kvh::BitMessage::Bit, &[], &mut out);
+            }
+            if i == 50_000 {
+                // A Format C frame in the stream: it goes the general way, in sequence.
+                let s = sim.next_sample();
+                kvh::encode(
+                    &s,
+                    &settings,
+                    kvh::KvhFormat::C,
+                    ((i + 1) % 128) as u8,
+                    &mut out,
+                );
             }
         }
         out
@@ -202,8 +225,9 @@ mod tests {
         }
         let (e, c) = (fast.estimate(), fast_codec.counts());
         assert!(e.lat_deg.is_some(), "{e:?}");
-        // The corrupted frame fails its CRC and, like the lost one, leaves a gap.
+        // The corrupted frame fails its CRC and, like the lost one, leaves a gap; the Format C
+        // frame takes the next number, so the frame after it seems to repeat it.
         assert_eq!((c.crc, c.dropped), (1, 2), "{c:?}");
-        assert_eq!(c.good, 60_000 - 2 + 1);
+        assert_eq!(c.good, 60_000 - 2 + 3 + 1);
     }
 }

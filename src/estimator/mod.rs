@@ -300,17 +300,16 @@ pub struct Estimator {
     /// Block being filled from sub-blocks.
     block: Accum,
     block_close: f64,
-    /// Completed blocks of a sliding window (empty when the window is unbounded).
-    blocks: VecDeque<Accum>,
-    /// Each of `blocks`' seconds and [`vertical_turn`], kept with them so that the sway
-    /// analysis's batches cost a pass of additions, not a vertical per block per close.
-    vertical_turns: VecDeque<(f64, f64)>,
+    /// Completed blocks of a sliding window (empty when the window is unbounded), each with its
+    /// [`vertical_turn`], kept so that the sway analysis's batches cost a pass of additions,
+    /// not a vertical per block held at every block close.
+    blocks: VecDeque<(Accum, f64)>,
     /// Statistics of the window's blocks.
     stats: BlockStats,
     /// Block closes since `stats` was last recomputed from the blocks (sliding window).
     since_recompute: usize,
     /// The vertical noise batches of an unbounded window (a sliding one makes them from its
-    /// blocks when it needs them: only under sway).
+    /// blocks' vertical turns when it needs them: only under sway).
     vertical: VerticalBatches,
     motion: MotionDetector,
     phase: Phase,
@@ -349,7 +348,6 @@ impl Estimator {
             block: Accum::default(),
             block_close: close(config.block_s),
             blocks: VecDeque::with_capacity(capacity),
-            vertical_turns: VecDeque::with_capacity(capacity),
             stats: BlockStats::default(),
             since_recompute: 0,
             vertical: VerticalBatches::default(),
@@ -550,24 +548,21 @@ impl Estimator {
         let block = std::mem::take(&mut self.block);
         self.stats.push(&block);
         if self.config.window_s > 0.0 {
-            self.blocks.push_back(block);
-            self.vertical_turns
-                .push_back((block.weight, vertical_turn(&block)));
+            self.blocks.push_back((block, vertical_turn(&block)));
             // Slide: the oldest blocks go while the rest still fill the window. Removal is the
             // inverse of adding, O(1); a recompute from the blocks once per window length keeps
             // rounding from building up, at O(1) per block on average.
-            while let Some(front) = self.blocks.front() {
+            while let Some((front, _)) = self.blocks.front() {
                 if self.stats.weight - front.weight < self.config.window_s * (1.0 - 1e-9) {
                     break;
                 }
                 let front = *front;
                 self.stats.remove_front(&front);
                 self.blocks.pop_front();
-                self.vertical_turns.pop_front();
             }
             self.since_recompute += 1;
             if self.since_recompute >= self.blocks.capacity() {
-                self.stats = BlockStats::of(&self.blocks);
+                self.stats = BlockStats::of(self.blocks.iter().map(|(b, _)| b));
                 self.since_recompute = 0;
             }
         } else {
@@ -580,7 +575,6 @@ impl Estimator {
     fn drop_window(&mut self) {
         self.block = Accum::default();
         self.blocks.clear();
-        self.vertical_turns.clear();
         self.stats = BlockStats::default();
         self.vertical = VerticalBatches::default();
         self.solved = Estimate::EMPTY;
@@ -612,10 +606,11 @@ impl Estimator {
         let t = stats.weight;
         let accel_up_var =
             (sol.up.transpose() * cov.fixed_view::<3, 3>(3, 3) * sol.up)[(0, 0)].max(0.0);
-        let (turns, unbounded) = (&self.vertical_turns, &self.vertical);
+        let (blocks, unbounded) = (&self.blocks, &self.vertical);
         let batch_variance = || {
             if c.window_s > 0.0 {
-                VerticalBatches::of(turns.iter().copied()).variance_of_mean()
+                VerticalBatches::of(blocks.iter().map(|(b, turn)| (b.weight, *turn)))
+                    .variance_of_mean()
             } else {
                 unbounded.variance_of_mean()
             }

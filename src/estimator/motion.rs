@@ -106,8 +106,9 @@ impl MotionDetector {
             self.base = oldest;
         }
         self.recent.push_back(total);
-        // The totals grow for as long as the vehicle stays still; moving their origin once per
-        // horizon keeps the spans' differences as exact as the sums themselves.
+        // The totals grow for as long as the vehicle stays still, and a difference of large
+        // totals loses the digits they have grown by; moving their origin once per horizon
+        // keeps them no larger than one horizon's sums.
         self.since_rebase += 1;
         if self.since_rebase >= self.capacity {
             let origin = self.base;

@@ -475,3 +475,35 @@ fn calibration_in_the_sums_equals_calibrating_each_sample() {
     assert!((a.sigma_deg.unwrap() / b.sigma_deg.unwrap() - 1.0).abs() < 1e-6);
     assert_eq!(a.samples, b.samples);
 }
+
+#[test]
+fn a_sliding_window_under_sway_is_the_last_window_s_of_data() {
+    // The sway analysis of a sliding window makes its noise batches from the blocks it holds
+    // (and their vertical turns, kept with them); it must see exactly the last `window_s`: the
+    // same estimate as an unbounded window fed only those seconds.
+    use crate::sim::Sway;
+    let (rate, window) = (20.0, 60.0);
+    let spec = ImuSpec::white_only(Grade::Navigation);
+    let mut scenario = Scenario::still(50.0, 0.5, -0.3, 40.0);
+    scenario.sway = Some(Sway::WIND);
+    let samples: Vec<Sample> = Simulator::new(spec, scenario, rate, 3)
+        .take((150.0 * rate) as usize)
+        .collect();
+    let sliding_config = EstimatorConfig {
+        window_s: window,
+        ..config()
+    };
+    let mut sliding = Estimator::new(sliding_config);
+    let mut last = Estimator::new(config());
+    sliding.extend(&samples);
+    last.extend(&samples[((150.0 - window) * rate) as usize..]);
+    let (a, b) = (sliding.estimate(), last.estimate());
+    assert!(a.sway && b.sway, "{a:?} {b:?}");
+    assert_eq!(a.samples, b.samples);
+    let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * y.abs().max(1e-12);
+    assert!(close(a.lat_deg.unwrap(), b.lat_deg.unwrap()), "{a:?} {b:?}");
+    assert!(
+        close(a.sigma_deg.unwrap(), b.sigma_deg.unwrap()),
+        "{a:?} {b:?}"
+    );
+}

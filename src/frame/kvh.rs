@@ -544,8 +544,7 @@ impl KvhCodec {
                 self.clock = Some((ts, ticks));
                 ticks as i64 as f64 * 1e-6
             }
-            // Through i64: one instruction, where u64 → f64 takes several.
-            None => self.sequence.ticks() as i64 as f64 * self.period_s,
+            None => self.time_of(self.sequence.ticks()),
         };
         let (gyro, accel) = self.si(f.rotation, f.acceleration);
         Sample {
@@ -559,11 +558,16 @@ impl KvhCodec {
     }
 
     /// The length of the steady run at the start of `bytes`, at most `max` frames: see
-    /// [`steady_run_a`]. None before the first frame (its sequence number starts the count).
+    /// [`steady_run_a`]. Zero before the first frame (its sequence number starts the count),
+    /// and for settings whose scale could overflow an f32 field (a nonsense `rate_hz`, which
+    /// `validate` allows): there only the records path's finite test keeps the sums sound.
     pub(crate) fn steady_len(&self, bytes: &[u8], max: usize) -> usize {
+        let bounded = |scale: f64| (f64::from(f32::MAX) * scale).is_finite();
         match self.sequence.last() {
-            Some(last) => steady_run_a(bytes, max, last as u8),
-            None => 0,
+            Some(last) if bounded(self.gyro_scale) && bounded(self.accel_scale) => {
+                steady_run_a(bytes, max, last as u8)
+            }
+            _ => 0,
         }
     }
 
@@ -575,11 +579,21 @@ impl KvhCodec {
         frame: &[u8; LEN_FORMAT_A],
         k: u64,
     ) -> (f64, Vector3<f64>, Vector3<f64>) {
-        // The sequence advances by one a frame, and Format A's time is the count × period.
-        let ticks = self.sequence.ticks().saturating_add(k + 1);
+        // The sequence advances by one a frame.
         let f = read_imu(KvhFormat::A, frame);
         let (gyro, accel) = self.si(f.rotation, f.acceleration);
-        (ticks as i64 as f64 * self.period_s, gyro, accel)
+        (
+            self.time_of(self.sequence.ticks().saturating_add(k + 1)),
+            gyro,
+            accel,
+        )
+    }
+
+    /// The time of a frame without a timestamp (Formats A and C): the sequence count × period.
+    #[inline(always)]
+    fn time_of(&self, ticks: u64) -> f64 {
+        // Through i64: one instruction, where u64 → f64 takes several.
+        ticks as i64 as f64 * self.period_s
     }
 
     /// A frame's rotation and acceleration fields in SI units, by the device's settings.
@@ -610,7 +624,7 @@ impl KvhCodec {
 }
 
 /// The number of frames at the start of `bytes`, at most `max`, that are the device's steady
-/// state: whole, valid Format A frames (as [`check_imu`]: header, CRC, finite values) whose
+/// state: whole, valid Format A frames (the header, then [`check_imu`]: CRC, finite values) whose
 /// status flags every channel valid and whose sequence number follows on from `last` with no
 /// gap. The checks run in a loop of their own: the CRC is an out-of-line call, which makes the
 /// caller save every floating-point register around it, and so the frames can then be read and

@@ -213,31 +213,49 @@ impl SerialCodec {
         }
     }
 
-    /// The device's steady state at the start of `bytes`, up to `max` frames: for a KVH, whole
-    /// valid Format A frames with every channel valid and no sequence gap (what a healthy device
-    /// sends all the time), read as (time, rate, specific force) for
-    /// [`crate::estimator::Estimator::extend_valid`]. `None` when the next bytes are anything
-    /// else, or for a protocol with no such path: `decode` them. The caller takes
-    /// `run.frames_read() * run.frame_len()` bytes out of its buffer when done; the frames are
-    /// counted when the run is dropped.
-    pub(crate) fn steady<'a>(&'a mut self, bytes: &'a [u8], max: usize) -> Option<SteadyRun<'a>> {
+    /// Reads the device's steady state at the start of `buf`, up to `max` frames, with `read`:
+    /// for a KVH, whole valid Format A frames with every channel valid and no sequence gap (what
+    /// a healthy device sends all the time), as (time, rate, specific force) for
+    /// [`crate::estimator::Estimator::extend_valid`], and the sample interval. The frames `read`
+    /// takes are then counted and taken out of `buf`. `None` (and `read` not called) when the
+    /// next bytes are anything else, or for a protocol with no such path: `decode` them.
+    pub(crate) fn steady<R>(
+        &mut self,
+        buf: &mut BytesMut,
+        max: usize,
+        read: impl FnOnce(f64, &mut SteadyRun<'_>) -> R,
+    ) -> Option<R> {
         let SerialCodec::Kvh1750(codec) = self else {
             return None;
         };
-        let len = codec.steady_len(bytes, max);
-        (len > 0).then_some(SteadyRun {
+        let len = codec.steady_len(buf, max);
+        if len == 0 {
+            return None;
+        }
+        let mut run = SteadyRun {
             codec,
-            bytes,
+            bytes: buf,
             len,
             read: 0,
             last: 0,
-        })
+        };
+        let result = read(codec.period_s(), &mut run);
+        let (n, last) = (run.read, run.last);
+        codec.end_steady(n, last);
+        bytes::Buf::advance(buf, n * kvh::LEN_FORMAT_A);
+        Some(result)
+    }
+
+    /// Whether the bytes at the start of `bytes` are the steady state [`SerialCodec::steady`]
+    /// reads.
+    pub(crate) fn is_steady(&self, bytes: &[u8]) -> bool {
+        matches!(self, SerialCodec::Kvh1750(codec) if codec.steady_len(bytes, 1) > 0)
     }
 }
 
-/// See [`SerialCodec::steady`].
+/// The frames of a steady run, as [`SerialCodec::steady`] hands them to its reader.
 pub(crate) struct SteadyRun<'a> {
-    codec: &'a mut kvh::KvhCodec,
+    codec: &'a kvh::KvhCodec,
     bytes: &'a [u8],
     /// Frames in the run.
     len: usize,
@@ -245,23 +263,6 @@ pub(crate) struct SteadyRun<'a> {
     read: usize,
     /// The sequence number of the last frame read.
     last: u8,
-}
-
-impl SteadyRun<'_> {
-    /// The sample interval, seconds.
-    pub fn dt(&self) -> f64 {
-        self.codec.period_s()
-    }
-
-    /// Frames read so far.
-    pub fn frames_read(&self) -> usize {
-        self.read
-    }
-
-    /// Bytes a frame.
-    pub fn frame_len(&self) -> usize {
-        kvh::LEN_FORMAT_A
-    }
 }
 
 impl Iterator for SteadyRun<'_> {
@@ -277,12 +278,6 @@ impl Iterator for SteadyRun<'_> {
         self.last = frame[29];
         self.read += 1;
         Some(item)
-    }
-}
-
-impl Drop for SteadyRun<'_> {
-    fn drop(&mut self) {
-        self.codec.end_steady(self.read, self.last);
     }
 }
 
@@ -384,10 +379,10 @@ mod tests {
         Frame(kvh::KvhFormat, u8),
         Bit,
         Garbage(Vec<u8>),
-        /// A Format A frame with one bit flipped.
-        Corrupt(usize),
-        /// A Format A frame whose status flags the accelerometer's z channel invalid.
-        Invalid,
+        /// A Format A frame with one bit flipped, and its sequence number.
+        Corrupt(usize, u8),
+        /// A Format A frame with this status byte (any bits), and its sequence number.
+        Status(u8, u8),
     }
 
     fn kvh_stream(pieces: &[Piece]) -> Vec<u8> {
@@ -404,14 +399,17 @@ mod tests {
                 Piece::Frame(format, seq) => kvh::encode(&s, &settings, *format, *seq, &mut out),
                 Piece::Bit => kvh::encode_bit(kvh::BitMessage::Bit, &[], &mut out),
                 Piece::Garbage(g) => out.extend_from_slice(g),
-                Piece::Invalid => {
-                    let mut s = s;
-                    s.status.accel_valid[2] = false;
-                    kvh::encode(&s, &settings, kvh::KvhFormat::A, i as u8, &mut out);
-                }
-                Piece::Corrupt(bit) => {
+                Piece::Status(status, seq) => {
                     let start = out.len();
-                    kvh::encode(&s, &settings, kvh::KvhFormat::A, i as u8, &mut out);
+                    kvh::encode(&s, &settings, kvh::KvhFormat::A, *seq, &mut out);
+                    let frame = &mut out[start..];
+                    frame[28] = *status;
+                    let crc = crc32_mpeg2(&frame[..32]);
+                    frame[32..].copy_from_slice(&crc.to_be_bytes());
+                }
+                Piece::Corrupt(bit, seq) => {
+                    let start = out.len();
+                    kvh::encode(&s, &settings, kvh::KvhFormat::A, *seq, &mut out);
                     out[start + bit / 8 % kvh::LEN_FORMAT_A] ^= 1 << (bit % 8);
                 }
             }
@@ -446,17 +444,12 @@ mod tests {
             buf.extend_from_slice(chunk);
             loop {
                 if let Some(take) = steady {
-                    let taken = match codec.steady(&buf[..], 64) {
-                        Some(mut run) => {
-                            assert_eq!(run.dt(), 1e-3);
-                            let samples = run.by_ref().take(take);
-                            outs.extend(samples.map(|(t, g, a)| Out::Sample(t, g, a, true)));
-                            run.frames_read() * run.frame_len()
-                        }
-                        None => 0,
-                    };
-                    if taken > 0 {
-                        bytes::Buf::advance(&mut buf, taken);
+                    let read = codec.steady(&mut buf, 64, |dt, run| {
+                        assert_eq!(dt, 1e-3);
+                        let samples = run.take(take);
+                        outs.extend(samples.map(|(t, g, a)| Out::Sample(t, g, a, true)));
+                    });
+                    if read.is_some() {
                         continue;
                     }
                 }
@@ -476,8 +469,8 @@ mod tests {
             1 => (prop_oneof![Just(B), Just(C)], 0u8..128).prop_map(|(f, q)| Piece::Frame(f, q)),
             1 => Just(Piece::Bit),
             1 => proptest::collection::vec(any::<u8>(), 1..40).prop_map(Piece::Garbage),
-            1 => (0usize..288).prop_map(Piece::Corrupt),
-            1 => Just(Piece::Invalid),
+            1 => (0usize..288).prop_map(|b| Piece::Corrupt(b, 0)),
+            1 => any::<u8>().prop_map(|status| Piece::Status(status, 0)),
         ]
     }
 
@@ -486,17 +479,22 @@ mod tests {
         proptest::collection::vec((piece(), 0u8..20), 0..200).prop_map(|v| {
             let mut seq = 0u8;
             v.into_iter()
-                .map(|(p, jump)| match p {
-                    Piece::Frame(format, _) => {
+                .map(|(p, jump)| {
+                    let mut next = || {
                         seq = match jump {
                             0 => seq.wrapping_add(5),
                             1 => seq,
                             2 => seq.wrapping_sub(1),
                             _ => seq.wrapping_add(1),
                         } % 128;
-                        Piece::Frame(format, seq)
+                        seq
+                    };
+                    match p {
+                        Piece::Frame(format, _) => Piece::Frame(format, next()),
+                        Piece::Corrupt(bit, _) => Piece::Corrupt(bit, next()),
+                        Piece::Status(status, _) => Piece::Status(status, next()),
+                        other => other,
                     }
-                    other => other,
                 })
                 .collect()
         })
@@ -539,26 +537,33 @@ mod tests {
         let mut codec = SerialCodec::new(&protocol);
         let mut buf = BytesMut::from(&stream[..]);
         // The first frame starts the sequence; every other one is in a run.
-        assert!(codec.steady(&buf[..], 64).is_none());
+        assert!(!codec.is_steady(&buf));
+        assert!(codec.steady(&mut buf, 64, |_, _| ()).is_none());
         codec.decode(&mut buf).unwrap().unwrap();
         let mut in_runs = 0;
-        loop {
-            let Some(mut run) = codec.steady(&buf[..], 64) else {
-                break;
-            };
-            let n = run.by_ref().count();
-            assert!(n <= 64);
+        while let Some(n) = codec.steady(&mut buf, 64, |_, run| run.count()) {
+            assert!((1..=64).contains(&n));
             in_runs += n;
-            let taken = n * run.frame_len();
-            drop(run);
-            bytes::Buf::advance(&mut buf, taken);
         }
         assert_eq!(in_runs, 999);
         assert!(buf.is_empty());
         assert_eq!(codec.counts().good, 1000);
+        // Nor for settings whose scale could overflow a field: only the records path's finite
+        // test keeps such samples out of the sums.
+        let huge = kvh::KvhSettings {
+            rate_hz: 1e300,
+            ..kvh::KvhSettings::default()
+        };
+        let mut codec = SerialCodec::new(&SerialProtocol::Kvh1750(huge));
+        let mut buf = BytesMut::from(&stream[..]);
+        codec.decode(&mut buf).unwrap().unwrap();
+        assert!(!codec.is_steady(&buf));
         // No steady path for the other protocols.
         let mut text = SerialCodec::new(&SerialProtocol::Text(text::TextSettings::default()));
-        assert!(text.steady(b"1.0 0 0 0 0 0 9.8\n", 64).is_none());
+        let mut line = BytesMut::from(&b"1.0 0 0 0 0 0 9.8\n"[..]);
+        assert!(!text.is_steady(&line));
+        assert!(text.steady(&mut line, 64, |_, _| ()).is_none());
+        assert_eq!(line.len(), 18);
     }
 
     #[test]
