@@ -20,7 +20,7 @@
 
 mod common;
 
-use common::{FRAMES, calibration, sample};
+use common::{FRAMES, calibration, kvh_bytes};
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -60,16 +60,7 @@ impl Best {
 
 fn main() {
     let settings = kvh::KvhSettings::default();
-    let mut bytes = Vec::with_capacity(FRAMES * kvh::LEN_FORMAT_A);
-    for i in 0..FRAMES {
-        kvh::encode(
-            &sample(i),
-            &settings,
-            kvh::KvhFormat::A,
-            (i % 128) as u8,
-            &mut bytes,
-        );
-    }
+    let bytes = kvh_bytes(&settings);
     let protocol = SerialProtocol::Kvh1750(settings);
     // The pipeline as it runs for hours: a full 300 s window of blocks already held, so that
     // block closes cost what they cost in steady state, not in the first seconds.

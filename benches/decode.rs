@@ -20,7 +20,7 @@
 
 mod common;
 
-use common::{FRAMES, calibration, sample};
+use common::{FRAMES, calibration, kvh_bytes, sample};
 use std::hint::black_box;
 use std::time::Duration;
 
@@ -84,19 +84,10 @@ struct Stream {
 
 fn kvh_stream() -> Stream {
     let settings = kvh::KvhSettings::default();
-    let mut bytes = Vec::with_capacity(FRAMES * kvh::LEN_FORMAT_A);
-    let mut covered = Vec::with_capacity(FRAMES);
-    for i in 0..FRAMES {
-        let at = bytes.len();
-        kvh::encode(
-            &sample(i),
-            &settings,
-            kvh::KvhFormat::A,
-            (i % 128) as u8,
-            &mut bytes,
-        );
-        covered.push((at, kvh::LEN_FORMAT_A - 4));
-    }
+    let bytes = kvh_bytes(&settings);
+    let covered = (0..FRAMES)
+        .map(|i| (i * kvh::LEN_FORMAT_A, kvh::LEN_FORMAT_A - 4))
+        .collect();
     Stream {
         name: "kvh_format_a",
         protocol: SerialProtocol::Kvh1750(settings),

@@ -455,6 +455,14 @@ fn forms_vs_latitude(r: &mut Report, runs: usize) {
             .draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled())))
             .unwrap();
     }
+    finish(&mut chart, &root);
+}
+
+/// Draws a plot's legend, the same way in every plot, and writes the file.
+fn finish<'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, CT>,
+    root: &DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>,
+) {
     chart
         .configure_series_labels()
         .background_style(WHITE)
@@ -604,14 +612,7 @@ fn heading_steps(r: &mut Report, runs: usize) {
         .unwrap()
         .label("paper's form: mean")
         .legend(|(x, y)| Cross::new((x + 10, y), 5, COLORS[1].stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE)
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()
-        .unwrap();
-    root.present().unwrap();
+    finish(&mut chart, &root);
 }
 
 /// (e) Time to converge per grade, against theory: to 0.1°, and to a target each grade can reach.
@@ -881,12 +882,5 @@ fn plot_loglog(file: &str, caption: &str, xdesc: &str, ydesc: &str, series: &[Se
             ))
             .unwrap();
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE)
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()
-        .unwrap();
-    root.present().unwrap();
+    finish(&mut chart, &root);
 }

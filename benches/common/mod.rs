@@ -1,7 +1,8 @@
-//! What the benchmarks share: the input samples and the calibration.
+//! What the benchmarks share: the input samples, the KVH stream and the calibration.
 #![allow(dead_code)]
 
 use gyrolat::calibration::Calibration;
+use gyrolat::frame::kvh;
 use gyrolat::sample::Sample;
 use nalgebra::Vector3;
 
@@ -17,6 +18,21 @@ pub fn sample(i: usize) -> Sample {
         Vector3::new(7.29e-5 * x.cos(), 1e-6 * x.sin(), -3e-5),
         Vector3::new(0.01 * x.sin(), -0.02, 9.81 + 1e-4 * x.cos()),
     )
+}
+
+/// The KVH input: [`FRAMES`] Format A frames of [`sample`]s with default settings, in sequence.
+pub fn kvh_bytes(settings: &kvh::KvhSettings) -> Vec<u8> {
+    let mut bytes = Vec::with_capacity(FRAMES * kvh::LEN_FORMAT_A);
+    for i in 0..FRAMES {
+        kvh::encode(
+            &sample(i),
+            settings,
+            kvh::KvhFormat::A,
+            (i % 128) as u8,
+            &mut bytes,
+        );
+    }
+    bytes
 }
 
 /// A calibration with every term set, so that none is skipped.

@@ -390,9 +390,8 @@ impl Estimator {
     }
 
     /// Adds a run of decoded samples, borrowed from a batch or by value straight from a
-    /// decoder. The sub-block being filled lives in
-    /// locals for the run, so its sums can stay in registers instead of going through memory
-    /// at every sample: this is the per-sample path.
+    /// decoder. The sub-block being filled lives in locals for the run, so its sums can stay in
+    /// registers instead of going through memory at every sample: this is the per-sample path.
     pub fn extend<S: Borrow<Sample>>(&mut self, samples: impl IntoIterator<Item = S>) {
         let mut sub = self.sub;
         let (mut seen, mut latest) = (self.seen, self.latest_time);

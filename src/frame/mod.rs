@@ -49,7 +49,7 @@ pub mod text;
 mod counter;
 mod lines;
 
-use bytes::BytesMut;
+use bytes::{Buf, BytesMut};
 use tokio_util::codec::Decoder;
 
 /// Standard gravity, m/s², the conversion factor from g (the one constant of
@@ -242,7 +242,7 @@ impl SerialCodec {
         let result = read(codec.period_s(), &mut run);
         let (n, last) = (run.read, run.last);
         codec.end_steady(n, last);
-        bytes::Buf::advance(buf, n * kvh::LEN_FORMAT_A);
+        buf.advance(n * kvh::LEN_FORMAT_A);
         Some(result)
     }
 
