@@ -67,6 +67,8 @@ pub const HEADER_BIT: [u8; 4] = [0xFE, 0x81, 0x00, 0xAA];
 pub const HEADER_BIT2: [u8; 4] = [0xFE, 0x81, 0x00, 0xAB];
 /// Format A length, bytes.
 pub const LEN_FORMAT_A: usize = 36;
+/// Offset of a Format A frame's sequence number (after its status byte).
+pub(crate) const SEQUENCE_AT_A: usize = 29;
 /// Format B length, bytes.
 pub const LEN_FORMAT_B: usize = 40;
 /// Format C length, bytes.
@@ -231,7 +233,7 @@ impl KvhFormat {
     /// Offset of the status byte (the sequence number follows it).
     fn status_at(self) -> usize {
         match self {
-            KvhFormat::A => 28,
+            KvhFormat::A => SEQUENCE_AT_A - 1,
             KvhFormat::B | KvhFormat::C => 32,
         }
     }
@@ -482,6 +484,49 @@ pub fn parse(bytes: &[u8]) -> Result<KvhMessage, KvhError> {
     }
 }
 
+/// How a KVH's frame fields convert to SI, by the device's settings. Copied out of the codec
+/// for a steady run, so that the loop reading it holds these in registers.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Units {
+    gyro_scale: f64,
+    accel_scale: f64,
+    /// The sample interval, seconds.
+    pub(crate) period_s: f64,
+}
+
+impl Units {
+    /// The time of a frame without a timestamp (Formats A and C): the sequence count × period.
+    #[inline(always)]
+    fn time_of(&self, ticks: u64) -> f64 {
+        // Through i64: one instruction, where u64 → f64 takes several.
+        ticks as i64 as f64 * self.period_s
+    }
+
+    /// A frame's rotation and acceleration fields in SI units.
+    #[inline(always)]
+    fn si(&self, rotation: [f32; 3], acceleration: [f32; 3]) -> (Vector3<f64>, Vector3<f64>) {
+        let (g, a) = (self.gyro_scale, self.accel_scale);
+        (
+            Vector3::from(rotation.map(|v| f64::from(v) * g)),
+            Vector3::from(acceleration.map(|v| f64::from(v) * a)),
+        )
+    }
+
+    /// A steady run's frame (a Format A frame that [`steady_run_a`] passed) whose sequence
+    /// count is `ticks`: its time, rate and specific force, bit for bit as
+    /// [`KvhCodec::decode`] gives them.
+    #[inline(always)]
+    pub(crate) fn steady_sample(
+        &self,
+        frame: &[u8; LEN_FORMAT_A],
+        ticks: u64,
+    ) -> (f64, Vector3<f64>, Vector3<f64>) {
+        let f = read_imu(KvhFormat::A, frame);
+        let (gyro, accel) = self.si(f.rotation, f.acceleration);
+        (self.time_of(ticks), gyro, accel)
+    }
+}
+
 /// The KVH decoder: bytes to [`Record`]s, with resynchronisation and [`FrameCounts`].
 ///
 /// Time: Format B's µs timestamp, unwrapped across its 32-bit wrap (a step of zero or backwards
@@ -492,9 +537,7 @@ pub fn parse(bytes: &[u8]) -> Result<KvhMessage, KvhError> {
 /// a gap.
 #[derive(Clone, Debug)]
 pub struct KvhCodec {
-    gyro_scale: f64,
-    accel_scale: f64,
-    period_s: f64,
+    units: Units,
     period_us: u64,
     sequence: Counter,
     /// Last raw timestamp and the unwrapped µs count (Format B).
@@ -507,9 +550,11 @@ impl KvhCodec {
     pub fn new(settings: &KvhSettings) -> KvhCodec {
         let period_s = 1.0 / settings.rate_hz;
         KvhCodec {
-            gyro_scale: settings.gyro_scale(),
-            accel_scale: settings.accel_scale(),
-            period_s,
+            units: Units {
+                gyro_scale: settings.gyro_scale(),
+                accel_scale: settings.accel_scale(),
+                period_s,
+            },
             period_us: (period_s * 1e6).round() as u64,
             sequence: Counter::fixed(SEQUENCE_MODULUS.trailing_zeros(), 1),
             clock: None,
@@ -544,12 +589,12 @@ impl KvhCodec {
                 self.clock = Some((ts, ticks));
                 ticks as i64 as f64 * 1e-6
             }
-            None => self.time_of(self.sequence.ticks()),
+            None => self.units.time_of(self.sequence.ticks()),
         };
-        let (gyro, accel) = self.si(f.rotation, f.acceleration);
+        let (gyro, accel) = self.units.si(f.rotation, f.acceleration);
         Sample {
             time_s,
-            dt_s: self.period_s,
+            dt_s: self.units.period_s,
             gyro,
             accel,
             status: STATUS[usize::from(f.status)],
@@ -564,57 +609,23 @@ impl KvhCodec {
     pub(crate) fn steady_len(&self, bytes: &[u8], max: usize) -> usize {
         let bounded = |scale: f64| (f64::from(f32::MAX) * scale).is_finite();
         match self.sequence.last() {
-            Some(last) if bounded(self.gyro_scale) && bounded(self.accel_scale) => {
+            Some(last) if bounded(self.units.gyro_scale) && bounded(self.units.accel_scale) => {
                 steady_run_a(bytes, max, last as u8)
             }
             _ => 0,
         }
     }
 
-    /// Frame `k` (from 0) of a steady run: its time, rate and specific force, bit for bit as
-    /// [`KvhCodec::decode`] gives them.
-    #[inline(always)]
-    pub(crate) fn steady_sample(
-        &self,
-        frame: &[u8; LEN_FORMAT_A],
-        k: u64,
-    ) -> (f64, Vector3<f64>, Vector3<f64>) {
-        // The sequence advances by one a frame.
-        let f = read_imu(KvhFormat::A, frame);
-        let (gyro, accel) = self.si(f.rotation, f.acceleration);
-        (
-            self.time_of(self.sequence.ticks().saturating_add(k + 1)),
-            gyro,
-            accel,
-        )
-    }
-
-    /// The time of a frame without a timestamp (Formats A and C): the sequence count × period.
-    #[inline(always)]
-    fn time_of(&self, ticks: u64) -> f64 {
-        // Through i64: one instruction, where u64 → f64 takes several.
-        ticks as i64 as f64 * self.period_s
-    }
-
-    /// A frame's rotation and acceleration fields in SI units, by the device's settings.
-    #[inline(always)]
-    fn si(&self, rotation: [f32; 3], acceleration: [f32; 3]) -> (Vector3<f64>, Vector3<f64>) {
-        let (g, a) = (self.gyro_scale, self.accel_scale);
-        (
-            Vector3::from(rotation.map(|v| f64::from(v) * g)),
-            Vector3::from(acceleration.map(|v| f64::from(v) * a)),
-        )
+    /// How the frames of a steady run that starts now convert: the units, and the sequence
+    /// count of the frame before the run.
+    pub(crate) fn steady_start(&self) -> (Units, u64) {
+        (self.units, self.sequence.ticks())
     }
 
     /// Counts `n` frames of a steady run read, the last with sequence number `last`.
     pub(crate) fn end_steady(&mut self, n: usize, last: u8) {
         self.counts.good += n as u64;
         self.sequence.run_of(n as u64, u64::from(last));
-    }
-
-    /// The sample interval, seconds.
-    pub(crate) fn period_s(&self) -> f64 {
-        self.period_s
     }
 
     fn skip(&mut self, buf: &mut BytesMut, n: usize) {
@@ -633,7 +644,7 @@ impl KvhCodec {
 pub(crate) fn steady_run_a(bytes: &[u8], max: usize, mut last: u8) -> usize {
     let mut n = 0;
     for f in bytes.chunks_exact(LEN_FORMAT_A).take(max) {
-        let (status, sequence) = (f[28], f[29]);
+        let (status, sequence) = (f[SEQUENCE_AT_A - 1], f[SEQUENCE_AT_A]);
         let steady = f[..4] == HEADER_FORMAT_A
             && status & STATUS_ALL_VALID == STATUS_ALL_VALID
             && u32::from(sequence) == (u32::from(last) + 1) % SEQUENCE_MODULUS;

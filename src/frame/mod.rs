@@ -216,14 +216,15 @@ impl SerialCodec {
     /// Reads the device's steady state at the start of `buf`, up to `max` frames, with `read`:
     /// for a KVH, whole valid Format A frames with every channel valid and no sequence gap (what
     /// a healthy device sends all the time), as (time, rate, specific force) for
-    /// [`crate::estimator::Estimator::extend_valid`], and the sample interval. The frames `read`
-    /// takes are then counted and taken out of `buf`. `None` (and `read` not called) when the
-    /// next bytes are anything else, or for a protocol with no such path: `decode` them.
+    /// [`crate::estimator::Estimator::extend_valid`], and the sample interval. Every frame of
+    /// the run is then counted and taken out of `buf`: `read` is to take them all. `None` (and
+    /// `read` not called) when the next bytes are anything else, or for a protocol with no such
+    /// path: `decode` them.
     pub(crate) fn steady<R>(
         &mut self,
         buf: &mut BytesMut,
         max: usize,
-        read: impl FnOnce(f64, &mut SteadyRun<'_>) -> R,
+        read: impl FnOnce(f64, SteadyRun<'_>) -> R,
     ) -> Option<R> {
         let SerialCodec::Kvh1750(codec) = self else {
             return None;
@@ -232,17 +233,19 @@ impl SerialCodec {
         if len == 0 {
             return None;
         }
-        let mut run = SteadyRun {
-            codec,
-            bytes: buf,
-            len,
-            read: 0,
-            last: 0,
-        };
-        let result = read(codec.period_s(), &mut run);
-        let (n, last) = (run.read, run.last);
-        codec.end_steady(n, last);
-        buf.advance(n * kvh::LEN_FORMAT_A);
+        let (frames, _) = buf[..len * kvh::LEN_FORMAT_A].as_chunks::<{ kvh::LEN_FORMAT_A }>();
+        let last = frames[len - 1][kvh::SEQUENCE_AT_A];
+        let (units, ticks) = codec.steady_start();
+        let result = read(
+            units.period_s,
+            SteadyRun {
+                units,
+                ticks,
+                frames: frames.iter(),
+            },
+        );
+        codec.end_steady(len, last);
+        buf.advance(len * kvh::LEN_FORMAT_A);
         Some(result)
     }
 
@@ -253,16 +256,13 @@ impl SerialCodec {
     }
 }
 
-/// The frames of a steady run, as [`SerialCodec::steady`] hands them to its reader.
+/// The frames of a steady run, as [`SerialCodec::steady`] hands them to its reader. Plain
+/// values, so that the loop reading it keeps them in registers.
 pub(crate) struct SteadyRun<'a> {
-    codec: &'a kvh::KvhCodec,
-    bytes: &'a [u8],
-    /// Frames in the run.
-    len: usize,
-    /// Frames read so far.
-    read: usize,
-    /// The sequence number of the last frame read.
-    last: u8,
+    units: kvh::Units,
+    /// The sequence count of the frame before the next.
+    ticks: u64,
+    frames: std::slice::Iter<'a, [u8; kvh::LEN_FORMAT_A]>,
 }
 
 impl Iterator for SteadyRun<'_> {
@@ -270,14 +270,14 @@ impl Iterator for SteadyRun<'_> {
 
     #[inline(always)]
     fn next(&mut self) -> Option<Self::Item> {
-        if self.read == self.len {
-            return None;
-        }
-        let frame = self.bytes[self.read * kvh::LEN_FORMAT_A..].first_chunk()?;
-        let item = self.codec.steady_sample(frame, self.read as u64);
-        self.last = frame[29];
-        self.read += 1;
-        Some(item)
+        let frame = self.frames.next()?;
+        // The sequence advances by one a frame.
+        self.ticks = self.ticks.saturating_add(1);
+        Some(self.units.steady_sample(frame, self.ticks))
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        self.frames.size_hint()
     }
 }
 
@@ -432,8 +432,8 @@ mod tests {
         }
     }
 
-    /// `chunks` fed in turn, decoded by `decode` alone, or by steady runs (each read for at most
-    /// `take` frames, the rest left for later) and `decode` for everything else, as
+    /// `chunks` fed in turn, decoded by `decode` alone, or by steady runs (each of at most
+    /// `take` frames, the rest left for the next) and `decode` for everything else, as
     /// `Pipeline::feed_serial` does.
     fn decode_chunks(chunks: &[&[u8]], steady: Option<usize>) -> (Vec<Out>, FrameCounts, BytesMut) {
         let protocol = SerialProtocol::Kvh1750(kvh::KvhSettings::default());
@@ -444,10 +444,9 @@ mod tests {
             buf.extend_from_slice(chunk);
             loop {
                 if let Some(take) = steady {
-                    let read = codec.steady(&mut buf, 64, |dt, run| {
+                    let read = codec.steady(&mut buf, take, |dt, run| {
                         assert_eq!(dt, 1e-3);
-                        let samples = run.take(take);
-                        outs.extend(samples.map(|(t, g, a)| Out::Sample(t, g, a, true)));
+                        outs.extend(run.map(|(t, g, a)| Out::Sample(t, g, a, true)));
                     });
                     if read.is_some() {
                         continue;
