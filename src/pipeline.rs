@@ -210,7 +210,13 @@ mod tests {
         let (mut fast_buf, mut slow_buf) = (BytesMut::new(), BytesMut::new());
         let bytes = capture();
         let mut records = Vec::new();
-        for chunk in bytes.chunks(4093) {
+        for (i, chunk) in bytes.chunks(4093).enumerate() {
+            if i == 100 {
+                // A reset (`SIGHUP`, a client's request) mid-stream: the next steady run is
+                // the first sample again.
+                fast.reset();
+                slow.reset();
+            }
             fast_buf.extend_from_slice(chunk);
             fast.feed_serial(&mut fast_codec, &mut fast_buf);
             slow_buf.extend_from_slice(chunk);

@@ -18,7 +18,7 @@ use motion::{MotionConfig, MotionDetector, SUB_BLOCK_S};
 use nalgebra::Vector3;
 use std::borrow::Borrow;
 use std::collections::VecDeque;
-use window::{Accum, BlockStats, VerticalBatches, vertical_turn};
+use window::{Accum, BlockStats, EvenRun, VerticalBatches, vertical_turn};
 
 /// Blocks needed before the estimator gives a latitude: two for a spread, one more so that the
 /// first figure is not a two-point guess.
@@ -288,14 +288,27 @@ enum Phase {
     },
 }
 
+/// What [`Estimator`]'s per-sample loops hold in locals and write back when they call out.
+#[derive(Clone, Copy)]
+struct Cursor {
+    run: EvenRun,
+    close_at: u64,
+    seen: u64,
+    latest: f64,
+}
+
 /// The windowed latitude estimator.
 #[derive(Clone, Debug)]
 pub struct Estimator {
     config: EstimatorConfig,
     /// Applied to each sub-block's sums (calibration is linear), not to each sample.
     calibration: Calibration,
-    /// Sub-block being filled, uncalibrated.
+    /// Sub-block being filled, uncalibrated: the sums before `run`.
     sub: Accum,
+    /// The samples since, which all have one interval, summed apart (see [`EvenRun`]).
+    run: EvenRun,
+    /// The length of `run` at which the sub-block is full: see [`Estimator::close_at`].
+    close_at: u64,
     sub_close: f64,
     /// Block being filled from sub-blocks.
     block: Accum,
@@ -344,6 +357,8 @@ impl Estimator {
         Estimator {
             calibration: Calibration::IDENTITY,
             sub: Accum::default(),
+            run: EvenRun::default(),
+            close_at: 0,
             sub_close: close(sub_s),
             block: Accum::default(),
             block_close: close(config.block_s),
@@ -390,11 +405,11 @@ impl Estimator {
     }
 
     /// Adds a run of decoded samples, borrowed from a batch or by value straight from a
-    /// decoder. The sub-block being filled lives in locals for the run, so its sums can stay in
-    /// registers instead of going through memory at every sample: this is the per-sample path.
+    /// decoder. The run being summed ([`EvenRun`]) lives in locals for the call, so its sums can
+    /// stay in registers instead of going through memory at every sample: this is the
+    /// per-sample path.
     pub fn extend<S: Borrow<Sample>>(&mut self, samples: impl IntoIterator<Item = S>) {
-        let mut sub = self.sub;
-        let (mut seen, mut latest) = (self.seen, self.latest_time);
+        let mut c = self.cursor();
         for s in samples {
             let s = s.borrow();
             // A sample that would poison the window (NaN, infinity, no weight) is refused
@@ -412,18 +427,18 @@ impl Estimator {
                 self.rejected += 1;
                 continue;
             }
-            latest = s.time_s;
+            c.latest = s.time_s;
             if !s.status.all_valid() {
                 self.sensor_fault_until = s.time_s + SENSOR_FAULT_HOLD_S;
                 if !self.current.faults.contains(Fault::SensorStatus) {
-                    (self.seen, self.latest_time) = (seen, latest);
+                    self.put(&c);
                     self.refresh();
                 }
                 continue;
             }
-            self.accept(&mut sub, &mut seen, latest, s.dt_s, &s.gyro, &s.accel);
+            self.accept(&mut c, s.dt_s, &s.gyro, &s.accel);
         }
-        (self.sub, self.seen, self.latest_time) = (sub, seen, latest);
+        self.put(&c);
     }
 
     /// Adds samples known to be usable (finite, every channel valid) of one interval `dt`, as
@@ -439,38 +454,105 @@ impl Estimator {
             self.rejected += samples.into_iter().count() as u64;
             return;
         }
-        let mut sub = self.sub;
-        let (mut seen, mut latest) = (self.seen, self.latest_time);
-        for (time_s, gyro, accel) in samples {
-            debug_assert!(gyro.iter().chain(accel.iter()).all(|v| v.is_finite()));
-            latest = time_s;
-            self.accept(&mut sub, &mut seen, latest, dt, &gyro, &accel);
+        let mut samples = samples.into_iter();
+        let mut c = self.cursor();
+        // A change of interval (which ends the run) the general way; so too the first sample
+        // since a reset, which refreshes the status: an empty estimator's run has interval 0.
+        if dt != c.run.dt {
+            let Some((time_s, gyro, accel)) = samples.next() else {
+                return;
+            };
+            c.latest = time_s;
+            self.accept(&mut c, dt, &gyro, &accel);
         }
-        (self.sub, self.seen, self.latest_time) = (sub, seen, latest);
+        loop {
+            // Up to the sub-block's close, nothing but additions.
+            let room = usize::try_from(c.close_at - c.run.samples).unwrap_or(usize::MAX);
+            let mut run = c.run;
+            for (time_s, gyro, accel) in samples.by_ref().take(room) {
+                debug_assert!(gyro.iter().chain(accel.iter()).all(|v| v.is_finite()));
+                run.add(&gyro, &accel);
+                c.latest = time_s;
+            }
+            c.seen += run.samples - c.run.samples;
+            c.run = run;
+            if c.run.samples < c.close_at {
+                break;
+            }
+            self.close_run(&mut c);
+        }
+        self.put(&c);
     }
 
-    /// Sums one usable sample into the sub-block `sub` (held by the caller's loop) and closes it
-    /// when full; `seen` and `latest` are the caller's copies of those fields.
+    /// The state the per-sample loops keep in locals, so that it stays in registers.
     #[inline(always)]
-    fn accept(
-        &mut self,
-        sub: &mut Accum,
-        seen: &mut u64,
-        latest: f64,
-        dt: f64,
-        gyro: &Vector3<f64>,
-        accel: &Vector3<f64>,
-    ) {
-        *seen += 1;
-        sub.add(dt, gyro, accel);
-        if sub.weight >= self.sub_close {
-            (self.sub, self.seen, self.latest_time) = (*sub, *seen, latest);
-            self.close_sub();
-            *sub = self.sub;
-        } else if *seen == 1 {
-            (self.seen, self.latest_time) = (*seen, latest);
+    fn cursor(&self) -> Cursor {
+        Cursor {
+            run: self.run,
+            close_at: self.close_at,
+            seen: self.seen,
+            latest: self.latest_time,
+        }
+    }
+
+    /// Writes back what [`Estimator::cursor`] took.
+    #[inline(always)]
+    fn put(&mut self, c: &Cursor) {
+        (self.run, self.close_at) = (c.run, c.close_at);
+        (self.seen, self.latest_time) = (c.seen, c.latest);
+    }
+
+    /// Sums one usable sample of interval `dt` into the run in `c` (held by the caller's loop;
+    /// `c.latest` already its time) and closes the sub-block when full.
+    #[inline(always)]
+    fn accept(&mut self, c: &mut Cursor, dt: f64, gyro: &Vector3<f64>, accel: &Vector3<f64>) {
+        if dt != c.run.dt {
+            c.run.end_into(&mut self.sub);
+            c.run = EvenRun::of(dt);
+            c.close_at = self.close_at(&c.run);
+        }
+        c.run.add(gyro, accel);
+        c.seen += 1;
+        if c.run.samples == c.close_at {
+            self.close_run(c);
+        } else if c.seen == 1 {
+            self.put(c);
             self.refresh();
         }
+    }
+
+    /// Ends the run in `c` into the sub-block, which is full, and closes it.
+    #[cold]
+    fn close_run(&mut self, c: &mut Cursor) {
+        c.run.end_into(&mut self.sub);
+        self.put(c);
+        self.close_sub();
+        c.close_at = self.close_at(&c.run);
+    }
+
+    /// The length `run` (empty, following the sub-block) will have when the sub-block is full:
+    /// the first whose weight ([`EvenRun::weight_after`]) reaches the close. Never, in effect,
+    /// for an interval too small to get there.
+    fn close_at(&self, run: &EvenRun) -> u64 {
+        let (sub, close) = (&self.sub, self.sub_close);
+        let reaches = |n: u64| run.weight_after(sub, n) >= close;
+        let guess = ((close - sub.weight) / run.dt).ceil();
+        // Within a step or two of the answer, for any sensible interval.
+        let mut n = if guess >= 1.0 && guess < 2f64.powi(62) {
+            guess as u64
+        } else if guess < 1.0 {
+            1
+        } else {
+            return u64::MAX;
+        };
+        for _ in 0..4 {
+            if n > 1 && reaches(n - 1) {
+                n -= 1;
+            } else if !reaches(n) {
+                n += 1;
+            }
+        }
+        if reaches(n) { n } else { u64::MAX }
     }
 
     /// Records the device's built-in-test result: a failure raises `sensor_status` until a
@@ -483,6 +565,7 @@ impl Estimator {
     /// Drops everything averaged so far; averaging restarts with the next sample.
     pub fn reset(&mut self) {
         self.sub = Accum::default();
+        self.run = EvenRun::default();
         self.drop_window();
         self.motion.clear();
         self.phase = Phase::Averaging;

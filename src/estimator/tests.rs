@@ -507,3 +507,41 @@ fn a_sliding_window_under_sway_is_the_last_window_s_of_data() {
         "{a:?} {b:?}"
     );
 }
+
+#[test]
+fn each_sample_weighs_its_own_interval_when_the_intervals_vary() {
+    // A text source's intervals are its lines' time steps, never quite equal: each change of
+    // interval ends the run of one interval, and each sample still weighs its own.
+    let sim = Simulator::new(
+        ImuSpec::white_only(Grade::Navigation),
+        Scenario::still(48.0, 1.0, -2.0, 10.0),
+        100.0,
+        9,
+    );
+    let mut even = Estimator::new(config());
+    let mut jittered = Estimator::new(config());
+    let (mut t, mut total) = (0.0, 0.0);
+    for (i, s) in sim.take(60_000).enumerate() {
+        even.push(&s);
+        let mut j = s;
+        j.dt_s = [0.5e-2, 1.5e-2, 1e-2, 1e-2][i % 4];
+        t += j.dt_s;
+        j.time_s = t;
+        jittered.push(&j);
+        total += j.dt_s;
+    }
+    let (a, b) = (jittered.estimate(), even.estimate());
+    // Whole blocks only: the last block is still filling.
+    let window = a.window_s;
+    assert!(
+        window < total + 1e-6 && window > total - 1.05,
+        "{window} of {total}"
+    );
+    assert_eq!(a.samples, b.samples);
+    // The same rates, weighted a little differently: the same latitude.
+    let (lat_a, lat_b) = (a.lat_deg.unwrap(), b.lat_deg.unwrap());
+    assert!(
+        (lat_a - 48.0).abs() < 0.05 && (lat_a - lat_b).abs() < 0.02,
+        "{a:?}\n{b:?}"
+    );
+}

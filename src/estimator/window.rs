@@ -35,7 +35,8 @@ pub struct Accum {
 }
 
 impl Accum {
-    /// Adds one sample's rates over `dt`.
+    /// Adds one sample's rates over `dt`: the definition of the sums. (The estimator sums
+    /// samples a run at a time, [`EvenRun`], which comes to the same to rounding.)
     #[inline]
     pub fn add(&mut self, dt: f64, gyro: &Vector3<f64>, accel: &Vector3<f64>) {
         let turn = gyro * dt;
@@ -105,6 +106,68 @@ impl Accum {
     pub fn mean6(&self) -> Vec6 {
         let (g, a) = (self.gyro_mean(), self.accel_mean());
         Vec6::from_column_slice(&[g.x, g.y, g.z, a.x, a.y, a.z])
+    }
+}
+
+/// A run of samples of one interval `dt`, summed without `dt`: `Σω`, `Σf` and the nested
+/// `Σₖ Σⱼ≤ₖ ωⱼ`. At its end it adds to the [`Accum`] it follows what [`Accum::add`] would have
+/// added sample by sample, to rounding, with `dt` applied once: three additions a sample
+/// instead of [`Accum::add`]'s products. The estimator sums every sample this way; a run ends
+/// where its sub-block closes or the interval changes, never where a batch of input ends, so
+/// the sums do not depend on how the input was split.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EvenRun {
+    /// The interval of every sample of the run, seconds.
+    pub dt: f64,
+    /// Samples in the run.
+    pub samples: u64,
+    /// `Σ ω`, rad/s.
+    rate: Vector3<f64>,
+    /// `Σₖ Σⱼ≤ₖ ωⱼ`, rad/s: gives `∫ α dt` over the run.
+    nested: Vector3<f64>,
+    /// `Σ f`, m/s².
+    force: Vector3<f64>,
+}
+
+impl EvenRun {
+    /// An empty run of samples of interval `dt`.
+    pub fn of(dt: f64) -> EvenRun {
+        EvenRun {
+            dt,
+            ..EvenRun::default()
+        }
+    }
+
+    /// Adds one sample's rate and specific force.
+    #[inline(always)]
+    pub fn add(&mut self, gyro: &Vector3<f64>, accel: &Vector3<f64>) {
+        self.rate += gyro;
+        self.nested += self.rate;
+        self.force += accel;
+        self.samples += 1;
+    }
+
+    /// The weight `acc` (which the run follows) has with `n` samples of the run: the same
+    /// expression as [`EvenRun::end_into`]'s, so that a close test on it agrees with the sums.
+    #[inline(always)]
+    pub fn weight_after(&self, acc: &Accum, n: u64) -> f64 {
+        acc.weight + n as f64 * self.dt
+    }
+
+    /// Adds the run to `acc`, which it follows, and empties it.
+    pub fn end_into(&mut self, acc: &mut Accum) {
+        if self.samples == 0 {
+            return;
+        }
+        let (n, dt) = (self.samples as f64, self.dt);
+        // α at sample k (at the middle of its interval) is G₀ + dt Σⱼ<ₖ ωⱼ + dt ωₖ / 2, with G₀
+        // the gyro integral before the run, so ∫ α dt = G₀ n dt + dt² (Σₖ Σⱼ≤ₖ ωⱼ − Σ ω / 2).
+        acc.inner += acc.gyro * (n * dt) + (self.nested - self.rate * 0.5) * (dt * dt);
+        acc.weight = self.weight_after(acc, self.samples);
+        acc.gyro += self.rate * dt;
+        acc.accel += self.force * dt;
+        acc.samples += self.samples;
+        *self = EvenRun::of(dt);
     }
 }
 
@@ -179,11 +242,33 @@ pub struct VerticalBatches {
 }
 
 impl VerticalBatches {
-    /// Of a run of blocks, each given by its seconds and [`vertical_turn`].
-    pub fn of(blocks: impl IntoIterator<Item = (f64, f64)>) -> Self {
-        let mut v = VerticalBatches::default();
+    /// Of a run of blocks, each given by its seconds and [`vertical_turn`]: the batches that
+    /// [`VerticalBatches::push`]ing them in turn makes (the same grouping, each batch summed in
+    /// order), in one pass of additions once their number is known. A sliding window makes
+    /// its batches this way at every block close under sway.
+    pub fn of<I>(blocks: I) -> Self
+    where
+        I: IntoIterator<Item = (f64, f64)>,
+        I::IntoIter: Clone,
+    {
+        let blocks = blocks.into_iter().filter(|(weight, _)| *weight > 0.0);
+        let n = blocks.clone().count();
+        // Pushing doubles the batches' length each time they would reach the most kept.
+        let mut len = 1;
+        while n / len >= MAX_VERTICAL_BATCHES {
+            len *= 2;
+        }
+        let mut v = VerticalBatches {
+            len,
+            ..VerticalBatches::default()
+        };
         for (weight, turn) in blocks {
-            v.push(weight, turn);
+            v.pending = (v.pending.0 + weight, v.pending.1 + turn, v.pending.2 + 1);
+            if v.pending.2 == len {
+                v.batches[v.full] = (v.pending.0, v.pending.1);
+                v.full += 1;
+                v.pending = (0.0, 0.0, 0);
+            }
         }
         v
     }
@@ -500,5 +585,85 @@ mod tests {
                 .covariance_of_mean()
                 .is_none()
         );
+    }
+
+    #[test]
+    fn a_run_ends_into_the_sums_adding_each_sample_makes() {
+        // A sub-block already part full, so that the run's α starts from a turn.
+        let rate = |i: usize| Vector3::new((i as f64 * 0.3).sin(), 0.2, -0.01 * i as f64);
+        let force = |i: usize| Vector3::new(0.1, (i as f64 * 0.5).cos(), 9.8);
+        let mut each = Accum::default();
+        for i in 0..7 {
+            each.add(0.01, &rate(i), &force(i));
+        }
+        let mut summed = each;
+        let mut run = EvenRun::of(2e-3);
+        for i in 7..57 {
+            each.add(2e-3, &rate(i), &force(i));
+            run.add(&rate(i), &force(i));
+        }
+        let weight = run.weight_after(&summed, run.samples);
+        run.end_into(&mut summed);
+        assert_eq!(summed.weight, weight);
+        assert_eq!(
+            (run.samples, run.dt),
+            (0, 2e-3),
+            "emptied, keeping its interval"
+        );
+        assert_eq!(summed.samples, each.samples);
+        assert!((summed.weight - each.weight).abs() < 1e-15);
+        assert!((summed.gyro - each.gyro).norm() < 1e-15 * each.gyro.norm());
+        assert!((summed.accel - each.accel).norm() < 1e-15 * each.accel.norm());
+        assert!((summed.inner - each.inner).norm() < 1e-14 * each.inner.norm());
+        // An empty run adds nothing.
+        let before = summed;
+        EvenRun::of(1.0).end_into(&mut summed);
+        assert_eq!(summed, before);
+    }
+
+    #[test]
+    fn batches_of_blocks_group_them_as_pushing_them_does() {
+        let turn = |i: usize| 1e-5 * (i as f64 * 0.9).sin() + 1e-7;
+        for n in 0..300 {
+            let blocks: Vec<(f64, f64)> = (0..n)
+                .map(|i| {
+                    (
+                        if i % 17 == 5 {
+                            0.0
+                        } else {
+                            1.0 + 0.01 * (i % 3) as f64
+                        },
+                        turn(i),
+                    )
+                })
+                .collect();
+            let mut pushed = VerticalBatches::default();
+            for &(w, t) in &blocks {
+                pushed.push(w, t);
+            }
+            let of = VerticalBatches::of(blocks.iter().copied());
+            assert_eq!(
+                (of.full, of.pending.2),
+                (pushed.full, pushed.pending.2),
+                "{n}"
+            );
+            if n > 0 {
+                assert_eq!(of.len, pushed.len, "{n}");
+            }
+            let close = |a: (f64, f64), b: (f64, f64)| {
+                (a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-18
+            };
+            for k in 0..of.full {
+                assert!(close(of.batches[k], pushed.batches[k]), "{n} {k}");
+            }
+            assert!(close(
+                (of.pending.0, of.pending.1),
+                (pushed.pending.0, pushed.pending.1)
+            ));
+            match (of.variance_of_mean(), pushed.variance_of_mean()) {
+                (Some(a), Some(b)) => assert!((a - b).abs() <= 1e-9 * b, "{n}: {a} {b}"),
+                (a, b) => assert_eq!(a.is_some(), b.is_some(), "{n}"),
+            }
+        }
     }
 }
