@@ -147,13 +147,13 @@ impl MotionDetector {
     /// and over the whole horizon. A turn shows over every span that holds it, so spans of
     /// doubling length catch slow and fast turns alike at O(log n) per sub-block.
     fn turned_too_far(&self, sub: &Accum, earth_rate: &Vector3<f64>) -> bool {
+        // Squared, so that no span takes a square root: the noise over `span` is
+        // `arw √span`, and its square is linear in the span.
+        let c = &self.config;
+        let (angle_sq, noise_sq) = (c.angle_rad.powi(2), (NOISE_SIGMAS * c.gyro_arw).powi(2));
         let check = |gyro: Vector3<f64>, span: f64| {
             let angle = gyro - earth_rate * span;
-            let threshold = self
-                .config
-                .angle_rad
-                .max(NOISE_SIGMAS * self.config.gyro_arw * span.sqrt());
-            angle.norm_squared() > threshold * threshold
+            angle.norm_squared() > angle_sq.max(noise_sq * span)
         };
         if check(sub.gyro, sub.weight) {
             return true;
