@@ -292,7 +292,6 @@ enum Phase {
 #[derive(Clone, Copy)]
 struct Cursor {
     run: EvenRun,
-    close_at: u64,
     seen: u64,
     latest: f64,
 }
@@ -307,8 +306,6 @@ pub struct Estimator {
     sub: Accum,
     /// The samples since, which all have one interval, summed apart (see [`EvenRun`]).
     run: EvenRun,
-    /// The length of `run` at which the sub-block is full: see [`Estimator::close_at`].
-    close_at: u64,
     sub_close: f64,
     /// Block being filled from sub-blocks.
     block: Accum,
@@ -358,7 +355,6 @@ impl Estimator {
             calibration: Calibration::IDENTITY,
             sub: Accum::default(),
             run: EvenRun::default(),
-            close_at: 0,
             sub_close: close(sub_s),
             block: Accum::default(),
             block_close: close(config.block_s),
@@ -467,19 +463,24 @@ impl Estimator {
         }
         loop {
             // Up to the sub-block's close, nothing but additions.
-            let room = usize::try_from(c.close_at - c.run.samples).unwrap_or(usize::MAX);
+            let close_at = self.close_at(&c.run);
+            let room = usize::try_from(close_at - c.run.samples).unwrap_or(usize::MAX);
             let mut run = c.run;
             for (time_s, gyro, accel) in samples.by_ref().take(room) {
                 debug_assert!(gyro.iter().chain(accel.iter()).all(|v| v.is_finite()));
                 run.add(&gyro, &accel);
                 c.latest = time_s;
             }
-            c.seen += run.samples - c.run.samples;
+            let taken = run.samples - c.run.samples;
+            c.seen += taken;
             c.run = run;
-            if c.run.samples < c.close_at {
+            if c.run.samples == close_at {
+                self.close_run(&mut c);
+            } else if taken < room as u64 {
+                // The samples ran out first. (Not `room` of them short of the close: that
+                // only on a 16- or 32-bit target, for a close more than `usize::MAX` away.)
                 break;
             }
-            self.close_run(&mut c);
         }
         self.put(&c);
     }
@@ -489,7 +490,6 @@ impl Estimator {
     fn cursor(&self) -> Cursor {
         Cursor {
             run: self.run,
-            close_at: self.close_at,
             seen: self.seen,
             latest: self.latest_time,
         }
@@ -498,22 +498,25 @@ impl Estimator {
     /// Writes back what [`Estimator::cursor`] took.
     #[inline(always)]
     fn put(&mut self, c: &Cursor) {
-        (self.run, self.close_at) = (c.run, c.close_at);
-        (self.seen, self.latest_time) = (c.seen, c.latest);
+        (self.run, self.seen, self.latest_time) = (c.run, c.seen, c.latest);
     }
 
     /// Sums one usable sample of interval `dt` into the run in `c` (held by the caller's loop;
     /// `c.latest` already its time) and closes the sub-block when full.
     #[inline(always)]
     fn accept(&mut self, c: &mut Cursor, dt: f64, gyro: &Vector3<f64>, accel: &Vector3<f64>) {
-        if dt != c.run.dt {
+        if dt == c.run.dt {
+            c.run.add(gyro, accel);
+        } else {
+            // A new interval ends the run, and this sample is summed on its own, so that
+            // intervals that change at every sample (a text source's time steps) cost no more
+            // than summing each; the run of the new interval starts with the next sample.
             c.run.end_into(&mut self.sub);
             c.run = EvenRun::of(dt);
-            c.close_at = self.close_at(&c.run);
+            self.sub.add(dt, gyro, accel);
         }
-        c.run.add(gyro, accel);
         c.seen += 1;
-        if c.run.samples == c.close_at {
+        if c.run.weight_after(&self.sub, c.run.samples) >= self.sub_close {
             self.close_run(c);
         } else if c.seen == 1 {
             self.put(c);
@@ -527,32 +530,54 @@ impl Estimator {
         c.run.end_into(&mut self.sub);
         self.put(c);
         self.close_sub();
-        c.close_at = self.close_at(&c.run);
     }
 
-    /// The length `run` (empty, following the sub-block) will have when the sub-block is full:
-    /// the first whose weight ([`EvenRun::weight_after`]) reaches the close. Never, in effect,
-    /// for an interval too small to get there.
+    /// The length `run` (which follows the sub-block) will have when the sub-block is full:
+    /// the first at which [`Estimator::accept`]'s close test holds. `u64::MAX` (never, in
+    /// effect) for an interval too small to get there.
     fn close_at(&self, run: &EvenRun) -> u64 {
-        let (sub, close) = (&self.sub, self.sub_close);
-        let reaches = |n: u64| run.weight_after(sub, n) >= close;
-        let guess = ((close - sub.weight) / run.dt).ceil();
-        // Within a step or two of the answer, for any sensible interval.
-        let mut n = if guess >= 1.0 && guess < 2f64.powi(62) {
-            guess as u64
-        } else if guess < 1.0 {
-            1
-        } else {
+        let reaches = |n: u64| run.weight_after(&self.sub, n) >= self.sub_close;
+        if !reaches(u64::MAX) {
             return u64::MAX;
-        };
-        for _ in 0..4 {
-            if n > 1 && reaches(n - 1) {
-                n -= 1;
-            } else if !reaches(n) {
-                n += 1;
+        }
+        // The test is monotone in n (rounding is), so bisect, in a bracket found from the
+        // quotient's estimate: a step or two for any sensible interval. `lo` is 0 (no sample)
+        // or short of the close, `hi` reaches it.
+        let guess = (((self.sub_close - self.sub.weight) / run.dt) as u64).max(1);
+        let (mut lo, mut hi);
+        let mut step = 1u64;
+        if reaches(guess) {
+            (lo, hi) = (0, guess);
+            while hi > 1 {
+                let below = hi.saturating_sub(step).max(1);
+                if !reaches(below) {
+                    lo = below;
+                    break;
+                }
+                hi = below;
+                step = step.saturating_mul(2);
+            }
+        } else {
+            lo = guess;
+            loop {
+                let above = lo.saturating_add(step);
+                if reaches(above) {
+                    hi = above;
+                    break;
+                }
+                lo = above;
+                step = step.saturating_mul(2);
             }
         }
-        if reaches(n) { n } else { u64::MAX }
+        while hi - lo > 1 {
+            let mid = lo + (hi - lo) / 2;
+            if reaches(mid) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        hi
     }
 
     /// Records the device's built-in-test result: a failure raises `sensor_status` until a

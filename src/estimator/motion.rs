@@ -256,46 +256,53 @@ mod tests {
             };
             turned || pushed
         }
-        let c = MotionConfig {
-            angle_rad: 0.5f64.to_radians(),
-            accel_m_s2: 0.05,
-            gyro_arw: 1e-4,
-            accel_vrw: 1e-3,
-        };
-        let e = Vector3::new(3e-5, 1e-5, 6e-5);
-        let mut d = MotionDetector::new(c, 0.1);
-        let mut recent: Vec<Accum> = Vec::new();
-        let mut x = 99u64;
-        let mut rand = move || {
-            x = x
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        let (mut moving, mut still, mut full) = (0, 0, 0);
-        for _ in 0..5000 {
-            let rate = Vector3::new(rand(), rand(), rand()) * 2e-3 + e;
-            let f = Vector3::new(0.0, 0.0, 9.8) + Vector3::new(rand(), rand(), 0.0) * 0.08;
-            let s = sub(rate, f);
-            let expected = reference(&recent, &s, &e, &c);
-            assert_eq!(d.check(&s, &e), expected);
-            if expected {
-                recent.clear();
-                moving += 1;
-            } else {
-                if recent.len() == d.capacity {
-                    recent.remove(0);
-                    full += 1;
-                }
-                recent.push(s);
-                still += 1;
-            }
+        // The angle threshold sets the turn test, then (a noisier gyro, a rocking vehicle) the
+        // gyro's noise does over the longer spans.
+        for (gyro_arw, sway) in [(1e-4, 2e-3), (2e-3, 2e-2)] {
+            let c = MotionConfig {
+                angle_rad: 0.5f64.to_radians(),
+                accel_m_s2: 0.05,
+                gyro_arw,
+                accel_vrw: 1e-3,
+            };
+            check_against_reference(c, sway);
         }
-        // Both verdicts were exercised, and the horizon filled.
-        assert!(
-            moving > 50 && still > 1000 && full > 100,
-            "{moving} {still} {full}"
-        );
+        fn check_against_reference(c: MotionConfig, sway: f64) {
+            let e = Vector3::new(3e-5, 1e-5, 6e-5);
+            let mut d = MotionDetector::new(c, 0.1);
+            let mut recent: Vec<Accum> = Vec::new();
+            let mut x = 99u64;
+            let mut rand = move || {
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            };
+            let (mut moving, mut still, mut full) = (0, 0, 0);
+            for _ in 0..5000 {
+                let rate = Vector3::new(rand(), rand(), rand()) * sway + e;
+                let f = Vector3::new(0.0, 0.0, 9.8) + Vector3::new(rand(), rand(), 0.0) * 0.08;
+                let s = sub(rate, f);
+                let expected = reference(&recent, &s, &e, &c);
+                assert_eq!(d.check(&s, &e), expected);
+                if expected {
+                    recent.clear();
+                    moving += 1;
+                } else {
+                    if recent.len() == d.capacity {
+                        recent.remove(0);
+                        full += 1;
+                    }
+                    recent.push(s);
+                    still += 1;
+                }
+            }
+            // Both verdicts were exercised, and the horizon filled.
+            assert!(
+                moving > 50 && still > 1000 && full > 100,
+                "{moving} {still} {full}"
+            );
+        }
     }
 
     #[test]

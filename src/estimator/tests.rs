@@ -545,3 +545,75 @@ fn each_sample_weighs_its_own_interval_when_the_intervals_vary() {
         "{a:?}\n{b:?}"
     );
 }
+
+#[test]
+fn extend_valid_sums_what_extend_sums_however_the_input_is_cut() {
+    // The fast path must leave the estimator exactly as the records path does, after every
+    // call: whatever the batches, with intervals that change, samples refused or flagged, and
+    // resets in between. Runs of usable samples of one interval go to `extend_valid` (as a
+    // decoder's steady runs do), everything else to `extend`.
+    let mut x = 99u64;
+    let mut rand = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let usable = |s: &Sample| {
+        s.status.all_valid() && s.gyro.iter().chain(s.accel.iter()).all(|v| v.is_finite())
+    };
+    for dt in [1e-3, 1.0 / 1750.0, 0.01, 1e-300] {
+        let rate_hz = if dt < 1e-6 { 1e3 } else { 1.0 / dt };
+        let sim = Simulator::new(
+            ImuSpec::grade(Grade::Tactical),
+            Scenario::still(48.0, 1.0, -2.0, 10.0),
+            rate_hz,
+            3,
+        );
+        let mut samples: Vec<Sample> = sim.take(20_000).collect();
+        for s in &mut samples {
+            s.dt_s = match rand() % 1000 {
+                0 | 1 => dt * 1.5,
+                _ => dt,
+            };
+            match rand() % 1000 {
+                0 => s.status.gyro_valid[0] = false,
+                1 => s.gyro.x = f64::NAN,
+                _ => {}
+            }
+        }
+        let (mut records, mut fast) = (Estimator::new(config()), Estimator::new(config()));
+        let mut start = 0;
+        while start < samples.len() {
+            let end = (start + 1 + (rand() % 300) as usize).min(samples.len());
+            let batch = &samples[start..end];
+            records.extend(batch);
+            let mut i = 0;
+            while i < batch.len() {
+                let s = &batch[i];
+                if !usable(s) {
+                    fast.push(s);
+                    i += 1;
+                    continue;
+                }
+                let len = batch[i..]
+                    .iter()
+                    .position(|t| t.dt_s != s.dt_s || !usable(t))
+                    .unwrap_or(batch.len() - i);
+                let run = &batch[i..i + len];
+                fast.extend_valid(s.dt_s, run.iter().map(|t| (t.time_s, t.gyro, t.accel)));
+                i += len;
+            }
+            assert_eq!(
+                format!("{fast:?}"),
+                format!("{records:?}"),
+                "dt {dt}, at {end}"
+            );
+            if rand() % 100 == 0 {
+                records.reset();
+                fast.reset();
+            }
+            start = end;
+        }
+    }
+}

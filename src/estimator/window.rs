@@ -35,8 +35,9 @@ pub struct Accum {
 }
 
 impl Accum {
-    /// Adds one sample's rates over `dt`: the definition of the sums. (The estimator sums
-    /// samples a run at a time, [`EvenRun`], which comes to the same to rounding.)
+    /// Adds one sample's rates over `dt`: the definition of the sums. (The estimator adds the
+    /// first sample of each interval this way, and the rest a run at a time, [`EvenRun`],
+    /// which comes to the same to rounding.)
     #[inline]
     pub fn add(&mut self, dt: f64, gyro: &Vector3<f64>, accel: &Vector3<f64>) {
         let turn = gyro * dt;
@@ -112,9 +113,9 @@ impl Accum {
 /// A run of samples of one interval `dt`, summed without `dt`: `Σω`, `Σf` and the nested
 /// `Σₖ Σⱼ≤ₖ ωⱼ`. At its end it adds to the [`Accum`] it follows what [`Accum::add`] would have
 /// added sample by sample, to rounding, with `dt` applied once: three additions a sample
-/// instead of [`Accum::add`]'s products. The estimator sums every sample this way; a run ends
-/// where its sub-block closes or the interval changes, never where a batch of input ends, so
-/// the sums do not depend on how the input was split.
+/// instead of [`Accum::add`]'s products. The estimator sums all but the first sample of each
+/// interval this way; a run ends where its sub-block closes or the interval changes, never
+/// where a batch of input ends, so the sums do not depend on how the input was split.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct EvenRun {
     /// The interval of every sample of the run, seconds.
@@ -151,7 +152,8 @@ impl EvenRun {
     /// expression as [`EvenRun::end_into`]'s, so that a close test on it agrees with the sums.
     #[inline(always)]
     pub fn weight_after(&self, acc: &Accum, n: u64) -> f64 {
-        acc.weight + n as f64 * self.dt
+        // Through i64, one instruction where u64 → f64 takes several; no run gets near 2⁶².
+        acc.weight + n.min(1 << 62) as i64 as f64 * self.dt
     }
 
     /// Adds the run to `acc`, which it follows, and empties it.
@@ -243,9 +245,10 @@ pub struct VerticalBatches {
 
 impl VerticalBatches {
     /// Of a run of blocks, each given by its seconds and [`vertical_turn`]: the batches that
-    /// [`VerticalBatches::push`]ing them in turn makes (the same grouping, each batch summed in
-    /// order), in one pass of additions once their number is known. A sliding window makes
-    /// its batches this way at every block close under sway.
+    /// [`VerticalBatches::push`]ing them in turn makes (the same grouping; the same sums to
+    /// rounding, each batch summed in order where pushing merges pairs), in one pass of
+    /// additions once their number is known. A sliding window makes its batches this way at
+    /// every block close under sway.
     pub fn of<I>(blocks: I) -> Self
     where
         I: IntoIterator<Item = (f64, f64)>,
@@ -602,7 +605,9 @@ mod tests {
             each.add(2e-3, &rate(i), &force(i));
             run.add(&rate(i), &force(i));
         }
-        let weight = run.weight_after(&summed, run.samples);
+        // The close test's weight is the one the run ends with, exactly.
+        let weight = summed.weight + run.samples as f64 * 2e-3;
+        assert_eq!(run.weight_after(&summed, run.samples), weight);
         run.end_into(&mut summed);
         assert_eq!(summed.weight, weight);
         assert_eq!(
