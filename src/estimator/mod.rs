@@ -540,34 +540,17 @@ impl Estimator {
         if !reaches(u64::MAX) {
             return u64::MAX;
         }
-        // The test is monotone in n (rounding is), so bisect, in a bracket found from the
-        // quotient's estimate: a step or two for any sensible interval. `lo` is 0 (no sample)
-        // or short of the close, `hi` reaches it.
+        // The test is monotone in n (rounding is), so bisect, in a bracket around the
+        // quotient's estimate, which is within a step or two for any sensible interval, or the
+        // whole range where it is not. `lo` is 0 (no sample) or short of the close, `hi`
+        // reaches it.
         let guess = (((self.sub_close - self.sub.weight) / run.dt) as u64).max(1);
-        let (mut lo, mut hi);
-        let mut step = 1u64;
-        if reaches(guess) {
-            (lo, hi) = (0, guess);
-            while hi > 1 {
-                let below = hi.saturating_sub(step).max(1);
-                if !reaches(below) {
-                    lo = below;
-                    break;
-                }
-                hi = below;
-                step = step.saturating_mul(2);
-            }
-        } else {
-            lo = guess;
-            loop {
-                let above = lo.saturating_add(step);
-                if reaches(above) {
-                    hi = above;
-                    break;
-                }
-                lo = above;
-                step = step.saturating_mul(2);
-            }
+        let (mut lo, mut hi) = (guess.saturating_sub(2), guess.saturating_add(2));
+        if lo > 0 && reaches(lo) {
+            lo = 0;
+        }
+        if !reaches(hi) {
+            hi = u64::MAX;
         }
         while hi - lo > 1 {
             let mid = lo + (hi - lo) / 2;

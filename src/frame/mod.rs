@@ -504,7 +504,7 @@ mod tests {
     proptest! {
         /// The steady runs are the decoder's fast path, not a second decoder: the same samples
         /// bit for bit, the same counts and the same bytes left, however the stream is cut into
-        /// reads and however much of each run is read at a time.
+        /// reads and however long the runs may be.
         #[test]
         fn steady_runs_decode_what_decode_decodes(
             pieces in pieces(),
