@@ -7,16 +7,11 @@
 //!
 //! - `crc_alone`: CRC-32/MPEG-2 of each frame's covered bytes (the least any checked decoder
 //!   must do), summed so nothing is optimised away;
-//! - `crc_whole_buffer`: one CRC over the whole stream, the crate's best case;
-//! - `decode`: [`SerialCodec`] over a `BytesMut`, every sample handed to a [`Stage`].
-//!
-//! - `decode_calibrate_accumulate`: the same, every sample pushed into the daemon's
-//!   [`Estimator`] with a full (non-identity) calibration, in batches: the daemon's whole
-//!   per-sample path;
-//! - `decode_calibrate_accumulate_fused`: the bytes straight into the pipeline,
-//!   [`Pipeline::feed_serial`], no batch (`gyrolat replay`, the evaluation).
-//!
-//! Stages are the extension point: `decode` runs [`Discard`], the full path an [`Estimator`].
+//! - `decode`: [`SerialCodec::records`] over a `BytesMut`, every record kept alive;
+//! - `decode_estimate`: the same records fed to an [`Estimator`] with a full (non-identity)
+//!   calibration and a warm 300 s window: the one path from bytes to estimate, which the
+//!   daemon, `gyrolat replay` and the evaluation all take;
+//! - `estimate_alone`: the estimator over the same records, already decoded.
 
 mod common;
 
@@ -27,51 +22,8 @@ use std::time::Duration;
 use bytes::BytesMut;
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use gyrolat::estimator::{Estimator, EstimatorConfig};
-use gyrolat::frame::{Record, SerialCodec, SerialProtocol, crc32_mpeg2, kvh, stim300};
-use gyrolat::pipeline::Pipeline;
-use gyrolat::sample::Sample;
-use tokio_util::codec::Decoder;
-
-/// What happens to each decoded sample.
-trait Stage {
-    fn push(&mut self, sample: &Sample);
-    /// The end of the stream (inside the timed part).
-    fn finish(&mut self) {}
-}
-
-/// The decode-only stage: keeps each sample alive, nothing more.
-struct Discard;
-
-impl Stage for Discard {
-    #[inline]
-    fn push(&mut self, sample: &Sample) {
-        black_box(sample);
-    }
-}
-
-/// The daemon's path: samples gathered into batches as its sources do, each batch calibrated
-/// (in the sums) and accumulated in one go.
-struct Averaging {
-    estimator: Estimator,
-    batch: Vec<Sample>,
-}
-
-impl Stage for Averaging {
-    #[inline]
-    fn push(&mut self, sample: &Sample) {
-        self.batch.push(*sample);
-        if self.batch.len() == gyrolat::source::BATCH {
-            self.estimator.extend(&self.batch);
-            self.batch.clear();
-        }
-    }
-
-    fn finish(&mut self) {
-        self.estimator.extend(&self.batch);
-        self.batch.clear();
-        black_box(self.estimator.estimate());
-    }
-}
+use gyrolat::frame::{SerialCodec, SerialProtocol, crc32_mpeg2, kvh, stim300};
+use gyrolat::sample::Record;
 
 /// A protocol's benchmark input.
 struct Stream {
@@ -115,46 +67,15 @@ fn stim_stream() -> Stream {
     }
 }
 
-/// Decodes the whole stream, handing every sample to `stage`; returns the records seen.
-fn pipeline<S: Stage>(codec: &mut SerialCodec, buf: &mut BytesMut, stage: &mut S) -> usize {
-    let mut n = 0;
-    loop {
-        // Borrow the sample where decode left it: moving the record out first costs a copy
-        // (and a store-forwarding stall) that belongs to no stage.
-        match codec.decode(buf) {
-            Ok(Some(Record::Sample(ref sample))) => stage.push(sample),
-            Ok(Some(Record::Bit(_))) => {}
-            _ => {
-                stage.finish();
-                return n;
-            }
-        }
-        n += 1;
+/// The estimator as it runs for hours: a full 300 s window of blocks already held, so that
+/// block closes cost what they cost in steady state, not in the first seconds.
+fn warm_estimator(stream: &Stream) -> Estimator {
+    let mut estimator = Estimator::new(EstimatorConfig::default()).with_calibration(calibration());
+    while estimator.estimate().window_s < 299.0 {
+        let mut codec = SerialCodec::new(&stream.protocol);
+        estimator.feed(codec.records(&mut BytesMut::from(&stream.bytes[..])));
     }
-}
-
-fn bench_pipeline<S: Stage>(
-    group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
-    name: &str,
-    stream: &Stream,
-    mut make_stage: impl FnMut() -> S,
-) {
-    group.bench_function(name, |b| {
-        b.iter_batched_ref(
-            || {
-                (
-                    SerialCodec::new(&stream.protocol),
-                    BytesMut::from(&stream.bytes[..]),
-                    make_stage(),
-                )
-            },
-            |(codec, buf, stage)| {
-                let n = pipeline(codec, buf, stage);
-                assert_eq!(n, FRAMES);
-            },
-            BatchSize::LargeInput,
-        )
-    });
+    estimator
 }
 
 fn bench_protocol(c: &mut Criterion, stream: &Stream) {
@@ -169,29 +90,53 @@ fn bench_protocol(c: &mut Criterion, stream: &Stream) {
                 .fold(0u32, |x, &(at, len)| x ^ crc32_mpeg2(&bytes[at..at + len]))
         })
     });
-    group.bench_function("crc_whole_buffer", |b| {
-        b.iter(|| crc32_mpeg2(black_box(&stream.bytes[..])))
-    });
-    bench_pipeline(&mut group, "decode", stream, || Discard);
-    bench_pipeline(&mut group, "decode_calibrate_accumulate", stream, || {
-        Averaging {
-            estimator: Estimator::new(EstimatorConfig::default()).with_calibration(calibration()),
-            batch: Vec::with_capacity(gyrolat::source::BATCH),
-        }
-    });
-    group.bench_function("decode_calibrate_accumulate_fused", |b| {
+    group.bench_function("decode", |b| {
         b.iter_batched_ref(
             || {
                 (
                     SerialCodec::new(&stream.protocol),
                     BytesMut::from(&stream.bytes[..]),
-                    Pipeline::new(calibration(), EstimatorConfig::default()),
                 )
             },
-            |(codec, buf, pipeline)| {
-                pipeline.feed_serial(codec, buf);
+            |(codec, buf)| {
+                for r in codec.records(buf) {
+                    black_box(&r);
+                }
                 assert_eq!(codec.counts().good, FRAMES as u64);
-                black_box(pipeline.estimate());
+            },
+            BatchSize::LargeInput,
+        )
+    });
+    let warm = warm_estimator(stream);
+    group.bench_function("decode_estimate", |b| {
+        b.iter_batched_ref(
+            || {
+                (
+                    SerialCodec::new(&stream.protocol),
+                    BytesMut::from(&stream.bytes[..]),
+                    warm.clone(),
+                )
+            },
+            |(codec, buf, estimator)| {
+                estimator.feed(codec.records(buf));
+                assert_eq!(codec.counts().good, FRAMES as u64);
+                black_box(estimator.estimate());
+            },
+            BatchSize::LargeInput,
+        )
+    });
+    let decoded: Vec<Record> = {
+        let mut codec = SerialCodec::new(&stream.protocol);
+        codec
+            .records(&mut BytesMut::from(&stream.bytes[..]))
+            .collect()
+    };
+    group.bench_function("estimate_alone", |b| {
+        b.iter_batched_ref(
+            || warm.clone(),
+            |estimator| {
+                estimator.feed(&decoded);
+                black_box(estimator.estimate());
             },
             BatchSize::LargeInput,
         )

@@ -10,12 +10,10 @@
 //! results are gathered in index order whatever the threads did.
 
 use bytes::BytesMut;
-use gyrolat::calibration::Calibration;
-use gyrolat::estimator::{Estimate, EstimatorConfig, Status};
+use gyrolat::estimator::{Estimate, Estimator, EstimatorConfig, Status};
 use gyrolat::frame::kvh::{self, KvhFormat, KvhSettings};
 use gyrolat::frame::{SerialCodec, SerialProtocol};
 use gyrolat::physics::{self, EARTH_RATE_RAD_S};
-use gyrolat::pipeline::Pipeline;
 use gyrolat::sim::{Grade, ImuSpec, Scenario, Simulator, Sway, Turn};
 use plotters::prelude::*;
 use std::fmt::Write as _;
@@ -60,7 +58,7 @@ fn session(
     };
     let mut sim = Simulator::new(spec, scenario, RATE_HZ, seed);
     let mut codec = SerialCodec::new(&SerialProtocol::Kvh1750(settings.clone()));
-    let mut pipeline = Pipeline::new(Calibration::IDENTITY, est);
+    let mut estimator = Estimator::new(est);
     let mut bytes = Vec::new();
     let mut buf = BytesMut::new();
     let per_second = RATE_HZ as usize;
@@ -78,8 +76,8 @@ fn session(
             k += 1;
         }
         buf.extend_from_slice(&bytes);
-        pipeline.feed_serial(&mut codec, &mut buf);
-        observe(second as f64, &pipeline.estimate());
+        estimator.feed(codec.records(&mut buf));
+        observe(second as f64, &estimator.estimate());
     }
     assert_eq!(
         codec.counts().bad(),

@@ -231,7 +231,7 @@ impl Core {
             SourceEvent::Records(records, counts) => {
                 let had = records
                     .iter()
-                    .any(|r| matches!(r, crate::frame::Record::Sample(_)));
+                    .any(|r| matches!(r, crate::sample::Record::Sample(_)));
                 self.pipeline.feed(&records);
                 self.pipeline.set_counts(counts);
                 if had && let SourceState::Open { alive, stale } = &mut self.source {

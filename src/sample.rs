@@ -72,3 +72,17 @@ impl Default for DeviceStatus {
         DeviceStatus::OK
     }
 }
+
+/// One thing a device sends that the estimator uses: a sample, or the verdict of the device's
+/// built-in test (KVH extended BIT messages). `Copy`: no allocation, no drop glue.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Record {
+    /// An IMU sample, in SI units.
+    Sample(Sample),
+    /// A built-in-test report: `passed` is false when any test failed, which raises the
+    /// `sensor_status` fault until a passing report.
+    SelfTest {
+        /// Every test passed.
+        passed: bool,
+    },
+}

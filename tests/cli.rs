@@ -336,7 +336,8 @@ fn simulate_is_reproducible_and_writes_candump() {
 #[test]
 fn simulate_writes_to_a_pty_and_to_stdout() {
     use bytes::BytesMut;
-    use gyrolat::frame::{Record, SerialCodec, SerialProtocol, kvh::KvhSettings};
+    use gyrolat::frame::{SerialCodec, SerialProtocol, kvh::KvhSettings};
+    use gyrolat::sample::Record;
     use std::io::Read;
     use tokio_util::codec::Decoder;
     let decode = |bytes: &[u8]| {

@@ -7,7 +7,8 @@ use std::pin::Pin;
 use std::task::{Context, Poll};
 
 use futures::StreamExt;
-use gyrolat::frame::{Record, SerialCodec, SerialProtocol, kvh, stim300, text};
+use gyrolat::frame::{SerialCodec, SerialProtocol, kvh, stim300, text};
+use gyrolat::sample::Record;
 use gyrolat::sample::Sample;
 use nalgebra::Vector3;
 use tokio::io::{AsyncRead, ReadBuf};
@@ -75,7 +76,7 @@ async fn kvh_through_framed_read() {
     data.extend_from_slice(&last[..20]); // cut off by the end of the capture
     let (records, codec) = read_all(&SerialProtocol::Kvh1750(settings), data).await;
     assert_eq!(records.len(), 51);
-    assert!(matches!(records[50], Record::Bit(ref b) if b.ok));
+    assert!(matches!(records[50], Record::SelfTest { passed: true }));
     let c = codec.counts();
     assert_eq!((c.good, c.length, c.garbage_bytes), (51, 1, 13 + 20));
 }

@@ -3,7 +3,8 @@
 // nothing may be left in the buffer, and `good` must count the records.
 
 use bytes::BytesMut;
-use gyrolat::frame::{Record, SerialCodec, SerialProtocol};
+use gyrolat::frame::{SerialCodec, SerialProtocol};
+use gyrolat::sample::Record;
 use tokio_util::codec::Decoder;
 
 fn run(protocol: &SerialProtocol, parts: &[&[u8]]) -> (Vec<Record>, gyrolat::frame::FrameCounts) {

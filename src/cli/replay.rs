@@ -32,7 +32,8 @@ pub fn replay(config: &Config, file: &std::path::Path) -> Result<Latitude, Strin
     let mut reader =
         ReplayReader::open(file, input).map_err(|e| format!("{}: {e}", file.display()))?;
     let mut pipeline = Pipeline::new(config.calibration, config.estimator);
-    reader.feed_all(&mut pipeline);
+    pipeline.feed(reader.by_ref());
+    pipeline.set_counts(reader.counts());
     if let Some(e) = reader.error() {
         return Err(format!("{}: {e}", file.display()));
     }

@@ -13,7 +13,7 @@ pub mod window;
 
 use crate::calibration::Calibration;
 use crate::physics::{self, Solution};
-use crate::sample::Sample;
+use crate::sample::{Record, Sample};
 use motion::{MotionConfig, MotionDetector, SUB_BLOCK_S};
 use nalgebra::Vector3;
 use std::borrow::Borrow;
@@ -395,6 +395,29 @@ impl Estimator {
         &self.config
     }
 
+    /// Adds what a decoder yields, in order: runs of samples go to [`Estimator::extend`]
+    /// together, and a built-in-test verdict between them to [`Estimator::push_self_test`].
+    /// Records by value (straight from a decoder) or borrowed (a batch).
+    pub fn feed<R: Borrow<Record>>(&mut self, records: impl IntoIterator<Item = R>) {
+        let mut records = records.into_iter();
+        let mut verdict = None;
+        loop {
+            // Samples up to the next self-test report, which ends the run.
+            let run = std::iter::from_fn(|| match *records.next()?.borrow() {
+                Record::Sample(s) => Some(s),
+                Record::SelfTest { passed } => {
+                    verdict = Some(passed);
+                    None
+                }
+            });
+            self.extend(run);
+            match verdict.take() {
+                Some(passed) => self.push_self_test(passed),
+                None => return,
+            }
+        }
+    }
+
     /// Adds one decoded sample (calibrated here, in the sums: see [`Estimator::with_calibration`]).
     pub fn push(&mut self, s: &Sample) {
         self.extend(std::iter::once(s));
@@ -433,54 +456,6 @@ impl Estimator {
                 continue;
             }
             self.accept(&mut c, s.dt_s, &s.gyro, &s.accel);
-        }
-        self.put(&c);
-    }
-
-    /// Adds samples known to be usable (finite, every channel valid) of one interval `dt`, as
-    /// (time, rate, specific force): the sums [`Estimator::extend`] makes of them, bit for bit,
-    /// without its per-sample tests. A decoder's steady state
-    /// ([`crate::pipeline::Pipeline::feed_serial`]).
-    pub(crate) fn extend_valid(
-        &mut self,
-        dt: f64,
-        samples: impl IntoIterator<Item = (f64, Vector3<f64>, Vector3<f64>)>,
-    ) {
-        if !(dt.is_finite() && dt > 0.0) {
-            self.rejected += samples.into_iter().count() as u64;
-            return;
-        }
-        let mut samples = samples.into_iter();
-        let mut c = self.cursor();
-        // A change of interval (which ends the run) the general way; so too the first sample
-        // since a reset, which refreshes the status: an empty estimator's run has interval 0.
-        if dt != c.run.dt {
-            let Some((time_s, gyro, accel)) = samples.next() else {
-                return;
-            };
-            c.latest = time_s;
-            self.accept(&mut c, dt, &gyro, &accel);
-        }
-        loop {
-            // Up to the sub-block's close, nothing but additions.
-            let close_at = self.close_at(&c.run);
-            let room = usize::try_from(close_at - c.run.samples).unwrap_or(usize::MAX);
-            let mut run = c.run;
-            for (time_s, gyro, accel) in samples.by_ref().take(room) {
-                debug_assert!(gyro.iter().chain(accel.iter()).all(|v| v.is_finite()));
-                run.add(&gyro, &accel);
-                c.latest = time_s;
-            }
-            let taken = run.samples - c.run.samples;
-            c.seen += taken;
-            c.run = run;
-            if c.run.samples == close_at {
-                self.close_run(&mut c);
-            } else if taken < room as u64 {
-                // The samples ran out first. (Not `room` of them short of the close: that
-                // only on a 16- or 32-bit target, for a close more than `usize::MAX` away.)
-                break;
-            }
         }
         self.put(&c);
     }
@@ -532,41 +507,10 @@ impl Estimator {
         self.close_sub();
     }
 
-    /// The length `run` (which follows the sub-block) will have when the sub-block is full:
-    /// the first at which [`Estimator::accept`]'s close test holds. `u64::MAX` (never, in
-    /// effect) for an interval too small to get there.
-    fn close_at(&self, run: &EvenRun) -> u64 {
-        let reaches = |n: u64| run.weight_after(&self.sub, n) >= self.sub_close;
-        if !reaches(u64::MAX) {
-            return u64::MAX;
-        }
-        // The test is monotone in n (rounding is), so bisect, in a bracket around the
-        // quotient's estimate, which is within a step or two for any sensible interval, or the
-        // whole range where it is not. `lo` is 0 (no sample) or short of the close, `hi`
-        // reaches it.
-        let guess = (((self.sub_close - self.sub.weight) / run.dt) as u64).max(1);
-        let (mut lo, mut hi) = (guess.saturating_sub(2), guess.saturating_add(2));
-        if lo > 0 && reaches(lo) {
-            lo = 0;
-        }
-        if !reaches(hi) {
-            hi = u64::MAX;
-        }
-        while hi - lo > 1 {
-            let mid = lo + (hi - lo) / 2;
-            if reaches(mid) {
-                hi = mid;
-            } else {
-                lo = mid;
-            }
-        }
-        hi
-    }
-
     /// Records the device's built-in-test result: a failure raises `sensor_status` until a
     /// passing one.
-    pub fn push_bit(&mut self, ok: bool) {
-        self.bit_failed = !ok;
+    pub fn push_self_test(&mut self, passed: bool) {
+        self.bit_failed = !passed;
         self.refresh();
     }
 

@@ -340,9 +340,9 @@ fn invalid_samples_raise_sensor_status_and_are_not_averaged() {
     }
     assert_eq!(est.status(), Status::Converged);
     assert!((est.estimate().lat_deg.unwrap() - 20.0).abs() < 1e-9);
-    est.push_bit(false);
+    est.push_self_test(false);
     assert_eq!(est.status(), Status::Fault);
-    est.push_bit(true);
+    est.push_self_test(true);
     assert_eq!(est.status(), Status::Converged);
 }
 
@@ -547,20 +547,17 @@ fn each_sample_weighs_its_own_interval_when_the_intervals_vary() {
 }
 
 #[test]
-fn extend_valid_sums_what_extend_sums_however_the_input_is_cut() {
-    // The fast path must leave the estimator exactly as the records path does, after every
-    // call: whatever the batches, with intervals that change, samples refused or flagged, and
-    // resets in between. Runs of usable samples of one interval go to `extend_valid` (as a
-    // decoder's steady runs do), everything else to `extend`.
+fn the_sums_do_not_depend_on_how_the_input_is_cut() {
+    // A run of one interval is summed apart ([`EvenRun`]) and ends where its sub-block closes or
+    // the interval changes, never where a batch ends: so batches of any length, with intervals
+    // that change, samples refused or flagged, and resets in between, leave the estimator
+    // exactly as feeding one sample at a time does.
     let mut x = 99u64;
     let mut rand = move || {
         x ^= x << 13;
         x ^= x >> 7;
         x ^= x << 17;
         x
-    };
-    let usable = |s: &Sample| {
-        s.status.all_valid() && s.gyro.iter().chain(s.accel.iter()).all(|v| v.is_finite())
     };
     for dt in [1e-3, 1.0 / 1750.0, 0.01, 1e-300] {
         let rate_hz = if dt < 1e-6 { 1e3 } else { 1.0 / dt };
@@ -582,36 +579,23 @@ fn extend_valid_sums_what_extend_sums_however_the_input_is_cut() {
                 _ => {}
             }
         }
-        let (mut records, mut fast) = (Estimator::new(config()), Estimator::new(config()));
+        let (mut batched, mut single) = (Estimator::new(config()), Estimator::new(config()));
         let mut start = 0;
         while start < samples.len() {
             let end = (start + 1 + (rand() % 300) as usize).min(samples.len());
             let batch = &samples[start..end];
-            records.extend(batch);
-            let mut i = 0;
-            while i < batch.len() {
-                let s = &batch[i];
-                if !usable(s) {
-                    fast.push(s);
-                    i += 1;
-                    continue;
-                }
-                let len = batch[i..]
-                    .iter()
-                    .position(|t| t.dt_s != s.dt_s || !usable(t))
-                    .unwrap_or(batch.len() - i);
-                let run = &batch[i..i + len];
-                fast.extend_valid(s.dt_s, run.iter().map(|t| (t.time_s, t.gyro, t.accel)));
-                i += len;
+            batched.extend(batch);
+            for s in batch {
+                single.push(s);
             }
             assert_eq!(
-                format!("{fast:?}"),
-                format!("{records:?}"),
+                format!("{batched:?}"),
+                format!("{single:?}"),
                 "dt {dt}, at {end}"
             );
             if rand() % 100 == 0 {
-                records.reset();
-                fast.reset();
+                batched.reset();
+                single.reset();
             }
             start = end;
         }

@@ -61,22 +61,6 @@ impl Counter {
         self.ticks
     }
 
-    /// The last value taken, reduced modulo the modulus.
-    pub fn last(&self) -> Option<u64> {
-        self.last
-    }
-
-    /// What `n` calls of [`Counter::observe_unit`] do with values that each follow on from the
-    /// one before (no gap, none missing), ending at `last`: in one step. Only after a first
-    /// value (the run follows on from it).
-    pub fn run_of(&mut self, n: u64, last: u64) {
-        debug_assert!(n == 0 || self.last.is_some());
-        if n > 0 {
-            self.ticks = self.ticks.saturating_add(n);
-            self.last = Some(last & self.mask);
-        }
-    }
-
     /// The step per sample, if known.
     #[cfg(test)]
     pub fn step(&self) -> Option<u64> {

@@ -47,11 +47,8 @@ use serde::{Deserialize, Serialize};
 use tokio_util::codec::Decoder;
 
 use super::counter::Counter;
-use super::{
-    BitReport, CRC32_MPEG2, DEG, FrameCounts, Record, STANDARD_GRAVITY_M_S2, SettingsError,
-    check_rate,
-};
-use crate::sample::{DeviceStatus, Sample};
+use super::{CRC32_MPEG2, DEG, FrameCounts, STANDARD_GRAVITY_M_S2, SettingsError, check_rate};
+use crate::sample::{DeviceStatus, Record, Sample};
 
 /// First byte of every KVH header; the decoder resynchronises on it.
 pub const SYNC: u8 = 0xFE;
@@ -271,6 +268,50 @@ impl BitMessage {
     }
 }
 
+/// A built-in-test report. The KVH 1750/1775 sends one at power-on and on request (`?bit`,
+/// `?bit,2`): a bit per test, 1 = pass (KVH 1775 technical manual 56-0298 rev. B, §5.3,
+/// tables 5-11 to 5-20).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BitReport {
+    /// Every test passed: each result byte has bits 0–6 set (`0x7F`; bit 7 is always 0 so that
+    /// no byte can look like a header).
+    pub ok: bool,
+    /// Which BIT message this was.
+    pub message: BitMessage,
+    /// The result bytes, zero-padded to 8.
+    results: [u8; 8],
+}
+
+impl BitReport {
+    /// A report from the test-result bytes (at most 8 are kept).
+    pub fn new(message: BitMessage, results: &[u8]) -> BitReport {
+        let mut r = [0u8; 8];
+        let n = results.len().min(8).min(message.result_len());
+        r[..n].copy_from_slice(&results[..n]);
+        BitReport {
+            ok: r[..message.result_len()]
+                .iter()
+                .all(|&b| b & BIT_ALL_PASS == BIT_ALL_PASS),
+            message,
+            results: r,
+        }
+    }
+
+    /// The test-result bytes as sent (6 for `?bit`, 8 for `?bit,2`), without header and checksum.
+    pub fn results(&self) -> &[u8] {
+        &self.results[..self.message.result_len()]
+    }
+
+    /// The numbers of the tests that failed, as the manual numbers them (byte × 8 + bit).
+    pub fn failed_tests(&self) -> impl Iterator<Item = usize> + '_ {
+        self.results().iter().enumerate().flat_map(|(i, &byte)| {
+            (0..7)
+                .filter(move |bit| byte & (1 << bit) == 0)
+                .map(move |bit| i * 8 + bit)
+        })
+    }
+}
+
 /// One IMU frame, as sent: raw values in the device's units, CRC checked.
 ///
 /// ```text
@@ -484,14 +525,13 @@ pub fn parse(bytes: &[u8]) -> Result<KvhMessage, KvhError> {
     }
 }
 
-/// How a KVH's frame fields convert to SI, by the device's settings. Copied out of the codec
-/// for a steady run, so that the loop reading it holds these in registers.
+/// How a KVH's frame fields convert to SI, by the device's settings.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct Units {
+struct Units {
     gyro_scale: f64,
     accel_scale: f64,
     /// The sample interval, seconds.
-    pub(crate) period_s: f64,
+    period_s: f64,
 }
 
 impl Units {
@@ -510,20 +550,6 @@ impl Units {
             Vector3::from(rotation.map(|v| f64::from(v) * g)),
             Vector3::from(acceleration.map(|v| f64::from(v) * a)),
         )
-    }
-
-    /// A steady run's frame (a Format A frame that [`steady_run_a`] passed) whose sequence
-    /// count is `ticks`: its time, rate and specific force, bit for bit as
-    /// [`KvhCodec::decode`] gives them.
-    #[inline(always)]
-    pub(crate) fn steady_sample(
-        &self,
-        frame: &[u8; LEN_FORMAT_A],
-        ticks: u64,
-    ) -> (f64, Vector3<f64>, Vector3<f64>) {
-        let f = read_imu(KvhFormat::A, frame);
-        let (gyro, accel) = self.si(f.rotation, f.acceleration);
-        (self.time_of(ticks), gyro, accel)
     }
 }
 
@@ -602,59 +628,10 @@ impl KvhCodec {
         }
     }
 
-    /// The length of the steady run at the start of `bytes`, at most `max` frames: see
-    /// [`steady_run_a`]. Zero before the first frame (its sequence number starts the count),
-    /// and for settings whose scale could overflow an f32 field (a nonsense `rate_hz`, which
-    /// `validate` allows): there only the records path's finite test keeps the sums sound.
-    pub(crate) fn steady_len(&self, bytes: &[u8], max: usize) -> usize {
-        let bounded = |scale: f64| (f64::from(f32::MAX) * scale).is_finite();
-        match self.sequence.last() {
-            Some(last) if bounded(self.units.gyro_scale) && bounded(self.units.accel_scale) => {
-                steady_run_a(bytes, max, last as u8)
-            }
-            _ => 0,
-        }
-    }
-
-    /// How the frames of a steady run that starts now convert: the units, and the sequence
-    /// count of the frame before the run.
-    pub(crate) fn steady_start(&self) -> (Units, u64) {
-        (self.units, self.sequence.ticks())
-    }
-
-    /// Counts `n` frames of a steady run read, the last with sequence number `last`.
-    pub(crate) fn end_steady(&mut self, n: usize, last: u8) {
-        self.counts.good += n as u64;
-        self.sequence.run_of(n as u64, u64::from(last));
-    }
-
     fn skip(&mut self, buf: &mut BytesMut, n: usize) {
         self.counts.garbage_bytes += n as u64;
         buf.advance(n);
     }
-}
-
-/// The number of frames at the start of `bytes`, at most `max`, that are the device's steady
-/// state: whole, valid Format A frames (the header, then [`check_imu`]: CRC, finite values) whose
-/// status flags every channel valid and whose sequence number follows on from `last` with no
-/// gap. The checks run in a loop of their own: the CRC is an out-of-line call, which makes the
-/// caller save every floating-point register around it, and so the frames can then be read and
-/// averaged in a loop with no call in it (docs/BENCHMARKS.md).
-#[inline(never)]
-pub(crate) fn steady_run_a(bytes: &[u8], max: usize, mut last: u8) -> usize {
-    let mut n = 0;
-    for f in bytes.chunks_exact(LEN_FORMAT_A).take(max) {
-        let (status, sequence) = (f[SEQUENCE_AT_A - 1], f[SEQUENCE_AT_A]);
-        let steady = f[..4] == HEADER_FORMAT_A
-            && status & STATUS_ALL_VALID == STATUS_ALL_VALID
-            && u32::from(sequence) == (u32::from(last) + 1) % SEQUENCE_MODULUS;
-        if !steady || check_imu(KvhFormat::A, f).is_err() {
-            break;
-        }
-        last = sequence;
-        n += 1;
-    }
-    n
 }
 
 impl Decoder for KvhCodec {
@@ -722,7 +699,7 @@ impl KvhCodec {
                 Ok(KvhMessage::Bit(report)) => {
                     buf.advance(report.message.frame_len());
                     self.counts.good += 1;
-                    return Ok(Some(Record::Bit(report)));
+                    return Ok(Some(Record::SelfTest { passed: report.ok }));
                 }
                 Err(KvhError::Incomplete { .. }) => return Ok(None),
                 Err(KvhError::NoHeader) => self.skip(buf, 1),
@@ -879,7 +856,7 @@ mod tests {
             .iter()
             .filter_map(|r| match r {
                 Record::Sample(s) => Some(*s),
-                Record::Bit(_) => None,
+                Record::SelfTest { .. } => None,
             })
             .collect()
     }
@@ -970,17 +947,37 @@ mod tests {
     }
 
     #[test]
+    fn bit_report_lists_failed_tests() {
+        let report = BitReport::new(BitMessage::Bit, &[0x77, 0x7F, 0x7B, 0x7F, 0x7F, 0x7F]);
+        assert!(!report.ok);
+        assert_eq!(report.failed_tests().collect::<Vec<_>>(), vec![3, 18]);
+        assert!(BitReport::new(BitMessage::Bit2, &[0x7F; 8]).ok);
+        // A short report is padded with zeros: failed, not passed.
+        assert!(!BitReport::new(BitMessage::Bit2, &[0x7F; 6]).ok);
+    }
+
+    #[test]
     fn bit_messages_are_recognised() {
         let mut codec = KvhCodec::new(&KvhSettings::default());
         let mut bytes = BIT_NORMAL.to_vec();
         bytes.extend_from_slice(&BIT2_SAMPLE);
         let out = decode_all(&mut codec, &bytes);
-        assert_eq!(out.len(), 2);
-        let Record::Bit(a) = &out[0] else { panic!() };
+        assert_eq!(
+            out,
+            [
+                Record::SelfTest { passed: true },
+                Record::SelfTest { passed: false }
+            ]
+        );
+        let KvhMessage::Bit(a) = parse(&BIT_NORMAL).unwrap() else {
+            panic!()
+        };
         assert!(a.ok);
         assert_eq!(a.message, BitMessage::Bit);
         assert_eq!(a.results(), &[0x7F; 6]);
-        let Record::Bit(b) = &out[1] else { panic!() };
+        let KvhMessage::Bit(b) = parse(&BIT2_SAMPLE).unwrap() else {
+            panic!()
+        };
         assert!(!b.ok);
         assert_eq!(b.message, BitMessage::Bit2);
         assert_eq!(b.failed_tests().collect::<Vec<_>>(), vec![51, 54]);

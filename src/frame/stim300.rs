@@ -50,10 +50,8 @@ use serde::{Deserialize, Serialize};
 use tokio_util::codec::Decoder;
 
 use super::counter::Counter;
-use super::{
-    CRC32_MPEG2, DEG, FrameCounts, Record, STANDARD_GRAVITY_M_S2, SettingsError, check_rate,
-};
-use crate::sample::{DeviceStatus, Sample};
+use super::{CRC32_MPEG2, DEG, FrameCounts, STANDARD_GRAVITY_M_S2, SettingsError, check_rate};
+use crate::sample::{DeviceStatus, Record, Sample};
 
 /// The internal sample clock the counter counts, Hz (datasheet).
 pub const SAMPLE_CLOCK_HZ: f64 = 2000.0;

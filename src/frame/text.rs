@@ -37,8 +37,8 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use tokio_util::codec::Decoder;
 
-use super::{DEG, FrameCounts, Record, STANDARD_GRAVITY_M_S2};
-use crate::sample::Sample;
+use super::{DEG, FrameCounts, STANDARD_GRAVITY_M_S2};
+use crate::sample::{Record, Sample};
 
 /// The longest line accepted, bytes, without its newline. A full-precision line is under 200.
 pub const MAX_LINE_LEN: usize = 512;

@@ -12,8 +12,8 @@
 
 use super::{BATCH, RETRY_INTERVAL, Sink, SourceEvent};
 use crate::config::CanSpec;
-use crate::frame::Record;
 use crate::frame::can::CanFrame;
+use crate::sample::Record;
 use socketcan::{CanAnyFrame, EmbeddedFrame, Frame, SocketOptions};
 use std::io::ErrorKind;
 use std::time::{Duration, Instant};

@@ -11,7 +11,8 @@ pub mod serial;
 pub mod simulator;
 
 use crate::config::SourceConfig;
-use crate::frame::{FrameCounts, Record};
+use crate::frame::FrameCounts;
+use crate::sample::Record;
 use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;

@@ -7,8 +7,8 @@ use super::{BATCH, Sink, SourceEvent};
 use crate::config::ReplayInput;
 use crate::frame::candump::CandumpCodec;
 use crate::frame::dbc::DbcDecoder;
-use crate::frame::{FrameCounts, Record, SerialCodec};
-use crate::pipeline::Pipeline;
+use crate::frame::{FrameCounts, SerialCodec};
+use crate::sample::Record;
 use bytes::BytesMut;
 use std::io::Read;
 use std::path::Path;
@@ -68,22 +68,6 @@ impl ReplayReader {
                 c
             }
         }
-    }
-
-    /// Feeds the rest of the capture to `pipeline`, with the final counts: what feeding it
-    /// every record would give, bit for bit, but a KVH capture goes through
-    /// [`Pipeline::feed_serial`] (`gyrolat replay`).
-    pub fn feed_all(&mut self, pipeline: &mut Pipeline) {
-        while let Input::Serial(codec) = &mut self.input {
-            pipeline.feed_serial(codec, &mut self.buf);
-            if self.eof {
-                break;
-            }
-            self.fill();
-        }
-        // The tail of a serial capture (decoded to the end), or every record of a candump log.
-        pipeline.feed(self.by_ref());
-        pipeline.set_counts(self.counts());
     }
 
     /// The read error that ended the replay early, if any.
@@ -215,53 +199,4 @@ pub async fn run(file: &Path, speed: f64, input: &ReplayInput, sink: Sink) {
         let _ = handle.block_on(sink.send(SourceEvent::Ended(reader.counts())));
     });
     let _ = blocking.await;
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::calibration::Calibration;
-    use crate::estimator::EstimatorConfig;
-    use crate::frame::{SerialProtocol, kvh};
-    use crate::sim::{Grade, ImuSpec, Scenario, Simulator};
-
-    /// `gyrolat replay`'s way through a capture gives what feeding it every record gives, over
-    /// many reads of the file and a frame cut short at its end.
-    #[test]
-    fn feed_all_gives_what_feeding_every_record_gives() {
-        let settings = kvh::KvhSettings::default();
-        let scenario = Scenario::still(50.45, 0.5, 1.0, 200.0);
-        let sim = Simulator::new(ImuSpec::grade(Grade::Tactical), scenario, 1000.0, 11);
-        let mut bytes = Vec::new();
-        for (i, s) in sim.take(60_000).enumerate() {
-            kvh::encode(
-                &s,
-                &settings,
-                kvh::KvhFormat::A,
-                (i % 128) as u8,
-                &mut bytes,
-            );
-        }
-        let tail = bytes[..20].to_vec();
-        bytes.extend_from_slice(&tail);
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("capture.bin");
-        std::fs::write(&path, &bytes).unwrap();
-        let input = ReplayInput::Serial(SerialProtocol::Kvh1750(settings));
-        let pipeline = || Pipeline::new(Calibration::IDENTITY, EstimatorConfig::default());
-
-        let (mut fast, mut slow) = (pipeline(), pipeline());
-        ReplayReader::open(&path, &input)
-            .unwrap()
-            .feed_all(&mut fast);
-        let mut reader = ReplayReader::open(&path, &input).unwrap();
-        slow.feed(reader.by_ref());
-        slow.set_counts(reader.counts());
-
-        assert_eq!(fast.estimate(), slow.estimate());
-        assert_eq!(fast.frames(), slow.frames());
-        assert!(fast.estimate().lat_deg.is_some());
-        let frames = fast.frames();
-        assert_eq!((frames.good, frames.length), (60_000, 1), "{frames:?}");
-    }
 }

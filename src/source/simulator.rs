@@ -3,7 +3,8 @@
 
 use super::{BATCH, Sink, SourceEvent};
 use crate::config::SimulatorConfig;
-use crate::frame::{FrameCounts, Record};
+use crate::frame::FrameCounts;
+use crate::sample::Record;
 use crate::sim::{ImuSpec, Scenario, Simulator};
 use std::time::{Duration, Instant};
 
