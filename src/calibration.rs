@@ -1,7 +1,9 @@
 //! Calibration: `calibrated = M (decoded − b)` for each sensor triad (physics §6).
 //!
 //! `b` is a bias in the sensor's units, `M` a 3×3 matrix holding scale factors, axis
-//! misalignment and, if wanted, the mounting rotation. Applied after decoding, before averaging.
+//! misalignment and, if wanted, the mounting rotation. It is linear, so the estimator applies it
+//! to the sums of each sub-block (the sum form below: once per 0.1 s instead of once per
+//! sample); [`Calibration::apply`] is the per-sample definition the sum form is tested against.
 
 use crate::physics::deg_h_to_rad_s;
 use crate::sample::Sample;
@@ -52,13 +54,28 @@ impl Calibration {
         }
     }
 
-    /// Corrects a sample in place. (The estimator does the same to its sums instead, once per
-    /// sub-block: `estimator::window::Accum::calibrated`; this is the per-sample form, for
-    /// tools and as the reference its tests compare with.)
+    /// Corrects a sample in place: the definition.
     #[inline]
     pub fn apply(&self, sample: &mut Sample) {
         sample.gyro = self.gyro_matrix * (sample.gyro - self.gyro_bias);
         sample.accel = self.accel_matrix * (sample.accel - self.accel_bias);
+    }
+
+    /// The sum form for the gyros: `Σ M (ω − b) dt = M (Σ ω dt − b W)` over a run of `weight`
+    /// W seconds.
+    pub fn gyro_sum(&self, sum: &Vector3<f64>, weight: f64) -> Vector3<f64> {
+        self.gyro_matrix * (sum - self.gyro_bias * weight)
+    }
+
+    /// The sum form for the accelerometers: `M (Σ f dt − b W)`.
+    pub fn accel_sum(&self, sum: &Vector3<f64>, weight: f64) -> Vector3<f64> {
+        self.accel_matrix * (sum - self.accel_bias * weight)
+    }
+
+    /// The sum form of the gyro integral's moment `∫ α dt` (α(t) the turn since the run's
+    /// start): `∫ M (α − b t) dt = M (∫ α dt − b W² / 2)`.
+    pub fn gyro_moment(&self, moment: &Vector3<f64>, weight: f64) -> Vector3<f64> {
+        self.gyro_matrix * (moment - self.gyro_bias * (weight * weight / 2.0))
     }
 }
 

@@ -1,24 +1,43 @@
 //! The windowed latitude estimator (physics §2–§8, interface §3). Pure: samples and their time
 //! come in as arguments; no clock, no I/O.
 //!
-//! Samples are summed into sub-blocks of [`motion::SUB_BLOCK_S`] (the motion detector's step),
+//! Samples are summed into sub-blocks of 0.1 s (the motion detector's step),
 //! sub-blocks into blocks of `block_s`, and blocks into a sliding window of `window_s` (or one
 //! running sum since the last reset when `window_s` is 0). The latitude comes from the window
 //! means by the atan2 form; its σ from the spread of the block means through the Jacobian of
 //! physics §4, floored by the datasheet figures. The status machine is interface §3.
+//!
+//! | room | holds |
+//! |---|---|
+//! | this file | [`Estimator`]: the per-sample loop, sub-block and block closes, the status machine |
+//! | `sums` | what samples are summed into (`Accum`, and `EvenRun`, the hot path) |
+//! | `motion` | the motion detector, per sub-block |
+//! | `window` | the completed blocks behind the estimate: sliding, or since the last reset |
+//! | `stats` | weighted mean and covariance of the block means |
+//! | `vertical` | the turn about the vertical and its noise level, which sway does not reach |
+//! | `sway` | the sway analysis and its correction |
+//! | `solve` | the window's latitude, σ, scalar checks, attitude and time to converge |
+//! | `estimate` | what comes out: [`Estimate`], [`Status`], [`Fault`] |
 
-pub mod motion;
-pub mod sway;
-pub mod window;
+mod estimate;
+mod motion;
+mod solve;
+mod stats;
+mod sums;
+mod sway;
+mod vertical;
+mod window;
+
+pub use estimate::{Estimate, Fault, Faults, Status};
 
 use crate::calibration::Calibration;
-use crate::physics::{self, Solution};
+use crate::physics;
 use crate::sample::{Record, Sample};
 use motion::{MotionConfig, MotionDetector, SUB_BLOCK_S};
 use nalgebra::Vector3;
 use std::borrow::Borrow;
-use std::collections::VecDeque;
-use window::{Accum, BlockStats, EvenRun, VerticalBatches, vertical_turn};
+use sums::{Accum, EvenRun};
+use window::Window;
 
 /// Blocks needed before the estimator gives a latitude: two for a spread, one more so that the
 /// first figure is not a two-point guess.
@@ -26,8 +45,6 @@ pub const MIN_BLOCKS: usize = 3;
 /// How long a sample flagged invalid by the device keeps the `sensor_status` fault up, seconds
 /// of device time.
 pub const SENSOR_FAULT_HOLD_S: f64 = 1.0;
-/// The scalar checks' tolerance widens by this many σ of the measured norm.
-const CHECK_SIGMAS: f64 = 3.0;
 
 /// Default `[averaging] window_s`.
 pub const DEFAULT_WINDOW_S: f64 = 300.0;
@@ -123,161 +140,6 @@ impl EstimatorConfig {
     }
 }
 
-/// The convergence status of interface §3.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Status {
-    /// No valid frames.
-    NoData,
-    /// Motion detected; the window was dropped.
-    Moving,
-    /// Averaging; σ above target or `min_duration_s` not reached.
-    Converging,
-    /// σ at or under target, still for at least `min_duration_s`, checks pass.
-    Converged,
-    /// A scalar check or the sensor's own status fails.
-    Fault,
-}
-
-impl Status {
-    /// The protocol's name for it.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Status::NoData => "no_data",
-            Status::Moving => "moving",
-            Status::Converging => "converging",
-            Status::Converged => "converged",
-            Status::Fault => "fault",
-        }
-    }
-}
-
-impl std::fmt::Display for Status {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-/// A failing check.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[repr(u8)]
-pub enum Fault {
-    /// `|ω̄|` is not the Earth rate.
-    EarthRate = 1,
-    /// `|f̄|` is not normal gravity.
-    Gravity = 2,
-    /// The device flags a channel invalid, or its built-in test fails.
-    SensorStatus = 4,
-    /// The source has gone silent (set by the daemon, which has the clock).
-    Stale = 8,
-}
-
-impl Fault {
-    /// Every fault, in the order they are reported.
-    pub const ALL: [Fault; 4] = [
-        Fault::EarthRate,
-        Fault::Gravity,
-        Fault::SensorStatus,
-        Fault::Stale,
-    ];
-
-    /// The protocol's name for it.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Fault::EarthRate => "earth_rate",
-            Fault::Gravity => "gravity",
-            Fault::SensorStatus => "sensor_status",
-            Fault::Stale => "stale",
-        }
-    }
-}
-
-/// A set of [`Fault`]s.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Faults(u8);
-
-impl Faults {
-    /// Adds a fault.
-    pub fn insert(&mut self, fault: Fault) {
-        self.0 |= fault as u8;
-    }
-
-    /// Whether the set holds `fault`.
-    pub fn contains(self, fault: Fault) -> bool {
-        self.0 & fault as u8 != 0
-    }
-
-    /// True when no check fails.
-    pub fn is_empty(self) -> bool {
-        self.0 == 0
-    }
-
-    /// The faults in the set.
-    pub fn iter(self) -> impl Iterator<Item = Fault> {
-        Fault::ALL.into_iter().filter(move |f| self.contains(*f))
-    }
-}
-
-/// What the estimator knows now.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Estimate {
-    /// The convergence status.
-    pub status: Status,
-    /// Latitude, degrees north positive, atan2 form.
-    pub lat_deg: Option<f64>,
-    /// 1-σ uncertainty of `lat_deg`, degrees.
-    pub sigma_deg: Option<f64>,
-    /// Seconds of still data behind the estimate.
-    pub window_s: f64,
-    /// Samples behind the estimate.
-    pub samples: u64,
-    /// Estimated seconds until `converged`; `None` if unknown or unreachable.
-    pub eta_s: Option<f64>,
-    /// `|ω̄|`, °/h.
-    pub earth_rate_deg_h: Option<f64>,
-    /// `|f̄|`, m/s².
-    pub gravity_m_s2: Option<f64>,
-    /// Failing checks.
-    pub faults: Faults,
-    /// Latitude by the paper's form (nominal constants), degrees; `None` where undefined.
-    pub paper_lat_deg: Option<f64>,
-    /// Roll of the body, degrees (physics §9).
-    pub roll_deg: Option<f64>,
-    /// Pitch of the body, degrees.
-    pub pitch_deg: Option<f64>,
-    /// True heading of the body x-axis, degrees, 0…360; `None` at a pole.
-    pub heading_deg: Option<f64>,
-    /// 1-σ of roll and pitch, degrees: the accelerometers' horizontal noise over g.
-    pub tilt_sigma_deg: Option<f64>,
-    /// 1-σ of the heading, degrees: the east gyro noise (and bias floor) over the horizontal
-    /// Earth rate `Ω cos φ`, so poor near the poles (physics §9).
-    pub heading_sigma_deg: Option<f64>,
-    /// The window sways (wind on a parked vehicle) and the estimate is sway-compensated.
-    pub sway: bool,
-}
-
-impl Estimate {
-    /// The estimate before any data.
-    pub const EMPTY: Estimate = Estimate {
-        status: Status::NoData,
-        lat_deg: None,
-        sigma_deg: None,
-        window_s: 0.0,
-        samples: 0,
-        eta_s: None,
-        earth_rate_deg_h: None,
-        gravity_m_s2: None,
-        faults: Faults(0),
-        paper_lat_deg: None,
-        roll_deg: None,
-        pitch_deg: None,
-        heading_deg: None,
-        tilt_sigma_deg: None,
-        heading_sigma_deg: None,
-        sway: false,
-    };
-}
-
 /// Whether averaging is on, or suspended by motion.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Phase {
@@ -310,17 +172,8 @@ pub struct Estimator {
     /// Block being filled from sub-blocks.
     block: Accum,
     block_close: f64,
-    /// Completed blocks of a sliding window (empty when the window is unbounded), each with its
-    /// [`vertical_turn`], kept so that the sway analysis's batches cost a pass of additions,
-    /// not a vertical per block held at every block close.
-    blocks: VecDeque<(Accum, f64)>,
-    /// Statistics of the window's blocks.
-    stats: BlockStats,
-    /// Block closes since `stats` was last recomputed from the blocks (sliding window).
-    since_recompute: usize,
-    /// The vertical noise batches of an unbounded window (a sliding one makes them from its
-    /// blocks' vertical turns when it needs them: only under sway).
-    vertical: VerticalBatches,
+    /// The completed blocks behind the estimate.
+    window: Window,
     motion: MotionDetector,
     phase: Phase,
     /// Body-axes Earth rate from the last window with an estimate, for the motion detector.
@@ -346,11 +199,6 @@ impl Estimator {
         let sub_s = SUB_BLOCK_S.min(config.block_s);
         // Close a run once its seconds reach the length, allowing for rounding in Σ dt.
         let close = |len: f64| len * (1.0 - 1e-9);
-        let capacity = if config.window_s > 0.0 {
-            (config.window_s / config.block_s).ceil() as usize + 2
-        } else {
-            0
-        };
         Estimator {
             calibration: Calibration::IDENTITY,
             sub: Accum::default(),
@@ -358,10 +206,7 @@ impl Estimator {
             sub_close: close(sub_s),
             block: Accum::default(),
             block_close: close(config.block_s),
-            blocks: VecDeque::with_capacity(capacity),
-            stats: BlockStats::default(),
-            since_recompute: 0,
-            vertical: VerticalBatches::default(),
+            window: Window::new(config.window_s, config.block_s),
             motion: MotionDetector::new(
                 MotionConfig {
                     angle_rad: config.motion_angle,
@@ -424,7 +269,7 @@ impl Estimator {
     }
 
     /// Adds a run of decoded samples, borrowed from a batch or by value straight from a
-    /// decoder. The run being summed ([`EvenRun`]) lives in locals for the call, so its sums can
+    /// decoder. The run being summed (`EvenRun`) lives in locals for the call, so its sums can
     /// stay in registers instead of going through memory at every sample: this is the
     /// per-sample path.
     pub fn extend<S: Borrow<Sample>>(&mut self, samples: impl IntoIterator<Item = S>) {
@@ -537,12 +382,12 @@ impl Estimator {
 
     /// Completed blocks held in memory: O(window / block), whatever the sample rate.
     pub fn blocks_held(&self) -> usize {
-        self.blocks.len()
+        self.window.blocks_held()
     }
 
     /// Capacity of the block store, in blocks: it is allocated once and never grows.
     pub fn blocks_capacity(&self) -> usize {
-        self.blocks.capacity()
+        self.window.blocks_capacity()
     }
 
     /// Samples refused as not finite or weightless since the estimator was made.
@@ -579,135 +424,19 @@ impl Estimator {
     }
 
     fn close_block(&mut self) {
-        let block = std::mem::take(&mut self.block);
-        self.stats.push(&block);
-        if self.config.window_s > 0.0 {
-            self.blocks.push_back((block, vertical_turn(&block)));
-            // Slide: the oldest blocks go while the rest still fill the window. Removal is the
-            // inverse of adding, O(1); a recompute from the blocks once per window length keeps
-            // rounding from building up, at O(1) per block on average.
-            while let Some((front, _)) = self.blocks.front() {
-                if self.stats.weight - front.weight < self.config.window_s * (1.0 - 1e-9) {
-                    break;
-                }
-                let front = *front;
-                self.stats.remove_front(&front);
-                self.blocks.pop_front();
-            }
-            self.since_recompute += 1;
-            if self.since_recompute >= self.blocks.capacity() {
-                self.stats = BlockStats::of(self.blocks.iter().map(|(b, _)| b));
-                self.since_recompute = 0;
-            }
-        } else {
-            self.vertical.push(block.weight, vertical_turn(&block));
+        self.window.push(std::mem::take(&mut self.block));
+        let (solved, earth_rate_body) = solve::solve(&self.window, &self.config);
+        self.solved = solved;
+        if let Some(w) = earth_rate_body {
+            self.earth_rate_body = w;
         }
-        self.solve();
         self.refresh();
     }
 
     fn drop_window(&mut self) {
         self.block = Accum::default();
-        self.blocks.clear();
-        self.stats = BlockStats::default();
-        self.vertical = VerticalBatches::default();
+        self.window.clear();
         self.solved = Estimate::EMPTY;
-    }
-
-    /// Recomputes the window's latitude, σ and checks from the block statistics.
-    fn solve(&mut self) {
-        let stats = &self.stats;
-        let mut e = Estimate {
-            window_s: stats.weight,
-            samples: stats.samples,
-            ..Estimate::EMPTY
-        };
-        let (Some(cov), true) = (stats.covariance_of_mean(), stats.blocks >= MIN_BLOCKS) else {
-            self.solved = e;
-            return;
-        };
-        let m = stats.mean();
-        let mut omega = Vector3::new(m[0], m[1], m[2]);
-        let f = Vector3::new(m[3], m[4], m[5]);
-        let Ok(mut sol) = physics::solve(&omega, &f) else {
-            // All-zero means: no sensible vectors at all. Both checks fail.
-            e.faults.insert(Fault::EarthRate);
-            e.faults.insert(Fault::Gravity);
-            self.solved = e;
-            return;
-        };
-        let c = &self.config;
-        let t = stats.weight;
-        let accel_up_var =
-            (sol.up.transpose() * cov.fixed_view::<3, 3>(3, 3) * sol.up)[(0, 0)].max(0.0);
-        let (blocks, unbounded) = (&self.blocks, &self.vertical);
-        let batch_variance = || {
-            if c.window_s > 0.0 {
-                VerticalBatches::of(blocks.iter().map(|(b, turn)| (b.weight, *turn)))
-                    .variance_of_mean()
-            } else {
-                unbounded.variance_of_mean()
-            }
-        };
-        let sway = sway::analyse(
-            stats,
-            batch_variance,
-            &omega,
-            &sol.up,
-            sol.gravity,
-            accel_up_var,
-        )
-        .filter(|s| s.swaying());
-        if let Some(s) = &sway
-            && let Ok(corrected) = physics::solve(&(omega + s.correction), &f)
-        {
-            omega += s.correction;
-            sol = corrected;
-        }
-        self.earth_rate_body = omega;
-
-        // σ² = max(data, datasheet white noise) + bias-instability floor (physics §4). The data
-        // part is the block spread through the Jacobian, or, under sway, the sway-proof noise
-        // levels through the corrected estimator.
-        let j = sol.jacobian();
-        let data = match &sway {
-            None => (j.transpose() * cov * j)[(0, 0)].max(0.0),
-            Some(s) => {
-                let (cos, sin) = (sol.latitude.cos(), sol.latitude.sin());
-                (cos * cos * s.vertical_var + sin * sin * s.horizontal_var) / sol.earth_rate.powi(2)
-                    + accel_up_var / sol.gravity.powi(2)
-            }
-        };
-        let white =
-            (c.gyro_arw / sol.earth_rate).powi(2) / t + (c.accel_vrw / sol.gravity).powi(2) / t;
-        let floor = (c.gyro_bias_instability / sol.earth_rate).powi(2)
-            + (c.accel_bias_instability / sol.gravity).powi(2);
-        let white_var = data.max(white);
-        let sigma = (white_var + floor).sqrt();
-        e.sway = sway.is_some();
-
-        e.faults = scalar_checks(&sol, &omega, &cov, c);
-        e.lat_deg = Some(sol.latitude.to_degrees());
-        e.sigma_deg = Some(sigma.to_degrees());
-        e.earth_rate_deg_h = Some(physics::rad_s_to_deg_h(sol.earth_rate));
-        e.gravity_m_s2 = Some(sol.gravity);
-        e.paper_lat_deg = physics::solve_paper(&omega, &f).ok().map(f64::to_degrees);
-        let att = sol.attitude();
-        e.roll_deg = Some(att.roll.to_degrees());
-        e.pitch_deg = Some(att.pitch.to_degrees());
-        e.heading_deg = att.heading.map(f64::to_degrees);
-        // Physics §9: heading error ≈ δω_east / (Ω cos φ); tilt error ≈ δf_horizontal / g.
-        let east = sol.north.cross(&sol.up);
-        let var_east = (east.transpose() * cov.fixed_view::<3, 3>(0, 0) * east)[(0, 0)].max(0.0);
-        let var_north_f =
-            (sol.north.transpose() * cov.fixed_view::<3, 3>(3, 3) * sol.north)[(0, 0)].max(0.0);
-        let var_east_f = (east.transpose() * cov.fixed_view::<3, 3>(3, 3) * east)[(0, 0)].max(0.0);
-        e.tilt_sigma_deg = Some((var_north_f.max(var_east_f).sqrt() / sol.gravity).to_degrees());
-        e.heading_sigma_deg = att.heading.map(|_| {
-            ((var_east + c.gyro_bias_instability.powi(2)).sqrt() / sol.horizontal_rate).to_degrees()
-        });
-        e.eta_s = eta(t, white_var, floor, c);
-        self.solved = e;
     }
 
     /// Recomputes the current estimate's status and faults from the solved window and the
@@ -748,49 +477,6 @@ impl Estimator {
         }
         self.current = e;
     }
-}
-
-/// The scalar checks of physics §7: `|ω̄|` against Ω and `|f̄|` against normal gravity, each with
-/// its tolerance widened by 3σ of the measured norm.
-fn scalar_checks(
-    sol: &Solution,
-    omega: &Vector3<f64>,
-    cov: &window::Mat6,
-    c: &EstimatorConfig,
-) -> Faults {
-    let mut faults = Faults::default();
-    let w_hat = omega / sol.earth_rate;
-    let u = sol.up;
-    let var_w = (w_hat.transpose() * cov.fixed_view::<3, 3>(0, 0) * w_hat)[(0, 0)].max(0.0);
-    let var_f = (u.transpose() * cov.fixed_view::<3, 3>(3, 3) * u)[(0, 0)].max(0.0);
-    if (sol.earth_rate - physics::EARTH_RATE_RAD_S).abs()
-        > c.earth_rate_tolerance + CHECK_SIGMAS * var_w.sqrt()
-    {
-        faults.insert(Fault::EarthRate);
-    }
-    let gamma = physics::normal_gravity(sol.latitude, c.height_m);
-    if (sol.gravity - gamma).abs() > c.gravity_tolerance + CHECK_SIGMAS * var_f.sqrt() {
-        faults.insert(Fault::Gravity);
-    }
-    faults
-}
-
-/// Seconds until σ reaches the target, from the white-noise part falling as 1/T; `None` when
-/// the floor is at or over the target or the window is too short to get there.
-fn eta(t: f64, white_var: f64, floor: f64, c: &EstimatorConfig) -> Option<f64> {
-    let target = c.target_sigma.powi(2);
-    if floor >= target {
-        return None;
-    }
-    let needed = if white_var + floor <= target {
-        t
-    } else {
-        t * white_var / (target - floor)
-    };
-    if c.window_s > 0.0 && needed > c.window_s {
-        return None;
-    }
-    Some((needed.max(c.min_duration_s) - t).max(0.0))
 }
 
 #[cfg(test)]

@@ -13,7 +13,7 @@
 //! Thresholds are the configured ones, raised to six times the sensor's own noise over the
 //! same span so that a noisy IMU does not see motion in its noise.
 
-use super::window::Accum;
+use super::sums::Accum;
 use nalgebra::Vector3;
 use std::collections::VecDeque;
 

@@ -1,0 +1,157 @@
+//! What the estimator says: the [`Estimate`], its [`Status`] (interface §3) and the failing
+//! checks ([`Fault`]s).
+
+/// The convergence status of interface §3.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// No valid frames.
+    NoData,
+    /// Motion detected; the window was dropped.
+    Moving,
+    /// Averaging; σ above target or `min_duration_s` not reached.
+    Converging,
+    /// σ at or under target, still for at least `min_duration_s`, checks pass.
+    Converged,
+    /// A scalar check or the sensor's own status fails.
+    Fault,
+}
+
+impl Status {
+    /// The protocol's name for it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Status::NoData => "no_data",
+            Status::Moving => "moving",
+            Status::Converging => "converging",
+            Status::Converged => "converged",
+            Status::Fault => "fault",
+        }
+    }
+}
+
+impl std::fmt::Display for Status {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A failing check.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Fault {
+    /// `|ω̄|` is not the Earth rate.
+    EarthRate = 1,
+    /// `|f̄|` is not normal gravity.
+    Gravity = 2,
+    /// The device flags a channel invalid, or its built-in test fails.
+    SensorStatus = 4,
+    /// The source has gone silent (set by the daemon, which has the clock).
+    Stale = 8,
+}
+
+impl Fault {
+    /// Every fault, in the order they are reported.
+    pub const ALL: [Fault; 4] = [
+        Fault::EarthRate,
+        Fault::Gravity,
+        Fault::SensorStatus,
+        Fault::Stale,
+    ];
+
+    /// The protocol's name for it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Fault::EarthRate => "earth_rate",
+            Fault::Gravity => "gravity",
+            Fault::SensorStatus => "sensor_status",
+            Fault::Stale => "stale",
+        }
+    }
+}
+
+/// A set of [`Fault`]s.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Faults(u8);
+
+impl Faults {
+    /// Adds a fault.
+    pub fn insert(&mut self, fault: Fault) {
+        self.0 |= fault as u8;
+    }
+
+    /// Whether the set holds `fault`.
+    pub fn contains(self, fault: Fault) -> bool {
+        self.0 & fault as u8 != 0
+    }
+
+    /// True when no check fails.
+    pub fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+
+    /// The faults in the set.
+    pub fn iter(self) -> impl Iterator<Item = Fault> {
+        Fault::ALL.into_iter().filter(move |f| self.contains(*f))
+    }
+}
+
+/// What the estimator knows now.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimate {
+    /// The convergence status.
+    pub status: Status,
+    /// Latitude, degrees north positive, atan2 form.
+    pub lat_deg: Option<f64>,
+    /// 1-σ uncertainty of `lat_deg`, degrees.
+    pub sigma_deg: Option<f64>,
+    /// Seconds of still data behind the estimate.
+    pub window_s: f64,
+    /// Samples behind the estimate.
+    pub samples: u64,
+    /// Estimated seconds until `converged`; `None` if unknown or unreachable.
+    pub eta_s: Option<f64>,
+    /// `|ω̄|`, °/h.
+    pub earth_rate_deg_h: Option<f64>,
+    /// `|f̄|`, m/s².
+    pub gravity_m_s2: Option<f64>,
+    /// Failing checks.
+    pub faults: Faults,
+    /// Latitude by the paper's form (nominal constants), degrees; `None` where undefined.
+    pub paper_lat_deg: Option<f64>,
+    /// Roll of the body, degrees (physics §9).
+    pub roll_deg: Option<f64>,
+    /// Pitch of the body, degrees.
+    pub pitch_deg: Option<f64>,
+    /// True heading of the body x-axis, degrees, 0…360; `None` at a pole.
+    pub heading_deg: Option<f64>,
+    /// 1-σ of roll and pitch, degrees: the accelerometers' horizontal noise over g.
+    pub tilt_sigma_deg: Option<f64>,
+    /// 1-σ of the heading, degrees: the east gyro noise (and bias floor) over the horizontal
+    /// Earth rate `Ω cos φ`, so poor near the poles (physics §9).
+    pub heading_sigma_deg: Option<f64>,
+    /// The window sways (wind on a parked vehicle) and the estimate is sway-compensated.
+    pub sway: bool,
+}
+
+impl Estimate {
+    /// The estimate before any data.
+    pub const EMPTY: Estimate = Estimate {
+        status: Status::NoData,
+        lat_deg: None,
+        sigma_deg: None,
+        window_s: 0.0,
+        samples: 0,
+        eta_s: None,
+        earth_rate_deg_h: None,
+        gravity_m_s2: None,
+        faults: Faults(0),
+        paper_lat_deg: None,
+        roll_deg: None,
+        pitch_deg: None,
+        heading_deg: None,
+        tilt_sigma_deg: None,
+        heading_sigma_deg: None,
+        sway: false,
+    };
+}

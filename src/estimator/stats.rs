@@ -1,0 +1,186 @@
+//! Weighted statistics of the window's block means: the mean gyro and accelerometer vectors and
+//! the covariance of that mean from the blocks' spread (physics §4), plus the sums the sway
+//! analysis needs. Blocks can be pushed and the oldest taken out, for a sliding window.
+
+use super::sums::Accum;
+use super::sway::SwaySums;
+use super::vertical::VerticalRates;
+use nalgebra::{SMatrix, SVector};
+
+/// A 6-vector: gyro mean (rad/s) then accelerometer mean (m/s²).
+pub type Vec6 = SVector<f64, 6>;
+/// A 6×6 covariance of [`Vec6`]s.
+pub type Mat6 = SMatrix<f64, 6, 6>;
+
+/// Weighted statistics of block means (West's incremental algorithm, weights = block seconds):
+/// the window mean, and the covariance of that mean estimated from the spread of the blocks
+/// (physics §4), which does not assume white noise at the sample rate. Also the sums a sway
+/// compensation needs ([`SwaySums`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BlockStats {
+    /// Number of blocks.
+    pub blocks: usize,
+    /// Total seconds.
+    pub weight: f64,
+    /// Total samples.
+    pub samples: u64,
+    mean: Vec6,
+    /// `Σ wₖ (mₖ − m̄)(mₖ − m̄)ᵀ`.
+    scatter: Mat6,
+    /// Sums over blocks for the sway regression.
+    pub sway: SwaySums,
+    /// The blocks' sway-proof vertical rates.
+    pub vertical: VerticalRates,
+}
+
+impl BlockStats {
+    /// Adds one block.
+    pub fn push(&mut self, block: &Accum) {
+        if block.weight <= 0.0 {
+            return;
+        }
+        let x = mean6(block);
+        self.blocks += 1;
+        self.samples += block.samples;
+        self.weight += block.weight;
+        let delta = x - self.mean;
+        self.mean += delta * (block.weight / self.weight);
+        self.scatter += (delta * (x - self.mean).transpose()) * block.weight;
+        self.sway.push(block);
+        self.vertical.push(block);
+    }
+
+    /// Takes out `block`, which must be the oldest block pushed and not yet removed (a sliding
+    /// window's front): the exact inverse of [`Self::push`], up to rounding, which a caller
+    /// bounds by recomputing with [`Self::of`] now and then.
+    pub fn remove_front(&mut self, block: &Accum) {
+        if block.weight <= 0.0 {
+            return;
+        }
+        if self.blocks <= 1 {
+            *self = BlockStats::default();
+            return;
+        }
+        let x = mean6(block);
+        let rest = self.weight - block.weight;
+        let mean_rest = (self.mean * self.weight - x * block.weight) / rest;
+        let delta = x - mean_rest;
+        self.scatter -= (delta * delta.transpose()) * (block.weight * rest / self.weight);
+        self.mean = mean_rest;
+        self.weight = rest;
+        self.blocks -= 1;
+        self.samples -= block.samples;
+        self.sway.remove_front(block);
+        self.vertical.remove(block);
+    }
+
+    /// The statistics of a run of blocks.
+    pub fn of<'a>(blocks: impl IntoIterator<Item = &'a Accum>) -> Self {
+        let mut s = BlockStats::default();
+        for b in blocks {
+            s.push(b);
+        }
+        s
+    }
+
+    /// Weighted mean of the block means: the window's mean gyro and accelerometer vectors.
+    pub fn mean(&self) -> Vec6 {
+        self.mean
+    }
+
+    /// Covariance of [`Self::mean`]: `Σ wₖ (mₖ − m̄)(mₖ − m̄)ᵀ / ((n − 1) W)`, which for equal
+    /// blocks is the spread of the block means divided by their number. `None` under 2 blocks.
+    pub fn covariance_of_mean(&self) -> Option<Mat6> {
+        (self.blocks >= 2).then(|| self.scatter / ((self.blocks - 1) as f64 * self.weight))
+    }
+}
+
+/// A block's two means as one 6-vector.
+fn mean6(block: &Accum) -> Vec6 {
+    let (g, a) = (block.gyro_mean(), block.accel_mean());
+    Vec6::from_column_slice(&[g.x, g.y, g.z, a.x, a.y, a.z])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    fn block(g: f64, a: f64, w: f64) -> Accum {
+        let mut acc = Accum::default();
+        acc.add(w, &Vector3::new(g, 0.0, 0.0), &Vector3::new(0.0, 0.0, a));
+        acc
+    }
+
+    #[test]
+    fn equal_blocks_give_spread_over_n() {
+        let xs = [1.0, 2.0, 4.0, 7.0];
+        let blocks: Vec<_> = xs.iter().map(|&x| block(x, -x, 1.0)).collect();
+        let s = BlockStats::of(&blocks);
+        let mean = xs.iter().sum::<f64>() / 4.0;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / 3.0;
+        assert!((s.mean()[0] - mean).abs() < 1e-12);
+        let c = s.covariance_of_mean().unwrap();
+        assert!((c[(0, 0)] - var / 4.0).abs() < 1e-12);
+        assert!((c[(5, 5)] - var / 4.0).abs() < 1e-12);
+        assert!((c[(0, 5)] + var / 4.0).abs() < 1e-12);
+        assert_eq!(s.samples, 4);
+    }
+
+    #[test]
+    fn stable_for_a_large_offset() {
+        // Earth rate sits on a large constant: the naive Σx² − n x̄² would lose it all.
+        let blocks: Vec<_> = (0..1000)
+            .map(|i| block(1e3 + if i % 2 == 0 { 1e-6 } else { -1e-6 }, 9.8, 1.0))
+            .collect();
+        let c = BlockStats::of(&blocks).covariance_of_mean().unwrap();
+        let want = 1e-12 * 1000.0 / 999.0 / 1000.0;
+        assert!((c[(0, 0)] / want - 1.0).abs() < 1e-3, "{}", c[(0, 0)]);
+    }
+
+    #[test]
+    fn removing_the_front_block_is_the_inverse_of_pushing_it() {
+        let blocks: Vec<Accum> = (0..12)
+            .map(|i| {
+                let mut a = Accum::default();
+                for k in 0..10 {
+                    let x = (i * 10 + k) as f64;
+                    a.add(
+                        0.1,
+                        &Vector3::new(1e-4 * x.sin(), 2e-5 * x.cos(), 7e-5),
+                        &Vector3::new(0.01 * x.cos(), -0.02, 9.8 + 1e-3 * x.sin()),
+                    );
+                }
+                a
+            })
+            .collect();
+        let mut sliding = BlockStats::of(&blocks[..5]);
+        for i in 5..12 {
+            sliding.push(&blocks[i]);
+            sliding.remove_front(&blocks[i - 5]);
+            let exact = BlockStats::of(&blocks[i - 4..=i]);
+            assert_eq!(sliding.blocks, exact.blocks);
+            assert!((sliding.weight - exact.weight).abs() < 1e-12);
+            assert!((sliding.mean() - exact.mean()).norm() < 1e-12);
+            let (a, b) = (
+                sliding.covariance_of_mean().unwrap(),
+                exact.covariance_of_mean().unwrap(),
+            );
+            assert!((a - b).norm() <= 1e-9 * b.norm(), "{a}\n{b}");
+            let (s, e) = (&sliding.sway, &exact.sway);
+            assert!((s.t - e.t).abs() < 1e-9 && (s.tt - e.tt).abs() < 1e-9);
+            assert!((s.c - e.c).norm() < 1e-12 && (s.tc - e.tc).norm() < 1e-12);
+            assert!((s.cc - e.cc).norm() < 1e-15 && (s.tu - e.tu).norm() < 1e-9);
+            assert!((s.turned - e.turned).norm() < 1e-15 && (s.elapsed - e.elapsed).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn one_block_has_no_covariance() {
+        assert!(
+            BlockStats::of(&[block(1.0, 1.0, 1.0)])
+                .covariance_of_mean()
+                .is_none()
+        );
+    }
+}
