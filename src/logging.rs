@@ -2,11 +2,28 @@
 //! without timestamps or colours, since the journal adds its own. `RUST_LOG` overrides
 //! `[log] level`; a reload can change the level.
 
-use crate::daemon::Hooks;
-use tracing_subscriber::{EnvFilter, fmt, prelude::*, reload};
+use tracing_subscriber::{EnvFilter, Registry, fmt, prelude::*, reload};
 
-/// Installs the global subscriber; returns the hook that changes the level on reload.
-pub fn init(level: &str) -> Hooks {
+/// Changes the level of the installed subscriber (a reload of `[log] level`).
+pub struct LogLevel {
+    handle: reload::Handle<EnvFilter, Registry>,
+    /// `RUST_LOG` was set: it wins over the file, on reload too.
+    from_env: bool,
+}
+
+impl LogLevel {
+    /// Applies `level` (a level or a tracing filter); `Err` with the reason if it cannot.
+    pub fn set(&self, level: &str) -> Result<(), String> {
+        if self.from_env {
+            return Ok(());
+        }
+        let filter = EnvFilter::try_new(level).map_err(|e| e.to_string())?;
+        self.handle.reload(filter).map_err(|e| e.to_string())
+    }
+}
+
+/// Installs the global subscriber; returns what changes its level on reload.
+pub fn init(level: &str) -> LogLevel {
     let from_env = std::env::var("RUST_LOG").ok().filter(|s| !s.is_empty());
     let filter = from_env
         .as_deref()
@@ -36,13 +53,8 @@ pub fn init(level: &str) -> Hooks {
             )
             .init();
     }
-    Hooks {
-        set_log_level: Box::new(move |level| {
-            if from_env.is_some() {
-                return Ok(()); // RUST_LOG wins over the file, on reload too.
-            }
-            let filter = EnvFilter::try_new(level).map_err(|e| e.to_string())?;
-            handle.reload(filter).map_err(|e| e.to_string())
-        }),
+    LogLevel {
+        handle,
+        from_env: from_env.is_some(),
     }
 }

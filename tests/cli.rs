@@ -161,18 +161,7 @@ fn budget_check_values_and_the_papers_table() {
 
 #[test]
 fn watch_until_converged_and_timeout_and_reconnect() {
-    let cfg = r#"
-[source]
-kind = "simulator"
-latitude_deg = 12.0
-rate_hz = 100.0
-speed = 10.0
-[averaging]
-min_duration_s = 5.0
-[sensor]
-gyro_arw_deg_rt_h = 0.002
-gyro_bias_instability_deg_h = 0.003
-"#;
+    let cfg = &common::sim_config(12.0, "");
     let mut daemon = Daemon::start(cfg);
     let socket = daemon.socket.to_str().unwrap().to_owned();
     let (code, out, err) = gyrolat(&[

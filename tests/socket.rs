@@ -7,27 +7,8 @@ use std::io::{Read, Write};
 use std::os::unix::fs::PermissionsExt;
 use std::time::{Duration, Instant};
 
-/// A fast simulator config: converges in a few seconds of wall time.
 fn sim_config(extra: &str) -> String {
-    format!(
-        r#"
-[source]
-kind = "simulator"
-latitude_deg = 45.0
-grade = "navigation"
-rate_hz = 100.0
-speed = 10.0
-[averaging]
-window_s = 60.0
-min_duration_s = 5.0
-[sensor]
-gyro_arw_deg_rt_h = 0.002
-gyro_bias_instability_deg_h = 0.003
-accel_vrw_m_s_rt_h = 0.01
-accel_bias_instability_m_s2 = 0.0002
-{extra}
-"#
-    )
+    common::sim_config(45.0, extra)
 }
 
 fn publish(dir: &std::path::Path, extra: &str) -> String {

@@ -8,19 +8,6 @@ use std::os::unix::net::UnixDatagram;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const SIM: &str = r#"
-[source]
-kind = "simulator"
-latitude_deg = 10.0
-rate_hz = 100.0
-speed = 10.0
-[averaging]
-min_duration_s = 5.0
-[sensor]
-gyro_arw_deg_rt_h = 0.002
-gyro_bias_instability_deg_h = 0.003
-"#;
-
 /// Collects notification datagrams until `until` holds for the set so far.
 fn collect(
     sock: &UnixDatagram,
@@ -57,7 +44,7 @@ fn notifies_ready_status_watchdog_and_stopping() {
         ("NOTIFY_SOCKET", notify_path.to_str().unwrap()),
         ("WATCHDOG_USEC", "400000"),
     ];
-    let mut daemon = Daemon::start_in(dir, SIM, &env);
+    let mut daemon = Daemon::start_in(dir, &common::sim_config(10.0, ""), &env);
     let got = collect(&notify, Duration::from_secs(10), |l| {
         has(l, "READY=1")
             && has(l, "STATUS=")
@@ -95,7 +82,8 @@ fn takes_the_socket_systemd_passes() {
     std::fs::write(
         &config,
         format!(
-            "{SIM}\n[publish]\nsocket = \"{}/unused.sock\"\n",
+            "{}\n[publish]\nsocket = \"{}/unused.sock\"\n",
+            common::sim_config(10.0, ""),
             dir.path().display()
         ),
     )
@@ -133,7 +121,7 @@ fn takes_the_socket_systemd_passes() {
 #[test]
 fn sighup_reloads_and_keeps_the_old_config_if_the_new_one_is_bad() {
     let dir = tempfile::tempdir().unwrap();
-    let daemon = Daemon::start_in(dir, SIM, &[]);
+    let daemon = Daemon::start_in(dir, &common::sim_config(10.0, ""), &[]);
     let mut c = daemon.client();
     c.until(Duration::from_secs(20), |v| status(v) == "converged");
 
@@ -151,7 +139,7 @@ fn sighup_reloads_and_keeps_the_old_config_if_the_new_one_is_bad() {
     assert_eq!(status(&v), "converged");
 
     // A valid one at another latitude: the source restarts and the estimate follows.
-    let moved = SIM.replace("latitude_deg = 10.0", "latitude_deg = -35.0");
+    let moved = common::sim_config(-35.0, "");
     std::fs::write(
         &daemon.config,
         format!(
@@ -170,7 +158,7 @@ fn sighup_reloads_and_keeps_the_old_config_if_the_new_one_is_bad() {
 
 #[test]
 fn sigint_is_graceful_too() {
-    let mut daemon = Daemon::start(SIM);
+    let mut daemon = Daemon::start(&common::sim_config(10.0, ""));
     daemon.signal(Signal::SIGINT);
     assert_eq!(daemon.wait(Duration::from_secs(10)).code(), Some(0));
     assert!(!daemon.socket.exists());
@@ -179,7 +167,11 @@ fn sigint_is_graceful_too() {
 #[test]
 fn journald_logs_carry_no_timestamp() {
     let dir = tempfile::tempdir().unwrap();
-    let mut daemon = Daemon::start_in(dir, SIM, &[("JOURNAL_STREAM", "8:1234")]);
+    let mut daemon = Daemon::start_in(
+        dir,
+        &common::sim_config(10.0, ""),
+        &[("JOURNAL_STREAM", "8:1234")],
+    );
     std::thread::sleep(Duration::from_millis(300));
     daemon.stop();
     let log = daemon.log_text();

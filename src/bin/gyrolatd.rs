@@ -1,9 +1,13 @@
 //! `gyrolatd`: reads an IMU, estimates latitude, publishes it on a Unix socket (interface §1).
+//!
+//! The binary decides what the library does not: where the listening socket comes from (the
+//! one systemd passes, or one bound at `[publish] socket`), the runtime (one thread: the daemon
+//! is I/O-bound and a single thread wakes least), logging and signals.
 
 use anyhow::Context;
 use clap::Parser;
 use gyrolat::config::{Config, DEFAULT_CONFIG_PATH};
-use gyrolat::{daemon, logging};
+use gyrolat::{daemon, logging, publish, systemd};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use tokio_util::sync::CancellationToken;
@@ -39,8 +43,11 @@ fn main() -> ExitCode {
         eprintln!("gyrolatd: {} is valid", args.config.display());
         return ExitCode::SUCCESS;
     }
-    let reload = logging::init(&config.log_level);
-    match run(config, reload) {
+    let level = logging::init(&config.log_level);
+    let hooks = daemon::Hooks {
+        set_log_level: Box::new(move |l| level.set(l)),
+    };
+    match run(config, hooks) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("{e:#}");
@@ -50,8 +57,28 @@ fn main() -> ExitCode {
 }
 
 fn run(config: Config, hooks: daemon::Hooks) -> anyhow::Result<()> {
-    let runtime = tokio::runtime::Runtime::new().context("starting the runtime")?;
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the runtime")?;
     runtime.block_on(async {
+        let (listener, socket_file) =
+            match systemd::listener().context("taking the socket systemd passed")? {
+                Some(l) => {
+                    tracing::info!("listening on the socket systemd passed");
+                    (l, None)
+                }
+                None => {
+                    let p = &config.publish;
+                    let (l, f) = publish::bind(&p.socket, p.socket_mode)?;
+                    tracing::info!(
+                        "listening on {} (mode {:o})",
+                        p.socket.display(),
+                        p.socket_mode
+                    );
+                    (l, Some(f))
+                }
+            };
         let shutdown = CancellationToken::new();
         let on_signal = shutdown.clone();
         let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
@@ -63,6 +90,9 @@ fn run(config: Config, hooks: daemon::Hooks) -> anyhow::Result<()> {
             }
             on_signal.cancel();
         });
-        daemon::run(config, shutdown, hooks).await
+        daemon::run(config, listener, shutdown, hooks).await?;
+        // Our socket file goes, if it is still ours.
+        drop(socket_file);
+        Ok(())
     })
 }

@@ -2,7 +2,7 @@
 //! fast as possible, no socket; prints the final `LATITUDE` report.
 
 use crate::config::{Config, SourceConfig};
-use crate::pipeline::Pipeline;
+use crate::estimator::Estimator;
 use crate::publish::protocol::{Latitude, Snapshot};
 use crate::source::replay::ReplayReader;
 use clap::Args;
@@ -31,15 +31,14 @@ pub fn replay(config: &Config, file: &std::path::Path) -> Result<Latitude, Strin
         .ok_or("the config's protocol cannot read a capture (candump needs source.dbc)")?;
     let mut reader =
         ReplayReader::open(file, input).map_err(|e| format!("{}: {e}", file.display()))?;
-    let mut pipeline = Pipeline::new(config.calibration, config.estimator);
-    pipeline.feed(reader.by_ref());
-    pipeline.set_counts(reader.counts());
+    let mut estimator = Estimator::new(config.estimator).with_calibration(config.calibration);
+    estimator.feed(reader.by_ref());
     if let Some(e) = reader.error() {
         return Err(format!("{}: {e}", file.display()));
     }
     let snap = Snapshot {
-        estimate: pipeline.estimate(),
-        frames: pipeline.frames(),
+        estimate: estimator.estimate(),
+        frames: reader.counts(),
     };
     Ok(Latitude::new(&snap, SystemTime::now()))
 }

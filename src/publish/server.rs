@@ -118,25 +118,6 @@ pub fn bind(path: &Path, mode: u32) -> Result<(UnixListener, SocketFile), BindEr
     Ok((listener, file))
 }
 
-/// The listening socket systemd passed (socket activation, `LISTEN_FDS`/`LISTEN_PID`), if any.
-pub fn from_systemd() -> io::Result<Option<UnixListener>> {
-    let Some(fd) = sd_notify::listen_fds()?.next() else {
-        return Ok(None);
-    };
-    use std::os::fd::FromRawFd;
-    // SAFETY: systemd hands this process the descriptors from 3 on, and nothing else in the
-    // process owns fd 3 (listen_fds checked LISTEN_PID is ours); we take it exactly once.
-    let socket = unsafe { socket2::Socket::from_raw_fd(fd) };
-    if socket.domain()? != socket2::Domain::UNIX || socket.r#type()? != socket2::Type::STREAM {
-        return Err(io::Error::new(
-            io::ErrorKind::InvalidInput,
-            "the socket systemd passed is not a Unix stream socket",
-        ));
-    }
-    socket.set_nonblocking(true)?;
-    Ok(Some(UnixListener::from_std(socket.into())?))
-}
-
 /// A command from a client to the daemon.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Command {

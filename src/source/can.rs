@@ -1,26 +1,30 @@
 //! The SocketCAN source: raw frames, classic and CAN FD, from an interface, decoded through
-//! the DBC. Error frames
-//! are accepted and counted. An interface that is removed ends the session; it is tried again
-//! every [`RETRY_INTERVAL`] until it exists again. One that goes down keeps its socket: a socket
-//! bound to a down interface simply stays silent, which the daemon reports as `no_data`/`stale`,
-//! and its frames flow again when it comes back up.
+//! the DBC. Error frames are accepted and counted. An interface that is removed ends the
+//! session; it is tried again every [`super::RETRY_INTERVAL`] until it exists again. One that
+//! goes down keeps its socket: a socket bound to a down interface simply stays silent, which the
+//! daemon reports as `no_data`/`stale`, and its frames flow again when it comes back up.
 //!
 //! The kernel tells a raw CAN socket about either event only by its pending error (`ENODEV`,
 //! `ENETDOWN`), and wakes no reader for it: a socket whose interface was deleted is unbound and
 //! would wait for ever, even after an interface of the same name is added again. So the session
 //! takes the socket's error every [`HEALTH_CHECK`] as well as reading.
 
-use super::{BATCH, RETRY_INTERVAL, Sink, SourceEvent};
+use super::{BATCH, CloseReason, Sink, SourceEvent, reopening};
 use crate::config::CanSpec;
+use crate::frame::FrameCounts;
 use crate::frame::can::CanFrame;
+use crate::frame::dbc::DbcDecoder;
 use crate::sample::Record;
 use socketcan::{CanAnyFrame, EmbeddedFrame, Frame, SocketOptions};
 use std::io::ErrorKind;
-use std::time::{Duration, Instant};
-use tokio::time::MissedTickBehavior;
+use std::time::Duration;
+use tokio::time::{Instant, MissedTickBehavior};
 
 /// How often an open session takes the socket's pending error.
 pub const HEALTH_CHECK: Duration = Duration::from_secs(1);
+/// The wait between reads: at 5 kHz, 50 frames, a fraction of what the socket's receive queue
+/// holds (its default 208 KiB takes some 200 CAN FD frames).
+const READ_PERIOD: Duration = Duration::from_millis(10);
 
 /// Takes the socket's pending error (`SO_ERROR`): `ENODEV` once its interface was removed,
 /// `ENETDOWN` once it went down. `getsockopt` failing counts as an error too.
@@ -63,112 +67,97 @@ fn went_down(interface: &str, down: &mut bool) {
 
 /// Reads `interface` until cancelled, reopening it whenever it goes away.
 pub async fn run(interface: &str, can: &CanSpec, sink: Sink) {
-    let mut in_outage = false;
     // One clock for all sessions: the samples' times keep increasing across reopenings.
     let epoch = Instant::now();
-    loop {
-        match socketcan::tokio::CanFdSocket::open(interface) {
-            Ok(socket) => {
-                if let Err(e) = socket.set_error_filter_accept_all() {
-                    tracing::debug!("{interface}: cannot ask for error frames: {e}");
-                }
-                if in_outage {
-                    tracing::info!("{interface}: open again");
-                }
-                if !sink
-                    .send(SourceEvent::Opened(format!("CAN interface {interface}")))
-                    .await
-                {
-                    return;
-                }
-                let mut decoder = can.decoder();
-                let mut health = tokio::time::interval(HEALTH_CHECK);
-                health.set_missed_tick_behavior(MissedTickBehavior::Delay);
-                let mut down = false;
-                let reason = loop {
-                    let first = tokio::select! {
-                        _ = sink.cancelled() => return,
-                        _ = health.tick() => match take_error(&socket) {
-                            None => continue,
-                            Some(e) if e.kind() == ErrorKind::NetworkDown => {
-                                went_down(interface, &mut down);
-                                continue;
-                            }
-                            // ENODEV: the interface is gone, and the socket with it.
-                            Some(e) => break e.to_string(),
-                        },
-                        r = socket.read_frame() => r,
-                    };
-                    let mut frames = Vec::with_capacity(16);
-                    let mut error = None;
-                    match first {
-                        Ok(f) => frames.push(f),
-                        Err(e) if e.kind() == ErrorKind::NetworkDown => {
-                            went_down(interface, &mut down);
-                            continue;
-                        }
-                        Err(e) => error = Some(e),
-                    }
-                    if down {
-                        tracing::info!("{interface}: up again");
-                        down = false;
-                    }
-                    // Take what else is waiting without another trip through the reactor.
-                    while error.is_none() && frames.len() < BATCH {
-                        match socket.try_read_frame() {
-                            Ok(f) => frames.push(f),
-                            Err(e) if e.kind() == ErrorKind::WouldBlock => break,
-                            Err(e) if e.kind() == ErrorKind::NetworkDown => {
-                                went_down(interface, &mut down);
-                                break;
-                            }
-                            Err(e) => error = Some(e),
-                        }
-                    }
-                    let now = epoch.elapsed().as_secs_f64();
-                    let records: Vec<Record> = frames
-                        .iter()
-                        .filter_map(|f| convert(f, now))
-                        .filter_map(|f| decoder.push(&f))
-                        .map(Record::Sample)
-                        .collect();
-                    if !sink
-                        .send(SourceEvent::Records(records, decoder.counts()))
-                        .await
-                    {
-                        return;
-                    }
-                    if let Some(e) = error {
-                        break e.to_string();
-                    }
-                };
-                tracing::warn!(
-                    "{interface}: closed ({reason}); trying again every {RETRY_INTERVAL:?}"
-                );
-                in_outage = true;
-                // Closed means closed: let go of the socket before saying so.
-                drop(socket);
-                decoder.finish();
-                if !sink
-                    .send(SourceEvent::Closed {
-                        reason,
-                        counts: decoder.counts(),
-                    })
-                    .await
-                {
-                    return;
-                }
-            }
-            Err(e) if !in_outage => {
-                tracing::warn!(
-                    "{interface}: cannot open ({e}); trying again every {RETRY_INTERVAL:?}"
-                );
-                in_outage = true;
-            }
-            Err(_) => {}
-        }
-        if !sink.sleep(RETRY_INTERVAL).await {
-            return;
-        }
+    let open = || {
+        socketcan::tokio::CanFdSocket::open(interface)
+            .map(|socket| (socket, format!("CAN interface {interface}")))
+    };
+    reopening(&sink, interface, open, |socket| {
+        session(socket, interface, can.decoder(), epoch, &sink)
+    })
+    .await;
+}
+
+/// Reads one opened socket until its interface goes away (`None` if cancelled first).
+async fn session(
+    socket: socketcan::tokio::CanFdSocket,
+    interface: &str,
+    mut decoder: DbcDecoder,
+    epoch: Instant,
+    sink: &Sink,
+) -> Option<(CloseReason, FrameCounts)> {
+    if let Err(e) = socket.set_error_filter_accept_all() {
+        tracing::debug!("{interface}: cannot ask for error frames: {e}");
     }
+    let mut health = tokio::time::interval(HEALTH_CHECK);
+    health.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    let mut down = false;
+    let reason = loop {
+        let first = tokio::select! {
+            _ = sink.cancelled() => return None,
+            _ = health.tick() => match take_error(&socket) {
+                None => continue,
+                Some(e) if e.kind() == ErrorKind::NetworkDown => {
+                    went_down(interface, &mut down);
+                    continue;
+                }
+                // ENODEV: the interface is gone, and the socket with it.
+                Some(e) => break CloseReason::InterfaceRemoved(e),
+            },
+            r = socket.read_frame() => r,
+        };
+        let read_at = Instant::now();
+        let mut frames = Vec::with_capacity(64);
+        let mut error = None;
+        match first {
+            Ok(f) => frames.push(f),
+            Err(e) if e.kind() == ErrorKind::NetworkDown => {
+                went_down(interface, &mut down);
+                continue;
+            }
+            Err(e) => error = Some(e),
+        }
+        if down {
+            tracing::info!("{interface}: up again");
+            down = false;
+        }
+        // Take what else is waiting without another trip through the reactor.
+        while error.is_none() && frames.len() < BATCH {
+            match socket.try_read_frame() {
+                Ok(f) => frames.push(f),
+                Err(e) if e.kind() == ErrorKind::WouldBlock => break,
+                Err(e) if e.kind() == ErrorKind::NetworkDown => {
+                    went_down(interface, &mut down);
+                    break;
+                }
+                Err(e) => error = Some(e),
+            }
+        }
+        let now = epoch.elapsed().as_secs_f64();
+        let records: Vec<Record> = frames
+            .iter()
+            .filter_map(|f| convert(f, now))
+            .filter_map(|f| decoder.push(&f))
+            .map(Record::Sample)
+            .collect();
+        if !sink
+            .send(SourceEvent::Records(records, decoder.counts()))
+            .await
+        {
+            return None;
+        }
+        if let Some(e) = error {
+            break CloseReason::Read(e);
+        }
+        // Let frames gather (the socket's queue holds a few hundred) rather than waking for
+        // each; a full batch means more are waiting now.
+        if frames.len() < BATCH && !sink.sleep_until(read_at + READ_PERIOD).await {
+            return None;
+        }
+    };
+    // Closed means closed: let go of the socket before saying so.
+    drop(socket);
+    decoder.finish();
+    Some((reason, decoder.counts()))
 }

@@ -3,7 +3,12 @@
 //!
 //! Every source reports through the same [`SourceEvent`] channel, so the daemon's core does not
 //! care where samples come from: it sees a source open, records arrive with the decoder's
-//! running counts, and the source close (and be retried) or, for a replay, end.
+//! running counts, and the source close (and be retried) or, for a replay, end. A device that
+//! goes away is reopened by one loop for every kind ([`reopening`]).
+//!
+//! Sources read at a pace, not at every byte: a serial port or CAN socket is drained, then
+//! left to gather for a few milliseconds (well within what its kernel buffer holds), so the
+//! daemon wakes a few hundred times a second at most, whatever the device's rate.
 
 pub mod can;
 pub mod replay;
@@ -13,8 +18,10 @@ pub mod simulator;
 use crate::config::SourceConfig;
 use crate::frame::FrameCounts;
 use crate::sample::Record;
+use std::future::Future;
 use std::time::Duration;
 use tokio::sync::mpsc;
+use tokio::time::Instant;
 use tokio_util::sync::CancellationToken;
 
 /// How often a closed or missing device is tried again.
@@ -29,15 +36,30 @@ pub enum SourceEvent {
     Opened(String),
     /// Decoded records, with the counts of the current decoder so far.
     Records(Vec<Record>, FrameCounts),
-    /// The device went away (unplugged, interface down, error); it will be tried again.
+    /// The device went away (unplugged, interface removed, a read error); it will be tried
+    /// again.
     Closed {
-        /// Why, for the log.
-        reason: String,
+        /// Why.
+        reason: CloseReason,
         /// The final counts of the decoder that served it.
         counts: FrameCounts,
     },
     /// A replay reached the end of its file; nothing more will come.
     Ended(FrameCounts),
+}
+
+/// Why a device's session ended.
+#[derive(Debug, thiserror::Error)]
+pub enum CloseReason {
+    /// The device reported the end of its data (a serial port whose other side closed).
+    #[error("end of file")]
+    EndOfFile,
+    /// A read failed (an unplugged USB adapter: `EIO`).
+    #[error("{0}")]
+    Read(#[source] std::io::Error),
+    /// The CAN interface was removed, and the socket with it.
+    #[error("interface removed ({0})")]
+    InterfaceRemoved(#[source] std::io::Error),
 }
 
 /// The sending side, with the cancellation every source obeys.
@@ -61,11 +83,11 @@ impl Sink {
         }
     }
 
-    /// Sleeps; false if cancelled meanwhile.
-    pub async fn sleep(&self, d: Duration) -> bool {
+    /// Sleeps until `deadline`; false if cancelled meanwhile.
+    pub async fn sleep_until(&self, deadline: Instant) -> bool {
         tokio::select! {
             _ = self.cancel.cancelled() => false,
-            _ = tokio::time::sleep(d) => true,
+            _ = tokio::time::sleep_until(deadline) => true,
         }
     }
 
@@ -88,5 +110,50 @@ pub async fn run(config: SourceConfig, sink: Sink) {
             replay::run(&file, speed, &input, sink).await
         }
         SourceConfig::Simulator(sim) => simulator::run(&sim, sink).await,
+    }
+}
+
+/// The life of a device that may go away: `open` it, tell the daemon, run `session` on it until
+/// it closes (`None`: cancelled), tell the daemon why, and try again every [`RETRY_INTERVAL`].
+/// One log line per outage, not one per try. `name` names the device in the log; `open` gives
+/// the device and what to call it in the `Opened` event.
+async fn reopening<D, S, F>(
+    sink: &Sink,
+    name: &str,
+    mut open: impl FnMut() -> std::io::Result<(D, String)>,
+    mut session: S,
+) where
+    S: FnMut(D) -> F,
+    F: Future<Output = Option<(CloseReason, FrameCounts)>>,
+{
+    let mut in_outage = false;
+    loop {
+        match open() {
+            Ok((device, what)) => {
+                if in_outage {
+                    tracing::info!("{name}: open again");
+                }
+                if !sink.send(SourceEvent::Opened(what)).await {
+                    return;
+                }
+                let Some((reason, counts)) = session(device).await else {
+                    return;
+                };
+                // The session has let go of the device: closed means closed.
+                tracing::warn!("{name}: closed ({reason}); trying again every {RETRY_INTERVAL:?}");
+                in_outage = true;
+                if !sink.send(SourceEvent::Closed { reason, counts }).await {
+                    return;
+                }
+            }
+            Err(e) if !in_outage => {
+                tracing::warn!("{name}: cannot open ({e}); trying again every {RETRY_INTERVAL:?}");
+                in_outage = true;
+            }
+            Err(_) => {}
+        }
+        if !sink.sleep_until(Instant::now() + RETRY_INTERVAL).await {
+            return;
+        }
     }
 }

@@ -12,7 +12,8 @@ use crate::sample::Record;
 use bytes::BytesMut;
 use std::io::Read;
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Duration;
+use tokio::time::Instant;
 use tokio_util::codec::Decoder;
 
 /// Bytes read from a capture at a time.
@@ -144,11 +145,11 @@ impl Iterator for ReplayReader {
     }
 }
 
-/// Reads the capture on a blocking thread, paced by the samples' times.
+/// Reads the capture, paced by the samples' times. The file is local and read 64 KiB at a
+/// time, which takes microseconds: no blocking thread for it.
 pub async fn run(file: &Path, speed: f64, input: &ReplayInput, sink: Sink) {
-    let (file, input) = (file.to_path_buf(), input.clone());
     let name = file.display().to_string();
-    let mut reader = match ReplayReader::open(&file, &input) {
+    let mut reader = match ReplayReader::open(file, input) {
         Ok(r) => r,
         Err(e) => {
             tracing::error!("{name}: cannot open the capture: {e}");
@@ -164,39 +165,37 @@ pub async fn run(file: &Path, speed: f64, input: &ReplayInput, sink: Sink) {
     {
         return;
     }
-    let handle = tokio::runtime::Handle::current();
-    let blocking = tokio::task::spawn_blocking(move || {
-        let start = Instant::now();
-        let mut first_time = None;
-        loop {
-            let batch: Vec<Record> = reader.by_ref().take(BATCH).collect();
-            if batch.is_empty() {
-                break;
-            }
-            if speed > 0.0 {
-                // Wait until the last sample of the batch is due at `speed` × the recorded pace.
-                if let Some(t) = batch.iter().rev().find_map(|r| match r {
-                    Record::Sample(s) => Some(s.time_s),
-                    _ => None,
-                }) {
-                    let t0 = *first_time.get_or_insert(t);
-                    let due = start + Duration::from_secs_f64(((t - t0) / speed).max(0.0));
-                    let now = Instant::now();
-                    if due > now {
-                        std::thread::sleep(due - now);
-                    }
+    let start = Instant::now();
+    let mut first_time = None;
+    loop {
+        let batch: Vec<Record> = reader.by_ref().take(BATCH).collect();
+        if batch.is_empty() {
+            break;
+        }
+        if speed > 0.0 {
+            // Wait until the last sample of the batch is due at `speed` × the recorded pace.
+            if let Some(t) = batch.iter().rev().find_map(|r| match r {
+                Record::Sample(s) => Some(s.time_s),
+                _ => None,
+            }) {
+                let t0 = *first_time.get_or_insert(t);
+                let due = start + Duration::from_secs_f64(((t - t0) / speed).max(0.0));
+                if !sink.sleep_until(due).await {
+                    return;
                 }
             }
-            if !handle.block_on(sink.send(SourceEvent::Records(batch, reader.counts()))) {
-                return;
-            }
         }
-        if let Some(e) = reader.error() {
-            tracing::error!("{name}: reading stopped early: {e}");
-        } else {
-            tracing::info!("{name}: end of the capture; serving the final estimate");
+        if !sink
+            .send(SourceEvent::Records(batch, reader.counts()))
+            .await
+        {
+            return;
         }
-        let _ = handle.block_on(sink.send(SourceEvent::Ended(reader.counts())));
-    });
-    let _ = blocking.await;
+    }
+    if let Some(e) = reader.error() {
+        tracing::error!("{name}: reading stopped early: {e}");
+    } else {
+        tracing::info!("{name}: end of the capture; serving the final estimate");
+    }
+    let _ = sink.send(SourceEvent::Ended(reader.counts())).await;
 }

@@ -6,7 +6,8 @@ use crate::config::SimulatorConfig;
 use crate::frame::FrameCounts;
 use crate::sample::Record;
 use crate::sim::{ImuSpec, Scenario, Simulator};
-use std::time::{Duration, Instant};
+use std::time::Duration;
+use tokio::time::Instant;
 
 /// How often the paced simulator wakes up to produce the samples that are due.
 const TICK: Duration = Duration::from_millis(20);
@@ -45,7 +46,7 @@ pub async fn run(cfg: &SimulatorConfig, sink: Sink) {
                 return;
             }
         }
-        if cfg.speed > 0.0 && !sink.sleep(TICK).await {
+        if cfg.speed > 0.0 && !sink.sleep_until(Instant::now() + TICK).await {
             return;
         }
     }

@@ -13,6 +13,31 @@ use std::time::{Duration, Instant};
 pub const GYROLATD: &str = env!("CARGO_BIN_EXE_gyrolatd");
 pub const GYROLAT: &str = env!("CARGO_BIN_EXE_gyrolat");
 
+/// A fast simulator config at `latitude_deg`: a navigation-grade IMU at 100 Hz, ten times real
+/// time, configured with its own datasheet figures; converges in a few seconds of wall time.
+/// `extra` is appended (more sections, e.g. `[publish]`).
+pub fn sim_config(latitude_deg: f64, extra: &str) -> String {
+    format!(
+        r#"
+[source]
+kind = "simulator"
+latitude_deg = {latitude_deg}
+grade = "navigation"
+rate_hz = 100.0
+speed = 10.0
+[averaging]
+window_s = 60.0
+min_duration_s = 5.0
+[sensor]
+gyro_arw_deg_rt_h = 0.002
+gyro_bias_instability_deg_h = 0.003
+accel_vrw_m_s_rt_h = 0.01
+accel_bias_instability_m_s2 = 0.0002
+{extra}
+"#
+    )
+}
+
 /// A running daemon; killed (SIGKILL) on drop if still running.
 pub struct Daemon {
     pub child: Child,

@@ -1,32 +1,39 @@
-//! `gyrolatd`'s wiring: the socket, the source task, the core loop, systemd and signals.
+//! `gyrolatd`'s wiring: the source task, the core loop, the clients, systemd and signals. The
+//! binary decides where the listening socket comes from (bound by [`crate::publish::bind`], or
+//! passed by systemd: [`crate::systemd::listener`]); [`run`] serves it, so a test can wire the
+//! whole daemon in one process.
 //!
-//! The core loop owns the [`Pipeline`] and is the only place that decides what is published:
-//! it folds the source's state (open, closed, stale, ended) into the estimator's status, sends
-//! a `LATITUDE` at once on every status change and every `interval_s` otherwise, and answers
-//! client commands. Everything it waits on is in one `select!`, so the watchdog it feeds proves
-//! the loop itself is alive.
+//! The core loop owns the [`Estimator`] and is the only place that decides what is published:
+//! it folds what it knows of the source ([`link`]: open, closed, stale, ended) into the
+//! estimator's status, sends a `LATITUDE` at once on every status change and every
+//! `interval_s` otherwise, and answers client commands. Everything it waits on is in one
+//! `select!`, so the watchdog it feeds proves the loop itself is alive.
+
+mod link;
 
 use crate::config::{Config, SourceConfig};
-use crate::estimator::{Estimate, Fault, Status};
-use crate::notify::Notifier;
-use crate::pipeline::Pipeline;
+use crate::estimator::{Estimator, Status};
 use crate::publish::protocol::{self, Snapshot};
-use crate::publish::server::{self, Command, Hub, SocketFile};
+use crate::publish::server::{self, Command, Hub};
+use crate::sample::Record;
 use crate::source::{self, Sink, SourceEvent};
-use anyhow::Context;
+use crate::systemd::Notifier;
+use link::{Effect, SourceLink};
+use std::pin::pin;
 use std::sync::Arc;
 use std::time::{Duration, SystemTime};
+use tokio::net::UnixListener;
 use tokio::sync::{mpsc, watch};
 use tokio::time::{Instant, MissedTickBehavior, interval};
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 
-/// How often the core checks whether the source has gone silent.
-const STALE_CHECK: Duration = Duration::from_millis(100);
 /// Batches the source may queue ahead of the core.
 const SOURCE_QUEUE: usize = 64;
 /// How long shutdown waits for client tasks to finish.
 const SHUTDOWN_GRACE: Duration = Duration::from_secs(2);
+/// Far enough ahead to stand for "never" in a timer.
+const NEVER: Duration = Duration::from_secs(365 * 24 * 3600);
 
 /// Applies a new `[log] level`; `Err` with the reason if it cannot.
 pub type SetLogLevel = Box<dyn Fn(&str) -> Result<(), String> + Send + Sync>;
@@ -45,27 +52,34 @@ impl Default for Hooks {
     }
 }
 
-/// Runs the daemon until `shutdown` is cancelled; SIGHUP reloads the config from its file.
-pub async fn run(config: Config, shutdown: CancellationToken, hooks: Hooks) -> anyhow::Result<()> {
+/// Why the daemon could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    /// A signal handler could not be installed.
+    #[error("installing the {signal} handler: {source}")]
+    Signal {
+        /// Which.
+        signal: &'static str,
+        /// Why.
+        source: std::io::Error,
+    },
+}
+
+/// Serves `listener` with the config's source until `shutdown` is cancelled; SIGHUP reloads the
+/// config from its file. Tells systemd (if there is one) when it is ready, how it is, and that it
+/// is alive.
+pub async fn run(
+    config: Config,
+    listener: UnixListener,
+    shutdown: CancellationToken,
+    hooks: Hooks,
+) -> Result<(), DaemonError> {
     let notifier = Notifier::from_env();
-    let (listener, socket_file): (_, Option<SocketFile>) =
-        match server::from_systemd().context("taking the socket systemd passed")? {
-            Some(l) => {
-                tracing::info!("listening on the socket systemd passed");
-                (l, None)
-            }
-            None => {
-                let (l, f) = server::bind(&config.publish.socket, config.publish.socket_mode)?;
-                tracing::info!(
-                    "listening on {} (mode {:o})",
-                    config.publish.socket.display(),
-                    config.publish.socket_mode
-                );
-                (l, Some(f))
-            }
-        };
     let mut hangup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup())
-        .context("installing the SIGHUP handler")?;
+        .map_err(|source| DaemonError::Signal {
+            signal: "SIGHUP",
+            source,
+        })?;
 
     let (snapshot_tx, snapshot_rx) = watch::channel(Snapshot::EMPTY);
     let (command_tx, command_rx) = mpsc::channel(16);
@@ -101,30 +115,18 @@ pub async fn run(config: Config, shutdown: CancellationToken, hooks: Hooks) -> a
     {
         tracing::warn!("some tasks did not stop within {SHUTDOWN_GRACE:?}");
     }
-    drop(socket_file);
     Ok(())
-}
-
-/// The source as the core sees it.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum SourceState {
-    /// Not open (yet, or again).
-    Closed,
-    /// Open; the last sign of life (opening or a valid sample) at this instant.
-    Open { alive: Instant, stale: bool },
-    /// A replay has ended: the final estimate is served unchanged.
-    Ended,
 }
 
 struct Core {
     config: Config,
-    pipeline: Pipeline,
+    estimator: Estimator,
+    link: SourceLink,
     hub: Arc<Hub>,
     snapshot: watch::Sender<Snapshot>,
     notifier: Notifier,
     tasks: CancellationToken,
     tracker: TaskTracker,
-    source: SourceState,
     source_rx: mpsc::Receiver<SourceEvent>,
     source_cancel: CancellationToken,
     published: Status,
@@ -139,17 +141,16 @@ impl Core {
         tasks: CancellationToken,
         tracker: TaskTracker,
     ) -> Self {
-        let pipeline = Pipeline::new(config.calibration, config.estimator);
         Core {
+            estimator: Estimator::new(config.estimator).with_calibration(config.calibration),
+            link: SourceLink::new(config.stale),
             config,
-            pipeline,
             hub,
             snapshot,
             notifier,
             source_cancel: tasks.child_token(),
             tasks,
             tracker,
-            source: SourceState::Closed,
             source_rx: mpsc::channel(1).1,
             published: Status::NoData,
         }
@@ -161,7 +162,6 @@ impl Core {
         self.source_cancel = self.tasks.child_token();
         let (tx, rx) = mpsc::channel(SOURCE_QUEUE);
         self.source_rx = rx;
-        self.source = SourceState::Closed;
         let sink = Sink::new(tx, self.source_cancel.clone());
         self.tracker
             .spawn(source::run(self.config.source.clone(), sink));
@@ -176,13 +176,21 @@ impl Core {
     ) {
         let mut publish = interval(self.config.publish.interval);
         publish.set_missed_tick_behavior(MissedTickBehavior::Delay);
-        let mut stale_check = interval(STALE_CHECK);
-        stale_check.set_missed_tick_behavior(MissedTickBehavior::Skip);
+        // Armed for when the source goes stale if nothing comes; looked at only then, so a
+        // source that sends all the time costs no wake-ups for it.
+        let mut stale_check = pin!(tokio::time::sleep(NEVER));
         let watchdog_every = self.notifier.watchdog_interval();
-        let mut watchdog = interval(watchdog_every.unwrap_or(Duration::from_secs(3600)));
+        let mut watchdog = interval(watchdog_every.unwrap_or(NEVER));
         let mut summary_every = self.config.summary;
         let mut summary = interval_after(summary_every);
         loop {
+            let stale_at = self.link.stale_at();
+            if let Some(at) = stale_at
+                && stale_check.deadline() != at
+                && stale_check.deadline() <= Instant::now()
+            {
+                stale_check.as_mut().reset(at);
+            }
             tokio::select! {
                 _ = shutdown.cancelled() => return,
                 event = self.source_rx.recv() => match event {
@@ -191,11 +199,17 @@ impl Core {
                     None => self.source_rx = mpsc::channel(1).1,
                 },
                 _ = publish.tick() => self.publish(),
-                _ = stale_check.tick() => self.check_stale(),
+                _ = &mut stale_check, if stale_at.is_some() => {
+                    match self.link.stale_at() {
+                        // Something came meanwhile: look again when it could be stale.
+                        Some(at) if at > Instant::now() => stale_check.as_mut().reset(at),
+                        _ => self.check_stale(),
+                    }
+                }
                 Some(cmd) = commands.recv() => match cmd {
                     Command::Reset => {
                         tracing::info!("averaging reset by a client");
-                        self.pipeline.reset();
+                        self.estimator.reset();
                         self.changed();
                     }
                 },
@@ -217,78 +231,44 @@ impl Core {
     }
 
     fn on_source(&mut self, event: SourceEvent) {
-        if self.source == SourceState::Ended {
-            return;
-        }
+        let now = Instant::now();
         match event {
             SourceEvent::Opened(what) => {
                 tracing::info!("source open: {what}");
-                self.source = SourceState::Open {
-                    alive: Instant::now(),
-                    stale: false,
-                };
+                self.link.opened(now);
             }
             SourceEvent::Records(records, counts) => {
-                let had = records
-                    .iter()
-                    .any(|r| matches!(r, crate::sample::Record::Sample(_)));
-                self.pipeline.feed(&records);
-                self.pipeline.set_counts(counts);
-                if had && let SourceState::Open { alive, stale } = &mut self.source {
-                    if *stale {
-                        tracing::info!("valid frames again");
-                    }
-                    *alive = Instant::now();
-                    *stale = false;
+                let samples = records.iter().any(|r| matches!(r, Record::Sample(_)));
+                self.estimator.feed(&records);
+                if self.link.records(samples, counts, now) == Effect::Revived {
+                    tracing::info!("valid frames again");
                 }
             }
             SourceEvent::Closed { reason, counts } => {
                 tracing::debug!("source closed: {reason}");
-                self.pipeline.end_session(counts);
-                // What happened while the device was away is unknown: average afresh.
-                self.pipeline.reset();
-                self.source = SourceState::Closed;
+                if self.link.closed(counts) == Effect::Reset {
+                    // What happened while the device was away is unknown: average afresh.
+                    self.estimator.reset();
+                }
             }
-            SourceEvent::Ended(counts) => {
-                self.pipeline.set_counts(counts);
-                self.source = SourceState::Ended;
-            }
+            SourceEvent::Ended(counts) => self.link.ended(counts),
         }
         self.changed();
     }
 
     fn check_stale(&mut self) {
-        if let SourceState::Open {
-            alive,
-            stale: false,
-        } = self.source
-            && alive.elapsed() > self.config.stale
-        {
+        if self.link.check_stale(Instant::now()) == Effect::Reset {
             tracing::warn!("no valid frames for {:?}: no_data", self.config.stale);
             // The base may have moved while the device was silent.
-            self.pipeline.reset();
-            self.source = SourceState::Open { alive, stale: true };
+            self.estimator.reset();
             self.changed();
-        }
-    }
-
-    /// The estimate as published: the estimator's, unless the source says there is no data.
-    fn effective(&self) -> Estimate {
-        match self.source {
-            SourceState::Closed => Estimate::EMPTY,
-            SourceState::Open { stale: true, .. } => {
-                let mut e = Estimate::EMPTY;
-                e.faults.insert(Fault::Stale);
-                e
-            }
-            SourceState::Open { .. } | SourceState::Ended => self.pipeline.estimate(),
         }
     }
 
     fn snapshot_now(&self) -> Snapshot {
         Snapshot {
-            estimate: self.effective(),
-            frames: self.pipeline.frames(),
+            estimate: self.link.effective(self.estimator.estimate()),
+            frames: self.link.frames(),
         }
     }
 
@@ -344,14 +324,16 @@ impl Core {
                     );
                 }
                 self.hub.set_max_clients(new.publish.max_clients);
+                self.link.set_stale_after(new.stale);
                 if new.calibration != old.calibration || new.estimator != old.estimator {
                     tracing::info!("calibration or averaging settings changed: averaging restarts");
-                    self.pipeline.reconfigure(new.calibration, new.estimator);
+                    self.estimator =
+                        Estimator::new(new.estimator).with_calibration(new.calibration);
                 }
                 if source_changed(&old.source, &new.source) || old.raw.source != new.raw.source {
                     tracing::info!("source settings changed: reopening the source");
-                    self.pipeline.close_session();
-                    self.pipeline.reset();
+                    self.link.restart();
+                    self.estimator.reset();
                     self.start_source();
                 }
                 tracing::info!("config reloaded from {}", path.display());
@@ -362,10 +344,10 @@ impl Core {
     }
 }
 
-/// An interval whose first tick is one period from now (an hour when there is none: the
-/// branch using it is disabled then).
+/// An interval whose first tick is one period from now (never, in effect, when there is none:
+/// the branch using it is disabled then).
 fn interval_after(period: Option<Duration>) -> tokio::time::Interval {
-    let period = period.unwrap_or(Duration::from_secs(3600));
+    let period = period.unwrap_or(NEVER);
     let mut i = tokio::time::interval_at(Instant::now() + period, period);
     i.set_missed_tick_behavior(MissedTickBehavior::Delay);
     i

@@ -1,8 +1,11 @@
-//! systemd's notification protocol (sd_notify): `READY=1`, `STATUS=`, `WATCHDOG=1`,
-//! `RELOADING=1`, `STOPPING=1`. Does nothing when `NOTIFY_SOCKET` is not set.
+//! What the daemon says to systemd and takes from it: the notification protocol (sd_notify:
+//! `READY=1`, `STATUS=`, `WATCHDOG=1`, `RELOADING=1`, `STOPPING=1`; nothing when
+//! `NOTIFY_SOCKET` is not set) and the listening socket of socket activation.
 
 use sd_notify::NotifyState;
+use std::io;
 use std::time::Duration;
+use tokio::net::UnixListener;
 
 /// Sends notifications to the service manager, if there is one.
 #[derive(Clone, Debug)]
@@ -56,4 +59,24 @@ impl Notifier {
     pub fn stopping(&self) {
         self.send(&[NotifyState::Stopping]);
     }
+}
+
+/// The listening socket systemd passed (socket activation, `LISTEN_FDS`/`LISTEN_PID`), if any.
+/// Call it once, inside the runtime.
+pub fn listener() -> io::Result<Option<UnixListener>> {
+    let Some(fd) = sd_notify::listen_fds()?.next() else {
+        return Ok(None);
+    };
+    use std::os::fd::FromRawFd;
+    // SAFETY: systemd hands this process the descriptors from 3 on, and nothing else in the
+    // process owns fd 3 (listen_fds checked LISTEN_PID is ours); we take it exactly once.
+    let socket = unsafe { socket2::Socket::from_raw_fd(fd) };
+    if socket.domain()? != socket2::Domain::UNIX || socket.r#type()? != socket2::Type::STREAM {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            "the socket systemd passed is not a Unix stream socket",
+        ));
+    }
+    socket.set_nonblocking(true)?;
+    UnixListener::from_std(socket.into()).map(Some)
 }
