@@ -232,8 +232,8 @@ mod tests {
     async fn counts_add_up_over_sessions_and_a_closed_source_has_no_data() {
         let mut link = SourceLink::new(Duration::from_secs(1));
         link.opened(Instant::now());
-        link.records(true, counts(5), Instant::now());
-        link.records(true, counts(7), Instant::now());
+        assert_eq!(link.records(true, counts(5), Instant::now()), Effect::None);
+        assert_eq!(link.records(true, counts(7), Instant::now()), Effect::None);
         assert_eq!(link.frames().good, 7);
         // Unplugged: the decoder's final counts join the totals, the estimate goes.
         assert_eq!(link.closed(counts(8)), Effect::Reset);
@@ -243,7 +243,7 @@ mod tests {
         assert_eq!(link.check_stale(Instant::now()), Effect::None);
         // Plugged in again: a fresh decoder counts from zero.
         link.opened(Instant::now());
-        link.records(true, counts(3), Instant::now());
+        assert_eq!(link.records(true, counts(3), Instant::now()), Effect::None);
         assert_eq!(link.frames().good, 11);
         // A reload restarts the source: counts are kept.
         link.restart();
@@ -255,7 +255,10 @@ mod tests {
     async fn an_ended_replay_serves_its_final_estimate_for_ever() {
         let mut link = SourceLink::new(Duration::from_secs(1));
         link.opened(Instant::now());
-        link.records(true, counts(100), Instant::now());
+        assert_eq!(
+            link.records(true, counts(100), Instant::now()),
+            Effect::None
+        );
         link.ended(counts(101));
         tokio::time::advance(Duration::from_secs(3600)).await;
         assert_eq!(link.check_stale(Instant::now()), Effect::None);
