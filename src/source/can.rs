@@ -7,18 +7,20 @@
 //! The kernel tells a raw CAN socket about either event only by its pending error (`ENODEV`,
 //! `ENETDOWN`), and wakes no reader for it: a socket whose interface was deleted is unbound and
 //! would wait for ever, even after an interface of the same name is added again. So the session
-//! takes the socket's error every [`HEALTH_CHECK`] as well as reading.
+//! takes the socket's error every [`HEALTH_CHECK`] as well as reading. Frames are drained at a
+//! pace, [`READ_PERIOD`]: the socket's queue holds them meanwhile.
 
-use super::{BATCH, CloseReason, Sink, SourceEvent, reopening};
+use super::{BATCH, CloseReason, Sink, SourceEvent, readable, reopening};
 use crate::config::CanSpec;
 use crate::frame::FrameCounts;
 use crate::frame::can::CanFrame;
 use crate::frame::dbc::DbcDecoder;
 use crate::sample::Record;
-use socketcan::{CanAnyFrame, EmbeddedFrame, Frame, SocketOptions};
+use socketcan::{CanAnyFrame, EmbeddedFrame, Frame, Socket, SocketOptions};
 use std::io::ErrorKind;
+use std::os::fd::{AsRawFd, BorrowedFd};
 use std::time::Duration;
-use tokio::time::{Instant, MissedTickBehavior};
+use tokio::time::Instant;
 
 /// How often an open session takes the socket's pending error.
 pub const HEALTH_CHECK: Duration = Duration::from_secs(1);
@@ -28,8 +30,7 @@ const READ_PERIOD: Duration = Duration::from_millis(10);
 
 /// Takes the socket's pending error (`SO_ERROR`): `ENODEV` once its interface was removed,
 /// `ENETDOWN` once it went down. `getsockopt` failing counts as an error too.
-fn take_error(socket: &socketcan::tokio::CanFdSocket) -> Option<std::io::Error> {
-    use std::os::fd::{AsRawFd, BorrowedFd};
+fn take_error(socket: &socketcan::CanFdSocket) -> Option<std::io::Error> {
     // SAFETY: the descriptor is `socket`'s own and stays open for the whole borrow.
     let fd = unsafe { BorrowedFd::borrow_raw(socket.as_raw_fd()) };
     socket2::SockRef::from(&fd)
@@ -69,9 +70,12 @@ fn went_down(interface: &str, down: &mut bool) {
 pub async fn run(interface: &str, can: &CanSpec, sink: Sink) {
     // One clock for all sessions: the samples' times keep increasing across reopenings.
     let epoch = Instant::now();
+    // A non-blocking socket, not registered with the reactor (socketcan's tokio socket would be,
+    // for good: a wake-up per frame).
     let open = || {
-        socketcan::tokio::CanFdSocket::open(interface)
-            .map(|socket| (socket, format!("CAN interface {interface}")))
+        let socket = socketcan::CanFdSocket::open(interface)?;
+        socket.set_nonblocking(true)?;
+        Ok((socket, format!("CAN interface {interface}")))
     };
     reopening(&sink, interface, open, |socket| {
         session(socket, interface, can.decoder(), epoch, &sink)
@@ -81,7 +85,7 @@ pub async fn run(interface: &str, can: &CanSpec, sink: Sink) {
 
 /// Reads one opened socket until its interface goes away (`None` if cancelled first).
 async fn session(
-    socket: socketcan::tokio::CanFdSocket,
+    socket: socketcan::CanFdSocket,
     interface: &str,
     mut decoder: DbcDecoder,
     epoch: Instant,
@@ -90,49 +94,50 @@ async fn session(
     if let Err(e) = socket.set_error_filter_accept_all() {
         tracing::debug!("{interface}: cannot ask for error frames: {e}");
     }
-    let mut health = tokio::time::interval(HEALTH_CHECK);
-    health.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    let mut health_at = Instant::now() + HEALTH_CHECK;
     let mut down = false;
     let reason = loop {
-        let first = tokio::select! {
-            _ = sink.cancelled() => return None,
-            _ = health.tick() => match take_error(&socket) {
-                None => continue,
-                Some(e) if e.kind() == ErrorKind::NetworkDown => {
-                    went_down(interface, &mut down);
-                    continue;
-                }
+        if Instant::now() >= health_at {
+            health_at = Instant::now() + HEALTH_CHECK;
+            match take_error(&socket) {
+                None => {}
+                Some(e) if e.kind() == ErrorKind::NetworkDown => went_down(interface, &mut down),
                 // ENODEV: the interface is gone, and the socket with it.
                 Some(e) => break CloseReason::InterfaceRemoved(e),
-            },
-            r = socket.read_frame() => r,
-        };
+            }
+        }
         let read_at = Instant::now();
         let mut frames = Vec::with_capacity(64);
         let mut error = None;
-        match first {
-            Ok(f) => frames.push(f),
-            Err(e) if e.kind() == ErrorKind::NetworkDown => {
-                went_down(interface, &mut down);
-                continue;
-            }
-            Err(e) => error = Some(e),
-        }
-        if down {
-            tracing::info!("{interface}: up again");
-            down = false;
-        }
-        // Take what else is waiting without another trip through the reactor.
-        while error.is_none() && frames.len() < BATCH {
-            match socket.try_read_frame() {
+        while frames.len() < BATCH {
+            match socket.read_frame() {
                 Ok(f) => frames.push(f),
                 Err(e) if e.kind() == ErrorKind::WouldBlock => break,
+                Err(e) if e.kind() == ErrorKind::Interrupted => {}
                 Err(e) if e.kind() == ErrorKind::NetworkDown => {
                     went_down(interface, &mut down);
                     break;
                 }
-                Err(e) => error = Some(e),
+                Err(e) => {
+                    error = Some(e);
+                    break;
+                }
             }
+        }
+        if frames.is_empty() && error.is_none() {
+            // Nothing waiting: sleep until a frame comes or the next health check is due.
+            tokio::select! {
+                _ = sink.cancelled() => return None,
+                r = readable(socket.as_raw_fd()) => if let Err(e) = r {
+                    break CloseReason::Read(e);
+                },
+                _ = tokio::time::sleep_until(health_at) => {}
+            }
+            continue;
+        }
+        if down && !frames.is_empty() {
+            tracing::info!("{interface}: up again");
+            down = false;
         }
         let now = epoch.elapsed().as_secs_f64();
         let records: Vec<Record> = frames

@@ -8,7 +8,9 @@
 //!
 //! Sources read at a pace, not at every byte: a serial port or CAN socket is drained, then
 //! left to gather for a few milliseconds (well within what its kernel buffer holds), so the
-//! daemon wakes a few hundred times a second at most, whatever the device's rate.
+//! daemon wakes a few hundred times a second at most, whatever the device's rate. While data
+//! flows the device is not registered with the reactor at all (a registered descriptor wakes
+//! it at every arrival, read or not); only a device found empty is waited on ([`readable`]).
 
 pub mod can;
 pub mod replay;
@@ -19,6 +21,7 @@ use crate::config::SourceConfig;
 use crate::frame::FrameCounts;
 use crate::sample::Record;
 use std::future::Future;
+use std::os::fd::RawFd;
 use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio::time::Instant;
@@ -156,4 +159,25 @@ async fn reopening<D, S, F>(
             return;
         }
     }
+}
+
+/// Waits until `fd` (non-blocking, open for as long as this waits: the caller owns it) has
+/// something to read, registered with the reactor for the wait only.
+async fn readable(fd: RawFd) -> std::io::Result<()> {
+    /// The descriptor, borrowed: the registration must not close it.
+    struct Borrowed(RawFd);
+    impl std::os::fd::AsRawFd for Borrowed {
+        fn as_raw_fd(&self) -> RawFd {
+            self.0
+        }
+    }
+    // SAFETY: the caller owns `fd` and keeps it open while this runs, and the registration is
+    // dropped before this returns.
+    let registered = unsafe {
+        tokio::io::unix::AsyncFd::register_with_interest(
+            Borrowed(fd),
+            tokio::io::Interest::READABLE,
+        )
+    }?;
+    registered.readable().await.map(drop)
 }

@@ -1,19 +1,21 @@
-//! The serial source: tokio-serial's `SerialStream`, read at a pace into one buffer that the
-//! protocol's codec decodes ([`SerialCodec::records`]). On unplug, EOF or error it reports the
-//! outage once and tries again every [`super::RETRY_INTERVAL`].
+//! The serial source: a port opened and configured by tokio-serial (raw, 8N1, exclusive), read
+//! at a pace into one buffer that the protocol's codec decodes ([`SerialCodec::records`]). On
+//! unplug, EOF or error it reports the outage once and tries again every
+//! [`super::RETRY_INTERVAL`].
 //!
 //! Why a pace: a UART delivers bytes in small chunks (a fast one, every millisecond), and a
-//! reader that wakes for each costs more than the decoding. So after each read the session
-//! waits [`read_period`] before the next: long enough that a read takes many frames, short
-//! enough that the tty's 4 KiB line buffer is never half full at the line's full rate.
+//! reader that wakes for each costs more than the decoding. So while bytes flow the session
+//! reads, then sleeps [`read_period`] with the port not even registered with the reactor: long
+//! enough that a read takes many frames, short enough that the tty's 4 KiB line buffer is never
+//! three quarters full at the line's full rate. A port found empty is waited on until it is readable.
 
-use super::{BATCH, CloseReason, Sink, SourceEvent, reopening};
+use super::{BATCH, CloseReason, Sink, SourceEvent, readable, reopening};
 use crate::frame::{FrameCounts, SerialCodec, SerialProtocol};
 use crate::sample::Record;
 use bytes::BytesMut;
+use std::os::fd::{AsRawFd, BorrowedFd};
 use std::path::Path;
 use std::time::Duration;
-use tokio::io::AsyncReadExt;
 use tokio::time::Instant;
 use tokio_util::codec::Decoder;
 
@@ -24,25 +26,27 @@ const TTY_BUFFER: usize = 4096;
 const MAX_READ_PERIOD: Duration = Duration::from_millis(20);
 /// The shortest.
 const MIN_READ_PERIOD: Duration = Duration::from_millis(1);
-/// Room made in the buffer before each read, bytes: more than the tty ever holds.
-const READ_CHUNK: usize = 16 * 1024;
 
 /// The wait between reads at `baud` (8N1: ten bits a byte): the time the line takes to fill
-/// half of the tty's buffer, within 1–20 ms. 921600 baud: 20 ms; 4147200 baud (a KVH at
-/// 5 kHz): 4.9 ms.
+/// three quarters of the tty's buffer, within 1–20 ms (the quarter left is 2.5 ms of slack at
+/// 4 Mbaud for a late wake-up). 921600 baud: 20 ms; 4147200 baud (a KVH at 5 kHz): 7.4 ms.
 pub fn read_period(baud: u32) -> Duration {
     let bytes_per_s = f64::from(baud.max(1)) / 10.0;
-    Duration::from_secs_f64((TTY_BUFFER as f64 / 2.0) / bytes_per_s)
+    Duration::from_secs_f64((TTY_BUFFER as f64 * 0.75) / bytes_per_s)
         .clamp(MIN_READ_PERIOD, MAX_READ_PERIOD)
 }
 
 /// Reads `device` until cancelled, reopening it whenever it goes away.
 pub async fn run(device: &Path, baud: u32, protocol: &SerialProtocol, sink: Sink) {
     let name = device.display().to_string();
+    // A descriptor made non-blocking, not registered with the reactor (tokio-serial's own
+    // stream would be, for good).
     let open = || {
-        tokio_serial::SerialStream::open(&tokio_serial::new(name.clone(), baud))
-            .map(|port| (port, format!("{name} at {baud} baud")))
-            .map_err(std::io::Error::from)
+        let port = tokio_serial::new(name.clone(), baud)
+            .open_native()
+            .map_err(std::io::Error::from)?;
+        set_nonblocking(&port)?;
+        Ok((port, format!("{name} at {baud} baud")))
     };
     let period = read_period(baud);
     reopening(&sink, &name, open, |port| {
@@ -51,25 +55,42 @@ pub async fn run(device: &Path, baud: u32, protocol: &SerialProtocol, sink: Sink
     .await;
 }
 
+/// Sets `O_NONBLOCK` on the port's descriptor (the serialport crate clears it after opening).
+fn set_nonblocking(port: &impl AsRawFd) -> std::io::Result<()> {
+    use nix::fcntl::{FcntlArg, OFlag, fcntl};
+    // SAFETY: the port owns the descriptor and is alive for the call.
+    let fd = unsafe { BorrowedFd::borrow_raw(port.as_raw_fd()) };
+    let flags = OFlag::from_bits_retain(fcntl(fd, FcntlArg::F_GETFL)?);
+    fcntl(fd, FcntlArg::F_SETFL(flags | OFlag::O_NONBLOCK))?;
+    Ok(())
+}
+
 /// Reads one opened port until it closes (`None` if cancelled first).
 async fn session(
-    mut port: tokio_serial::SerialStream,
+    port: impl AsRawFd,
     mut codec: SerialCodec,
     period: Duration,
     sink: &Sink,
 ) -> Option<(CloseReason, FrameCounts)> {
-    let mut buf = BytesMut::with_capacity(READ_CHUNK);
+    let fd = port.as_raw_fd();
+    let mut buf = BytesMut::with_capacity(2 * TTY_BUFFER);
+    let mut chunk = [0u8; 2 * TTY_BUFFER];
     let reason = loop {
-        buf.reserve(READ_CHUNK);
-        let read = tokio::select! {
-            _ = sink.cancelled() => return None,
-            r = port.read_buf(&mut buf) => r,
-        };
+        // SAFETY: `port` owns the descriptor and outlives the loop.
+        let read = nix::unistd::read(unsafe { BorrowedFd::borrow_raw(fd) }, &mut chunk);
         let read_at = Instant::now();
         match read {
             Ok(0) => break CloseReason::EndOfFile,
-            Ok(_) => {}
-            Err(e) => break CloseReason::Read(e),
+            Ok(n) => buf.extend_from_slice(&chunk[..n]),
+            Err(nix::errno::Errno::EAGAIN) => tokio::select! {
+                _ = sink.cancelled() => return None,
+                r = readable(fd) => match r {
+                    Ok(()) => continue,
+                    Err(e) => break CloseReason::Read(e),
+                },
+            },
+            Err(nix::errno::Errno::EINTR) => continue,
+            Err(e) => break CloseReason::Read(e.into()),
         }
         if !send(&mut codec, &mut buf, sink).await {
             return None;
@@ -115,7 +136,7 @@ mod tests {
     fn the_read_period_follows_the_baud_rate() {
         assert_eq!(read_period(921_600), MAX_READ_PERIOD);
         let fast = read_period(4_147_200);
-        assert!(fast > Duration::from_millis(4) && fast < Duration::from_millis(5));
+        assert!(fast > Duration::from_millis(7) && fast < Duration::from_millis(8));
         assert_eq!(read_period(u32::MAX), MIN_READ_PERIOD);
         assert_eq!(read_period(0), MAX_READ_PERIOD);
     }

@@ -1,0 +1,322 @@
+//! What the daemon costs the machine it runs on, beside its yardstick `cat`: both read the
+//! same paced KVH stream from a pty of their own, in one run, measured from /proc
+//! (docs/BENCHMARKS.md, "The daemon's cost").
+//!
+//!     cargo bench --bench daemon_cost                              # 60 s
+//!     GYROLAT_BENCH_SECONDS=600 cargo bench --bench daemon_cost    # the 10-minute run
+//!
+//! The stream: KVH 1750 Format A at 5000 Hz, written every millisecond in chunks of 5 frames
+//! (180 bytes), as a fast UART delivers it, to two ptys at once. `gyrolatd` reads one (serial
+//! source, 4147200 baud, `window_s = 600`) with 64 subscribers connected, each reading every
+//! report; `cat` reads the other into /dev/null. After a warm-up of 5 s, the CPU time of each
+//! (`/proc/PID/task/*/schedstat`, ns), its context switches (`voluntary_ctxt_switches` +
+//! `nonvoluntary_ctxt_switches` of every thread) and its resident memory are taken over the
+//! rest of the run. At the end, `frames.good` must equal the frames written.
+
+use nix::sys::termios;
+use std::io::{BufRead, BufReader, Write};
+use std::os::fd::{AsRawFd, OwnedFd};
+use std::os::unix::net::UnixStream;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+const RATE_HZ: usize = 5000;
+/// Frames per millisecond chunk.
+const PER_CHUNK: usize = RATE_HZ / 1000;
+const SUBSCRIBERS: usize = 64;
+const WARM_UP: Duration = Duration::from_secs(5);
+
+/// A pty in raw mode: the master to write, the slave's path to read.
+fn pty() -> (std::fs::File, OwnedFd, String) {
+    let pty = nix::pty::openpty(None, None).unwrap();
+    for fd in [&pty.master, &pty.slave] {
+        nix::fcntl::fcntl(
+            fd,
+            nix::fcntl::FcntlArg::F_SETFD(nix::fcntl::FdFlag::FD_CLOEXEC),
+        )
+        .unwrap();
+    }
+    let mut t = termios::tcgetattr(&pty.slave).unwrap();
+    termios::cfmakeraw(&mut t);
+    termios::tcsetattr(&pty.slave, termios::SetArg::TCSANOW, &t).unwrap();
+    let name = std::fs::read_link(format!("/proc/self/fd/{}", pty.slave.as_raw_fd()))
+        .unwrap()
+        .to_string_lossy()
+        .into_owned();
+    (std::fs::File::from(pty.master), pty.slave, name)
+}
+
+/// CPU time (ns) and context switches of every thread of `pid`.
+fn usage(pid: u32) -> (u64, u64) {
+    let (mut cpu, mut switches) = (0, 0);
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return (0, 0);
+    };
+    for task in tasks.flatten() {
+        let dir = task.path();
+        if let Ok(s) = std::fs::read_to_string(dir.join("schedstat")) {
+            cpu += s
+                .split_whitespace()
+                .next()
+                .and_then(|x| x.parse::<u64>().ok())
+                .unwrap_or(0);
+        }
+        if let Ok(s) = std::fs::read_to_string(dir.join("status")) {
+            for l in s.lines() {
+                if let Some(v) = l
+                    .strip_prefix("voluntary_ctxt_switches:")
+                    .or_else(|| l.strip_prefix("nonvoluntary_ctxt_switches:"))
+                {
+                    switches += v.trim().parse::<u64>().unwrap_or(0);
+                }
+            }
+        }
+    }
+    (cpu, switches)
+}
+
+/// Resident memory, KiB, and its peak.
+fn rss_kib(pid: u32) -> (u64, u64) {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+    let field = |name: &str| {
+        s.lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+            .unwrap_or(0)
+    };
+    (field("VmRSS:"), field("VmHWM:"))
+}
+
+/// A child that is killed and reaped when dropped, on a panic too: a daemon left behind would
+/// hold on to its pty path, which the next pty may reuse.
+struct Killed(Child);
+
+impl Killed {
+    fn id(&self) -> u32 {
+        self.0.id()
+    }
+}
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+struct Measured {
+    cpu_share: f64,
+    switches_per_s: f64,
+    rss_kib: u64,
+    peak_kib: u64,
+}
+
+fn measure(pid: u32, from: (u64, u64), to: (u64, u64), seconds: f64) -> Measured {
+    let (rss_kib, peak_kib) = rss_kib(pid);
+    Measured {
+        cpu_share: (to.0 - from.0) as f64 * 1e-9 / seconds,
+        switches_per_s: (to.1 - from.1) as f64 / seconds,
+        rss_kib,
+        peak_kib,
+    }
+}
+
+/// The daemon's last report, asked for with a poll.
+fn poll(socket: &Path) -> serde_json::Value {
+    let s = UnixStream::connect(socket).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let mut w = s.try_clone().unwrap();
+    w.write_all(b"{\"cmd\":\"poll\"}\n").unwrap();
+    for line in BufReader::new(s).lines() {
+        let v: serde_json::Value = serde_json::from_str(&line.unwrap()).unwrap();
+        if v["class"] == "LATITUDE" {
+            return v;
+        }
+    }
+    panic!("no report");
+}
+
+fn main() {
+    // `cargo bench` passes `--bench`; a filter that is not ours skips this benchmark.
+    if std::env::args()
+        .skip(1)
+        .any(|a| !a.starts_with('-') && !"daemon_cost".contains(&a))
+    {
+        return;
+    }
+    let seconds: u64 = std::env::var("GYROLAT_BENCH_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(60);
+    let total = WARM_UP + Duration::from_secs(seconds);
+    let frames = total.as_millis() as usize * PER_CHUNK;
+    let settings = gyrolat::frame::kvh::KvhSettings {
+        rate_hz: RATE_HZ as f64,
+        ..Default::default()
+    };
+    // A tactical IMU (the KVH's own class), parked and tilted: the estimator does its usual work.
+    let sim = gyrolat::sim::Simulator::new(
+        gyrolat::sim::ImuSpec::grade(gyrolat::sim::Grade::Tactical),
+        gyrolat::sim::Scenario::still(50.45, 1.5, -2.0, 40.0),
+        RATE_HZ as f64,
+        1,
+    );
+    let mut stream = Vec::with_capacity(frames * gyrolat::frame::kvh::LEN_FORMAT_A);
+    for (i, s) in sim.take(frames).enumerate() {
+        gyrolat::frame::kvh::encode(
+            &s,
+            &settings,
+            gyrolat::frame::kvh::KvhFormat::A,
+            (i % 128) as u8,
+            &mut stream,
+        );
+    }
+
+    let dir = tempfile::tempdir().unwrap();
+    let (mut daemon_master, _daemon_slave, daemon_tty) = pty();
+    let (mut cat_master, _cat_slave, cat_tty) = pty();
+    let socket = dir.path().join("gyrolat.sock");
+    let config = dir.path().join("gyrolatd.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[source]\nkind = \"serial\"\ndevice = \"{daemon_tty}\"\nbaud = 4147200\n\
+             [source.kvh1750]\nrate_hz = {RATE_HZ}.0\n[averaging]\nwindow_s = 600.0\n\
+             [checks]\nstale_s = 5.0\n[publish]\nsocket = \"{}\"\nmax_clients = {}\n\
+             [log]\nsummary_s = 0.0\n",
+            socket.display(),
+            SUBSCRIBERS + 1
+        ),
+    )
+    .unwrap();
+    let log = dir.path().join("gyrolatd.log");
+    let gyrolatd = Killed(
+        Command::new(env!("CARGO_BIN_EXE_gyrolatd"))
+            .arg("--config")
+            .arg(&config)
+            .env("RUST_LOG", "warn")
+            .env_remove("NOTIFY_SOCKET")
+            .env_remove("LISTEN_FDS")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap())
+            .spawn()
+            .unwrap(),
+    );
+    let cat = Killed(
+        Command::new("cat")
+            .arg(&cat_tty)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while UnixStream::connect(&socket).is_err() {
+        assert!(Instant::now() < deadline, "gyrolatd did not listen");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // 64 subscribers, each reading every line.
+    let stop = Arc::new(AtomicBool::new(false));
+    let lines = Arc::new(AtomicU64::new(0));
+    let subscribers: Vec<_> = (0..SUBSCRIBERS)
+        .map(|_| {
+            let s = UnixStream::connect(&socket).unwrap();
+            s.set_read_timeout(Some(Duration::from_millis(500)))
+                .unwrap();
+            let (stop, lines) = (stop.clone(), lines.clone());
+            std::thread::spawn(move || {
+                let mut r = BufReader::new(s);
+                let mut line = String::new();
+                while !stop.load(Ordering::Relaxed) {
+                    line.clear();
+                    match r.read_line(&mut line) {
+                        Ok(0) => break,
+                        Ok(_) => {
+                            lines.fetch_add(1, Ordering::Relaxed);
+                        }
+                        Err(_) => {}
+                    }
+                }
+            })
+        })
+        .collect();
+
+    // The writer: every millisecond, the same chunk to both ptys.
+    let chunk_len = PER_CHUNK * gyrolat::frame::kvh::LEN_FORMAT_A;
+    let start = Instant::now();
+    let (mut before, mut began) = (None, start);
+    let mut late = Duration::ZERO;
+    for (k, chunk) in stream.chunks(chunk_len).enumerate() {
+        let due = start + Duration::from_millis(k as u64);
+        let now = Instant::now();
+        if due > now {
+            std::thread::sleep(due - now);
+        } else {
+            late = late.max(now - due);
+        }
+        daemon_master.write_all(chunk).unwrap();
+        cat_master.write_all(chunk).unwrap();
+        if before.is_none() && start.elapsed() >= WARM_UP {
+            began = Instant::now();
+            before = Some((usage(gyrolatd.id()), usage(cat.id())));
+        }
+    }
+    let after = (usage(gyrolatd.id()), usage(cat.id()));
+    let measured_s = began.elapsed().as_secs_f64();
+    let (d0, c0) = before.expect("the run outlasts its warm-up");
+    let d = measure(gyrolatd.id(), d0, after.0, measured_s);
+    let c = measure(cat.id(), c0, after.1, measured_s);
+
+    // Let the daemon read the tail, then ask for its counts.
+    std::thread::sleep(Duration::from_millis(500));
+    let report = poll(&socket);
+    stop.store(true, Ordering::Relaxed);
+    drop((gyrolatd, cat));
+    for s in subscribers {
+        let _ = s.join();
+    }
+
+    let good = report["frames"]["good"].as_u64().unwrap_or(0);
+    println!(
+        "daemon cost: KVH Format A at {RATE_HZ} Hz in 1 ms chunks of {chunk_len} bytes, \
+         {SUBSCRIBERS} subscribers, window_s 600; {measured_s:.0} s measured after {:.0} s of \
+         warm-up (the writer was at most {:.1} ms late)",
+        WARM_UP.as_secs_f64(),
+        late.as_secs_f64() * 1e3
+    );
+    println!(
+        "  {:10} {:>14} {:>18} {:>10} {:>10}",
+        "", "CPU % of a core", "context switches/s", "RSS MiB", "peak MiB"
+    );
+    for (name, m) in [("gyrolatd", &d), ("cat", &c)] {
+        println!(
+            "  {name:10} {:>14.2} {:>18.0} {:>10.1} {:>10.1}",
+            m.cpu_share * 100.0,
+            m.switches_per_s,
+            m.rss_kib as f64 / 1024.0,
+            m.peak_kib as f64 / 1024.0
+        );
+    }
+    println!(
+        "  gyrolatd / cat: CPU {:.2}×, context switches {:.2}×",
+        d.cpu_share / c.cpu_share,
+        d.switches_per_s / c.switches_per_s
+    );
+    println!(
+        "  frames written {frames}, good {good}, bad {}, dropped {}; {} report lines read by \
+         the subscribers; status {}",
+        report["frames"]["bad"],
+        report["frames"]["dropped"],
+        lines.load(Ordering::Relaxed),
+        report["status"]
+    );
+    if good != frames as u64 {
+        println!("  FRAMES LOST: {} of {frames}", frames as u64 - good);
+        println!("{}", std::fs::read_to_string(&log).unwrap_or_default());
+        std::process::exit(1);
+    }
+}
