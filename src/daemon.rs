@@ -6,7 +6,7 @@
 //! client commands. Everything it waits on is in one `select!`, so the watchdog it feeds proves
 //! the loop itself is alive.
 
-use crate::config::{Config, SourceConfig};
+use crate::config::Config;
 use crate::estimator::{Estimate, Fault, Status};
 use crate::notify::Notifier;
 use crate::pipeline::Pipeline;
@@ -348,7 +348,7 @@ impl Core {
                     tracing::info!("calibration or averaging settings changed: averaging restarts");
                     self.pipeline.reconfigure(new.calibration, new.estimator);
                 }
-                if source_changed(&old.source, &new.source) || old.raw.source != new.raw.source {
+                if old.source != new.source {
                     tracing::info!("source settings changed: reopening the source");
                     self.pipeline.close_session();
                     self.pipeline.reset();
@@ -369,20 +369,6 @@ fn interval_after(period: Option<Duration>) -> tokio::time::Interval {
     let mut i = tokio::time::interval_at(Instant::now() + period, period);
     i.set_missed_tick_behavior(MissedTickBehavior::Delay);
     i
-}
-
-/// Whether a reload must restart the source: the raw settings are compared by the caller; this
-/// catches a DBC whose text changed under the same path.
-fn source_changed(old: &SourceConfig, new: &SourceConfig) -> bool {
-    let dbc = |s: &SourceConfig| match s {
-        SourceConfig::Can { can, .. } => Some(can.dbc_text.clone()),
-        SourceConfig::Replay {
-            input: crate::config::ReplayInput::Candump(can),
-            ..
-        } => Some(can.dbc_text.clone()),
-        _ => None,
-    };
-    dbc(old) != dbc(new)
 }
 
 /// A readable one-line summary of a snapshot.

@@ -25,12 +25,8 @@ pub struct ReplayArgs {
 
 /// Runs the pipeline over a capture and returns the final report.
 pub fn replay(config: &Config, file: &std::path::Path) -> Result<Latitude, String> {
-    let input = config
-        .capture
-        .as_ref()
-        .ok_or("the config's protocol cannot read a capture (candump needs source.dbc)")?;
-    let mut reader =
-        ReplayReader::open(file, input).map_err(|e| format!("{}: {e}", file.display()))?;
+    let mut reader = ReplayReader::open(file, &config.capture())
+        .map_err(|e| format!("{}: {e}", file.display()))?;
     let mut pipeline = Pipeline::new(config.calibration, config.estimator);
     pipeline.feed(reader.by_ref());
     pipeline.set_counts(reader.counts());

@@ -1,7 +1,8 @@
 //! `gyrolat simulate`: a synthetic IMU stream in any protocol, to a file, a serial device or pty,
 //! or stdout, at a given speed.
 
-use crate::config::Config;
+use crate::config::{Config, ReplayInput};
+use crate::frame::SerialProtocol;
 use crate::frame::candump;
 use crate::frame::dbc::DbcMapping;
 use crate::frame::kvh::{self, KvhFormat, KvhSettings};
@@ -84,7 +85,9 @@ pub struct SimulateArgs {
     /// The DBC for candump output.
     #[arg(long)]
     pub dbc: Option<PathBuf>,
-    /// Take the protocol settings (and DBC, signals) from a gyrolatd config.
+    /// Take the protocol settings from a gyrolatd config: those of the protocol it reads
+    /// captures in (its `protocol`; candump with its DBC and signals for a CAN source). Another
+    /// --protocol has its defaults.
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Simulated seconds.
@@ -187,10 +190,8 @@ fn encoder(args: &SimulateArgs) -> Result<(Encoder, f64), String> {
         Some(p) => Some(Config::load(p).map_err(|e| e.to_string())?),
         None => None,
     };
-    let raw = config
-        .as_ref()
-        .map(|c| c.raw.source.clone())
-        .unwrap_or_default();
+    // The config's settings serve the protocol it speaks; any other protocol has its defaults.
+    let capture = config.as_ref().map(Config::capture);
     let rate = args.rate.unwrap_or(crate::config::DEFAULT_SIM_RATE_HZ);
     if !(rate.is_finite() && rate > 0.0) {
         return Err(format!("--rate {rate}: must be positive"));
@@ -204,7 +205,10 @@ fn encoder(args: &SimulateArgs) -> Result<(Encoder, f64), String> {
             };
             let settings = KvhSettings {
                 rate_hz: rate,
-                ..raw.kvh1750
+                ..match capture {
+                    Some(ReplayInput::Serial(SerialProtocol::Kvh1750(k))) => k,
+                    _ => KvhSettings::default(),
+                }
             };
             (Encoder::Kvh(settings, format), rate)
         }
@@ -217,25 +221,36 @@ fn encoder(args: &SimulateArgs) -> Result<(Encoder, f64), String> {
             }
             let settings = Stim300Settings {
                 rate_hz: rate,
-                ..raw.stim300
+                ..match capture {
+                    Some(ReplayInput::Serial(SerialProtocol::Stim300(st))) => st,
+                    _ => Stim300Settings::default(),
+                }
             };
             // The counter counts the internal 2000 samples/s (protocols.md).
             let step = (2000.0 / rate).round().clamp(1.0, 255.0) as u8;
             (Encoder::Stim(settings, args.stim_id, args.crlf, step), rate)
         }
-        OutProtocol::Text => (Encoder::Text(raw.text, args.checksum), rate),
+        OutProtocol::Text => {
+            let settings = match capture {
+                Some(ReplayInput::Serial(SerialProtocol::Text(t))) => t,
+                _ => TextSettings::default(),
+            };
+            (Encoder::Text(settings, args.checksum), rate)
+        }
         OutProtocol::Candump => {
-            let (text, signals) = match (&args.dbc, &config) {
-                (Some(p), _) => (
+            let can = match capture {
+                Some(ReplayInput::Candump(can)) => Some(can),
+                _ => None,
+            };
+            let (text, signals) = match (&args.dbc, can) {
+                (Some(p), can) => (
                     std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?,
-                    raw.can_signals.clone().unwrap_or_default(),
+                    can.map(|c| c.signals).unwrap_or_default(),
                 ),
-                (None, Some(c)) => match c.capture.as_ref() {
-                    Some(crate::config::ReplayInput::Candump(can)) => {
-                        (can.dbc_text.clone(), can.signals.clone())
-                    }
-                    _ => return Err("the config has no DBC: give --dbc".into()),
-                },
+                (None, Some(can)) => (can.dbc_text, can.signals),
+                (None, None) if config.is_some() => {
+                    return Err("the config reads no candump: give --dbc".into());
+                }
                 (None, None) => return Err("candump output needs --dbc (or --config)".into()),
             };
             let map = DbcMapping::new(&text, &signals, args.rate).map_err(|e| e.to_string())?;

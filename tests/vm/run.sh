@@ -237,9 +237,10 @@ s4_host() {
   [[ -s $log && -s $vm_report ]] || { echo "FAIL: no candump log or daemon report came back"; return; }
   local cfg=$run/host/replay.toml
   cp "$repo/config/imu.dbc" "$run/host/imu.dbc"
-  # The VM's config as a replay of the recorded log: the kind, protocol and file differ.
+  # The VM's config as a replay of the recorded log: the kind, protocol and file differ, and
+  # `interface` goes (a key of kind = "can" only is an error in a replay).
   sed -e 's/^kind = "can"/kind = "replay"\nprotocol = "candump"\nfile = "s4.candump.log"/' \
-    "$payload/can.toml" >"$cfg"
+    -e '/^interface = /d' "$payload/can.toml" >"$cfg"
   cp "$log" "$run/host/s4.candump.log"
   local replay
   if ! replay=$("$bindir/gyrolat" replay --config "$cfg" --json 2>"$run/host/replay.err"); then

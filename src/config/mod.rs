@@ -1,0 +1,384 @@
+//! The daemon's config (interface §2): TOML parsed into a raw struct (`raw.rs`: the file as
+//! written, `deny_unknown_fields` everywhere), then converted into a validated [`Config`] whose
+//! errors name the file, the dotted key and, where known, the line and column.
+//!
+//! `[source]` is one flat table in the file, read as one source per kind (`source.rs`): a key
+//! of another kind is an error naming the key and the kinds. The effective config that
+//! `gyrolatd --check-config` prints is rendered once, at validation, from the validated source
+//! and the other tables as read.
+//!
+//! Relative paths in the file (`dbc`, `file`) are taken relative to the config file's folder.
+
+mod check;
+mod raw;
+mod source;
+#[cfg(test)]
+mod tests;
+
+pub use raw::{
+    DEFAULT_INTERVAL_S, DEFAULT_LOG_LEVEL, DEFAULT_MAX_CLIENTS, DEFAULT_SOCKET,
+    DEFAULT_SOCKET_MODE, DEFAULT_STALE_S, DEFAULT_SUMMARY_S, Protocol, SourceKind,
+};
+pub use source::{
+    CanSpec, DEFAULT_BAUD, DEFAULT_PROTOCOL, DEFAULT_SIM_ATTITUDE_DEG, DEFAULT_SIM_GRADE,
+    DEFAULT_SIM_LATITUDE_DEG, DEFAULT_SIM_RATE_HZ, DEFAULT_SIM_SEED, DEFAULT_SPEED,
+    MAX_SIM_RATE_HZ, ReplayInput, SimulatorConfig, SourceConfig,
+};
+
+use crate::calibration::Calibration;
+use crate::estimator::{self, EstimatorConfig};
+use crate::physics;
+use check::{Invalid, finite, invalid, non_negative, positive};
+use raw::RawConfig;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// Where `gyrolatd` looks without `--config`.
+pub const DEFAULT_CONFIG_PATH: &str = "/etc/gyrolat/gyrolatd.toml";
+
+/// A validated `[publish]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PublishConfig {
+    /// Socket path.
+    pub socket: PathBuf,
+    /// Socket file permissions.
+    pub socket_mode: u32,
+    /// Time between reports.
+    pub interval: Duration,
+    /// Most clients at once.
+    pub max_clients: usize,
+}
+
+/// The validated config.
+#[derive(Clone, Debug)]
+pub struct Config {
+    /// The file it came from.
+    pub path: PathBuf,
+    /// Where samples come from.
+    pub source: SourceConfig,
+    /// Applied after decoding.
+    pub calibration: Calibration,
+    /// The estimator's settings.
+    pub estimator: EstimatorConfig,
+    /// The socket.
+    pub publish: PublishConfig,
+    /// No valid frame for this long: `no_data`, `stale`.
+    pub stale: Duration,
+    /// The `tracing` filter (`[log] level`; `RUST_LOG` overrides it).
+    pub log_level: String,
+    /// Time between summary log lines; `None` for none.
+    pub summary: Option<Duration>,
+    /// The effective config as TOML, rendered at validation ([`Config::effective_toml`]).
+    effective: String,
+}
+
+/// An invalid config: the file, the dotted key, the position where known, and why.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{}", self.render())]
+pub struct ConfigError {
+    /// The config file.
+    pub file: PathBuf,
+    /// The dotted key, e.g. `averaging.block_s`.
+    pub key: Option<String>,
+    /// Line and column, 1-based.
+    pub position: Option<(usize, usize)>,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl ConfigError {
+    fn render(&self) -> String {
+        let mut s = self.file.display().to_string();
+        if let Some((line, col)) = self.position {
+            s += &format!(":{line}:{col}");
+        }
+        s += ": ";
+        if let Some(key) = &self.key {
+            s += key;
+            s += ": ";
+        }
+        s + &self.message
+    }
+}
+
+impl Config {
+    /// Reads and validates a config file.
+    pub fn load(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            file: path.to_path_buf(),
+            key: None,
+            position: None,
+            message: format!("cannot read the config: {e}"),
+        })?;
+        Config::parse(&text, path)
+    }
+
+    /// Validates config text; `path` names it in errors and anchors relative paths.
+    pub fn parse(text: &str, path: &Path) -> Result<Config, ConfigError> {
+        let error = |key: Option<String>, position, message: String| ConfigError {
+            file: path.to_path_buf(),
+            key,
+            position,
+            message,
+        };
+        let de = toml::Deserializer::parse(text).map_err(|e| {
+            error(
+                None,
+                e.span().map(|s| line_col(text, s.start)),
+                e.message().to_owned(),
+            )
+        })?;
+        let raw: RawConfig = serde_path_to_error::deserialize(de).map_err(|e| {
+            let mut key = e.path().to_string();
+            let inner = e.inner();
+            let message = inner.message().to_owned();
+            // For an unknown key the path may stop at its table; name the key itself.
+            if let Some(name) = message
+                .strip_prefix("unknown field `")
+                .and_then(|rest| rest.split('`').next())
+                && key.rsplit('.').next() != Some(name)
+            {
+                key = if key == "." || key.is_empty() {
+                    name.to_owned()
+                } else {
+                    format!("{key}.{name}")
+                };
+            }
+            let position = inner
+                .span()
+                .map(|s| line_col(text, s.start))
+                .or_else(|| locate(text, &key));
+            error(Some(key).filter(|k| k != "."), position, message)
+        })?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        validate(raw, path, base).map_err(|i| {
+            let position = locate(text, &i.key);
+            error(Some(i.key), position, i.message)
+        })
+    }
+
+    /// The effective config as TOML: every default filled in, paths resolved, and of
+    /// `[source]` only what this source reads (its kind's keys and its protocol's section), so
+    /// that it validates again to the same config.
+    pub fn effective_toml(&self) -> &str {
+        &self.effective
+    }
+
+    /// How a capture of this config is read (`gyrolat replay`, `gyrolat simulate --config`):
+    /// its serial protocol, or candump with its DBC ([`SourceConfig::capture`]).
+    pub fn capture(&self) -> ReplayInput {
+        self.source.capture()
+    }
+}
+
+fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid> {
+    let source = SourceConfig::validate(&raw.source, raw.checks.height_m, base)?;
+
+    let c = &raw.calibration;
+    for (key, v) in [
+        ("calibration.gyro_bias_deg_h", c.gyro_bias_deg_h),
+        ("calibration.accel_bias_m_s2", c.accel_bias_m_s2),
+    ] {
+        if !v.iter().all(|x| x.is_finite()) {
+            return Err(invalid(key, "must be three finite numbers"));
+        }
+    }
+    for (key, m) in [
+        ("calibration.gyro_matrix", c.gyro_matrix),
+        ("calibration.accel_matrix", c.accel_matrix),
+    ] {
+        let mat = nalgebra::Matrix3::from_fn(|i, j| m[i][j]);
+        if !mat.iter().all(|x| x.is_finite()) || mat.determinant().abs() < 1e-6 {
+            return Err(invalid(
+                key,
+                "must be an invertible 3×3 matrix of finite numbers (rows)",
+            ));
+        }
+    }
+    let calibration = Calibration::from_config(
+        c.gyro_bias_deg_h,
+        c.gyro_matrix,
+        c.accel_bias_m_s2,
+        c.accel_matrix,
+    );
+
+    let a = &raw.averaging;
+    positive("averaging.block_s", a.block_s)?;
+    non_negative("averaging.window_s", a.window_s)?;
+    non_negative("averaging.min_duration_s", a.min_duration_s)?;
+    let min_window = estimator::MIN_BLOCKS as f64 * a.block_s;
+    if a.window_s > 0.0 && a.window_s < min_window {
+        return Err(invalid(
+            "averaging.window_s",
+            format!(
+                "must be 0 (since the last reset) or at least {} × block_s = {min_window} s",
+                estimator::MIN_BLOCKS
+            ),
+        ));
+    }
+    if a.window_s > 0.0 && a.min_duration_s > a.window_s {
+        return Err(invalid(
+            "averaging.min_duration_s",
+            format!(
+                "{} s is longer than the window ({} s): it could never be met",
+                a.min_duration_s, a.window_s
+            ),
+        ));
+    }
+    positive(
+        "convergence.target_sigma_deg",
+        raw.convergence.target_sigma_deg,
+    )?;
+    let se = &raw.sensor;
+    non_negative("sensor.gyro_arw_deg_rt_h", se.gyro_arw_deg_rt_h)?;
+    non_negative(
+        "sensor.gyro_bias_instability_deg_h",
+        se.gyro_bias_instability_deg_h,
+    )?;
+    non_negative("sensor.accel_vrw_m_s_rt_h", se.accel_vrw_m_s_rt_h)?;
+    non_negative(
+        "sensor.accel_bias_instability_m_s2",
+        se.accel_bias_instability_m_s2,
+    )?;
+    let ch = &raw.checks;
+    positive(
+        "checks.earth_rate_tolerance_deg_h",
+        ch.earth_rate_tolerance_deg_h,
+    )?;
+    positive("checks.gravity_tolerance_m_s2", ch.gravity_tolerance_m_s2)?;
+    finite("checks.height_m", ch.height_m)?;
+    non_negative("checks.settle_s", ch.settle_s)?;
+    positive("checks.motion_deg", ch.motion_deg)?;
+    positive("checks.motion_m_s2", ch.motion_m_s2)?;
+    positive("checks.stale_s", ch.stale_s)?;
+    let estimator = EstimatorConfig {
+        window_s: a.window_s,
+        block_s: a.block_s,
+        min_duration_s: a.min_duration_s,
+        target_sigma: raw.convergence.target_sigma_deg.to_radians(),
+        gyro_arw: physics::arw_deg_rt_h_to_rad_rt_s(se.gyro_arw_deg_rt_h),
+        gyro_bias_instability: physics::deg_h_to_rad_s(se.gyro_bias_instability_deg_h),
+        accel_vrw: physics::vrw_m_s_rt_h_to_m_s_rt_s(se.accel_vrw_m_s_rt_h),
+        accel_bias_instability: se.accel_bias_instability_m_s2,
+        earth_rate_tolerance: physics::deg_h_to_rad_s(ch.earth_rate_tolerance_deg_h),
+        gravity_tolerance: ch.gravity_tolerance_m_s2,
+        height_m: ch.height_m,
+        settle_s: ch.settle_s,
+        motion_angle: ch.motion_deg.to_radians(),
+        motion_accel: ch.motion_m_s2,
+    };
+
+    let p = &raw.publish;
+    if p.socket.as_os_str().is_empty() {
+        return Err(invalid("publish.socket", "must be a path"));
+    }
+    // sockaddr_un holds 108 bytes with the terminating NUL.
+    if p.socket.as_os_str().len() > 107 {
+        return Err(invalid(
+            "publish.socket",
+            "longer than the 107 bytes a Unix socket path may have",
+        ));
+    }
+    let socket_mode = u32::from_str_radix(&p.socket_mode, 8)
+        .ok()
+        .filter(|m| *m <= 0o777 && !p.socket_mode.is_empty())
+        .ok_or_else(|| {
+            invalid(
+                "publish.socket_mode",
+                format!("{:?} is not an octal mode like \"0660\"", p.socket_mode),
+            )
+        })?;
+    if socket_mode & 0o600 != 0o600 {
+        return Err(invalid(
+            "publish.socket_mode",
+            "the owner needs read and write (0600) to serve it",
+        ));
+    }
+    positive("publish.interval_s", p.interval_s)?;
+    if p.max_clients == 0 {
+        return Err(invalid("publish.max_clients", "must be at least 1"));
+    }
+    if !is_log_filter(&raw.log.level) {
+        return Err(invalid(
+            "log.level",
+            format!(
+                "{:?} is not a level (error, warn, info, debug, trace) or filter",
+                raw.log.level
+            ),
+        ));
+    }
+    non_negative("log.summary_s", raw.log.summary_s)?;
+    let log_level = raw.log.level.clone();
+    let summary = (raw.log.summary_s > 0.0).then(|| Duration::from_secs_f64(raw.log.summary_s));
+    let publish = PublishConfig {
+        socket: p.socket.clone(),
+        socket_mode,
+        interval: Duration::from_secs_f64(p.interval_s),
+        max_clients: p.max_clients,
+    };
+    let stale = Duration::from_secs_f64(ch.stale_s);
+    // The file's own values (no unit conversions, so no float noise), with the source rebuilt
+    // from its validated form.
+    let effective = toml::to_string(&RawConfig {
+        source: source.to_raw(),
+        ..raw
+    })
+    .unwrap_or_else(|e| format!("# cannot print the config: {e}\n"));
+    Ok(Config {
+        path: path.to_path_buf(),
+        source,
+        calibration,
+        estimator,
+        publish,
+        stale,
+        log_level,
+        summary,
+        effective,
+    })
+}
+
+/// A level (`info`) or a list of `target=level` directives (`info,gyrolat=debug`). Stricter
+/// than `EnvFilter`, which takes any word as a target name and so accepts typos.
+fn is_log_filter(s: &str) -> bool {
+    const LEVELS: [&str; 6] = ["off", "error", "warn", "info", "debug", "trace"];
+    let level = |l: &str| LEVELS.contains(&l.to_ascii_lowercase().as_str());
+    !s.is_empty()
+        && s.split(',').all(|d| match d.trim().split_once('=') {
+            None => level(d.trim()),
+            Some((target, l)) => {
+                !target.is_empty()
+                    && target
+                        .chars()
+                        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == ':')
+                    && level(l)
+            }
+        })
+        && tracing_subscriber::EnvFilter::try_new(s).is_ok()
+}
+
+/// 1-based line and column of a byte offset.
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, col)
+}
+
+/// Where a dotted key is written in the file: the key itself, or the nearest table above it
+/// that is written (for a missing key).
+fn locate(text: &str, dotted: &str) -> Option<(usize, usize)> {
+    let root = toml::de::DeTable::parse(text).ok()?;
+    let mut table = root.get_ref();
+    let mut found = None;
+    for part in dotted.split('.') {
+        let Some((k, v)) = table.iter().find(|(k, _)| k.get_ref().as_ref() == part) else {
+            break;
+        };
+        found = Some(k.span().start);
+        match v.get_ref() {
+            toml::de::DeValue::Table(t) => table = t,
+            _ => break,
+        }
+    }
+    found.map(|o| line_col(text, o))
+}

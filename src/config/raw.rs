@@ -1,0 +1,285 @@
+//! The file as written (interface §2): one struct per table, `deny_unknown_fields` everywhere,
+//! so serde rejects unknown keys with their position.
+//!
+//! `[source]` keeps every key an `Option`: which keys were written is what the per-kind check
+//! reads (`source.rs`), and the defaults of a source depend on its kind, so they are filled in
+//! there. The other tables fill their defaults here, from named constants.
+
+use crate::estimator;
+use crate::frame::dbc::CanSignals;
+use crate::frame::kvh::KvhSettings;
+use crate::frame::stim300::Stim300Settings;
+use crate::frame::text::TextSettings;
+use crate::sim::Grade;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// Default `[publish] socket`.
+pub const DEFAULT_SOCKET: &str = "/run/gyrolat/gyrolat.sock";
+/// Default `[publish] socket_mode`.
+pub const DEFAULT_SOCKET_MODE: &str = "0660";
+/// Default `[publish] interval_s`.
+pub const DEFAULT_INTERVAL_S: f64 = 1.0;
+/// Default `[publish] max_clients`.
+pub const DEFAULT_MAX_CLIENTS: usize = 64;
+/// Default `[log] level`.
+pub const DEFAULT_LOG_LEVEL: &str = "info";
+/// Default `[log] summary_s`: a one-line summary in the log this often.
+pub const DEFAULT_SUMMARY_S: f64 = 60.0;
+/// Default `[checks] stale_s`: no valid frame for this long is `no_data` with `stale`.
+pub const DEFAULT_STALE_S: f64 = 1.0;
+
+/// `[source] kind`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SourceKind {
+    /// A serial port.
+    Serial,
+    /// SocketCAN.
+    Can,
+    /// A recorded capture.
+    Replay,
+    /// The built-in IMU model.
+    Simulator,
+}
+
+impl SourceKind {
+    /// The name the file uses.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SourceKind::Serial => "serial",
+            SourceKind::Can => "can",
+            SourceKind::Replay => "replay",
+            SourceKind::Simulator => "simulator",
+        }
+    }
+}
+
+/// `[source] protocol`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Protocol {
+    /// KVH 1750 / 1775.
+    Kvh1750,
+    /// Sensonor STIM300.
+    Stim300,
+    /// Text lines.
+    Text,
+    /// A candump log (replays, and the simulator's captures), decoded with the DBC.
+    Candump,
+}
+
+impl Protocol {
+    /// The name the file uses.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Protocol::Kvh1750 => "kvh1750",
+            Protocol::Stim300 => "stim300",
+            Protocol::Text => "text",
+            Protocol::Candump => "candump",
+        }
+    }
+}
+
+/// The whole file. Serialised, it is also the printed effective config (with a `[source]`
+/// rebuilt from the validated source, so that it holds only what that source reads).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(super) struct RawConfig {
+    pub source: RawSource,
+    pub calibration: RawCalibration,
+    pub averaging: RawAveraging,
+    pub convergence: RawConvergence,
+    pub sensor: RawSensor,
+    pub checks: RawChecks,
+    pub publish: RawPublish,
+    pub log: RawLog,
+}
+
+/// `[source]`: the keys of every kind in one flat table, as the file has them; `None` where a
+/// key is not written. `source::KEYS` says which kind reads which.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(super) struct RawSource {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kind: Option<SourceKind>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub protocol: Option<Protocol>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub device: Option<PathBuf>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub baud: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub interface: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dbc: Option<PathBuf>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub file: Option<PathBuf>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub speed: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub latitude_deg: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub roll_deg: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pitch_deg: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub heading_deg: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub grade: Option<Grade>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rate_hz: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kvh1750: Option<KvhSettings>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stim300: Option<Stim300Settings>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub text: Option<TextSettings>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub can_signals: Option<CanSignals>,
+}
+
+const IDENTITY: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+
+/// `[calibration]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(super) struct RawCalibration {
+    pub gyro_bias_deg_h: [f64; 3],
+    pub gyro_matrix: [[f64; 3]; 3],
+    pub accel_bias_m_s2: [f64; 3],
+    pub accel_matrix: [[f64; 3]; 3],
+}
+
+impl Default for RawCalibration {
+    fn default() -> Self {
+        RawCalibration {
+            gyro_bias_deg_h: [0.0; 3],
+            gyro_matrix: IDENTITY,
+            accel_bias_m_s2: [0.0; 3],
+            accel_matrix: IDENTITY,
+        }
+    }
+}
+
+/// `[averaging]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(super) struct RawAveraging {
+    pub window_s: f64,
+    pub block_s: f64,
+    pub min_duration_s: f64,
+}
+
+impl Default for RawAveraging {
+    fn default() -> Self {
+        RawAveraging {
+            window_s: estimator::DEFAULT_WINDOW_S,
+            block_s: estimator::DEFAULT_BLOCK_S,
+            min_duration_s: estimator::DEFAULT_MIN_DURATION_S,
+        }
+    }
+}
+
+/// `[convergence]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(super) struct RawConvergence {
+    pub target_sigma_deg: f64,
+}
+
+impl Default for RawConvergence {
+    fn default() -> Self {
+        RawConvergence {
+            target_sigma_deg: estimator::DEFAULT_TARGET_SIGMA_DEG,
+        }
+    }
+}
+
+/// `[sensor]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(super) struct RawSensor {
+    pub gyro_arw_deg_rt_h: f64,
+    pub gyro_bias_instability_deg_h: f64,
+    pub accel_vrw_m_s_rt_h: f64,
+    pub accel_bias_instability_m_s2: f64,
+}
+
+impl Default for RawSensor {
+    fn default() -> Self {
+        RawSensor {
+            gyro_arw_deg_rt_h: estimator::DEFAULT_GYRO_ARW_DEG_RT_H,
+            gyro_bias_instability_deg_h: estimator::DEFAULT_GYRO_BIAS_INSTABILITY_DEG_H,
+            accel_vrw_m_s_rt_h: estimator::DEFAULT_ACCEL_VRW_M_S_RT_H,
+            accel_bias_instability_m_s2: estimator::DEFAULT_ACCEL_BIAS_INSTABILITY_M_S2,
+        }
+    }
+}
+
+/// `[checks]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(super) struct RawChecks {
+    pub earth_rate_tolerance_deg_h: f64,
+    pub gravity_tolerance_m_s2: f64,
+    pub height_m: f64,
+    pub settle_s: f64,
+    pub motion_deg: f64,
+    pub motion_m_s2: f64,
+    pub stale_s: f64,
+}
+
+impl Default for RawChecks {
+    fn default() -> Self {
+        RawChecks {
+            earth_rate_tolerance_deg_h: estimator::DEFAULT_EARTH_RATE_TOLERANCE_DEG_H,
+            gravity_tolerance_m_s2: estimator::DEFAULT_GRAVITY_TOLERANCE_M_S2,
+            height_m: 0.0,
+            settle_s: estimator::DEFAULT_SETTLE_S,
+            motion_deg: estimator::DEFAULT_MOTION_DEG,
+            motion_m_s2: estimator::DEFAULT_MOTION_M_S2,
+            stale_s: DEFAULT_STALE_S,
+        }
+    }
+}
+
+/// `[publish]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(super) struct RawPublish {
+    pub socket: PathBuf,
+    pub socket_mode: String,
+    pub interval_s: f64,
+    pub max_clients: usize,
+}
+
+impl Default for RawPublish {
+    fn default() -> Self {
+        RawPublish {
+            socket: DEFAULT_SOCKET.into(),
+            socket_mode: DEFAULT_SOCKET_MODE.into(),
+            interval_s: DEFAULT_INTERVAL_S,
+            max_clients: DEFAULT_MAX_CLIENTS,
+        }
+    }
+}
+
+/// `[log]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(super) struct RawLog {
+    pub level: String,
+    pub summary_s: f64,
+}
+
+impl Default for RawLog {
+    fn default() -> Self {
+        RawLog {
+            level: DEFAULT_LOG_LEVEL.into(),
+            summary_s: DEFAULT_SUMMARY_S,
+        }
+    }
+}

@@ -1,0 +1,230 @@
+//! Unit tests of the config: the per-kind `[source]`, captures, and the effective config.
+
+use super::raw::RawSource;
+use super::source::KEYS;
+use super::*;
+use crate::frame::SerialProtocol;
+use crate::frame::dbc::CanSignals;
+use crate::frame::kvh::KvhSettings;
+use std::path::Path;
+
+/// The repository's example DBC, absolute.
+fn imu_dbc() -> String {
+    concat!(env!("CARGO_MANIFEST_DIR"), "/config/imu.dbc").to_owned()
+}
+
+fn parse(text: &str) -> Result<Config, ConfigError> {
+    Config::parse(text, Path::new("/nonexistent/test.toml"))
+}
+
+/// The one-line error of an invalid config.
+fn error(text: &str) -> String {
+    match parse(text) {
+        Ok(_) => panic!("valid, but should not be:\n{text}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+/// A config of each kind, with every key its kind reads written.
+fn one_of_each_kind() -> Vec<String> {
+    let dbc = imu_dbc();
+    // Any file that opens will do as a capture: validation only opens it.
+    let capture = concat!(env!("CARGO_MANIFEST_DIR"), "/Cargo.toml");
+    vec![
+        "[source]\nkind = \"serial\"\ndevice = \"/dev/ttyUSB0\"\nbaud = 115200\nprotocol = \"stim300\"\n"
+            .to_owned(),
+        format!(
+            "[source]\nkind = \"can\"\ninterface = \"vcan0\"\ndbc = \"{dbc}\"\nrate_hz = 200.0\n\
+             [source.can_signals]\n"
+        ),
+        format!(
+            "[source]\nkind = \"replay\"\nfile = \"{capture}\"\nspeed = 0.0\nprotocol = \"text\"\n"
+        ),
+        format!(
+            "[source]\nkind = \"replay\"\nfile = \"{capture}\"\nprotocol = \"candump\"\n\
+             dbc = \"{dbc}\"\n[source.can_signals]\n"
+        ),
+        "[source]\nkind = \"simulator\"\nlatitude_deg = -33.9\nroll_deg = 0.1\npitch_deg = -2.3\n\
+         heading_deg = 359.9\ngrade = \"mems\"\nrate_hz = 250.0\nspeed = 0.0\nseed = 7\n"
+            .to_owned(),
+        format!(
+            "[source]\nkind = \"simulator\"\nprotocol = \"candump\"\ndbc = \"{dbc}\"\n\
+             [source.can_signals]\n"
+        ),
+    ]
+}
+
+#[test]
+fn every_source_key_says_who_reads_it() {
+    let every = RawSource {
+        kind: Some(SourceKind::Serial),
+        protocol: Some(Protocol::Text),
+        device: Some("d".into()),
+        baud: Some(1),
+        interface: Some("i".into()),
+        dbc: Some("x.dbc".into()),
+        file: Some("f".into()),
+        speed: Some(1.0),
+        latitude_deg: Some(1.0),
+        roll_deg: Some(1.0),
+        pitch_deg: Some(1.0),
+        heading_deg: Some(1.0),
+        grade: Some(crate::sim::Grade::Mems),
+        rate_hz: Some(1.0),
+        seed: Some(1),
+        kvh1750: Some(Default::default()),
+        stim300: Some(Default::default()),
+        text: Some(Default::default()),
+        can_signals: Some(Default::default()),
+    };
+    let written = toml::Table::try_from(&every).unwrap();
+    let mut fields: Vec<&str> = written.keys().map(String::as_str).collect();
+    let mut keys: Vec<&str> = KEYS.iter().map(|(k, _)| *k).collect();
+    fields.sort();
+    keys.sort();
+    assert_eq!(fields, keys);
+}
+
+#[test]
+fn a_key_of_another_kind_names_the_key_and_both_kinds() {
+    let dbc = imu_dbc();
+    for (text, expected) in [
+        (
+            "[source]\nkind = \"simulator\"\ndevice = \"/dev/ttyUSB0\"\n".to_owned(),
+            "test.toml:3:1: source.device: a key of kind = \"serial\", but this source is kind = \"simulator\"",
+        ),
+        (
+            "[source]\nkind = \"serial\"\ndevice = \"/dev/ttyUSB0\"\nseed = 3\n".to_owned(),
+            "test.toml:4:1: source.seed: a key of kind = \"simulator\", but this source is kind = \"serial\"",
+        ),
+        (
+            format!(
+                "[source]\nkind = \"can\"\ninterface = \"can0\"\ndbc = \"{dbc}\"\nprotocol = \"text\"\n\
+                 [source.can_signals]\n"
+            ),
+            "test.toml:5:1: source.protocol: a key of kind = \"serial\", \"replay\" or \"simulator\", \
+             but this source is kind = \"can\"",
+        ),
+        (
+            "[source]\nkind = \"simulator\"\nrate_hz = 100.0\ndbc = \"x.dbc\"\n".to_owned(),
+            "test.toml:4:1: source.dbc: a key of kind = \"can\", or of protocol = \"candump\", \
+             but this source is kind = \"simulator\" with protocol = \"kvh1750\"",
+        ),
+        (
+            "[source]\nkind = \"serial\"\ndevice = \"/dev/ttyUSB0\"\nrate_hz = 100.0\n".to_owned(),
+            "test.toml:4:1: source.rate_hz: a key of kind = \"can\" or \"simulator\", or of protocol = \
+             \"candump\", but this source is kind = \"serial\" with protocol = \"kvh1750\"",
+        ),
+        // An inline table is read the same way; the position is the key's.
+        (
+            "source = { kind = \"replay\", file = \"c.bin\", baud = 9600 }\n".to_owned(),
+            "test.toml:1:45: source.baud: a key of kind = \"serial\", but this source is kind = \"replay\"",
+        ),
+    ] {
+        let e = error(&text);
+        assert!(e.ends_with(expected), "{e}\nexpected …{expected}");
+    }
+}
+
+#[test]
+fn kind_missing_comes_before_the_keys_it_would_judge() {
+    let e = error("[source]\ndevice = \"/dev/ttyUSB0\"\nlatitude_deg = 1.0\n");
+    assert!(e.contains("source.kind: missing"), "{e}");
+}
+
+#[test]
+fn every_kind_reads_the_protocol_sections_and_ignores_unused_ones() {
+    // An unused section is not checked (a rate of 0 is invalid when used) nor printed.
+    let c = parse(
+        "[source]\nkind = \"serial\"\ndevice = \"/dev/ttyUSB0\"\n\
+         [source.stim300]\nrate_hz = 0.0\n[source.text]\n[source.can_signals]\n",
+    )
+    .unwrap();
+    let printed: toml::Table = toml::from_str(c.effective_toml()).unwrap();
+    let source = printed["source"].as_table().unwrap();
+    let mut keys: Vec<&str> = source.keys().map(String::as_str).collect();
+    keys.sort();
+    assert_eq!(keys, ["baud", "device", "kind", "kvh1750", "protocol"]);
+    // The section in use is checked, for the simulator's captures too.
+    let e = error(
+        "[source]\nkind = \"simulator\"\nprotocol = \"stim300\"\n[source.stim300]\nrate_hz = 0.0\n",
+    );
+    assert!(e.contains("source.stim300.rate_hz"), "{e}");
+}
+
+#[test]
+fn the_capture_follows_the_source() {
+    let c = parse("[source]\nkind = \"simulator\"\n").unwrap();
+    assert_eq!(
+        c.capture(),
+        ReplayInput::Serial(SerialProtocol::Kvh1750(KvhSettings::default()))
+    );
+    let c = parse(&format!(
+        "[source]\nkind = \"can\"\ninterface = \"can0\"\ndbc = \"{}\"\n[source.can_signals]\n",
+        imu_dbc()
+    ))
+    .unwrap();
+    match c.capture() {
+        ReplayInput::Candump(can) => {
+            assert_eq!(can.signals, CanSignals::default());
+            assert_eq!(can.dbc_path, Path::new(&imu_dbc()));
+        }
+        other => panic!("{other:?}"),
+    }
+    // A simulator whose captures are candump logs needs the DBC like any candump reader.
+    let e = error("[source]\nkind = \"simulator\"\nprotocol = \"candump\"\n");
+    assert!(e.contains("source.dbc: missing"), "{e}");
+}
+
+#[test]
+fn the_effective_config_validates_again_to_itself() {
+    for text in one_of_each_kind() {
+        let first = parse(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
+        let printed = first.effective_toml();
+        assert!(!printed.starts_with('#'), "{printed}");
+        let again = parse(printed).unwrap_or_else(|e| panic!("{e}\n{printed}"));
+        assert_eq!(again.effective_toml(), printed);
+        assert_eq!(again.source, first.source, "{printed}");
+        assert_eq!(again.calibration, first.calibration);
+        assert_eq!(again.estimator, first.estimator);
+        assert_eq!(again.publish, first.publish);
+    }
+}
+
+#[test]
+fn the_effective_config_has_the_files_numbers() {
+    let c = parse(
+        "[source]\nkind = \"simulator\"\nroll_deg = 0.1\n[sensor]\ngyro_arw_deg_rt_h = 0.012\n\
+         [convergence]\ntarget_sigma_deg = 0.3\n",
+    )
+    .unwrap();
+    let printed = c.effective_toml();
+    for line in [
+        "roll_deg = 0.1\n",
+        "gyro_arw_deg_rt_h = 0.012\n",
+        "target_sigma_deg = 0.3\n",
+        "rate_hz = 1000.0\n",
+        "latitude_deg = 50.45\n",
+    ] {
+        assert!(printed.contains(line), "{line:?} not in\n{printed}");
+    }
+}
+
+#[test]
+fn a_dbc_changed_under_the_same_path_changes_the_source() {
+    let dir = tempfile::tempdir().unwrap();
+    let dbc = dir.path().join("imu.dbc");
+    let original = std::fs::read_to_string(imu_dbc()).unwrap();
+    std::fs::write(&dbc, &original).unwrap();
+    let text = format!(
+        "[source]\nkind = \"can\"\ninterface = \"can0\"\ndbc = \"{}\"\n[source.can_signals]\n",
+        dbc.display()
+    );
+    let before = parse(&text).unwrap();
+    assert_eq!(parse(&text).unwrap().source, before.source);
+    let edited = original.replacen("IMU, 1\"", "IMU, 2\"", 1);
+    assert_ne!(edited, original, "the VERSION line moved");
+    std::fs::write(&dbc, edited).unwrap();
+    let after = parse(&text).unwrap();
+    assert_ne!(after.source, before.source);
+}
