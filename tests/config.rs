@@ -1,5 +1,6 @@
 //! Config validation through the real binary: every bad fixture under `tests/configs/bad/`
-//! names its key (and line) and exits 78; every example under `config/` is valid.
+//! names its key (and line) and exits 78; every example under `config/` is valid, and so is
+//! the effective config `--check-config` prints, which prints itself again.
 
 mod common;
 
@@ -62,35 +63,103 @@ fn bad_configs_name_their_key_and_exit_78() {
     }
 }
 
+/// `gyrolatd --check-config` on `f`: its effective config, which must be valid.
+fn check(f: &Path) -> String {
+    let (code, out, err) = run(Command::new(GYROLATD)
+        .arg("--check-config")
+        .arg("--config")
+        .arg(f));
+    assert_eq!(code, 0, "{}: {err}", f.display());
+    out
+}
+
+/// The effective config of `f` is valid on its own, from another folder (paths in it are
+/// absolute), and prints itself again unchanged.
+fn assert_effective_revalidates(f: &Path) {
+    let out = check(f);
+    let dir = tempfile::tempdir().unwrap();
+    let again = dir.path().join("effective.toml");
+    std::fs::write(&again, &out).unwrap();
+    assert_eq!(
+        check(&again),
+        out,
+        "the effective config of {} prints otherwise",
+        f.display()
+    );
+}
+
 #[test]
-fn the_example_configs_are_valid() {
+fn the_example_configs_are_valid_and_print_a_config_that_is_itself() {
     let files = fixtures("config");
-    assert!(files.len() >= 2);
+    assert!(files.len() >= 3);
     for f in files {
-        let (code, out, err) = run(Command::new(GYROLATD)
-            .arg("--check-config")
-            .arg("--config")
-            .arg(&f));
-        assert_eq!(code, 0, "{}: {err}", f.display());
-        // The effective config is printed and is itself a valid config.
-        let dir = tempfile::tempdir().unwrap();
-        let again = f.parent().unwrap().join(format!(
-            ".effective-{}",
-            f.file_name().unwrap().to_string_lossy()
-        ));
-        std::fs::write(&again, &out).unwrap();
-        let (code2, _, err2) = run(Command::new(GYROLATD)
-            .arg("--check-config")
-            .arg("--config")
-            .arg(&again));
-        std::fs::remove_file(&again).unwrap();
-        drop(dir);
-        assert_eq!(
-            code2,
-            0,
-            "effective config of {} does not validate: {err2}\n{out}",
-            f.display()
-        );
+        assert_effective_revalidates(&f);
+    }
+}
+
+#[test]
+fn the_effective_config_of_each_kind_is_itself_and_holds_only_its_kind() {
+    let dir = tempfile::tempdir().unwrap();
+    let dbc = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/imu.dbc");
+    std::fs::write(dir.path().join("capture.bin"), b"").unwrap();
+    std::fs::copy(&dbc, dir.path().join("imu.dbc")).unwrap();
+    // Relative paths, resolved against the config's folder; every key the kind reads, and
+    // protocol sections of other protocols (allowed, not printed).
+    let sections = "[source.stim300]\nrate_hz = 500.0\n[source.text]\ngyro_unit = \"rad/s\"\n";
+    let signals = "[source.can_signals]\ncounter = \"IMU_RATE.COUNTER\"\n";
+    for (kind, source, keys) in [
+        (
+            "serial",
+            format!("device = \"/dev/ttyUSB0\"\nbaud = 115200\nprotocol = \"text\"\n{sections}"),
+            &["baud", "device", "kind", "protocol", "text"][..],
+        ),
+        (
+            "can",
+            format!(
+                "interface = \"vcan0\"\ndbc = \"imu.dbc\"\nrate_hz = 200.0\n{signals}{sections}"
+            ),
+            &["can_signals", "dbc", "interface", "kind", "rate_hz"],
+        ),
+        (
+            "replay",
+            format!(
+                "file = \"capture.bin\"\nspeed = 0.0\nprotocol = \"candump\"\ndbc = \"imu.dbc\"\n{signals}"
+            ),
+            &["can_signals", "dbc", "file", "kind", "protocol", "speed"],
+        ),
+        (
+            "simulator",
+            format!(
+                "latitude_deg = -12.5\nroll_deg = 1.5\npitch_deg = -0.25\nheading_deg = 270.0\n\
+                 grade = \"tactical\"\nrate_hz = 400.0\nspeed = 0.0\nseed = 9\nprotocol = \"stim300\"\n{sections}"
+            ),
+            &[
+                "grade",
+                "heading_deg",
+                "kind",
+                "latitude_deg",
+                "pitch_deg",
+                "protocol",
+                "rate_hz",
+                "roll_deg",
+                "seed",
+                "speed",
+                "stim300",
+            ],
+        ),
+    ] {
+        let f = dir.path().join(format!("{kind}.toml"));
+        std::fs::write(&f, format!("[source]\nkind = \"{kind}\"\n{source}")).unwrap();
+        assert_effective_revalidates(&f);
+        let printed: toml::Table = toml::from_str(&check(&f)).unwrap();
+        let mut written: Vec<&str> = printed["source"]
+            .as_table()
+            .unwrap()
+            .keys()
+            .map(String::as_str)
+            .collect();
+        written.sort();
+        assert_eq!(written, keys, "{kind}");
     }
 }
 
