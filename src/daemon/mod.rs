@@ -11,7 +11,7 @@
 
 mod link;
 
-use crate::config::{Config, SourceConfig};
+use crate::config::Config;
 use crate::estimator::{Estimator, Status};
 use crate::publish::protocol::{self, Snapshot};
 use crate::publish::server::{self, Command, Hub};
@@ -330,7 +330,7 @@ impl Core {
                     self.estimator =
                         Estimator::new(new.estimator).with_calibration(new.calibration);
                 }
-                if source_changed(&old.source, &new.source) || old.raw.source != new.raw.source {
+                if old.source != new.source {
                     tracing::info!("source settings changed: reopening the source");
                     self.link.restart();
                     self.estimator.reset();
@@ -351,20 +351,6 @@ fn interval_after(period: Option<Duration>) -> tokio::time::Interval {
     let mut i = tokio::time::interval_at(Instant::now() + period, period);
     i.set_missed_tick_behavior(MissedTickBehavior::Delay);
     i
-}
-
-/// Whether a reload must restart the source: the raw settings are compared by the caller; this
-/// catches a DBC whose text changed under the same path.
-fn source_changed(old: &SourceConfig, new: &SourceConfig) -> bool {
-    let dbc = |s: &SourceConfig| match s {
-        SourceConfig::Can { can, .. } => Some(can.dbc_text.clone()),
-        SourceConfig::Replay {
-            input: crate::config::ReplayInput::Candump(can),
-            ..
-        } => Some(can.dbc_text.clone()),
-        _ => None,
-    };
-    dbc(old) != dbc(new)
 }
 
 /// A readable one-line summary of a snapshot.
