@@ -21,8 +21,8 @@ use std::io;
 use bytes::BytesMut;
 use tokio_util::codec::Decoder;
 
-use super::FrameCounts;
 pub use super::can::{CAN_MAX_LEN, CanFrame, CanFrameError, CanKind};
+use super::counts::FrameCounts;
 
 /// The longest line accepted, bytes, without its newline. The longest real line (a 64-byte
 /// CAN FD frame, a 9-digit timestamp, a 15-character interface name, a direction) is about 180.

@@ -46,7 +46,8 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use super::counter::Counter;
-use super::{DEG, FrameCounts, STANDARD_GRAVITY_M_S2};
+use super::counts::FrameCounts;
+use super::units::{DEG, STANDARD_GRAVITY_M_S2};
 use crate::sample::Sample;
 
 pub use super::can::{CANFD_LENGTHS, CanFrame, CanKind};

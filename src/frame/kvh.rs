@@ -47,7 +47,10 @@ use serde::{Deserialize, Serialize};
 use tokio_util::codec::Decoder;
 
 use super::counter::Counter;
-use super::{CRC32_MPEG2, DEG, FrameCounts, STANDARD_GRAVITY_M_S2, SettingsError, check_rate};
+use super::counts::FrameCounts;
+use super::crc::CRC32_MPEG2;
+use super::settings::{SettingsError, check_rate};
+use super::units::{DEG, STANDARD_GRAVITY_M_S2};
 use crate::sample::{DeviceStatus, Record, Sample};
 
 /// First byte of every KVH header; the decoder resynchronises on it.

@@ -2,7 +2,7 @@
 //! a line longer than the cap is counted once as `length` and dropped up to its newline without
 //! being buffered whole; the line itself is the codec's to parse.
 
-use super::FrameCounts;
+use super::counts::FrameCounts;
 use bytes::{Buf, BytesMut};
 
 /// A codec of capped lines.

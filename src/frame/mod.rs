@@ -1,4 +1,4 @@
-//! Device frames: bytes in, [`Sample`]s out. Pure code, no I/O, no clock, no logging.
+//! Device frames: bytes in, [`Sample`](crate::sample::Sample)s out. Pure code, no I/O, no clock, no logging.
 //!
 //! Each serial protocol is a [`tokio_util::codec::Decoder`] that yields [`Record`]s, never
 //! consumes bytes it has not decoded, caps the frame length, and resynchronises after garbage or
@@ -17,6 +17,12 @@
 //!
 //! Every decoder also has an encoder (the inverse, with the format's quantisation), used by the
 //! simulator and by the round-trip tests.
+//!
+//! What the codecs share sits in rooms of its own: `lines.rs` the capped lines of the text
+//! codecs, `counts.rs` the [`FrameCounts`], `counter.rs` the reading of a
+//! wrapping counter, `crc.rs` the CRC-32/MPEG-2, `settings.rs` the [`SettingsError`] of every
+//! settings table, `units.rs` the unit factors. This file is only the list and the dispatch
+//! ([`SerialProtocol`], [`SerialCodec`]).
 //!
 //! # How the counts are defined
 //!
@@ -37,8 +43,6 @@
 //! - `dropped`: samples the device sent that never arrived, from sequence and counter gaps (and
 //!   CAN samples that lost their partner message). See each module for how a counter is read.
 
-use crate::sample::Record;
-
 pub mod can;
 pub mod candump;
 pub mod dbc;
@@ -47,76 +51,24 @@ pub mod stim300;
 pub mod text;
 
 mod counter;
+mod counts;
+mod crc;
 mod lines;
+mod settings;
+mod units;
+
+#[cfg(test)]
+mod tests;
+
+pub use counts::FrameCounts;
+pub use crc::{CRC32_MPEG2, crc32_mpeg2};
+pub use settings::SettingsError;
+pub use units::STANDARD_GRAVITY_M_S2;
 
 use bytes::BytesMut;
 use tokio_util::codec::Decoder;
 
-/// Standard gravity, m/s², the conversion factor from g (the one constant of
-/// [`crate::physics::STANDARD_GRAVITY`]).
-pub const STANDARD_GRAVITY_M_S2: f64 = crate::physics::STANDARD_GRAVITY;
-
-/// Degrees to radians.
-pub(crate) const DEG: f64 = std::f64::consts::PI / 180.0;
-
-/// The CRC-32/MPEG-2 used by both KVH and STIM300 (protocols.md): poly `0x04C11DB7`, init
-/// `0xFFFFFFFF`, no reflection, no xor-out. From the `crc` crate, with its 16-lane ("slice-by-16")
-/// table: 16 KiB, computed at compile time, and several times faster than the one-lane table on
-/// 32-byte frames. A `const`, not a `static`, on purpose: the crate reads the algorithm's
-/// parameters at run time, and only a `const` lets the compiler fold them away in every crate
-/// that inlines a decoder (measured: docs/BENCHMARKS.md).
-pub const CRC32_MPEG2: crc::Crc<u32, crc::Table<16>> =
-    crc::Crc::<u32, crc::Table<16>>::new(&crc::CRC_32_MPEG_2);
-
-/// CRC-32/MPEG-2 of `bytes` (see [`CRC32_MPEG2`]).
-#[inline]
-pub fn crc32_mpeg2(bytes: &[u8]) -> u32 {
-    CRC32_MPEG2.checksum(bytes)
-}
-
-/// Frame counts by kind, since the decoder was made. The daemon publishes them as `frames`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct FrameCounts {
-    /// Frames that decoded and passed their checks.
-    pub good: u64,
-    /// Frames whose CRC or checksum failed.
-    pub crc: u64,
-    /// Frames whose length was wrong (too long, truncated, over the cap).
-    pub length: u64,
-    /// Frames with an identifier the decoder does not know (CAN ids not in the DBC mapping,
-    /// STIM300 datagram ids outside the table).
-    pub unknown_id: u64,
-    /// Frames or lines that did not parse (bad numbers, wrong field count, ...).
-    pub parse: u64,
-    /// Bytes skipped while resynchronising (not frames).
-    pub garbage_bytes: u64,
-    /// Samples the device sent that never arrived, from sequence or counter gaps, plus CAN
-    /// samples that lost their partner message.
-    pub dropped: u64,
-    /// CAN error frames: the bus or controller reporting a frame it could not receive (CRC,
-    /// stuffing, bus-off...). Each stands for a frame lost on the wire.
-    pub bus_errors: u64,
-}
-
-impl FrameCounts {
-    /// Frames that were seen but could not be used: CRC, length, unknown id and parse errors,
-    /// and CAN error frames.
-    pub fn bad(&self) -> u64 {
-        self.crc + self.length + self.unknown_id + self.parse + self.bus_errors
-    }
-
-    /// Adds another decoder's counts to these (a daemon that reopens its port keeps one total).
-    pub fn add(&mut self, other: &FrameCounts) {
-        self.good += other.good;
-        self.crc += other.crc;
-        self.length += other.length;
-        self.unknown_id += other.unknown_id;
-        self.parse += other.parse;
-        self.garbage_bytes += other.garbage_bytes;
-        self.dropped += other.dropped;
-        self.bus_errors += other.bus_errors;
-    }
-}
+use crate::sample::Record;
 
 /// The serial protocols, with their device settings (config `[source] protocol` and the
 /// matching `[source.<protocol>]` table).
@@ -188,80 +140,5 @@ impl Decoder for SerialCodec {
             SerialCodec::Stim300(c) => c.decode_eof(buf),
             SerialCodec::Text(c) => c.decode_eof(buf),
         }
-    }
-}
-
-/// An error in a device-settings value, naming the config key (relative to its
-/// `[source.<protocol>]` table).
-#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-#[error("{key}: {message}")]
-pub struct SettingsError {
-    /// The key, e.g. `rate_hz`.
-    pub key: &'static str,
-    /// What is wrong with it.
-    pub message: String,
-}
-
-/// Checks a sample rate setting: finite and positive.
-pub(crate) fn check_rate(key: &'static str, rate_hz: f64) -> Result<(), SettingsError> {
-    if rate_hz.is_finite() && rate_hz > 0.0 {
-        Ok(())
-    } else {
-        Err(SettingsError {
-            key,
-            message: format!("must be a positive number of samples per second, not {rate_hz}"),
-        })
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The check value of CRC-32/MPEG-2 (protocols.md, and the CRC catalogue): if the crate's
-    /// parameters or our table choice were wrong, every device frame would fail.
-    #[test]
-    fn crc32_mpeg2_check_value() {
-        assert_eq!(crc32_mpeg2(b"123456789"), 0x0376_E6E7);
-        // The one-lane table of the same algorithm agrees (the 16-lane table is only faster).
-        let one_lane = crc::Crc::<u32>::new(&crc::CRC_32_MPEG_2);
-        let data: Vec<u8> = (0..=255u8).cycle().take(1000).collect();
-        for len in 0..data.len() {
-            assert_eq!(crc32_mpeg2(&data[..len]), one_lane.checksum(&data[..len]));
-        }
-    }
-
-    #[test]
-    fn counts_add_and_bad() {
-        let mut a = FrameCounts {
-            good: 1,
-            crc: 2,
-            length: 3,
-            unknown_id: 4,
-            parse: 5,
-            garbage_bytes: 6,
-            dropped: 7,
-            bus_errors: 8,
-        };
-        assert_eq!(a.bad(), 22);
-        let b = a;
-        a.add(&b);
-        assert_eq!(a.good, 2);
-        assert_eq!(a.dropped, 14);
-        assert_eq!(a.bus_errors, 16);
-    }
-
-    #[test]
-    fn serial_codec_dispatches() {
-        use std::io::Write;
-        let settings = text::TextSettings::default();
-        let mut codec = SerialCodec::new(&SerialProtocol::Text(settings));
-        let mut buf = BytesMut::new();
-        let mut line = Vec::new();
-        writeln!(line, "1.0 0 0 0 0 0 9.8").unwrap();
-        buf.extend_from_slice(&line);
-        let rec = codec.decode(&mut buf).unwrap();
-        assert!(matches!(rec, Some(Record::Sample(_))));
-        assert_eq!(codec.counts().good, 1);
     }
 }

@@ -50,7 +50,10 @@ use serde::{Deserialize, Serialize};
 use tokio_util::codec::Decoder;
 
 use super::counter::Counter;
-use super::{CRC32_MPEG2, DEG, FrameCounts, STANDARD_GRAVITY_M_S2, SettingsError, check_rate};
+use super::counts::FrameCounts;
+use super::crc::CRC32_MPEG2;
+use super::settings::{SettingsError, check_rate};
+use super::units::{DEG, STANDARD_GRAVITY_M_S2};
 use crate::sample::{DeviceStatus, Record, Sample};
 
 /// The internal sample clock the counter counts, Hz (datasheet).

@@ -37,7 +37,8 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use tokio_util::codec::Decoder;
 
-use super::{DEG, FrameCounts, STANDARD_GRAVITY_M_S2};
+use super::counts::FrameCounts;
+use super::units::{DEG, STANDARD_GRAVITY_M_S2};
 use crate::sample::{Record, Sample};
 
 /// The longest line accepted, bytes, without its newline. A full-precision line is under 200.
