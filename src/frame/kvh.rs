@@ -49,6 +49,7 @@ use tokio_util::codec::Decoder;
 use super::counter::Counter;
 use super::counts::FrameCounts;
 use super::crc::CRC32_MPEG2;
+use super::resync::{self, FrameCodec, Start};
 use super::settings::{SettingsError, check_rate};
 use super::units::{DEG, STANDARD_GRAVITY_M_S2};
 use crate::sample::{DeviceStatus, Record, Sample};
@@ -630,11 +631,6 @@ impl KvhCodec {
             sequence: Some(u32::from(f.sequence)),
         }
     }
-
-    fn skip(&mut self, buf: &mut BytesMut, n: usize) {
-        self.counts.garbage_bytes += n as u64;
-        buf.advance(n);
-    }
 }
 
 impl Decoder for KvhCodec {
@@ -660,22 +656,7 @@ impl Decoder for KvhCodec {
     }
 
     fn decode_eof(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
-        // The tail is searched byte by byte, but counts one `length` at most.
-        let mut counted = false;
-        loop {
-            if let Some(record) = self.decode(buf)? {
-                return Ok(Some(record));
-            }
-            if buf.is_empty() {
-                return Ok(None);
-            }
-            // What is left is a message cut short by the end of the stream (or a header prefix).
-            if !counted && buf.len() >= 4 {
-                self.counts.length += 1;
-                counted = true;
-            }
-            self.skip(buf, 1);
-        }
+        Ok(resync::decode_eof(self, buf))
     }
 }
 
@@ -683,46 +664,59 @@ impl KvhCodec {
     /// Everything but the fast path: other formats, BIT messages, garbage, bad frames.
     #[inline(never)]
     fn decode_slow(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
-        loop {
-            // Garbage before the next possible header goes in one step.
-            if buf.first() != Some(&SYNC) {
-                let n = buf.iter().position(|&b| b == SYNC).unwrap_or(buf.len());
-                if n == 0 {
-                    return Ok(None);
-                }
-                self.skip(buf, n);
-                continue;
-            }
-            match parse(buf) {
-                Ok(KvhMessage::Imu(frame)) => {
-                    buf.advance(frame.format.frame_len());
-                    self.counts.good += 1;
-                    return Ok(Some(Record::Sample(self.sample(&frame))));
-                }
-                Ok(KvhMessage::Bit(report)) => {
-                    buf.advance(report.message.frame_len());
-                    self.counts.good += 1;
-                    return Ok(Some(Record::SelfTest { passed: report.ok }));
-                }
-                Err(KvhError::Incomplete { .. }) => return Ok(None),
-                Err(KvhError::NoHeader) => self.skip(buf, 1),
-                Err(KvhError::Crc { .. } | KvhError::Checksum { .. }) => {
-                    // Skip one byte, not the frame: a real frame may start inside it.
-                    self.counts.crc += 1;
-                    self.skip(buf, 1);
-                }
-                Err(KvhError::Sequence(_) | KvhError::NonFinite) => {
-                    // The CRC passed, so this is a real frame, just an unusable one.
-                    self.counts.parse += 1;
-                    let len = match buf.get(3) {
-                        Some(0x56) => LEN_FORMAT_B,
-                        Some(0x57) => LEN_FORMAT_C,
-                        _ => LEN_FORMAT_A,
-                    };
-                    self.skip(buf, len.min(buf.len()));
-                }
+        Ok(resync::decode(self, buf))
+    }
+}
+
+/// The KVH's part of the resynchronising rule.
+impl FrameCodec for KvhCodec {
+    type Frame = KvhMessage;
+
+    #[inline(always)]
+    fn start(&mut self, buf: &[u8]) -> Start<KvhMessage> {
+        // Garbage before the next possible header goes in one step.
+        if buf.first() != Some(&SYNC) {
+            return match buf.iter().position(|&b| b == SYNC).unwrap_or(buf.len()) {
+                0 => Start::Incomplete,
+                n => Start::Garbage(n),
+            };
+        }
+        match parse(buf) {
+            Ok(message) => Start::Frame {
+                len: message.frame_len(),
+                frame: message,
+            },
+            Err(KvhError::Incomplete { .. }) => Start::Incomplete,
+            Err(KvhError::NoHeader) => Start::Garbage(1),
+            Err(KvhError::Crc { .. } | KvhError::Checksum { .. }) => Start::BadChecksum,
+            Err(KvhError::Sequence(_) | KvhError::NonFinite) => {
+                // A real frame, CRC and all: skipped whole.
+                let len = match buf.get(3) {
+                    Some(0x56) => LEN_FORMAT_B,
+                    Some(0x57) => LEN_FORMAT_C,
+                    _ => LEN_FORMAT_A,
+                };
+                Start::Unusable(len.min(buf.len()))
             }
         }
+    }
+
+    #[inline(always)]
+    fn record(&mut self, message: KvhMessage) -> Record {
+        match message {
+            KvhMessage::Imu(frame) => Record::Sample(self.sample(&frame)),
+            KvhMessage::Bit(report) => Record::SelfTest { passed: report.ok },
+        }
+    }
+
+    fn counts_mut(&mut self) -> &mut FrameCounts {
+        &mut self.counts
+    }
+
+    /// A known header whose message the stream cut short; fewer bytes are a header prefix
+    /// (what [`resync::decode`] leaves always starts with [`SYNC`]).
+    fn cut_short(&self, tail: &[u8]) -> bool {
+        tail.len() >= 4
     }
 }
 

@@ -18,8 +18,9 @@
 //! Every decoder also has an encoder (the inverse, with the format's quantisation), used by the
 //! simulator and by the round-trip tests.
 //!
-//! What the codecs share sits in rooms of its own: `lines.rs` the capped lines of the text
-//! codecs, `counts.rs` the [`FrameCounts`], `counter.rs` the reading of a
+//! What the codecs share sits in rooms of its own: `resync.rs` the resynchronising rule of the
+//! binary codecs (written once, each codec says only what its bytes are), `lines.rs` the capped
+//! lines of the text ones, `counts.rs` the [`FrameCounts`], `counter.rs` the reading of a
 //! wrapping counter, `crc.rs` the CRC-32/MPEG-2, `settings.rs` the [`SettingsError`] of every
 //! settings table, `units.rs` the unit factors. This file is only the list and the dispatch
 //! ([`SerialProtocol`], [`SerialCodec`]).
@@ -54,6 +55,7 @@ mod counter;
 mod counts;
 mod crc;
 mod lines;
+mod resync;
 mod settings;
 mod units;
 

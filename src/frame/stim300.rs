@@ -44,7 +44,7 @@
 
 use std::io;
 
-use bytes::{Buf, BytesMut};
+use bytes::BytesMut;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use tokio_util::codec::Decoder;
@@ -52,6 +52,7 @@ use tokio_util::codec::Decoder;
 use super::counter::Counter;
 use super::counts::FrameCounts;
 use super::crc::CRC32_MPEG2;
+use super::resync::{self, FrameCodec, Start};
 use super::settings::{SettingsError, check_rate};
 use super::units::{DEG, STANDARD_GRAVITY_M_S2};
 use crate::sample::{DeviceStatus, Record, Sample};
@@ -531,13 +532,6 @@ impl Stim300Codec {
             sequence: Some(u32::from(f.counter)),
         }
     }
-
-    fn skip(&mut self, buf: &mut BytesMut, n: usize) {
-        self.in_step = false;
-        self.crlf_may_follow = false;
-        self.counts.garbage_bytes += n as u64;
-        buf.advance(n);
-    }
 }
 
 impl Decoder for Stim300Codec {
@@ -545,60 +539,69 @@ impl Decoder for Stim300Codec {
     type Error = io::Error;
 
     fn decode(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
-        loop {
-            if self.crlf_may_follow {
-                // An optional CR LF after a good datagram is a separator, not garbage.
-                match buf.len() {
-                    0 => return Ok(None),
-                    1 if buf[0] == b'\r' => return Ok(None),
-                    _ if buf.starts_with(b"\r\n") => buf.advance(2),
-                    _ => {}
-                }
-                self.crlf_may_follow = false;
-            }
-            match parse(buf) {
-                Ok(frame) => {
-                    buf.advance(frame.layout.frame_len());
-                    self.in_step = true;
-                    self.crlf_may_follow = true;
-                    self.counts.good += 1;
-                    return Ok(Some(Record::Sample(self.sample(&frame))));
-                }
-                Err(Stim300Error::Incomplete { .. }) => return Ok(None),
-                Err(Stim300Error::UnknownId(_)) => {
-                    if self.in_step {
-                        self.counts.unknown_id += 1;
-                    }
-                    self.skip(buf, 1);
-                }
-                Err(Stim300Error::Crc { .. }) => {
-                    // Skip one byte, not the datagram: a real one may start inside it.
-                    self.counts.crc += 1;
-                    self.skip(buf, 1);
-                }
-            }
-        }
+        Ok(resync::decode(self, buf))
     }
 
     fn decode_eof(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
-        // The tail is searched byte by byte (a whole datagram may follow a false ID), but a
-        // truncated tail counts one `length`, not one per ID-like byte in it.
-        let mut counted = false;
-        loop {
-            if let Some(record) = self.decode(buf)? {
-                return Ok(Some(record));
+        Ok(resync::decode_eof(self, buf))
+    }
+}
+
+/// The STIM300's part of the resynchronising rule.
+impl FrameCodec for Stim300Codec {
+    type Frame = Stim300Frame;
+
+    #[inline(always)]
+    fn start(&mut self, buf: &[u8]) -> Start<Stim300Frame> {
+        if self.crlf_may_follow {
+            // An optional CR LF after a good datagram is a separator, not garbage.
+            match buf.len() {
+                0 => return Start::Incomplete,
+                1 if buf[0] == b'\r' => return Start::Incomplete,
+                _ if buf.starts_with(b"\r\n") => {
+                    self.crlf_may_follow = false;
+                    return Start::Separator(2);
+                }
+                _ => {}
             }
-            if buf.is_empty() {
-                return Ok(None);
-            }
-            let lone_cr = self.crlf_may_follow && buf[..] == b"\r"[..];
-            if !counted && !lone_cr {
-                // A datagram cut short by the end of the stream (a lone CR is just garbage).
-                self.counts.length += 1;
-                counted = true;
-            }
-            self.skip(buf, 1);
+            self.crlf_may_follow = false;
         }
+        match parse(buf) {
+            Ok(frame) => Start::Frame {
+                len: frame.layout.frame_len(),
+                frame,
+            },
+            Err(Stim300Error::Incomplete { .. }) => Start::Incomplete,
+            Err(Stim300Error::UnknownId(_)) => {
+                if self.in_step {
+                    self.counts.unknown_id += 1;
+                }
+                Start::Garbage(1)
+            }
+            Err(Stim300Error::Crc { .. }) => Start::BadChecksum,
+        }
+    }
+
+    #[inline(always)]
+    fn record(&mut self, frame: Stim300Frame) -> Record {
+        self.in_step = true;
+        self.crlf_may_follow = true;
+        Record::Sample(self.sample(&frame))
+    }
+
+    fn counts_mut(&mut self) -> &mut FrameCounts {
+        &mut self.counts
+    }
+
+    /// A datagram cut short by the end of the stream; a lone CR after a good datagram is just
+    /// garbage.
+    fn cut_short(&self, tail: &[u8]) -> bool {
+        !(self.crlf_may_follow && tail == b"\r")
+    }
+
+    fn skipped(&mut self) {
+        self.in_step = false;
+        self.crlf_may_follow = false;
     }
 }
 
