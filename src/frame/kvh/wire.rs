@@ -1,0 +1,377 @@
+//! The KVH wire formats: headers, lengths, the message types and [`parse`] (a pure function of
+//! the bytes; the module doc of [`super`] draws the frames).
+
+use crate::frame::crc::CRC32_MPEG2;
+
+/// First byte of every KVH header; the decoder resynchronises on it.
+pub const SYNC: u8 = 0xFE;
+/// Format A header (protocols.md; manual table 5-2).
+pub const HEADER_FORMAT_A: [u8; 4] = [0xFE, 0x81, 0xFF, 0x55];
+/// Format B header.
+pub const HEADER_FORMAT_B: [u8; 4] = [0xFE, 0x81, 0xFF, 0x56];
+/// Format C header.
+pub const HEADER_FORMAT_C: [u8; 4] = [0xFE, 0x81, 0xFF, 0x57];
+/// Extended BIT (`?bit`) header.
+pub const HEADER_BIT: [u8; 4] = [0xFE, 0x81, 0x00, 0xAA];
+/// Extended BIT 2 (`?bit,2`) header.
+pub const HEADER_BIT2: [u8; 4] = [0xFE, 0x81, 0x00, 0xAB];
+/// Format A length, bytes.
+pub const LEN_FORMAT_A: usize = 36;
+/// Offset of a Format A frame's sequence number (after its status byte).
+const SEQUENCE_AT_A: usize = 29;
+/// Format B length, bytes.
+pub const LEN_FORMAT_B: usize = 40;
+/// Format C length, bytes.
+pub const LEN_FORMAT_C: usize = 38;
+/// Extended BIT length, bytes (4 header + 6 results + 1 checksum).
+pub const LEN_BIT: usize = 11;
+/// Extended BIT 2 length, bytes (4 header + 8 results + 1 checksum).
+pub const LEN_BIT2: usize = 13;
+/// The longest KVH message: the decoder never waits for more than this after a header.
+pub const MAX_FRAME_LEN: usize = LEN_FORMAT_B;
+/// Sequence numbers count 0 … 127 (manual table 5-2).
+pub const SEQUENCE_MODULUS: u32 = 128;
+/// The status byte with every channel valid.
+pub const STATUS_ALL_VALID: u8 = 0x77;
+/// A BIT result byte with every test passed (bit 7 is always 0).
+pub const BIT_ALL_PASS: u8 = 0x7F;
+
+/// Every header the decoder knows.
+pub(super) const HEADERS: [[u8; 4]; 5] = [
+    HEADER_FORMAT_A,
+    HEADER_FORMAT_B,
+    HEADER_FORMAT_C,
+    HEADER_BIT,
+    HEADER_BIT2,
+];
+
+/// The three IMU message formats.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum KvhFormat {
+    /// Format A, the default: no timestamp.
+    A,
+    /// Format B: with a µs timestamp.
+    B,
+    /// Format C: with the rotating temperature / magnetometer field.
+    C,
+}
+
+impl KvhFormat {
+    /// Every format, for tests and tools.
+    pub const ALL: [KvhFormat; 3] = [KvhFormat::A, KvhFormat::B, KvhFormat::C];
+
+    /// The 4-byte header.
+    pub fn header(self) -> [u8; 4] {
+        match self {
+            KvhFormat::A => HEADER_FORMAT_A,
+            KvhFormat::B => HEADER_FORMAT_B,
+            KvhFormat::C => HEADER_FORMAT_C,
+        }
+    }
+
+    /// The whole frame's length, bytes.
+    pub fn frame_len(self) -> usize {
+        match self {
+            KvhFormat::A => LEN_FORMAT_A,
+            KvhFormat::B => LEN_FORMAT_B,
+            KvhFormat::C => LEN_FORMAT_C,
+        }
+    }
+
+    /// Offset of the status byte (the sequence number follows it).
+    fn status_at(self) -> usize {
+        match self {
+            KvhFormat::A => SEQUENCE_AT_A - 1,
+            KvhFormat::B | KvhFormat::C => 32,
+        }
+    }
+}
+
+/// The two extended BIT messages.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum BitMessage {
+    /// `?bit`, header `FE 81 00 AA`, 6 result bytes.
+    Bit,
+    /// `?bit,2`, header `FE 81 00 AB`, 8 result bytes (adds magnetometer and board tests).
+    Bit2,
+}
+
+impl BitMessage {
+    /// The 4-byte header.
+    pub fn header(self) -> [u8; 4] {
+        match self {
+            BitMessage::Bit => HEADER_BIT,
+            BitMessage::Bit2 => HEADER_BIT2,
+        }
+    }
+
+    /// The whole message's length, bytes.
+    pub fn frame_len(self) -> usize {
+        match self {
+            BitMessage::Bit => LEN_BIT,
+            BitMessage::Bit2 => LEN_BIT2,
+        }
+    }
+
+    /// Result bytes between header and checksum: 6 or 8.
+    pub fn result_len(self) -> usize {
+        self.frame_len() - 5
+    }
+}
+
+/// A built-in-test report. The KVH 1750/1775 sends one at power-on and on request (`?bit`,
+/// `?bit,2`): a bit per test, 1 = pass (KVH 1775 technical manual 56-0298 rev. B, §5.3,
+/// tables 5-11 to 5-20).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BitReport {
+    /// Every test passed: each result byte has bits 0–6 set (`0x7F`; bit 7 is always 0 so that
+    /// no byte can look like a header).
+    pub ok: bool,
+    /// Which BIT message this was.
+    pub message: BitMessage,
+    /// The result bytes, zero-padded to 8.
+    results: [u8; 8],
+}
+
+impl BitReport {
+    /// A report from the test-result bytes (at most 8 are kept).
+    pub fn new(message: BitMessage, results: &[u8]) -> BitReport {
+        let mut r = [0u8; 8];
+        let n = results.len().min(8).min(message.result_len());
+        r[..n].copy_from_slice(&results[..n]);
+        BitReport {
+            ok: r[..message.result_len()]
+                .iter()
+                .all(|&b| b & BIT_ALL_PASS == BIT_ALL_PASS),
+            message,
+            results: r,
+        }
+    }
+
+    /// The test-result bytes as sent (6 for `?bit`, 8 for `?bit,2`), without header and checksum.
+    pub fn results(&self) -> &[u8] {
+        &self.results[..self.message.result_len()]
+    }
+
+    /// The numbers of the tests that failed, as the manual numbers them (byte × 8 + bit).
+    pub fn failed_tests(&self) -> impl Iterator<Item = usize> + '_ {
+        self.results().iter().enumerate().flat_map(|(i, &byte)| {
+            (0..7)
+                .filter(move |bit| byte & (1 << bit) == 0)
+                .map(move |bit| i * 8 + bit)
+        })
+    }
+}
+
+/// One IMU frame, as sent: raw values in the device's units, CRC checked.
+///
+/// ```text
+///        0     4            16           28        32    34    36    38    40
+/// A:     |head | rot XYZ    | acc XYZ    |st sq tmp|CRC  |
+/// B:     |head | rot XYZ    | acc XYZ    |time µs  |st sq|tmp  |CRC        |
+/// C:     |head | rot XYZ    | acc XYZ    |aux f32  |st sq|CRC        |
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KvhFrame {
+    /// Which format.
+    pub format: KvhFormat,
+    /// Rotation X, Y, Z (rad or °, delta or rate: [`KvhSettings::rotation`](super::KvhSettings::rotation)).
+    pub rotation: [f32; 3],
+    /// Acceleration X, Y, Z (g or delta m/s: [`KvhSettings::acceleration`](super::KvhSettings::acceleration)).
+    pub acceleration: [f32; 3],
+    /// Status byte (bits 0–2 gyro valid, 4–6 accelerometer valid).
+    pub status: u8,
+    /// Sequence number, 0 … 127.
+    pub sequence: u8,
+    /// Temperature (°C unless set otherwise), Formats A and B.
+    pub temperature: Option<i16>,
+    /// Timestamp, µs, Format B.
+    pub timestamp_us: Option<u32>,
+    /// The rotating field of Format C: temperature if `sequence % 4 == 0`, else magnetometer
+    /// X/Y/Z.
+    pub aux: Option<f32>,
+    /// The CRC as sent (and verified).
+    pub crc: u32,
+}
+
+/// One KVH message.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum KvhMessage {
+    /// An IMU frame.
+    Imu(KvhFrame),
+    /// An extended BIT report.
+    Bit(BitReport),
+}
+
+impl KvhMessage {
+    /// Its length on the wire, bytes.
+    pub fn frame_len(&self) -> usize {
+        match self {
+            KvhMessage::Imu(f) => f.format.frame_len(),
+            KvhMessage::Bit(b) => b.message.frame_len(),
+        }
+    }
+}
+
+/// Why bytes are not a KVH message.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum KvhError {
+    /// The bytes so far are a header, or a prefix of one, but the message is not complete.
+    #[error("incomplete: need {needed} bytes, have {available}")]
+    Incomplete {
+        /// Bytes the message needs.
+        needed: usize,
+        /// Bytes available.
+        available: usize,
+    },
+    /// No known header at the start.
+    #[error("no KVH header at the start")]
+    NoHeader,
+    /// An IMU frame whose CRC-32 does not match.
+    #[error("CRC mismatch: computed {computed:#010x}, frame says {found:#010x}")]
+    Crc {
+        /// CRC of the covered bytes.
+        computed: u32,
+        /// CRC in the frame.
+        found: u32,
+    },
+    /// A BIT message whose checksum does not match.
+    #[error("BIT checksum mismatch: computed {computed:#04x}, message says {found:#04x}")]
+    Checksum {
+        /// Sum of the covered bytes, mod 256.
+        computed: u8,
+        /// Checksum in the message.
+        found: u8,
+    },
+    /// A sequence number over 127 in a frame whose CRC passed.
+    #[error("sequence number {0} is over 127")]
+    Sequence(u8),
+    /// A rotation or acceleration that is NaN or infinite, in a frame whose CRC passed.
+    #[error("non-finite rotation or acceleration")]
+    NonFinite,
+}
+
+#[inline(always)]
+fn be_f32(b: &[u8], at: usize) -> f32 {
+    f32::from_bits(be_u32(b, at))
+}
+
+#[inline(always)]
+fn be_u32(b: &[u8], at: usize) -> u32 {
+    u32::from_be_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]])
+}
+
+/// Checks one IMU frame of `format` in exactly `frame` (`format.frame_len()` bytes): the CRC,
+/// then the values a good CRC can still carry but a sample cannot.
+#[inline(always)]
+pub(super) fn check_imu(format: KvhFormat, frame: &[u8]) -> Result<(), KvhError> {
+    let len = format.frame_len();
+    let found = be_u32(frame, len - 4);
+    let computed = CRC32_MPEG2.checksum(&frame[..len - 4]);
+    if computed != found {
+        return Err(KvhError::Crc { computed, found });
+    }
+    // An f32 whose exponent is all ones is NaN or infinite. Tested on the bytes as they lie
+    // (big-endian, read little-endian: the exponent is then bits 0–6 and 15), no byte swap.
+    if (4..28).step_by(4).any(|at| {
+        u32::from_le_bytes([frame[at], frame[at + 1], frame[at + 2], frame[at + 3]]) & 0x807F
+            == 0x807F
+    }) {
+        return Err(KvhError::NonFinite);
+    }
+    let sequence = frame[format.status_at() + 1];
+    if u32::from(sequence) >= SEQUENCE_MODULUS {
+        return Err(KvhError::Sequence(sequence));
+    }
+    Ok(())
+}
+
+/// Parses one IMU frame of `format` from exactly `frame` (`format.frame_len()` bytes).
+#[inline(always)]
+fn parse_imu(format: KvhFormat, frame: &[u8]) -> Result<KvhFrame, KvhError> {
+    check_imu(format, frame)?;
+    Ok(read_imu(format, frame))
+}
+
+/// Reads the fields of an IMU frame that [`check_imu`] passed.
+#[inline(always)]
+pub(super) fn read_imu(format: KvhFormat, frame: &[u8]) -> KvhFrame {
+    let len = format.frame_len();
+    let rotation = [be_f32(frame, 4), be_f32(frame, 8), be_f32(frame, 12)];
+    let acceleration = [be_f32(frame, 16), be_f32(frame, 20), be_f32(frame, 24)];
+    let at = format.status_at();
+    let (status, sequence) = (frame[at], frame[at + 1]);
+    let temp = || i16::from_be_bytes([frame[at + 2], frame[at + 3]]);
+    let (temperature, timestamp_us, aux) = match format {
+        KvhFormat::A => (Some(temp()), None, None),
+        KvhFormat::B => (Some(temp()), Some(be_u32(frame, 28)), None),
+        KvhFormat::C => (None, None, Some(be_f32(frame, 28))),
+    };
+    KvhFrame {
+        format,
+        rotation,
+        acceleration,
+        status,
+        sequence,
+        temperature,
+        timestamp_us,
+        aux,
+        crc: be_u32(frame, len - 4),
+    }
+}
+
+fn parse_bit(message: BitMessage, frame: &[u8]) -> Result<BitReport, KvhError> {
+    let len = message.frame_len();
+    let computed = frame[..len - 1]
+        .iter()
+        .fold(0u8, |sum, &b| sum.wrapping_add(b));
+    let found = frame[len - 1];
+    if computed != found {
+        return Err(KvhError::Checksum { computed, found });
+    }
+    Ok(BitReport::new(message, &frame[4..len - 1]))
+}
+
+/// Parses the KVH message at the start of `bytes` (two-phase, like mini-redis: first checks that
+/// a whole message is there, then parses it). Bytes after the message are ignored.
+pub fn parse(bytes: &[u8]) -> Result<KvhMessage, KvhError> {
+    let Some(head) = bytes.first_chunk::<4>() else {
+        return if HEADERS.iter().any(|h| h.starts_with(bytes)) {
+            Err(KvhError::Incomplete {
+                needed: 4,
+                available: bytes.len(),
+            })
+        } else {
+            Err(KvhError::NoHeader)
+        };
+    };
+    enum Kind {
+        Imu(KvhFormat),
+        Bit(BitMessage),
+    }
+    let kind = match *head {
+        HEADER_FORMAT_A => Kind::Imu(KvhFormat::A),
+        HEADER_FORMAT_B => Kind::Imu(KvhFormat::B),
+        HEADER_FORMAT_C => Kind::Imu(KvhFormat::C),
+        HEADER_BIT => Kind::Bit(BitMessage::Bit),
+        HEADER_BIT2 => Kind::Bit(BitMessage::Bit2),
+        _ => return Err(KvhError::NoHeader),
+    };
+    let needed = match kind {
+        Kind::Imu(f) => f.frame_len(),
+        Kind::Bit(m) => m.frame_len(),
+    };
+    let Some(frame) = bytes.get(..needed) else {
+        return Err(KvhError::Incomplete {
+            needed,
+            available: bytes.len(),
+        });
+    };
+    match kind {
+        // One arm per format, so that each is compiled with constant offsets.
+        Kind::Imu(KvhFormat::A) => parse_imu(KvhFormat::A, frame).map(KvhMessage::Imu),
+        Kind::Imu(KvhFormat::B) => parse_imu(KvhFormat::B, frame).map(KvhMessage::Imu),
+        Kind::Imu(KvhFormat::C) => parse_imu(KvhFormat::C, frame).map(KvhMessage::Imu),
+        Kind::Bit(m) => parse_bit(m, frame).map(KvhMessage::Bit),
+    }
+}
