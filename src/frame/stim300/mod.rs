@@ -1,0 +1,66 @@
+//! Sensonor STIM300 MEMS IMU, RS-422 datagrams (protocols.md § STIM300; datasheet TS1524
+//! rev. 31, "Datagrams"; drivers vortexntnu/stim300-driver, rock-drivers/drivers-imu_stim300).
+//!
+//! A datagram is its ID byte, then only the groups the ID selects, always in this order, all
+//! big-endian two's complement (counter and latency unsigned):
+//!
+//! ```text
+//! +--+-----------------+--+-----------------+--+-----------------+--+
+//! |ID| gyro X  Y  Z    |st| accel X  Y  Z   |st| incl X  Y  Z    |st|  each axis 24 bit
+//! +--+-----------------+--+-----------------+--+-----------------+--+
+//!     always              if accel            if inclinometer
+//! +-----------+--+-----------+--+-----------+--+---------+--+---+-------+-------+-------+
+//! | gyro temp |st| acc temp  |st| incl temp |st| PPS/AUX |st|cnt|latency| CRC32 |[CR LF]|
+//! +-----------+--+-----------+--+-----------+--+---------+--+---+-------+-------+-------+
+//!  3 × i16: if temperature, one group per     24 bit       u8   u16 µs
+//!  sensor group present                       if PPS/AUX
+//! ```
+//!
+//! The CRC-32/MPEG-2 covers the ID and everything up to the CRC, **plus** [`Layout::dummy_bytes`]
+//! zero bytes appended for the calculation only, so that the covered length is a multiple of 4.
+//! CR LF, when the device is set to send it, follows the CRC and is not covered.
+//!
+//! | ID | content | length | dummy bytes |
+//! |---|---|---|---|
+//! | `0x90` | rate | 18 | 2 |
+//! | `0x91` | rate, accel | 28 | 0 |
+//! | `0x92` | rate, incl | 28 | 0 |
+//! | `0x93` | rate, accel, incl | 38 | 2 |
+//! | `0x94` | rate, temp | 25 | 3 |
+//! | `0xA5` | rate, accel, temp | 42 | 2 |
+//! | `0xA6` | rate, incl, temp | 42 | 2 |
+//! | `0xA7` | rate, accel, incl, temp | 59 | 1 |
+//!
+//! The PPS IDs `0xF0`–`0xF7` and the older AUX IDs `0x98`–`0x9C`, `0xAD`–`0xAF` carry their
+//! twin's groups plus the PPS/AUX group (4 bytes longer; same dummy-byte count).
+//!
+//! Status byte (one per group): bit 7 system integrity error, 6 start-up, 5 outside operating
+//! conditions, 4 overload, 3 measurement-channel error, 2/1/0 channel Z/Y/X flagged; 0 = OK.
+//!
+//! The counter is a u8 that, per the datasheet, counts the internal 2000 samples/s, so at a lower
+//! output rate it steps by 2000 / rate per datagram. That is unconfirmed on a device, so the step
+//! is learned from the stream (the smallest forward step) and only deviations from it count as
+//! dropped. Time is the unwrapped counter × 1/2000 s.
+//!
+//! Files: `wire.rs` the datagrams ([`parse`], [`Layout`], the datasheet's scales), `settings.rs`
+//! the device settings, `codec.rs` the decoder ([`Stim300Codec`]), `encode.rs` the encoder.
+
+mod codec;
+mod encode;
+mod settings;
+mod wire;
+
+#[cfg(test)]
+mod tests;
+
+pub use codec::Stim300Codec;
+pub use encode::{ENCODE_LATENCY_US, ENCODE_TEMPERATURE_C, encode};
+pub use settings::{
+    AccelOutput, AccelRange, DEFAULT_ACCEL_OUTPUT, DEFAULT_ACCEL_RANGE, DEFAULT_GYRO_OUTPUT,
+    DEFAULT_RATE_HZ, GyroOutput, Stim300Settings,
+};
+pub use wire::{
+    GYRO_INCREMENT_DEG_PER_LSB, GYRO_RATE_DEG_S_PER_LSB, IDS, INCL_G_PER_LSB, Layout,
+    MAX_FRAME_LEN, SAMPLE_CLOCK_HZ, STATUS_TRIAD_BITS, Stim300Error, Stim300Frame,
+    TEMPERATURE_C_PER_LSB, Triad, parse,
+};
