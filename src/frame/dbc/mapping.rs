@@ -1,0 +1,518 @@
+//! A DBC file and a `[source.can_signals]` mapping, checked and resolved into the signals a
+//! frame is read by: what both the decoder and the encoder need.
+
+use can_dbc::{
+    AttributeValue, ByteOrder, Dbc, Message, MessageId, MultiplexIndicator, Signal,
+    SignalExtendedValueType, ValueType,
+};
+use serde::{Deserialize, Serialize};
+
+use super::signal::{Field, Kind, Order};
+use crate::frame::can::CanFrame;
+use crate::frame::units::{DEG, STANDARD_GRAVITY_M_S2};
+
+/// Default `gyro_x`, matching `config/imu.dbc`.
+pub const DEFAULT_GYRO_X: &str = "IMU_RATE.RATE_X";
+/// Default `gyro_y`.
+pub const DEFAULT_GYRO_Y: &str = "IMU_RATE.RATE_Y";
+/// Default `gyro_z`.
+pub const DEFAULT_GYRO_Z: &str = "IMU_RATE.RATE_Z";
+/// Default `accel_x`.
+pub const DEFAULT_ACCEL_X: &str = "IMU_ACCEL.ACCEL_X";
+/// Default `accel_y`.
+pub const DEFAULT_ACCEL_Y: &str = "IMU_ACCEL.ACCEL_Y";
+/// Default `accel_z`.
+pub const DEFAULT_ACCEL_Z: &str = "IMU_ACCEL.ACCEL_Z";
+/// The message attribute giving the cycle time, ms (Vector's convention).
+pub const CYCLE_TIME_ATTRIBUTE: &str = "GenMsgCycleTime";
+/// Gyro signal units: rates, and angle increments per sample.
+pub const GYRO_UNITS: [&str; 10] = [
+    "rad/s", "deg/s", "°/s", "deg/h", "°/h", "rad", "deg", "°", "mrad", "urad",
+];
+/// Accelerometer signal units: specific force, and velocity increments per sample.
+pub const ACCEL_UNITS: [&str; 6] = ["m/s2", "m/s^2", "m/s²", "g", "mg", "m/s"];
+
+/// Config `[source.can_signals]`: `"MESSAGE.SIGNAL"` names from the DBC (interface §2).
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CanSignals {
+    /// `gyro_x`.
+    pub gyro_x: String,
+    /// `gyro_y`.
+    pub gyro_y: String,
+    /// `gyro_z`.
+    pub gyro_z: String,
+    /// `accel_x`.
+    pub accel_x: String,
+    /// `accel_y`.
+    pub accel_y: String,
+    /// `accel_z`.
+    pub accel_z: String,
+    /// `counter`: optional; a signal of this name must be in both messages.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub counter: Option<String>,
+}
+
+impl Default for CanSignals {
+    fn default() -> Self {
+        CanSignals {
+            gyro_x: DEFAULT_GYRO_X.into(),
+            gyro_y: DEFAULT_GYRO_Y.into(),
+            gyro_z: DEFAULT_GYRO_Z.into(),
+            accel_x: DEFAULT_ACCEL_X.into(),
+            accel_y: DEFAULT_ACCEL_Y.into(),
+            accel_z: DEFAULT_ACCEL_Z.into(),
+            counter: None,
+        }
+    }
+}
+
+/// Why a DBC and a signal mapping do not make a decoder. `key` is the `[source.can_signals]` key.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum DbcError {
+    /// The file does not parse.
+    #[error("the DBC file does not parse: {0}")]
+    Parse(String),
+    /// A mapping value that is not `MESSAGE.SIGNAL`.
+    #[error("{key}: {value:?} is not \"MESSAGE.SIGNAL\"")]
+    Name {
+        /// Config key.
+        key: &'static str,
+        /// Its value.
+        value: String,
+    },
+    /// No message of that name.
+    #[error("{key}: the DBC has no message {message:?}")]
+    NoMessage {
+        /// Config key.
+        key: &'static str,
+        /// Message name.
+        message: String,
+    },
+    /// No signal of that name in the message.
+    #[error("{key}: message {message:?} has no signal {signal:?}")]
+    NoSignal {
+        /// Config key.
+        key: &'static str,
+        /// Message name.
+        message: String,
+        /// Signal name.
+        signal: String,
+    },
+    /// The signal's unit is not one we can convert.
+    #[error("{key}: signal {signal:?} has unit {unit:?}; expected one of {expected:?}")]
+    Unit {
+        /// Config key.
+        key: &'static str,
+        /// Signal name.
+        signal: String,
+        /// Its unit string.
+        unit: String,
+        /// The units accepted for this key.
+        expected: &'static [&'static str],
+    },
+    /// The three axes of a triad are not in one message.
+    #[error(
+        "{key}: in message {found:?}, but {first_key} is in {first:?}; a triad must be in one message"
+    )]
+    Split {
+        /// The config key that strays.
+        key: &'static str,
+        /// Its message.
+        found: String,
+        /// The triad's first key.
+        first_key: &'static str,
+        /// The first key's message.
+        first: String,
+    },
+    /// The counter is not in the gyro or accelerometer message, or not in both.
+    #[error("counter: signal {signal:?} must be in both {gyro:?} and {accel:?}")]
+    Counter {
+        /// Counter signal name.
+        signal: String,
+        /// Gyro message.
+        gyro: String,
+        /// Accelerometer message.
+        accel: String,
+    },
+    /// A signal whose layout we cannot decode.
+    #[error("{key}: signal {signal:?}: {reason}")]
+    Layout {
+        /// Config key.
+        key: &'static str,
+        /// Signal name.
+        signal: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// No usable sample period.
+    #[error(
+        "no sample period: message {message:?} has no positive {CYCLE_TIME_ATTRIBUTE} and no valid rate_hz was given"
+    )]
+    Period {
+        /// The gyro message.
+        message: String,
+    },
+    /// The gyro and accelerometer messages have different cycle times.
+    #[error(
+        "{CYCLE_TIME_ATTRIBUTE} differs: {gyro_ms} ms for the gyro message, {accel_ms} ms for the accelerometer one"
+    )]
+    CycleTime {
+        /// Gyro message cycle time, ms.
+        gyro_ms: f64,
+        /// Accelerometer message cycle time, ms.
+        accel_ms: f64,
+    },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Quantity {
+    Rate,
+    Accel,
+    Counter,
+}
+
+fn unit_to_si(q: Quantity, unit: &str, period_s: f64) -> Option<f64> {
+    let per = 1.0 / period_s;
+    Some(match (q, unit.trim()) {
+        (Quantity::Rate, "rad/s") => 1.0,
+        (Quantity::Rate, "deg/s" | "°/s") => DEG,
+        (Quantity::Rate, "deg/h" | "°/h") => DEG / 3600.0,
+        (Quantity::Rate, "rad") => per,
+        (Quantity::Rate, "mrad") => 1e-3 * per,
+        (Quantity::Rate, "urad") => 1e-6 * per,
+        (Quantity::Rate, "deg" | "°") => DEG * per,
+        (Quantity::Accel, "m/s2" | "m/s^2" | "m/s²") => 1.0,
+        (Quantity::Accel, "g") => STANDARD_GRAVITY_M_S2,
+        (Quantity::Accel, "mg") => 1e-3 * STANDARD_GRAVITY_M_S2,
+        (Quantity::Accel, "m/s") => per,
+        (Quantity::Counter, _) => 1.0,
+        _ => return None,
+    })
+}
+
+impl Field {
+    /// Resolves signal `sig` of message `msg`, named by config key `key`: checks that its
+    /// layout can be read (plain, 1 to 64 bits, inside the message, finite factor and offset)
+    /// and finds its unit's factor to SI.
+    pub(super) fn new(
+        key: &'static str,
+        q: Quantity,
+        dbc: &Dbc,
+        msg: &Message,
+        sig: &Signal,
+        period_s: f64,
+    ) -> Result<Field, DbcError> {
+        let layout = |reason: String| DbcError::Layout {
+            key,
+            signal: sig.name.clone(),
+            reason,
+        };
+        if sig.multiplexer_indicator != MultiplexIndicator::Plain {
+            return Err(layout("multiplexed signals are not supported".into()));
+        }
+        let size = sig.size;
+        if !(1..=64).contains(&size) {
+            return Err(layout(format!("size {size} is not 1 to 64 bits")));
+        }
+        if sig.start_bit >= 512 {
+            return Err(layout(format!(
+                "start bit {} is past 64 bytes",
+                sig.start_bit
+            )));
+        }
+        let kind = match dbc.extended_value_type_for_signal(msg.id, &sig.name) {
+            Some(SignalExtendedValueType::IEEEfloat32Bit) => Kind::F32,
+            Some(SignalExtendedValueType::IEEEdouble64bit) => Kind::F64,
+            _ if sig.value_type == ValueType::Signed => Kind::Signed,
+            _ => Kind::Unsigned,
+        };
+        match kind {
+            Kind::F32 if size != 32 => return Err(layout(format!("a float32 of {size} bits"))),
+            Kind::F64 if size != 64 => return Err(layout(format!("a float64 of {size} bits"))),
+            Kind::F32 | Kind::F64 if q == Quantity::Counter => {
+                return Err(layout("a counter must be an integer".into()));
+            }
+            _ => {}
+        }
+        let order = match sig.byte_order {
+            ByteOrder::LittleEndian => Order::Intel,
+            ByteOrder::BigEndian => Order::Motorola,
+        };
+        let start = sig.start_bit;
+        let last_bit = match order {
+            Order::Intel => start + size - 1,
+            Order::Motorola => (start / 8) * 8 + (7 - start % 8) + size - 1,
+        };
+        let needed = usize::try_from(last_bit / 8 + 1).unwrap_or(usize::MAX);
+        let msg_len = usize::try_from(msg.size).unwrap_or(usize::MAX);
+        if needed > msg_len.min(64) {
+            return Err(layout(format!(
+                "bits reach byte {} of a {}-byte message",
+                needed - 1,
+                msg.size
+            )));
+        }
+        if !(sig.factor.is_finite() && sig.factor != 0.0 && sig.offset.is_finite()) {
+            return Err(layout(format!(
+                "factor {} and offset {} must be finite, factor not 0",
+                sig.factor, sig.offset
+            )));
+        }
+        let to_si = unit_to_si(q, &sig.unit, period_s).ok_or_else(|| DbcError::Unit {
+            key,
+            signal: sig.name.clone(),
+            unit: sig.unit.clone(),
+            expected: if q == Quantity::Rate {
+                &GYRO_UNITS
+            } else {
+                &ACCEL_UNITS
+            },
+        })?;
+        Ok(Field {
+            start: start as u32,
+            size: size as u32,
+            order,
+            kind,
+            factor: sig.factor,
+            offset: sig.offset,
+            to_si,
+            needed,
+        })
+    }
+}
+
+/// A mapped message.
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct Msg {
+    pub(super) name: String,
+    pub(super) id: u32,
+    pub(super) extended: bool,
+    /// Its DBC size, bytes.
+    pub(super) size: usize,
+    /// Bytes a frame must have for the mapped signals.
+    pub(super) needed: usize,
+}
+
+impl Msg {
+    pub(super) fn matches(&self, f: &CanFrame) -> bool {
+        f.id() == self.id && f.is_extended() == self.extended
+    }
+}
+
+/// A DBC file and a `[source.can_signals]` mapping, checked and resolved: what both the decoder
+/// and the encoder need.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DbcMapping {
+    pub(super) gyro_msg: Msg,
+    pub(super) accel_msg: Msg,
+    pub(super) gyro: [Field; 3],
+    pub(super) accel: [Field; 3],
+    /// The counter in the gyro message, and in the accelerometer message.
+    pub(super) counter: Option<(Field, Field)>,
+    pub(super) period_s: f64,
+}
+
+fn split_name(key: &'static str, value: &str) -> Result<(String, String), DbcError> {
+    match value.split_once('.') {
+        Some((m, s)) if !m.is_empty() && !s.is_empty() => Ok((m.to_string(), s.to_string())),
+        _ => Err(DbcError::Name {
+            key,
+            value: value.to_string(),
+        }),
+    }
+}
+
+fn find_message<'a>(dbc: &'a Dbc, key: &'static str, name: &str) -> Result<&'a Message, DbcError> {
+    dbc.messages
+        .iter()
+        .find(|m| m.name == name)
+        .ok_or_else(|| DbcError::NoMessage {
+            key,
+            message: name.to_string(),
+        })
+}
+
+fn find_signal<'a>(
+    key: &'static str,
+    msg: &'a Message,
+    name: &str,
+) -> Result<&'a Signal, DbcError> {
+    msg.signals
+        .iter()
+        .find(|s| s.name == name)
+        .ok_or_else(|| DbcError::NoSignal {
+            key,
+            message: msg.name.clone(),
+            signal: name.to_string(),
+        })
+}
+
+fn cycle_time_ms(dbc: &Dbc, id: MessageId) -> Option<f64> {
+    let ms = match dbc.resolved_message_attribute(id, CYCLE_TIME_ATTRIBUTE)? {
+        AttributeValue::Uint(v) => *v as f64,
+        AttributeValue::Int(v) => *v as f64,
+        AttributeValue::Double(v) => *v,
+        AttributeValue::String(_) => return None,
+    };
+    (ms.is_finite() && ms > 0.0).then_some(ms)
+}
+
+fn id_parts(id: MessageId) -> (u32, bool) {
+    match id {
+        MessageId::Standard(id) => (u32::from(id), false),
+        MessageId::Extended(id) => (id, true),
+    }
+}
+
+impl DbcMapping {
+    /// Parses `dbc_text` and resolves `signals` in it. `rate_hz` is the sample rate to use when
+    /// the gyro message has no `GenMsgCycleTime`.
+    pub fn new(
+        dbc_text: &str,
+        signals: &CanSignals,
+        rate_hz: Option<f64>,
+    ) -> Result<DbcMapping, DbcError> {
+        let dbc = Dbc::try_from(dbc_text).map_err(|e| DbcError::Parse(e.to_string()))?;
+        let resolve = |key: &'static str, value: &str| -> Result<(&Message, &Signal), DbcError> {
+            let (m, sig) = split_name(key, value)?;
+            let message = find_message(&dbc, key, &m)?;
+            Ok((message, find_signal(key, message, &sig)?))
+        };
+        let triad =
+            |keys: [(&'static str, &String); 3]| -> Result<(&Message, [&Signal; 3]), DbcError> {
+                let [x, y, z] = keys.map(|(key, value)| resolve(key, value));
+                let (xm, xs) = x?;
+                let (ym, ys) = y?;
+                let (zm, zs) = z?;
+                for (i, m) in [(1, ym), (2, zm)] {
+                    if m.name != xm.name {
+                        return Err(DbcError::Split {
+                            key: keys[i].0,
+                            found: m.name.clone(),
+                            first_key: keys[0].0,
+                            first: xm.name.clone(),
+                        });
+                    }
+                }
+                Ok((xm, [xs, ys, zs]))
+            };
+        let (gm, gs) = triad([
+            ("gyro_x", &signals.gyro_x),
+            ("gyro_y", &signals.gyro_y),
+            ("gyro_z", &signals.gyro_z),
+        ])?;
+        let (am, a_s) = triad([
+            ("accel_x", &signals.accel_x),
+            ("accel_y", &signals.accel_y),
+            ("accel_z", &signals.accel_z),
+        ])?;
+
+        let gyro_ms = cycle_time_ms(&dbc, gm.id);
+        let accel_ms = cycle_time_ms(&dbc, am.id);
+        let period_s = match (gyro_ms, accel_ms) {
+            (Some(g), Some(a)) if (g - a).abs() > 1e-9 * g => {
+                return Err(DbcError::CycleTime {
+                    gyro_ms: g,
+                    accel_ms: a,
+                });
+            }
+            (Some(ms), _) | (None, Some(ms)) => ms * 1e-3,
+            (None, None) => match rate_hz {
+                Some(r) if r.is_finite() && r > 0.0 => 1.0 / r,
+                _ => {
+                    return Err(DbcError::Period {
+                        message: gm.name.clone(),
+                    });
+                }
+            },
+        };
+
+        const GYRO_KEYS: [&str; 3] = ["gyro_x", "gyro_y", "gyro_z"];
+        const ACCEL_KEYS: [&str; 3] = ["accel_x", "accel_y", "accel_z"];
+        let field = |key, q, m: &Message, s: &Signal| Field::new(key, q, &dbc, m, s, period_s);
+        let gyro = [0, 1, 2].map(|i| field(GYRO_KEYS[i], Quantity::Rate, gm, gs[i]));
+        let accel = [0, 1, 2].map(|i| field(ACCEL_KEYS[i], Quantity::Accel, am, a_s[i]));
+        let [g0, g1, g2] = gyro;
+        let [a0, a1, a2] = accel;
+        let gyro = [g0?, g1?, g2?];
+        let accel = [a0?, a1?, a2?];
+
+        let counter = match &signals.counter {
+            None => None,
+            Some(value) => {
+                let (m, s) = split_name("counter", value)?;
+                let not_in_both = || DbcError::Counter {
+                    signal: s.clone(),
+                    gyro: gm.name.clone(),
+                    accel: am.name.clone(),
+                };
+                find_message(&dbc, "counter", &m)?;
+                if m != gm.name && m != am.name {
+                    return Err(not_in_both());
+                }
+                let in_g = gm.signals.iter().find(|x| x.name == s);
+                let in_a = am.signals.iter().find(|x| x.name == s);
+                match (in_g, in_a) {
+                    (Some(g), Some(a)) => Some((
+                        field("counter", Quantity::Counter, gm, g)?,
+                        field("counter", Quantity::Counter, am, a)?,
+                    )),
+                    _ => {
+                        // Name the signal as the message that lacks it would.
+                        let named = if m == gm.name { gm } else { am };
+                        let other = if m == gm.name { am } else { gm };
+                        find_signal("counter", named, &s)?;
+                        find_signal("counter", other, &s)?;
+                        return Err(not_in_both());
+                    }
+                }
+            }
+        };
+
+        let msg = |m: &Message, fields: &[&Field]| {
+            let (id, extended) = id_parts(m.id);
+            Msg {
+                name: m.name.clone(),
+                id,
+                extended,
+                size: usize::try_from(m.size).unwrap_or(64).min(64),
+                needed: fields.iter().map(|f| f.needed).max().unwrap_or(0),
+            }
+        };
+        let same = gm.name == am.name;
+        let mut g_fields: Vec<&Field> = gyro.iter().collect();
+        let mut a_fields: Vec<&Field> = accel.iter().collect();
+        if let Some((cg, ca)) = &counter {
+            g_fields.push(cg);
+            a_fields.push(ca);
+        }
+        if same {
+            g_fields.extend(a_fields.iter().copied());
+            a_fields = g_fields.clone();
+        }
+        Ok(DbcMapping {
+            gyro_msg: msg(gm, &g_fields),
+            accel_msg: msg(am, &a_fields),
+            gyro,
+            accel,
+            counter,
+            period_s,
+        })
+    }
+
+    /// The sample period, s.
+    pub fn period_s(&self) -> f64 {
+        self.period_s
+    }
+
+    /// Gyro and accelerometer signals are in the same message.
+    pub fn single_message(&self) -> bool {
+        self.gyro_msg == self.accel_msg
+    }
+
+    /// Counter bits (the counter wraps at 2^bits), if a counter is mapped.
+    pub fn counter_bits(&self) -> Option<u32> {
+        self.counter.as_ref().map(|(g, _)| g.size)
+    }
+}
