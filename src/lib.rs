@@ -7,34 +7,38 @@
 //! # The path of one frame
 //!
 //! ```text
-//! source ──bytes──▶ frame ──Sample──▶ pipeline ─▶ estimator ──Estimate──▶ daemon ─▶ publish
-//! (serial, CAN,     (KVH, STIM300,    (counts)    (calibration in the     (status,     (Unix
-//!  replay, sim)      text, DBC)                    sums, blocks, window)   systemd)     socket)
+//! source ──bytes──▶ frame ──Record──▶ estimator ──Estimate──▶ daemon ──LATITUDE──▶ publish
+//! (serial, CAN,     (KVH, STIM300,    (calibration in the      (what the source    (Unix
+//!  replay, sim)      text, DBC)        sums, blocks, window)    says; systemd)      socket)
 //! ```
 //!
-//! A KVH frame read from a serial port by [`source::serial`] is decoded by [`frame::kvh`] into a
-//! [`sample::Sample`] (SI rates, body axes, the device's status); [`pipeline::Pipeline`] counts
-//! it and hands it to the [`estimator::Estimator`], which sums it into a sub-block, applies the
-//! [`calibration`] to the sums, looks for motion and sway, closes 1-second blocks into a sliding
-//! window and solves the latitude and its σ with [`physics`]. The [`daemon`] folds in what it
-//! knows of the source (closed, silent, ended), and [`publish`] sends the `LATITUDE` report to
-//! every subscriber.
+//! A KVH frame is read from a serial port by the serial source (`source/serial.rs`, a timer:
+//! it drains the port every few milliseconds) and decoded by [`frame::kvh`] through
+//! [`frame::SerialCodec::records`] into a [`sample::Record`]: a [`sample::Sample`] in SI rates,
+//! body axes, with the device's status. The source sends a batch of them to the [`daemon`]'s
+//! core, which feeds them to the [`estimator::Estimator`]: it sums each into a sub-block,
+//! applies the [`calibration`] to the sums, looks for motion and sway, closes 1-second blocks
+//! into the window and solves the latitude and its σ with [`physics`]. The core folds in what
+//! it knows of the source (closed, silent, ended) and [`publish`] sends the `LATITUDE` report
+//! to every subscriber. `gyrolat replay` and the evaluation take the same path from bytes to
+//! estimate, without the socket: [`frame::SerialCodec::records`] into
+//! [`estimator::Estimator::feed`].
 //!
 //! # Modules
 //!
-//! - [`sample`]: the one type every layer shares.
+//! - [`sample`]: what every layer shares: [`sample::Sample`], [`sample::Record`].
 //! - [`physics`]: Earth rate, normal gravity, the two latitude forms, error model, budget.
-//! - [`frame`]: device decoders and encoders (pure; counted, never erroring on bad input).
-//! - [`calibration`]: `M (x − b)` per triad.
-//! - [`estimator`]: block window, σ, motion and sway, the status machine (pure).
+//! - [`frame`]: device decoders and encoders (pure; bad input counted, never an error).
+//! - [`calibration`]: `M (x − b)` per triad, and its sum form.
+//! - [`estimator`]: sums, blocks, window, σ, motion and sway, the status machine (pure).
 //! - [`sim`]: the seeded IMU model.
-//! - [`pipeline`]: decoded records → estimate, shared by the daemon and `gyrolat replay`.
 //! - [`config`]: TOML → validated config, errors naming the dotted key.
-//! - [`source`]: the async edges (serial, SocketCAN, replay, simulator).
-//! - [`publish`]: the socket protocol and server.
-//! - [`notify`]: sd_notify; [`logging`]: tracing for terminals and journald.
+//! - `source` (private): the async edges (serial, SocketCAN, replay, simulator).
+//! - [`publish`]: the socket protocol and the server, with its socket hygiene.
+//! - [`systemd`]: sd_notify and the socket of socket activation; [`logging`]: tracing for
+//!   terminals and journald.
 //! - [`daemon`]: the wiring of `gyrolatd`; [`cli`]: the subcommands of `gyrolat`.
-#![warn(missing_docs)]
+#![warn(missing_docs, unreachable_pub)]
 
 pub mod calibration;
 pub mod cli;
@@ -47,5 +51,5 @@ pub mod physics;
 pub mod publish;
 pub mod sample;
 pub mod sim;
-pub mod source;
+mod source;
 pub mod systemd;

@@ -4,7 +4,7 @@
 //! whole daemon in one process.
 //!
 //! The core loop owns the [`Estimator`] and is the only place that decides what is published:
-//! it folds what it knows of the source ([`link`]: open, closed, stale, ended) into the
+//! it folds what it knows of the source (`link.rs`: open, closed, stale, ended) into the
 //! estimator's status, sends a `LATITUDE` at once on every status change and every
 //! `interval_s` otherwise, and answers client commands. Everything it waits on is in one
 //! `select!`, so the watchdog it feeds proves the loop itself is alive.
@@ -354,7 +354,7 @@ fn interval_after(period: Option<Duration>) -> tokio::time::Interval {
 }
 
 /// A readable one-line summary of a snapshot.
-pub fn describe(s: &Snapshot) -> String {
+fn describe(s: &Snapshot) -> String {
     let e = &s.estimate;
     let mut out = e.status.to_string();
     if let (Some(lat), Some(sigma)) = (e.lat_deg, e.sigma_deg) {

@@ -18,15 +18,15 @@ use nalgebra::Vector3;
 use std::collections::VecDeque;
 
 /// How far back the detector looks, seconds.
-pub const HORIZON_S: f64 = 10.0;
+pub(super) const HORIZON_S: f64 = 10.0;
 /// Sub-block length, seconds: the detector's time step (shorter if the block is shorter).
-pub const SUB_BLOCK_S: f64 = 0.1;
+pub(super) const SUB_BLOCK_S: f64 = 0.1;
 /// Thresholds never fall below this many standard deviations of the sensor noise.
 const NOISE_SIGMAS: f64 = 6.0;
 
 /// Thresholds and noise figures the detector works with, SI units.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct MotionConfig {
+pub(super) struct MotionConfig {
     /// Angle turned that counts as motion, rad.
     pub angle_rad: f64,
     /// Change of mean specific force that counts as motion, m/s².
@@ -66,7 +66,7 @@ impl Totals {
 /// The sliding record of recent sub-blocks, as prefix sums: any span of the latest ones is one
 /// subtraction, so a check costs O(log n) whatever the horizon holds.
 #[derive(Clone, Debug)]
-pub struct MotionDetector {
+pub(super) struct MotionDetector {
     config: MotionConfig,
     /// Totals up to and including each recent sub-block, oldest first.
     recent: VecDeque<Totals>,
@@ -79,7 +79,7 @@ pub struct MotionDetector {
 
 impl MotionDetector {
     /// A detector stepping every `sub_s` seconds.
-    pub fn new(config: MotionConfig, sub_s: f64) -> Self {
+    pub(super) fn new(config: MotionConfig, sub_s: f64) -> Self {
         let capacity = ((HORIZON_S / sub_s).ceil() as usize).max(1);
         MotionDetector {
             config,
@@ -93,7 +93,7 @@ impl MotionDetector {
     /// Checks one completed sub-block against the recent ones; `earth_rate` is the body-axes
     /// Earth rate to take out of the gyro (rad/s). Returns true for motion, and then forgets
     /// the past, so that motion is only reported again if it goes on.
-    pub fn check(&mut self, sub: &Accum, earth_rate: &Vector3<f64>) -> bool {
+    pub(super) fn check(&mut self, sub: &Accum, earth_rate: &Vector3<f64>) -> bool {
         let moving = self.turned_too_far(sub, earth_rate) || self.pushed(sub);
         if moving {
             self.clear();
@@ -122,7 +122,7 @@ impl MotionDetector {
     }
 
     /// Forgets the recent past (after a reset).
-    pub fn clear(&mut self) {
+    pub(super) fn clear(&mut self) {
         self.recent.clear();
         self.base = Totals::default();
         self.since_rebase = 0;

@@ -8,16 +8,16 @@ use super::vertical::VerticalRates;
 use nalgebra::{SMatrix, SVector};
 
 /// A 6-vector: gyro mean (rad/s) then accelerometer mean (m/s²).
-pub type Vec6 = SVector<f64, 6>;
+pub(super) type Vec6 = SVector<f64, 6>;
 /// A 6×6 covariance of [`Vec6`]s.
-pub type Mat6 = SMatrix<f64, 6, 6>;
+pub(super) type Mat6 = SMatrix<f64, 6, 6>;
 
 /// Weighted statistics of block means (West's incremental algorithm, weights = block seconds):
 /// the window mean, and the covariance of that mean estimated from the spread of the blocks
 /// (physics §4), which does not assume white noise at the sample rate. Also the sums a sway
 /// compensation needs ([`SwaySums`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct BlockStats {
+pub(super) struct BlockStats {
     /// Number of blocks.
     pub blocks: usize,
     /// Total seconds.
@@ -35,7 +35,7 @@ pub struct BlockStats {
 
 impl BlockStats {
     /// Adds one block.
-    pub fn push(&mut self, block: &Accum) {
+    pub(super) fn push(&mut self, block: &Accum) {
         if block.weight <= 0.0 {
             return;
         }
@@ -53,7 +53,7 @@ impl BlockStats {
     /// Takes out `block`, which must be the oldest block pushed and not yet removed (a sliding
     /// window's front): the exact inverse of [`Self::push`], up to rounding, which a caller
     /// bounds by recomputing with [`Self::of`] now and then.
-    pub fn remove_front(&mut self, block: &Accum) {
+    pub(super) fn remove_front(&mut self, block: &Accum) {
         if block.weight <= 0.0 {
             return;
         }
@@ -75,7 +75,7 @@ impl BlockStats {
     }
 
     /// The statistics of a run of blocks.
-    pub fn of<'a>(blocks: impl IntoIterator<Item = &'a Accum>) -> Self {
+    pub(super) fn of<'a>(blocks: impl IntoIterator<Item = &'a Accum>) -> Self {
         let mut s = BlockStats::default();
         for b in blocks {
             s.push(b);
@@ -84,13 +84,13 @@ impl BlockStats {
     }
 
     /// Weighted mean of the block means: the window's mean gyro and accelerometer vectors.
-    pub fn mean(&self) -> Vec6 {
+    pub(super) fn mean(&self) -> Vec6 {
         self.mean
     }
 
     /// Covariance of [`Self::mean`]: `Σ wₖ (mₖ − m̄)(mₖ − m̄)ᵀ / ((n − 1) W)`, which for equal
     /// blocks is the spread of the block means divided by their number. `None` under 2 blocks.
-    pub fn covariance_of_mean(&self) -> Option<Mat6> {
+    pub(super) fn covariance_of_mean(&self) -> Option<Mat6> {
         (self.blocks >= 2).then(|| self.scatter / ((self.blocks - 1) as f64 * self.weight))
     }
 }

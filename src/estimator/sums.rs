@@ -7,7 +7,7 @@ use nalgebra::Vector3;
 
 /// Sums over a run of samples.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Accum {
+pub(super) struct Accum {
     /// `Σ dt`, seconds.
     pub weight: f64,
     /// `Σ ω dt`, rad.
@@ -32,7 +32,7 @@ impl Accum {
     /// first sample of each interval this way, and the rest a run at a time, [`EvenRun`],
     /// which comes to the same to rounding.)
     #[inline]
-    pub fn add(&mut self, dt: f64, gyro: &Vector3<f64>, accel: &Vector3<f64>) {
+    pub(super) fn add(&mut self, dt: f64, gyro: &Vector3<f64>, accel: &Vector3<f64>) {
         let turn = gyro * dt;
         // α at the middle of the sample interval.
         self.inner += (self.gyro + turn * 0.5) * dt;
@@ -43,7 +43,7 @@ impl Accum {
     }
 
     /// Adds another run that follows this one.
-    pub fn merge(&mut self, other: &Accum) {
+    pub(super) fn merge(&mut self, other: &Accum) {
         // The later run's α starts where this one's ends.
         self.inner += other.inner + self.gyro * other.weight;
         self.coning += other.coning + other.gyro.cross(&self.gyro);
@@ -54,7 +54,7 @@ impl Accum {
     }
 
     /// Mean gyro rate, rad/s (zero for an empty run).
-    pub fn gyro_mean(&self) -> Vector3<f64> {
+    pub(super) fn gyro_mean(&self) -> Vector3<f64> {
         if self.weight > 0.0 {
             self.gyro / self.weight
         } else {
@@ -63,7 +63,7 @@ impl Accum {
     }
 
     /// Mean specific force, m/s² (zero for an empty run).
-    pub fn accel_mean(&self) -> Vector3<f64> {
+    pub(super) fn accel_mean(&self) -> Vector3<f64> {
         if self.weight > 0.0 {
             self.accel / self.weight
         } else {
@@ -74,7 +74,7 @@ impl Accum {
     /// These sums with a calibration applied, in the sum form of [`Calibration`]: once per
     /// sub-block instead of once per sample. The coning integral is not carried over (a
     /// sub-block has none).
-    pub fn calibrated(&self, cal: &Calibration) -> Accum {
+    pub(super) fn calibrated(&self, cal: &Calibration) -> Accum {
         let w = self.weight;
         Accum {
             weight: w,
@@ -87,7 +87,7 @@ impl Accum {
     }
 
     /// Mean of the run's own gyro integral `α` over the run, rad.
-    pub fn mean_turn(&self) -> Vector3<f64> {
+    pub(super) fn mean_turn(&self) -> Vector3<f64> {
         if self.weight > 0.0 {
             self.inner / self.weight
         } else {
@@ -103,7 +103,7 @@ impl Accum {
 /// interval this way; a run ends where its sub-block closes or the interval changes, never
 /// where a batch of input ends, so the sums do not depend on how the input was split.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct EvenRun {
+pub(super) struct EvenRun {
     /// The interval of every sample of the run, seconds.
     pub dt: f64,
     /// Samples in the run.
@@ -118,7 +118,7 @@ pub struct EvenRun {
 
 impl EvenRun {
     /// An empty run of samples of interval `dt`.
-    pub fn of(dt: f64) -> EvenRun {
+    pub(super) fn of(dt: f64) -> EvenRun {
         EvenRun {
             dt,
             ..EvenRun::default()
@@ -127,7 +127,7 @@ impl EvenRun {
 
     /// Adds one sample's rate and specific force.
     #[inline(always)]
-    pub fn add(&mut self, gyro: &Vector3<f64>, accel: &Vector3<f64>) {
+    pub(super) fn add(&mut self, gyro: &Vector3<f64>, accel: &Vector3<f64>) {
         self.rate += gyro;
         self.nested += self.rate;
         self.force += accel;
@@ -137,13 +137,13 @@ impl EvenRun {
     /// The weight `acc` (which the run follows) has with `n` samples of the run: the same
     /// expression as [`EvenRun::end_into`]'s, so that a close test on it agrees with the sums.
     #[inline(always)]
-    pub fn weight_after(&self, acc: &Accum, n: u64) -> f64 {
+    pub(super) fn weight_after(&self, acc: &Accum, n: u64) -> f64 {
         // Through i64, one instruction where u64 → f64 takes several; no run gets near 2⁶².
         acc.weight + n.min(1 << 62) as i64 as f64 * self.dt
     }
 
     /// Adds the run to `acc`, which it follows, and empties it.
-    pub fn end_into(&mut self, acc: &mut Accum) {
+    pub(super) fn end_into(&mut self, acc: &mut Accum) {
         if self.samples == 0 {
             return;
         }

@@ -33,15 +33,15 @@ use nalgebra::{Matrix3, Vector3};
 /// Sway is declared when the gyro integral's mean-square wander exceeds what white gyro noise
 /// gives by this factor. Under white noise alone the ratio averages 1 and exceeds 10 with a
 /// probability under 1e-7.
-pub const DETECT_RATIO: f64 = 10.0;
+pub(super) const DETECT_RATIO: f64 = 10.0;
 /// Blocks needed before sway is looked for.
-pub const MIN_BLOCKS: usize = 10;
+pub(super) const MIN_BLOCKS: usize = 10;
 /// Variance of the least-squares slope of a random walk over that of its endpoint difference.
 const RANDOM_WALK_SLOPE: f64 = 1.2;
 
 /// The outcome of the sway analysis of a window.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SwayAnalysis {
+pub(super) struct SwayAnalysis {
     /// Mean-square wander of the gyro integral over what white gyro noise explains.
     pub ratio: f64,
     /// Rate to add to the mean gyro vector to take the sway out, rad/s (horizontal).
@@ -54,7 +54,7 @@ pub struct SwayAnalysis {
 
 impl SwayAnalysis {
     /// Whether the window sways enough to correct.
-    pub fn swaying(&self) -> bool {
+    pub(super) fn swaying(&self) -> bool {
         self.ratio > DETECT_RATIO
     }
 }
@@ -63,7 +63,7 @@ impl SwayAnalysis {
 /// only if the window sways: it costs a pass over the blocks), `omega` its mean gyro vector, `up` its mean up direction (unit), `g` the
 /// mean specific force's norm and `accel_up_var` the variance of the mean specific force along
 /// up (the accelerometer white noise, `N_a² / T`, which no tilt reaches).
-pub fn analyse(
+pub(super) fn analyse(
     stats: &BlockStats,
     batch_variance: impl FnOnce() -> Option<f64>,
     omega: &Vector3<f64>,
@@ -118,7 +118,7 @@ pub fn analyse(
 /// a sliding one takes its oldest block out and moves its origin; the final mean rate and up
 /// direction are applied afterwards.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct SwaySums {
+pub(super) struct SwaySums {
     /// Seconds so far (the next block starts here).
     pub elapsed: f64,
     /// Raw gyro integral so far, rad.

@@ -7,7 +7,7 @@ use super::sums::Accum;
 use nalgebra::Vector3;
 
 /// Most batches [`VerticalBatches`] keeps; when full, neighbours merge and batches double.
-pub const MAX_VERTICAL_BATCHES: usize = 32;
+pub(super) const MAX_VERTICAL_BATCHES: usize = 32;
 
 /// The turn about the vertical, summed in batches of consecutive blocks that double in length
 /// as the window grows, so that there are always 16 to 32 of them.
@@ -18,7 +18,7 @@ pub const MAX_VERTICAL_BATCHES: usize = 32;
 /// noise of a navigation-grade gyro; over the longer batches it fades, while 16–32 batches keep
 /// the estimate's own spread small.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct VerticalBatches {
+pub(super) struct VerticalBatches {
     /// (seconds, vertical turn) of each full batch.
     batches: [(f64, f64); MAX_VERTICAL_BATCHES],
     full: usize,
@@ -34,7 +34,7 @@ impl VerticalBatches {
     /// rounding, each batch summed in order where pushing merges pairs), in one pass of
     /// additions once their number is known. A sliding window makes its batches this way at
     /// every block close under sway.
-    pub fn of<I>(blocks: I) -> Self
+    pub(super) fn of<I>(blocks: I) -> Self
     where
         I: IntoIterator<Item = (f64, f64)>,
         I::IntoIter: Clone,
@@ -62,7 +62,7 @@ impl VerticalBatches {
     }
 
     /// Adds the next block, given by its seconds and [`vertical_turn`].
-    pub fn push(&mut self, weight: f64, turn: f64) {
+    pub(super) fn push(&mut self, weight: f64, turn: f64) {
         if weight <= 0.0 {
             return;
         }
@@ -89,7 +89,7 @@ impl VerticalBatches {
     /// Variance of the window's mean vertical rate from the spread of the batch rates (the
     /// partial batch included, by its weight): `N_g² / T` with the slow coning yaw of a rocking
     /// vehicle faded. `None` under 2 batches.
-    pub fn variance_of_mean(&self) -> Option<f64> {
+    pub(super) fn variance_of_mean(&self) -> Option<f64> {
         let partial = (self.pending.2 > 0).then_some((self.pending.0, self.pending.1));
         let all = self.batches[..self.full].iter().copied().chain(partial);
         let (mut n, mut total, mut mean, mut m2) = (0usize, 0.0, 0.0, 0.0);
@@ -109,7 +109,7 @@ impl VerticalBatches {
 /// a sway about horizontal axes does not reach it (to first order). The gyro along u, corrected
 /// for the block's coning: a horizontal sway turns about axes that are horizontal at each
 /// instant, not about one fixed axis.
-pub fn vertical_turn(block: &Accum) -> f64 {
+pub(super) fn vertical_turn(block: &Accum) -> f64 {
     let u = unit(&block.accel);
     block.gyro.dot(&u) - u.dot(&(block.coning - block.gyro.cross(&block.mean_turn())))
 }
@@ -117,7 +117,7 @@ pub fn vertical_turn(block: &Accum) -> f64 {
 /// Weighted Welford of the blocks' vertical rates ([`vertical_turn`] / seconds), which a
 /// sliding window can also take blocks out of: (count, seconds, mean, Σ w (r − r̄)²).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct VerticalRates(usize, f64, f64, f64);
+pub(super) struct VerticalRates(usize, f64, f64, f64);
 
 impl VerticalRates {
     pub(crate) fn push(&mut self, block: &Accum) {
@@ -148,7 +148,7 @@ impl VerticalRates {
     /// Variance of the window's mean vertical rate from single blocks: `N_g² / T`, with many
     /// degrees of freedom, but a rocking vehicle's slow coning yaw inflates it (see
     /// [`VerticalBatches`]); the sway test uses it as a conservative noise level.
-    pub fn variance_of_mean(&self) -> Option<f64> {
+    pub(super) fn variance_of_mean(&self) -> Option<f64> {
         let VerticalRates(n, total, _, m2) = *self;
         (n >= 2).then(|| m2.max(0.0) / ((n - 1) as f64 * total))
     }

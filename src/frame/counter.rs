@@ -33,7 +33,7 @@ pub(crate) struct Advance {
 impl Counter {
     /// A counter modulo 2^`bits` (1 ≤ bits ≤ 63, clamped) that steps by exactly `step` per
     /// sample.
-    pub fn fixed(bits: u32, step: u64) -> Counter {
+    pub(super) fn fixed(bits: u32, step: u64) -> Counter {
         Counter {
             mask: mask(bits),
             last: None,
@@ -46,7 +46,7 @@ impl Counter {
     /// A counter modulo 2^`bits` whose step per sample is learned from the stream: the
     /// smallest forward step seen so far (a first step that spans a gap is corrected by the next
     /// normal one). Until a step is seen, no gap is counted.
-    pub fn learned(bits: u32) -> Counter {
+    pub(super) fn learned(bits: u32) -> Counter {
         Counter {
             mask: mask(bits),
             last: None,
@@ -57,20 +57,20 @@ impl Counter {
     }
 
     /// The unwrapped count after the last [`Counter::observe`].
-    pub fn ticks(&self) -> u64 {
+    pub(super) fn ticks(&self) -> u64 {
         self.ticks
     }
 
     /// The step per sample, if known.
     #[cfg(test)]
-    pub fn step(&self) -> Option<u64> {
+    pub(super) fn step(&self) -> Option<u64> {
         self.step
     }
 
     /// [`Counter::observe`] for a counter made with `fixed(bits, 1)`: the same rules, with the
     /// step-learning branches left out (the KVH hot path).
     #[inline(always)]
-    pub fn observe_unit(&mut self, value: u64) -> Advance {
+    pub(super) fn observe_unit(&mut self, value: u64) -> Advance {
         debug_assert!(!self.learn && self.step == Some(1));
         let value = value & self.mask;
         let Some(last) = self.last.replace(value) else {
@@ -87,7 +87,7 @@ impl Counter {
 
     /// Takes the next counter value (reduced modulo the modulus).
     #[inline]
-    pub fn observe(&mut self, value: u64) -> Advance {
+    pub(super) fn observe(&mut self, value: u64) -> Advance {
         let value = value & self.mask;
         let Some(last) = self.last.replace(value) else {
             self.ticks = value;

@@ -1,7 +1,7 @@
 //! Publishing the estimate: the protocol's messages ([`protocol`]) and the Unix-socket server
-//! that fans them out to subscribers ([`server`]), with the socket hygiene of [`bind`].
+//! that fans them out to subscribers (`server.rs`), with the socket hygiene of [`bind`].
 
 pub mod protocol;
-pub mod server;
+pub(crate) mod server;
 
 pub use server::{BindError, SocketFile, bind};

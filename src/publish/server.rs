@@ -23,9 +23,9 @@ use tokio_util::task::TaskTracker;
 
 /// Reports a client may have queued before it counts as not reading. With the socket's own
 /// buffer ([`CLIENT_SEND_BUFFER`]) in front, a client is dropped a few hundred reports behind.
-pub const CLIENT_QUEUE: usize = 64;
+pub(crate) const CLIENT_QUEUE: usize = 64;
 /// Socket send buffer asked for each client, bytes (the kernel doubles it).
-pub const CLIENT_SEND_BUFFER: usize = 32 * 1024;
+pub(crate) const CLIENT_SEND_BUFFER: usize = 32 * 1024;
 /// Backlog of the listening socket.
 const BACKLOG: i32 = 128;
 
@@ -120,7 +120,7 @@ pub fn bind(path: &Path, mode: u32) -> Result<(UnixListener, SocketFile), BindEr
 
 /// A command from a client to the daemon.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Command {
+pub(crate) enum Command {
     /// Restart averaging.
     Reset,
 }
@@ -131,7 +131,7 @@ struct Client {
 }
 
 /// The set of connected clients.
-pub struct Hub {
+pub(crate) struct Hub {
     clients: Mutex<HashMap<u64, Client>>,
     next_id: AtomicU64,
     max_clients: AtomicUsize,
@@ -141,7 +141,7 @@ pub struct Hub {
 
 impl Hub {
     /// A hub serving `snapshot` for polls and forwarding client commands to `commands`.
-    pub fn new(
+    pub(crate) fn new(
         max_clients: usize,
         snapshot: watch::Receiver<Snapshot>,
         commands: mpsc::Sender<Command>,
@@ -156,12 +156,12 @@ impl Hub {
     }
 
     /// Changes the client limit (on reload). Clients already connected stay.
-    pub fn set_max_clients(&self, n: usize) {
+    pub(crate) fn set_max_clients(&self, n: usize) {
         self.max_clients.store(n, Ordering::Relaxed);
     }
 
     /// Connected clients.
-    pub fn clients(&self) -> usize {
+    pub(crate) fn clients(&self) -> usize {
         self.lock().len()
     }
 
@@ -173,7 +173,7 @@ impl Hub {
 
     /// Queues a line for every client. A client whose queue is full is not reading: it is
     /// dropped, and the others are not delayed.
-    pub fn broadcast(&self, line: &str) {
+    pub(crate) fn broadcast(&self, line: &str) {
         let line: Arc<str> = Arc::from(line);
         self.lock()
             .retain(|id, c| match c.queue.try_send(line.clone()) {
@@ -207,7 +207,7 @@ impl Hub {
 }
 
 /// Accepts clients until `cancel`; each client runs in a task on `tracker`.
-pub async fn serve(
+pub(crate) async fn serve(
     listener: UnixListener,
     hub: Arc<Hub>,
     cancel: CancellationToken,

@@ -23,7 +23,7 @@ use std::time::Duration;
 use tokio::time::Instant;
 
 /// How often an open session takes the socket's pending error.
-pub const HEALTH_CHECK: Duration = Duration::from_secs(1);
+pub(crate) const HEALTH_CHECK: Duration = Duration::from_secs(1);
 /// The wait between reads: at 5 kHz, 50 frames, a fraction of what the socket's receive queue
 /// holds (its default 208 KiB takes some 200 CAN FD frames).
 const READ_PERIOD: Duration = Duration::from_millis(10);
@@ -67,7 +67,7 @@ fn went_down(interface: &str, down: &mut bool) {
 }
 
 /// Reads `interface` until cancelled, reopening it whenever it goes away.
-pub async fn run(interface: &str, can: &CanSpec, sink: Sink) {
+pub(crate) async fn run(interface: &str, can: &CanSpec, sink: Sink) {
     // One clock for all sessions: the samples' times keep increasing across reopenings.
     let epoch = Instant::now();
     // A non-blocking socket, not registered with the reactor (socketcan's tokio socket would be,

@@ -12,10 +12,10 @@
 //! flows the device is not registered with the reactor at all (a registered descriptor wakes
 //! it at every arrival, read or not); only a device found empty is waited on ([`readable`]).
 
-pub mod can;
-pub mod replay;
-pub mod serial;
-pub mod simulator;
+pub(crate) mod can;
+pub(crate) mod replay;
+pub(crate) mod serial;
+pub(crate) mod simulator;
 
 use crate::config::SourceConfig;
 use crate::frame::FrameCounts;
@@ -28,13 +28,13 @@ use tokio::time::Instant;
 use tokio_util::sync::CancellationToken;
 
 /// How often a closed or missing device is tried again.
-pub const RETRY_INTERVAL: Duration = Duration::from_secs(1);
+pub(crate) const RETRY_INTERVAL: Duration = Duration::from_secs(1);
 /// Records sent to the core in one batch, at most.
-pub const BATCH: usize = 512;
+pub(crate) const BATCH: usize = 512;
 
 /// What a source tells the daemon.
 #[derive(Debug)]
-pub enum SourceEvent {
+pub(crate) enum SourceEvent {
     /// The device is open (or the replay started); what it is, for the log.
     Opened(String),
     /// Decoded records, with the counts of the current decoder so far.
@@ -53,7 +53,7 @@ pub enum SourceEvent {
 
 /// Why a device's session ended.
 #[derive(Debug, thiserror::Error)]
-pub enum CloseReason {
+pub(crate) enum CloseReason {
     /// The device reported the end of its data (a serial port whose other side closed).
     #[error("end of file")]
     EndOfFile,
@@ -67,19 +67,19 @@ pub enum CloseReason {
 
 /// The sending side, with the cancellation every source obeys.
 #[derive(Clone, Debug)]
-pub struct Sink {
+pub(crate) struct Sink {
     tx: mpsc::Sender<SourceEvent>,
     cancel: CancellationToken,
 }
 
 impl Sink {
     /// A sink sending to `tx`, stopping at `cancel`.
-    pub fn new(tx: mpsc::Sender<SourceEvent>, cancel: CancellationToken) -> Sink {
+    pub(crate) fn new(tx: mpsc::Sender<SourceEvent>, cancel: CancellationToken) -> Sink {
         Sink { tx, cancel }
     }
 
     /// Sends an event; false when the daemon is gone or stopping (the source should return).
-    pub async fn send(&self, event: SourceEvent) -> bool {
+    pub(crate) async fn send(&self, event: SourceEvent) -> bool {
         tokio::select! {
             _ = self.cancel.cancelled() => false,
             r = self.tx.send(event) => r.is_ok(),
@@ -87,7 +87,7 @@ impl Sink {
     }
 
     /// Sleeps until `deadline`; false if cancelled meanwhile.
-    pub async fn sleep_until(&self, deadline: Instant) -> bool {
+    pub(crate) async fn sleep_until(&self, deadline: Instant) -> bool {
         tokio::select! {
             _ = self.cancel.cancelled() => false,
             _ = tokio::time::sleep_until(deadline) => true,
@@ -95,13 +95,13 @@ impl Sink {
     }
 
     /// The cancellation token.
-    pub fn cancelled(&self) -> tokio_util::sync::WaitForCancellationFuture<'_> {
+    pub(crate) fn cancelled(&self) -> tokio_util::sync::WaitForCancellationFuture<'_> {
         self.cancel.cancelled()
     }
 }
 
 /// Runs the configured source until cancelled.
-pub async fn run(config: SourceConfig, sink: Sink) {
+pub(crate) async fn run(config: SourceConfig, sink: Sink) {
     match config {
         SourceConfig::Serial {
             device,

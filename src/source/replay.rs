@@ -28,7 +28,7 @@ enum Input {
 }
 
 /// Decodes a capture file record by record, streaming (memory does not grow with the file).
-pub struct ReplayReader {
+pub(crate) struct ReplayReader {
     file: std::fs::File,
     buf: BytesMut,
     eof: bool,
@@ -39,7 +39,7 @@ pub struct ReplayReader {
 
 impl ReplayReader {
     /// Opens a capture.
-    pub fn open(path: &Path, input: &ReplayInput) -> std::io::Result<ReplayReader> {
+    pub(crate) fn open(path: &Path, input: &ReplayInput) -> std::io::Result<ReplayReader> {
         let input = match input {
             ReplayInput::Serial(p) => Input::Serial(SerialCodec::new(p)),
             ReplayInput::Candump(can) => Input::Candump {
@@ -58,7 +58,7 @@ impl ReplayReader {
 
     /// Frame counts so far: for a candump log, the DBC decoder's (samples, unknown ids,
     /// unpaired messages) plus the log's bad lines.
-    pub fn counts(&self) -> FrameCounts {
+    pub(crate) fn counts(&self) -> FrameCounts {
         match &self.input {
             Input::Serial(codec) => codec.counts(),
             Input::Candump { lines, dbc } => {
@@ -72,7 +72,7 @@ impl ReplayReader {
     }
 
     /// The read error that ended the replay early, if any.
-    pub fn error(&self) -> Option<&std::io::Error> {
+    pub(crate) fn error(&self) -> Option<&std::io::Error> {
         self.error.as_ref()
     }
 
@@ -147,7 +147,7 @@ impl Iterator for ReplayReader {
 
 /// Reads the capture, paced by the samples' times. The file is local and read 64 KiB at a
 /// time, which takes microseconds: no blocking thread for it.
-pub async fn run(file: &Path, speed: f64, input: &ReplayInput, sink: Sink) {
+pub(crate) async fn run(file: &Path, speed: f64, input: &ReplayInput, sink: Sink) {
     let name = file.display().to_string();
     let mut reader = match ReplayReader::open(file, input) {
         Ok(r) => r,

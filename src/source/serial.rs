@@ -30,14 +30,14 @@ const MIN_READ_PERIOD: Duration = Duration::from_millis(1);
 /// The wait between reads at `baud` (8N1: ten bits a byte): the time the line takes to fill
 /// three quarters of the tty's buffer, within 1–20 ms (the quarter left is 2.5 ms of slack at
 /// 4 Mbaud for a late wake-up). 921600 baud: 20 ms; 4147200 baud (a KVH at 5 kHz): 7.4 ms.
-pub fn read_period(baud: u32) -> Duration {
+pub(crate) fn read_period(baud: u32) -> Duration {
     let bytes_per_s = f64::from(baud.max(1)) / 10.0;
     Duration::from_secs_f64((TTY_BUFFER as f64 * 0.75) / bytes_per_s)
         .clamp(MIN_READ_PERIOD, MAX_READ_PERIOD)
 }
 
 /// Reads `device` until cancelled, reopening it whenever it goes away.
-pub async fn run(device: &Path, baud: u32, protocol: &SerialProtocol, sink: Sink) {
+pub(crate) async fn run(device: &Path, baud: u32, protocol: &SerialProtocol, sink: Sink) {
     let name = device.display().to_string();
     // A descriptor made non-blocking, not registered with the reactor (tokio-serial's own
     // stream would be, for good).

@@ -13,7 +13,7 @@ use tokio::time::Instant;
 const TICK: Duration = Duration::from_millis(20);
 
 /// Runs the simulator until cancelled.
-pub async fn run(cfg: &SimulatorConfig, sink: Sink) {
+pub(crate) async fn run(cfg: &SimulatorConfig, sink: Sink) {
     let [roll, pitch, heading] = cfg.attitude_deg;
     let mut scenario = Scenario::still(cfg.latitude_deg, roll, pitch, heading);
     scenario.height_m = cfg.height_m;
