@@ -22,12 +22,10 @@ pub struct Sample {
     pub accel: Vector3<f64>,
     /// What the device says of its own channels.
     pub status: DeviceStatus,
-    /// The device's sequence number or counter, where the frame has one.
-    pub sequence: Option<u32>,
 }
 
 impl Sample {
-    /// A sample with all channels valid and no sequence number.
+    /// A sample with all channels valid.
     pub fn new(time_s: f64, dt_s: f64, gyro: Vector3<f64>, accel: Vector3<f64>) -> Self {
         Sample {
             time_s,
@@ -35,35 +33,70 @@ impl Sample {
             gyro,
             accel,
             status: DeviceStatus::OK,
-            sequence: None,
         }
     }
 }
 
-/// The device's own view of its channels, per axis (x, y, z).
+/// The device's own view of its channels, per axis (x, y, z): a channel is valid or flagged.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct DeviceStatus {
-    /// Gyro channel x, y, z reported valid.
-    pub gyro_valid: [bool; 3],
-    /// Accelerometer channel x, y, z reported valid.
-    pub accel_valid: [bool; 3],
+    /// One bit per channel: bits 0–2 gyro x, y, z, bits 4–6 accelerometer x, y, z, set when
+    /// valid (the KVH's own layout). One byte, so the hot path copies and tests one byte.
+    valid: u8,
     /// The raw status word as the device sent it (protocol-specific; 0 where there is none).
     pub raw: u32,
 }
 
 impl DeviceStatus {
+    /// The bits of every channel valid.
+    const ALL: u8 = 0x77;
+
     /// Every channel valid.
     pub const OK: DeviceStatus = DeviceStatus {
-        gyro_valid: [true; 3],
-        accel_valid: [true; 3],
+        valid: Self::ALL,
         raw: 0,
     };
 
+    /// A status from the channels' flags and the raw word.
+    pub const fn new(gyro_valid: [bool; 3], accel_valid: [bool; 3], raw: u32) -> DeviceStatus {
+        let mut valid = 0;
+        let mut i = 0;
+        while i < 3 {
+            valid |= (gyro_valid[i] as u8) << i | (accel_valid[i] as u8) << (4 + i);
+            i += 1;
+        }
+        DeviceStatus { valid, raw }
+    }
+
+    /// Gyro channels x, y, z reported valid.
+    pub fn gyro_valid(&self) -> [bool; 3] {
+        [0, 1, 2].map(|i| self.valid & (1 << i) != 0)
+    }
+
+    /// Accelerometer channels x, y, z reported valid.
+    pub fn accel_valid(&self) -> [bool; 3] {
+        [4, 5, 6].map(|i| self.valid & (1 << i) != 0)
+    }
+
+    /// Flags gyro channel `axis` (0, 1, 2) valid or not.
+    pub fn set_gyro_valid(&mut self, axis: usize, valid: bool) {
+        self.set(axis.min(2), valid);
+    }
+
+    /// Flags accelerometer channel `axis` (0, 1, 2) valid or not.
+    pub fn set_accel_valid(&mut self, axis: usize, valid: bool) {
+        self.set(4 + axis.min(2), valid);
+    }
+
+    fn set(&mut self, bit: usize, valid: bool) {
+        self.valid = self.valid & !(1 << bit) | (valid as u8) << bit;
+    }
+
     /// True when every gyro and accelerometer channel is valid. All three axes of both triads
     /// are used by the latitude, so one invalid channel spoils the sample.
+    #[inline(always)]
     pub fn all_valid(&self) -> bool {
-        let (g, a) = (self.gyro_valid, self.accel_valid);
-        g[0] & g[1] & g[2] & a[0] & a[1] & a[2]
+        self.valid == Self::ALL
     }
 }
 

@@ -385,10 +385,8 @@ impl Simulator {
             &mut self.accel_residual,
             &mut self.rng,
         );
-        let mut s = Sample::new(t0 + self.dt, self.dt, gyro, accel);
-        s.sequence = Some(self.k as u32);
         self.k += 1;
-        s
+        Sample::new(t0 + self.dt, self.dt, gyro, accel)
     }
 }
 

@@ -28,7 +28,7 @@ pub fn replay(config: &Config, file: &std::path::Path) -> Result<Latitude, Strin
     let mut reader = ReplayReader::open(file, &config.capture())
         .map_err(|e| format!("{}: {e}", file.display()))?;
     let mut estimator = Estimator::new(config.estimator).with_calibration(config.calibration);
-    estimator.feed(reader.by_ref());
+    reader.feed_all(&mut estimator);
     if let Some(e) = reader.error() {
         return Err(format!("{}: {e}", file.display()));
     }

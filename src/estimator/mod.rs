@@ -240,27 +240,21 @@ impl Estimator {
         &self.config
     }
 
-    /// Adds what a decoder yields, in order: runs of samples go to [`Estimator::extend`]
-    /// together, and a built-in-test verdict between them to [`Estimator::push_self_test`].
-    /// Records by value (straight from a decoder) or borrowed (a batch).
+    /// Adds what a decoder yields, in order: samples, and built-in-test verdicts
+    /// ([`Estimator::push_self_test`]). Records by value (straight from a decoder) or borrowed
+    /// (a batch).
     pub fn feed<R: Borrow<Record>>(&mut self, records: impl IntoIterator<Item = R>) {
-        let mut records = records.into_iter();
-        let mut verdict = None;
-        loop {
-            // Samples up to the next self-test report, which ends the run.
-            let run = std::iter::from_fn(|| match *records.next()?.borrow() {
-                Record::Sample(s) => Some(s),
+        let mut c = self.cursor();
+        for r in records {
+            match r.borrow() {
+                Record::Sample(s) => self.take(&mut c, s),
                 Record::SelfTest { passed } => {
-                    verdict = Some(passed);
-                    None
+                    self.put(&c);
+                    self.push_self_test(*passed);
                 }
-            });
-            self.extend(run);
-            match verdict.take() {
-                Some(passed) => self.push_self_test(passed),
-                None => return,
             }
         }
+        self.put(&c);
     }
 
     /// Adds one decoded sample (calibrated here, in the sums: see [`Estimator::with_calibration`]).
@@ -268,41 +262,39 @@ impl Estimator {
         self.extend(std::iter::once(s));
     }
 
-    /// Adds a run of decoded samples, borrowed from a batch or by value straight from a
-    /// decoder. The run being summed (`EvenRun`) lives in locals for the call, so its sums can
-    /// stay in registers instead of going through memory at every sample: this is the
-    /// per-sample path.
+    /// Adds decoded samples, borrowed from a batch or by value straight from a decoder.
     pub fn extend<S: Borrow<Sample>>(&mut self, samples: impl IntoIterator<Item = S>) {
         let mut c = self.cursor();
         for s in samples {
-            let s = s.borrow();
-            // A sample that would poison the window (NaN, infinity, no weight) is refused
-            // rather than averaged. Non-short-circuit `&`: seven independent tests, no chain of
-            // additions or branches.
-            let (g, a) = (&s.gyro, &s.accel);
-            let finite = g.x.is_finite()
-                & g.y.is_finite()
-                & g.z.is_finite()
-                & a.x.is_finite()
-                & a.y.is_finite()
-                & a.z.is_finite()
-                & s.dt_s.is_finite();
-            if !(finite & (s.dt_s > 0.0)) {
-                self.rejected += 1;
-                continue;
-            }
-            c.latest = s.time_s;
-            if !s.status.all_valid() {
-                self.sensor_fault_until = s.time_s + SENSOR_FAULT_HOLD_S;
-                if !self.current.faults.contains(Fault::SensorStatus) {
-                    self.put(&c);
-                    self.refresh();
-                }
-                continue;
-            }
-            self.accept(&mut c, s.dt_s, &s.gyro, &s.accel);
+            self.take(&mut c, s.borrow());
         }
         self.put(&c);
+    }
+
+    /// Takes one sample into the run in `c`, which the caller's loop holds in locals so that
+    /// its sums can stay in registers instead of going through memory at every sample (the
+    /// run, `EvenRun`, is written back when the loop calls out): this is the per-sample path.
+    #[inline(always)]
+    fn take(&mut self, c: &mut Cursor, s: &Sample) {
+        // A sample that would poison the window (NaN, infinity, values so large that their
+        // sum overflows, no weight) is refused rather than averaged: one sum tells, since NaN
+        // and infinity carry through it (and 0 × it is then NaN, not 0).
+        let (g, a) = (&s.gyro, &s.accel);
+        let total = (g.x + g.y) + (g.z + a.x) + (a.y + a.z);
+        if !((total * 0.0 == 0.0) & s.dt_s.is_finite() & (s.dt_s > 0.0)) {
+            self.rejected += 1;
+            return;
+        }
+        c.latest = s.time_s;
+        if !s.status.all_valid() {
+            self.sensor_fault_until = s.time_s + SENSOR_FAULT_HOLD_S;
+            if !self.current.faults.contains(Fault::SensorStatus) {
+                self.put(c);
+                self.refresh();
+            }
+            return;
+        }
+        self.accept(c, s.dt_s, &s.gyro, &s.accel);
     }
 
     /// The state the per-sample loops keep in locals, so that it stays in registers.

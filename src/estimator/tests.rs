@@ -329,7 +329,7 @@ fn invalid_samples_raise_sensor_status_and_are_not_averaged() {
     }
     assert_eq!(est.status(), Status::Converged);
     let mut bad = sim.next_sample();
-    bad.status.gyro_valid[1] = false;
+    bad.status.set_gyro_valid(1, false);
     bad.gyro *= 1000.0;
     est.push(&bad);
     assert_eq!(est.status(), Status::Fault);
@@ -574,7 +574,7 @@ fn the_sums_do_not_depend_on_how_the_input_is_cut() {
                 _ => dt,
             };
             match rand() % 1000 {
-                0 => s.status.gyro_valid[0] = false,
+                0 => s.status.set_gyro_valid(0, false),
                 1 => s.gyro.x = f64::NAN,
                 _ => {}
             }

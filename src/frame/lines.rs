@@ -18,41 +18,52 @@ pub(crate) trait LineCodec {
     fn framing(&mut self) -> (&mut bool, &mut FrameCounts);
 }
 
-/// The next record from the complete lines in `buf`; `None` when more bytes are needed.
-pub(crate) fn decode<C: LineCodec>(codec: &mut C, buf: &mut BytesMut) -> Option<C::Item> {
+/// The next record from the complete lines at the start of `bytes`, and how many bytes it took
+/// (the line, and the lines before it that gave none): the caller advances its buffer by that.
+/// `None` when more bytes are needed.
+pub(crate) fn decode_slice<C: LineCodec>(codec: &mut C, bytes: &[u8]) -> (Option<C::Item>, usize) {
+    let mut at = 0;
     loop {
         let (discarding, counts) = codec.framing();
         if *discarding {
-            match buf.iter().position(|&b| b == b'\n') {
+            match bytes[at..].iter().position(|&b| b == b'\n') {
                 Some(i) => {
                     counts.garbage_bytes += i as u64 + 1;
-                    buf.advance(i + 1);
+                    at += i + 1;
                     *discarding = false;
                 }
                 None => {
-                    counts.garbage_bytes += buf.len() as u64;
-                    buf.clear();
-                    return None;
+                    counts.garbage_bytes += (bytes.len() - at) as u64;
+                    return (None, bytes.len());
                 }
             }
         }
+        let rest = &bytes[at..];
         // Look no further than the cap: a long line is dropped, never buffered whole.
-        match buf.iter().take(C::MAX_LINE + 1).position(|&b| b == b'\n') {
+        match rest.iter().take(C::MAX_LINE + 1).position(|&b| b == b'\n') {
             Some(i) => {
-                let record = codec.line(&buf[..i], i + 1);
-                buf.advance(i + 1);
+                let record = codec.line(&rest[..i], i + 1);
+                at += i + 1;
                 if record.is_some() {
-                    return record;
+                    return (record, at);
                 }
             }
-            None if buf.len() > C::MAX_LINE => {
+            None if rest.len() > C::MAX_LINE => {
                 let (discarding, counts) = codec.framing();
                 counts.length += 1;
                 *discarding = true;
             }
-            None => return None,
+            None => return (None, at),
         }
     }
+}
+
+/// The next record from the complete lines in `buf`, taken out of it; `None` when more bytes
+/// are needed.
+pub(crate) fn decode<C: LineCodec>(codec: &mut C, buf: &mut BytesMut) -> Option<C::Item> {
+    let (record, used) = decode_slice(codec, buf);
+    buf.advance(used);
+    record
 }
 
 /// At the end of the stream: the complete lines, then the last one without its newline.

@@ -67,7 +67,7 @@ pub use crc::{CRC32_MPEG2, crc32_mpeg2};
 pub use settings::SettingsError;
 pub use units::STANDARD_GRAVITY_M_S2;
 
-use bytes::BytesMut;
+use bytes::{Buf, BytesMut};
 use tokio_util::codec::Decoder;
 
 use crate::sample::Record;
@@ -114,12 +114,52 @@ impl SerialCodec {
         }
     }
 
-    /// The records of the whole frames in `buf`, each taken out of it as it is decoded: what is
-    /// left is the start of a frame. Bad input is counted, never an error. The one way from
-    /// serial bytes to records, for the serial and replay sources, `gyrolat replay`, the
-    /// evaluation and the benchmarks.
-    pub fn records<'a>(&'a mut self, buf: &'a mut BytesMut) -> impl Iterator<Item = Record> + 'a {
-        std::iter::from_fn(move || self.decode(buf).ok().flatten())
+    /// The records of the whole frames in `buf`, which are taken out of it once the iterator
+    /// is dropped: what is left then is the start of a frame. Bad input is counted, never an
+    /// error. The one way from serial bytes to records, for the serial and replay sources,
+    /// `gyrolat replay`, the evaluation and the benchmarks.
+    pub fn records<'a>(&'a mut self, buf: &'a mut BytesMut) -> Records<'a> {
+        Records {
+            codec: self,
+            buf,
+            used: 0,
+        }
+    }
+
+    /// The next record from the bytes at the start of `bytes`, and how many it took.
+    #[inline(always)]
+    fn decode_slice(&mut self, bytes: &[u8]) -> (Option<Record>, usize) {
+        match self {
+            SerialCodec::Kvh1750(c) => c.decode_slice(bytes),
+            SerialCodec::Stim300(c) => c.decode_slice(bytes),
+            SerialCodec::Text(c) => c.decode_slice(bytes),
+        }
+    }
+}
+
+/// The records of a buffer's whole frames: [`SerialCodec::records`]. The bytes they came from
+/// are taken out of the buffer in one step, when this is dropped.
+pub struct Records<'a> {
+    codec: &'a mut SerialCodec,
+    buf: &'a mut BytesMut,
+    /// Bytes of `buf` decoded so far.
+    used: usize,
+}
+
+impl Iterator for Records<'_> {
+    type Item = Record;
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<Record> {
+        let (record, used) = self.codec.decode_slice(&self.buf[self.used..]);
+        self.used += used;
+        record
+    }
+}
+
+impl Drop for Records<'_> {
+    fn drop(&mut self) {
+        self.buf.advance(self.used);
     }
 }
 

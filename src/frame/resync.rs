@@ -69,31 +69,42 @@ pub(crate) trait FrameCodec {
     fn skipped(&mut self) {}
 }
 
-/// The next record from the whole frames in `buf`; `None` when more bytes are needed.
+/// The next record from the whole frames at the start of `bytes`, and how many bytes it took
+/// (the frame, and the garbage and separators before it): the caller advances its buffer by
+/// that, once for as many records as it likes. `None` when more bytes are needed.
 #[inline(always)]
-pub(crate) fn decode<C: FrameCodec>(codec: &mut C, buf: &mut BytesMut) -> Option<Record> {
+pub(crate) fn decode_slice<C: FrameCodec>(codec: &mut C, bytes: &[u8]) -> (Option<Record>, usize) {
+    let mut at = 0;
     loop {
-        match codec.start(buf) {
+        match codec.start(&bytes[at..]) {
             Start::Frame { frame, len } => {
-                buf.advance(len);
                 codec.counts_mut().good += 1;
-                return Some(codec.record(frame));
+                return (Some(codec.record(frame)), at + len);
             }
-            Start::Incomplete => return None,
+            Start::Incomplete => return (None, at),
             Start::BadChecksum => {
                 // Skip one byte, not the frame: a real frame may start inside it.
                 codec.counts_mut().crc += 1;
-                skip(codec, buf, 1);
+                at += skip(codec, 1);
             }
-            Start::Garbage(n) => skip(codec, buf, n),
+            Start::Garbage(n) => at += skip(codec, n),
             Start::Unusable(n) => {
                 // The checksum passed, so this is a real frame, just an unusable one.
                 codec.counts_mut().parse += 1;
-                skip(codec, buf, n);
+                at += skip(codec, n);
             }
-            Start::Separator(n) => buf.advance(n),
+            Start::Separator(n) => at += n,
         }
     }
+}
+
+/// The next record from the whole frames in `buf`, taken out of it; `None` when more bytes
+/// are needed.
+#[inline(always)]
+pub(crate) fn decode<C: FrameCodec>(codec: &mut C, buf: &mut BytesMut) -> Option<Record> {
+    let (record, used) = decode_slice(codec, buf);
+    buf.advance(used);
+    record
 }
 
 /// At the end of the stream: the whole frames, then the tail searched byte by byte, counting
@@ -111,16 +122,16 @@ pub(crate) fn decode_eof<C: FrameCodec>(codec: &mut C, buf: &mut BytesMut) -> Op
             codec.counts_mut().length += 1;
             counted = true;
         }
-        skip(codec, buf, 1);
+        buf.advance(skip(codec, 1));
     }
 }
 
-/// Skips `n` bytes as garbage.
+/// Counts `n` bytes skipped as garbage; returns `n`.
 #[inline(always)]
-fn skip<C: FrameCodec>(codec: &mut C, buf: &mut BytesMut, n: usize) {
+fn skip<C: FrameCodec>(codec: &mut C, n: usize) -> usize {
     codec.counts_mut().garbage_bytes += n as u64;
     codec.skipped();
-    buf.advance(n);
+    n
 }
 
 #[cfg(test)]

@@ -10,7 +10,7 @@ use crate::frame::dbc::DbcDecoder;
 use crate::frame::{FrameCounts, SerialCodec};
 use crate::sample::Record;
 use bytes::BytesMut;
-use std::io::Read;
+use std::os::fd::AsRawFd;
 use std::path::Path;
 use std::time::Duration;
 use tokio::time::Instant;
@@ -71,6 +71,63 @@ impl ReplayReader {
         }
     }
 
+    /// The next records of the capture, `max` at most, into `batch` (emptied first); fewer only
+    /// at the end of the capture, and none after it.
+    pub(crate) fn next_batch(&mut self, batch: &mut Vec<Record>, max: usize) {
+        batch.clear();
+        loop {
+            let room = max - batch.len();
+            match &mut self.input {
+                Input::Serial(codec) if self.eof => batch.extend(
+                    std::iter::from_fn(|| codec.decode_eof(&mut self.buf).ok().flatten())
+                        .take(room),
+                ),
+                Input::Serial(codec) => batch.extend(codec.records(&mut self.buf).take(room)),
+                Input::Candump { lines, dbc } => {
+                    while batch.len() < max {
+                        // The codecs report only io errors, and a buffer has none.
+                        let frame = if self.eof {
+                            lines.decode_eof(&mut self.buf)
+                        } else {
+                            lines.decode(&mut self.buf)
+                        };
+                        match frame.ok().flatten() {
+                            Some(frame) => batch.extend(dbc.push(&frame).map(Record::Sample)),
+                            None => {
+                                if self.eof {
+                                    dbc.finish();
+                                }
+                                break;
+                            }
+                        }
+                    }
+                }
+            }
+            if batch.len() == max || !self.fill() {
+                return;
+            }
+        }
+    }
+
+    /// Feeds the rest of the capture to `estimator` (`gyrolat replay`): the records
+    /// [`ReplayReader::next_batch`] gives, a serial capture's straight from the buffer.
+    pub(crate) fn feed_all(&mut self, estimator: &mut crate::estimator::Estimator) {
+        while let Input::Serial(codec) = &mut self.input {
+            estimator.feed(codec.records(&mut self.buf));
+            if self.eof || !self.fill() {
+                break;
+            }
+        }
+        let mut batch = Vec::with_capacity(BATCH);
+        loop {
+            self.next_batch(&mut batch, BATCH);
+            if batch.is_empty() {
+                return;
+            }
+            estimator.feed(&batch);
+        }
+    }
+
     /// The read error that ended the replay early, if any.
     pub(crate) fn error(&self) -> Option<&std::io::Error> {
         self.error.as_ref()
@@ -81,67 +138,15 @@ impl ReplayReader {
         if self.eof {
             return false;
         }
-        let start = self.buf.len();
-        self.buf.resize(start + CHUNK, 0);
-        match self.file.read(&mut self.buf[start..]) {
-            Ok(n) => {
-                self.buf.truncate(start + n);
-                self.eof = n == 0;
-            }
+        match super::read_into(self.file.as_raw_fd(), &mut self.buf, CHUNK) {
+            Ok(n) => self.eof = n == 0,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
             Err(e) => {
-                self.buf.truncate(start);
                 self.error = Some(e);
                 self.eof = true;
             }
         }
         true
-    }
-}
-
-impl Iterator for ReplayReader {
-    type Item = Record;
-
-    fn next(&mut self) -> Option<Record> {
-        loop {
-            // The codecs report only io errors, and a buffer has none.
-            let eof = self.eof;
-            let record = match &mut self.input {
-                Input::Serial(codec) => {
-                    let r = if eof {
-                        codec.decode_eof(&mut self.buf)
-                    } else {
-                        codec.decode(&mut self.buf)
-                    };
-                    r.ok().flatten()
-                }
-                Input::Candump { lines, dbc } => loop {
-                    let r = if eof {
-                        lines.decode_eof(&mut self.buf)
-                    } else {
-                        lines.decode(&mut self.buf)
-                    };
-                    match r.ok().flatten() {
-                        Some(frame) => {
-                            if let Some(s) = dbc.push(&frame) {
-                                break Some(Record::Sample(s));
-                            }
-                        }
-                        None => {
-                            if eof {
-                                dbc.finish();
-                            }
-                            break None;
-                        }
-                    }
-                },
-            };
-            if record.is_some() {
-                return record;
-            }
-            if !self.fill() {
-                return None;
-            }
-        }
     }
 }
 
@@ -168,7 +173,8 @@ pub(crate) async fn run(file: &Path, speed: f64, input: &ReplayInput, sink: Sink
     let start = Instant::now();
     let mut first_time = None;
     loop {
-        let batch: Vec<Record> = reader.by_ref().take(BATCH).collect();
+        let mut batch = Vec::with_capacity(BATCH);
+        reader.next_batch(&mut batch, BATCH);
         if batch.is_empty() {
             break;
         }

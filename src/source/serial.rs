@@ -9,7 +9,7 @@
 //! enough that a read takes many frames, short enough that the tty's 4 KiB line buffer is never
 //! three quarters full at the line's full rate. A port found empty is waited on until it is readable.
 
-use super::{BATCH, CloseReason, Sink, SourceEvent, readable, reopening};
+use super::{BATCH, CloseReason, Sink, SourceEvent, read_into, readable, reopening};
 use crate::frame::{FrameCounts, SerialCodec, SerialProtocol};
 use crate::sample::Record;
 use bytes::BytesMut;
@@ -72,25 +72,24 @@ async fn session(
     period: Duration,
     sink: &Sink,
 ) -> Option<(CloseReason, FrameCounts)> {
+    // `port` owns the descriptor and outlives the loop.
     let fd = port.as_raw_fd();
     let mut buf = BytesMut::with_capacity(2 * TTY_BUFFER);
-    let mut chunk = [0u8; 2 * TTY_BUFFER];
     let reason = loop {
-        // SAFETY: `port` owns the descriptor and outlives the loop.
-        let read = nix::unistd::read(unsafe { BorrowedFd::borrow_raw(fd) }, &mut chunk);
+        let read = read_into(fd, &mut buf, 2 * TTY_BUFFER);
         let read_at = Instant::now();
         match read {
             Ok(0) => break CloseReason::EndOfFile,
-            Ok(n) => buf.extend_from_slice(&chunk[..n]),
-            Err(nix::errno::Errno::EAGAIN) => tokio::select! {
+            Ok(_) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => tokio::select! {
                 _ = sink.cancelled() => return None,
                 r = readable(fd) => match r {
                     Ok(()) => continue,
                     Err(e) => break CloseReason::Read(e),
                 },
             },
-            Err(nix::errno::Errno::EINTR) => continue,
-            Err(e) => break CloseReason::Read(e.into()),
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => break CloseReason::Read(e),
         }
         if !send(&mut codec, &mut buf, sink).await {
             return None;

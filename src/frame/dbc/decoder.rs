@@ -138,7 +138,7 @@ impl DbcDecoder {
         }
         let time_s = frame.time_s();
         if let (Some(g), Some(a)) = (gyro, accel) {
-            return Some(self.sample(g, a, counter, time_s));
+            return Some(self.sample(g, a, time_s));
         }
         let half = Half {
             values: gyro.or(accel).unwrap_or_default(),
@@ -163,7 +163,7 @@ impl DbcDecoder {
                 } else {
                     (o.values, half.values)
                 };
-                Some(self.sample(g, a, counter, time_s))
+                Some(self.sample(g, a, time_s))
             }
             stale => {
                 self.counts.dropped += u64::from(stale.is_some());
@@ -173,18 +173,16 @@ impl DbcDecoder {
         }
     }
 
-    fn sample(&self, g: [f64; 3], a: [f64; 3], counter: Option<u64>, frame_time: f64) -> Sample {
+    fn sample(&self, g: [f64; 3], a: [f64; 3], frame_time: f64) -> Sample {
         let time_s = match &self.counter {
             Some(_) => self.index as f64 * self.map.period_s,
             None => frame_time,
         };
-        let mut s = Sample::new(
+        Sample::new(
             time_s,
             self.map.period_s,
             Vector3::from(g),
             Vector3::from(a),
-        );
-        s.sequence = counter.map(|c| c as u32);
-        s
+        )
     }
 }

@@ -155,7 +155,6 @@ fn hand_computed_frames_decode_exactly() {
         assert!((s.accel - expect_a).norm() < 1e-15, "{:?}", s.accel);
         assert_eq!(s.dt_s, 0.01);
         if counter {
-            assert_eq!(s.sequence, Some(5));
             assert_eq!(s.time_s, 0.0);
         } else {
             assert_eq!(s.time_s, 100.0 + 1e-4);
@@ -471,7 +470,6 @@ proptest! {
             prop_assert!((out[0].gyro[i] - s.gyro[i]).abs() <= 0.0005 * DEG + 1e-15);
             prop_assert!((out[0].accel[i] - s.accel[i]).abs() <= 1e-5 * s.accel[i].abs().max(1.0));
         }
-        prop_assert_eq!(out[0].sequence, Some((c % 16) as u32));
     }
 
     #[test]

@@ -25,11 +25,11 @@ static STATUS: [DeviceStatus; 256] = {
     let mut i = 0;
     while i < 256 {
         let s = i as u8;
-        table[i] = DeviceStatus {
-            gyro_valid: [s & 0x01 != 0, s & 0x02 != 0, s & 0x04 != 0],
-            accel_valid: [s & 0x10 != 0, s & 0x20 != 0, s & 0x40 != 0],
-            raw: s as u32,
-        };
+        table[i] = DeviceStatus::new(
+            [s & 0x01 != 0, s & 0x02 != 0, s & 0x04 != 0],
+            [s & 0x10 != 0, s & 0x20 != 0, s & 0x40 != 0],
+            s as u32,
+        );
         i += 1;
     }
     table
@@ -134,8 +134,33 @@ impl KvhCodec {
             gyro,
             accel,
             status: STATUS[usize::from(f.status)],
-            sequence: Some(u32::from(f.sequence)),
         }
+    }
+}
+
+impl KvhCodec {
+    /// The next record from the bytes at the start of `bytes`, and how many bytes it took: see
+    /// [`resync::decode_slice`].
+    #[inline(always)]
+    pub(crate) fn decode_slice(&mut self, bytes: &[u8]) -> (Option<Record>, usize) {
+        // The steady state of a default-configured device, a whole Format A frame at the start,
+        // checked and read with constant offsets; everything else by the rule.
+        if let Some(frame) = bytes.first_chunk::<LEN_FORMAT_A>()
+            && frame[..4] == HEADER_FORMAT_A
+            && check_imu(KvhFormat::A, frame).is_ok()
+        {
+            self.counts.good += 1;
+            let f = read_imu(KvhFormat::A, frame);
+            return (Some(Record::Sample(self.sample(&f))), LEN_FORMAT_A);
+        }
+        self.decode_slow(bytes)
+    }
+
+    /// Everything but a whole, good Format A frame: other formats, BIT messages, garbage, bad
+    /// frames.
+    #[inline(never)]
+    fn decode_slow(&mut self, bytes: &[u8]) -> (Option<Record>, usize) {
+        resync::decode_slice(self, bytes)
     }
 }
 
@@ -145,32 +170,13 @@ impl Decoder for KvhCodec {
 
     #[inline]
     fn decode(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
-        // The steady state of a default-configured device: a whole Format A frame at the start.
-        // Copied into a fixed-size array, so the compiler sees every offset, the intermediate
-        // frame struct vanishes, and the buffer can be advanced (an out-of-line call) before
-        // the sample is built, with nothing to spill around it (docs/BENCHMARKS.md).
-        if let Some(&frame) = buf.first_chunk::<LEN_FORMAT_A>()
-            && frame[..4] == HEADER_FORMAT_A
-            && check_imu(KvhFormat::A, &frame).is_ok()
-        {
-            buf.advance(LEN_FORMAT_A);
-            self.counts.good += 1;
-            let f = read_imu(KvhFormat::A, &frame);
-            return Ok(Some(Record::Sample(self.sample(&f))));
-        }
-        self.decode_slow(buf)
+        let (record, used) = self.decode_slice(buf);
+        buf.advance(used);
+        Ok(record)
     }
 
     fn decode_eof(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
         Ok(resync::decode_eof(self, buf))
-    }
-}
-
-impl KvhCodec {
-    /// Everything but the fast path: other formats, BIT messages, garbage, bad frames.
-    #[inline(never)]
-    fn decode_slow(&mut self, buf: &mut BytesMut) -> io::Result<Option<Record>> {
-        Ok(resync::decode(self, buf))
     }
 }
 

@@ -35,8 +35,8 @@ pub fn encode(
     let st = &sample.status;
     let mut status = 0u8;
     for i in 0..3 {
-        status |= u8::from(st.gyro_valid[i]) << i;
-        status |= u8::from(st.accel_valid[i]) << (4 + i);
+        status |= u8::from(st.gyro_valid()[i]) << i;
+        status |= u8::from(st.accel_valid()[i]) << (4 + i);
     }
     match format {
         KvhFormat::A => {

@@ -105,7 +105,6 @@ fn real_frame_decodes_to_the_listed_values() {
     assert!(close(s.accel.z, 0.995298 * 9.80665, 1e-5));
     assert_eq!(s.dt_s, 1e-3);
     assert!(close(s.time_s, 0.104, 1e-12));
-    assert_eq!(s.sequence, Some(104));
     assert!(s.status.all_valid());
     assert_eq!(s.status.raw, 0x77);
     assert_eq!(codec.counts().good, 1);
@@ -147,10 +146,9 @@ fn early_frame_has_invalid_gyros() {
     let mut codec = KvhCodec::new(&KvhSettings::default());
     let out = samples(&decode_all(&mut codec, &REAL_EARLY));
     assert_eq!(out.len(), 1);
-    assert_eq!(out[0].status.gyro_valid, [false; 3]);
-    assert_eq!(out[0].status.accel_valid, [true; 3]);
+    assert_eq!(out[0].status.gyro_valid(), [false; 3]);
+    assert_eq!(out[0].status.accel_valid(), [true; 3]);
     assert!(!out[0].status.all_valid());
-    assert_eq!(out[0].sequence, Some(31));
 }
 
 #[test]
@@ -413,12 +411,11 @@ fn arb_sample() -> impl Strategy<Value = Sample> {
             dt_s: 1e-3,
             gyro: Vector3::new(g.0, g.1, g.2),
             accel: Vector3::new(acc.0, acc.1, acc.2),
-            status: DeviceStatus {
-                gyro_valid: [valid[0], valid[1], valid[2]],
-                accel_valid: [valid[3], valid[4], valid[5]],
-                raw: 0,
-            },
-            sequence: None,
+            status: DeviceStatus::new(
+                [valid[0], valid[1], valid[2]],
+                [valid[3], valid[4], valid[5]],
+                0,
+            ),
         })
 }
 
@@ -442,9 +439,8 @@ proptest! {
             prop_assert!((d.gyro[i] - sample.gyro[i]).abs() <= 1e-7 * sample.gyro[i].abs() + 1e-300);
             prop_assert!((d.accel[i] - sample.accel[i]).abs() <= 1e-7 * sample.accel[i].abs() + 1e-300);
         }
-        prop_assert_eq!(d.status.gyro_valid, sample.status.gyro_valid);
-        prop_assert_eq!(d.status.accel_valid, sample.status.accel_valid);
-        prop_assert_eq!(d.sequence, Some(u32::from(seq)));
+        prop_assert_eq!(d.status.gyro_valid(), sample.status.gyro_valid());
+        prop_assert_eq!(d.status.accel_valid(), sample.status.accel_valid());
         if format == KvhFormat::B {
             prop_assert!((d.time_s - sample.time_s).abs() <= 0.5e-6 + 1e-9);
         }

@@ -272,11 +272,19 @@ pub(super) fn check_imu(format: KvhFormat, frame: &[u8]) -> Result<(), KvhError>
         return Err(KvhError::Crc { computed, found });
     }
     // An f32 whose exponent is all ones is NaN or infinite. Tested on the bytes as they lie
-    // (big-endian, read little-endian: the exponent is then bits 0–6 and 15), no byte swap.
-    if (4..28).step_by(4).any(|at| {
+    // (big-endian, read little-endian: the exponent is then bits 0–6 and 15), no byte swap;
+    // the six tests combined without a branch between them.
+    let exponent_all_ones = |at: usize| {
         u32::from_le_bytes([frame[at], frame[at + 1], frame[at + 2], frame[at + 3]]) & 0x807F
             == 0x807F
-    }) {
+    };
+    if exponent_all_ones(4)
+        | exponent_all_ones(8)
+        | exponent_all_ones(12)
+        | exponent_all_ones(16)
+        | exponent_all_ones(20)
+        | exponent_all_ones(24)
+    {
         return Err(KvhError::NonFinite);
     }
     let sequence = frame[format.status_at() + 1];

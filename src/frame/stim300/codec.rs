@@ -97,13 +97,17 @@ impl Stim300Codec {
             dt_s: self.period_s,
             gyro,
             accel,
-            status: DeviceStatus {
-                gyro_valid: valid(f.gyro.status),
-                accel_valid,
-                raw,
-            },
-            sequence: Some(u32::from(f.counter)),
+            status: DeviceStatus::new(valid(f.gyro.status), accel_valid, raw),
         }
+    }
+}
+
+impl Stim300Codec {
+    /// The next record from the bytes at the start of `bytes`, and how many bytes it took: see
+    /// [`resync::decode_slice`].
+    #[inline]
+    pub(crate) fn decode_slice(&mut self, bytes: &[u8]) -> (Option<Record>, usize) {
+        resync::decode_slice(self, bytes)
     }
 }
 

@@ -44,13 +44,13 @@ pub fn encode(
     for v in sample.gyro.iter() {
         put_i24(out, quantise(*v, g));
     }
-    out.push(status_byte(sample.status.gyro_valid));
+    out.push(status_byte(sample.status.gyro_valid()));
     if layout.accel {
         let a = settings.accel_scale();
         for v in sample.accel.iter() {
             put_i24(out, quantise(*v, a));
         }
-        out.push(status_byte(sample.status.accel_valid));
+        out.push(status_byte(sample.status.accel_valid()));
     }
     if layout.incl {
         for v in sample.accel.iter() {

@@ -94,7 +94,7 @@ fn datagrams_from_the_datasheet_layout_decode_for_every_id() {
             assert!((out[0].accel.z - STANDARD_GRAVITY_M_S2).abs() < 1e-12);
             assert!(out[0].status.all_valid());
         } else {
-            assert_eq!(out[0].status.accel_valid, [false; 3]);
+            assert_eq!(out[0].status.accel_valid(), [false; 3]);
         }
         // Wrong dummy count → CRC fails, for every ID.
         for wrong in 0..4 {
@@ -157,8 +157,8 @@ fn status_bytes_set_the_valid_flags() {
     a[9] = 0x10; // overload: whole triad
     let bytes = datasheet_datagram(0x91, &[&g, &a], 0, 0);
     let out = decode_all(&mut Stim300Codec::new(&Stim300Settings::default()), &bytes);
-    assert_eq!(out[0].status.gyro_valid, [true, false, true]);
-    assert_eq!(out[0].status.accel_valid, [false; 3]);
+    assert_eq!(out[0].status.gyro_valid(), [true, false, true]);
+    assert_eq!(out[0].status.accel_valid(), [false; 3]);
     assert_eq!(out[0].status.raw, 0x1002);
 }
 
@@ -326,12 +326,7 @@ fn arb_sample() -> impl Strategy<Value = Sample> {
         dt_s: 0.0,
         gyro: Vector3::new(g.0, g.1, g.2),
         accel: Vector3::new(acc.0, acc.1, acc.2),
-        status: DeviceStatus {
-            gyro_valid: [v[0], v[1], v[2]],
-            accel_valid: [v[3], v[4], v[5]],
-            raw: 0,
-        },
-        sequence: None,
+        status: DeviceStatus::new([v[0], v[1], v[2]], [v[3], v[4], v[5]], 0),
     })
 }
 
@@ -354,11 +349,10 @@ proptest! {
                 prop_assert!((d.accel[i] - sample.accel[i]).abs() <= half_a);
             }
         }
-        prop_assert_eq!(d.status.gyro_valid, sample.status.gyro_valid);
+        prop_assert_eq!(d.status.gyro_valid(), sample.status.gyro_valid());
         if l.accel {
-            prop_assert_eq!(d.status.accel_valid, sample.status.accel_valid);
+            prop_assert_eq!(d.status.accel_valid(), sample.status.accel_valid());
         }
-        prop_assert_eq!(d.sequence, Some(u32::from(counter)));
         prop_assert_eq!(codec.counts().garbage_bytes, 0);
     }
 

@@ -388,6 +388,14 @@ impl LineCodec for TextCodec {
     }
 }
 
+impl TextCodec {
+    /// The next record from the bytes at the start of `bytes`, and how many bytes it took: see
+    /// `lines::decode_slice`.
+    pub(crate) fn decode_slice(&mut self, bytes: &[u8]) -> (Option<Record>, usize) {
+        lines::decode_slice(self, bytes)
+    }
+}
+
 impl Decoder for TextCodec {
     type Item = Record;
     type Error = io::Error;
@@ -416,7 +424,7 @@ fn write_number(out: &mut Vec<u8>, x: f64) {
 
 /// Writes `sample` as one line in `settings`' units, ending in `\n`, with a `*hh` checksum if
 /// `checksum`. Numbers are written in their shortest round-trip form, so decoding gives back the
-/// values up to the unit conversion's rounding. `dt_s`, status and sequence are not carried.
+/// values up to the unit conversion's rounding. `dt_s` and status are not carried.
 pub fn encode(sample: &Sample, settings: &TextSettings, checksum: bool, out: &mut Vec<u8>) {
     let start = out.len();
     write_number(out, sample.time_s);
