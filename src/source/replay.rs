@@ -17,7 +17,7 @@ use tokio::time::Instant;
 use tokio_util::codec::Decoder;
 
 /// Bytes read from a capture at a time.
-const CHUNK: usize = 64 * 1024;
+const CHUNK: usize = 1024 * 1024;
 
 enum Input {
     Serial(SerialCodec),

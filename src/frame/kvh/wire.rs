@@ -1,7 +1,7 @@
 //! The KVH wire formats: headers, lengths, the message types and [`parse`] (a pure function of
 //! the bytes; the module doc of [`super`] draws the frames).
 
-use crate::frame::crc::CRC32_MPEG2;
+use crate::frame::crc::{CRC32_MPEG2, crc32_mpeg2_32};
 
 /// First byte of every KVH header; the decoder resynchronises on it.
 pub const SYNC: u8 = 0xFE;
@@ -267,7 +267,10 @@ fn be_u32(b: &[u8], at: usize) -> u32 {
 pub(super) fn check_imu(format: KvhFormat, frame: &[u8]) -> Result<(), KvhError> {
     let len = format.frame_len();
     let found = be_u32(frame, len - 4);
-    let computed = CRC32_MPEG2.checksum(&frame[..len - 4]);
+    let computed = match frame.first_chunk::<32>() {
+        Some(covered) if len == LEN_FORMAT_A => crc32_mpeg2_32(covered),
+        _ => CRC32_MPEG2.checksum(&frame[..len - 4]),
+    };
     if computed != found {
         return Err(KvhError::Crc { computed, found });
     }
