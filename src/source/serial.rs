@@ -5,9 +5,10 @@
 //!
 //! Why a pace: a UART delivers bytes in small chunks (a fast one, every millisecond), and a
 //! reader that wakes for each costs more than the decoding. So while bytes flow the session
-//! reads, then sleeps [`read_period`] with the port not even registered with the reactor: long
+//! reads, then sleeps with the port not even registered with the reactor ([`Pace`]): long
 //! enough that a read takes many frames, short enough that the tty's 4 KiB line buffer is never
-//! three quarters full at the line's full rate. A port found empty is waited on until it is readable.
+//! more than half full at the rate the device sends, nor three quarters full at the line's full
+//! rate. A port found empty is waited on until it is readable.
 
 use super::{BATCH, CloseReason, Sink, SourceEvent, read_into, readable, reopening};
 use crate::frame::{FrameCounts, SerialCodec, SerialProtocol};
@@ -27,13 +28,61 @@ const MAX_READ_PERIOD: Duration = Duration::from_millis(20);
 /// The shortest.
 const MIN_READ_PERIOD: Duration = Duration::from_millis(1);
 
-/// The wait between reads at `baud` (8N1: ten bits a byte): the time the line takes to fill
-/// three quarters of the tty's buffer, within 1–20 ms (the quarter left is 2.5 ms of slack at
-/// 4 Mbaud for a late wake-up). 921600 baud: 20 ms; 4147200 baud (a KVH at 5 kHz): 7.4 ms.
+/// The shortest wait between reads at `baud` (8N1: ten bits a byte): the time the line takes
+/// to fill three quarters of the tty's buffer, within 1–20 ms (the quarter left is 2.5 ms of
+/// slack at 4 Mbaud for a late wake-up). 921600 baud: 20 ms; 4147200 baud: 7.4 ms.
 pub(crate) fn read_period(baud: u32) -> Duration {
-    let bytes_per_s = f64::from(baud.max(1)) / 10.0;
-    Duration::from_secs_f64((TTY_BUFFER as f64 * 0.75) / bytes_per_s)
+    Duration::from_secs_f64((TTY_BUFFER as f64 * 0.75) / line_rate(baud))
         .clamp(MIN_READ_PERIOD, MAX_READ_PERIOD)
+}
+
+/// Bytes a second the line carries at `baud`, 8N1.
+fn line_rate(baud: u32) -> f64 {
+    f64::from(baud.max(1)) / 10.0
+}
+
+/// When to read next: half the tty's buffer at the rate the device is seen to send (a KVH at
+/// 5 kHz, 180 kB/s: 11 ms), never sooner than [`read_period`] nor later than 20 ms. The rate
+/// is a running mean of what each read brings over the time since the one before; a port that
+/// fell silent starts again from the line rate.
+#[derive(Clone, Debug)]
+pub(crate) struct Pace {
+    line: f64,
+    shortest: Duration,
+    /// Bytes a second, as seen.
+    rate: f64,
+    last: Option<Instant>,
+}
+
+impl Pace {
+    /// A pace for a line at `baud`, before any read.
+    pub(crate) fn new(baud: u32) -> Pace {
+        Pace {
+            line: line_rate(baud),
+            shortest: read_period(baud),
+            rate: line_rate(baud),
+            last: None,
+        }
+    }
+
+    /// The port had nothing to read: the next bytes may come at any rate.
+    pub(crate) fn idle(&mut self) {
+        self.rate = self.line;
+        self.last = None;
+    }
+
+    /// `n` bytes were read at `now`: when to read again.
+    pub(crate) fn after(&mut self, n: usize, now: Instant) -> Instant {
+        if let Some(last) = self.last.replace(now) {
+            let dt = now.saturating_duration_since(last).as_secs_f64();
+            if dt > 0.0 {
+                let seen = (n as f64 / dt).min(self.line);
+                self.rate += (seen - self.rate) / 8.0;
+            }
+        }
+        let wait = Duration::from_secs_f64((TTY_BUFFER as f64 / 2.0) / self.rate.max(1.0));
+        now + wait.clamp(self.shortest, MAX_READ_PERIOD)
+    }
 }
 
 /// Reads `device` until cancelled, reopening it whenever it goes away.
@@ -48,9 +97,8 @@ pub(crate) async fn run(device: &Path, baud: u32, protocol: &SerialProtocol, sin
         set_nonblocking(&port)?;
         Ok((port, format!("{name} at {baud} baud")))
     };
-    let period = read_period(baud);
     reopening(&sink, &name, open, |port| {
-        session(port, SerialCodec::new(protocol), period, &sink)
+        session(port, SerialCodec::new(protocol), Pace::new(baud), &sink)
     })
     .await;
 }
@@ -69,7 +117,7 @@ fn set_nonblocking(port: &impl AsRawFd) -> std::io::Result<()> {
 async fn session(
     port: impl AsRawFd,
     mut codec: SerialCodec,
-    period: Duration,
+    mut pace: Pace,
     sink: &Sink,
 ) -> Option<(CloseReason, FrameCounts)> {
     // `port` owns the descriptor and outlives the loop.
@@ -78,23 +126,26 @@ async fn session(
     let reason = loop {
         let read = read_into(fd, &mut buf, 2 * TTY_BUFFER);
         let read_at = Instant::now();
-        match read {
+        let n = match read {
             Ok(0) => break CloseReason::EndOfFile,
-            Ok(_) => {}
+            Ok(n) => n,
             Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => tokio::select! {
                 _ = sink.cancelled() => return None,
                 r = readable(fd) => match r {
-                    Ok(()) => continue,
+                    Ok(()) => {
+                        pace.idle();
+                        continue;
+                    }
                     Err(e) => break CloseReason::Read(e),
                 },
             },
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
             Err(e) => break CloseReason::Read(e),
-        }
+        };
         if !send(&mut codec, &mut buf, sink).await {
             return None;
         }
-        if !sink.sleep_until(read_at + period).await {
+        if !sink.sleep_until(pace.after(n, read_at)).await {
             return None;
         }
     };
@@ -130,6 +181,36 @@ async fn send(codec: &mut SerialCodec, buf: &mut BytesMut, sink: &Sink) -> bool 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_pace_follows_what_the_device_sends() {
+        let mut pace = Pace::new(4_147_200);
+        let t0 = Instant::now();
+        // Before it has seen a rate: the line's, which the shortest wait bounds.
+        let first = pace.after(1000, t0) - t0;
+        assert_eq!(first, read_period(4_147_200));
+        // A KVH at 5 kHz: 180 bytes a millisecond.
+        let mut t = t0;
+        let mut wait = first;
+        for _ in 0..100 {
+            let n = (wait.as_secs_f64() * 180_000.0) as usize;
+            t += wait;
+            wait = pace.after(n, t) - t;
+        }
+        // Half of 4 KiB at 180 kB/s.
+        assert!(
+            (wait.as_secs_f64() - 2048.0 / 180_000.0).abs() < 1e-4,
+            "{wait:?}"
+        );
+        // Slower devices: no longer than 20 ms; silence: the line's rate again.
+        for _ in 0..100 {
+            t += wait;
+            wait = pace.after(10, t) - t;
+        }
+        assert_eq!(wait, MAX_READ_PERIOD);
+        pace.idle();
+        assert_eq!(pace.after(10, t) - t, read_period(4_147_200));
+    }
 
     #[test]
     fn the_read_period_follows_the_baud_rate() {
