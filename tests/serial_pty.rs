@@ -144,6 +144,38 @@ fn corrupted_bytes_lose_only_the_frames_they_hit() {
 }
 
 #[test]
+fn a_device_that_falls_silent_goes_stale_and_comes_back() {
+    // The port stays open and simply stops sending (a device that hangs, a cable cut beyond
+    // the USB adapter): after stale_s the estimate is no_data with the `stale` fault, once, and
+    // frames that come again revive it.
+    let dir = tempfile::tempdir().unwrap();
+    let mut pty = Pty::open(&dir.path().join("imu"));
+    let cfg = config("kvh1750").replace("stale_s = 10.0", "stale_s = 1.5");
+    let daemon = Daemon::start_in(dir, &cfg, &[]);
+    let mut sub = daemon.client();
+    let bytes = kvh_bytes(&samples(40.0, 2.0, 16));
+    pty.write(&bytes);
+    sub.until(Duration::from_secs(10), |v| status(v) == "converging");
+    let t = std::time::Instant::now();
+    let (stale, _) = sub.until(Duration::from_secs(10), |v| status(v) == "no_data");
+    let waited = t.elapsed();
+    assert!(
+        waited < Duration::from_secs(4),
+        "stale after {waited:?}: {stale}"
+    );
+    let faults = stale["faults"].as_array().unwrap();
+    assert!(faults.iter().any(|f| f == "stale"), "{stale}");
+    pty.write(&bytes);
+    sub.until(Duration::from_secs(10), |v| status(v) == "converging");
+    assert_eq!(
+        daemon.log_text().matches("no valid frames for").count(),
+        1,
+        "{}",
+        daemon.log_text()
+    );
+}
+
+#[test]
 fn unplug_and_replug_twenty_times_without_leaking() {
     let dir = tempfile::tempdir().unwrap();
     let link = dir.path().join("imu");

@@ -185,9 +185,10 @@ impl Core {
         let mut summary = interval_after(summary_every);
         loop {
             let stale_at = self.link.stale_at();
+            // Armed at `at` when it would fire later (at first it waits for ever) or has fired
+            // already; left alone when pending sooner, since it looks again when it fires.
             if let Some(at) = stale_at
-                && stale_check.deadline() != at
-                && stale_check.deadline() <= Instant::now()
+                && (stale_check.deadline() > at || stale_check.deadline() <= Instant::now())
             {
                 stale_check.as_mut().reset(at);
             }
