@@ -26,8 +26,6 @@
 //! that the noise level picks up: σ under sway errs a little on the large side.)
 
 use super::stats::BlockStats;
-use super::sums::Accum;
-use super::vertical::unit;
 use nalgebra::{Matrix3, Vector3};
 
 /// Sway is declared when the gyro integral's mean-square wander exceeds what white gyro noise
@@ -110,74 +108,4 @@ pub(super) fn analyse(
         vertical_var,
         horizontal_var,
     })
-}
-
-/// Weighted sums over blocks, each block `k` at its mean time `tₖ` (seconds from the first
-/// block's start) with `Cₖ` the raw gyro integral from the start to that time and `uₖ` its
-/// accelerometer direction. All linear in the blocks, so they add up in an unbounded window, and
-/// a sliding one takes its oldest block out and moves its origin; the final mean rate and up
-/// direction are applied afterwards.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub(super) struct SwaySums {
-    /// Seconds so far (the next block starts here).
-    pub elapsed: f64,
-    /// Raw gyro integral so far, rad.
-    pub turned: Vector3<f64>,
-    /// `Σ w t`.
-    pub t: f64,
-    /// `Σ w t²`.
-    pub tt: f64,
-    /// `Σ w C`.
-    pub c: Vector3<f64>,
-    /// `Σ w t C`.
-    pub tc: Vector3<f64>,
-    /// `Σ w C Cᵀ`.
-    pub cc: Matrix3<f64>,
-    /// `Σ w u`.
-    pub u: Vector3<f64>,
-    /// `Σ w t u`.
-    pub tu: Vector3<f64>,
-}
-
-impl SwaySums {
-    pub(crate) fn push(&mut self, block: &Accum) {
-        let w = block.weight;
-        let t = self.elapsed + w / 2.0;
-        let c = self.turned + block.mean_turn();
-        let u = unit(&block.accel);
-        self.t += w * t;
-        self.tt += w * t * t;
-        self.c += c * w;
-        self.tc += c * (w * t);
-        self.cc += (c * c.transpose()) * w;
-        self.u += u * w;
-        self.tu += u * (w * t);
-        self.elapsed += w;
-        self.turned += block.gyro;
-    }
-
-    /// Takes out `block`, the first of the run, and moves the origin of time and turn to the
-    /// start of the next.
-    pub(crate) fn remove_front(&mut self, block: &Accum) {
-        let w = block.weight;
-        let (t, c, u) = (w / 2.0, block.mean_turn(), unit(&block.accel));
-        self.t -= w * t;
-        self.tt -= w * t * t;
-        self.c -= c * w;
-        self.tc -= c * (w * t);
-        self.cc -= (c * c.transpose()) * w;
-        self.u -= u * w;
-        self.tu -= u * (w * t);
-        // Every remaining block's t falls by d = w and its C by g = the block's turn.
-        let rest = self.elapsed - w;
-        let (d, g) = (-w, -block.gyro);
-        self.tt += 2.0 * d * self.t + d * d * rest;
-        self.tc += self.c * d + g * self.t + g * (d * rest);
-        self.cc += g * self.c.transpose() + self.c * g.transpose() + (g * g.transpose()) * rest;
-        self.t += d * rest;
-        self.c += g * rest;
-        self.tu += self.u * d;
-        self.elapsed = rest;
-        self.turned -= block.gyro;
-    }
 }
