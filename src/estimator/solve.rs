@@ -46,6 +46,7 @@ pub(crate) fn solve(window: &Window, c: &EstimatorConfig) -> (Estimate, Option<V
         &sol.up,
         sol.gravity,
         accel_up_var,
+        c.accel_bias_instability,
     )
     .filter(|s| s.swaying());
     if let Some(s) = &sway
@@ -86,7 +87,11 @@ pub(crate) fn solve(window: &Window, c: &EstimatorConfig) -> (Estimate, Option<V
     e.heading_deg = att.heading.map(f64::to_degrees);
     // Physics §9: heading error ≈ δω_east / (Ω cos φ); tilt error ≈ δf_horizontal / g.
     let east = sol.north.cross(&sol.up);
-    let var_east = (east.transpose() * cov.fixed_view::<3, 3>(0, 0) * east)[(0, 0)].max(0.0);
+    let var_east = match &sway {
+        None => (east.transpose() * cov.fixed_view::<3, 3>(0, 0) * east)[(0, 0)].max(0.0),
+        // The block spread holds the base's motion that the correction took out.
+        Some(s) => s.horizontal_var,
+    };
     let var_north_f =
         (sol.north.transpose() * cov.fixed_view::<3, 3>(3, 3) * sol.north)[(0, 0)].max(0.0);
     let var_east_f = (east.transpose() * cov.fixed_view::<3, 3>(3, 3) * east)[(0, 0)].max(0.0);

@@ -51,9 +51,9 @@ impl BlockStats {
     }
 
     /// Takes out `block`, which must be the oldest block pushed and not yet removed (a sliding
-    /// window's front): the exact inverse of [`Self::push`], up to rounding, which a caller
-    /// bounds by recomputing with [`Self::of`] now and then.
-    pub(super) fn remove_front(&mut self, block: &Accum) {
+    /// window's front), `next` the block after it: the exact inverse of [`Self::push`], up to
+    /// rounding, which a caller bounds by recomputing with [`Self::of`] now and then.
+    pub(super) fn remove_front(&mut self, block: &Accum, next: Option<&Accum>) {
         if block.weight <= 0.0 {
             return;
         }
@@ -70,7 +70,7 @@ impl BlockStats {
         self.weight = rest;
         self.blocks -= 1;
         self.samples -= block.samples;
-        self.sway.remove_front(block);
+        self.sway.remove_front(block, next);
         self.vertical.remove(block);
     }
 
@@ -120,6 +120,15 @@ pub(super) struct SwaySums {
     pub u: Vector3<f64>,
     /// `Σ w t u`.
     pub tu: Vector3<f64>,
+    /// `Σ w u uᵀ`: with `u`, the spread of the accelerometers' tilt.
+    pub uu: Matrix3<f64>,
+    /// Sums over consecutive blocks' steps ([`step`]): their block-to-block noise, which the
+    /// base's motion does not reach in the difference of the two tilts.
+    pub steps: StepSums,
+    /// The first and the last block (for the steps).
+    pub first: Accum,
+    /// See `first`.
+    pub last: Accum,
 }
 
 impl SwaySums {
@@ -135,15 +144,27 @@ impl SwaySums {
         self.cc += (c * c.transpose()) * w;
         self.u += u * w;
         self.tu += u * (w * t);
+        self.uu += (u * u.transpose()) * w;
+        if self.elapsed > 0.0 {
+            self.steps.add(&step(&self.last, block), 1.0);
+        } else {
+            self.first = *block;
+        }
+        self.last = *block;
         self.elapsed += w;
         self.turned += block.gyro;
     }
 
-    /// Takes out `block`, the first of the run, and moves the origin of time and turn to the
-    /// start of the next.
-    pub(super) fn remove_front(&mut self, block: &Accum) {
+    /// Takes out `block`, the first of the run (`next` the one after it), and moves the origin
+    /// of time and turn to the start of the next.
+    pub(super) fn remove_front(&mut self, block: &Accum, next: Option<&Accum>) {
         let w = block.weight;
         let (t, c, u) = (w / 2.0, block.mean_turn(), unit(&block.accel));
+        self.uu -= (u * u.transpose()) * w;
+        if let Some(next) = next.filter(|_| self.steps.n > 0.5) {
+            self.steps.add(&step(block, next), -1.0);
+            self.first = *next;
+        }
         self.t -= w * t;
         self.tt -= w * t * t;
         self.c -= c * w;
@@ -162,6 +183,74 @@ impl SwaySums {
         self.tu += self.u * d;
         self.elapsed = rest;
         self.turned -= block.gyro;
+    }
+}
+
+/// From one block's mean time to the next's: seconds, gyro integral (rad) and change of the
+/// accelerometers' direction.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Step {
+    dt: f64,
+    turn: Vector3<f64>,
+    du: Vector3<f64>,
+}
+
+/// The step from block `a` to the block `b` that follows it.
+fn step(a: &Accum, b: &Accum) -> Step {
+    Step {
+        dt: (a.weight + b.weight) / 2.0,
+        turn: a.gyro - a.mean_turn() + b.mean_turn(),
+        du: unit(&b.accel) - unit(&a.accel),
+    }
+}
+
+/// Second moments of the [`Step`]s between consecutive blocks, from which the mean square of
+/// the steps of the tilt difference `d` (module `sway`) follows once the window's mean rate and
+/// up are known.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(super) struct StepSums {
+    /// Number of steps (a float: it is added and taken out like the rest).
+    pub n: f64,
+    /// `Σ Δt²`.
+    pub tt: f64,
+    /// `Σ Δt ΔC`.
+    pub tc: Vector3<f64>,
+    /// `Σ ΔC ΔCᵀ`.
+    pub cc: Matrix3<f64>,
+    /// `Σ Δu ΔCᵀ`.
+    pub uc: Matrix3<f64>,
+    /// `Σ Δu Δuᵀ`.
+    pub uu: Matrix3<f64>,
+    /// `Σ Δt Δu`.
+    pub tu: Vector3<f64>,
+}
+
+impl StepSums {
+    fn add(&mut self, s: &Step, sign: f64) {
+        self.n += sign;
+        self.tt += sign * s.dt * s.dt;
+        self.tc += s.turn * (sign * s.dt);
+        self.cc += (s.turn * s.turn.transpose()) * sign;
+        self.uc += (s.du * s.turn.transpose()) * sign;
+        self.uu += (s.du * s.du.transpose()) * sign;
+        self.tu += s.du * (sign * s.dt);
+    }
+
+    /// `Σ |P (ΔC − ω Δt) + ū × Δu|²`: the steps of `d` with rate `omega`, up `up` and `p` the
+    /// projection on the horizontal.
+    pub(super) fn d_square(
+        &self,
+        omega: &Vector3<f64>,
+        up: &Vector3<f64>,
+        p: &Matrix3<f64>,
+    ) -> f64 {
+        let pw = p * omega;
+        let gyro = (p * self.cc).trace() - 2.0 * pw.dot(&self.tc) + pw.dot(omega) * self.tt;
+        let accel = (p * self.uu).trace();
+        // Σ (ū × Δu) · P (ΔC − ω Δt) = −Σ Δuᵀ [ū]× (ΔC − ω Δt), ū × Δu being horizontal.
+        let cross = up.cross_matrix();
+        let mixed = -((cross * self.uc.transpose()).trace() - self.tu.dot(&(cross * omega)));
+        gyro + accel + 2.0 * mixed
     }
 }
 
@@ -209,6 +298,48 @@ mod tests {
     }
 
     #[test]
+    fn the_steps_of_d_from_the_sums_are_the_steps_of_d() {
+        let blocks: Vec<Accum> = (0..8)
+            .map(|i| {
+                let mut a = Accum::default();
+                for k in 0..10 {
+                    let x = (i * 10 + k) as f64;
+                    a.add(
+                        0.1 + 0.01 * (x * 0.3).sin(),
+                        &Vector3::new(1e-4 * x.sin(), 2e-5 * x.cos(), 7e-5),
+                        &Vector3::new(0.01 * x.cos(), -0.02 + 0.003 * x.sin(), 9.8),
+                    );
+                }
+                a
+            })
+            .collect();
+        let sums = BlockStats::of(&blocks).sway;
+        let (omega, up) = (
+            Vector3::new(3e-5, -1e-5, 6e-5),
+            Vector3::new(0.01, -0.02, 1.0),
+        );
+        let up = up.normalize();
+        let p = Matrix3::identity() - up * up.transpose();
+        // Each block at its mean time and mean gyro integral, as the sway sums place it.
+        let (mut t0, mut c0) = (0.0, Vector3::zeros());
+        let d: Vec<Vector3<f64>> = blocks
+            .iter()
+            .map(|b| {
+                let (t, c) = (t0 + b.weight / 2.0, c0 + b.mean_turn());
+                t0 += b.weight;
+                c0 += b.gyro;
+                p * (c - omega * t) - unit(&b.accel).cross(&up)
+            })
+            .collect();
+        let direct: f64 = d.windows(2).map(|w| (w[1] - w[0]).norm_squared()).sum();
+        let from_sums = sums.steps.d_square(&omega, &up, &p);
+        assert!(
+            (from_sums / direct - 1.0).abs() < 1e-9,
+            "{from_sums} vs {direct}"
+        );
+    }
+
+    #[test]
     fn removing_the_front_block_is_the_inverse_of_pushing_it() {
         let blocks: Vec<Accum> = (0..12)
             .map(|i| {
@@ -227,7 +358,7 @@ mod tests {
         let mut sliding = BlockStats::of(&blocks[..5]);
         for i in 5..12 {
             sliding.push(&blocks[i]);
-            sliding.remove_front(&blocks[i - 5]);
+            sliding.remove_front(&blocks[i - 5], Some(&blocks[i - 4]));
             let exact = BlockStats::of(&blocks[i - 4..=i]);
             assert_eq!(sliding.blocks, exact.blocks);
             assert!((sliding.weight - exact.weight).abs() < 1e-12);
@@ -242,6 +373,13 @@ mod tests {
             assert!((s.c - e.c).norm() < 1e-12 && (s.tc - e.tc).norm() < 1e-12);
             assert!((s.cc - e.cc).norm() < 1e-15 && (s.tu - e.tu).norm() < 1e-9);
             assert!((s.turned - e.turned).norm() < 1e-15 && (s.elapsed - e.elapsed).abs() < 1e-12);
+            assert!((s.uu - e.uu).norm() < 1e-9);
+            let (a, b) = (&s.steps, &e.steps);
+            assert!((a.n - b.n).abs() < 1e-12 && (a.tt - b.tt).abs() < 1e-12);
+            assert!((a.cc - b.cc).norm() < 1e-15 && (a.uu - b.uu).norm() < 1e-15);
+            assert!((a.uc - b.uc).norm() < 1e-15 && (a.tc - b.tc).norm() < 1e-12);
+            assert!((a.tu - b.tu).norm() < 1e-12);
+            assert_eq!((s.first, s.last), (e.first, e.last));
         }
     }
 

@@ -17,21 +17,31 @@
 //!
 //! The weighted least-squares slope of `d` is the correction. It costs a little precision (the
 //! slope of a random walk has 6/5 the variance of its endpoint difference, and the accelerometer
-//! noise adds a little), so it is applied only when the gyro integral wanders far more than
-//! the white gyro noise can: when there is sway to remove.
+//! noise adds a little), so it is applied only when there is motion to remove: the gyro
+//! integral wanders far more than the white gyro noise can (rocking), or the accelerometers see
+//! the base tilt beyond their own noise and bias drift (settling, occupants: a slow tilt turns
+//! the gyros by as much as wind does, but smoothly, so their wander alone does not show it; on
+//! a real record it is the gyro wander that a vehicle's vibration hides). That noise level comes
+//! from the block-to-block differences of the accelerometers' direction, which a vibration
+//! raises and a slow tilt does not, so vibration neither triggers the correction nor hides a
+//! tilt.
 //!
 //! The gyro noise level for that test, and for σ, comes from each block's turn about its own
 //! measured vertical with the coning leak taken out: a horizontal sway does not reach it, to
 //! first order. (To second order a two-axis rocking does turn about the vertical, a slow yaw
 //! that the noise level picks up: σ under sway errs a little on the large side.)
 
-use super::stats::BlockStats;
+use super::stats::{BlockStats, SwaySums};
 use nalgebra::{Matrix3, Vector3};
 
 /// Sway is declared when the gyro integral's mean-square wander exceeds what white gyro noise
 /// gives by this factor. Under white noise alone the ratio averages 1 and exceeds 10 with a
 /// probability under 1e-7.
 pub(super) const DETECT_RATIO: f64 = 10.0;
+/// The base is declared tilting when the accelerometers' tilt slope, squared over its noise
+/// variance, exceeds this: a χ² of 2 degrees of freedom is over 30 with a probability of 3e-7
+/// (with the noise level itself estimated from a few dozen blocks, some 1e-4).
+pub(super) const TILT_Z2: f64 = 30.0;
 /// Blocks needed before sway is looked for.
 pub(super) const MIN_BLOCKS: usize = 10;
 /// Variance of the least-squares slope of a random walk over that of its endpoint difference.
@@ -42,7 +52,10 @@ const RANDOM_WALK_SLOPE: f64 = 1.2;
 pub(super) struct SwayAnalysis {
     /// Mean-square wander of the gyro integral over what white gyro noise explains.
     pub ratio: f64,
-    /// Rate to add to the mean gyro vector to take the sway out, rad/s (horizontal).
+    /// The accelerometers' tilt slope squared over its noise variance (a χ² of 2 degrees of
+    /// freedom on a base that does not tilt).
+    pub tilt_z2: f64,
+    /// Rate to add to the mean gyro vector to take the base's motion out, rad/s (horizontal).
     pub correction: Vector3<f64>,
     /// Variance of the mean vertical rate: the white gyro noise, `N_g² / T`, rad²/s².
     pub vertical_var: f64,
@@ -51,10 +64,42 @@ pub(super) struct SwayAnalysis {
 }
 
 impl SwayAnalysis {
-    /// Whether the window sways enough to correct.
+    /// Whether the base moves enough to correct: the gyros wander more than their noise can
+    /// (rocking), or the accelerometers see the base tilt (settling, occupants, a slow drift,
+    /// which the gyros alone cannot tell from the Earth rate).
     pub(super) fn swaying(&self) -> bool {
-        self.ratio > DETECT_RATIO
+        self.ratio > DETECT_RATIO || self.tilt_z2 > TILT_Z2
     }
+}
+
+/// The accelerometers' view of a window's tilt: its least-squares slope (rad/s, horizontal),
+/// and the variance of each horizontal component of the slope of `d` from the noise of `d`:
+/// white, from the steps of `d` between consecutive blocks (which the base's motion does not
+/// reach, whatever its speed, and which a vibration raises as much as it raises the noise; never
+/// under the accelerometers' noise along up, `accel_up_var`), plus the drift a bias instability
+/// of `accel_bias_instability` (m/s²) can make over the window.
+fn tilt_slope(
+    s: &SwaySums,
+    blocks: usize,
+    (omega, up, p): (&Vector3<f64>, &Vector3<f64>, &Matrix3<f64>),
+    var_t: f64,
+    g: f64,
+    accel_up_var: f64,
+    accel_bias_instability: f64,
+) -> (Vector3<f64>, f64) {
+    let total = s.elapsed;
+    let mean_t = s.t / total;
+    let slope = p * ((s.tu - s.u * mean_t) / (total * var_t));
+    // E|Δd|² = 2 axes × twice a block's variance.
+    let block_var = if s.steps.n > 0.5 {
+        s.steps.d_square(omega, up, p).max(0.0) / (4.0 * s.steps.n)
+    } else {
+        0.0
+    };
+    let white = (block_var / (blocks as f64 * var_t)).max(accel_up_var / (g * g * var_t));
+    // A Gauss–Markov bias of that spread changes by at most about √2 of it over a window.
+    let drift = 2.0 * (accel_bias_instability / g).powi(2) / (total * total);
+    (slope, white + drift)
 }
 
 /// Analyses a window: `batch_variance` gives the vertical noise level from batches (asked for
@@ -68,6 +113,7 @@ pub(super) fn analyse(
     up: &Vector3<f64>,
     g: f64,
     accel_up_var: f64,
+    accel_bias_instability: f64,
 ) -> Option<SwayAnalysis> {
     let s = &stats.sway;
     let total = s.elapsed;
@@ -88,22 +134,39 @@ pub(super) fn analyse(
     // horizontal axis.
     let expected = detect_var * total * total / 3.0;
     let ratio = wander.max(0.0) / expected;
-    if ratio <= DETECT_RATIO {
-        return Some(SwayAnalysis {
-            ratio,
-            correction: Vector3::zeros(),
-            vertical_var: detect_var,
-            horizontal_var: detect_var,
-        });
+    let (tilt, tilt_var) = tilt_slope(
+        s,
+        stats.blocks,
+        (omega, up, &p),
+        var_t,
+        g,
+        accel_up_var,
+        accel_bias_instability,
+    );
+    let tilt_z2 = if tilt_var > 0.0 {
+        tilt.norm_squared() / tilt_var
+    } else {
+        0.0
+    };
+    let still = SwayAnalysis {
+        ratio,
+        tilt_z2,
+        correction: Vector3::zeros(),
+        vertical_var: detect_var,
+        horizontal_var: detect_var,
+    };
+    if !still.swaying() {
+        return Some(still);
     }
     let vertical_var = batch_variance().filter(|v| *v > 0.0).unwrap_or(detect_var);
 
     let sum_d = p * (s.c - omega * s.t) - s.u.cross(up);
     let sum_td = p * (s.tc - omega * s.tt) - s.tu.cross(up);
     let slope = p * ((sum_td - sum_d * mean_t) / (total * var_t));
-    let horizontal_var = RANDOM_WALK_SLOPE * vertical_var + accel_up_var / (g * g * var_t);
+    let horizontal_var = RANDOM_WALK_SLOPE * vertical_var + tilt_var;
     Some(SwayAnalysis {
         ratio,
+        tilt_z2,
         correction: slope,
         vertical_var,
         horizontal_var,

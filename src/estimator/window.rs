@@ -60,8 +60,9 @@ impl Window {
                 break;
             }
             let front = *front;
-            self.stats.remove_front(&front);
             self.blocks.pop_front();
+            self.stats
+                .remove_front(&front, self.blocks.front().map(|(b, _)| b));
         }
         self.since_recompute += 1;
         if self.since_recompute >= self.blocks.capacity() {
