@@ -358,7 +358,7 @@ impl Simulator {
         let c0 = self.attitude(t0);
         let c1 = self.attitude(t0 + self.dt);
         // Rotation of the body relative to NED over the interval, in body axes.
-        let turned = (c0.inverse() * c1).scaled_axis() / self.dt;
+        let turned = rotation_vector(&(c0.inverse() * c1)) / self.dt;
         let c_mid = c0.slerp(&c1, 0.5);
         let omega = c_mid.inverse() * self.earth_rate_nav + turned;
         let f = (c0.inverse() * self.force_nav + c1.inverse() * self.force_nav) / 2.0;
@@ -395,6 +395,25 @@ impl Iterator for Simulator {
     fn next(&mut self) -> Option<Sample> {
         Some(self.next_sample())
     }
+}
+
+/// The rotation vector of `r`, accurate for small angles too: nalgebra's `scaled_axis` takes the
+/// angle from the trace by `acos`, which cannot resolve a rotation under ~1e-8 rad (a slow
+/// drift over one sample) and loses digits well above it.
+fn rotation_vector(r: &Rotation3<f64>) -> Vector3<f64> {
+    let m = r.matrix();
+    // sin θ times the axis, and cos θ.
+    let sin_axis = Vector3::new(
+        m[(2, 1)] - m[(1, 2)],
+        m[(0, 2)] - m[(2, 0)],
+        m[(1, 0)] - m[(0, 1)],
+    ) / 2.0;
+    let sin = sin_axis.norm();
+    if sin == 0.0 {
+        // No rotation (a half turn over one sample does not happen here).
+        return Vector3::zeros();
+    }
+    sin_axis * (sin.atan2((m.trace() - 1.0) / 2.0) / sin)
 }
 
 fn normal3(rng: &mut ChaCha8Rng) -> Vector3<f64> {
@@ -498,6 +517,20 @@ mod tests {
             "{}",
             angle.to_degrees()
         );
+    }
+
+    #[test]
+    fn the_rotation_vector_is_exact_for_small_angles_too() {
+        let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
+        for angle in [1e-12, 1e-9, 3e-7, 1e-4, 0.1, 2.0] {
+            let r = Rotation3::from_scaled_axis(axis * angle);
+            let v = rotation_vector(&r);
+            assert!((v - axis * angle).norm() <= 1e-9 * angle, "{angle}: {v}");
+        }
+        // Where nalgebra's acos of the trace cannot tell the angle.
+        let tiny = Rotation3::from_scaled_axis(axis * 1e-9);
+        assert!((tiny.scaled_axis().norm() - 1e-9).abs() > 1e-10);
+        assert_eq!(rotation_vector(&Rotation3::identity()), Vector3::zeros());
     }
 
     #[test]
