@@ -7,6 +7,17 @@
 //! The errors, per triad: a constant bias, a bias instability (first-order Gauss–Markov), a
 //! scale-factor and misalignment matrix, white noise (angle / velocity random walk), and the
 //! quantisation of increments with the residual carried over, as a real device does.
+//!
+//! A scenario may add a parked vehicle's disturbances ([`vehicle`]): engine vibration, rocking,
+//! occupants and settling, a heading wander; [`Scenario::vehicle`] and
+//! [`ImuSpec::real_record`] reproduce a real record.
+
+mod vehicle;
+
+pub use vehicle::{
+    ENGINE_ORDERS, Engine, ROCKING_WAVES, Rocking, SETTLING_SPAN_S, Settling, Vehicle, YAW_WAVES,
+    YawWander,
+};
 
 use crate::physics::{self, EARTH_RATE_RAD_S, arw_deg_rt_h_to_rad_rt_s, deg_h_to_rad_s};
 use crate::sample::Sample;
@@ -15,6 +26,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use std::f64::consts::PI;
+use vehicle::Motion;
 
 /// Correlation time of the modelled bias instability, seconds. Bias instability is flicker
 /// noise; a Gauss–Markov process with a correlation time as long as a typical window behaves
@@ -142,7 +154,35 @@ impl ImuSpec {
         s.accel.bias_instability = 0.0;
         s
     }
+
+    /// The IMU of the parked-vehicle record ([`Vehicle::REAL_RECORD`]): a ring-laser-gyro IMU
+    /// with navigation-grade noise, increments in quanta of [`REAL_RECORD_GYRO_QUANTUM_RAD`]
+    /// and [`REAL_RECORD_ACCEL_QUANTUM_M_S`], and a turn-on gyro bias of
+    /// [`REAL_RECORD_GYRO_BIAS_DEG_H`] on each axis, its signs drawn from `seed`.
+    pub fn real_record(seed: u64) -> Self {
+        let mut s = ImuSpec::grade(Grade::Navigation);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(BIAS_STREAM);
+        let bias = deg_h_to_rad_s(REAL_RECORD_GYRO_BIAS_DEG_H);
+        s.gyro.bias = Vector3::from_fn(|_, _| if rng.random_bool(0.5) { bias } else { -bias });
+        s.gyro.quantum = REAL_RECORD_GYRO_QUANTUM_RAD;
+        s.accel.quantum = REAL_RECORD_ACCEL_QUANTUM_M_S;
+        s
+    }
 }
+
+/// The record's gyro quantum: 0.1″ per increment (10 °/h per count at 100 Hz).
+pub const REAL_RECORD_GYRO_QUANTUM_RAD: f64 = 0.1 / 3600.0 * PI / 180.0;
+
+/// The record's accelerometer quantum: 125 µg·s per increment (12.5 mg per count at 100 Hz).
+pub const REAL_RECORD_ACCEL_QUANTUM_M_S: f64 = 125e-6 * physics::STANDARD_GRAVITY;
+
+/// The record's gyro bias, °/h per axis.
+pub const REAL_RECORD_GYRO_BIAS_DEG_H: f64 = 0.03;
+
+/// The seed's stream for [`ImuSpec::real_record`]'s bias signs (0 is the simulator's noise,
+/// 1–4 the vehicle's parts).
+const BIAS_STREAM: u64 = 5;
 
 /// A heading change: a smooth (cosine) ramp of `delta_deg` over `duration_s` from `start_s`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -193,6 +233,8 @@ pub struct Scenario {
     pub sway: Option<Sway>,
     /// Heading changes, in time order.
     pub turns: Vec<Turn>,
+    /// A parked vehicle's disturbances, if any. They compose with the sway and the turns.
+    pub vehicle: Option<Vehicle>,
 }
 
 impl Scenario {
@@ -206,6 +248,16 @@ impl Scenario {
             heading_deg,
             sway: None,
             turns: Vec::new(),
+            vehicle: None,
+        }
+    }
+
+    /// Parked at a latitude, in an attitude, disturbed like the real record
+    /// ([`Vehicle::REAL_RECORD`]).
+    pub fn vehicle(latitude_deg: f64, roll_deg: f64, pitch_deg: f64, heading_deg: f64) -> Self {
+        Scenario {
+            vehicle: Some(Vehicle::REAL_RECORD),
+            ..Scenario::still(latitude_deg, roll_deg, pitch_deg, heading_deg)
         }
     }
 
@@ -223,11 +275,11 @@ impl Scenario {
     }
 
     fn moves(&self) -> bool {
-        self.sway.is_some() || !self.turns.is_empty()
+        self.sway.is_some() || !self.turns.is_empty() || self.vehicle.is_some_and(|v| v.moves())
     }
 }
 
-/// One sinusoid of the sway.
+/// One sinusoid of the sway or the vehicle's motion.
 #[derive(Clone, Copy, Debug)]
 struct Wave {
     amplitude: f64,
@@ -251,6 +303,8 @@ pub struct Simulator {
     /// Truth in body axes when the body does not move.
     still: Option<(Vector3<f64>, Vector3<f64>)>,
     sway: [[Wave; SWAY_WAVES]; 2],
+    /// The vehicle's motion, from streams of the seed of their own.
+    motion: Option<Motion>,
     gyro_gm: Vector3<f64>,
     accel_gm: Vector3<f64>,
     gyro_residual: Vector3<f64>,
@@ -282,6 +336,10 @@ impl Simulator {
                 }
             }
         }
+        let motion = scenario
+            .vehicle
+            .filter(Vehicle::moves)
+            .map(|v| Motion::new(&v, seed));
         // Start the bias instability in its stationary distribution.
         let gyro_gm = normal3(&mut rng) * spec.gyro.bias_instability;
         let accel_gm = normal3(&mut rng) * spec.accel.bias_instability;
@@ -294,6 +352,7 @@ impl Simulator {
             force_nav,
             still: None,
             sway,
+            motion,
             gyro_gm,
             accel_gm,
             gyro_residual: Vector3::zeros(),
@@ -319,7 +378,9 @@ impl Simulator {
 
     /// Body-to-NED rotation at time `t`: the initial attitude, turned about the vertical by the
     /// turns so far, then tilted about the horizontal north and east axes by the sway (wind
-    /// rocks a parked vehicle about horizontal axes, whatever the IMU's own mounting).
+    /// rocks a parked vehicle about horizontal axes, whatever the IMU's own mounting). A
+    /// vehicle adds its heading wander and yaw rocking to the turns, its settling and rocking
+    /// to the tilt, and its engine's angular vibration in body axes, under all of them.
     pub fn attitude(&self, t: f64) -> Rotation3<f64> {
         let s = &self.scenario;
         let wave = |axis: &[Wave; SWAY_WAVES]| -> f64 {
@@ -346,7 +407,11 @@ impl Simulator {
             wave(&self.sway[1]),
             0.0,
         ));
-        sway * turn * base
+        let Some(m) = &self.motion else {
+            return sway * turn * base;
+        };
+        let yaw = Rotation3::from_axis_angle(&Vector3::z_axis(), m.yaw(t));
+        Rotation3::from_scaled_axis(m.tilt(t)) * sway * yaw * turn * base * m.vibration(t)
     }
 
     /// True body rate (rad/s) and specific force (m/s²) over the interval from `t0` to
@@ -361,7 +426,10 @@ impl Simulator {
         let turned = rotation_vector(&(c0.inverse() * c1)) / self.dt;
         let c_mid = c0.slerp(&c1, 0.5);
         let omega = c_mid.inverse() * self.earth_rate_nav + turned;
-        let f = (c0.inverse() * self.force_nav + c1.inverse() * self.force_nav) / 2.0;
+        let mut f = (c0.inverse() * self.force_nav + c1.inverse() * self.force_nav) / 2.0;
+        if let Some(m) = &self.motion {
+            f += (m.velocity(t0 + self.dt) - m.velocity(t0)) / self.dt;
+        }
         (omega, f)
     }
 
