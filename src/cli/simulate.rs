@@ -9,7 +9,7 @@ use crate::frame::kvh::{self, KvhFormat, KvhSettings};
 use crate::frame::stim300::{self, Stim300Settings};
 use crate::frame::text::{self, TextSettings};
 use crate::sample::Sample;
-use crate::sim::{Grade, ImuSpec, Scenario, Simulator, Sway, Turn};
+use crate::sim::{Grade, ImuSpec, Scenario, Simulator, Sway, Turn, Vehicle};
 use clap::{Args, ValueEnum};
 use std::io::Write;
 use std::path::PathBuf;
@@ -39,6 +39,20 @@ pub enum ScenarioArg {
     Turn,
     /// Still positions --turn-deg apart, --dwell seconds each (the paper's Fig. 3 experiment).
     Steps,
+    /// Parked and disturbed like the real record of a parked vehicle: engine vibration, rocking,
+    /// occupants' tilt steps and a settling suspension, a slow yaw wander (meant for --imu
+    /// real-record --rate 100; level and heading north, its x and y are the record's).
+    Vehicle,
+    /// That record's engine vibration alone: vibration without tilt change.
+    Vibration,
+}
+
+/// An IMU preset, in place of a grade's figures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ImuPreset {
+    /// The parked-vehicle record's ring-laser-gyro IMU: navigation-grade noise, increments in
+    /// quanta of 0.1″ and 125 µg·s, a ±0.03 °/h gyro bias per axis (signs from --seed).
+    RealRecord,
 }
 
 /// KVH message format.
@@ -73,6 +87,9 @@ pub struct SimulateArgs {
     /// Sensor grade.
     #[arg(long, default_value = "navigation")]
     pub grade: Grade,
+    /// An IMU preset instead of --grade's figures (which have no bias and no quantisation).
+    #[arg(long, value_enum)]
+    pub imu: Option<ImuPreset>,
     /// Samples per second (default 1000; for candump, the DBC's cycle time).
     #[arg(long)]
     pub rate: Option<f64>,
@@ -283,8 +300,18 @@ fn scenario(args: &SimulateArgs) -> Scenario {
                 .max(1.0) as usize;
             s = s.steps(count, args.turn_deg, args.dwell, args.turn_s);
         }
+        ScenarioArg::Vehicle => s.vehicle = Some(Vehicle::REAL_RECORD),
+        ScenarioArg::Vibration => s.vehicle = Some(Vehicle::VIBRATION),
     }
     s
+}
+
+/// The IMU's error model from the arguments.
+fn imu(args: &SimulateArgs) -> ImuSpec {
+    match args.imu {
+        None => ImuSpec::grade(args.grade),
+        Some(ImuPreset::RealRecord) => ImuSpec::real_record(args.seed),
+    }
 }
 
 /// Opens the output: stdout, a serial device (raw, at `baud`), or a file.
@@ -333,7 +360,7 @@ pub fn run(args: &SimulateArgs) -> i32 {
         Ok(o) => o,
         Err(e) => return fail(e),
     };
-    let mut sim = Simulator::new(ImuSpec::grade(args.grade), scenario(args), rate, args.seed);
+    let mut sim = Simulator::new(imu(args), scenario(args), rate, args.seed);
     let n = (args.duration * rate).round() as u64;
     let start = Instant::now();
     let mut buf = Vec::with_capacity(64 * 1024);
@@ -361,11 +388,68 @@ pub fn run(args: &SimulateArgs) -> i32 {
             buf.clear();
         }
     }
+    let imu = match args.imu {
+        None => args.grade.as_str(),
+        Some(ImuPreset::RealRecord) => "real-record",
+    };
     eprintln!(
-        "gyrolat simulate: {n} samples ({written} bytes) of a {} IMU at {}°, {:?}",
-        args.grade.as_str(),
-        args.latitude,
-        args.protocol
+        "gyrolat simulate: {n} samples ({written} bytes) of a {imu} IMU at {}°, {:?}",
+        args.latitude, args.protocol
     );
     0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: SimulateArgs,
+    }
+
+    fn parse(extra: &[&str]) -> SimulateArgs {
+        let base = [
+            "gyrolat",
+            "--protocol",
+            "text",
+            "--duration",
+            "1",
+            "--out",
+            "-",
+        ];
+        Cli::try_parse_from(base.iter().chain(extra)).unwrap().args
+    }
+
+    #[test]
+    fn the_defaults_are_a_still_grade_imu() {
+        let args = parse(&[]);
+        assert_eq!(args.imu, None);
+        assert_eq!(imu(&args), ImuSpec::grade(Grade::Navigation));
+        let s = scenario(&args);
+        assert_eq!(s, Scenario::still(s.latitude_deg, 0.0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn vehicle_and_vibration_scenarios_and_the_record_s_imu() {
+        let args = parse(&[
+            "--scenario",
+            "vehicle",
+            "--imu",
+            "real-record",
+            "--seed",
+            "4",
+            "--latitude",
+            "45",
+            "--heading",
+            "30",
+        ]);
+        assert_eq!(scenario(&args), Scenario::vehicle(45.0, 0.0, 0.0, 30.0));
+        assert_eq!(imu(&args), ImuSpec::real_record(4));
+        let args = parse(&["--scenario", "vibration", "--grade", "tactical"]);
+        assert_eq!(scenario(&args).vehicle, Some(Vehicle::VIBRATION));
+        assert_eq!(imu(&args), ImuSpec::grade(Grade::Tactical));
+    }
 }
