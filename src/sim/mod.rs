@@ -8,7 +8,7 @@
 //! scale-factor and misalignment matrix, white noise (angle / velocity random walk), and the
 //! quantisation of increments with the residual carried over, as a real device does.
 //!
-//! A scenario may add a parked vehicle's disturbances ([`vehicle`]): engine vibration, rocking,
+//! A scenario may add a parked vehicle's disturbances ([`Vehicle`]): engine vibration, rocking,
 //! occupants and settling, a heading wander; [`Scenario::vehicle`] and
 //! [`ImuSpec::real_record`] reproduce a real record.
 
