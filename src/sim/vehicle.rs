@@ -161,11 +161,14 @@ impl Vehicle {
             drift_deg: 0.15,
             drift_tau_s: 300.0,
         }),
-        // Range at most 0.062° from the wander, 0.07° with the rocking and the engine.
+        // The record's z spread of 100 s blocks (0.23 °/h) from periods of minutes: a slower
+        // wander of the same 100 s spread would turn the heading by ~0.03° between the ends of
+        // a 5-minute window, 0.3 °/h of vertical rate, 0.7° of latitude, which the record's
+        // own corrected errors (0.18° RMS over 300 s) rule out.
         yaw_wander: Some(YawWander {
-            peak_deg: 0.031,
-            min_period_s: 600.0,
-            max_period_s: 2400.0,
+            peak_deg: 0.006,
+            min_period_s: 150.0,
+            max_period_s: 400.0,
         }),
     };
 
