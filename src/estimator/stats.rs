@@ -120,8 +120,6 @@ pub(super) struct SwaySums {
     pub u: Vector3<f64>,
     /// `Σ w t u`.
     pub tu: Vector3<f64>,
-    /// `Σ w u uᵀ`: with `u`, the spread of the accelerometers' tilt.
-    pub uu: Matrix3<f64>,
     /// Sums over consecutive blocks' steps ([`step`]): their block-to-block noise, which the
     /// base's motion does not reach in the difference of the two tilts.
     pub steps: StepSums,
@@ -144,7 +142,6 @@ impl SwaySums {
         self.cc += (c * c.transpose()) * w;
         self.u += u * w;
         self.tu += u * (w * t);
-        self.uu += (u * u.transpose()) * w;
         if self.elapsed > 0.0 {
             self.steps.add(&step(&self.last, block), 1.0);
         } else {
@@ -160,7 +157,6 @@ impl SwaySums {
     pub(super) fn remove_front(&mut self, block: &Accum, next: Option<&Accum>) {
         let w = block.weight;
         let (t, c, u) = (w / 2.0, block.mean_turn(), unit(&block.accel));
-        self.uu -= (u * u.transpose()) * w;
         if let Some(next) = next.filter(|_| self.steps.n > 0.5) {
             self.steps.add(&step(block, next), -1.0);
             self.first = *next;
@@ -373,7 +369,6 @@ mod tests {
             assert!((s.c - e.c).norm() < 1e-12 && (s.tc - e.tc).norm() < 1e-12);
             assert!((s.cc - e.cc).norm() < 1e-15 && (s.tu - e.tu).norm() < 1e-9);
             assert!((s.turned - e.turned).norm() < 1e-15 && (s.elapsed - e.elapsed).abs() < 1e-12);
-            assert!((s.uu - e.uu).norm() < 1e-9);
             let (a, b) = (&s.steps, &e.steps);
             assert!((a.n - b.n).abs() < 1e-12 && (a.tt - b.tt).abs() < 1e-12);
             assert!((a.cc - b.cc).norm() < 1e-15 && (a.uu - b.uu).norm() < 1e-15);

@@ -22,9 +22,8 @@
 //! the base tilt beyond their own noise and bias drift (settling, occupants: a slow tilt turns
 //! the gyros by as much as wind does, but smoothly, so their wander alone does not show it; on
 //! a real record it is the gyro wander that a vehicle's vibration hides). That noise level comes
-//! from the block-to-block differences of the accelerometers' direction, which a vibration
-//! raises and a slow tilt does not, so vibration neither triggers the correction nor hides a
-//! tilt.
+//! from the block-to-block steps of `d`, which a vibration raises and the base's motion does not
+//! reach, so vibration neither triggers the correction nor hides a tilt.
 //!
 //! The gyro noise level for that test, and for σ, comes from each block's turn about its own
 //! measured vertical with the coning leak taken out: a horizontal sway does not reach it, to
