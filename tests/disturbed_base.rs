@@ -72,8 +72,14 @@ fn a_settling_vibrating_vehicle_is_corrected_and_sigma_covers_the_error() {
         let heading = site(seed).1;
         let dh = (e.heading_deg.unwrap() - heading + 540.0) % 360.0 - 180.0;
         let heading_sigma = e.heading_sigma_deg.unwrap();
-        assert!(dh.abs() < 1.0, "seed {seed}: heading off by {dh}° (σ {heading_sigma})");
-        assert!(dh.abs() <= 3.0 * heading_sigma, "seed {seed}: {dh}° vs σ {heading_sigma}");
+        assert!(
+            dh.abs() < 1.0,
+            "seed {seed}: heading off by {dh}° (σ {heading_sigma})"
+        );
+        assert!(
+            dh.abs() <= 3.0 * heading_sigma,
+            "seed {seed}: {dh}° vs σ {heading_sigma}"
+        );
         sq += err * err;
     }
     let rms = (sq / seeds.count() as f64).sqrt();
