@@ -5,6 +5,7 @@ mod common;
 use common::{Client, Daemon, status};
 use std::io::{Read, Write};
 use std::os::unix::fs::PermissionsExt;
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 fn sim_config(extra: &str) -> String {
@@ -228,6 +229,83 @@ fn a_stale_socket_is_replaced() {
     let extra = publish(dir.path(), "");
     let daemon = Daemon::start_in(dir, &sim_config(&extra), &[]);
     assert_eq!(daemon.client().next().unwrap()["class"], "VERSION");
+}
+
+/// Starts a daemon whose socket path holds what `setup` put there, and checks that it exits 1
+/// saying `says`, and that the path (and what a symbolic link points to) is untouched: the same
+/// inode, the same content. `setup` returns what must stay alive meanwhile (a live socket).
+fn refused<T>(says: &str, setup: impl FnOnce(&Path) -> T) {
+    use std::os::unix::fs::MetadataExt;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("gyrolat.sock");
+    let keep = setup(&path);
+    let before = std::fs::symlink_metadata(&path).unwrap();
+    let target = std::fs::metadata(&path).ok().map(|m| m.ino());
+    // (Reading a FIFO would wait for a writer: only regular files are read.)
+    let read = |path: &Path| {
+        let file = std::fs::metadata(path).is_ok_and(|m| m.is_file());
+        file.then(|| std::fs::read(path).unwrap())
+    };
+    let content = read(&path);
+    let extra = publish(dir.path(), "");
+    let mut daemon = Daemon::spawn(dir, &sim_config(&extra), &[]);
+    let status = daemon.wait(Duration::from_secs(10));
+    let log = daemon.log_text();
+    assert_eq!(status.code(), Some(1), "{log}");
+    assert!(log.contains(says), "{log}");
+    let after = std::fs::symlink_metadata(&path).expect("the path was removed");
+    assert_eq!((after.dev(), after.ino()), (before.dev(), before.ino()));
+    assert_eq!(std::fs::metadata(&path).ok().map(|m| m.ino()), target);
+    assert_eq!(read(&path), content);
+    drop(keep);
+}
+
+#[test]
+fn another_program_s_live_socket_of_any_type_is_left_alone() {
+    use socket2::{Domain, SockAddr, Socket, Type};
+    // A datagram socket (a path mistyped as /dev/log): a stream connect gives EPROTOTYPE.
+    refused("not a stale gyrolatd socket", |path| {
+        let s = std::os::unix::net::UnixDatagram::bind(path).unwrap();
+        // It still works afterwards: checked by the caller's drop order, and here.
+        let client = std::os::unix::net::UnixDatagram::unbound().unwrap();
+        client.send_to(b"hello", path).unwrap();
+        s
+    });
+    refused("not a stale gyrolatd socket", |path| {
+        let s = Socket::new(Domain::UNIX, Type::SEQPACKET, None).unwrap();
+        s.bind(&SockAddr::unix(path).unwrap()).unwrap();
+        s.listen(1).unwrap();
+        s
+    });
+    // A live stream socket of another program: it answers, so it is in use.
+    refused("another gyrolatd is listening", |path| {
+        std::os::unix::net::UnixListener::bind(path).unwrap()
+    });
+}
+
+#[test]
+fn a_fifo_a_directory_and_a_symbolic_link_are_left_alone() {
+    refused("is a FIFO, not a socket", |path| {
+        nix::unistd::mkfifo(path, nix::sys::stat::Mode::from_bits_truncate(0o600)).unwrap();
+    });
+    refused("is a directory, not a socket", |path| {
+        std::fs::create_dir(path).unwrap();
+    });
+    // A link to a file elsewhere: neither the link nor its target is touched.
+    let elsewhere = tempfile::tempdir().unwrap();
+    let target = elsewhere.path().join("precious");
+    std::fs::write(&target, b"someone else's").unwrap();
+    refused("is a symbolic link, not a socket", |path| {
+        std::os::unix::fs::symlink(&target, path).unwrap();
+    });
+    assert_eq!(std::fs::read(&target).unwrap(), b"someone else's");
+    // A link to a stale socket is not followed either.
+    let stale = elsewhere.path().join("stale.sock");
+    drop(std::os::unix::net::UnixListener::bind(&stale).unwrap());
+    refused("is a symbolic link, not a socket", |path| {
+        std::os::unix::fs::symlink(&stale, path).unwrap();
+    });
+    assert!(stale.exists());
 }
 
 #[test]

@@ -35,9 +35,22 @@ pub enum BindError {
     /// Another process is serving on the path.
     #[error("{0}: another gyrolatd is listening on this socket")]
     InUse(PathBuf),
-    /// The path exists and is not a socket: we do not delete other people's files.
-    #[error("{0}: exists and is not a socket; refusing to replace it")]
-    NotASocket(PathBuf),
+    /// The path exists and is not a socket (a symbolic link is not followed): we do not
+    /// delete other people's files.
+    #[error("{0}: exists and is {1}, not a socket; refusing to replace it")]
+    NotASocket(PathBuf, &'static str),
+    /// The path is a socket that does not refuse a stream connection the way a socket nobody
+    /// serves does (`ECONNREFUSED`): another program's live datagram or seqpacket socket (a
+    /// path mistyped as `/dev/log`), or one we may not connect to. Not ours to remove.
+    #[error(
+        "{path}: a socket that is not a stale gyrolatd socket ({source}); refusing to replace it"
+    )]
+    Foreign {
+        /// The socket path.
+        path: PathBuf,
+        /// What a stream connection to it gave.
+        source: io::Error,
+    },
     /// A system call failed.
     #[error("{path}: {what}: {source}")]
     Io {
@@ -78,10 +91,11 @@ impl Drop for SocketFile {
     }
 }
 
-/// Binds the listening socket at `path` with permissions `mode`, the careful way: if the path
-/// exists and is a socket someone answers on, refuse; if nobody answers, it is stale: replace
-/// it; if it is not a socket, refuse. The mode is set after `bind` and before `listen`, so no
-/// one can connect before it applies.
+/// Binds the listening socket at `path` with permissions `mode`, the careful way: an existing
+/// path is removed only when it is a socket (not a symbolic link to one) that refuses a stream
+/// connection with `ECONNREFUSED`, as a socket left by a crash does; a socket someone serves,
+/// of any type, and anything that is not a socket are refused and left as they are. The mode is
+/// set after `bind` and before `listen`, so no one can connect before it applies.
 pub fn bind(path: &Path, mode: u32) -> Result<(UnixListener, SocketFile), BindError> {
     let io_err = |what| {
         let path = path.to_path_buf();
@@ -90,9 +104,18 @@ pub fn bind(path: &Path, mode: u32) -> Result<(UnixListener, SocketFile), BindEr
     match std::fs::symlink_metadata(path) {
         Ok(m) if m.file_type().is_socket() => match std::os::unix::net::UnixStream::connect(path) {
             Ok(_) => return Err(BindError::InUse(path.to_path_buf())),
-            Err(_) => std::fs::remove_file(path).map_err(io_err("removing the stale socket"))?,
+            Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => {
+                std::fs::remove_file(path).map_err(io_err("removing the stale socket"))?
+            }
+            // A live socket of another type answers EPROTOTYPE; EACCES hides what it is.
+            Err(source) => {
+                return Err(BindError::Foreign {
+                    path: path.to_path_buf(),
+                    source,
+                });
+            }
         },
-        Ok(_) => return Err(BindError::NotASocket(path.to_path_buf())),
+        Ok(m) => return Err(BindError::NotASocket(path.to_path_buf(), what_is(&m))),
         Err(e) if e.kind() == io::ErrorKind::NotFound => {}
         Err(e) => return Err(io_err("checking the path")(e)),
     }
@@ -116,6 +139,24 @@ pub fn bind(path: &Path, mode: u32) -> Result<(UnixListener, SocketFile), BindEr
     let listener =
         UnixListener::from_std(socket.into()).map_err(io_err("registering with tokio"))?;
     Ok((listener, file))
+}
+
+/// What a path that is not a socket holds, for the error.
+fn what_is(m: &std::fs::Metadata) -> &'static str {
+    let t = m.file_type();
+    if t.is_symlink() {
+        "a symbolic link"
+    } else if t.is_dir() {
+        "a directory"
+    } else if t.is_fifo() {
+        "a FIFO"
+    } else if t.is_file() {
+        "a regular file"
+    } else if t.is_char_device() || t.is_block_device() {
+        "a device"
+    } else {
+        "something else"
+    }
 }
 
 /// A command from a client to the daemon.
@@ -363,8 +404,19 @@ mod tests {
         assert!(!path.exists());
         // Not a socket: refused, and left alone.
         std::fs::write(&path, b"precious").unwrap();
-        assert!(matches!(bind(&path, 0o600), Err(BindError::NotASocket(_))));
+        assert!(matches!(
+            bind(&path, 0o600),
+            Err(BindError::NotASocket(_, "a regular file"))
+        ));
         assert_eq!(std::fs::read(&path).unwrap(), b"precious");
+        // A live datagram socket: not a stale one, not ours.
+        std::fs::remove_file(&path).unwrap();
+        let other = std::os::unix::net::UnixDatagram::bind(&path).unwrap();
+        assert!(matches!(bind(&path, 0o600), Err(BindError::Foreign { .. })));
+        drop(other);
+        // Once nobody holds it, a stream connect is refused: stale, replaced.
+        let (_l3, file3) = bind(&path, 0o600).unwrap();
+        drop(file3);
     }
 
     #[test]
