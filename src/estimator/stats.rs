@@ -123,9 +123,7 @@ pub(super) struct SwaySums {
     /// Sums over consecutive blocks' steps ([`step`]): their block-to-block noise, which the
     /// base's motion does not reach in the difference of the two tilts.
     pub steps: StepSums,
-    /// The first and the last block (for the steps).
-    pub first: Accum,
-    /// See `first`.
+    /// The last block (for the next step).
     pub last: Accum,
 }
 
@@ -144,8 +142,6 @@ impl SwaySums {
         self.tu += u * (w * t);
         if self.elapsed > 0.0 {
             self.steps.add(&step(&self.last, block), 1.0);
-        } else {
-            self.first = *block;
         }
         self.last = *block;
         self.elapsed += w;
@@ -159,7 +155,6 @@ impl SwaySums {
         let (t, c, u) = (w / 2.0, block.mean_turn(), unit(&block.accel));
         if let Some(next) = next.filter(|_| self.steps.n > 0.5) {
             self.steps.add(&step(block, next), -1.0);
-            self.first = *next;
         }
         self.t -= w * t;
         self.tt -= w * t * t;
@@ -374,7 +369,7 @@ mod tests {
             assert!((a.cc - b.cc).norm() < 1e-15 && (a.uu - b.uu).norm() < 1e-15);
             assert!((a.uc - b.uc).norm() < 1e-15 && (a.tc - b.tc).norm() < 1e-12);
             assert!((a.tu - b.tu).norm() < 1e-12);
-            assert_eq!((s.first, s.last), (e.first, e.last));
+            assert_eq!(s.last, e.last);
         }
     }
 

@@ -287,6 +287,23 @@ struct Wave {
     phase: f64,
 }
 
+impl Wave {
+    /// No motion.
+    const NONE: Wave = Wave {
+        amplitude: 0.0,
+        omega: 0.0,
+        phase: 0.0,
+    };
+}
+
+/// The sum of `waves` at `t`.
+fn sum(waves: &[Wave], t: f64) -> f64 {
+    waves
+        .iter()
+        .map(|w| w.amplitude * (w.omega * t + w.phase).sin())
+        .sum()
+}
+
 /// Sinusoids per axis in the sway.
 const SWAY_WAVES: usize = 3;
 
@@ -318,11 +335,7 @@ impl Simulator {
         let lat = scenario.latitude_deg.to_radians();
         let earth_rate_nav = EARTH_RATE_RAD_S * Vector3::new(lat.cos(), 0.0, -lat.sin());
         let force_nav = Vector3::new(0.0, 0.0, -physics::normal_gravity(lat, scenario.height_m));
-        let mut sway = [[Wave {
-            amplitude: 0.0,
-            omega: 0.0,
-            phase: 0.0,
-        }; SWAY_WAVES]; 2];
+        let mut sway = [[Wave::NONE; SWAY_WAVES]; 2];
         if let Some(s) = scenario.sway {
             for axis in &mut sway {
                 for w in axis.iter_mut() {
@@ -383,11 +396,6 @@ impl Simulator {
     /// to the tilt, and its engine's angular vibration in body axes, under all of them.
     pub fn attitude(&self, t: f64) -> Rotation3<f64> {
         let s = &self.scenario;
-        let wave = |axis: &[Wave; SWAY_WAVES]| -> f64 {
-            axis.iter()
-                .map(|w| w.amplitude * (w.omega * t + w.phase).sin())
-                .sum()
-        };
         let turned: f64 = s
             .turns
             .iter()
@@ -403,8 +411,8 @@ impl Simulator {
         );
         let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), turned.to_radians());
         let sway = Rotation3::from_scaled_axis(Vector3::new(
-            wave(&self.sway[0]),
-            wave(&self.sway[1]),
+            sum(&self.sway[0], t),
+            sum(&self.sway[1], t),
             0.0,
         ));
         let Some(m) = &self.motion else {

@@ -16,7 +16,7 @@
 //! without tilt change. Every part draws from its own stream of the simulator's seed: switching
 //! one part off leaves the others as they were, sample for sample.
 
-use super::Wave;
+use super::{Wave, sum};
 use nalgebra::{Rotation3, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -206,19 +206,6 @@ fn stream(seed: u64, part: u64) -> ChaCha8Rng {
     rng
 }
 
-const NO_WAVE: Wave = Wave {
-    amplitude: 0.0,
-    omega: 0.0,
-    phase: 0.0,
-};
-
-fn sum(waves: &[Wave], t: f64) -> f64 {
-    waves
-        .iter()
-        .map(|w| w.amplitude * (w.omega * t + w.phase).sin())
-        .sum()
-}
-
 /// One tilt step: a cosine ramp of `delta` (radians about north and east) from `start_s`.
 #[derive(Clone, Copy, Debug)]
 struct Step {
@@ -250,10 +237,10 @@ pub(super) struct Motion {
 impl Motion {
     pub(super) fn new(v: &Vehicle, seed: u64) -> Self {
         let mut m = Motion {
-            angle: [[NO_WAVE; ENGINE_ORDERS]; 3],
-            velocity: [[NO_WAVE; ENGINE_ORDERS]; 3],
-            rocking: [[NO_WAVE; ROCKING_WAVES]; 3],
-            yaw: [NO_WAVE; YAW_WAVES],
+            angle: [[Wave::NONE; ENGINE_ORDERS]; 3],
+            velocity: [[Wave::NONE; ENGINE_ORDERS]; 3],
+            rocking: [[Wave::NONE; ROCKING_WAVES]; 3],
+            yaw: [Wave::NONE; YAW_WAVES],
             steps: Vec::new(),
             drift: [0.0; 2],
             drift_tau_s: 1.0,
