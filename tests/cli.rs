@@ -267,7 +267,7 @@ fn simulate_then_replay_every_serial_protocol() {
             format!(
                 "[source]\nkind = \"replay\"\nprotocol = \"{protocol}\"\nfile = \"{protocol}.cap\"\n\
                  [source.kvh1750]\nrate_hz = 100.0\n[source.stim300]\nrate_hz = 100.0\n\
-                 [sensor]\ngyro_arw_deg_rt_h = 0.002\ngyro_bias_instability_deg_h = 0.003\n"
+                 [sensor]\ngyro_arw_deg_rt_h = 0.002\ngyro_bias_instability_deg_h = 0.003\ngyro_turn_on_bias_deg_h = 0.0\naccel_turn_on_bias_m_s2 = 0.0\n"
             ),
         )
         .unwrap();
@@ -283,6 +283,83 @@ fn simulate_then_replay_every_serial_protocol() {
         );
         assert_eq!(v["status"], "converged", "{protocol}: {v}");
     }
+}
+
+/// A KVH-class FOG with a power-up's turn-on biases, still at 0° and then at 180°, as KVH 1750
+/// bytes through `gyrolat replay` with the default `[sensor]` (1 °/h turn-on bias): the turn
+/// cancels the bias that one position cannot see.
+#[test]
+fn replay_of_two_positions_cancels_the_turn_on_bias() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = |positions: &str, seconds: &str| {
+        let capture = dir.path().join(format!("p{positions}.cap"));
+        let args = [
+            "simulate",
+            "--latitude",
+            "50",
+            "--roll",
+            "4",
+            "--pitch",
+            "-3",
+            "--heading",
+            "75",
+            "--grade",
+            "tactical",
+            "--turn-on-bias-deg-h",
+            "1",
+            "--turn-on-bias-mg",
+            "1",
+            "--rate",
+            "50",
+            "--seed",
+            "11",
+            "--protocol",
+            "kvh1750",
+            "--positions",
+            positions,
+            "--dwell",
+            "300",
+            "--turn-s",
+            "10",
+            "--duration",
+            seconds,
+            "--out",
+            capture.to_str().unwrap(),
+        ];
+        let (code, _, err) = gyrolat(&args);
+        assert_eq!(code, 0, "{err}");
+        let cfg = dir.path().join(format!("p{positions}.toml"));
+        std::fs::write(
+            &cfg,
+            format!(
+                "[source]\nkind = \"replay\"\nprotocol = \"kvh1750\"\nfile = \"p{positions}.cap\"\n\
+                 [source.kvh1750]\nrate_hz = 50.0\n[averaging]\nwindow_s = 0.0\n"
+            ),
+        )
+        .unwrap();
+        json(&["replay", "--config", cfg.to_str().unwrap(), "--json"])
+    };
+    let one = report("0", "300");
+    let two = report("0,180", "610");
+    let sigma = |v: &Value| v["sigma_deg"].as_f64().unwrap();
+    let error = |v: &Value| v["lat_deg"].as_f64().unwrap() - 50.0;
+    assert_eq!(one["positions"], 1, "{one}");
+    assert!(sigma(&one) > 3.5, "one position hides 1 °/h: {one}");
+    assert_eq!(one["advice"], "turn about 180°", "{one}");
+    assert_eq!(two["positions"], 2, "{two}");
+    assert!(sigma(&two) < 0.3, "{two}");
+    assert!(error(&two).abs() < 3.0 * sigma(&two), "{two}");
+    assert!(
+        (two["heading_spread_deg"].as_f64().unwrap() - 180.0).abs() < 1.0,
+        "{two}"
+    );
+    let observed = two["gyro_bias_deg_h"].as_array().unwrap();
+    assert_eq!(
+        observed.iter().filter(|b| b.is_number()).count(),
+        2,
+        "{two}"
+    );
+    assert_eq!(two["advice"], Value::Null, "{two}");
 }
 
 #[test]

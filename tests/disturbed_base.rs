@@ -21,6 +21,8 @@ fn config() -> EstimatorConfig {
         accel_vrw: physics::vrw_m_s_rt_h_to_m_s_rt_s(0.01),
         gyro_bias_instability: physics::deg_h_to_rad_s(0.003),
         accel_bias_instability: 0.0002,
+        // The record's own turn-on bias, per axis.
+        gyro_turn_on_bias: physics::deg_h_to_rad_s(0.03),
         ..EstimatorConfig::default()
     }
 }

@@ -16,7 +16,7 @@ fn the_python_subscriber_in_the_readme_runs() {
     assert!(code.lines().count() <= 15, "the example should stay short");
     let daemon = Daemon::start(
         "[source]\nkind = \"simulator\"\nrate_hz = 100.0\nspeed = 10.0\n[averaging]\nmin_duration_s = 5.0\n\
-         [sensor]\ngyro_arw_deg_rt_h = 0.002\ngyro_bias_instability_deg_h = 0.003\n",
+         [sensor]\ngyro_arw_deg_rt_h = 0.002\ngyro_bias_instability_deg_h = 0.003\ngyro_turn_on_bias_deg_h = 0.0\naccel_turn_on_bias_m_s2 = 0.0\n",
     );
     let code = code.replace("/run/gyrolat/gyrolat.sock", daemon.socket.to_str().unwrap());
     let mut child = std::process::Command::new("python3")

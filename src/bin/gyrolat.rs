@@ -24,7 +24,7 @@ enum Command {
     /// Run the daemon's pipeline over a capture and print the final report.
     Replay(cli::replay::ReplayArgs),
     /// Write a synthetic IMU stream in any protocol.
-    Simulate(cli::simulate::SimulateArgs),
+    Simulate(Box<cli::simulate::SimulateArgs>),
 }
 
 fn main() {

@@ -8,6 +8,7 @@ use crate::frame::dbc::DbcMapping;
 use crate::frame::kvh::{self, KvhFormat, KvhSettings};
 use crate::frame::stim300::{self, Stim300Settings};
 use crate::frame::text::{self, TextSettings};
+use crate::physics;
 use crate::sample::Sample;
 use crate::sim::{Grade, ImuSpec, Scenario, Simulator, Sway, Turn, Vehicle};
 use clap::{Args, ValueEnum};
@@ -134,9 +135,24 @@ pub struct SimulateArgs {
     /// How long a turn takes, seconds.
     #[arg(long, default_value_t = 3.0)]
     pub turn_s: f64,
-    /// Seconds at each still position (steps).
+    /// Seconds at each still position (steps, --positions).
     #[arg(long, default_value_t = 60.0)]
     pub dwell: f64,
+    /// Still positions at these headings (degrees from --heading, in order, e.g. 0,180 or
+    /// 0,90,180,270), --dwell seconds each, turning for --turn-s between them; composes with
+    /// --scenario (e.g. vibration).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub positions: Vec<f64>,
+    /// Drive the turns between --positions (a U-turn) with this peak tangential acceleration,
+    /// m/s², instead of turning in place.
+    #[arg(long, default_value_t = 0.0)]
+    pub drive: f64,
+    /// A turn-on gyro bias drawn from --seed, 1σ per axis, °/h (a power-up's).
+    #[arg(long, default_value_t = 0.0)]
+    pub turn_on_bias_deg_h: f64,
+    /// A turn-on accelerometer bias drawn from --seed, 1σ per axis, mg.
+    #[arg(long, default_value_t = 0.0)]
+    pub turn_on_bias_mg: f64,
     /// KVH format.
     #[arg(long, value_enum, default_value = "a")]
     pub kvh_format: FormatArg,
@@ -293,6 +309,7 @@ fn scenario(args: &SimulateArgs) -> Scenario {
             start_s: args.turn_at.unwrap_or(args.duration / 2.0),
             duration_s: args.turn_s,
             delta_deg: args.turn_deg,
+            driven_m_s2: 0.0,
         }),
         ScenarioArg::Steps => {
             let count = ((args.duration + args.turn_s) / (args.dwell + args.turn_s))
@@ -303,15 +320,23 @@ fn scenario(args: &SimulateArgs) -> Scenario {
         ScenarioArg::Vehicle => s.vehicle = Some(Vehicle::REAL_RECORD),
         ScenarioArg::Vibration => s.vehicle = Some(Vehicle::VIBRATION),
     }
+    if !args.positions.is_empty() {
+        s = s.positions(&args.positions, args.dwell, args.turn_s, args.drive);
+    }
     s
 }
 
 /// The IMU's error model from the arguments.
 fn imu(args: &SimulateArgs) -> ImuSpec {
-    match args.imu {
+    let spec = match args.imu {
         None => ImuSpec::grade(args.grade),
         Some(ImuPreset::RealRecord) => ImuSpec::real_record(args.seed),
-    }
+    };
+    spec.with_turn_on(
+        physics::deg_h_to_rad_s(args.turn_on_bias_deg_h),
+        args.turn_on_bias_mg * 1e-3 * physics::STANDARD_GRAVITY,
+        args.seed,
+    )
 }
 
 /// Opens the output: stdout, a serial device (raw, at `baud`), or a file.

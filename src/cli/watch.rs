@@ -49,6 +49,26 @@ pub fn render(r: &Latitude) -> String {
         "  frames {}/{}/{}",
         r.frames.good, r.frames.bad, r.frames.dropped
     );
+    if r.positions > 1 {
+        s += &format!(
+            "  positions {} over {}°",
+            r.positions,
+            num(r.heading_spread_deg, 0)
+        );
+    }
+    if r.gyro_bias_deg_h.iter().any(Option::is_some) {
+        let axes = r.gyro_bias_deg_h.iter().zip(&r.gyro_bias_sigma_deg_h);
+        let b: Vec<String> = axes
+            .map(|(b, s)| match (b, s) {
+                (Some(b), Some(s)) => format!("{b:+.3}±{s:.3}"),
+                _ => "-".into(),
+            })
+            .collect();
+        s += &format!("  bias {} °/h", b.join(" "));
+    }
+    if let Some(a) = &r.advice {
+        s += &format!("  ({a})");
+    }
     if !r.faults.is_empty() {
         s += &format!("  faults {}", r.faults.join(","));
     }

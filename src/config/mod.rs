@@ -240,6 +240,9 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
         "sensor.accel_bias_instability_m_s2",
         se.accel_bias_instability_m_s2,
     )?;
+    non_negative("sensor.gyro_turn_on_bias_deg_h", se.gyro_turn_on_bias_deg_h)?;
+    non_negative("sensor.accel_turn_on_bias_m_s2", se.accel_turn_on_bias_m_s2)?;
+    positive("averaging.max_move_s", a.max_move_s)?;
     let ch = &raw.checks;
     positive(
         "checks.earth_rate_tolerance_deg_h",
@@ -260,6 +263,10 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
         gyro_bias_instability: physics::deg_h_to_rad_s(se.gyro_bias_instability_deg_h),
         accel_vrw: physics::vrw_m_s_rt_h_to_m_s_rt_s(se.accel_vrw_m_s_rt_h),
         accel_bias_instability: se.accel_bias_instability_m_s2,
+        gyro_turn_on_bias: physics::deg_h_to_rad_s(se.gyro_turn_on_bias_deg_h),
+        accel_turn_on_bias: se.accel_turn_on_bias_m_s2,
+        multi_position: a.positions == raw::PositionsMode::Auto,
+        max_move_s: a.max_move_s,
         earth_rate_tolerance: physics::deg_h_to_rad_s(ch.earth_rate_tolerance_deg_h),
         gravity_tolerance: ch.gravity_tolerance_m_s2,
         height_m: ch.height_m,

@@ -171,6 +171,8 @@ pub(super) struct RawAveraging {
     pub window_s: f64,
     pub block_s: f64,
     pub min_duration_s: f64,
+    pub positions: PositionsMode,
+    pub max_move_s: f64,
 }
 
 impl Default for RawAveraging {
@@ -179,8 +181,21 @@ impl Default for RawAveraging {
             window_s: estimator::DEFAULT_WINDOW_S,
             block_s: estimator::DEFAULT_BLOCK_S,
             min_duration_s: estimator::DEFAULT_MIN_DURATION_S,
+            positions: PositionsMode::Auto,
+            max_move_s: estimator::DEFAULT_MAX_MOVE_S,
         }
     }
+}
+
+/// `[averaging] positions`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub(super) enum PositionsMode {
+    /// Keep still positions across the vehicle's moves and combine them: a turn cancels the
+    /// horizontal gyro bias.
+    Auto,
+    /// Every move starts afresh (one position at a time).
+    Single,
 }
 
 /// `[convergence]`.
@@ -206,6 +221,8 @@ pub(super) struct RawSensor {
     pub gyro_bias_instability_deg_h: f64,
     pub accel_vrw_m_s_rt_h: f64,
     pub accel_bias_instability_m_s2: f64,
+    pub gyro_turn_on_bias_deg_h: f64,
+    pub accel_turn_on_bias_m_s2: f64,
 }
 
 impl Default for RawSensor {
@@ -215,6 +232,8 @@ impl Default for RawSensor {
             gyro_bias_instability_deg_h: estimator::DEFAULT_GYRO_BIAS_INSTABILITY_DEG_H,
             accel_vrw_m_s_rt_h: estimator::DEFAULT_ACCEL_VRW_M_S_RT_H,
             accel_bias_instability_m_s2: estimator::DEFAULT_ACCEL_BIAS_INSTABILITY_M_S2,
+            gyro_turn_on_bias_deg_h: estimator::DEFAULT_GYRO_TURN_ON_BIAS_DEG_H,
+            accel_turn_on_bias_m_s2: estimator::DEFAULT_ACCEL_TURN_ON_BIAS_M_S2,
         }
     }
 }

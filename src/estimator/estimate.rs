@@ -132,6 +132,18 @@ pub struct Estimate {
     pub heading_sigma_deg: Option<f64>,
     /// The window sways (wind on a parked vehicle) and the estimate is sway-compensated.
     pub sway: bool,
+    /// Still positions combined into the estimate, this one included; 0 without an estimate.
+    pub positions: u8,
+    /// The smallest arc of heading that holds every combined position's, degrees.
+    pub heading_spread_deg: Option<f64>,
+    /// The gyro bias per body axis, °/h, where the turns observed it (its prior σ halved at
+    /// least); `None` where not.
+    pub gyro_bias_deg_h: [Option<f64>; 3],
+    /// 1-σ of each [`Estimate::gyro_bias_deg_h`], °/h.
+    pub gyro_bias_sigma_deg_h: [Option<f64>; 3],
+    /// A turn, degrees about the vertical, after which one more position would cut σ by more
+    /// than half; `None` when none would (or positions are not kept).
+    pub advice_turn_deg: Option<f64>,
 }
 
 impl Estimate {
@@ -153,5 +165,10 @@ impl Estimate {
         tilt_sigma_deg: None,
         heading_sigma_deg: None,
         sway: false,
+        positions: 0,
+        heading_spread_deg: None,
+        gyro_bias_deg_h: [None; 3],
+        gyro_bias_sigma_deg_h: [None; 3],
+        advice_turn_deg: None,
     };
 }

@@ -16,11 +16,13 @@
 //! | `stats` | weighted mean and covariance of the block means |
 //! | `vertical` | the turn about the vertical and its noise level, which sway does not reach |
 //! | `sway` | the sway analysis and its correction |
+//! | `positions` | still segments kept across moves, the rotation between them, and their combination |
 //! | `solve` | the window's latitude, σ, scalar checks, attitude and time to converge |
 //! | `estimate` | what comes out: [`Estimate`], [`Status`], [`Fault`] |
 
 mod estimate;
 mod motion;
+mod positions;
 mod solve;
 mod stats;
 mod sums;
@@ -35,6 +37,7 @@ use crate::physics;
 use crate::sample::{Record, Sample};
 use motion::{MotionConfig, MotionDetector, SUB_BLOCK_S};
 use nalgebra::Vector3;
+use positions::Positions;
 use std::borrow::Borrow;
 use sums::{Accum, EvenRun};
 use window::Window;
@@ -62,6 +65,12 @@ pub const DEFAULT_GYRO_BIAS_INSTABILITY_DEG_H: f64 = 0.05;
 pub const DEFAULT_ACCEL_VRW_M_S_RT_H: f64 = 0.03;
 /// Default `[sensor] accel_bias_instability_m_s2`.
 pub const DEFAULT_ACCEL_BIAS_INSTABILITY_M_S2: f64 = 0.0005;
+/// Default `[sensor] gyro_turn_on_bias_deg_h`: a tactical FOG's bias repeatability.
+pub const DEFAULT_GYRO_TURN_ON_BIAS_DEG_H: f64 = 1.0;
+/// Default `[sensor] accel_turn_on_bias_m_s2`: 1 mg.
+pub const DEFAULT_ACCEL_TURN_ON_BIAS_M_S2: f64 = 0.001 * physics::STANDARD_GRAVITY;
+/// Default `[averaging] max_move_s`: a move longer than this starts afresh.
+pub const DEFAULT_MAX_MOVE_S: f64 = 120.0;
 /// Default `[checks] earth_rate_tolerance_deg_h`.
 pub const DEFAULT_EARTH_RATE_TOLERANCE_DEG_H: f64 = 1.0;
 /// Default `[checks] gravity_tolerance_m_s2`.
@@ -92,6 +101,15 @@ pub struct EstimatorConfig {
     pub accel_vrw: f64,
     /// Accelerometer bias instability, m/s²: adds `(B_a/g)²` to σ².
     pub accel_bias_instability: f64,
+    /// Gyro turn-on bias, 1σ per axis, rad/s: a prior on the bias, in σ wherever no turn
+    /// observes it (0: the bias is calibrated out).
+    pub gyro_turn_on_bias: f64,
+    /// Accelerometer turn-on bias, 1σ per axis, m/s².
+    pub accel_turn_on_bias: f64,
+    /// Keep still positions across moves and combine them (`[averaging] positions = "auto"`).
+    pub multi_position: bool,
+    /// A move longer than this, seconds, starts afresh.
+    pub max_move_s: f64,
     /// `|ω̄|` may differ from Ω by this much (plus 3σ), rad/s.
     pub earth_rate_tolerance: f64,
     /// `|f̄|` may differ from normal gravity by this much (plus 3σ), m/s².
@@ -117,6 +135,10 @@ impl Default for EstimatorConfig {
             gyro_bias_instability: physics::deg_h_to_rad_s(DEFAULT_GYRO_BIAS_INSTABILITY_DEG_H),
             accel_vrw: physics::vrw_m_s_rt_h_to_m_s_rt_s(DEFAULT_ACCEL_VRW_M_S_RT_H),
             accel_bias_instability: DEFAULT_ACCEL_BIAS_INSTABILITY_M_S2,
+            gyro_turn_on_bias: physics::deg_h_to_rad_s(DEFAULT_GYRO_TURN_ON_BIAS_DEG_H),
+            accel_turn_on_bias: DEFAULT_ACCEL_TURN_ON_BIAS_M_S2,
+            multi_position: true,
+            max_move_s: DEFAULT_MAX_MOVE_S,
             earth_rate_tolerance: physics::deg_h_to_rad_s(DEFAULT_EARTH_RATE_TOLERANCE_DEG_H),
             gravity_tolerance: DEFAULT_GRAVITY_TOLERANCE_M_S2,
             height_m: 0.0,
@@ -128,13 +150,22 @@ impl Default for EstimatorConfig {
 }
 
 impl EstimatorConfig {
-    /// This config with no datasheet floors: σ from the data alone.
+    /// This config with no datasheet floors and no turn-on bias: σ from the data alone.
     pub fn without_floors(self) -> Self {
         EstimatorConfig {
             gyro_arw: 0.0,
             gyro_bias_instability: 0.0,
             accel_vrw: 0.0,
             accel_bias_instability: 0.0,
+            ..self.calibrated()
+        }
+    }
+
+    /// This config for an IMU whose turn-on biases are calibrated out (`[calibration]`).
+    pub fn calibrated(self) -> Self {
+        EstimatorConfig {
+            gyro_turn_on_bias: 0.0,
+            accel_turn_on_bias: 0.0,
             ..self
         }
     }
@@ -178,6 +209,8 @@ pub struct Estimator {
     phase: Phase,
     /// Body-axes Earth rate from the last window with an estimate, for the motion detector.
     earth_rate_body: Vector3<f64>,
+    /// The still positions kept across moves.
+    positions: Positions,
     /// Samples accepted since the last reset.
     seen: u64,
     /// Samples refused: not finite or no weight.
@@ -218,6 +251,7 @@ impl Estimator {
             ),
             phase: Phase::Averaging,
             earth_rate_body: Vector3::zeros(),
+            positions: Positions::new(&config),
             seen: 0,
             rejected: 0,
             sensor_fault_until: f64::NEG_INFINITY,
@@ -357,6 +391,7 @@ impl Estimator {
         self.run = EvenRun::default();
         self.drop_window();
         self.motion.clear();
+        self.positions.clear();
         self.phase = Phase::Averaging;
         self.seen = 0;
         self.refresh();
@@ -390,7 +425,9 @@ impl Estimator {
     #[inline(never)]
     fn close_sub(&mut self) {
         let sub = std::mem::take(&mut self.sub).calibrated(&self.calibration);
+        self.positions.turn(&sub, &self.earth_rate_body);
         if self.motion.check(&sub, &self.earth_rate_body) {
+            self.positions.motion(&self.earth_rate_body);
             self.drop_window();
             self.phase = Phase::Settling { still_s: 0.0 };
             self.refresh();
@@ -401,6 +438,9 @@ impl Estimator {
                 *still_s += sub.weight;
                 if *still_s >= self.config.settle_s {
                     self.phase = Phase::Averaging;
+                    if let Some(w) = self.positions.settled() {
+                        self.earth_rate_body = w;
+                    }
                     self.refresh();
                 }
             }
@@ -417,9 +457,10 @@ impl Estimator {
 
     fn close_block(&mut self) {
         self.window.push(std::mem::take(&mut self.block));
-        let (solved, earth_rate_body) = solve::solve(&self.window, &self.config);
-        self.solved = solved;
-        if let Some(w) = earth_rate_body {
+        let solved = solve::solve(&self.window, &self.positions, &self.config);
+        self.positions.block_closed(solved.segment);
+        self.solved = solved.estimate;
+        if let Some(w) = solved.earth_rate_body {
             self.earth_rate_body = w;
         }
         self.refresh();

@@ -4,36 +4,50 @@
 //! time still needed to converge.
 
 use super::estimate::{Estimate, Fault, Faults};
-use super::stats::Mat6;
+use super::positions::{self, Combined, Positions, Segment};
 use super::window::Window;
 use super::{EstimatorConfig, MIN_BLOCKS, sway};
 use crate::physics::{self, Solution};
-use nalgebra::Vector3;
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
+use std::f64::consts::FRAC_PI_2;
 
 /// The scalar checks' tolerance widens by this many σ of the measured norm.
 const CHECK_SIGMAS: f64 = 3.0;
 
-/// The estimate of `window` (status left for the caller: it knows the phase and the device's
-/// own flags), and the body-axes Earth rate it implies, for the motion detector (`None` when
-/// there is no estimate).
-pub(crate) fn solve(window: &Window, c: &EstimatorConfig) -> (Estimate, Option<Vector3<f64>>) {
+/// What a block close solves: the estimate (status left for the caller: it knows the phase and
+/// the device's own flags), the segment now for the positions to keep, and the body-axes rate
+/// it measures, for the motion detector and the integration of a move (`None` when there is no
+/// estimate).
+pub(crate) struct Solved {
+    pub estimate: Estimate,
+    pub segment: Option<Segment>,
+    pub earth_rate_body: Option<Vector3<f64>>,
+}
+
+/// The estimate of `window` combined with the stored `positions`.
+pub(crate) fn solve(window: &Window, positions: &Positions, c: &EstimatorConfig) -> Solved {
     let stats = window.stats();
     let mut e = Estimate {
         window_s: stats.weight,
         samples: stats.samples,
         ..Estimate::EMPTY
     };
+    let nothing = |estimate| Solved {
+        estimate,
+        segment: None,
+        earth_rate_body: None,
+    };
     let (Some(cov), true) = (stats.covariance_of_mean(), stats.blocks >= MIN_BLOCKS) else {
-        return (e, None);
+        return nothing(e);
     };
     let m = stats.mean();
     let mut omega = Vector3::new(m[0], m[1], m[2]);
     let f = Vector3::new(m[3], m[4], m[5]);
-    let Ok(mut sol) = physics::solve(&omega, &f) else {
+    let Ok(sol) = physics::solve(&omega, &f) else {
         // All-zero means: no sensible vectors at all. Both checks fail.
         e.faults.insert(Fault::EarthRate);
         e.faults.insert(Fault::Gravity);
-        return (e, None);
+        return nothing(e);
     };
     let t = stats.weight;
     let accel_up_var =
@@ -49,68 +63,172 @@ pub(crate) fn solve(window: &Window, c: &EstimatorConfig) -> (Estimate, Option<V
         c.accel_bias_instability,
     )
     .filter(|s| s.swaying());
-    if let Some(s) = &sway
-        && let Ok(corrected) = physics::solve(&(omega + s.correction), &f)
-    {
+    if let Some(s) = &sway {
         omega += s.correction;
-        sol = corrected;
     }
 
-    // σ² = max(data, datasheet white noise) + bias-instability floor (physics §4). The data
-    // part is the block spread through the Jacobian, or, under sway, the sway-proof noise
-    // levels through the corrected estimator.
-    let j = sol.jacobian();
-    let data = match &sway {
-        None => (j.transpose() * cov * j)[(0, 0)].max(0.0),
+    // The segment now: its means and their covariances. The data part is the block spread,
+    // or, under sway, the sway-proof noise levels (the block spread holds the base's motion
+    // that the correction took out, and the tilt that moves ω and f together), never under
+    // the datasheet white noise (physics §4).
+    let (c_omega, c_f) = match &sway {
+        None => (
+            cov.fixed_view::<3, 3>(0, 0).into_owned(),
+            cov.fixed_view::<3, 3>(3, 3).into_owned(),
+        ),
         Some(s) => {
-            let (cos, sin) = (sol.latitude.cos(), sol.latitude.sin());
-            (cos * cos * s.vertical_var + sin * sin * s.horizontal_var) / sol.earth_rate.powi(2)
-                + accel_up_var / sol.gravity.powi(2)
+            let uu = sol.up * sol.up.transpose();
+            (
+                uu * s.vertical_var + (Matrix3::identity() - uu) * s.horizontal_var,
+                Matrix3::identity() * accel_up_var,
+            )
         }
     };
-    let white = (c.gyro_arw / sol.earth_rate).powi(2) / t + (c.accel_vrw / sol.gravity).powi(2) / t;
-    let floor = (c.gyro_bias_instability / sol.earth_rate).powi(2)
-        + (c.accel_bias_instability / sol.gravity).powi(2);
-    let white_var = data.max(white);
-    let sigma = (white_var + floor).sqrt();
+    let segment = Segment {
+        omega,
+        f,
+        c_omega: floored(&c_omega, c.gyro_arw.powi(2) / t),
+        c_f: floored(&c_f, c.accel_vrw.powi(2) / t),
+    };
+    let solved = |estimate| Solved {
+        estimate,
+        segment: Some(segment),
+        earth_rate_body: Some(omega),
+    };
+    let Some(comb) = positions.combine(&segment, c) else {
+        e.faults.insert(Fault::EarthRate);
+        return solved(e);
+    };
+    // The known Earth rate is used only where `|W|` agrees with it: a gyro scale error (which
+    // the check reports) leaves the atan2 form right, not the known-rate one.
+    let rate_agrees = physics::solve(&comb.gyro.vector, &comb.accel.vector)
+        .is_ok_and(|sol| !scalar_checks(&sol, &comb, c).contains(Fault::EarthRate));
+    let Some((sol, var)) = latitude(&comb, rate_agrees) else {
+        e.faults.insert(Fault::EarthRate);
+        return solved(e);
+    };
+    // What staying here longer cannot take away: the rest falls as 1/T.
+    let floor = positions
+        .combine_floor(&segment, c)
+        .and_then(|k| latitude(&k, rate_agrees))
+        .map_or(0.0, |(_, v)| v)
+        .min(var);
+    let (w, g) = (comb.gyro.vector, comb.accel.vector);
     e.sway = sway.is_some();
-
-    e.faults = scalar_checks(&sol, &omega, &cov, c);
+    e.faults = scalar_checks(&sol, &comb, c);
     e.lat_deg = Some(sol.latitude.to_degrees());
-    e.sigma_deg = Some(sigma.to_degrees());
+    e.sigma_deg = Some(var.sqrt().to_degrees());
     e.earth_rate_deg_h = Some(physics::rad_s_to_deg_h(sol.earth_rate));
     e.gravity_m_s2 = Some(sol.gravity);
-    e.paper_lat_deg = physics::solve_paper(&omega, &f).ok().map(f64::to_degrees);
+    e.paper_lat_deg = physics::solve_paper(&w, &g).ok().map(f64::to_degrees);
     let att = sol.attitude();
     e.roll_deg = Some(att.roll.to_degrees());
     e.pitch_deg = Some(att.pitch.to_degrees());
     e.heading_deg = att.heading.map(f64::to_degrees);
-    // Physics §9: heading error ≈ δω_east / (Ω cos φ); tilt error ≈ δf_horizontal / g.
+    // Physics §9: heading error ≈ δW_east / (Ω cos φ); tilt error ≈ δG_horizontal / g.
     let east = sol.north.cross(&sol.up);
-    let var_east = match &sway {
-        None => (east.transpose() * cov.fixed_view::<3, 3>(0, 0) * east)[(0, 0)].max(0.0),
-        // The block spread holds the base's motion that the correction took out.
-        Some(s) => s.horizontal_var,
-    };
-    let var_north_f =
-        (sol.north.transpose() * cov.fixed_view::<3, 3>(3, 3) * sol.north)[(0, 0)].max(0.0);
-    let var_east_f = (east.transpose() * cov.fixed_view::<3, 3>(3, 3) * east)[(0, 0)].max(0.0);
-    e.tilt_sigma_deg = Some((var_north_f.max(var_east_f).sqrt() / sol.gravity).to_degrees());
-    e.heading_sigma_deg = att.heading.map(|_| {
-        ((var_east + c.gyro_bias_instability.powi(2)).sqrt() / sol.horizontal_rate).to_degrees()
-    });
-    e.eta_s = eta(t, white_var, floor, c);
-    (e, Some(omega))
+    let along = |m: &Matrix3<f64>, v: &Vector3<f64>| v.dot(&(m * v)).max(0.0);
+    let cg = &comb.accel.cov;
+    e.tilt_sigma_deg =
+        Some((along(cg, &sol.north).max(along(cg, &east)).sqrt() / sol.gravity).to_degrees());
+    e.heading_sigma_deg = att
+        .heading
+        .map(|_| (along(&comb.gyro.cov, &east).sqrt() / sol.horizontal_rate).to_degrees());
+    e.positions = comb.count as u8;
+    e.heading_spread_deg = Some(positions::heading_spread(
+        positions.maps(),
+        &sol.north,
+        &east,
+    ));
+    let prior = positions::common(c.gyro_turn_on_bias, c.gyro_bias_instability).sqrt();
+    for i in 0..3 {
+        let sigma = comb.gyro.bias_cov[(i, i)].max(0.0).sqrt();
+        // A component is observed once the data have cut its prior σ by half.
+        if sigma < 0.5 * prior {
+            e.gyro_bias_deg_h[i] = Some(physics::rad_s_to_deg_h(comb.gyro.bias[i]));
+            e.gyro_bias_sigma_deg_h[i] = Some(physics::rad_s_to_deg_h(sigma));
+        }
+    }
+    e.advice_turn_deg = positions
+        .best_turn(&segment, &sol.up, c, |k| {
+            latitude(k, rate_agrees).map(|(_, v)| v)
+        })
+        .filter(|&(_, after)| positions::worth_turning(var.sqrt(), after.sqrt()))
+        .map(|(deg, _)| deg);
+    e.eta_s = eta(t, var - floor, floor, c);
+    solved(e)
 }
 
-/// The scalar checks of physics §7: `|ω̄|` against Ω and `|f̄|` against normal gravity, each with
-/// its tolerance widened by 3σ of the measured norm.
-fn scalar_checks(sol: &Solution, omega: &Vector3<f64>, cov: &Mat6, c: &EstimatorConfig) -> Faults {
+/// `c` raised, if its mean variance is under `white`, by the difference in every direction:
+/// a few blocks' spread may say less than the sensor's datasheet noise.
+fn floored(c: &Matrix3<f64>, white: f64) -> Matrix3<f64> {
+    let mean = c.trace() / 3.0;
+    if mean < white {
+        c + Matrix3::identity() * (white - mean)
+    } else {
+        *c
+    }
+}
+
+/// The latitude of a combination and its variance: the elevation of `W` above the horizontal
+/// plane of `G`, with the known Earth rate weighing the horizontal and vertical parts of `W`
+/// by their covariance (physics §10). Where they are known alike this is the atan2 form; where
+/// the vertical holds a bias no turn observed, it leans on `arccos(h / Ω)`, whose error
+/// `δh / (Ω sin φ)` that bias does not reach. The tilt of `G` towards north adds its own.
+///
+/// One position, or a `|W|` that disagrees with Ω (`rate_agrees` false: a scale error), keeps
+/// the atan2 form and its variance: there the turn-on bias is the same in every direction and
+/// the known rate would add nothing but a way for the norm's errors (scale factor, vibration
+/// rectification) into the latitude.
+fn latitude(comb: &Combined, rate_agrees: bool) -> Option<(Solution, f64)> {
+    let known_rate = rate_agrees && comb.count > 1;
+    let mut sol = physics::solve(&comb.gyro.vector, &comb.accel.vector).ok()?;
+    let (u, n, cw) = (sol.up, sol.north, &comb.gyro.cov);
+    let s = Matrix2::new(
+        n.dot(&(cw * n)),
+        n.dot(&(cw * u)),
+        u.dot(&(cw * n)),
+        u.dot(&(cw * u)),
+    );
+    let tilt = n.dot(&(comb.accel.cov * n)).max(0.0) / sol.gravity.powi(2);
+    if !known_rate {
+        let (sin, cos) = sol.latitude.sin_cos();
+        let j = Vector2::new(-sin, cos) / sol.earth_rate;
+        return Some((sol, j.dot(&(s * j)) + tilt));
+    }
+    let p = s.try_inverse()?;
+    let (h, v) = (sol.horizontal_rate, sol.vertical_rate);
+    let rate = physics::EARTH_RATE_RAD_S;
+    // Gauss–Newton on min rᵀ S⁻¹ r, r(φ) = (h − Ω cos φ, v − Ω sin φ), from the atan2 form.
+    let mut phi = sol.latitude;
+    let mut info = 0.0;
+    for _ in 0..10 {
+        let (sin, cos) = phi.sin_cos();
+        let r = Vector2::new(h - rate * cos, v - rate * sin);
+        let j = Vector2::new(rate * sin, -rate * cos);
+        info = j.dot(&(p * j));
+        if info.is_nan() || info <= 0.0 {
+            return None;
+        }
+        let step = j.dot(&(p * r)) / info;
+        phi = (phi - step).clamp(-FRAC_PI_2, FRAC_PI_2);
+        if step.abs() < 1e-13 {
+            break;
+        }
+    }
+    sol.latitude = phi;
+    Some((sol, 1.0 / info + tilt))
+}
+
+/// The scalar checks of physics §7: `|W|` against Ω and `|G|` against normal gravity, each with
+/// its tolerance widened by 3σ of the estimated norm (which holds the turn-on bias no position
+/// observed: a 1 °/h bias is no fault in an IMU that says so).
+fn scalar_checks(sol: &Solution, comb: &Combined, c: &EstimatorConfig) -> Faults {
     let mut faults = Faults::default();
-    let w_hat = omega / sol.earth_rate;
+    let w_hat = comb.gyro.vector / sol.earth_rate;
     let u = sol.up;
-    let var_w = (w_hat.transpose() * cov.fixed_view::<3, 3>(0, 0) * w_hat)[(0, 0)].max(0.0);
-    let var_f = (u.transpose() * cov.fixed_view::<3, 3>(3, 3) * u)[(0, 0)].max(0.0);
+    let var_w = w_hat.dot(&(comb.gyro.cov * w_hat)).max(0.0);
+    let var_f = u.dot(&(comb.accel.cov * u)).max(0.0);
     if (sol.earth_rate - physics::EARTH_RATE_RAD_S).abs()
         > c.earth_rate_tolerance + CHECK_SIGMAS * var_w.sqrt()
     {

@@ -18,7 +18,7 @@ fn with_floors_of(grade: Grade) -> EstimatorConfig {
         gyro_bias_instability: crate::physics::deg_h_to_rad_s(bi),
         accel_vrw: crate::physics::vrw_m_s_rt_h_to_m_s_rt_s(vrw),
         accel_bias_instability: abi,
-        ..EstimatorConfig::default()
+        ..EstimatorConfig::default().calibrated()
     }
 }
 
@@ -128,6 +128,7 @@ fn a_turn_drops_the_window_and_averaging_restarts_after_settling() {
         start_s: turn_start,
         duration_s: turn_s,
         delta_deg: 30.0,
+        driven_m_s2: 0.0,
     });
     let cfg = EstimatorConfig {
         window_s: 300.0,

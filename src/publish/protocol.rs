@@ -114,6 +114,22 @@ pub struct Latitude {
     /// The base sways (wind) and the estimate is sway-compensated; an addition.
     #[serde(default)]
     pub sway: bool,
+    /// Still positions combined into the estimate, this one included; an addition.
+    #[serde(default)]
+    pub positions: u8,
+    /// The smallest arc of heading that holds every combined position's, degrees; an addition.
+    #[serde(default)]
+    pub heading_spread_deg: Option<f64>,
+    /// The gyro bias per body axis (x, y, z), °/h, null where no turn observed it; an addition.
+    #[serde(default)]
+    pub gyro_bias_deg_h: [Option<f64>; 3],
+    /// 1-σ of each `gyro_bias_deg_h`, °/h; an addition.
+    #[serde(default)]
+    pub gyro_bias_sigma_deg_h: [Option<f64>; 3],
+    /// What would cut σ by more than half, e.g. `"turn about 180°"`; null when nothing would;
+    /// an addition.
+    #[serde(default)]
+    pub advice: Option<String>,
 }
 
 impl Latitude {
@@ -145,8 +161,18 @@ impl Latitude {
             tilt_sigma_deg: e.tilt_sigma_deg,
             heading_sigma_deg: e.heading_sigma_deg,
             sway: e.sway,
+            positions: e.positions,
+            heading_spread_deg: e.heading_spread_deg,
+            gyro_bias_deg_h: e.gyro_bias_deg_h,
+            gyro_bias_sigma_deg_h: e.gyro_bias_sigma_deg_h,
+            advice: e.advice_turn_deg.map(advice),
         }
     }
+}
+
+/// The advice for a turn of `deg` degrees.
+fn advice(deg: f64) -> String {
+    format!("turn about {deg:.0}°")
 }
 
 /// The `LATITUDE` line for a snapshot at `time`.

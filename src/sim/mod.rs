@@ -169,6 +169,16 @@ impl ImuSpec {
         s.accel.quantum = REAL_RECORD_ACCEL_QUANTUM_M_S;
         s
     }
+
+    /// This IMU with turn-on biases drawn from `seed`: N(0, `gyro_rad_s`²) per gyro and
+    /// N(0, `accel_m_s2`²) per accelerometer, added to its constant biases (a power-up's).
+    pub fn with_turn_on(mut self, gyro_rad_s: f64, accel_m_s2: f64, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(TURN_ON_STREAM);
+        self.gyro.bias += normal3(&mut rng) * gyro_rad_s;
+        self.accel.bias += normal3(&mut rng) * accel_m_s2;
+        self
+    }
 }
 
 /// The record's gyro quantum: 0.1″ per increment (10 °/h per count at 100 Hz).
@@ -183,6 +193,8 @@ pub const REAL_RECORD_GYRO_BIAS_DEG_H: f64 = 0.03;
 /// The seed's stream for [`ImuSpec::real_record`]'s bias signs (0 is the simulator's noise,
 /// 1–4 the vehicle's parts).
 const BIAS_STREAM: u64 = 5;
+/// The seed's stream for [`ImuSpec::with_turn_on`].
+const TURN_ON_STREAM: u64 = 6;
 
 /// A heading change: a smooth (cosine) ramp of `delta_deg` over `duration_s` from `start_s`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -193,6 +205,28 @@ pub struct Turn {
     pub duration_s: f64,
     /// Heading change, degrees.
     pub delta_deg: f64,
+    /// 0: turned in place (a turntable, a tracked vehicle). Otherwise driven: the vehicle
+    /// speeds up along its x-axis and slows to a stop over the turn with a peak tangential
+    /// acceleration of this many m/s², and feels the turn's centripetal acceleration too.
+    pub driven_m_s2: f64,
+}
+
+impl Turn {
+    /// The fraction of the turn done at `t`, 0…1.
+    fn progress(&self, t: f64) -> f64 {
+        ((t - self.start_s) / self.duration_s).clamp(0.0, 1.0)
+    }
+
+    /// The heading turned by `t`, degrees.
+    fn turned_deg(&self, t: f64) -> f64 {
+        self.delta_deg * (1.0 - (PI * self.progress(t)).cos()) / 2.0
+    }
+
+    /// The speed at `t`, m/s: `A T / 2π · (1 − cos 2πx)`, from rest to rest.
+    fn speed(&self, t: f64) -> f64 {
+        let x = self.progress(t);
+        self.driven_m_s2 * self.duration_s / (2.0 * PI) * (1.0 - (2.0 * PI * x).cos())
+    }
 }
 
 /// Quasi-static sway: roll and pitch wander as a sum of sinusoids, like wind on a parked
@@ -263,12 +297,29 @@ impl Scenario {
 
     /// Still positions `step_deg` apart in heading, `dwell_s` each, turning for `turn_s`
     /// between them (the paper's Fig. 3 experiment uses 30° steps).
-    pub fn steps(mut self, count: usize, step_deg: f64, dwell_s: f64, turn_s: f64) -> Self {
-        self.turns = (1..count)
-            .map(|i| Turn {
-                start_s: i as f64 * dwell_s + (i - 1) as f64 * turn_s,
+    pub fn steps(self, count: usize, step_deg: f64, dwell_s: f64, turn_s: f64) -> Self {
+        let headings: Vec<f64> = (0..count).map(|i| i as f64 * step_deg).collect();
+        self.positions(&headings, dwell_s, turn_s, 0.0)
+    }
+
+    /// Still positions at `headings` (degrees, from the initial heading, in order), `dwell_s`
+    /// each, turning for `turn_s` from one to the next: in place when `driven_m_s2` is 0,
+    /// else driven (see [`Turn::driven_m_s2`]).
+    pub fn positions(
+        mut self,
+        headings: &[f64],
+        dwell_s: f64,
+        turn_s: f64,
+        driven_m_s2: f64,
+    ) -> Self {
+        self.turns = headings
+            .windows(2)
+            .enumerate()
+            .map(|(i, w)| Turn {
+                start_s: (i + 1) as f64 * dwell_s + i as f64 * turn_s,
                 duration_s: turn_s,
-                delta_deg: step_deg,
+                delta_deg: w[1] - w[0],
+                driven_m_s2,
             })
             .collect();
         self
@@ -396,14 +447,7 @@ impl Simulator {
     /// to the tilt, and its engine's angular vibration in body axes, under all of them.
     pub fn attitude(&self, t: f64) -> Rotation3<f64> {
         let s = &self.scenario;
-        let turned: f64 = s
-            .turns
-            .iter()
-            .map(|turn| {
-                let x = ((t - turn.start_s) / turn.duration_s).clamp(0.0, 1.0);
-                turn.delta_deg * (1.0 - (PI * x).cos()) / 2.0
-            })
-            .sum();
+        let turned = self.turned_deg(t);
         let base = Rotation3::from_euler_angles(
             s.roll_deg.to_radians(),
             s.pitch_deg.to_radians(),
@@ -422,6 +466,25 @@ impl Simulator {
         Rotation3::from_scaled_axis(m.tilt(t)) * sway * yaw * turn * base * m.vibration(t)
     }
 
+    /// Heading turned by the scenario's turns at `t`, degrees.
+    fn turned_deg(&self, t: f64) -> f64 {
+        self.scenario
+            .turns
+            .iter()
+            .map(|turn| turn.turned_deg(t))
+            .sum()
+    }
+
+    /// Velocity over the ground at `t` from the driven turns, NED, m/s: along the heading.
+    fn ground_velocity(&self, t: f64) -> Vector3<f64> {
+        let speed: f64 = self.scenario.turns.iter().map(|turn| turn.speed(t)).sum();
+        if speed == 0.0 {
+            return Vector3::zeros();
+        }
+        let heading = (self.scenario.heading_deg + self.turned_deg(t)).to_radians();
+        speed * Vector3::new(heading.cos(), heading.sin(), 0.0)
+    }
+
     /// True body rate (rad/s) and specific force (m/s²) over the interval from `t0` to
     /// `t0 + dt`.
     fn truth(&self, t0: f64) -> (Vector3<f64>, Vector3<f64>) {
@@ -435,6 +498,8 @@ impl Simulator {
         let c_mid = c0.slerp(&c1, 0.5);
         let omega = c_mid.inverse() * self.earth_rate_nav + turned;
         let mut f = (c0.inverse() * self.force_nav + c1.inverse() * self.force_nav) / 2.0;
+        f += c_mid.inverse() * (self.ground_velocity(t0 + self.dt) - self.ground_velocity(t0))
+            / self.dt;
         if let Some(m) = &self.motion {
             f += (m.velocity(t0 + self.dt) - m.velocity(t0)) / self.dt;
         }
@@ -583,6 +648,7 @@ mod tests {
             start_s: 1.0,
             duration_s: 3.0,
             delta_deg: 30.0,
+            driven_m_s2: 0.0,
         });
         let sim = Simulator::new(ImuSpec::grade(Grade::Ideal), sc, 100.0, 1);
         let earth = sim.attitude(0.0).inverse() * sim.earth_rate_nav;
