@@ -1140,6 +1140,7 @@ fn positions(r: &mut Report, runs: usize) {
         .configure_mesh()
         .x_desc("latitude, °")
         .y_desc("latitude error, °")
+        .y_label_formatter(&|y| format!("{y:.2}"))
         .label_style(("sans-serif", 15))
         .draw()
         .unwrap();

@@ -99,18 +99,14 @@ pub(crate) fn solve(window: &Window, positions: &Positions, c: &EstimatorConfig)
         e.faults.insert(Fault::EarthRate);
         return solved(e);
     };
-    // The known Earth rate is used only where `|W|` agrees with it: a gyro scale error (which
-    // the check reports) leaves the atan2 form right, not the known-rate one.
-    let rate_agrees = physics::solve(&comb.gyro.vector, &comb.accel.vector)
-        .is_ok_and(|sol| !scalar_checks(&sol, &comb, c).contains(Fault::EarthRate));
-    let Some((sol, var)) = latitude(&comb, rate_agrees) else {
+    let Some((sol, var)) = latitude(&comb) else {
         e.faults.insert(Fault::EarthRate);
         return solved(e);
     };
     // What staying here longer cannot take away: the rest falls as 1/T.
     let floor = positions
         .combine_floor(&segment, c)
-        .and_then(|k| latitude(&k, rate_agrees))
+        .and_then(|k| latitude(&k))
         .map_or(0.0, |(_, v)| v)
         .min(var);
     let (w, g) = (comb.gyro.vector, comb.accel.vector);
@@ -150,9 +146,7 @@ pub(crate) fn solve(window: &Window, positions: &Positions, c: &EstimatorConfig)
         }
     }
     e.advice_turn_deg = positions
-        .best_turn(&segment, &sol.up, c, |k| {
-            latitude(k, rate_agrees).map(|(_, v)| v)
-        })
+        .best_turn(&segment, &sol.up, c, |k| latitude(k).map(|(_, v)| v))
         .filter(|&(_, after)| positions::worth_turning(var.sqrt(), after.sqrt()))
         .map(|(deg, _)| deg);
     e.eta_s = eta(t, var - floor, floor, c);
@@ -176,12 +170,12 @@ fn floored(c: &Matrix3<f64>, white: f64) -> Matrix3<f64> {
 /// the vertical holds a bias no turn observed, it leans on `arccos(h / Ω)`, whose error
 /// `δh / (Ω sin φ)` that bias does not reach. The tilt of `G` towards north adds its own.
 ///
-/// One position, or a `|W|` that disagrees with Ω (`rate_agrees` false: a scale error), keeps
-/// the atan2 form and its variance: there the turn-on bias is the same in every direction and
-/// the known rate would add nothing but a way for the norm's errors (scale factor, vibration
-/// rectification) into the latitude.
-fn latitude(comb: &Combined, rate_agrees: bool) -> Option<(Solution, f64)> {
-    let known_rate = rate_agrees && comb.count > 1;
+/// One position keeps the atan2 form and its variance: there the turn-on bias is the same in
+/// every direction, and the known rate would add nothing but a way for the norm's errors (a
+/// scale factor, vibration rectification) into the latitude. (Several positions with a gyro
+/// scale error lean on a wrong `h`; the Earth-rate check reports it.)
+fn latitude(comb: &Combined) -> Option<(Solution, f64)> {
+    let known_rate = comb.count > 1;
     let mut sol = physics::solve(&comb.gyro.vector, &comb.accel.vector).ok()?;
     let (u, n, cw) = (sol.up, sol.north, &comb.gyro.cov);
     let s = Matrix2::new(
