@@ -397,6 +397,30 @@ fn simulate_is_reproducible_and_writes_candump() {
         2 * 5 * 200,
         "two FD frames a sample at the DBC's 200 Hz"
     );
+    // A --rate that contradicts the DBC's cycle time is refused, naming both; the DBC's own
+    // rate is accepted.
+    let p = dir.path().join("d.log");
+    let args = |rate| {
+        [
+            "simulate",
+            "--protocol",
+            "candump",
+            "--dbc",
+            dbc,
+            "--duration",
+            "1",
+            "--rate",
+            rate,
+            "--out",
+            p.to_str().unwrap(),
+        ]
+    };
+    let (code, _, err) = gyrolat(&args("100"));
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("100 Hz") && err.contains("5 ms"), "{err}");
+    assert!(!p.exists(), "nothing written");
+    let (code, _, err) = gyrolat(&args("200"));
+    assert_eq!(code, 0, "{err}");
 }
 
 #[test]

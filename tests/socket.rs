@@ -327,3 +327,105 @@ fn a_file_that_is_not_a_socket_is_left_alone() {
     );
     assert_eq!(std::fs::read(&path).unwrap(), b"not yours");
 }
+
+/// Request lines of arbitrary bytes (seeded): each is answered by one `ERROR` (or, by chance,
+/// a valid reply), in order, and the connection stays up and served.
+#[test]
+fn arbitrary_request_bytes_are_each_answered_and_the_connection_kept() {
+    use rand::{RngExt, SeedableRng};
+    let daemon = Daemon::start(&sim_config(""));
+    let mut c = daemon.client();
+    c.until(Duration::from_secs(5), |v| v["class"] == "VERSION");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(14);
+    for i in 0..300 {
+        let len = rng.random_range(0..if i % 10 == 0 { 6000 } else { 200 });
+        let mut line: Vec<u8> = (0..len).map(|_| rng.random::<u8>()).collect();
+        line.retain(|&b| b != b'\n');
+        line.push(b'\n');
+        c.writer.write_all(&line).unwrap();
+        let (reply, _) = c.until(Duration::from_secs(5), |v| v["class"] != "LATITUDE");
+        assert!(
+            ["ERROR", "ACK"].contains(&reply["class"].as_str().unwrap()),
+            "line {i}: {reply}"
+        );
+    }
+    c.send(r#"{"cmd":"poll"}"#);
+    c.until(Duration::from_secs(2), |v| v["class"] == "LATITUDE");
+}
+
+/// A thousand clients come and go: the daemon's descriptors are what they were.
+#[test]
+fn a_thousand_connect_disconnect_cycles_leak_no_descriptor() {
+    let daemon = Daemon::start(&sim_config(""));
+    let mut first = daemon.client();
+    first.until(Duration::from_secs(5), |v| v["class"] == "VERSION");
+    let before = daemon.fd_count();
+    for i in 0..1000 {
+        let s = std::os::unix::net::UnixStream::connect(&daemon.socket).unwrap();
+        if i % 2 == 0 {
+            // Half of them say something first, half hang up at once.
+            (&s).write_all(b"{\"cmd\":\"poll\"}\n").unwrap();
+        }
+        drop(s);
+    }
+    // The daemon notices each hang-up at its next read or write.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while daemon.fd_count() > before && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert_eq!(daemon.fd_count(), before, "descriptors leaked");
+    first.send(r#"{"cmd":"poll"}"#);
+    first.until(Duration::from_secs(2), |v| v["class"] == "LATITUDE");
+}
+
+/// A client that sends one byte a second for a minute (a slow loris) holds no more than its
+/// capped line buffer, and the daemon's reports to another client keep their interval.
+#[test]
+fn a_client_sending_a_byte_a_second_delays_nobody() {
+    let daemon = Daemon::start(&sim_config(""));
+    let rss_start = daemon.rss_kb();
+    let mut slow = daemon.client();
+    slow.until(Duration::from_secs(5), |v| v["class"] == "VERSION");
+    let socket = daemon.socket.clone();
+    let watcher = std::thread::spawn(move || {
+        let mut c = Client::connect(&socket);
+        c.until(Duration::from_secs(5), |v| v["class"] == "VERSION");
+        let (mut last, mut worst) = (Instant::now(), Duration::ZERO);
+        let start = Instant::now();
+        while start.elapsed() < Duration::from_secs(60) {
+            let v = c.next().expect("the watcher was dropped");
+            if v["class"] == "LATITUDE" {
+                worst = worst.max(last.elapsed());
+                last = Instant::now();
+            }
+        }
+        worst
+    });
+    // The slow client's reports pile up unread in its own socket meanwhile: it is dropped
+    // when its queue is full, or served, but never slows the watcher.
+    for _ in 0..60 {
+        if slow.writer.write_all(b"x").is_err() {
+            break;
+        }
+        std::thread::sleep(Duration::from_secs(1));
+    }
+    let worst = watcher.join().unwrap();
+    assert!(
+        worst < Duration::from_millis(1500),
+        "a report was {worst:?} late"
+    );
+    let rss_end = daemon.rss_kb();
+    assert!(
+        rss_end < rss_start + 2048,
+        "RSS grew from {rss_start} to {rss_end} kB"
+    );
+    // What it sent is one line of junk: one ERROR, once it ends the line (if still connected).
+    if slow.writer.write_all(b"\n").is_ok() {
+        let got = slow.until(Duration::from_secs(5), |v| v["class"] == "ERROR");
+        assert!(
+            got.0["message"].as_str().unwrap().contains("JSON"),
+            "{:?}",
+            got.0
+        );
+    }
+}

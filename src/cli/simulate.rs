@@ -9,7 +9,7 @@ use crate::frame::kvh::{self, KvhFormat, KvhSettings};
 use crate::frame::stim300::{self, Stim300Settings};
 use crate::frame::text::{self, TextSettings};
 use crate::physics;
-use crate::sample::Sample;
+use crate::sample::{DeviceStatus, Sample};
 use crate::sim::{Grade, ImuSpec, Scenario, Simulator, Sway, Turn, Vehicle};
 use clap::{Args, ValueEnum};
 use std::io::Write;
@@ -147,6 +147,10 @@ pub struct SimulateArgs {
     /// m/s², instead of turning in place.
     #[arg(long, default_value_t = 0.0)]
     pub drive: f64,
+    /// Flag the gyro x channel failed from FROM to TO seconds (FROM,TO): the device status the
+    /// protocol carries (KVH status byte; the DBC's status signal, 0x01).
+    #[arg(long, value_delimiter = ',', num_args = 2, value_names = ["FROM", "TO"])]
+    pub fail_gyro_x: Vec<f64>,
     /// A turn-on gyro bias drawn from --seed, 1σ per axis, °/h (a power-up's).
     #[arg(long, default_value_t = 0.0)]
     pub turn_on_bias_deg_h: f64,
@@ -391,7 +395,13 @@ pub fn run(args: &SimulateArgs) -> i32 {
     let mut buf = Vec::with_capacity(64 * 1024);
     let mut written = 0u64;
     for i in 0..n {
-        let s = sim.next_sample();
+        let mut s = sim.next_sample();
+        if let [from, to] = args.fail_gyro_x[..]
+            && (from..to).contains(&s.time_s)
+        {
+            // The device flags its gyro x channel: bit 0 of the KVH and imu.dbc layouts.
+            s.status = DeviceStatus::new([false, true, true], [true; 3], 0x01);
+        }
         enc.encode(i, &s, &mut buf);
         let last = i + 1 == n;
         // Write in chunks: at least every 10 ms of simulated time when paced, 64 kB otherwise.

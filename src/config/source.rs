@@ -231,7 +231,7 @@ pub enum SourceConfig {
         /// Interface name, e.g. `can0`.
         interface: String,
         /// The DBC and mapping.
-        can: CanSpec,
+        can: Box<CanSpec>,
     },
     /// A recorded capture.
     Replay {
@@ -263,7 +263,7 @@ impl SourceConfig {
     pub fn capture(&self) -> ReplayInput {
         match self {
             SourceConfig::Serial { protocol, .. } => ReplayInput::Serial(protocol.clone()),
-            SourceConfig::Can { can, .. } => ReplayInput::Candump(Box::new(can.clone())),
+            SourceConfig::Can { can, .. } => ReplayInput::Candump(can.clone()),
             SourceConfig::Replay { input, .. } => input.clone(),
             SourceConfig::Simulator(sim) => sim.capture.clone(),
         }
@@ -323,7 +323,7 @@ impl SourceConfig {
                 }
                 SourceConfig::Can {
                     interface,
-                    can: can_spec(s, s.rate_hz, base)?,
+                    can: Box::new(can_spec(s, s.rate_hz, base)?),
                 }
             }
             Replay => {
@@ -435,8 +435,9 @@ fn simulator(
         speed,
         seed: s.seed.unwrap_or(DEFAULT_SIM_SEED),
         height_m,
-        // Captures of the simulator are at its rate.
-        capture: capture(s, protocol, Some(rate_hz), base, "a simulator")?,
+        // A candump capture's rate is the DBC's cycle time, which an explicit `rate_hz` must
+        // not contradict (the default must not either: it is no one's word).
+        capture: capture(s, protocol, s.rate_hz, base, "a simulator")?,
     })
 }
 
@@ -565,7 +566,9 @@ fn can_spec(s: &RawSource, rate_hz: Option<f64>, base: &Path) -> Result<CanSpec,
             invalid(format!("source.can_signals.{key}"), e.to_string())
         }
         DbcError::Counter { .. } => invalid("source.can_signals.counter", e.to_string()),
-        DbcError::Period { .. } => invalid("source.rate_hz", e.to_string()),
+        DbcError::Period { .. } | DbcError::RateContradicts { .. } => {
+            invalid("source.rate_hz", e.to_string())
+        }
         _ => invalid("source.dbc", format!("{}: {e}", dbc_path.display())),
     })?;
     Ok(CanSpec {

@@ -438,4 +438,35 @@ mod tests {
             ]
         );
     }
+
+    proptest::proptest! {
+        /// Any bytes, cut anywhere: the codec yields lines, each parsed to a request or an
+        /// error (never a panic), and never holds more than one capped line and one chunk.
+        #[test]
+        fn any_bytes_give_requests_or_errors_and_a_capped_buffer(
+            bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..20_000),
+            cuts in proptest::collection::vec(1usize..3000, 1..20),
+        ) {
+            let mut c = RequestCodec(LinesCodec::new_with_max_length(MAX_LINE));
+            let mut buf = BytesMut::new();
+            let (mut at, mut k) = (0, 0);
+            let newlines = bytes.iter().filter(|&&b| b == b'\n').count();
+            let mut items = 0;
+            while at < bytes.len() {
+                let end = (at + cuts[k % cuts.len()]).min(bytes.len());
+                buf.extend_from_slice(&bytes[at..end]);
+                while let Some(item) = c.decode(&mut buf).unwrap() {
+                    items += 1;
+                    if let Ok(line) = item {
+                        let _ = protocol::parse_request(&line);
+                    }
+                }
+                proptest::prop_assert!(buf.len() <= MAX_LINE + 3000, "{} bytes held", buf.len());
+                (at, k) = (end, k + 1);
+            }
+            // One item per line ended, whatever was in it, and one for an over-long line that
+            // has not ended yet.
+            proptest::prop_assert!(items == newlines || items == newlines + 1, "{items} items, {newlines} lines");
+        }
+    }
 }

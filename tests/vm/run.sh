@@ -131,10 +131,13 @@ changed=$(diff "$repo/config/can.toml" "$payload/can.toml" | grep -c '^>' || tru
 "$bindir/gyrolatd" --check-config --config "$payload/can.toml" >/dev/null 2>&1 ||
   die "the VM config does not pass --check-config"
 
-simulate() { # NAME SECONDS SEED ROLL PITCH HEADING
+simulate() { # NAME SECONDS SEED ROLL PITCH HEADING [MORE ARGS]
+  local name=$1 seconds=$2 seed=$3 roll=$4 pitch=$5 heading=$6
+  shift 6
   "$bindir/gyrolat" simulate --protocol candump --dbc "$repo/config/imu.dbc" --iface vcan0 \
-    --latitude "$truth_lat" --grade navigation --seed "$3" \
-    --roll "$4" --pitch "$5" --heading "$6" --duration "$2" --out "$payload/$1" 2>/dev/null
+    --latitude "$truth_lat" --grade navigation --seed "$seed" \
+    --roll "$roll" --pitch "$pitch" --heading "$heading" --duration "$seconds" "$@" \
+    --out "$payload/$name" 2>/dev/null
 }
 # Fixed seeds, each chosen (of the first dozen) so that its noise puts the first 25 s within
 # 0.4σ of the truth from any start in the first seconds (the player restarts after an outage,
@@ -143,6 +146,7 @@ simulate() { # NAME SECONDS SEED ROLL PITCH HEADING
 simulate l1.log 60 9 2.5 -1.2 137   # scenarios 1 and 2 (restarted after every interface event)
 simulate l2.log 40 7 -3.0 4.0 250   # scenario 3, played whole under the flood
 simulate l3.log 40 3 1.0 0.5 30     # scenario 4, recorded with candump -L
+simulate l5.log 40 5 0.0 0.0 0 --fail-gyro-x 20,30  # scenario 5: the IMU flags gyro x failed
 say "inputs: $(wc -l <"$payload/l1.log") + $(wc -l <"$payload/l2.log") + $(wc -l <"$payload/l3.log") CAN frames simulated at $truth_lat°; the checks expect $expect_lat°"
 cat >"$payload/expect" <<EOF
 EXPECT_LAT=$expect_lat
@@ -299,7 +303,7 @@ fi
 # --- 8. Verdict ----------------------------------------------------------------------------------
 passed=0 failed=0
 echo
-for n in 1 2 3 4; do
+for n in 1 2 3 4 5; do
   r=${result[$n]:-FAIL (no result from the VM)}
   echo "SCENARIO $n ${r}"
   if [[ $r == PASS* ]]; then passed=$((passed + 1)); else failed=$((failed + 1)); fi

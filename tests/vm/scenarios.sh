@@ -2,7 +2,7 @@
 # The SocketCAN scenarios, run by busybox sh inside the test VM (tests/vm/run.sh boots it with
 # vcan0 up, can-utils, gyrolatd and gyrolat on PATH, and this folder as /payload).
 #
-# One gyrolatd (config /payload/can.toml: config/can.toml on vcan0) runs through all four; one
+# One gyrolatd (config /payload/can.toml: config/can.toml on vcan0) runs through all five; one
 # `gyrolat watch --json` subscriber logs every report to /tmp/out/reports.jsonl, and the checks
 # read that log. Each scenario prints `SCENARIO n PASS|FAIL what was seen` (4: `RECORDED`, the
 # host gives the verdict once it has replayed the log); the exit status is
@@ -336,10 +336,49 @@ s4() {
   echo "SCENARIO 4 RECORDED played $(since "$_t") s; daemon's last estimate before its reset: $ST, $(describe); it read $_read frames = the $_frames candump -L recorded"
 }
 
+# --- 5. The IMU flags a channel: the DBC's status signal ------------------------------------------
+# l5.log flags gyro x failed (STATUS bit 0) from 20 s to 30 s of its 40. The fault must show at
+# once (a status change is reported at once; one interval of slack for the VM's pace) and clear
+# once the flag has been clear for the estimator's hold of 1 s.
+s5() {
+  if ! quiet; then
+    fail 5 "the daemon did not go no_data when the IMU stopped"
+    return
+  fi
+  _m=$(lines "$REPORTS")
+  log "S5: canplayer plays l5.log (gyro x flagged failed from 20 s to 30 s)"
+  _t=$(now)
+  canplayer -I /payload/l5.log &
+  _cp=$!
+  if ! wait_report "$_m" 40 'index(faults, "sensor_status") > 0'; then
+    wait $_cp
+    fail 5 "no sensor_status fault while the IMU flagged its gyro x"
+    return
+  fi
+  _on=$(since "$_t")
+  hit_vars
+  _on_st=$ST
+  if ! wait_report "$HIT_N" 20 'index(faults, "sensor_status") == 0 && st != "no_data"'; then
+    wait $_cp
+    fail 5 "sensor_status at $_on s ($_on_st), never cleared"
+    return
+  fi
+  _off=$(since "$_t")
+  hit_vars
+  wait $_cp
+  _what="sensor_status ($_on_st) at $_on s for the flag at 20 s, cleared ($ST) at $_off s for the flag's end at 30 s"
+  if awk -v on="$_on" -v off="$_off" 'BEGIN { exit !(on >= 19.5 && on <= 22.0 && off >= 30.5 && off <= 33.5) }'; then
+    pass 5 "$_what"
+  else
+    fail 5 "$_what: outside 20–22 s / 31–33.5 s"
+  fi
+}
+
 s1
 s2
 s3
 s4
+s5
 
 stop_player
 kill -TERM "$DPID"

@@ -8,7 +8,7 @@ use super::signal::Field;
 use crate::frame::can::{CanFrame, CanKind};
 use crate::frame::counter::Counter;
 use crate::frame::counts::FrameCounts;
-use crate::sample::Sample;
+use crate::sample::{DeviceStatus, Sample};
 
 /// Without a counter, two halves pair when their times differ by at most this many periods.
 pub const PAIR_WINDOW_PERIODS: f64 = 0.5;
@@ -18,6 +18,8 @@ pub const PAIR_WINDOW_PERIODS: f64 = 0.5;
 struct Half {
     values: [f64; 3],
     counter: Option<u64>,
+    /// The raw status word, if this message carries the mapped one.
+    status: Option<u64>,
     time_s: f64,
 }
 
@@ -115,6 +117,12 @@ impl DbcDecoder {
             .as_ref()
             .map(|(g, a)| if is_gyro { g } else { a });
         let counter = counter_field.map(|f| f.raw(data));
+        let status = self
+            .map
+            .status
+            .as_ref()
+            .filter(|st| if st.in_gyro { is_gyro } else { is_accel })
+            .map(|st| st.field.raw(data));
         let gyro = is_gyro.then(|| Self::values(&self.map.gyro, data));
         let accel = is_accel.then(|| Self::values(&self.map.accel, data));
         let finite = gyro
@@ -138,11 +146,12 @@ impl DbcDecoder {
         }
         let time_s = frame.time_s();
         if let (Some(g), Some(a)) = (gyro, accel) {
-            return Some(self.sample(g, a, time_s));
+            return Some(self.sample(g, a, status, time_s));
         }
         let half = Half {
             values: gyro.or(accel).unwrap_or_default(),
             counter,
+            status,
             time_s,
         };
         let window = PAIR_WINDOW_PERIODS * self.map.period_s;
@@ -163,7 +172,7 @@ impl DbcDecoder {
                 } else {
                     (o.values, half.values)
                 };
-                Some(self.sample(g, a, time_s))
+                Some(self.sample(g, a, half.status.or(o.status), time_s))
             }
             stale => {
                 self.counts.dropped += u64::from(stale.is_some());
@@ -173,16 +182,23 @@ impl DbcDecoder {
         }
     }
 
-    fn sample(&self, g: [f64; 3], a: [f64; 3], frame_time: f64) -> Sample {
+    /// The sample of a pair, flagged invalid on every channel when the mapped status word
+    /// `status` says so.
+    fn sample(&self, g: [f64; 3], a: [f64; 3], status: Option<u64>, frame_time: f64) -> Sample {
         let time_s = match &self.counter {
             Some(_) => self.index as f64 * self.map.period_s,
             None => frame_time,
         };
-        Sample::new(
+        let mut s = Sample::new(
             time_s,
             self.map.period_s,
             Vector3::from(g),
             Vector3::from(a),
-        )
+        );
+        if let (Some(st), Some(raw)) = (&self.map.status, status) {
+            let ok = st.valid(raw);
+            s.status = DeviceStatus::new([ok; 3], [ok; 3], u32::try_from(raw).unwrap_or(u32::MAX));
+        }
+        s
     }
 }

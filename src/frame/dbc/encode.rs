@@ -16,10 +16,22 @@ impl DbcMapping {
     /// one frame if they are the same), quantised to the signals' resolution and saturated to
     /// their range. `counter` goes into the counter signal, modulo its range. Messages over 8
     /// bytes become CAN FD frames ([`ENCODE_FD_FLAGS`]), padded to a CAN FD length. Each frame's
-    /// time is `sample.time_s`.
+    /// time is `sample.time_s`. A mapped status signal carries `sample.status.raw` where the
+    /// sample is flagged, else 0.
     pub fn encode(&self, sample: &Sample, counter: u64) -> Vec<CanFrame> {
         let mut frames = Vec::with_capacity(2);
-        let mut one = |msg: &Msg, parts: &[(&[Field; 3], &Vector3<f64>)], cnt: Option<&Field>| {
+        let status = self.status.as_ref().map(|st| {
+            let raw = if sample.status.all_valid() {
+                st.valid_mask
+            } else {
+                u64::from(sample.status.raw)
+            };
+            (st, raw)
+        });
+        let mut one = |msg: &Msg,
+                       parts: &[(&[Field; 3], &Vector3<f64>)],
+                       cnt: Option<&Field>,
+                       in_gyro: bool| {
             let len = if msg.size <= 8 {
                 msg.size
             } else {
@@ -42,6 +54,11 @@ impl DbcMapping {
                     (1u64 << c.size) - 1
                 };
                 c.put_raw(&mut data, counter & mask);
+            }
+            if let Some((st, raw)) = status
+                && (st.in_gyro == in_gyro || parts.len() == 2)
+            {
+                st.field.put_raw(&mut data, raw);
             }
             let frame = if msg.size <= 8 {
                 CanFrame::new(msg.id, msg.extended, &data[..len], sample.time_s)
@@ -66,10 +83,11 @@ impl DbcMapping {
                 &self.gyro_msg,
                 &[(&self.gyro, &sample.gyro), (&self.accel, &sample.accel)],
                 cg,
+                true,
             );
         } else {
-            one(&self.gyro_msg, &[(&self.gyro, &sample.gyro)], cg);
-            one(&self.accel_msg, &[(&self.accel, &sample.accel)], ca);
+            one(&self.gyro_msg, &[(&self.gyro, &sample.gyro)], cg, true);
+            one(&self.accel_msg, &[(&self.accel, &sample.accel)], ca, false);
         }
         frames
     }

@@ -51,7 +51,20 @@ pub struct CanSignals {
     /// `counter`: optional; a signal of this name must be in both messages.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub counter: Option<String>,
+    /// `status`: optional; the device's status word, in the gyro or the accelerometer message.
+    /// A sample is flagged (the `sensor_status` fault) when a bit of `status_fault_mask` is set
+    /// or a bit of `status_valid_mask` is clear.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub status: Option<String>,
+    /// Bits of `status` that say a fault when set (default 0x77: `config/imu.dbc`'s gyro x/y/z
+    /// in bits 0–2, accelerometer x/y/z in bits 4–6).
+    pub status_fault_mask: u64,
+    /// Bits of `status` that must be set for a valid sample (default none).
+    pub status_valid_mask: u64,
 }
+
+/// Default `status_fault_mask`.
+pub(super) const DEFAULT_STATUS_FAULT_MASK: u64 = 0x77;
 
 impl Default for CanSignals {
     fn default() -> Self {
@@ -63,6 +76,9 @@ impl Default for CanSignals {
             accel_y: DEFAULT_ACCEL_Y.into(),
             accel_z: DEFAULT_ACCEL_Z.into(),
             counter: None,
+            status: None,
+            status_fault_mask: DEFAULT_STATUS_FAULT_MASK,
+            status_valid_mask: 0,
         }
     }
 }
@@ -152,6 +168,29 @@ pub enum DbcError {
     Period {
         /// The gyro message.
         message: String,
+    },
+    /// The status signal is in neither the gyro nor the accelerometer message.
+    #[error(
+        "status: message {message:?} is neither the gyro message {gyro:?} nor the accelerometer one {accel:?}"
+    )]
+    Status {
+        /// The status signal's message.
+        message: String,
+        /// The gyro message.
+        gyro: String,
+        /// The accelerometer message.
+        accel: String,
+    },
+    /// An explicit rate contradicts the DBC's cycle time.
+    #[error(
+        "a rate of {rate_hz} Hz contradicts the DBC's {CYCLE_TIME_ATTRIBUTE} of {cycle_ms} ms ({} Hz): give the DBC's rate or none",
+        1e3 / cycle_ms
+    )]
+    RateContradicts {
+        /// The rate given, Hz.
+        rate_hz: f64,
+        /// The DBC's cycle time, ms.
+        cycle_ms: f64,
     },
     /// The gyro and accelerometer messages have different cycle times.
     #[error(
@@ -310,7 +349,26 @@ pub struct DbcMapping {
     pub(super) accel: [Field; 3],
     /// The counter in the gyro message, and in the accelerometer message.
     pub(super) counter: Option<(Field, Field)>,
+    /// The status word: in the gyro message (else the accelerometer one), and its meaning.
+    pub(super) status: Option<Status>,
     pub(super) period_s: f64,
+}
+
+/// A mapped status signal.
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct Status {
+    pub(super) field: Field,
+    /// In the gyro message (else in the accelerometer one).
+    pub(super) in_gyro: bool,
+    pub(super) fault_mask: u64,
+    pub(super) valid_mask: u64,
+}
+
+impl Status {
+    /// Whether the raw status word says the sample is good.
+    pub(super) fn valid(&self, raw: u64) -> bool {
+        raw & self.fault_mask == 0 && raw & self.valid_mask == self.valid_mask
+    }
 }
 
 fn split_name(key: &'static str, value: &str) -> Result<(String, String), DbcError> {
@@ -367,7 +425,8 @@ fn id_parts(id: MessageId) -> (u32, bool) {
 
 impl DbcMapping {
     /// Parses `dbc_text` and resolves `signals` in it. `rate_hz` is the sample rate to use when
-    /// the gyro message has no `GenMsgCycleTime`.
+    /// the gyro message has no `GenMsgCycleTime`; where it has one, a `rate_hz` that
+    /// contradicts it is an error rather than silently overruled.
     pub fn new(
         dbc_text: &str,
         signals: &CanSignals,
@@ -417,7 +476,15 @@ impl DbcMapping {
                     accel_ms: a,
                 });
             }
-            (Some(ms), _) | (None, Some(ms)) => ms * 1e-3,
+            (Some(ms), _) | (None, Some(ms)) => match rate_hz {
+                Some(r) if (r * ms * 1e-3 - 1.0).abs() > 1e-6 => {
+                    return Err(DbcError::RateContradicts {
+                        rate_hz: r,
+                        cycle_ms: ms,
+                    });
+                }
+                _ => ms * 1e-3,
+            },
             (None, None) => match rate_hz {
                 Some(r) if r.is_finite() && r > 0.0 => 1.0 / r,
                 _ => {
@@ -470,6 +537,28 @@ impl DbcMapping {
             }
         };
 
+        let status = match &signals.status {
+            None => None,
+            Some(value) => {
+                let (m, s) = split_name("status", value)?;
+                let named = find_message(&dbc, "status", &m)?;
+                if named.name != gm.name && named.name != am.name {
+                    return Err(DbcError::Status {
+                        message: m,
+                        gyro: gm.name.clone(),
+                        accel: am.name.clone(),
+                    });
+                }
+                let sig = find_signal("status", named, &s)?;
+                Some(Status {
+                    field: field("status", Quantity::Counter, named, sig)?,
+                    in_gyro: named.name == gm.name,
+                    fault_mask: signals.status_fault_mask,
+                    valid_mask: signals.status_valid_mask,
+                })
+            }
+        };
+
         let msg = |m: &Message, fields: &[&Field]| {
             let (id, extended) = id_parts(m.id);
             Msg {
@@ -487,6 +576,11 @@ impl DbcMapping {
             g_fields.push(cg);
             a_fields.push(ca);
         }
+        match &status {
+            Some(st) if st.in_gyro => g_fields.push(&st.field),
+            Some(st) => a_fields.push(&st.field),
+            None => {}
+        }
         if same {
             g_fields.extend(a_fields.iter().copied());
             a_fields = g_fields.clone();
@@ -497,6 +591,7 @@ impl DbcMapping {
             gyro,
             accel,
             counter,
+            status,
             period_s,
         })
     }

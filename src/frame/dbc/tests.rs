@@ -30,6 +30,7 @@ BO_ 2147483904 ACCEL: 16 IMU
  SG_ AY : 32|32@1- (1,0) [-100|100] "m/s2" Vector__XXX
  SG_ AZ : 64|32@1- (1,0) [-10|10] "g" Vector__XXX
  SG_ CNT : 96|4@1+ (1,0) [0|15] "" Vector__XXX
+ SG_ ST : 104|8@1+ (1,0) [0|255] "" Vector__XXX
 
 BO_ 512 OTHER: 8 IMU
  SG_ M : 11|12@0+ (1,0) [0|4095] "" Vector__XXX
@@ -58,6 +59,7 @@ fn test_signals(counter: bool) -> CanSignals {
         accel_y: "ACCEL.AY".into(),
         accel_z: "ACCEL.AZ".into(),
         counter: counter.then(|| "GYRO.CNT".into()),
+        ..CanSignals::default()
     }
 }
 
@@ -194,6 +196,45 @@ fn counter_pairs_and_counts_lost_partners() {
     assert_eq!(d.counts().dropped, 4);
 }
 
+/// The device's status word: a flagged sample decodes flagged (the `sensor_status` fault), a
+/// good one good, with fault bits or with valid bits.
+#[test]
+fn a_status_signal_flags_the_sample() {
+    use crate::sample::DeviceStatus;
+    let good = Sample::new(0.0, 0.01, Vector3::zeros(), Vector3::new(0.0, 0.0, 9.8));
+    let mut bad = good;
+    bad.status = DeviceStatus::new([false, true, true], [true; 3], 0x01);
+    for (fault_mask, valid_mask) in [(0x77, 0), (0, 0x80)] {
+        let signals = CanSignals {
+            status: Some("ACCEL.ST".into()),
+            status_fault_mask: fault_mask,
+            status_valid_mask: valid_mask,
+            ..test_signals(true)
+        };
+        let map = DbcMapping::new(TEST_DBC, &signals, None).unwrap();
+        let mut d = DbcDecoder::from_mapping(map.clone());
+        let decoded: Vec<bool> = [good, bad, good]
+            .iter()
+            .enumerate()
+            .flat_map(|(c, s)| map.encode(s, c as u64))
+            .filter_map(|f| d.push(&f))
+            .map(|s| s.status.all_valid())
+            .collect();
+        assert_eq!(
+            decoded,
+            [true, false, true],
+            "masks {fault_mask:#x}, {valid_mask:#x}"
+        );
+    }
+    // In neither message: named.
+    let signals = CanSignals {
+        status: Some("OTHER.M".into()),
+        ..test_signals(false)
+    };
+    let e = DbcMapping::new(TEST_DBC, &signals, None).unwrap_err();
+    assert!(matches!(e, DbcError::Status { .. }), "{e}");
+}
+
 #[test]
 fn counter_time_increases_while_the_step_is_learned() {
     let map = DbcMapping::new(TEST_DBC, &test_signals(true), None).unwrap();
@@ -314,8 +355,14 @@ fn period_from_rate_when_the_dbc_has_none() {
     assert!(matches!(e, DbcError::Period { .. }), "{e}");
     let m = DbcMapping::new(&no_cycle, &test_signals(false), Some(200.0)).unwrap();
     assert_eq!(m.period_s(), 0.005);
-    let m = DbcMapping::new(TEST_DBC, &test_signals(false), Some(200.0)).unwrap();
-    assert_eq!(m.period_s(), 0.01, "the DBC's cycle time wins");
+    let m = DbcMapping::new(TEST_DBC, &test_signals(false), None).unwrap();
+    assert_eq!(m.period_s(), 0.01, "the DBC's cycle time without a rate");
+    let m = DbcMapping::new(TEST_DBC, &test_signals(false), Some(100.0)).unwrap();
+    assert_eq!(m.period_s(), 0.01, "a rate that agrees");
+    let e = DbcMapping::new(TEST_DBC, &test_signals(false), Some(200.0)).unwrap_err();
+    assert!(matches!(e, DbcError::RateContradicts { .. }), "{e}");
+    let text = e.to_string();
+    assert!(text.contains("200 Hz") && text.contains("10 ms"), "{text}");
 }
 
 #[test]
