@@ -348,6 +348,17 @@ fn convergence_vs_time(r: &mut Report, runs: usize) {
         rms(&per_run.iter().map(|x| x.0).collect::<Vec<_>>()),
         mean(&per_run.iter().map(|x| x.1).collect::<Vec<_>>())
     );
+    let ks: Vec<f64> = (0..=70).map(|i| i as f64 * 0.05).collect();
+    let measured: Vec<(f64, f64)> = ks.iter().map(|&k| (k, cover(k))).collect();
+    let gauss: Vec<(f64, f64)> = ks.iter().map(|&k| (k, erf(k / 2f64.sqrt()))).collect();
+    let _ = writeln!(r.md, "![coverage against k](coverage.png)\n");
+    plot_lines(
+        "coverage.png",
+        "Runs within k σ: measured (bias instability as the floor) and Gaussian",
+        ("k", "fraction of runs with |error| ≤ k σ"),
+        (0.0..3.5, 0.0..1.02),
+        &[("measured", &measured, false), ("Gaussian", &gauss, true)],
+    );
     r.check(
         format!("navigation with bias instability as the floor: 2σ coverage 90–99 % ({n} runs)"),
         format!("{:.1} %", 100.0 * cover(2.0)),
@@ -629,6 +640,8 @@ fn time_to_converge(r: &mut Report, runs: usize) {
          with the floor `(B_g/Ω)² + (B_a/g)²`, at least `min_duration_s`; unreachable when the floor is at or above the target.\n\n\
          | grade | target ° | theory s | median s | 10–90 % s | converged runs | latitude RMS at convergence ° |\n|---|---|---|---|---|---|---|"
     );
+    // Per reachable line: its name, the fraction converged by each time, theory's time.
+    let mut cdfs: Vec<(String, Points, f64)> = Vec::new();
     for (grade, target) in [
         (Grade::Navigation, 0.1f64),
         (Grade::Tactical, 0.1),
@@ -691,6 +704,14 @@ fn time_to_converge(r: &mut Report, runs: usize) {
                 format!("{:.4}", rms(&errs))
             }
         );
+        if let Some(t) = theory {
+            let cdf = times
+                .iter()
+                .enumerate()
+                .map(|(i, &x)| (x, (i + 1) as f64 / runs as f64))
+                .collect();
+            cdfs.push((format!("{} to {target}°", grade.as_str()), cdf, t));
+        }
         match theory {
             Some(t) => {
                 let median = q(0.5).unwrap_or(f64::INFINITY);
@@ -713,7 +734,102 @@ fn time_to_converge(r: &mut Report, runs: usize) {
             ),
         }
     }
-    let _ = writeln!(r.md);
+    let _ = writeln!(
+        r.md,
+        "\nThe tactical and MEMS lines at 0.1° never converge (their floors are above the target) and have no curve.\n\n\
+         ![time to converge](converge.png)\n"
+    );
+    let tmax = cdfs
+        .iter()
+        .flat_map(|c| c.1.iter().map(|p| p.0).chain([c.2]))
+        .fold(0.0, f64::max)
+        * 1.2;
+    let theory: Vec<Vec<(f64, f64)>> = cdfs.iter().map(|c| vec![(c.2, 0.0), (c.2, 1.0)]).collect();
+    let mut series: Vec<Line> = Vec::new();
+    for (c, t) in cdfs.iter().zip(&theory) {
+        series.push((&c.0, &c.1, false));
+        series.push(("", t, true));
+    }
+    plot_lines(
+        "converge.png",
+        "Runs converged by time t (the dashed line: theory's T*)",
+        (
+            "time since the first sample, s",
+            "fraction of runs converged",
+        ),
+        (0.0..tmax, 0.0..1.02),
+        &series,
+    );
+}
+
+/// Points of a curve, (x, y).
+type Points = Vec<(f64, f64)>;
+
+/// A line of [`plot_lines`]: its name (empty: a companion of the line before), its points, and
+/// whether it is dashed.
+type Line<'a> = (&'a str, &'a [(f64, f64)], bool);
+
+/// The error function (Abramowitz and Stegun 7.1.26, |error| < 1.5e-7).
+fn erf(x: f64) -> f64 {
+    let t = 1.0 / (1.0 + 0.327_591_1 * x.abs());
+    let y = 1.0
+        - (((((1.061_405_429 * t - 1.453_152_027) * t) + 1.421_413_741) * t - 0.284_496_736) * t
+            + 0.254_829_592)
+            * t
+            * (-x * x).exp();
+    y.copysign(x)
+}
+
+/// A plot of lines on linear axes, each `(name, points, dashed)`; the colour advances with
+/// each named line, and a nameless line takes its predecessor's colour (a companion, such as a
+/// theory mark).
+fn plot_lines(
+    file: &str,
+    caption: &str,
+    (x_desc, y_desc): (&str, &str),
+    (xr, yr): (std::ops::Range<f64>, std::ops::Range<f64>),
+    series: &[Line],
+) {
+    let path = Path::new(OUT).join(file);
+    let root = BitMapBackend::new(&path, (900, 560)).into_drawing_area();
+    root.fill(&WHITE).unwrap();
+    let mut chart = ChartBuilder::on(&root)
+        .caption(caption, ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(xr, yr)
+        .unwrap();
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style(("sans-serif", 15))
+        .draw()
+        .unwrap();
+    let mut colour = 0;
+    for (i, (name, pts, dashed)) in series.iter().enumerate() {
+        if i > 0 && !name.is_empty() {
+            colour += 1;
+        }
+        let c = COLORS[colour % COLORS.len()];
+        let style = c.stroke_width(if *dashed { 1 } else { 2 });
+        if *dashed {
+            chart
+                .draw_series(DashedLineSeries::new(pts.iter().copied(), 6, 4, style))
+                .unwrap();
+        } else {
+            let s = chart
+                .draw_series(LineSeries::new(pts.iter().copied(), style))
+                .unwrap();
+            if !name.is_empty() {
+                s.label(*name).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                });
+            }
+        }
+    }
+    finish(&mut chart, &root);
 }
 
 /// Sway (coverage stays honest) and a turn (moving, no converged fix across it).

@@ -268,3 +268,36 @@ fn one_position_is_told_to_turn_and_two_are_not() {
     assert_eq!(two.advice_turn_deg, None, "σ {:?}", two.sigma_deg);
     assert!((two.heading_spread_deg.unwrap() - 180.0).abs() < 1.0);
 }
+
+#[test]
+fn after_a_turn_the_residual_shows_the_whole_bias_and_in_one_position_only_the_norms() {
+    // Level, so that the body z-axis is the vertical (down).
+    let spec = imu(7);
+    let truth = spec.gyro.bias.map(physics::rad_s_to_deg_h);
+    let run_level = |headings: &[f64]| {
+        let n = headings.len() as f64;
+        let sc = Scenario::still(LAT, 0.0, 0.0, 30.0).positions(headings, DWELL_S, TURN_S, 0.0);
+        let mut est = Estimator::new(config());
+        let seconds = n * DWELL_S + (n - 1.0) * TURN_S;
+        est.extend(Simulator::new(spec, sc, RATE_HZ, 7).take((seconds * RATE_HZ) as usize));
+        est.estimate()
+    };
+    let two = run_level(&[0.0, 180.0]).gyro_residual_deg_h.unwrap();
+    for i in 0..3 {
+        assert!(
+            (two[i] - truth[i]).abs() < 0.15,
+            "axis {i}: {two:?} against {truth:?}"
+        );
+    }
+    // One position: what is left is along ω̄ (the norm's excess), far from the bias itself.
+    let one = run_level(&[0.0]).gyro_residual_deg_h.unwrap();
+    let off: f64 = (0..3)
+        .map(|i| (one[i] - truth[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let bias: f64 = truth.norm();
+    assert!(
+        off > 0.3 * bias,
+        "one position cannot show the horizontal bias: {one:?} {truth:?}"
+    );
+}

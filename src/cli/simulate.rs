@@ -149,7 +149,7 @@ pub struct SimulateArgs {
     pub drive: f64,
     /// Flag the gyro x channel failed from FROM to TO seconds (FROM,TO): the device status the
     /// protocol carries (KVH status byte; the DBC's status signal, 0x01).
-    #[arg(long, value_delimiter = ',', num_args = 2, value_names = ["FROM", "TO"])]
+    #[arg(long, value_delimiter = ',', value_name = "FROM,TO")]
     pub fail_gyro_x: Vec<f64>,
     /// A turn-on gyro bias drawn from --seed, 1σ per axis, °/h (a power-up's).
     #[arg(long, default_value_t = 0.0)]
@@ -373,6 +373,9 @@ pub fn run(args: &SimulateArgs) -> i32 {
     };
     if !(-90.0..=90.0).contains(&args.latitude) {
         return fail(format!("--latitude {} is outside ±90°", args.latitude));
+    }
+    if !matches!(args.fail_gyro_x[..], [] | [_, _]) {
+        return fail("--fail-gyro-x takes FROM,TO: two times, seconds".into());
     }
     if !(args.duration.is_finite()
         && args.duration >= 0.0

@@ -144,6 +144,13 @@ pub struct Estimate {
     /// A turn, degrees about the vertical, after which one more position would cut σ by more
     /// than half; `None` when none would (or positions are not kept).
     pub advice_turn_deg: Option<f64>,
+    /// The mean gyro vector now less the Earth rate the estimate implies, body axes, °/h: the
+    /// bias this power-up shows, in its observable part only (in one position, the excess of
+    /// `|ω̄|` over Ω along ω̄; after turns, the vertical bias too).
+    pub gyro_residual_deg_h: Option<[f64; 3]>,
+    /// The mean specific force now less the normal gravity the estimate implies, body axes,
+    /// m/s² (in one position: the excess of `|f̄|` over γ along up).
+    pub accel_residual_m_s2: Option<[f64; 3]>,
 }
 
 impl Estimate {
@@ -170,5 +177,7 @@ impl Estimate {
         gyro_bias_deg_h: [None; 3],
         gyro_bias_sigma_deg_h: [None; 3],
         advice_turn_deg: None,
+        gyro_residual_deg_h: None,
+        accel_residual_m_s2: None,
     };
 }

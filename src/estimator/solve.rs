@@ -145,6 +145,20 @@ pub(crate) fn solve(window: &Window, positions: &Positions, c: &EstimatorConfig)
             e.gyro_bias_sigma_deg_h[i] = Some(physics::rad_s_to_deg_h(sigma));
         }
     }
+    // What this power-up's sensors show beyond the Earth rate and gravity the estimate implies
+    // (physics §10): the means now less `Ω (cos φ n + sin φ u)` and `γ u`. In one position
+    // the latitude and attitude come from these very means, so only the norms' excess is left
+    // (the part of the bias that one position observes); after turns, the gyro part holds the
+    // vertical bias too, `v − Ω sin φ`.
+    let implied_w =
+        physics::EARTH_RATE_RAD_S * (sol.latitude.cos() * sol.north + sol.latitude.sin() * sol.up);
+    let implied_f = physics::normal_gravity(sol.latitude, c.height_m) * sol.up;
+    e.gyro_residual_deg_h = Some(
+        (segment.omega - implied_w)
+            .map(physics::rad_s_to_deg_h)
+            .into(),
+    );
+    e.accel_residual_m_s2 = Some((segment.f - implied_f).into());
     e.advice_turn_deg = positions
         .best_turn(&segment, &sol.up, c, |k| latitude(k).map(|(_, v)| v))
         .filter(|&(_, after)| positions::worth_turning(var.sqrt(), after.sqrt()))

@@ -130,6 +130,14 @@ pub struct Latitude {
     /// an addition.
     #[serde(default)]
     pub advice: Option<String>,
+    /// The mean gyro vector less the Earth rate the estimate implies, body axes, °/h: the bias
+    /// this power-up shows, observable part only; an addition.
+    #[serde(default)]
+    pub gyro_residual_deg_h: Option<[f64; 3]>,
+    /// The mean specific force less the gravity the estimate implies, body axes, m/s²; an
+    /// addition.
+    #[serde(default)]
+    pub accel_residual_m_s2: Option<[f64; 3]>,
 }
 
 impl Latitude {
@@ -166,6 +174,8 @@ impl Latitude {
             gyro_bias_deg_h: e.gyro_bias_deg_h,
             gyro_bias_sigma_deg_h: e.gyro_bias_sigma_deg_h,
             advice: e.advice_turn_deg.map(advice),
+            gyro_residual_deg_h: e.gyro_residual_deg_h,
+            accel_residual_m_s2: e.accel_residual_m_s2,
         }
     }
 }

@@ -134,7 +134,8 @@ changed=$(diff "$repo/config/can.toml" "$payload/can.toml" | grep -c '^>' || tru
 simulate() { # NAME SECONDS SEED ROLL PITCH HEADING [MORE ARGS]
   local name=$1 seconds=$2 seed=$3 roll=$4 pitch=$5 heading=$6
   shift 6
-  "$bindir/gyrolat" simulate --protocol candump --dbc "$repo/config/imu.dbc" --iface vcan0 \
+  # The VM's own config: its DBC and [source.can_signals] (the status signal too).
+  "$bindir/gyrolat" simulate --protocol candump --config "$payload/can.toml" --iface vcan0 \
     --latitude "$truth_lat" --grade navigation --seed "$seed" \
     --roll "$roll" --pitch "$pitch" --heading "$heading" --duration "$seconds" "$@" \
     --out "$payload/$name" 2>/dev/null
