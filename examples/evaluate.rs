@@ -814,19 +814,15 @@ fn plot_lines(
         }
         let c = COLORS[colour % COLORS.len()];
         let style = c.stroke_width(if *dashed { 1 } else { 2 });
-        if *dashed {
-            chart
-                .draw_series(DashedLineSeries::new(pts.iter().copied(), 6, 4, style))
-                .unwrap();
+        let anno = if *dashed {
+            chart.draw_series(DashedLineSeries::new(pts.iter().copied(), 6, 4, style))
         } else {
-            let s = chart
-                .draw_series(LineSeries::new(pts.iter().copied(), style))
-                .unwrap();
-            if !name.is_empty() {
-                s.label(*name).legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                });
-            }
+            chart.draw_series(LineSeries::new(pts.iter().copied(), style))
+        }
+        .unwrap();
+        if !name.is_empty() {
+            anno.label(*name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
         }
     }
     finish(&mut chart, &root);

@@ -373,7 +373,14 @@ fn describe(s: &Snapshot) -> String {
         ", frames good {} bad {} dropped {}",
         s.frames.good,
         s.frames.bad(),
-        s.frames.dropped
+        s.frames.lost()
     );
+    if s.frames.lost() > 0 {
+        // Which: gaps the decoder saw, and what the kernel dropped before the daemon read it.
+        out += &format!(
+            " ({} in gaps, {} by the kernel)",
+            s.frames.dropped, s.frames.overrun
+        );
+    }
     out
 }

@@ -23,6 +23,9 @@ pub struct FrameCounts {
     /// CAN error frames: the bus or controller reporting a frame it could not receive (CRC,
     /// stuffing, bus-off...). Each stands for a frame lost on the wire.
     pub bus_errors: u64,
+    /// Frames the kernel dropped before the daemon read them, by the kernel's own count: a CAN
+    /// socket's receive queue overflowing (`SO_RXQ_OVFL`), a UART's overruns (`TIOCGICOUNT`).
+    pub overrun: u64,
 }
 
 impl FrameCounts {
@@ -30,6 +33,12 @@ impl FrameCounts {
     /// and CAN error frames.
     pub fn bad(&self) -> u64 {
         self.crc + self.length + self.unknown_id + self.parse + self.bus_errors
+    }
+
+    /// What never reached the estimate: samples lost to gaps ([`FrameCounts::dropped`]) and
+    /// frames the kernel dropped ([`FrameCounts::overrun`]). The protocol's `frames.dropped`.
+    pub fn lost(&self) -> u64 {
+        self.dropped + self.overrun
     }
 
     /// Adds another decoder's counts to these (a daemon that reopens its port keeps one total).
@@ -42,6 +51,7 @@ impl FrameCounts {
         self.garbage_bytes += other.garbage_bytes;
         self.dropped += other.dropped;
         self.bus_errors += other.bus_errors;
+        self.overrun += other.overrun;
     }
 }
 
@@ -60,12 +70,15 @@ mod tests {
             garbage_bytes: 6,
             dropped: 7,
             bus_errors: 8,
+            overrun: 9,
         };
         assert_eq!(a.bad(), 22);
+        assert_eq!(a.lost(), 16);
         let b = a;
         a.add(&b);
         assert_eq!(a.good, 2);
         assert_eq!(a.dropped, 14);
         assert_eq!(a.bus_errors, 16);
+        assert_eq!(a.overrun, 18);
     }
 }

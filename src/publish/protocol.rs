@@ -55,6 +55,7 @@ impl Snapshot {
             garbage_bytes: 0,
             dropped: 0,
             bus_errors: 0,
+            overrun: 0,
         },
     };
 }
@@ -66,7 +67,7 @@ pub struct Frames {
     pub good: u64,
     /// Frames seen but unusable (CRC, length, unknown id, parse).
     pub bad: u64,
-    /// Samples lost, from sequence gaps.
+    /// Samples lost, from sequence gaps, and frames the kernel dropped (`overrun`).
     pub dropped: u64,
 }
 
@@ -160,7 +161,7 @@ impl Latitude {
             frames: Frames {
                 good: s.frames.good,
                 bad: s.frames.bad(),
-                dropped: s.frames.dropped,
+                dropped: s.frames.lost(),
             },
             lat_paper_deg: e.paper_lat_deg,
             roll_deg: e.roll_deg,

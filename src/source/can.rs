@@ -9,6 +9,11 @@
 //! would wait for ever, even after an interface of the same name is added again. So the session
 //! takes the socket's error every [`HEALTH_CHECK`] as well as reading. Frames are drained at a
 //! pace, [`READ_PERIOD`]: the socket's queue holds them meanwhile.
+//!
+//! When the daemon falls behind (stopped, starved), the queue overflows and the kernel drops
+//! frames. The socket asks for its drop count with every frame (`SO_RXQ_OVFL`), so frames are
+//! read with `recvmsg` rather than through socketcan: each drop is counted, as frames, in
+//! `overrun`, and the decoder is told so that the counter gap after it is not counted twice.
 
 use super::{BATCH, CloseReason, Sink, SourceEvent, readable, reopening};
 use crate::config::CanSpec;
@@ -16,8 +21,9 @@ use crate::frame::FrameCounts;
 use crate::frame::can::CanFrame;
 use crate::frame::dbc::DbcDecoder;
 use crate::sample::Record;
-use socketcan::{CanAnyFrame, EmbeddedFrame, Frame, Socket, SocketOptions};
-use std::io::ErrorKind;
+use nix::sys::socket::{ControlMessageOwned, MsgFlags, recvmsg, setsockopt, sockopt};
+use socketcan::{Socket, SocketOptions};
+use std::io::{ErrorKind, IoSliceMut};
 use std::os::fd::{AsRawFd, BorrowedFd};
 use std::time::Duration;
 use tokio::time::Instant;
@@ -38,23 +44,58 @@ fn take_error(socket: &socketcan::CanFdSocket) -> Option<std::io::Error> {
         .unwrap_or_else(Some)
 }
 
-/// Converts a socketcan frame into the pure core's frame, stamped with `time_s`.
-fn convert(frame: &CanAnyFrame, time_s: f64) -> Option<CanFrame> {
-    match frame {
-        CanAnyFrame::Normal(f) => CanFrame::new(f.raw_id(), f.is_extended(), f.data(), time_s).ok(),
-        CanAnyFrame::Fd(f) => CanFrame::new_fd(
-            f.raw_id(),
-            f.is_extended(),
-            f.flags().bits(),
-            f.data(),
-            time_s,
-        )
-        .ok(),
-        CanAnyFrame::Remote(f) => {
-            CanFrame::new_remote(f.raw_id(), f.is_extended(), f.dlc() as u8, time_s).ok()
+/// `struct can_frame` and `struct canfd_frame`: what one `recvmsg` returns, bytes.
+const CAN_MTU: usize = 16;
+const CANFD_MTU: usize = 72;
+/// `can_id` flags (linux/can.h).
+const CAN_EFF_FLAG: u32 = 0x8000_0000;
+const CAN_RTR_FLAG: u32 = 0x4000_0000;
+const CAN_ERR_FLAG: u32 = 0x2000_0000;
+const CAN_ERR_MASK: u32 = 0x1FFF_FFFF;
+
+/// The pure core's frame of the `bytes` one read returned (a `can_frame` or a `canfd_frame`,
+/// native endian), stamped with `time_s`; `None` for what no frame can be made of.
+fn parse(bytes: &[u8], time_s: f64) -> Option<CanFrame> {
+    let head: [u8; 4] = bytes.get(..4)?.try_into().ok()?;
+    let can_id = u32::from_ne_bytes(head);
+    let (len, flags) = (usize::from(*bytes.get(4)?), *bytes.get(5)?);
+    let extended = can_id & CAN_EFF_FLAG != 0;
+    let id = if extended {
+        can_id & CAN_ERR_MASK
+    } else {
+        can_id & 0x7FF
+    };
+    let data = bytes.get(8..)?;
+    match bytes.len() {
+        CAN_MTU if can_id & CAN_ERR_FLAG != 0 => {
+            CanFrame::new_error(can_id & CAN_ERR_MASK, data, time_s).ok()
         }
-        CanAnyFrame::Error(f) => CanFrame::new_error(f.raw_id(), f.data(), time_s).ok(),
+        CAN_MTU if can_id & CAN_RTR_FLAG != 0 => {
+            CanFrame::new_remote(id, extended, u8::try_from(len).ok()?, time_s).ok()
+        }
+        CAN_MTU => CanFrame::new(id, extended, data.get(..len)?, time_s).ok(),
+        CANFD_MTU => CanFrame::new_fd(id, extended, flags, data.get(..len)?, time_s).ok(),
+        _ => None,
     }
+}
+
+/// One frame from the socket, without blocking: its bytes into `buf`, and the socket's drop
+/// count since it was made if the kernel attached it (only once it is not 0).
+fn recv(
+    fd: std::os::fd::RawFd,
+    buf: &mut [u8; CANFD_MTU],
+) -> std::io::Result<(usize, Option<u32>)> {
+    let mut iov = [IoSliceMut::new(buf)];
+    let mut cmsg = nix::cmsg_space!(u32);
+    let msg = recvmsg::<()>(fd, &mut iov, Some(&mut cmsg), MsgFlags::MSG_DONTWAIT)
+        .map_err(std::io::Error::from)?;
+    let drops = msg.cmsgs().ok().and_then(|mut c| {
+        c.find_map(|m| match m {
+            ControlMessageOwned::RxqOvfl(n) => Some(n),
+            _ => None,
+        })
+    });
+    Ok((msg.bytes, drops))
 }
 
 /// A down interface is no reason to close: the socket stays bound and hears its frames again
@@ -94,6 +135,13 @@ async fn session(
     if let Err(e) = socket.set_error_filter_accept_all() {
         tracing::debug!("{interface}: cannot ask for error frames: {e}");
     }
+    // SAFETY: the descriptor is `socket`'s own and stays open for the whole borrow.
+    let fd = unsafe { BorrowedFd::borrow_raw(socket.as_raw_fd()) };
+    if let Err(e) = setsockopt(&fd, sockopt::RxqOvfl, &1) {
+        tracing::warn!("{interface}: the kernel's drops cannot be counted (SO_RXQ_OVFL: {e})");
+    }
+    // The socket's drop count as last seen: the kernel's counts are since the socket was made.
+    let mut kernel_drops = 0u32;
     let mut health_at = Instant::now() + HEALTH_CHECK;
     let mut down = false;
     let reason = loop {
@@ -107,11 +155,26 @@ async fn session(
             }
         }
         let read_at = Instant::now();
-        let mut frames = Vec::with_capacity(64);
+        let now = epoch.elapsed().as_secs_f64();
+        let mut records = Vec::with_capacity(64);
         let mut error = None;
-        while frames.len() < BATCH {
-            match socket.read_frame() {
-                Ok(f) => frames.push(f),
+        let mut buf = [0u8; CANFD_MTU];
+        let mut read = 0;
+        while read < BATCH {
+            match recv(socket.as_raw_fd(), &mut buf) {
+                Ok((n, drops)) => {
+                    read += 1;
+                    if let Some(d) = drops.filter(|&d| d > kernel_drops) {
+                        // Frames the kernel dropped just before this one.
+                        decoder.lost(u64::from(d - kernel_drops));
+                        kernel_drops = d;
+                    }
+                    if let Some(f) = parse(&buf[..n], now)
+                        && let Some(s) = decoder.push(&f)
+                    {
+                        records.push(Record::Sample(s));
+                    }
+                }
                 Err(e) if e.kind() == ErrorKind::WouldBlock => break,
                 Err(e) if e.kind() == ErrorKind::Interrupted => {}
                 Err(e) if e.kind() == ErrorKind::NetworkDown => {
@@ -124,7 +187,7 @@ async fn session(
                 }
             }
         }
-        if frames.is_empty() && error.is_none() {
+        if read == 0 && error.is_none() {
             // Nothing waiting: sleep until a frame comes or the next health check is due.
             tokio::select! {
                 _ = sink.cancelled() => return None,
@@ -135,17 +198,10 @@ async fn session(
             }
             continue;
         }
-        if down && !frames.is_empty() {
+        if down && read > 0 {
             tracing::info!("{interface}: up again");
             down = false;
         }
-        let now = epoch.elapsed().as_secs_f64();
-        let records: Vec<Record> = frames
-            .iter()
-            .filter_map(|f| convert(f, now))
-            .filter_map(|f| decoder.push(&f))
-            .map(Record::Sample)
-            .collect();
         if !sink
             .send(SourceEvent::Records(records, decoder.counts()))
             .await
@@ -157,7 +213,7 @@ async fn session(
         }
         // Let frames gather (the socket's queue holds a few hundred) rather than waking for
         // each; a full batch means more are waiting now.
-        if frames.len() < BATCH && !sink.sleep_until(read_at + READ_PERIOD).await {
+        if read < BATCH && !sink.sleep_until(read_at + READ_PERIOD).await {
             return None;
         }
     };
@@ -165,4 +221,47 @@ async fn session(
     drop(socket);
     decoder.finish();
     Some((reason, decoder.counts()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frame::can::CanKind;
+
+    /// A `can_frame` or `canfd_frame` as the kernel lays it out.
+    fn raw(can_id: u32, len: u8, flags: u8, data: &[u8], mtu: usize) -> Vec<u8> {
+        let mut b = vec![0u8; mtu];
+        b[..4].copy_from_slice(&can_id.to_ne_bytes());
+        b[4] = len;
+        b[5] = flags;
+        b[8..8 + data.len()].copy_from_slice(data);
+        b
+    }
+
+    #[test]
+    fn frames_parse_as_the_kernel_lays_them_out() {
+        let f = parse(&raw(0x180, 3, 0, &[1, 2, 3], CAN_MTU), 1.5).unwrap();
+        assert_eq!(
+            (f.id(), f.is_extended(), f.data()),
+            (0x180, false, &[1u8, 2, 3][..])
+        );
+        assert_eq!(f.kind(), CanKind::Data);
+        let f = parse(
+            &raw(0x1234_5678 | CAN_EFF_FLAG, 2, 0, &[9, 8], CAN_MTU),
+            0.0,
+        )
+        .unwrap();
+        assert_eq!((f.id(), f.is_extended()), (0x1234_5678, true));
+        let f = parse(&raw(0x181 | CAN_RTR_FLAG, 4, 0, &[], CAN_MTU), 0.0).unwrap();
+        assert_eq!(f.kind(), CanKind::Remote);
+        let f = parse(&raw(0x04 | CAN_ERR_FLAG, 8, 0, &[0; 8], CAN_MTU), 0.0).unwrap();
+        assert_eq!((f.kind(), f.id()), (CanKind::Error, 0x04));
+        let data: Vec<u8> = (0..16).collect();
+        let f = parse(&raw(0x180, 16, 0x05, &data, CANFD_MTU), 0.0).unwrap();
+        assert_eq!(f.kind(), CanKind::Fd { flags: 0x05 });
+        assert_eq!(f.data(), &data[..]);
+        // Not a frame: a short read, a length past the payload.
+        assert_eq!(parse(&[0; 10], 0.0), None);
+        assert_eq!(parse(&raw(0x180, 12, 0, &[], CAN_MTU), 0.0), None);
+    }
 }

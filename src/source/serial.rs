@@ -113,6 +113,59 @@ fn set_nonblocking(port: &impl AsRawFd) -> std::io::Result<()> {
     Ok(())
 }
 
+nix::ioctl_read_bad!(
+    /// `TIOCGICOUNT`: a UART driver's interrupt counters, `struct serial_icounter_struct`
+    /// (cts, dsr, rng, dcd, rx, tx, frame, overrun, parity, brk, buf_overrun, reserved[9]).
+    tiocgicount,
+    nix::libc::TIOCGICOUNT,
+    [nix::libc::c_int; 20]
+);
+
+/// A UART's overruns, where its driver counts them (`TIOCGICOUNT`; a pty or a USB adapter
+/// may not): bytes lost because the daemon or the kernel did not read them in time.
+struct Overruns {
+    fd: std::os::fd::RawFd,
+    /// `overrun + buf_overrun` when the session began; `None` once the driver says it has no
+    /// counters.
+    base: Option<i64>,
+    /// Since the session began.
+    count: u64,
+    next: Instant,
+}
+
+impl Overruns {
+    fn new(fd: std::os::fd::RawFd) -> Overruns {
+        let mut o = Overruns {
+            fd,
+            base: None,
+            count: 0,
+            next: Instant::now(),
+        };
+        o.base = o.read();
+        o
+    }
+
+    fn read(&self) -> Option<i64> {
+        let mut c = [0; 20];
+        // SAFETY: the descriptor is the open port's, and `c` is the size the kernel writes.
+        unsafe { tiocgicount(self.fd, &mut c) }.ok()?;
+        Some(i64::from(c[7]) + i64::from(c[10]))
+    }
+
+    /// The overruns so far, the driver asked at most once a second.
+    fn poll(&mut self) -> u64 {
+        if let Some(base) = self.base
+            && Instant::now() >= self.next
+        {
+            self.next = Instant::now() + Duration::from_secs(1);
+            if let Some(now) = self.read() {
+                self.count = u64::try_from(now - base).unwrap_or(0);
+            }
+        }
+        self.count
+    }
+}
+
 /// Reads one opened port until it closes (`None` if cancelled first).
 async fn session(
     port: impl AsRawFd,
@@ -123,6 +176,7 @@ async fn session(
     // `port` owns the descriptor and outlives the loop.
     let fd = port.as_raw_fd();
     let mut buf = BytesMut::with_capacity(2 * TTY_BUFFER);
+    let mut overruns = Overruns::new(fd);
     let reason = loop {
         let read = read_into(fd, &mut buf, 2 * TTY_BUFFER);
         let read_at = Instant::now();
@@ -142,7 +196,7 @@ async fn session(
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
             Err(e) => break CloseReason::Read(e),
         };
-        if !send(&mut codec, &mut buf, sink).await {
+        if !send(&mut codec, &mut buf, overruns.poll(), sink).await {
             return None;
         }
         if !sink.sleep_until(pace.after(n, read_at)).await {
@@ -154,20 +208,29 @@ async fn session(
     drop(port);
     let tail: Vec<Record> =
         std::iter::from_fn(|| codec.decode_eof(&mut buf).ok().flatten()).collect();
-    if !tail.is_empty() && !sink.send(SourceEvent::Records(tail, codec.counts())).await {
+    let counts = with_overruns(codec.counts(), overruns.count);
+    if !tail.is_empty() && !sink.send(SourceEvent::Records(tail, counts)).await {
         return None;
     }
-    Some((reason, codec.counts()))
+    Some((reason, counts))
 }
 
-/// Decodes the whole frames in `buf` and sends them, [`BATCH`] at most at a time; false when
-/// the daemon is stopping.
-async fn send(codec: &mut SerialCodec, buf: &mut BytesMut, sink: &Sink) -> bool {
+/// The decoder's counts with the UART's overruns.
+fn with_overruns(counts: FrameCounts, overrun: u64) -> FrameCounts {
+    FrameCounts { overrun, ..counts }
+}
+
+/// Decodes the whole frames in `buf` and sends them, [`BATCH`] at most at a time, with the
+/// UART's `overrun` count; false when the daemon is stopping.
+async fn send(codec: &mut SerialCodec, buf: &mut BytesMut, overrun: u64, sink: &Sink) -> bool {
     loop {
         let records: Vec<Record> = codec.records(buf).take(BATCH).collect();
         let last = records.len() < BATCH;
         if !sink
-            .send(SourceEvent::Records(records, codec.counts()))
+            .send(SourceEvent::Records(
+                records,
+                with_overruns(codec.counts(), overrun),
+            ))
             .await
         {
             return false;

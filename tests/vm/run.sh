@@ -304,7 +304,7 @@ fi
 # --- 8. Verdict ----------------------------------------------------------------------------------
 passed=0 failed=0
 echo
-for n in 1 2 3 4 5; do
+for n in 1 2 3 4 5 6; do
   r=${result[$n]:-FAIL (no result from the VM)}
   echo "SCENARIO $n ${r}"
   if [[ $r == PASS* ]]; then passed=$((passed + 1)); else failed=$((failed + 1)); fi

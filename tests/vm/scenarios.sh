@@ -2,7 +2,7 @@
 # The SocketCAN scenarios, run by busybox sh inside the test VM (tests/vm/run.sh boots it with
 # vcan0 up, can-utils, gyrolatd and gyrolat on PATH, and this folder as /payload).
 #
-# One gyrolatd (config /payload/can.toml: config/can.toml on vcan0) runs through all five; one
+# One gyrolatd (config /payload/can.toml: config/can.toml on vcan0) runs through all six; one
 # `gyrolat watch --json` subscriber logs every report to /tmp/out/reports.jsonl, and the checks
 # read that log. Each scenario prints `SCENARIO n PASS|FAIL what was seen` (4: `RECORDED`, the
 # host gives the verdict once it has replayed the log); the exit status is
@@ -374,11 +374,50 @@ s5() {
   fi
 }
 
+# --- 6. The daemon falls behind: the kernel drops frames, and frames.dropped says how many -----
+# A cangen flood (unknown ids, ≥ 5 kHz) while the daemon is stopped (SIGSTOP) for 2 s: its
+# socket's queue overflows. Every flood frame vcan0 sent is either read (frames.bad, unknown id)
+# or dropped by the kernel, which the daemon counts by SO_RXQ_OVFL into frames.dropped.
+s6() {
+  last_report
+  hit_vars
+  _bad0=$BAD _drop0=$DROPPED
+  _tx0=$(tx_packets)
+  log "S6: cangen flood; SIGSTOP gyrolatd for 2 s after 2 s; SIGCONT; 2 s more"
+  cangen vcan0 -e -g "$FLOOD_GAP_MS" -c "$FLOOD_BURST" -I r -L r -D r &
+  _cg=$!
+  sleep 2
+  kill -STOP "$DPID"
+  sleep 2
+  kill -CONT "$DPID"
+  sleep 2
+  kill $_cg 2>/dev/null
+  wait $_cg 2>/dev/null
+  _sent=$(($(tx_packets) - _tx0))
+  settled_report 15 || log "S6: the daemon's frame counts did not settle within 15 s"
+  _read=$((BAD - _bad0))
+  _kernel=$((_sent - _read))
+  _drop=$((DROPPED - _drop0))
+  _what="sent $_sent flood frames; the daemon read $_read, so the kernel dropped $_kernel; frames.dropped +$_drop"
+  _diff=$((_drop - _kernel))
+  [ $_diff -lt 0 ] && _diff=$((-_diff))
+  if ! daemon_alive; then
+    fail 6 "gyrolatd died: $_what"
+  elif [ "$_kernel" -le 0 ]; then
+    fail 6 "no overrun happened: $_what"
+  elif [ $((_diff * 100)) -gt "$_kernel" ]; then
+    fail 6 "frames.dropped is not the kernel's count within 1 %: $_what"
+  else
+    pass 6 "$_what (off by $_diff); $(grep -c 'by the kernel' "$OUT/gyrolatd.log") summary lines name the kernel's drops"
+  fi
+}
+
 s1
 s2
 s3
 s4
 s5
+s6
 
 stop_player
 kill -TERM "$DPID"

@@ -37,6 +37,9 @@ pub struct DbcDecoder {
     /// learned step shrinks.
     index: u64,
     counts: FrameCounts,
+    /// Frames the kernel dropped before the next one ([`DbcDecoder::lost`]), not yet accounted
+    /// for in the sample clock.
+    lost_frames: u64,
 }
 
 impl DbcDecoder {
@@ -59,10 +62,20 @@ impl DbcDecoder {
             gyro: None,
             accel: None,
             counter,
+            lost_frames: 0,
             last_slot: None,
             index: 0,
             counts: FrameCounts::default(),
         }
+    }
+
+    /// The kernel dropped `frames` frames just before the next one (a CAN socket's overrun):
+    /// they are counted as `overrun`, and the counter gap the next frame shows is not counted
+    /// again (the kernel's count is exact where a wrapping counter is not), though the sample
+    /// clock skips the samples they held.
+    pub fn lost(&mut self, frames: u64) {
+        self.counts.overrun += frames;
+        self.lost_frames += frames;
     }
 
     /// The mapping (for its period, or to encode).
@@ -137,13 +150,20 @@ impl DbcDecoder {
         if let (Some(c), Some(counter_state)) = (counter, self.counter.as_mut())
             && self.last_slot != Some(c)
         {
-            let missing = counter_state.observe(c).missing;
-            self.counts.dropped += missing;
+            let mut missing = counter_state.observe(c).missing;
+            if self.lost_frames > 0 {
+                // The kernel counted this gap: its samples, for the clock only.
+                let per_sample = if self.map.single_message() { 1 } else { 2 };
+                missing = self.lost_frames / per_sample;
+            } else {
+                self.counts.dropped += missing;
+            }
             if self.last_slot.is_some() {
                 self.index = self.index.saturating_add(1 + missing);
             }
             self.last_slot = Some(c);
         }
+        self.lost_frames = 0;
         let time_s = frame.time_s();
         if let (Some(g), Some(a)) = (gyro, accel) {
             return Some(self.sample(g, a, status, time_s));

@@ -235,6 +235,43 @@ fn a_status_signal_flags_the_sample() {
     assert!(matches!(e, DbcError::Status { .. }), "{e}");
 }
 
+/// Frames the kernel dropped (a CAN socket's overrun) are counted by its count, once: the
+/// counter gap they leave is not counted again, and the sample clock skips them.
+#[test]
+fn kernel_drops_are_counted_once_and_skip_the_clock() {
+    let map = DbcMapping::new(TEST_DBC, &test_signals(true), None).unwrap();
+    let mut d = DbcDecoder::from_mapping(map.clone());
+    let s = Sample::new(0.0, 0.01, Vector3::zeros(), Vector3::new(0.0, 0.0, 9.8));
+    let mut times = Vec::new();
+    for c in 0..40u64 {
+        // Samples 10 to 29 (40 frames) never reach the socket's reader.
+        if (10..30).contains(&c) {
+            continue;
+        }
+        if c == 30 {
+            d.lost(40);
+        }
+        times.extend(
+            map.encode(&s, c)
+                .iter()
+                .filter_map(|f| d.push(f))
+                .map(|x| x.time_s),
+        );
+    }
+    assert_eq!(times.len(), 20);
+    assert_eq!(d.counts().overrun, 40);
+    assert_eq!(
+        d.counts().dropped,
+        0,
+        "the 4-bit counter's reading of the gap is not added"
+    );
+    assert_eq!(d.counts().lost(), 40);
+    assert!(
+        (times[10] - times[9] - 21.0 * 0.01).abs() < 1e-9,
+        "{times:?}"
+    );
+}
+
 #[test]
 fn counter_time_increases_while_the_step_is_learned() {
     let map = DbcMapping::new(TEST_DBC, &test_signals(true), None).unwrap();
