@@ -174,7 +174,20 @@ fn watch_until_converged_and_timeout_and_reconnect() {
     ]);
     assert_eq!(code, 0, "{err}");
     let last = out.lines().last().unwrap();
-    assert!(last.contains("converged") && last.contains("12.0"), "{out}");
+    assert!(last.contains("converged"), "{out}");
+    // The latitude and σ it converged with: the site within 3σ.
+    let number = |after: &str| -> f64 {
+        let rest = &last[last.find(after).unwrap() + after.len()..];
+        rest.trim_start()
+            .split('°')
+            .next()
+            .unwrap()
+            .trim()
+            .parse()
+            .unwrap()
+    };
+    let (lat, sigma) = (number("converged"), number("±"));
+    assert!((lat - 12.0).abs() <= 3.0 * sigma, "{out}");
     // --json: raw lines, the VERSION first.
     let (code, out, _) = gyrolat(&["watch", "--socket", &socket, "--json", "--timeout", "1.5"]);
     assert_eq!(code, 0);

@@ -36,6 +36,28 @@ impl std::fmt::Display for Status {
     }
 }
 
+/// Why a report is `converged` (interface §3): "stop waiting", for one of two reasons.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConvergedBy {
+    /// σ is at or under `target_sigma_deg`.
+    Target,
+    /// σ is within [`FLOOR_MARGIN`](super::FLOOR_MARGIN) of what more averaging in the
+    /// positions held can reach (the sensor's floor): waiting longer would not change it
+    /// meaningfully; `advice` says what a turn would buy.
+    Floor,
+}
+
+impl ConvergedBy {
+    /// The protocol's name for it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ConvergedBy::Target => "target",
+            ConvergedBy::Floor => "floor",
+        }
+    }
+}
+
 /// A failing check.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u8)]
@@ -105,6 +127,12 @@ pub struct Estimate {
     pub lat_deg: Option<f64>,
     /// 1-σ uncertainty of `lat_deg`, degrees.
     pub sigma_deg: Option<f64>,
+    /// The σ that more averaging in the positions held can reach at best (the sensor's bias
+    /// floors and the turn-on bias no turn observed; with a sliding window, also the data's
+    /// noise in a full window), degrees.
+    pub sigma_floor_deg: Option<f64>,
+    /// Why the status is `converged`; `None` when it is not.
+    pub converged_by: Option<ConvergedBy>,
     /// Seconds of still data behind the estimate.
     pub window_s: f64,
     /// Samples behind the estimate.
@@ -144,6 +172,8 @@ pub struct Estimate {
     /// A turn, degrees about the vertical, after which one more position would cut σ by more
     /// than half; `None` when none would (or positions are not kept).
     pub advice_turn_deg: Option<f64>,
+    /// The σ after the advised turn and one more position like this one, degrees.
+    pub advice_sigma_deg: Option<f64>,
     /// The mean gyro vector now less the Earth rate the estimate implies, body axes, °/h: the
     /// bias this power-up shows, in its observable part only (in one position, the excess of
     /// `|ω̄|` over Ω along ω̄; after turns, the vertical bias too).
@@ -159,6 +189,8 @@ impl Estimate {
         status: Status::NoData,
         lat_deg: None,
         sigma_deg: None,
+        sigma_floor_deg: None,
+        converged_by: None,
         window_s: 0.0,
         samples: 0,
         eta_s: None,
@@ -177,6 +209,7 @@ impl Estimate {
         gyro_bias_deg_h: [None; 3],
         gyro_bias_sigma_deg_h: [None; 3],
         advice_turn_deg: None,
+        advice_sigma_deg: None,
         gyro_residual_deg_h: None,
         accel_residual_m_s2: None,
     };

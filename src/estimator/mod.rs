@@ -4,7 +4,8 @@
 //! Samples are summed into sub-blocks of 0.1 s (the motion detector's step),
 //! sub-blocks into blocks of `block_s`, and blocks into a sliding window of `window_s` (or one
 //! running sum since the last reset when `window_s` is 0). The latitude comes from the window
-//! means by the atan2 form; its σ from the spread of the block means through the Jacobian of
+//! means by the atan2 form; its σ from the noise really in those means (the Allan variance of
+//! the window's blocks, fitted and carried to the window's length) through the Jacobian of
 //! physics §4, floored by the datasheet figures. The status machine is interface §3.
 //!
 //! | room | holds |
@@ -13,7 +14,8 @@
 //! | `sums` | what samples are summed into (`Accum`, and `EvenRun`, the hot path) |
 //! | `motion` | the motion detector, per sub-block |
 //! | `window` | the completed blocks behind the estimate: sliding, or since the last reset |
-//! | `stats` | weighted mean and covariance of the block means |
+//! | `stats` | weighted mean of the block means, and the sums the sway analysis reads |
+//! | `noise` | the Allan sums of the blocks: the variance of the window's mean |
 //! | `vertical` | the turn about the vertical and its noise level, which sway does not reach |
 //! | `sway` | the sway analysis and its correction |
 //! | `positions` | still segments kept across moves, the rotation between them, and their combination |
@@ -22,6 +24,7 @@
 
 mod estimate;
 mod motion;
+mod noise;
 mod positions;
 mod solve;
 mod stats;
@@ -30,7 +33,7 @@ mod sway;
 mod vertical;
 mod window;
 
-pub use estimate::{Estimate, Fault, Faults, Status};
+pub use estimate::{ConvergedBy, Estimate, Fault, Faults, Status};
 
 use crate::calibration::Calibration;
 use crate::physics;
@@ -48,6 +51,10 @@ pub const MIN_BLOCKS: usize = 3;
 /// How long a sample flagged invalid by the device keeps the `sensor_status` fault up, seconds
 /// of device time.
 pub const SENSOR_FAULT_HOLD_S: f64 = 1.0;
+
+/// `converged` by the floor when σ is within this fraction over the floor σ: four times the
+/// averaging would then cut σ by under 4 % (the data's part of it is under a third of the floor).
+pub const FLOOR_MARGIN: f64 = 0.05;
 
 /// Default `[averaging] window_s`.
 pub const DEFAULT_WINDOW_S: f64 = 300.0;
@@ -171,6 +178,9 @@ impl EstimatorConfig {
     }
 }
 
+/// Advice, once given or withdrawn, stands for at least this many seconds of device time.
+pub const ADVICE_HOLD_S: f64 = 60.0;
+
 /// Whether averaging is on, or suspended by motion.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Phase {
@@ -220,6 +230,8 @@ pub struct Estimator {
     /// The device's last built-in test failed.
     bit_failed: bool,
     latest_time: f64,
+    /// The advice standing (a turn, degrees), and the device time it was last changed.
+    advice: (Option<f64>, f64),
     /// The window part of the estimate, computed when a block completes.
     solved: Estimate,
     current: Estimate,
@@ -257,6 +269,7 @@ impl Estimator {
             sensor_fault_until: f64::NEG_INFINITY,
             bit_failed: false,
             latest_time: f64::NEG_INFINITY,
+            advice: (None, f64::NEG_INFINITY),
             solved: Estimate::EMPTY,
             current: Estimate::EMPTY,
             config,
@@ -460,13 +473,43 @@ impl Estimator {
         let solved = solve::solve(&self.window, &self.positions, &self.config);
         self.positions.block_closed(solved.segment);
         self.solved = solved.estimate;
+        self.steady_advice();
         if let Some(w) = solved.earth_rate_body {
             self.earth_rate_body = w;
         }
         self.refresh();
     }
 
+    /// Advises a turn when one more position would cut σ below [`positions::ADVICE_GAIN`] of
+    /// today's, keeps the advice while it would still cut it below [`positions::ADVICE_KEEP`],
+    /// and changes it at most once in [`ADVICE_HOLD_S`]: on still data σ wanders about any
+    /// threshold, and advice that comes and goes every second says nothing.
+    fn steady_advice(&mut self) {
+        let e = &mut self.solved;
+        let (standing, changed) = self.advice;
+        let gain = if standing.is_some() {
+            positions::ADVICE_KEEP
+        } else {
+            positions::ADVICE_GAIN
+        };
+        let wanted = match (e.advice_turn_deg, e.advice_sigma_deg, e.sigma_deg) {
+            (Some(deg), Some(after), Some(now)) if after < gain * now => Some(deg),
+            _ => None,
+        };
+        let now = self.latest_time;
+        if wanted.is_some() != standing.is_some() && now - changed >= ADVICE_HOLD_S {
+            self.advice = (wanted, now);
+        } else if let (Some(deg), Some(_)) = (wanted, standing) {
+            self.advice.0 = Some(deg);
+        }
+        e.advice_turn_deg = self.advice.0;
+        if e.advice_turn_deg.is_none() {
+            e.advice_sigma_deg = None;
+        }
+    }
+
     fn drop_window(&mut self) {
+        self.advice = (None, f64::NEG_INFINITY);
         self.block = Accum::default();
         self.window.clear();
         self.solved = Estimate::EMPTY;
@@ -491,16 +534,16 @@ impl Estimator {
         } else if self.seen == 0 {
             Status::NoData
         } else {
-            match e.sigma_deg {
-                Some(s)
-                    if s <= self.config.target_sigma.to_degrees()
-                        && e.window_s >= self.config.min_duration_s * (1.0 - 1e-9) =>
-                {
-                    Status::Converged
-                }
-                _ => Status::Converging,
+            e.converged_by = self.converged_by(&e);
+            if e.converged_by.is_some() {
+                Status::Converged
+            } else {
+                Status::Converging
             }
         };
+        if e.status != Status::Converged {
+            e.converged_by = None;
+        }
         if e.status != Status::Converging {
             e.eta_s = if e.status == Status::Converged {
                 Some(0.0)
@@ -509,6 +552,24 @@ impl Estimator {
             };
         }
         self.current = e;
+    }
+}
+
+impl Estimator {
+    /// Whether a still window with passing checks is done (interface §3): σ at the target, or
+    /// within [`FLOOR_MARGIN`] of the floor; never before `min_duration_s`.
+    fn converged_by(&self, e: &Estimate) -> Option<ConvergedBy> {
+        let sigma = e.sigma_deg?;
+        if e.window_s < self.config.min_duration_s * (1.0 - 1e-9) {
+            return None;
+        }
+        if sigma <= self.config.target_sigma.to_degrees() {
+            Some(ConvergedBy::Target)
+        } else {
+            e.sigma_floor_deg
+                .filter(|floor| sigma <= floor * (1.0 + FLOOR_MARGIN))
+                .map(|_| ConvergedBy::Floor)
+        }
     }
 }
 

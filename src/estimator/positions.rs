@@ -33,7 +33,10 @@ const FLICKER_ALLAN: f64 = 0.664;
 const ADVICE_TURNS_DEG: [f64; 2] = [180.0, 90.0];
 
 /// One more position is advised when it would cut σ below this fraction of today's.
-const ADVICE_GAIN: f64 = 0.5;
+pub(crate) const ADVICE_GAIN: f64 = 0.5;
+/// Advice once given is kept while the turn would still cut σ below this fraction: a σ near
+/// the threshold does not make it flicker.
+pub(crate) const ADVICE_KEEP: f64 = 0.6;
 
 /// A still segment: window means and the covariances of those means, in one set of body axes.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -392,9 +395,4 @@ pub(crate) fn heading_spread<'a>(
 /// instability that does not change between positions.
 pub(crate) fn common(turn_on: f64, instability: f64) -> f64 {
     turn_on.powi(2) + (1.0 - FLICKER_ALLAN.powi(2)) * instability.powi(2)
-}
-
-/// Whether a turn is worth advising: it cuts σ below [`ADVICE_GAIN`] of `sigma_now`.
-pub(crate) fn worth_turning(sigma_now: f64, sigma_after: f64) -> bool {
-    sigma_after < ADVICE_GAIN * sigma_now
 }

@@ -4,6 +4,7 @@
 //! time still needed to converge.
 
 use super::estimate::{Estimate, Fault, Faults};
+use super::noise::{InMean, Series};
 use super::positions::{self, Combined, Positions, Segment};
 use super::window::Window;
 use super::{EstimatorConfig, MIN_BLOCKS, sway};
@@ -52,10 +53,8 @@ pub(crate) fn solve(window: &Window, positions: &Positions, c: &EstimatorConfig)
     let t = stats.weight;
     let accel_up_var =
         (sol.up.transpose() * cov.fixed_view::<3, 3>(3, 3) * sol.up)[(0, 0)].max(0.0);
-    let batch_variance = || window.vertical_batches().variance_of_mean();
     let sway = sway::analyse(
         stats,
-        batch_variance,
         &omega,
         &sol.up,
         sol.gravity,
@@ -63,26 +62,46 @@ pub(crate) fn solve(window: &Window, positions: &Positions, c: &EstimatorConfig)
         c.accel_bias_instability,
     )
     .filter(|s| s.swaying());
+    let mean_omega = omega;
     if let Some(s) = &sway {
         omega += s.correction;
     }
 
-    // The segment now: its means and their covariances. The data part is the block spread,
-    // or, under sway, the sway-proof noise levels (the block spread holds the base's motion
-    // that the correction took out, and the tilt that moves ω and f together), never under
-    // the datasheet white noise (physics §4).
-    let (c_omega, c_f) = match &sway {
-        None => (
-            cov.fixed_view::<3, 3>(0, 0).into_owned(),
-            cov.fixed_view::<3, 3>(3, 3).into_owned(),
-        ),
-        Some(s) => {
-            let uu = sol.up * sol.up.transpose();
-            (
-                uu * s.vertical_var + (Matrix3::identity() - uu) * s.horizontal_var,
-                Matrix3::identity() * accel_up_var,
-            )
+    // The segment now: its means and the covariances of those means, from the noise that is
+    // in them at the window's length (module `noise`), along north, east and up: the plain
+    // means' own, or under sway the corrected rate's along the horizontal (the correction
+    // takes out the tilt that moves ω and f together, and the accelerometers' noise is then
+    // the same in every direction as along up, which no tilt reaches). Never under the
+    // datasheet white noise (physics §4).
+    let noise = window.noise();
+    let east = sol.north.cross(&sol.up);
+    let dirs = [sol.north, east, sol.up];
+    let along = |series, d: &Vector3<f64>, mean: &Vector3<f64>, white| {
+        noise.in_mean(series, d, mean, t, white)
+    };
+    let var = |n: Option<InMean>| n.map_or(0.0, |n| n.variance);
+    // Under sway the horizontal corrected rate holds the accelerometers' noise too, which can
+    // hide the gyros' own white noise from the fit: it holds at least the datasheet's.
+    let gyro_var = |i: usize| match &sway {
+        Some(s) if i < 2 => {
+            let white = c.gyro_arw.powi(2);
+            var(along(
+                Series::Corrected { up: sol.up },
+                &dirs[i],
+                &mean_omega,
+                white,
+            )) + s.drift_var
         }
+        _ => var(along(Series::Gyro, &dirs[i], &mean_omega, 0.0)),
+    };
+    let c_omega = (0..3).fold(Matrix3::zeros(), |m, i| {
+        m + dirs[i] * dirs[i].transpose() * gyro_var(i)
+    });
+    let c_f = match &sway {
+        None => (0..3).fold(Matrix3::zeros(), |m, i| {
+            m + dirs[i] * dirs[i].transpose() * var(along(Series::Accel, &dirs[i], &f, 0.0))
+        }),
+        Some(_) => Matrix3::identity() * var(along(Series::Accel, &sol.up, &f, 0.0)),
     };
     let segment = Segment {
         omega,
@@ -114,6 +133,13 @@ pub(crate) fn solve(window: &Window, positions: &Positions, c: &EstimatorConfig)
     e.faults = scalar_checks(&sol, &comb, c);
     e.lat_deg = Some(sol.latitude.to_degrees());
     e.sigma_deg = Some(var.sqrt().to_degrees());
+    // A sliding window caps the averaging: the data's part falls as 1/T only until it is full.
+    let reachable = if c.window_s > 0.0 {
+        floor + (var - floor) * (t / c.window_s).min(1.0)
+    } else {
+        floor
+    };
+    e.sigma_floor_deg = Some(reachable.sqrt().to_degrees());
     e.earth_rate_deg_h = Some(physics::rad_s_to_deg_h(sol.earth_rate));
     e.gravity_m_s2 = Some(sol.gravity);
     e.paper_lat_deg = physics::solve_paper(&w, &g).ok().map(f64::to_degrees);
@@ -159,10 +185,14 @@ pub(crate) fn solve(window: &Window, positions: &Positions, c: &EstimatorConfig)
             .into(),
     );
     e.accel_residual_m_s2 = Some((segment.f - implied_f).into());
-    e.advice_turn_deg = positions
-        .best_turn(&segment, &sol.up, c, |k| latitude(k).map(|(_, v)| v))
-        .filter(|&(_, after)| positions::worth_turning(var.sqrt(), after.sqrt()))
-        .map(|(deg, _)| deg);
+    // The best turn and what it would buy; whether to advise it is the estimator's (it keeps
+    // advice steady across block closes).
+    if let Some((deg, after)) =
+        positions.best_turn(&segment, &sol.up, c, |k| latitude(k).map(|(_, v)| v))
+    {
+        e.advice_turn_deg = Some(deg);
+        e.advice_sigma_deg = Some(after.sqrt().to_degrees());
+    }
     e.eta_s = eta(t, var - floor, floor, c);
     solved(e)
 }

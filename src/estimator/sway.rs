@@ -25,10 +25,12 @@
 //! from the block-to-block steps of `d`, which a vibration raises and the base's motion does not
 //! reach, so vibration neither triggers the correction nor hides a tilt.
 //!
-//! The gyro noise level for that test, and for σ, comes from each block's turn about its own
-//! measured vertical with the coning leak taken out: a horizontal sway does not reach it, to
-//! first order. (To second order a two-axis rocking does turn about the vertical, a slow yaw
-//! that the noise level picks up: σ under sway errs a little on the large side.)
+//! The gyro noise level for that test comes from each block's turn about its own measured
+//! vertical with the coning leak taken out: a horizontal sway does not reach it, to first order.
+//! σ of the corrected rate does not come from here: module `noise` takes it from the Allan
+//! variance of `d` itself, which holds what the correction leaves (the gyro noise, the
+//! accelerometers' noise, a vibration) at its own time scales. What it cannot see in one window,
+//! the accelerometers' bias drift over it, comes from here ([`SwayAnalysis::drift_var`]).
 
 use super::stats::{BlockStats, SwaySums};
 use nalgebra::{Matrix3, Vector3};
@@ -43,8 +45,6 @@ pub(super) const DETECT_RATIO: f64 = 10.0;
 pub(super) const TILT_Z2: f64 = 30.0;
 /// Blocks needed before sway is looked for.
 pub(super) const MIN_BLOCKS: usize = 10;
-/// Variance of the least-squares slope of a random walk over that of its endpoint difference.
-const RANDOM_WALK_SLOPE: f64 = 1.2;
 
 /// The outcome of the sway analysis of a window.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -56,10 +56,9 @@ pub(super) struct SwayAnalysis {
     pub tilt_z2: f64,
     /// Rate to add to the mean gyro vector to take the base's motion out, rad/s (horizontal).
     pub correction: Vector3<f64>,
-    /// Variance of the mean vertical rate: the white gyro noise, `N_g² / T`, rad²/s².
-    pub vertical_var: f64,
-    /// Variance of each horizontal component of the corrected rate, rad²/s².
-    pub horizontal_var: f64,
+    /// Variance of each horizontal component of the correction from the accelerometers' bias
+    /// drift over the window, rad²/s²: a slow change no Allan variance within it resolves.
+    pub drift_var: f64,
 }
 
 impl SwayAnalysis {
@@ -71,11 +70,11 @@ impl SwayAnalysis {
     }
 }
 
-/// The accelerometers' view of a window's tilt: its least-squares slope (rad/s, horizontal),
-/// and the variance of each horizontal component of the slope of `d` from the noise of `d`:
+/// The accelerometers' view of a window's tilt: its least-squares slope (rad/s, horizontal);
+/// the variance of each horizontal component of the slope of `d` from the noise of `d`:
 /// white, from the steps of `d` between consecutive blocks (which the base's motion does not
 /// reach, whatever its speed, and which a vibration raises as much as it raises the noise; never
-/// under the accelerometers' noise along up, `accel_up_var`), plus the drift a bias instability
+/// under the accelerometers' noise along up, `accel_up_var`); and the drift a bias instability
 /// of `accel_bias_instability` (m/s²) can make over the window.
 fn tilt_slope(
     s: &SwaySums,
@@ -85,7 +84,7 @@ fn tilt_slope(
     g: f64,
     accel_up_var: f64,
     accel_bias_instability: f64,
-) -> (Vector3<f64>, f64) {
+) -> (Vector3<f64>, f64, f64) {
     let total = s.elapsed;
     let mean_t = s.t / total;
     let slope = p * ((s.tu - s.u * mean_t) / (total * var_t));
@@ -98,16 +97,14 @@ fn tilt_slope(
     let white = (block_var / (blocks as f64 * var_t)).max(accel_up_var / (g * g * var_t));
     // A Gauss–Markov bias of that spread changes by at most about √2 of it over a window.
     let drift = 2.0 * (accel_bias_instability / g).powi(2) / (total * total);
-    (slope, white + drift)
+    (slope, white, drift)
 }
 
-/// Analyses a window: `batch_variance` gives the vertical noise level from batches (asked for
-/// only if the window sways: it costs a pass over the blocks), `omega` its mean gyro vector, `up` its mean up direction (unit), `g` the
+/// Analyses a window: `omega` its mean gyro vector, `up` its mean up direction (unit), `g` the
 /// mean specific force's norm and `accel_up_var` the variance of the mean specific force along
 /// up (the accelerometer white noise, `N_a² / T`, which no tilt reaches).
 pub(super) fn analyse(
     stats: &BlockStats,
-    batch_variance: impl FnOnce() -> Option<f64>,
     omega: &Vector3<f64>,
     up: &Vector3<f64>,
     g: f64,
@@ -133,7 +130,7 @@ pub(super) fn analyse(
     // horizontal axis.
     let expected = detect_var * total * total / 3.0;
     let ratio = wander.max(0.0) / expected;
-    let (tilt, tilt_var) = tilt_slope(
+    let (tilt, tilt_white, drift_var) = tilt_slope(
         s,
         stats.blocks,
         (omega, up, &p),
@@ -142,6 +139,7 @@ pub(super) fn analyse(
         accel_up_var,
         accel_bias_instability,
     );
+    let tilt_var = tilt_white + drift_var;
     let tilt_z2 = if tilt_var > 0.0 {
         tilt.norm_squared() / tilt_var
     } else {
@@ -151,23 +149,17 @@ pub(super) fn analyse(
         ratio,
         tilt_z2,
         correction: Vector3::zeros(),
-        vertical_var: detect_var,
-        horizontal_var: detect_var,
+        drift_var,
     };
     if !still.swaying() {
         return Some(still);
     }
-    let vertical_var = batch_variance().filter(|v| *v > 0.0).unwrap_or(detect_var);
 
     let sum_d = p * (s.c - omega * s.t) - s.u.cross(up);
     let sum_td = p * (s.tc - omega * s.tt) - s.tu.cross(up);
     let slope = p * ((sum_td - sum_d * mean_t) / (total * var_t));
-    let horizontal_var = RANDOM_WALK_SLOPE * vertical_var + tilt_var;
     Some(SwayAnalysis {
-        ratio,
-        tilt_z2,
         correction: slope,
-        vertical_var,
-        horizontal_var,
+        ..still
     })
 }

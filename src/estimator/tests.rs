@@ -300,9 +300,12 @@ fn status_from_no_data_to_converged_and_reset() {
 
 #[test]
 fn bias_floor_can_make_the_target_unreachable() {
-    // The tactical datasheet floor (0.05 °/h → 0.19°) is above a 0.1° target: never converged,
-    // and no ETA.
-    let cfg = EstimatorConfig::default();
+    // The tactical datasheet floor (0.05 °/h → 0.19°) is above a 0.1° target: no ETA, and not
+    // converged while the data's noise still counts (400 s: σ 0.23°, 1.2 × the floor).
+    let cfg = EstimatorConfig {
+        window_s: 0.0,
+        ..EstimatorConfig::default().calibrated()
+    };
     let e = run(
         ImuSpec::grade(Grade::Tactical),
         Scenario::still(45.0, 0.0, 0.0, 0.0),
@@ -314,6 +317,45 @@ fn bias_floor_can_make_the_target_unreachable() {
     assert_eq!(e.status, Status::Converging);
     assert_eq!(e.eta_s, None);
     assert!(e.sigma_deg.unwrap() >= 0.19);
+    assert!(e.sigma_deg.unwrap() > 1.05 * e.sigma_floor_deg.unwrap());
+}
+
+#[test]
+fn at_the_floor_it_converges_by_the_floor_and_says_so() {
+    // The default `[sensor]` (a KVH-class FOG with a 1 °/h turn-on bias): in one position
+    // nothing observes the bias, σ is its 3.8° within seconds, and waiting cannot lower it.
+    // "Stop waiting": converged, by the floor, with the advice to turn.
+    let e = run(
+        ImuSpec::grade(Grade::Navigation),
+        Scenario::still(45.0, 3.0, -2.0, 30.0),
+        100.0,
+        1,
+        EstimatorConfig::default(),
+        120.0,
+    );
+    assert_eq!(e.status, Status::Converged);
+    assert_eq!(e.converged_by, Some(ConvergedBy::Floor));
+    let (sigma, floor) = (e.sigma_deg.unwrap(), e.sigma_floor_deg.unwrap());
+    assert!(
+        sigma <= 1.05 * floor && floor > 3.0,
+        "σ {sigma} floor {floor}"
+    );
+    assert_eq!(e.advice_turn_deg, Some(180.0));
+    assert_eq!(e.eta_s, Some(0.0));
+    // A target over σ (0.31° here, the tactical floors without the turn-on bias) converges by
+    // the target, and says so.
+    let e = run(
+        ImuSpec::grade(Grade::Navigation),
+        Scenario::still(45.0, 3.0, -2.0, 30.0),
+        100.0,
+        1,
+        EstimatorConfig {
+            target_sigma: 0.5_f64.to_radians(),
+            ..EstimatorConfig::default().calibrated()
+        },
+        120.0,
+    );
+    assert_eq!(e.converged_by, Some(ConvergedBy::Target), "{e:?}");
 }
 
 #[test]

@@ -1,11 +1,11 @@
 //! The averaging window: completed blocks, either a sliding window of `window_s` seconds or
 //! everything since the last reset (`window_s` = 0), and their statistics. Memory is
 //! O(window / block), never O(samples): a sliding window keeps its blocks (to take the oldest
-//! out), an unbounded one only running sums.
+//! out), an unbounded one only running sums and the last points of its Allan sums.
 
+use super::noise::Allan;
 use super::stats::BlockStats;
 use super::sums::Accum;
-use super::vertical::{VerticalBatches, vertical_turn};
 use std::collections::VecDeque;
 
 /// The blocks behind the estimate.
@@ -13,17 +13,14 @@ use std::collections::VecDeque;
 pub(crate) struct Window {
     /// Seconds the window holds; 0 = everything since the last reset.
     length_s: f64,
-    /// Completed blocks of a sliding window (empty when unbounded), each with its
-    /// [`vertical_turn`], kept so that the sway analysis's batches cost a pass of additions,
-    /// not a vertical per block held at every block close.
-    blocks: VecDeque<(Accum, f64)>,
+    /// Completed blocks of a sliding window (empty when unbounded).
+    blocks: VecDeque<Accum>,
     /// Statistics of the window's blocks.
     stats: BlockStats,
     /// Block closes since `stats` was last recomputed from the blocks (sliding window).
     since_recompute: usize,
-    /// The vertical noise batches of an unbounded window (a sliding one makes them from its
-    /// blocks' vertical turns when it needs them: only under sway).
-    vertical: VerticalBatches,
+    /// The Allan sums of the window's phase series: the noise in its mean.
+    noise: Allan,
 }
 
 impl Window {
@@ -40,33 +37,34 @@ impl Window {
             blocks: VecDeque::with_capacity(capacity),
             stats: BlockStats::default(),
             since_recompute: 0,
-            vertical: VerticalBatches::default(),
+            noise: Allan::new(length_s > 0.0, capacity),
         }
     }
 
     /// Adds a completed block; a sliding window lets its oldest blocks go.
     pub(crate) fn push(&mut self, block: Accum) {
         self.stats.push(&block);
+        self.noise.push(&block);
         if self.length_s <= 0.0 {
-            self.vertical.push(block.weight, vertical_turn(&block));
             return;
         }
-        self.blocks.push_back((block, vertical_turn(&block)));
+        self.blocks.push_back(block);
         // Slide: the oldest blocks go while the rest still fill the window. Removal is the
         // inverse of adding, O(1); a recompute from the blocks once per window length keeps
         // rounding from building up, at O(1) per block on average.
-        while let Some((front, _)) = self.blocks.front() {
+        while let Some(front) = self.blocks.front() {
             if self.stats.weight - front.weight < self.length_s * (1.0 - 1e-9) {
                 break;
             }
             let front = *front;
             self.blocks.pop_front();
-            self.stats
-                .remove_front(&front, self.blocks.front().map(|(b, _)| b));
+            self.stats.remove_front(&front, self.blocks.front());
+            self.noise.remove_front();
         }
         self.since_recompute += 1;
         if self.since_recompute >= self.blocks.capacity() {
-            self.stats = BlockStats::of(self.blocks.iter().map(|(b, _)| b));
+            self.stats = BlockStats::of(&self.blocks);
+            self.noise.recompute();
             self.since_recompute = 0;
         }
     }
@@ -75,7 +73,7 @@ impl Window {
     pub(crate) fn clear(&mut self) {
         self.blocks.clear();
         self.stats = BlockStats::default();
-        self.vertical = VerticalBatches::default();
+        self.noise.clear();
         self.since_recompute = 0;
     }
 
@@ -84,15 +82,9 @@ impl Window {
         &self.stats
     }
 
-    /// The window's vertical turns in batches that double ([`VerticalBatches`]): kept as they
-    /// come for an unbounded window, made from the blocks (a pass of additions) for a sliding
-    /// one.
-    pub(crate) fn vertical_batches(&self) -> VerticalBatches {
-        if self.length_s > 0.0 {
-            VerticalBatches::of(self.blocks.iter().map(|(b, turn)| (b.weight, *turn)))
-        } else {
-            self.vertical
-        }
+    /// The Allan sums of the window's blocks: the noise in its mean.
+    pub(super) fn noise(&self) -> &Allan {
+        &self.noise
     }
 
     /// Blocks held in memory.

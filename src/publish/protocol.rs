@@ -2,7 +2,7 @@
 //! most [`MAX_LINE`] bytes, every server object with a `class`. Pure: the time of a report is an
 //! argument.
 
-use crate::estimator::{Estimate, Status};
+use crate::estimator::{ConvergedBy, Estimate, Status};
 use crate::frame::FrameCounts;
 use crate::physics::format_dms;
 use serde::Serialize;
@@ -86,6 +86,13 @@ pub struct Latitude {
     pub lat_dms: Option<String>,
     /// 1-σ uncertainty, degrees.
     pub sigma_deg: Option<f64>,
+    /// Why the status is `converged`: `"target"` (σ at the target) or `"floor"` (σ within
+    /// 5 % of what more averaging here can reach); null otherwise; an addition.
+    #[serde(default)]
+    pub converged_by: Option<ConvergedBy>,
+    /// The σ more averaging in the positions held can reach at best, degrees; an addition.
+    #[serde(default)]
+    pub sigma_floor_deg: Option<f64>,
     /// Seconds of still data behind the estimate.
     pub window_s: f64,
     /// Samples behind the estimate.
@@ -131,6 +138,10 @@ pub struct Latitude {
     /// an addition.
     #[serde(default)]
     pub advice: Option<String>,
+    /// The σ after the advised turn and one more position like this one, degrees; an
+    /// addition.
+    #[serde(default)]
+    pub advice_sigma_deg: Option<f64>,
     /// The mean gyro vector less the Earth rate the estimate implies, body axes, °/h: the bias
     /// this power-up shows, observable part only; an addition.
     #[serde(default)]
@@ -152,6 +163,8 @@ impl Latitude {
             lat_deg: e.lat_deg,
             lat_dms: e.lat_deg.and_then(format_dms),
             sigma_deg: e.sigma_deg,
+            converged_by: e.converged_by,
+            sigma_floor_deg: e.sigma_floor_deg,
             window_s: e.window_s,
             samples: e.samples,
             eta_s: e.eta_s,
@@ -175,6 +188,7 @@ impl Latitude {
             gyro_bias_deg_h: e.gyro_bias_deg_h,
             gyro_bias_sigma_deg_h: e.gyro_bias_sigma_deg_h,
             advice: e.advice_turn_deg.map(advice),
+            advice_sigma_deg: e.advice_sigma_deg,
             gyro_residual_deg_h: e.gyro_residual_deg_h,
             accel_residual_m_s2: e.accel_residual_m_s2,
         }

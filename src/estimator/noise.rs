@@ -1,0 +1,392 @@
+//! The noise that is really in a window's mean (physics §4): the overlapping Allan variance of
+//! the window's phase series at octave lags, fitted with a white and a bounded part and carried
+//! to the window's length.
+//!
+//! The spread of 1 s block means counts everything that moves a block as white rate noise, whose
+//! variance in a T-second mean falls as 1/T. A vehicle's vibration, its rocking and the coarse
+//! quanta of a laser gyro are *bounded* in angle: they move a mean over T by their angle at the
+//! window's two ends, so their variance falls as 1/T², and the block spread overstates it by
+//! about T / 1 s. The Allan variance tells the two apart by its slope: white rate noise `N²/τ`,
+//! a bounded angle `3 s²/τ²` (for a phase of variance `s²` independent between points). Both are
+//! fitted at lags up to a quarter of the window, each lag weighed by its degrees of freedom, and
+//! the variance of the T-second mean is then `N²/T + (2/3) 3 s²/T²` — exactly what white noise
+//! and a bounded angle give it. Bias instability, flat in the Allan variance and invisible in
+//! one mean, is not fitted: the datasheet floor holds it.
+//!
+//! Two phase series, one per kind of mean the estimator takes:
+//! - **at block ends**: the gyro integral, the velocity and the time since the window began. The
+//!   plain window mean is their difference over the window's span.
+//! - **at block mean times**: the gyro integral, the accelerometers' direction and the time, the
+//!   points the sway correction fits its slope through (module `sway`). A block-mean phase is the
+//!   integral averaged over the block, which takes `1/(2m)` of white noise's Allan variance at a
+//!   lag of `m` blocks: the fit's white column says so.
+//!
+//! Directions are chosen when the window is solved (its up, north and east are known only
+//! then), so each lag keeps the sums of its second differences' outer products, `Σ z zᵀ` of the
+//! 7-vector `z` (gyro, velocity or direction, time): the Allan variance along any direction is a
+//! quadratic form of them. Adding a block costs a few outer products per lag; a sliding window
+//! takes its oldest block's terms out again; an unbounded one keeps the last `2 × MAX_LAG + 1`
+//! points only, so its memory is bounded whatever its length.
+
+use super::sums::Accum;
+use super::vertical::unit;
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use std::collections::VecDeque;
+
+/// Octave lags kept: 1, 2, 4, … `MAX_LAG` blocks.
+pub(super) const LEVELS: usize = 11;
+/// The longest lag, blocks (17 minutes of 1 s blocks): past it the datasheet floors speak.
+pub(super) const MAX_LAG: usize = 1 << (LEVELS - 1);
+/// Lags used go up to this fraction of the window's blocks: past it an Allan variance has too
+/// few degrees of freedom to weigh.
+const MAX_LAG_FRACTION: f64 = 0.25;
+/// Of a bounded angle's Allan variance `3 s²/τ²`, a mean over `T` keeps `2 s²/T²`.
+const BOUNDED_IN_MEAN: f64 = 2.0 / 3.0;
+/// Of a bounded phase's Allan variance `3 s²/τ²`, a least-squares slope through `n` points
+/// over `T` keeps `12 s² / (n T²)`.
+const SLOPE_OF_BOUNDED: f64 = 4.0;
+/// Variance of the least-squares slope of a random walk over that of its endpoint difference:
+/// the sway correction's slope under white rate noise.
+pub(super) const RANDOM_WALK_SLOPE: f64 = 1.2;
+
+type Z = SVector<f64, 7>;
+type Outer = SMatrix<f64, 7, 7>;
+
+/// A block's place on the two phase series (module doc).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Point {
+    /// At the block's end: gyro integral (rad), velocity (m/s), seconds.
+    end: Z,
+    /// At the block's mean time: gyro integral (rad), accelerometers' unit direction, seconds.
+    mid: Z,
+}
+
+/// The sums of one lag: `Σ z zᵀ` of the second differences on each series, and their number.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Lag {
+    end: Outer,
+    mid: Outer,
+    n: f64,
+}
+
+impl Lag {
+    fn add(&mut self, a: &Point, b: &Point, c: &Point, sign: f64) {
+        let end = c.end - b.end * 2.0 + a.end;
+        let mid = c.mid - b.mid * 2.0 + a.mid;
+        self.end += (end * end.transpose()) * sign;
+        self.mid += (mid * mid.transpose()) * sign;
+        self.n += sign;
+    }
+}
+
+/// Which mean a variance is for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) enum Series {
+    /// The plain window mean of the gyros along a direction (block ends).
+    Gyro,
+    /// The plain window mean of the accelerometers along a direction (block ends).
+    Accel,
+    /// The sway-corrected horizontal rate along a horizontal direction: the slope of the gyro
+    /// tilt less the accelerometer tilt through the block mean times (module `sway`), with
+    /// `up` the window's mean up.
+    Corrected { up: Vector3<f64> },
+}
+
+/// The Allan sums of a window's blocks (module doc).
+#[derive(Clone, Debug)]
+pub(super) struct Allan {
+    /// The points behind the sums: all the window's (sliding) or the last `2 MAX_LAG + 1`.
+    points: VecDeque<Point>,
+    /// Whether the window slides (its oldest points are taken out of the sums).
+    sliding: bool,
+    /// Gyro integral, velocity and seconds at the end of the last block.
+    total: Z,
+    /// Boxed: 9 KiB, allocated once, which would otherwise make every estimate's owner large.
+    lags: Box<[Lag; LEVELS]>,
+    /// Blocks pushed and not taken out.
+    blocks: usize,
+}
+
+impl Allan {
+    /// Empty sums for a sliding window (`sliding`) of `capacity` blocks at most, or for an
+    /// unbounded one.
+    pub(super) fn new(sliding: bool, capacity: usize) -> Allan {
+        let keep = if sliding { capacity } else { 2 * MAX_LAG + 1 };
+        Allan {
+            points: VecDeque::with_capacity(keep + 1),
+            sliding,
+            total: Z::zeros(),
+            lags: Box::new([Lag::default(); LEVELS]),
+            blocks: 0,
+        }
+    }
+
+    /// Forgets every block.
+    pub(super) fn clear(&mut self) {
+        self.points.clear();
+        self.total = Z::zeros();
+        *self.lags = [Lag::default(); LEVELS];
+        self.blocks = 0;
+    }
+
+    /// Adds the next block.
+    pub(super) fn push(&mut self, block: &Accum) {
+        if block.weight <= 0.0 {
+            return;
+        }
+        let before = self.total;
+        let turn = block.mean_turn();
+        let u = unit(&block.accel);
+        let at = |g: Vector3<f64>, x: Vector3<f64>, t: f64| {
+            Z::from_column_slice(&[g.x, g.y, g.z, x.x, x.y, x.z, t])
+        };
+        let end = before + at(block.gyro, block.accel, block.weight);
+        let mid = at(
+            before.fixed_rows::<3>(0) + turn,
+            u,
+            before[6] + block.weight / 2.0,
+        );
+        self.total = end;
+        self.points.push_back(Point { end, mid });
+        self.blocks += 1;
+        let last = self.points.len() - 1;
+        for (level, lag) in self.lags.iter_mut().enumerate() {
+            let m = 1 << level;
+            if last < 2 * m {
+                break;
+            }
+            let p = &self.points;
+            lag.add(&p[last - 2 * m], &p[last - m], &p[last], 1.0);
+        }
+        if !self.sliding && self.points.len() > 2 * MAX_LAG + 1 {
+            self.points.pop_front();
+        }
+    }
+
+    /// Takes the oldest block out (a sliding window's front).
+    pub(super) fn remove_front(&mut self) {
+        if !self.sliding || self.points.is_empty() {
+            return;
+        }
+        for (level, lag) in self.lags.iter_mut().enumerate() {
+            let m = 1 << level;
+            if self.points.len() <= 2 * m {
+                break;
+            }
+            let p = &self.points;
+            lag.add(&p[0], &p[m], &p[2 * m], -1.0);
+        }
+        self.points.pop_front();
+        self.blocks -= 1;
+    }
+
+    /// The same sums recomputed from the points held (a sliding window's, against rounding).
+    pub(super) fn recompute(&mut self) {
+        if !self.sliding {
+            return;
+        }
+        *self.lags = [Lag::default(); LEVELS];
+        let p = &self.points;
+        for (level, lag) in self.lags.iter_mut().enumerate() {
+            let m = 1 << level;
+            for i in 2 * m..p.len() {
+                lag.add(&p[i - 2 * m], &p[i - m], &p[i], 1.0);
+            }
+        }
+    }
+
+    /// The noise in the window's mean along `dir` (unit, body axes), with `mean` the window's
+    /// mean rate (gyro and corrected series) or specific force (accelerometers), `seconds` its
+    /// length, and `white_at_least` a white noise density the series is known to hold at least
+    /// (the datasheet's, where other noise can hide it from the fit). `None`
+    /// without a second difference to go on.
+    pub(super) fn in_mean(
+        &self,
+        series: Series,
+        dir: &Vector3<f64>,
+        mean: &Vector3<f64>,
+        seconds: f64,
+        white_at_least: f64,
+    ) -> Option<InMean> {
+        if self.blocks < 3 || seconds <= 0.0 {
+            return None;
+        }
+        let block_s = seconds / self.blocks as f64;
+        // The direction as a linear form of z: its phase along `dir`, less the mean's drift.
+        let d = *dir;
+        let zero = Vector3::zeros();
+        let (q, mid) = match series {
+            Series::Gyro => (form(&d, &zero, -d.dot(mean)), false),
+            Series::Accel => (form(&zero, &d, -d.dot(mean)), false),
+            Series::Corrected { up } => (form(&d, &-up.cross(&d), -d.dot(mean)), true),
+        };
+        let most = ((self.blocks as f64 * MAX_LAG_FRACTION) as usize).max(1);
+        let mut obs = [Obs::default(); LEVELS];
+        let mut k = 0;
+        for (level, lag) in self.lags.iter().enumerate() {
+            let m = 1usize << level;
+            if m > most || lag.n < 0.5 {
+                break;
+            }
+            let tau = m as f64 * block_s;
+            let sums = if mid { &lag.mid } else { &lag.end };
+            let avar = (q.dot(&(sums * q)) / (2.0 * tau * tau * lag.n)).max(0.0);
+            // A block-mean phase keeps 1 − 1/(2m) of white noise's Allan variance.
+            let white = if mid { 1.0 - 0.5 / m as f64 } else { 1.0 } / tau;
+            // Degrees of freedom of an overlapping Allan variance, white noise (about 3N/2m).
+            let dof = lag.n.min(1.5 * lag.n / m as f64).max(1.0);
+            obs[k] = Obs {
+                columns: [white, 1.0 / (tau * tau), 1.0],
+                avar,
+                dof,
+            };
+            k += 1;
+        }
+        let [a, b, _] = fit(&obs[..k])?;
+        let a = a.max(white_at_least);
+        // What the longest lags hold beyond the white and the short bounded noise (a slow
+        // wander of the base: the heading of a parked vehicle), counted beyond twice the Allan
+        // variance's own scatter, as a bounded angle of that lag: `s² = excess τ² / 3`, which a
+        // mean over T keeps as `2 s² / T²`. The fit's flat part keeps that wander out of the
+        // white part; a sensor's own flicker is the datasheet floor's.
+        // In the corrected rate's slope, such an angle counts as a phase noise of correlation
+        // τ would (`n = T / τ` independent points), at most as at the ends.
+        let kept = |tau: f64| {
+            if mid {
+                (SLOPE_OF_BOUNDED * tau / seconds).min(BOUNDED_IN_MEAN)
+            } else {
+                BOUNDED_IN_MEAN
+            }
+        };
+        let wander = obs[..k]
+            .iter()
+            .map(|o| {
+                let model = a * o.columns[0] + b * o.columns[1];
+                let excess = o.avar - model * (1.0 + 2.0 * (2.0 / o.dof).sqrt());
+                let tau2 = 1.0 / o.columns[1];
+                excess.max(0.0) * tau2 * kept(tau2.sqrt())
+            })
+            .fold(0.0, f64::max);
+        // The plain mean is an endpoint difference: a bounded angle counts at both ends. The
+        // corrected rate is a least-squares slope through every block: a phase noise
+        // independent between blocks counts as `s² / Σ(t − t̄)² = 12 s² / (n T²)`.
+        let t2 = seconds * seconds;
+        let variance = wander / t2
+            + if mid {
+                RANDOM_WALK_SLOPE * a / seconds + SLOPE_OF_BOUNDED * b / (self.blocks as f64 * t2)
+            } else {
+                a / seconds + BOUNDED_IN_MEAN * b / t2
+            };
+        Some(InMean { variance, white: a })
+    }
+}
+
+/// The noise in a window's mean along one direction.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct InMean {
+    /// Variance of the mean: rad²/s² or m²/s⁴.
+    pub variance: f64,
+    /// The white noise density in it, `N²` (rad²/s or m²/s³).
+    pub white: f64,
+}
+
+/// The linear form on z = (gyro, velocity or direction, time) with those three parts.
+fn form(g: &Vector3<f64>, x: &Vector3<f64>, t: f64) -> Z {
+    Z::from_column_slice(&[g.x, g.y, g.z, x.x, x.y, x.z, t])
+}
+
+/// The parts of an Allan variance: `white / τ + bounded / τ² + flat`, each ≥ 0.
+type Parts = [f64; 3];
+
+/// Weighted least squares, non-negative, of each lag's Allan variance by the three
+/// [`Parts`] (`columns`: each part's value at that lag per unit, `avar`, `dof`), each lag weighed
+/// by its degrees of freedom over the model's value squared (an Allan variance's own relative
+/// spread is √(2/dof)), iterated from the observed values. The best of the subsets of parts
+/// whose unconstrained fit is non-negative (an active set small enough to try whole).
+fn fit(obs: &[Obs]) -> Option<Parts> {
+    let top = obs.iter().map(|o| o.avar).fold(0.0, f64::max);
+    if obs.is_empty() || top <= 0.0 || !top.is_finite() {
+        return obs.first().map(|_| [0.0; 3]);
+    }
+    let floor = top * 1e-9;
+    let mut model = [0.0; LEVELS];
+    for (m, o) in model.iter_mut().zip(obs) {
+        *m = o.avar.max(floor);
+    }
+    let mut best = [0.0; 3];
+    for _ in 0..4 {
+        let weights: [f64; LEVELS] =
+            std::array::from_fn(|i| obs.get(i).map_or(0.0, |o| o.dof / (model[i] * model[i])));
+        let miss = |p: &Parts| -> f64 {
+            obs.iter()
+                .zip(&weights)
+                .map(|(o, w)| w * (o.avar - dot(&o.columns, p)).powi(2))
+                .sum()
+        };
+        let mut best_miss = f64::INFINITY;
+        // Subsets of the parts, as bit masks; a part needs as many lags as parts fitted.
+        for mask in 1u8..8 {
+            let parts = mask.count_ones() as usize;
+            if parts > obs.len() {
+                continue;
+            }
+            let Some(p) = solve_subset(obs, &weights, mask) else {
+                continue;
+            };
+            if p.iter().any(|x| *x < 0.0) {
+                continue;
+            }
+            let m = miss(&p);
+            if m < best_miss {
+                (best, best_miss) = (p, m);
+            }
+        }
+        for (m, o) in model.iter_mut().zip(obs) {
+            *m = dot(&o.columns, &best).max(floor);
+        }
+    }
+    Some(best)
+}
+
+/// One lag of a fit: each part's column, the Allan variance, its degrees of freedom.
+#[derive(Clone, Copy, Debug, Default)]
+struct Obs {
+    columns: Parts,
+    avar: f64,
+    dof: f64,
+}
+
+fn dot(a: &Parts, b: &Parts) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// The weighted least-squares parts of the subset `mask` (the others 0).
+fn solve_subset(obs: &[Obs], weights: &[f64], mask: u8) -> Option<Parts> {
+    let on = |i: usize| mask & (1 << i) != 0;
+    let (mut h, mut g) = (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros());
+    for (o, w) in obs.iter().zip(weights) {
+        for i in (0..3).filter(|&i| on(i)) {
+            g[i] += w * o.columns[i] * o.avar;
+            for j in (0..3).filter(|&j| on(j)) {
+                h[(i, j)] += w * o.columns[i] * o.columns[j];
+            }
+        }
+    }
+    // Scaled to a unit diagonal (the columns differ by many orders of magnitude); the parts
+    // left out are an identity block with nothing to fit.
+    let mut scale = Vector3::repeat(1.0);
+    for i in (0..3).filter(|&i| on(i)) {
+        if h[(i, i)].is_nan() || h[(i, i)] <= 0.0 {
+            return None;
+        }
+        scale[i] = h[(i, i)].sqrt();
+    }
+    let mut hs = Matrix3::identity();
+    for i in (0..3).filter(|&i| on(i)) {
+        for j in (0..3).filter(|&j| on(j)) {
+            hs[(i, j)] = h[(i, j)] / (scale[i] * scale[j]);
+        }
+    }
+    let x = hs.cholesky()?.solve(&g.component_div(&scale));
+    Some(std::array::from_fn(|i| if on(i) { x[i] / scale[i] } else { 0.0 }))
+}
