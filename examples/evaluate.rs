@@ -5,12 +5,13 @@
 //!
 //!     cargo run --release --example evaluate            # the full evaluation (a few minutes)
 //!     cargo run --release --example evaluate -- --quick # a tenth of the runs, to try changes
+//!     cargo run --release --example evaluate -- --only g  # one section (a, b, d, e, sway, f, g, h)
 //!
 //! The same seeds give the same table, bit for bit: every run is seeded by its index, and
 //! results are gathered in index order whatever the threads did.
 
 use bytes::BytesMut;
-use gyrolat::estimator::{Estimate, Estimator, EstimatorConfig, Status};
+use gyrolat::estimator::{ConvergedBy, Estimate, Estimator, EstimatorConfig, Status};
 use gyrolat::frame::kvh::{self, KvhFormat, KvhSettings};
 use gyrolat::frame::{SerialCodec, SerialProtocol};
 use gyrolat::physics::{self, EARTH_RATE_RAD_S};
@@ -51,18 +52,31 @@ fn session(
     seed: u64,
     est: EstimatorConfig,
     duration_s: f64,
+    observe: impl FnMut(f64, &Estimate),
+) {
+    session_at(RATE_HZ, spec, scenario, seed, est, duration_s, observe);
+}
+
+/// [`session`] at `rate_hz`.
+fn session_at(
+    rate_hz: f64,
+    spec: ImuSpec,
+    scenario: Scenario,
+    seed: u64,
+    est: EstimatorConfig,
+    duration_s: f64,
     mut observe: impl FnMut(f64, &Estimate),
 ) {
     let settings = KvhSettings {
-        rate_hz: RATE_HZ,
+        rate_hz,
         ..KvhSettings::default()
     };
-    let mut sim = Simulator::new(spec, scenario, RATE_HZ, seed);
+    let mut sim = Simulator::new(spec, scenario, rate_hz, seed);
     let mut codec = SerialCodec::new(&SerialProtocol::Kvh1750(settings.clone()));
     let mut estimator = Estimator::new(est);
     let mut bytes = Vec::new();
     let mut buf = BytesMut::new();
-    let per_second = RATE_HZ as usize;
+    let per_second = rate_hz as usize;
     let mut k = 0u64;
     for second in 1..=(duration_s as usize) {
         bytes.clear();
@@ -191,12 +205,34 @@ fn main() {
             ""
         }
     );
-    convergence_vs_time(&mut r, scale(2000));
-    forms_vs_latitude(&mut r, scale(1000));
-    heading_steps(&mut r, scale(40));
-    time_to_converge(&mut r, scale(200));
-    sway_and_turn(&mut r, scale(2000));
-    positions(&mut r, scale(200));
+    // `--only LETTER` runs one section (a–h), to try a change; the files it writes are then
+    // partial.
+    let only = std::env::args().skip_while(|a| a != "--only").nth(1);
+    let run = |section: &str| only.as_deref().is_none_or(|o| o == section);
+    if run("a") {
+        convergence_vs_time(&mut r, scale(2000));
+    }
+    if run("b") {
+        forms_vs_latitude(&mut r, scale(1000));
+    }
+    if run("d") {
+        heading_steps(&mut r, scale(40));
+    }
+    if run("e") {
+        time_to_converge(&mut r, scale(200));
+    }
+    if run("sway") {
+        sway_and_turn(&mut r, scale(2000));
+    }
+    if run("f") {
+        positions(&mut r, scale(200));
+    }
+    if run("g") {
+        vehicle(&mut r, scale(200));
+    }
+    if run("h") {
+        shipped_defaults(&mut r, scale(200));
+    }
 
     let _ = writeln!(r.md, "## Acceptance\n\n| check | value | |\n|---|---|---|");
     for c in &r.checks {
@@ -208,10 +244,12 @@ fn main() {
             if c.pass { "pass" } else { "**FAIL**" }
         );
     }
-    std::fs::write(Path::new(OUT).join("results.md"), &r.md).expect("writing results.md");
+    if only.is_none() {
+        std::fs::write(Path::new(OUT).join("results.md"), &r.md).expect("writing results.md");
+    }
     println!("{}", r.md);
     eprintln!("evaluation took {:.0} s", started.elapsed().as_secs_f64());
-    if r.checks.iter().any(|c| !c.pass) && !quick {
+    if r.checks.iter().any(|c| !c.pass) && !quick && only.is_none() {
         std::process::exit(1);
     }
 }
@@ -1279,4 +1317,310 @@ fn positions(r: &mut Report, runs: usize) {
             .unwrap();
     }
     finish(&mut chart, &root);
+}
+
+/// A seeded latitude, 5–75° in either hemisphere (north for even seeds).
+fn site_latitude(seed: u64) -> f64 {
+    let u = (seed.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64;
+    (5.0 + 70.0 * u) * if seed.is_multiple_of(2) { 1.0 } else { -1.0 }
+}
+
+/// The base a [`vehicle`] run stands on.
+#[derive(Clone, Copy, PartialEq)]
+enum Base {
+    Still,
+    Wind,
+    Vehicle,
+}
+
+/// Averaging times at which [`vehicle`] reads the estimate, seconds.
+const VEHICLE_TIMES: [f64; 5] = [60.0, 120.0, 300.0, 600.0, 900.0];
+
+/// The IMU model's sample rate for [`vehicle`]: the record's (its engine orders are 25–75 Hz).
+const VEHICLE_RATE_HZ: f64 = 100.0;
+
+/// What a [`vehicle`] run gives: (error, σ) at each of [`VEHICLE_TIMES`], and the first
+/// `converged` report's time, error, σ and reason.
+struct VehicleRun {
+    at: Vec<(f64, f64)>,
+    first_converged: Option<(f64, f64, f64, ConvergedBy)>,
+}
+
+/// One run on `base`: navigation grade is the record's laser gyro (`ImuSpec::real_record`: its
+/// quanta and a 0.03 °/h bias per axis) with a laser gyro's `[sensor]` that says so (turn-on
+/// 0.03 °/h); tactical is the grade's IMU and datasheet floors. Either hemisphere, latitudes
+/// 5–75°, roll and pitch within ±10°, any heading; the daemon's default target and
+/// `min_duration_s`.
+fn vehicle_run(base: Base, grade: Grade, seed: u64) -> VehicleRun {
+    let (ro, pi, he) = attitude(seed);
+    let lat = site_latitude(seed);
+    let mut sc = Scenario::still(lat, ro / 3.0, pi / 3.0, he);
+    match base {
+        Base::Still => {}
+        Base::Wind => sc.sway = Some(Sway::WIND),
+        Base::Vehicle => sc.vehicle = Some(Vehicle::REAL_RECORD),
+    }
+    let (spec, cfg) = if grade == Grade::Navigation {
+        (
+            ImuSpec::real_record(seed),
+            EstimatorConfig {
+                gyro_turn_on_bias: physics::deg_h_to_rad_s(
+                    gyrolat::sim::REAL_RECORD_GYRO_BIAS_DEG_H,
+                ),
+                ..config(grade, true)
+            },
+        )
+    } else {
+        (ImuSpec::grade(grade), config(grade, true))
+    };
+    let mut at = Vec::new();
+    let mut first_converged = None;
+    let last = VEHICLE_TIMES[VEHICLE_TIMES.len() - 1];
+    session_at(VEHICLE_RATE_HZ, spec, sc, seed, cfg, last, |t, e| {
+        let (Some(l), Some(s)) = (e.lat_deg, e.sigma_deg) else {
+            return;
+        };
+        if VEHICLE_TIMES.contains(&t) {
+            at.push((l - lat, s));
+        }
+        if let (None, Some(by)) = (first_converged, e.converged_by) {
+            first_converged = Some((t, l - lat, s, by));
+        }
+    });
+    VehicleRun {
+        at,
+        first_converged,
+    }
+}
+
+/// Section (g): σ on a disturbed base, and when `converged` comes.
+fn vehicle(r: &mut Report, runs: usize) {
+    let _ = writeln!(
+        r.md,
+        "## (g) A parked vehicle: σ against the error, and the first `converged`\n\n\
+         The IMU model of the real record (`Vehicle::REAL_RECORD`: engine vibration, rocking, tilt \
+         steps and settling, a slow heading wander) at {VEHICLE_RATE_HZ} Hz through KVH bytes, {runs} \
+         runs per grade, latitudes 5–75° in both hemispheres, roll and pitch within ±10°, any \
+         heading, a window since the reset. Navigation is the record's laser gyro (0.03 °/h bias \
+         per axis, coarse quanta) with a `[sensor]` that says so; tactical has the grade's \
+         floors. First `converged`: the default target (0.1°) and `min_duration_s` (30 s).\n\n\
+         | grade | T s | RMS ° | mean σ ° | σ / RMS | 2σ coverage |\n|---|---|---|---|---|---|"
+    );
+    let mut ratio_lines: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    for grade in [Grade::Navigation, Grade::Tactical] {
+        let res: Vec<VehicleRun> = par_map(runs, |i| {
+            vehicle_run(Base::Vehicle, grade, 70_000 + i as u64)
+        });
+        let mut ratios = Vec::new();
+        for (k, &t) in VEHICLE_TIMES.iter().enumerate() {
+            let pairs: Vec<(f64, f64)> = res.iter().filter_map(|v| v.at.get(k).copied()).collect();
+            let rms_err = rms(&pairs.iter().map(|p| p.0).collect::<Vec<_>>());
+            let sigma = mean(&pairs.iter().map(|p| p.1).collect::<Vec<_>>());
+            let cover =
+                pairs.iter().filter(|p| p.0.abs() <= 2.0 * p.1).count() as f64 / pairs.len() as f64;
+            ratios.push((t, sigma / rms_err));
+            if t != 300.0 && t != 600.0 {
+                continue;
+            }
+            let _ = writeln!(
+                r.md,
+                "| {} | {t} | {rms_err:.4} | {sigma:.4} | {:.2} | {:.1} % |",
+                grade.as_str(),
+                sigma / rms_err,
+                100.0 * cover
+            );
+            r.check(
+                format!(
+                    "vehicle, {}, T = {t} s: 2σ coverage 93–97 % ({runs} runs)",
+                    grade.as_str()
+                ),
+                format!("{:.1} %", 100.0 * cover),
+                (0.93..=0.97).contains(&cover),
+            );
+            r.check(
+                format!(
+                    "vehicle, {}, T = {t} s: mean σ / RMS 0.85–1.3",
+                    grade.as_str()
+                ),
+                format!("{:.2}", sigma / rms_err),
+                (0.85..=1.3).contains(&(sigma / rms_err)),
+            );
+        }
+        let firsts: Vec<_> = res.iter().filter_map(|v| v.first_converged).collect();
+        let mut times: Vec<f64> = firsts.iter().map(|f| f.0).collect();
+        times.sort_by(f64::total_cmp);
+        let by_floor = firsts.iter().filter(|f| f.3 == ConvergedBy::Floor).count();
+        let within = firsts.iter().filter(|f| f.1.abs() <= 2.0 * f.2).count();
+        let _ = writeln!(
+            r.md,
+            "\n{}: first `converged` in {} of {runs} runs within {} s, median {} s ({} by the floor); \
+             RMS error then {:.3}°, within 2σ in {} of them.\n",
+            grade.as_str(),
+            firsts.len(),
+            VEHICLE_TIMES[VEHICLE_TIMES.len() - 1],
+            times
+                .get(times.len() / 2)
+                .map_or("—".into(), |t| format!("{t:.0}")),
+            by_floor,
+            rms(&firsts.iter().map(|f| f.1).collect::<Vec<_>>()),
+            within
+        );
+        if grade == Grade::Navigation {
+            let _ = writeln!(
+                r.md,
+                "| grade | T s | RMS ° | mean σ ° | σ / RMS | 2σ coverage |\n|---|---|---|---|---|---|"
+            );
+            ratio_lines.push(("vehicle, navigation".into(), ratios));
+        } else {
+            ratio_lines.push(("vehicle, tactical".into(), ratios));
+        }
+    }
+    for (base, name) in [
+        (Base::Still, "still, navigation"),
+        (Base::Wind, "wind, navigation"),
+    ] {
+        let res: Vec<VehicleRun> = par_map(runs, |i| {
+            vehicle_run(base, Grade::Navigation, 80_000 + i as u64)
+        });
+        let ratios = VEHICLE_TIMES
+            .iter()
+            .enumerate()
+            .map(|(k, &t)| {
+                let pairs: Vec<(f64, f64)> =
+                    res.iter().filter_map(|v| v.at.get(k).copied()).collect();
+                let rms_err = rms(&pairs.iter().map(|p| p.0).collect::<Vec<_>>());
+                (
+                    t,
+                    mean(&pairs.iter().map(|p| p.1).collect::<Vec<_>>()) / rms_err,
+                )
+            })
+            .collect();
+        ratio_lines.push((name.into(), ratios));
+    }
+    let one = [
+        (VEHICLE_TIMES[0], 1.0),
+        (VEHICLE_TIMES[VEHICLE_TIMES.len() - 1], 1.0),
+    ];
+    let mut lines: Vec<Line> = ratio_lines
+        .iter()
+        .map(|(n, p)| (n.as_str(), p.as_slice(), false))
+        .collect();
+    lines.push(("", &one, true));
+    plot_lines(
+        "sigma_ratio.png",
+        "mean σ / RMS error against averaging time",
+        ("averaging time, s", "mean σ / RMS error"),
+        (0.0..VEHICLE_TIMES[VEHICLE_TIMES.len() - 1] * 1.02, 0.0..2.5),
+        &lines,
+    );
+    let _ = writeln!(
+        r.md,
+        "σ / RMS against T (the record's IMU on a still, windy and disturbed base, and the tactical \
+         IMU on the vehicle; U-turn: section (f)):\n\n| base | {} |\n|---|{}\n{}\n![σ / RMS against T](sigma_ratio.png)\n",
+        VEHICLE_TIMES.map(|t| format!("{t} s")).join(" | "),
+        "---|".repeat(VEHICLE_TIMES.len()),
+        ratio_lines
+            .iter()
+            .map(|(n, p)| format!(
+                "| {n} | {} |",
+                p.iter()
+                    .map(|x| format!("{:.2}", x.1))
+                    .collect::<Vec<_>>()
+                    .join(" | ")
+            ))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+}
+
+/// The shipped `config/gyrolatd.toml` with its `[source]` a simulator: navigation grade at
+/// `lat`, this attitude and seed, turn-on biases of `turn_on_deg_h` per gyro (and 1 mg per
+/// accelerometer when it is not 0), 100 Hz.
+fn shipped_config(
+    lat: f64,
+    (roll, pitch, heading): (f64, f64, f64),
+    seed: u64,
+    turn_on_deg_h: f64,
+) -> gyrolat::config::Config {
+    let shipped =
+        std::fs::read_to_string("config/gyrolatd.toml").expect("reading config/gyrolatd.toml");
+    let (head, rest) = shipped
+        .split_once("[source]\n")
+        .expect("a [source] section");
+    let rest = &rest[rest.find("\n[").expect("a section after [source]") + 1..];
+    let accel = if turn_on_deg_h > 0.0 {
+        1e-3 * physics::STANDARD_GRAVITY
+    } else {
+        0.0
+    };
+    let text = format!(
+        "{head}[source]\nkind = \"simulator\"\ngrade = \"navigation\"\nlatitude_deg = {lat}\n\
+         roll_deg = {roll}\npitch_deg = {pitch}\nheading_deg = {heading}\nrate_hz = 100.0\n\
+         speed = 0.0\nseed = {seed}\ngyro_turn_on_bias_deg_h = {turn_on_deg_h}\n\
+         accel_turn_on_bias_m_s2 = {accel}\n{rest}"
+    );
+    gyrolat::config::Config::parse(&text, Path::new("config/gyrolatd.toml"))
+        .expect("the shipped config with a simulator")
+}
+
+/// Section (h): the shipped defaults with only `[source]` set (the simulator at navigation
+/// grade): when the first `converged` comes on a still base, and whether σ then covers the
+/// error.
+fn shipped_defaults(r: &mut Report, runs: usize) {
+    let _ = writeln!(
+        r.md,
+        "## (h) The shipped defaults\n\n`config/gyrolatd.toml` as shipped, with only `[source]` \
+         changed to the simulator (navigation grade, 100 Hz, a still base at latitudes 5–75° in \
+         both hemispheres, roll and pitch within ±10°, any heading), the daemon's own config \
+         layer, calibration and estimator; {runs} seeds per line, up to 15 minutes each. \
+         Defaults: a KVH-class `[sensor]` with a 1 °/h turn-on bias, target 0.1°, a 300 s \
+         sliding window.\n\n| simulated turn-on bias | converged within 15 min | median time s | by the floor | error within 2σ then | RMS error then ° | mean σ then ° |\n|---|---|---|---|---|---|---|"
+    );
+    for turn_on in [0.0, 1.0] {
+        let res: Vec<Option<(f64, f64, f64, ConvergedBy)>> = par_map(runs, |i| {
+            let seed = 90_000 + i as u64;
+            let (ro, pi, he) = attitude(seed);
+            let lat = site_latitude(seed);
+            let config = shipped_config(lat, (ro / 3.0, pi / 3.0, he), seed, turn_on);
+            let gyrolat::config::SourceConfig::Simulator(sim) = &config.source else {
+                unreachable!("a simulator source")
+            };
+            let [roll, pitch, heading] = sim.attitude_deg;
+            let scenario = Scenario::still(sim.latitude_deg, roll, pitch, heading);
+            let samples = Simulator::new(sim.imu(), scenario, sim.rate_hz, sim.seed);
+            let mut est = Estimator::new(config.estimator).with_calibration(config.calibration);
+            let per_second = sim.rate_hz as usize;
+            let mut samples = samples.take(900 * per_second);
+            for second in 1..=900 {
+                est.extend(samples.by_ref().take(per_second));
+                let e = est.estimate();
+                if let (Some(by), Some(l), Some(s)) = (e.converged_by, e.lat_deg, e.sigma_deg) {
+                    return Some((second as f64, l - lat, s, by));
+                }
+            }
+            None
+        });
+        let firsts: Vec<_> = res.iter().flatten().collect();
+        let mut times: Vec<f64> = firsts.iter().map(|f| f.0).collect();
+        times.sort_by(f64::total_cmp);
+        let within = firsts.iter().filter(|f| f.1.abs() <= 2.0 * f.2).count() as f64 / runs as f64;
+        let _ = writeln!(
+            r.md,
+            "| {turn_on} °/h | {} / {runs} | {} | {} | {:.1} % | {:.3} | {:.3} |",
+            firsts.len(),
+            times
+                .get(times.len() / 2)
+                .map_or("—".into(), |t| format!("{t:.0}")),
+            firsts.iter().filter(|f| f.3 == ConvergedBy::Floor).count(),
+            100.0 * within,
+            rms(&firsts.iter().map(|f| f.1).collect::<Vec<_>>()),
+            mean(&firsts.iter().map(|f| f.2).collect::<Vec<_>>()),
+        );
+        r.check(
+            format!("shipped defaults, simulated turn-on {turn_on} °/h: converged within 15 min, error within 2σ in ≥ 93 % ({runs} seeds)"),
+            format!("{} converged, {:.1} % within 2σ", firsts.len(), 100.0 * within),
+            firsts.len() == runs && within >= 0.93,
+        );
+    }
+    let _ = writeln!(r.md);
 }

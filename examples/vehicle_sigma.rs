@@ -66,6 +66,16 @@ fn setup(kind: &str, seed: u64, site: Scenario) -> (ImuSpec, EstimatorConfig, Sc
                 ..site.clone()
             },
         ),
+        "still-tactical" => (
+            ImuSpec::grade(Grade::Tactical),
+            config(Grade::Tactical, 0.0),
+            site.clone(),
+        ),
+        "yaw-tactical" => (
+            ImuSpec::grade(Grade::Tactical),
+            config(Grade::Tactical, 0.0),
+            vehicle(yaw_only),
+        ),
         "still" => (
             ImuSpec::grade(Grade::Navigation),
             config(Grade::Navigation, 0.0),
@@ -80,10 +90,14 @@ fn main() {
     let kind = args.get(1).map_or("vehicle", String::as_str);
     let seeds: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(40);
     let verbose = std::env::var_os("V").is_some();
-    for seconds in [300.0, 600.0] {
+    let times: Vec<f64> = std::env::var("T").map_or(vec![300.0, 600.0], |t| {
+        t.split(',').filter_map(|x| x.parse().ok()).collect()
+    });
+    for seconds in times {
         let (mut sq, mut sigma_sum, mut covered, mut sway) = (0.0, 0.0, 0, 0);
         for seed in 0..seeds {
-            let lat = if seed % 2 == 0 { 50.0 } else { -35.0 } + (seed as f64 * 0.37) % 10.0;
+            let lat =
+                if seed.is_multiple_of(2) { 50.0 } else { -35.0 } + (seed as f64 * 0.37) % 10.0;
             let heading = (seed as f64 * 47.0) % 360.0;
             let roll = (seed as f64 * 1.7) % 10.0 - 5.0;
             let pitch = (seed as f64 * 2.3) % 10.0 - 5.0;

@@ -512,3 +512,39 @@ fn simulate_writes_to_a_pty_and_to_stdout() {
     let (n, counts) = decode(&out.stdout);
     assert_eq!((n, counts.bad()), (300, 0));
 }
+
+#[test]
+fn with_the_default_sensor_a_still_base_converges_by_the_floor_and_says_so() {
+    // Only `[source]` set: the default `[sensor]` is a KVH-class FOG with a 1 °/h turn-on bias
+    // that one position cannot see (3.8°), and the simulated IMU has such a bias. Waiting
+    // cannot help, so the daemon says `converged`, by the floor, and what a turn would buy.
+    let cfg = "[source]\nkind = \"simulator\"\nlatitude_deg = 40.0\nroll_deg = 2.0\n\
+               heading_deg = 75.0\nrate_hz = 100.0\nspeed = 20.0\nseed = 4\n\
+               gyro_turn_on_bias_deg_h = 1.0\n";
+    let daemon = Daemon::start(cfg);
+    let socket = daemon.socket.to_str().unwrap().to_owned();
+    let (code, out, err) = gyrolat(&[
+        "watch",
+        "--socket",
+        &socket,
+        "--json",
+        "--until-converged",
+        "--timeout",
+        "30",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let last: Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    assert_eq!(last["status"], "converged", "{last}");
+    assert_eq!(last["converged_by"], "floor", "{last}");
+    let (sigma, floor) = (
+        last["sigma_deg"].as_f64().unwrap(),
+        last["sigma_floor_deg"].as_f64().unwrap(),
+    );
+    assert!(floor > 3.0 && sigma <= 1.05 * floor, "{last}");
+    assert!((last["lat_deg"].as_f64().unwrap() - 40.0).abs() <= 3.0 * sigma);
+    assert_eq!(last["advice"], "turn about 180°", "{last}");
+    assert!(
+        last["advice_sigma_deg"].as_f64().unwrap() < 0.5 * sigma,
+        "{last}"
+    );
+}

@@ -134,7 +134,9 @@ fn the_effective_config_of_each_kind_is_itself_and_holds_only_its_kind() {
                  grade = \"tactical\"\nrate_hz = 400.0\nspeed = 0.0\nseed = 9\nprotocol = \"stim300\"\n{sections}"
             ),
             &[
+                "accel_turn_on_bias_m_s2",
                 "grade",
+                "gyro_turn_on_bias_deg_h",
                 "heading_deg",
                 "kind",
                 "latitude_deg",

@@ -301,3 +301,35 @@ fn after_a_turn_the_residual_shows_the_whole_bias_and_in_one_position_only_the_n
         "one position cannot show the horizontal bias: {one:?} {truth:?}"
     );
 }
+
+#[test]
+fn advice_on_the_demo_s_still_base_changes_at_most_once_a_minute() {
+    // The README's demo (config/demo.toml: a navigation IMU on a still base) for 10 minutes,
+    // read once a second as the daemon reports: advice that came and went with every second's
+    // σ (37 changes in the first 70 reports, before it was held) now changes at most once a
+    // minute.
+    let config = gyrolat::config::Config::load(std::path::Path::new("config/demo.toml")).unwrap();
+    let gyrolat::config::SourceConfig::Simulator(sim) = &config.source else {
+        panic!("the demo runs the simulator");
+    };
+    let [roll, pitch, heading] = sim.attitude_deg;
+    let scenario = Scenario::still(sim.latitude_deg, roll, pitch, heading);
+    let mut samples = Simulator::new(sim.imu(), scenario, sim.rate_hz, sim.seed);
+    let mut est = Estimator::new(config.estimator).with_calibration(config.calibration);
+    let per_second = sim.rate_hz as usize;
+    let (mut advice, mut changes) = (None, Vec::new());
+    for second in 1..=600 {
+        est.extend(samples.by_ref().take(per_second));
+        let now = est.estimate().advice_turn_deg;
+        if now != advice {
+            changes.push(second);
+            advice = now;
+        }
+    }
+    println!(
+        "advice changed {} times in 10 minutes, at {changes:?} s",
+        changes.len()
+    );
+    assert!(changes.len() <= 10, "{changes:?}");
+    assert!(changes.windows(2).all(|w| w[1] - w[0] >= 60), "{changes:?}");
+}

@@ -363,8 +363,13 @@ fn a_thousand_connect_disconnect_cycles_leak_no_descriptor() {
     for i in 0..1000 {
         let s = std::os::unix::net::UnixStream::connect(&daemon.socket).unwrap();
         if i % 2 == 0 {
-            // Half of them say something first, half hang up at once.
-            (&s).write_all(b"{\"cmd\":\"poll\"}\n").unwrap();
+            // Half of them say something first, half hang up at once. Under load the daemon may
+            // already have refused this one (more than max_clients not yet seen to hang up):
+            // the write then meets a closed socket, which is no leak.
+            match (&s).write_all(b"{\"cmd\":\"poll\"}\n") {
+                Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {}
+                other => other.unwrap(),
+            }
         }
         drop(s);
     }

@@ -132,6 +132,10 @@ pub(super) struct RawSource {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub seed: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    pub gyro_turn_on_bias_deg_h: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub accel_turn_on_bias_m_s2: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub kvh1750: Option<KvhSettings>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stim300: Option<Stim300Settings>,

@@ -17,7 +17,8 @@ use super::check::{Invalid, finite, invalid, non_negative, positive};
 use super::raw::{Protocol, RawSource, SourceKind};
 use crate::frame::SerialProtocol;
 use crate::frame::dbc::{CanSignals, DbcDecoder, DbcError, DbcMapping};
-use crate::sim::Grade;
+use crate::physics;
+use crate::sim::{Grade, ImuSpec};
 use std::path::{Path, PathBuf};
 
 /// Default `[source] protocol`.
@@ -58,7 +59,7 @@ use SourceKind::{Can, Replay, Serial, Simulator};
 
 /// Which sources read each `[source]` key: the one place that says it, in the order of
 /// [`RawSource`] (and of interface §2). The unit tests keep it equal to the keys of `RawSource`.
-pub(super) const KEYS: [(&str, &[Reader]); 19] = [
+pub(super) const KEYS: [(&str, &[Reader]); 21] = [
     ("kind", &[Any]),
     ("protocol", &[Kind(Serial), Kind(Replay), Kind(Simulator)]),
     ("device", &[Kind(Serial)]),
@@ -75,6 +76,8 @@ pub(super) const KEYS: [(&str, &[Reader]); 19] = [
     // The simulator's sample rate; through a DBC, the message rate when it has no cycle time.
     ("rate_hz", &[Dbc, Kind(Simulator)]),
     ("seed", &[Kind(Simulator)]),
+    ("gyro_turn_on_bias_deg_h", &[Kind(Simulator)]),
+    ("accel_turn_on_bias_m_s2", &[Kind(Simulator)]),
     ("kvh1750", &[Any]),
     ("stim300", &[Any]),
     ("text", &[Any]),
@@ -207,6 +210,9 @@ pub struct SimulatorConfig {
     pub speed: f64,
     /// RNG seed.
     pub seed: u64,
+    /// The simulated IMU's turn-on biases, 1σ per axis, drawn from the seed: gyro °/h,
+    /// accelerometer m/s² (a power-up's, as `[sensor]` describes them for a real IMU).
+    pub turn_on_bias: (f64, f64),
     /// Height, metres (`[checks] height_m`).
     pub height_m: f64,
     /// How captures of this config are read and written (`protocol`).
@@ -386,11 +392,25 @@ impl SourceConfig {
                 raw.grade = Some(sim.grade);
                 raw.speed = Some(sim.speed);
                 raw.seed = Some(sim.seed);
+                raw.gyro_turn_on_bias_deg_h = Some(sim.turn_on_bias.0);
+                raw.accel_turn_on_bias_m_s2 = Some(sim.turn_on_bias.1);
                 raw.rate_hz = Some(sim.rate_hz);
                 put_capture(&mut raw, &sim.capture);
             }
         }
         raw
+    }
+}
+
+impl SimulatorConfig {
+    /// The simulated IMU: the grade's noise, with this power-up's turn-on biases drawn from the
+    /// seed.
+    pub fn imu(&self) -> ImuSpec {
+        ImuSpec::grade(self.grade).with_turn_on(
+            physics::deg_h_to_rad_s(self.turn_on_bias.0),
+            self.turn_on_bias.1,
+            self.seed,
+        )
     }
 }
 
@@ -427,6 +447,12 @@ fn simulator(
     }
     let speed = s.speed.unwrap_or(DEFAULT_SPEED);
     non_negative("source.speed", speed)?;
+    let turn_on_bias = (
+        s.gyro_turn_on_bias_deg_h.unwrap_or(0.0),
+        s.accel_turn_on_bias_m_s2.unwrap_or(0.0),
+    );
+    non_negative("source.gyro_turn_on_bias_deg_h", turn_on_bias.0)?;
+    non_negative("source.accel_turn_on_bias_m_s2", turn_on_bias.1)?;
     Ok(SimulatorConfig {
         latitude_deg,
         attitude_deg: attitude_deg.map(|(_, v)| v),
@@ -434,6 +460,7 @@ fn simulator(
         rate_hz,
         speed,
         seed: s.seed.unwrap_or(DEFAULT_SIM_SEED),
+        turn_on_bias,
         height_m,
         // A candump capture's rate is the DBC's cycle time, which an explicit `rate_hz` must
         // not contradict (the default must not either: it is no one's word).

@@ -72,6 +72,8 @@ fn every_source_key_says_who_reads_it() {
         grade: Some(crate::sim::Grade::Mems),
         rate_hz: Some(1.0),
         seed: Some(1),
+        gyro_turn_on_bias_deg_h: Some(1.0),
+        accel_turn_on_bias_m_s2: Some(0.01),
         kvh1750: Some(Default::default()),
         stim300: Some(Default::default()),
         text: Some(Default::default()),

@@ -482,8 +482,9 @@ impl Estimator {
 
     /// Advises a turn when one more position would cut σ below [`positions::ADVICE_GAIN`] of
     /// today's, keeps the advice while it would still cut it below [`positions::ADVICE_KEEP`],
-    /// and changes it at most once in [`ADVICE_HOLD_S`]: on still data σ wanders about any
-    /// threshold, and advice that comes and goes every second says nothing.
+    /// and changes it (on, off, or to another turn) at most once in [`ADVICE_HOLD_S`]: on still
+    /// data σ wanders about any threshold, and advice that comes and goes every second says
+    /// nothing.
     fn steady_advice(&mut self) {
         let e = &mut self.solved;
         let (standing, changed) = self.advice;
@@ -492,15 +493,15 @@ impl Estimator {
         } else {
             positions::ADVICE_GAIN
         };
+        // Not before `min_duration_s`: a few seconds' σ says little of what a turn would buy.
+        let settled = e.window_s >= self.config.min_duration_s * (1.0 - 1e-9);
         let wanted = match (e.advice_turn_deg, e.advice_sigma_deg, e.sigma_deg) {
-            (Some(deg), Some(after), Some(now)) if after < gain * now => Some(deg),
+            (Some(deg), Some(after), Some(now)) if settled && after < gain * now => Some(deg),
             _ => None,
         };
         let now = self.latest_time;
-        if wanted.is_some() != standing.is_some() && now - changed >= ADVICE_HOLD_S {
+        if wanted != standing && now - changed >= ADVICE_HOLD_S {
             self.advice = (wanted, now);
-        } else if let (Some(deg), Some(_)) = (wanted, standing) {
-            self.advice.0 = Some(deg);
         }
         e.advice_turn_deg = self.advice.0;
         if e.advice_turn_deg.is_none() {

@@ -37,14 +37,18 @@ use std::collections::VecDeque;
 pub(super) const LEVELS: usize = 11;
 /// The longest lag, blocks (17 minutes of 1 s blocks): past it the datasheet floors speak.
 pub(super) const MAX_LAG: usize = 1 << (LEVELS - 1);
+/// Points an unbounded window keeps: enough for a modified second difference at the longest lag.
+const KEPT: usize = 3 * MAX_LAG;
 /// Lags used go up to this fraction of the window's blocks: past it an Allan variance has too
 /// few degrees of freedom to weigh.
 const MAX_LAG_FRACTION: f64 = 0.25;
 /// Of a bounded angle's Allan variance `3 s²/τ²`, a mean over `T` keeps `2 s²/T²`.
 const BOUNDED_IN_MEAN: f64 = 2.0 / 3.0;
-/// Of a bounded phase's Allan variance `3 s²/τ²`, a least-squares slope through `n` points
-/// over `T` keeps `12 s² / (n T²)`.
-const SLOPE_OF_BOUNDED: f64 = 4.0;
+/// The modified Allan variance of the corrected series is read from lags of this many octaves
+/// (16 blocks) on: past a vehicle's rocking periods.
+const MODIFIED_FROM: usize = 4;
+/// The modified Allan variance of white rate noise over its Allan variance at long lags.
+const MODIFIED_WHITE: f64 = 0.5;
 /// Variance of the least-squares slope of a random walk over that of its endpoint difference:
 /// the sway correction's slope under white rate noise.
 pub(super) const RANDOM_WALK_SLOPE: f64 = 1.2;
@@ -61,12 +65,18 @@ struct Point {
     mid: Z,
 }
 
-/// The sums of one lag: `Σ z zᵀ` of the second differences on each series, and their number.
+/// The sums of one lag: `Σ z zᵀ` of the second differences on each series, and their number;
+/// and on the block-mean series the same of the *modified* second differences (of the phase
+/// averaged over the lag: the mean of `m` consecutive second differences), with the running sum
+/// of the last `m` second differences that makes them.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct Lag {
     end: Outer,
     mid: Outer,
     n: f64,
+    modified: Outer,
+    n_modified: f64,
+    run: Z,
 }
 
 impl Lag {
@@ -77,6 +87,22 @@ impl Lag {
         self.mid += (mid * mid.transpose()) * sign;
         self.n += sign;
     }
+
+    fn add_modified(&mut self, z: &Z, sign: f64) {
+        self.modified += (z * z.transpose()) * sign;
+        self.n_modified += sign;
+    }
+}
+
+/// The second difference at lag `m` of the block-mean series ending at point `j` (`j ≥ 2m`).
+fn second(p: &VecDeque<Point>, j: usize, m: usize) -> Z {
+    p[j].mid - p[j - m].mid * 2.0 + p[j - 2 * m].mid
+}
+
+/// The modified second difference at lag `m` whose averaged phases start at point `i`: the
+/// mean of the second differences ending at `i + 2m` … `i + 3m − 1`.
+fn modified_from(p: &VecDeque<Point>, i: usize, m: usize) -> Z {
+    (i + 2 * m..i + 3 * m).fold(Z::zeros(), |acc, j| acc + second(p, j, m)) / m as f64
 }
 
 /// Which mean a variance is for.
@@ -111,7 +137,7 @@ impl Allan {
     /// Empty sums for a sliding window (`sliding`) of `capacity` blocks at most, or for an
     /// unbounded one.
     pub(super) fn new(sliding: bool, capacity: usize) -> Allan {
-        let keep = if sliding { capacity } else { 2 * MAX_LAG + 1 };
+        let keep = if sliding { capacity } else { KEPT };
         Allan {
             points: VecDeque::with_capacity(keep + 1),
             sliding,
@@ -157,8 +183,15 @@ impl Allan {
             }
             let p = &self.points;
             lag.add(&p[last - 2 * m], &p[last - m], &p[last], 1.0);
+            lag.run += second(p, last, m);
+            if last >= 3 * m {
+                lag.run -= second(p, last - m, m);
+            }
+            if last + 1 >= 3 * m {
+                lag.add_modified(&(lag.run / m as f64), 1.0);
+            }
         }
-        if !self.sliding && self.points.len() > 2 * MAX_LAG + 1 {
+        if !self.sliding && self.points.len() > KEPT {
             self.points.pop_front();
         }
     }
@@ -175,6 +208,9 @@ impl Allan {
             }
             let p = &self.points;
             lag.add(&p[0], &p[m], &p[2 * m], -1.0);
+            if p.len() >= 3 * m {
+                lag.add_modified(&modified_from(p, 0, m), -1.0);
+            }
         }
         self.points.pop_front();
         self.blocks -= 1;
@@ -192,6 +228,11 @@ impl Allan {
             for i in 2 * m..p.len() {
                 lag.add(&p[i - 2 * m], &p[i - m], &p[i], 1.0);
             }
+            for i in 0..(p.len() + 1).saturating_sub(3 * m) {
+                lag.add_modified(&modified_from(p, i, m), 1.0);
+            }
+            lag.run = (p.len().saturating_sub(m).max(2 * m)..p.len())
+                .fold(Z::zeros(), |acc, j| acc + second(p, j, m));
         }
     }
 
@@ -244,39 +285,46 @@ impl Allan {
         }
         let [a, b, _] = fit(&obs[..k])?;
         let a = a.max(white_at_least);
-        // What the longest lags hold beyond the white and the short bounded noise (a slow
-        // wander of the base: the heading of a parked vehicle), counted beyond twice the Allan
-        // variance's own scatter, as a bounded angle of that lag: `s² = excess τ² / 3`, which a
-        // mean over T keeps as `2 s² / T²`. The fit's flat part keeps that wander out of the
-        // white part; a sensor's own flicker is the datasheet floor's.
-        // In the corrected rate's slope, such an angle counts as a phase noise of correlation
-        // τ would (`n = T / τ` independent points), at most as at the ends.
-        let kept = |tau: f64| {
-            if mid {
-                (SLOPE_OF_BOUNDED * tau / seconds).min(BOUNDED_IN_MEAN)
-            } else {
-                BOUNDED_IN_MEAN
-            }
-        };
-        let wander = obs[..k]
-            .iter()
-            .map(|o| {
-                let model = a * o.columns[0] + b * o.columns[1];
-                let excess = o.avar - model * (1.0 + 2.0 * (2.0 / o.dof).sqrt());
-                let tau2 = 1.0 / o.columns[1];
-                excess.max(0.0) * tau2 * kept(tau2.sqrt())
-            })
-            .fold(0.0, f64::max);
-        // The plain mean is an endpoint difference: a bounded angle counts at both ends. The
-        // corrected rate is a least-squares slope through every block: a phase noise
-        // independent between blocks counts as `s² / Σ(t − t̄)² = 12 s² / (n T²)`.
         let t2 = seconds * seconds;
-        let variance = wander / t2
-            + if mid {
-                RANDOM_WALK_SLOPE * a / seconds + SLOPE_OF_BOUNDED * b / (self.blocks as f64 * t2)
-            } else {
-                a / seconds + BOUNDED_IN_MEAN * b / t2
-            };
+        let variance = if mid {
+            // The corrected rate is a least-squares slope through every block: white rate
+            // noise counts 6/5 of an endpoint difference, and a phase noise only by its power
+            // at low frequencies, `12 s² / (n T²)` for one of `s²` independent between blocks.
+            // The modified Allan variance (the phase averaged over the lag) measures that `s²`
+            // where the vehicle's rocking, fast and bounded, has averaged away; under a few
+            // lags, the plain fit's bounded part stands for it.
+            let (mut weight, mut sum) = (0.0, 0.0);
+            for (level, lag) in self.lags.iter().enumerate().skip(MODIFIED_FROM) {
+                let m = 1usize << level;
+                if m > most || lag.n_modified < 0.5 {
+                    break;
+                }
+                let tau = m as f64 * block_s;
+                let mvar = q.dot(&(lag.modified * q)) / (2.0 * tau * tau * lag.n_modified);
+                let phase = (mvar - MODIFIED_WHITE * a / tau).max(0.0) * m as f64 * tau * tau / 3.0;
+                let dof = (lag.n_modified / m as f64).max(1.0);
+                weight += dof;
+                sum += dof * phase;
+            }
+            let phase = if weight > 0.0 { sum / weight } else { b / 3.0 };
+            RANDOM_WALK_SLOPE * a / seconds + 12.0 * phase / (self.blocks as f64 * t2)
+        } else {
+            // The plain mean is an endpoint difference: a bounded angle counts at both ends,
+            // `2 s² / T²`. What the longest lags hold beyond the white and the short bounded
+            // noise (a slow wander of the base: the heading of a parked vehicle), counted
+            // beyond twice the Allan variance's own scatter, counts so as a bounded angle of
+            // that lag, `s² = excess τ² / 3`. The fit's flat part keeps that wander out of the
+            // white part; a sensor's own flicker is the datasheet floor's.
+            let wander = obs[..k]
+                .iter()
+                .map(|o| {
+                    let model = a * o.columns[0] + b * o.columns[1];
+                    let excess = o.avar - model * (1.0 + 2.0 * (2.0 / o.dof).sqrt());
+                    excess.max(0.0) / o.columns[1]
+                })
+                .fold(0.0, f64::max);
+            a / seconds + BOUNDED_IN_MEAN * (b + wander) / t2
+        };
         Some(InMean { variance, white: a })
     }
 }
@@ -294,6 +342,9 @@ pub(super) struct InMean {
 fn form(g: &Vector3<f64>, x: &Vector3<f64>, t: f64) -> Z {
     Z::from_column_slice(&[g.x, g.y, g.z, x.x, x.y, x.z, t])
 }
+
+/// Reweighting passes of [`fit`]: the weights follow the model, which moves little after two.
+const ITERATIONS: usize = 3;
 
 /// The parts of an Allan variance: `white / τ + bounded / τ² + flat`, each ≥ 0.
 type Parts = [f64; 3];
@@ -314,7 +365,7 @@ fn fit(obs: &[Obs]) -> Option<Parts> {
         *m = o.avar.max(floor);
     }
     let mut best = [0.0; 3];
-    for _ in 0..4 {
+    for _ in 0..ITERATIONS {
         let weights: [f64; LEVELS] =
             std::array::from_fn(|i| obs.get(i).map_or(0.0, |o| o.dof / (model[i] * model[i])));
         let miss = |p: &Parts| -> f64 {
@@ -324,8 +375,9 @@ fn fit(obs: &[Obs]) -> Option<Parts> {
                 .sum()
         };
         let mut best_miss = f64::INFINITY;
-        // Subsets of the parts, as bit masks; a part needs as many lags as parts fitted.
-        for mask in 1u8..8 {
+        // Subsets of the parts, as bit masks, all three first: where that fit is non-negative
+        // it is the best there is. A part needs as many lags as parts fitted.
+        for mask in [7u8, 3, 5, 6, 1, 2, 4] {
             let parts = mask.count_ones() as usize;
             if parts > obs.len() {
                 continue;
@@ -339,6 +391,9 @@ fn fit(obs: &[Obs]) -> Option<Parts> {
             let m = miss(&p);
             if m < best_miss {
                 (best, best_miss) = (p, m);
+            }
+            if parts == 3 {
+                break;
             }
         }
         for (m, o) in model.iter_mut().zip(obs) {
@@ -388,5 +443,7 @@ fn solve_subset(obs: &[Obs], weights: &[f64], mask: u8) -> Option<Parts> {
         }
     }
     let x = hs.cholesky()?.solve(&g.component_div(&scale));
-    Some(std::array::from_fn(|i| if on(i) { x[i] / scale[i] } else { 0.0 }))
+    Some(std::array::from_fn(|i| {
+        if on(i) { x[i] / scale[i] } else { 0.0 }
+    }))
 }

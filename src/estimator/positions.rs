@@ -63,6 +63,20 @@ impl Segment {
     }
 }
 
+impl Segment {
+    /// One more position like this one after a turn `m` (its body axes into these), as it
+    /// would be seen in these axes with the bias as estimated here, zero: the same Earth rate
+    /// and gravity, its noise turned with it. (The means turned with the body would be a
+    /// position whose Earth rate turned too, which no turn of the vehicle makes.)
+    fn turned_by(&self, m: &Matrix3<f64>) -> Segment {
+        Segment {
+            c_omega: m * self.c_omega * m.transpose(),
+            c_f: m * self.c_f * m.transpose(),
+            ..*self
+        }
+    }
+}
+
 /// A stored position: its segment in the body axes of now, and `map`, its body axes into those
 /// of now (what the bias, fixed in the body, turned by).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -303,7 +317,7 @@ impl Positions {
             .iter()
             .map(|p| (p.segment, p.map))
             .chain(std::iter::once((*now, Matrix3::identity())))
-            .chain(extra.map(|m| (now.rotated(m), *m)));
+            .chain(extra.map(|m| (now.turned_by(m), *m)));
         let (mut gyro, mut accel) = (Vec::with_capacity(10), Vec::with_capacity(10));
         for (s, m) in all {
             gyro.push((s.omega, plus_isotropic(&s.c_omega, bg), m));

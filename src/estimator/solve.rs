@@ -1,7 +1,7 @@
 //! The window's estimate: the latitude by the atan2 form from the window means (sway-compensated
-//! when the base rocks), its σ from the block spread through the Jacobian of physics §4 floored
-//! by the datasheet figures, the scalar checks of physics §7, the attitude of physics §9 and the
-//! time still needed to converge.
+//! when the base rocks), its σ from the noise in those means (module `noise`) through the
+//! Jacobian of physics §4 floored by the datasheet figures, the scalar checks of physics §7, the
+//! attitude of physics §9 and the time still needed to converge.
 
 use super::estimate::{Estimate, Fault, Faults};
 use super::noise::{InMean, Series};

@@ -5,7 +5,7 @@ use super::{BATCH, Sink, SourceEvent};
 use crate::config::SimulatorConfig;
 use crate::frame::FrameCounts;
 use crate::sample::Record;
-use crate::sim::{ImuSpec, Scenario, Simulator};
+use crate::sim::{Scenario, Simulator};
 use std::time::Duration;
 use tokio::time::Instant;
 
@@ -17,7 +17,7 @@ pub(crate) async fn run(cfg: &SimulatorConfig, sink: Sink) {
     let [roll, pitch, heading] = cfg.attitude_deg;
     let mut scenario = Scenario::still(cfg.latitude_deg, roll, pitch, heading);
     scenario.height_m = cfg.height_m;
-    let mut sim = Simulator::new(ImuSpec::grade(cfg.grade), scenario, cfg.rate_hz, cfg.seed);
+    let mut sim = Simulator::new(cfg.imu(), scenario, cfg.rate_hz, cfg.seed);
     let what = format!(
         "simulated {} IMU at {}° ({} Hz, speed {})",
         cfg.grade.as_str(),
