@@ -1,32 +1,43 @@
-//! The noise that is really in a window's mean (physics §4): the overlapping Allan variance of
-//! the window's phase series at octave lags, fitted with a white and a bounded part and carried
-//! to the window's length.
+//! The noise that is really in a window's mean (physics §4): the Allan variance of the
+//! window's phase series at octave lags, fitted and carried to the window's length.
 //!
 //! The spread of 1 s block means counts everything that moves a block as white rate noise, whose
 //! variance in a T-second mean falls as 1/T. A vehicle's vibration, its rocking and the coarse
 //! quanta of a laser gyro are *bounded* in angle: they move a mean over T by their angle at the
 //! window's two ends, so their variance falls as 1/T², and the block spread overstates it by
-//! about T / 1 s. The Allan variance tells the two apart by its slope: white rate noise `N²/τ`,
-//! a bounded angle `3 s²/τ²` (for a phase of variance `s²` independent between points). Both are
-//! fitted at lags up to a quarter of the window, each lag weighed by its degrees of freedom, and
-//! the variance of the T-second mean is then `N²/T + (2/3) 3 s²/T²` — exactly what white noise
-//! and a bounded angle give it. Bias instability, flat in the Allan variance and invisible in
-//! one mean, is not fitted: the datasheet floor holds it.
+//! about T / 1 s. The overlapping Allan variance tells them apart by its slope: white rate noise
+//! `N²/τ`, a bounded angle `3 s²/τ²` (a phase of variance `s²` independent between points). At
+//! lags up to a quarter of the window, each weighed by its degrees of freedom, it is fitted with
+//! those two parts and a flat one (so that a slow wander is not taken for white noise), and
+//! carried to T as each part moves a mean:
 //!
-//! Two phase series, one per kind of mean the estimator takes:
-//! - **at block ends**: the gyro integral, the velocity and the time since the window began. The
-//!   plain window mean is their difference over the window's span.
-//! - **at block mean times**: the gyro integral, the accelerometers' direction and the time, the
-//!   points the sway correction fits its slope through (module `sway`). A block-mean phase is the
-//!   integral averaged over the block, which takes `1/(2m)` of white noise's Allan variance at a
-//!   lag of `m` blocks: the fit's white column says so.
+//! - **a plain mean** (the gyros and accelerometers along north, east, up): `N²/T + 2 s²/T²`,
+//!   plus, as a bounded angle of its lag, what the longest lags hold beyond the white and bounded
+//!   parts and beyond twice the Allan variance's own scatter (a parked vehicle's slow heading
+//!   wander);
+//! - **the sway correction's slope** (module `sway`: the gyro tilt less the accelerometer tilt
+//!   through the block mean times): `(6/5) N²/T` for white rate noise, and a phase noise only by
+//!   its power at low frequencies, `12 s²/(n T²)` for `n` blocks, with `s²` from the *modified*
+//!   Allan variance (the phase averaged over the lag first) at lags past a vehicle's rocking,
+//!   which the slope hardly sees.
+//!
+//! Bias instability, flat in the Allan variance and invisible in one mean, is not carried: the
+//! datasheet floor holds it, and the caller floors the white part by the datasheet's.
+//!
+//! Two phase series, one per kind of mean: **at block ends**, the gyro integral, the velocity and
+//! the time since the window began (the plain mean is their difference over the window's span);
+//! **at block mean times**, the gyro integral, the accelerometers' direction and the time (the
+//! points the sway correction fits its slope through). A block-mean phase is the integral
+//! averaged over the block, which takes `1/(2m)` of white noise's Allan variance at a lag of `m`
+//! blocks: the fit's white column says so.
 //!
 //! Directions are chosen when the window is solved (its up, north and east are known only
 //! then), so each lag keeps the sums of its second differences' outer products, `Σ z zᵀ` of the
 //! 7-vector `z` (gyro, velocity or direction, time): the Allan variance along any direction is a
 //! quadratic form of them. Adding a block costs a few outer products per lag; a sliding window
-//! takes its oldest block's terms out again; an unbounded one keeps the last `2 × MAX_LAG + 1`
-//! points only, so its memory is bounded whatever its length.
+//! takes its oldest block's terms out again (and recomputes them once per window length, against
+//! rounding); an unbounded one keeps the last `KEPT` points only, so its memory is bounded
+//! whatever its length.
 
 use super::sums::Accum;
 use super::vertical::unit;
@@ -34,9 +45,9 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use std::collections::VecDeque;
 
 /// Octave lags kept: 1, 2, 4, … `MAX_LAG` blocks.
-pub(super) const LEVELS: usize = 11;
+const LEVELS: usize = 11;
 /// The longest lag, blocks (17 minutes of 1 s blocks): past it the datasheet floors speak.
-pub(super) const MAX_LAG: usize = 1 << (LEVELS - 1);
+const MAX_LAG: usize = 1 << (LEVELS - 1);
 /// Points an unbounded window keeps: enough for a modified second difference at the longest lag.
 const KEPT: usize = 3 * MAX_LAG;
 /// Lags used go up to this fraction of the window's blocks: past it an Allan variance has too
@@ -51,7 +62,7 @@ const MODIFIED_FROM: usize = 4;
 const MODIFIED_WHITE: f64 = 0.5;
 /// Variance of the least-squares slope of a random walk over that of its endpoint difference:
 /// the sway correction's slope under white rate noise.
-pub(super) const RANDOM_WALK_SLOPE: f64 = 1.2;
+const RANDOM_WALK_SLOPE: f64 = 1.2;
 
 type Z = SVector<f64, 7>;
 type Outer = SMatrix<f64, 7, 7>;
@@ -121,7 +132,7 @@ pub(super) enum Series {
 /// The Allan sums of a window's blocks (module doc).
 #[derive(Clone, Debug)]
 pub(super) struct Allan {
-    /// The points behind the sums: all the window's (sliding) or the last `2 MAX_LAG + 1`.
+    /// The points behind the sums: all the window's (sliding) or the last `KEPT`.
     points: VecDeque<Point>,
     /// Whether the window slides (its oldest points are taken out of the sums).
     sliding: bool,
@@ -210,6 +221,11 @@ impl Allan {
             lag.add(&p[0], &p[m], &p[2 * m], -1.0);
             if p.len() >= 3 * m {
                 lag.add_modified(&modified_from(p, 0, m), -1.0);
+            }
+            // The running sum holds every second difference of the last m; while there are
+            // fewer than 3m points, that includes the one starting at the front.
+            if p.len() <= 3 * m {
+                lag.run -= second(p, 2 * m, m);
             }
         }
         self.points.pop_front();
@@ -446,4 +462,129 @@ fn solve_subset(obs: &[Obs], weights: &[f64], mask: u8) -> Option<Parts> {
     Some(std::array::from_fn(|i| {
         if on(i) { x[i] / scale[i] } else { 0.0 }
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, StandardNormal};
+
+    /// A 1 s block whose mean gyro rate is `rate` (about x) and specific force 9.8 m/s² up.
+    fn block(rate: f64) -> Accum {
+        let mut b = Accum::default();
+        b.add(
+            1.0,
+            &Vector3::new(rate, 0.0, 0.0),
+            &Vector3::new(0.0, 0.0, 9.8),
+        );
+        b
+    }
+
+    /// Blocks of a rate `omega` with white rate noise (`white`, rad/√s) and a bounded phase
+    /// noise at the block ends (`phase`, rad), seeded.
+    fn blocks(n: usize, omega: f64, white: f64, phase: f64, seed: u64) -> Vec<Accum> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
+        let mut last = 0.0;
+        (0..n)
+            .map(|_| {
+                let theta = phase * normal();
+                let rate = omega + white * normal() + theta - last;
+                last = theta;
+                block(rate)
+            })
+            .collect()
+    }
+
+    /// The mean over seeds of the variance of a 300-block window's mean along x.
+    fn mean_variance(white: f64, phase: f64) -> f64 {
+        let seeds = 40;
+        (0..seeds)
+            .map(|seed| {
+                let mut a = Allan::new(false, 0);
+                for b in blocks(300, 7e-5, white, phase, seed) {
+                    a.push(&b);
+                }
+                a.in_mean(
+                    Series::Gyro,
+                    &Vector3::x(),
+                    &Vector3::new(7e-5, 0.0, 0.0),
+                    300.0,
+                    0.0,
+                )
+                .unwrap()
+                .variance
+            })
+            .sum::<f64>()
+            / seeds as f64
+    }
+
+    #[test]
+    fn white_rate_noise_falls_as_one_over_t() {
+        let white = 1e-6;
+        let v = mean_variance(white, 0.0);
+        let want = white * white / 300.0;
+        assert!((v / want - 1.0).abs() < 0.1, "{v:e} vs {want:e}");
+    }
+
+    #[test]
+    fn a_bounded_angle_falls_as_one_over_t_squared() {
+        // A phase noise of 1e-5 rad at each block end moves a 300 s mean by √2 of it over 300 s;
+        // the spread of the blocks would say 300 times that variance.
+        let phase = 1e-5;
+        let v = mean_variance(1e-9, phase);
+        let want = 2.0 * phase * phase / (300.0 * 300.0);
+        assert!(v / want > 0.7 && v / want < 1.5, "{v:e} vs {want:e}");
+        let spread = 2.0 * phase * phase / 300.0;
+        assert!(v < spread / 100.0);
+    }
+
+    #[test]
+    fn a_sliding_window_s_sums_are_those_of_its_blocks() {
+        let all = blocks(700, 7e-5, 1e-6, 1e-6, 3);
+        let mut sliding = Allan::new(true, 302);
+        for (i, b) in all.iter().enumerate() {
+            sliding.push(b);
+            if i >= 300 {
+                sliding.remove_front();
+            }
+        }
+        let mut fresh = Allan::new(true, 302);
+        for b in &all[all.len() - 300..] {
+            fresh.push(b);
+        }
+        assert_eq!(sliding.blocks, fresh.blocks);
+        for (level, (a, b)) in sliding.lags.iter().zip(fresh.lags.iter()).enumerate() {
+            assert_eq!(a.n, b.n, "level {level}");
+            assert_eq!(a.n_modified, b.n_modified);
+            for (what, x, y) in [
+                ("end", &a.end, &b.end),
+                ("mid", &a.mid, &b.mid),
+                ("modified", &a.modified, &b.modified),
+            ] {
+                let off = (x - y).norm() / y.norm().max(1e-300);
+                assert!(off <= 1e-6, "level {level} {what}: {off:e}");
+            }
+            assert!((a.run - b.run).norm() <= 1e-6 * b.run.norm().max(1e-300));
+        }
+        let mut recomputed = sliding.clone();
+        recomputed.recompute();
+        for (a, b) in sliding.lags.iter().zip(recomputed.lags.iter()) {
+            assert!((a.modified - b.modified).norm() <= 1e-6 * b.modified.norm().max(1e-300));
+            assert!((a.run - b.run).norm() <= 1e-6 * b.run.norm().max(1e-300));
+        }
+    }
+
+    #[test]
+    fn an_unbounded_window_keeps_a_bounded_number_of_points() {
+        let mut a = Allan::new(false, 0);
+        for b in blocks(2 * KEPT + 10, 7e-5, 1e-6, 0.0, 5) {
+            a.push(&b);
+        }
+        assert_eq!(a.points.len(), KEPT);
+        assert_eq!(a.blocks, 2 * KEPT + 10);
+        assert!(a.lags[LEVELS - 1].n > 0.0);
+    }
 }
