@@ -252,19 +252,19 @@ impl Allan {
         }
     }
 
-    /// The noise in the window's mean along `dir` (unit, body axes), with `mean` the window's
-    /// mean rate (gyro and corrected series) or specific force (accelerometers), `seconds` its
-    /// length, and `white_at_least` a white noise density the series is known to hold at least
-    /// (the datasheet's, where other noise can hide it from the fit). `None`
-    /// without a second difference to go on.
-    pub(super) fn in_mean(
+    /// The variance of the window's mean along `dir` (unit, body axes; rad²/s² or m²/s⁴), with
+    /// `mean` the window's mean rate (gyro and corrected series) or specific force
+    /// (accelerometers), `seconds` its length, and `white_at_least` a white noise density the
+    /// series is known to hold at least (the datasheet's, where other noise can hide it from
+    /// the fit). `None` without a second difference to go on.
+    pub(super) fn variance_of_mean(
         &self,
         series: Series,
         dir: &Vector3<f64>,
         mean: &Vector3<f64>,
         seconds: f64,
         white_at_least: f64,
-    ) -> Option<InMean> {
+    ) -> Option<f64> {
         if self.blocks < 3 || seconds <= 0.0 {
             return None;
         }
@@ -341,17 +341,8 @@ impl Allan {
                 .fold(0.0, f64::max);
             a / seconds + BOUNDED_IN_MEAN * (b + wander) / t2
         };
-        Some(InMean { variance, white: a })
+        Some(variance)
     }
-}
-
-/// The noise in a window's mean along one direction.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(super) struct InMean {
-    /// Variance of the mean: rad²/s² or m²/s⁴.
-    pub variance: f64,
-    /// The white noise density in it, `N²` (rad²/s or m²/s³).
-    pub white: f64,
 }
 
 /// The linear form on z = (gyro, velocity or direction, time) with those three parts.
@@ -507,7 +498,7 @@ mod tests {
                 for b in blocks(300, 7e-5, white, phase, seed) {
                     a.push(&b);
                 }
-                a.in_mean(
+                a.variance_of_mean(
                     Series::Gyro,
                     &Vector3::x(),
                     &Vector3::new(7e-5, 0.0, 0.0),
@@ -515,7 +506,6 @@ mod tests {
                     0.0,
                 )
                 .unwrap()
-                .variance
             })
             .sum::<f64>()
             / seeds as f64

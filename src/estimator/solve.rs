@@ -4,7 +4,7 @@
 //! attitude of physics §9 and the time still needed to converge.
 
 use super::estimate::{Estimate, Fault, Faults};
-use super::noise::{InMean, Series};
+use super::noise::Series;
 use super::positions::{self, Combined, Positions, Segment};
 use super::window::Window;
 use super::{EstimatorConfig, MIN_BLOCKS, sway};
@@ -77,9 +77,9 @@ pub(crate) fn solve(window: &Window, positions: &Positions, c: &EstimatorConfig)
     let east = sol.north.cross(&sol.up);
     let dirs = [sol.north, east, sol.up];
     let along = |series, d: &Vector3<f64>, mean: &Vector3<f64>, white| {
-        noise.in_mean(series, d, mean, t, white)
+        noise.variance_of_mean(series, d, mean, t, white)
     };
-    let var = |n: Option<InMean>| n.map_or(0.0, |n| n.variance);
+    let var = |v: Option<f64>| v.unwrap_or(0.0);
     // Under sway the horizontal corrected rate holds the accelerometers' noise too, which can
     // hide the gyros' own white noise from the fit: it holds at least the datasheet's.
     let gyro_var = |i: usize| match &sway {
