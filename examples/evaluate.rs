@@ -208,30 +208,20 @@ fn main() {
     // `--only LETTER` runs one section (a–h), to try a change; the files it writes are then
     // partial.
     let only = std::env::args().skip_while(|a| a != "--only").nth(1);
-    let run = |section: &str| only.as_deref().is_none_or(|o| o == section);
-    if run("a") {
-        convergence_vs_time(&mut r, scale(2000));
-    }
-    if run("b") {
-        forms_vs_latitude(&mut r, scale(1000));
-    }
-    if run("d") {
-        heading_steps(&mut r, scale(40));
-    }
-    if run("e") {
-        time_to_converge(&mut r, scale(200));
-    }
-    if run("sway") {
-        sway_and_turn(&mut r, scale(2000));
-    }
-    if run("f") {
-        positions(&mut r, scale(200));
-    }
-    if run("g") {
-        vehicle(&mut r, scale(200));
-    }
-    if run("h") {
-        shipped_defaults(&mut r, scale(200));
+    let sections: [(&str, Section, usize); 8] = [
+        ("a", convergence_vs_time, 2000),
+        ("b", forms_vs_latitude, 1000),
+        ("d", heading_steps, 40),
+        ("e", time_to_converge, 200),
+        ("sway", sway_and_turn, 2000),
+        ("f", positions, 200),
+        ("g", vehicle, 200),
+        ("h", shipped_defaults, 200),
+    ];
+    for (name, section, runs) in sections {
+        if only.as_deref().is_none_or(|o| o == name) {
+            section(&mut r, scale(runs));
+        }
     }
 
     let _ = writeln!(r.md, "## Acceptance\n\n| check | value | |\n|---|---|---|");
@@ -1319,6 +1309,9 @@ fn positions(r: &mut Report, runs: usize) {
     finish(&mut chart, &root);
 }
 
+/// A section of the evaluation: it writes its tables into the report, with this many runs.
+type Section = fn(&mut Report, usize);
+
 /// A seeded latitude, 5–75° in either hemisphere (north for even seeds).
 fn site_latitude(seed: u64) -> f64 {
     let u = (seed.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64;
@@ -1393,6 +1386,17 @@ fn vehicle_run(base: Base, grade: Grade, seed: u64) -> VehicleRun {
     }
 }
 
+/// The RMS error, mean σ and 2σ coverage of `runs` at the `k`-th of [`VEHICLE_TIMES`].
+fn at_time(runs: &[VehicleRun], k: usize) -> (f64, f64, f64) {
+    let pairs: Vec<(f64, f64)> = runs.iter().filter_map(|v| v.at.get(k).copied()).collect();
+    let cover = pairs.iter().filter(|p| p.0.abs() <= 2.0 * p.1).count() as f64 / pairs.len() as f64;
+    (
+        rms(&pairs.iter().map(|p| p.0).collect::<Vec<_>>()),
+        mean(&pairs.iter().map(|p| p.1).collect::<Vec<_>>()),
+        cover,
+    )
+}
+
 /// Section (g): σ on a disturbed base, and when `converged` comes.
 fn vehicle(r: &mut Report, runs: usize) {
     let _ = writeln!(
@@ -1403,21 +1407,20 @@ fn vehicle(r: &mut Report, runs: usize) {
          runs per grade, latitudes 5–75° in both hemispheres, roll and pitch within ±10°, any \
          heading, a window since the reset. Navigation is the record's laser gyro (0.03 °/h bias \
          per axis, coarse quanta) with a `[sensor]` that says so; tactical has the grade's \
-         floors. First `converged`: the default target (0.1°) and `min_duration_s` (30 s).\n\n\
-         | grade | T s | RMS ° | mean σ ° | σ / RMS | 2σ coverage |\n|---|---|---|---|---|---|"
+         floors. First `converged`: the default target (0.1°) and `min_duration_s` (30 s).\n"
     );
     let mut ratio_lines: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
     for grade in [Grade::Navigation, Grade::Tactical] {
         let res: Vec<VehicleRun> = par_map(runs, |i| {
             vehicle_run(Base::Vehicle, grade, 70_000 + i as u64)
         });
+        let _ = writeln!(
+            r.md,
+            "| grade | T s | RMS ° | mean σ ° | σ / RMS | 2σ coverage |\n|---|---|---|---|---|---|"
+        );
         let mut ratios = Vec::new();
         for (k, &t) in VEHICLE_TIMES.iter().enumerate() {
-            let pairs: Vec<(f64, f64)> = res.iter().filter_map(|v| v.at.get(k).copied()).collect();
-            let rms_err = rms(&pairs.iter().map(|p| p.0).collect::<Vec<_>>());
-            let sigma = mean(&pairs.iter().map(|p| p.1).collect::<Vec<_>>());
-            let cover =
-                pairs.iter().filter(|p| p.0.abs() <= 2.0 * p.1).count() as f64 / pairs.len() as f64;
+            let (rms_err, sigma, cover) = at_time(&res, k);
             ratios.push((t, sigma / rms_err));
             if t != 300.0 && t != 600.0 {
                 continue;
@@ -1465,15 +1468,7 @@ fn vehicle(r: &mut Report, runs: usize) {
             rms(&firsts.iter().map(|f| f.1).collect::<Vec<_>>()),
             within
         );
-        if grade == Grade::Navigation {
-            let _ = writeln!(
-                r.md,
-                "| grade | T s | RMS ° | mean σ ° | σ / RMS | 2σ coverage |\n|---|---|---|---|---|---|"
-            );
-            ratio_lines.push(("vehicle, navigation".into(), ratios));
-        } else {
-            ratio_lines.push(("vehicle, tactical".into(), ratios));
-        }
+        ratio_lines.push((format!("vehicle, {}", grade.as_str()), ratios));
     }
     for (base, name) in [
         (Base::Still, "still, navigation"),
@@ -1486,13 +1481,8 @@ fn vehicle(r: &mut Report, runs: usize) {
             .iter()
             .enumerate()
             .map(|(k, &t)| {
-                let pairs: Vec<(f64, f64)> =
-                    res.iter().filter_map(|v| v.at.get(k).copied()).collect();
-                let rms_err = rms(&pairs.iter().map(|p| p.0).collect::<Vec<_>>());
-                (
-                    t,
-                    mean(&pairs.iter().map(|p| p.1).collect::<Vec<_>>()) / rms_err,
-                )
+                let (rms_err, sigma, _) = at_time(&res, k);
+                (t, sigma / rms_err)
             })
             .collect();
         ratio_lines.push((name.into(), ratios));
