@@ -486,6 +486,8 @@ impl Estimator {
     /// data σ wanders about any threshold, and advice that comes and goes every second says
     /// nothing.
     fn steady_advice(&mut self) {
+        // Not before `min_duration_s`: a few seconds' σ says little of what a turn would buy.
+        let settled = self.long_enough(&self.solved);
         let e = &mut self.solved;
         let (standing, changed) = self.advice;
         let gain = if standing.is_some() {
@@ -493,8 +495,6 @@ impl Estimator {
         } else {
             positions::ADVICE_GAIN
         };
-        // Not before `min_duration_s`: a few seconds' σ says little of what a turn would buy.
-        let settled = e.window_s >= self.config.min_duration_s * (1.0 - 1e-9);
         let wanted = match (e.advice_turn_deg, e.advice_sigma_deg, e.sigma_deg) {
             (Some(deg), Some(after), Some(now)) if settled && after < gain * now => Some(deg),
             _ => None,
@@ -542,9 +542,6 @@ impl Estimator {
                 Status::Converging
             }
         };
-        if e.status != Status::Converged {
-            e.converged_by = None;
-        }
         if e.status != Status::Converging {
             e.eta_s = if e.status == Status::Converged {
                 Some(0.0)
@@ -554,14 +551,17 @@ impl Estimator {
         }
         self.current = e;
     }
-}
 
-impl Estimator {
+    /// Whether `e` stands on `min_duration_s` of still data (allowing for rounding in its sum).
+    fn long_enough(&self, e: &Estimate) -> bool {
+        e.window_s >= self.config.min_duration_s * (1.0 - 1e-9)
+    }
+
     /// Whether a still window with passing checks is done (interface §3): σ at the target, or
     /// within [`FLOOR_MARGIN`] of the floor; never before `min_duration_s`.
     fn converged_by(&self, e: &Estimate) -> Option<ConvergedBy> {
         let sigma = e.sigma_deg?;
-        if e.window_s < self.config.min_duration_s * (1.0 - 1e-9) {
+        if !self.long_enough(e) {
             return None;
         }
         if sigma <= self.config.target_sigma.to_degrees() {

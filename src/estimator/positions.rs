@@ -61,9 +61,7 @@ impl Segment {
             c_f: r * self.c_f * r.transpose(),
         }
     }
-}
 
-impl Segment {
     /// One more position like this one after a turn `m` (its body axes into these), as it
     /// would be seen in these axes with the bias as estimated here, zero: the same Earth rate
     /// and gravity, its noise turned with it. (The means turned with the body would be a
