@@ -12,9 +12,10 @@
 //! carried to T as each part moves a mean:
 //!
 //! - **a plain mean** (the gyros and accelerometers along north, east, up): `N²/T + 2 s²/T²`,
-//!   plus, as a bounded angle of its lag, what the longest lags hold beyond the white and bounded
-//!   parts and beyond twice the Allan variance's own scatter (a parked vehicle's slow heading
-//!   wander);
+//!   plus, as a bounded angle of its lag, what the lags up to half the window hold beyond the
+//!   white and bounded parts and beyond twice the Allan variance's own scatter, each octave
+//!   with an equal say (a parked vehicle's slow heading wander, whose periods are as long as the
+//!   window: it shows only at the longest lags);
 //! - **the sway correction's slope** (module `sway`: the gyro tilt less the accelerometer tilt
 //!   through the block mean times): `(6/5) N²/T` for white rate noise, and a phase noise only by
 //!   its power at low frequencies, `12 s²/(n T²)` for `n` blocks, with `s²` from the *modified*
@@ -50,9 +51,13 @@ const LEVELS: usize = 11;
 const MAX_LAG: usize = 1 << (LEVELS - 1);
 /// Points an unbounded window keeps: enough for a modified second difference at the longest lag.
 const KEPT: usize = 3 * MAX_LAG;
-/// Lags used go up to this fraction of the window's blocks: past it an Allan variance has too
-/// few degrees of freedom to weigh.
+/// The fit uses lags up to this fraction of the window's blocks: past it an Allan variance has
+/// too few degrees of freedom to weigh.
 const MAX_LAG_FRACTION: f64 = 0.25;
+/// A slow wander is looked for at lags up to this fraction of the window's blocks: one whose
+/// period is near the window's length shows there and hardly under a quarter of it, and its
+/// few degrees of freedom only raise the bar it must clear (its own scatter).
+const WANDER_LAG_FRACTION: f64 = 0.5;
 /// Of a bounded angle's Allan variance `3 s²/τ²`, a mean over `T` keeps `2 s²/T²`.
 const BOUNDED_IN_MEAN: f64 = 2.0 / 3.0;
 /// The modified Allan variance of the corrected series is read from lags of this many octaves
@@ -278,12 +283,17 @@ impl Allan {
             Series::Corrected { up } => (form(&d, &-up.cross(&d), -d.dot(mean)), true),
         };
         let most = ((self.blocks as f64 * MAX_LAG_FRACTION) as usize).max(1);
+        let wander_most = ((self.blocks as f64 * WANDER_LAG_FRACTION) as usize).max(1);
+        // Lags observed (up to `wander_most`), of which the first `fitted` (up to `most`).
+        let (mut k, mut fitted) = (0, 0);
         let mut obs = [Obs::default(); LEVELS];
-        let mut k = 0;
         for (level, lag) in self.lags.iter().enumerate() {
             let m = 1usize << level;
-            if m > most || lag.n < 0.5 {
+            if m > wander_most || lag.n < 0.5 {
                 break;
+            }
+            if m <= most {
+                fitted += 1;
             }
             let tau = m as f64 * block_s;
             let sums = if mid { &lag.mid } else { &lag.end };
@@ -299,7 +309,7 @@ impl Allan {
             };
             k += 1;
         }
-        let [a, b, _] = fit(&obs[..k])?;
+        let [a, b, _] = fit(&obs[..fitted])?;
         let a = a.max(white_at_least);
         let t2 = seconds * seconds;
         let variance = if mid {
@@ -329,20 +339,25 @@ impl Allan {
             // `2 s² / T²`. What the longest lags hold beyond the white and the short bounded
             // noise (a slow wander of the base: the heading of a parked vehicle), counted
             // beyond twice the Allan variance's own scatter, counts so as a bounded angle of
-            // its lag, `s² = excess τ² / 3`, averaged over the lags that show it by their
-            // degrees of freedom (the largest alone is biased high by the longest lags' few
-            // and by a wander's resonance near half its period, where its Allan variance is
-            // 8/3 of a bounded angle's). The fit's flat part keeps that wander out of the
-            // white part; a sensor's own flicker is the datasheet floor's.
-            let (sum, dof) = obs[..k]
+            // its lag, `s² = excess τ² / 3`, averaged over the lags that show it with each
+            // octave's say equal (its degrees of freedom times its lag, about 3n/2 at every
+            // lag). Weighed by degrees of freedom alone, the short lags, where a wander as
+            // slow as the window hides, outvote the long ones where it shows (σ² a third of
+            // the mean's error on such a wander); the largest alone is biased high by the
+            // longest lags' few degrees of freedom and by a wander's resonance near half its
+            // period, where its Allan variance is 8/3 of a bounded angle's. The fit's flat
+            // part keeps that wander out of the white part; a sensor's own flicker is the
+            // datasheet floor's.
+            let (sum, say) = obs[..k]
                 .iter()
                 .filter_map(|o| {
                     let model = a * o.columns[0] + b * o.columns[1];
                     let excess = o.avar - model * (1.0 + 2.0 * (2.0 / o.dof).sqrt());
-                    (excess > 0.0).then(|| (o.dof * excess / o.columns[1], o.dof))
+                    let say = o.dof / o.columns[1].sqrt();
+                    (excess > 0.0).then(|| (say * excess / o.columns[1], say))
                 })
                 .fold((0.0, 0.0), |(s, d), (x, w)| (s + x, d + w));
-            let wander = if dof > 0.0 { sum / dof } else { 0.0 };
+            let wander = if say > 0.0 { sum / say } else { 0.0 };
             a / seconds + BOUNDED_IN_MEAN * (b + wander) / t2
         };
         Some(variance)
@@ -533,6 +548,44 @@ mod tests {
         assert!(v / want > 0.7 && v / want < 1.5, "{v:e} vs {want:e}");
         let spread = 2.0 * phase * phase / 300.0;
         assert!(v < spread / 100.0);
+    }
+
+    #[test]
+    fn a_wander_as_slow_as_the_window_is_counted() {
+        // A parked vehicle's heading: a bounded wander whose period is near the window's, so
+        // that only lags past a quarter of the window see it. It moves a 300 s mean by its
+        // ends' difference, (ψ(T) − ψ(0)) / T; over random phases, σ must hold that.
+        let (amplitude, period, white, bounded) = (1e-4, 250.0, 1e-7, 1e-5);
+        let (mut estimated, mut truth) = (0.0, 0.0);
+        let seeds = 40;
+        for seed in 0..seeds {
+            let phase = std::f64::consts::TAU * seed as f64 / seeds as f64;
+            let psi = |t: f64| amplitude * (std::f64::consts::TAU * t / period + phase).sin();
+            let mut a = Allan::new(false, 0);
+            for (i, b) in blocks(300, 7e-5, white, bounded, seed).iter().enumerate() {
+                let mut b = *b;
+                b.gyro.x += psi(i as f64 + 1.0) - psi(i as f64);
+                a.push(&b);
+            }
+            let mean = 7e-5 + (psi(300.0) - psi(0.0)) / 300.0;
+            estimated += a
+                .variance_of_mean(
+                    Series::Gyro,
+                    &Vector3::x(),
+                    &Vector3::new(mean, 0.0, 0.0),
+                    300.0,
+                    0.0,
+                )
+                .unwrap();
+            truth += ((psi(300.0) - psi(0.0)) / 300.0).powi(2)
+                + white * white / 300.0
+                + 2.0 * (bounded / 300.0).powi(2);
+        }
+        let ratio = estimated / truth;
+        assert!(
+            ratio > 0.8 && ratio < 2.0,
+            "σ² / the mean's variance: {ratio}"
+        );
     }
 
     #[test]
