@@ -424,7 +424,7 @@ fn forms_vs_latitude(r: &mut Report, runs: usize) {
                 t,
                 |_, e| {
                     if let Some(l) = e.lat_deg {
-                        last = (l - lat, e.paper_lat_deg.map(|p| p - lat));
+                        last = (l - lat, e.lat_paper_deg.map(|p| p - lat));
                     }
                 },
             );
@@ -547,7 +547,7 @@ fn heading_steps(r: &mut Report, runs: usize) {
                 if (t - end_of_dwell).abs() < 0.5 && k >= 1 && k <= positions {
                     at_end.push((
                         e.lat_deg.unwrap_or(f64::NAN) - lat,
-                        e.paper_lat_deg.unwrap_or(f64::NAN) - lat,
+                        e.lat_paper_deg.unwrap_or(f64::NAN) - lat,
                         e.status == Status::Converged,
                     ));
                 }

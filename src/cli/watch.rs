@@ -31,33 +31,34 @@ pub struct WatchArgs {
 
 /// One report, readably.
 pub fn render(r: &Latitude) -> String {
+    let e = &r.estimate;
     let num = |v: Option<f64>, prec: usize| v.map_or("-".to_string(), |x| format!("{x:.prec$}"));
-    let mut s = format!("{}  {:<10}", r.time, r.status.as_str());
-    match (&r.lat_deg, &r.lat_dms) {
+    let mut s = format!("{}  {:<10}", r.time, e.status.as_str());
+    match (&e.lat_deg, &r.lat_dms) {
         (Some(lat), Some(dms)) => s += &format!(" {lat:>9.4}° {dms:<15}"),
         _ => s += &format!(" {:>9}  {:<15}", "-", ""),
     }
-    s += &format!(" ±{:<7}°", num(r.sigma_deg, 4));
-    s += &format!("  window {:>5.0} s", r.window_s);
-    s += &format!("  eta {:>5} s", num(r.eta_s, 0));
+    s += &format!(" ±{:<7}°", num(e.sigma_deg, 4));
+    s += &format!("  window {:>5.0} s", e.window_s);
+    s += &format!("  eta {:>5} s", num(e.eta_s, 0));
     s += &format!(
         "  |ω| {} °/h  |f| {} m/s²",
-        num(r.earth_rate_deg_h, 3),
-        num(r.gravity_m_s2, 4)
+        num(e.earth_rate_deg_h, 3),
+        num(e.gravity_m_s2, 4)
     );
     s += &format!(
         "  frames {}/{}/{}",
         r.frames.good, r.frames.bad, r.frames.dropped
     );
-    if r.positions > 1 {
+    if e.positions > 1 {
         s += &format!(
             "  positions {} over {}°",
-            r.positions,
-            num(r.heading_spread_deg, 0)
+            e.positions,
+            num(e.heading_spread_deg, 0)
         );
     }
-    if r.gyro_bias_deg_h.iter().any(Option::is_some) {
-        let axes = r.gyro_bias_deg_h.iter().zip(&r.gyro_bias_sigma_deg_h);
+    if e.gyro_bias_deg_h.iter().any(Option::is_some) {
+        let axes = e.gyro_bias_deg_h.iter().zip(&e.gyro_bias_sigma_deg_h);
         let b: Vec<String> = axes
             .map(|(b, s)| match (b, s) {
                 (Some(b), Some(s)) => format!("{b:+.3}±{s:.3}"),
@@ -69,8 +70,9 @@ pub fn render(r: &Latitude) -> String {
     if let Some(a) = &r.advice {
         s += &format!("  ({a})");
     }
-    if !r.faults.is_empty() {
-        s += &format!("  faults {}", r.faults.join(","));
+    if !e.faults.is_empty() {
+        let names: Vec<&str> = e.faults.iter().map(|f| f.as_str()).collect();
+        s += &format!("  faults {}", names.join(","));
     }
     s
 }
@@ -146,7 +148,7 @@ pub fn run(args: &WatchArgs) -> i32 {
                 return 0; // stdout closed (a pipe to `head`): nothing more to do.
             }
             if args.until_converged
-                && report.is_some_and(|r| r.status == crate::estimator::Status::Converged)
+                && report.is_some_and(|r| r.estimate.status == crate::estimator::Status::Converged)
             {
                 return 0;
             }

@@ -1,9 +1,9 @@
-//! What the daemon knows of its source, and what that makes of the published estimate: open,
-//! gone silent (stale), closed, or a replay that has ended; and the frame counts over every
+//! What the daemon knows of its source, which the estimator's status takes in: open, gone
+//! silent (stale), closed, or a replay that has ended; and the frame counts over every
 //! session (a device that is reopened gets a fresh decoder, whose counts start at zero). Pure:
 //! the time comes in as an argument.
 
-use crate::estimator::{Estimate, Fault};
+use crate::estimator::SourceState;
 use crate::frame::FrameCounts;
 use std::time::Duration;
 use tokio::time::Instant;
@@ -149,17 +149,15 @@ impl SourceLink {
         self.stale_after = stale_after;
     }
 
-    /// The estimate as published: the estimator's, unless the source says there is no data
-    /// (closed: `no_data`; stale: `no_data` with the `stale` fault).
-    pub(crate) fn effective(&self, estimate: Estimate) -> Estimate {
+    /// The source's state as the estimator takes it ([`Estimator::set_source`]): a replay that
+    /// has ended counts as open (its last estimate stands).
+    ///
+    /// [`Estimator::set_source`]: crate::estimator::Estimator::set_source
+    pub(crate) fn source(&self) -> SourceState {
         match self.state {
-            State::Closed => Estimate::EMPTY,
-            State::Open { stale: true, .. } => {
-                let mut e = Estimate::EMPTY;
-                e.faults.insert(Fault::Stale);
-                e
-            }
-            State::Open { .. } | State::Ended => estimate,
+            State::Closed => SourceState::Closed,
+            State::Open { stale: true, .. } => SourceState::Silent,
+            State::Open { .. } | State::Ended => SourceState::Open,
         }
     }
 
@@ -174,7 +172,6 @@ impl SourceLink {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::estimator::Status;
 
     fn counts(good: u64) -> FrameCounts {
         FrameCounts {
@@ -183,24 +180,16 @@ mod tests {
         }
     }
 
-    fn some_estimate() -> Estimate {
-        Estimate {
-            status: Status::Converging,
-            lat_deg: Some(50.0),
-            ..Estimate::EMPTY
-        }
-    }
-
     /// The clock is tokio's, paused: time moves only when the test says.
     #[tokio::test(start_paused = true)]
     async fn silence_makes_the_source_stale_and_samples_revive_it() {
         let mut link = SourceLink::new(Duration::from_secs(1));
         assert_eq!(link.stale_at(), None);
-        assert_eq!(link.effective(some_estimate()), Estimate::EMPTY);
+        assert_eq!(link.source(), SourceState::Closed);
         link.opened(Instant::now());
         let opened = Instant::now();
         assert_eq!(link.stale_at(), Some(opened + Duration::from_secs(1)));
-        assert_eq!(link.effective(some_estimate()), some_estimate());
+        assert_eq!(link.source(), SourceState::Open);
 
         // Samples keep it alive; records without samples (only bad frames) do not.
         tokio::time::advance(Duration::from_millis(600)).await;
@@ -216,15 +205,13 @@ mod tests {
         // Once: it is stale now, with nothing more to check until it revives.
         assert_eq!(link.check_stale(Instant::now()), Effect::None);
         assert_eq!(link.stale_at(), None);
-        let e = link.effective(some_estimate());
-        assert_eq!(e.status, Status::NoData);
-        assert!(e.faults.contains(Fault::Stale));
+        assert_eq!(link.source(), SourceState::Silent);
 
         assert_eq!(
             link.records(true, counts(11), Instant::now()),
             Effect::Revived
         );
-        assert_eq!(link.effective(some_estimate()), some_estimate());
+        assert_eq!(link.source(), SourceState::Open);
         assert_eq!(link.frames().good, 11);
     }
 
@@ -237,7 +224,7 @@ mod tests {
         assert_eq!(link.frames().good, 7);
         // Unplugged: the decoder's final counts join the totals, the estimate goes.
         assert_eq!(link.closed(counts(8)), Effect::Reset);
-        assert_eq!(link.effective(some_estimate()), Estimate::EMPTY);
+        assert_eq!(link.source(), SourceState::Closed);
         assert_eq!(link.stale_at(), None);
         tokio::time::advance(Duration::from_secs(10)).await;
         assert_eq!(link.check_stale(Instant::now()), Effect::None);
@@ -248,7 +235,7 @@ mod tests {
         // A reload restarts the source: counts are kept.
         link.restart();
         assert_eq!(link.frames().good, 11);
-        assert_eq!(link.effective(some_estimate()), Estimate::EMPTY);
+        assert_eq!(link.source(), SourceState::Closed);
     }
 
     #[tokio::test(start_paused = true)]
@@ -262,7 +249,7 @@ mod tests {
         link.ended(counts(101));
         tokio::time::advance(Duration::from_secs(3600)).await;
         assert_eq!(link.check_stale(Instant::now()), Effect::None);
-        assert_eq!(link.effective(some_estimate()), some_estimate());
+        assert_eq!(link.source(), SourceState::Open);
         // Nothing that comes late changes it.
         assert_eq!(link.closed(counts(0)), Effect::None);
         link.opened(Instant::now());

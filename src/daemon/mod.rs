@@ -268,7 +268,7 @@ impl Core {
 
     fn snapshot_now(&self) -> Snapshot {
         Snapshot {
-            estimate: self.link.effective(self.estimator.estimate()),
+            estimate: self.estimator.estimate(),
             frames: self.link.frames(),
         }
     }
@@ -276,6 +276,7 @@ impl Core {
     /// After anything that may change the estimate: refresh the snapshot, and on a status
     /// change log it, tell systemd and publish at once.
     fn changed(&mut self) {
+        self.estimator.set_source(self.link.source());
         let snap = self.snapshot_now();
         self.snapshot.send_replace(snap);
         let status = snap.estimate.status;

@@ -2,7 +2,7 @@
 //! most [`MAX_LINE`] bytes, every server object with a `class`. Pure: the time of a report is an
 //! argument.
 
-use crate::estimator::{ConvergedBy, Estimate, Status};
+use crate::estimator::Estimate;
 use crate::frame::FrameCounts;
 use crate::physics::format_dms;
 use serde::Serialize;
@@ -71,126 +71,43 @@ pub struct Frames {
     pub dropped: u64,
 }
 
-/// A `LATITUDE` report, as sent and as a client reads it.
+/// A `LATITUDE` report, as sent and as a client reads it: the estimate under its own field
+/// names (INTERFACE.md §3), with the report's time, the frame counts and two renderings for
+/// people (`lat_dms`, `advice`).
 #[derive(Serialize, Debug, PartialEq, serde::Deserialize)]
 pub struct Latitude {
     /// `"LATITUDE"`.
     pub class: String,
     /// RFC 3339 UTC time of the report.
     pub time: String,
-    /// Convergence status.
-    pub status: Status,
-    /// Latitude, degrees; null until there is an estimate.
-    pub lat_deg: Option<f64>,
+    /// The estimate: `status`, `lat_deg`, `sigma_deg` and the rest.
+    #[serde(flatten)]
+    pub estimate: Estimate,
     /// Latitude as degrees, minutes, seconds and hemisphere.
     pub lat_dms: Option<String>,
-    /// 1-σ uncertainty, degrees.
-    pub sigma_deg: Option<f64>,
-    /// Why the status is `converged`: `"target"` (σ at the target) or `"floor"` (σ within
-    /// 5 % of what more averaging here can reach); null otherwise; an addition.
-    #[serde(default)]
-    pub converged_by: Option<ConvergedBy>,
-    /// The σ more averaging in the positions held can reach at best, degrees; an addition.
-    #[serde(default)]
-    pub sigma_floor_deg: Option<f64>,
-    /// Seconds of still data behind the estimate.
-    pub window_s: f64,
-    /// Samples behind the estimate.
-    pub samples: u64,
-    /// Seconds until converged; null if unknown or unreachable.
-    pub eta_s: Option<f64>,
-    /// `|ω̄|`, °/h.
-    pub earth_rate_deg_h: Option<f64>,
-    /// `|f̄|`, m/s².
-    pub gravity_m_s2: Option<f64>,
-    /// Failing checks.
-    pub faults: Vec<String>,
-    /// Frame counts since start.
-    pub frames: Frames,
-    /// The paper's form of the latitude (nominal constants), degrees; an addition.
-    pub lat_paper_deg: Option<f64>,
-    /// Roll of the IMU, degrees (METHOD.md §9); an addition.
-    pub roll_deg: Option<f64>,
-    /// Pitch of the IMU, degrees; an addition.
-    pub pitch_deg: Option<f64>,
-    /// True heading of the IMU's x-axis, degrees; an addition.
-    pub heading_deg: Option<f64>,
-    /// 1-σ of roll and pitch, degrees; an addition.
-    pub tilt_sigma_deg: Option<f64>,
-    /// 1-σ of the heading, degrees (large near the poles); an addition.
-    pub heading_sigma_deg: Option<f64>,
-    /// The base sways (wind) and the estimate is sway-compensated; an addition.
-    #[serde(default)]
-    pub sway: bool,
-    /// Still positions combined into the estimate, this one included; an addition.
-    #[serde(default)]
-    pub positions: u8,
-    /// The smallest arc of heading that holds every combined position's, degrees; an addition.
-    #[serde(default)]
-    pub heading_spread_deg: Option<f64>,
-    /// The gyro bias per body axis (x, y, z), °/h, null where no turn observed it; an addition.
-    #[serde(default)]
-    pub gyro_bias_deg_h: [Option<f64>; 3],
-    /// 1-σ of each `gyro_bias_deg_h`, °/h; an addition.
-    #[serde(default)]
-    pub gyro_bias_sigma_deg_h: [Option<f64>; 3],
-    /// What would cut σ by more than half, e.g. `"turn about 180°"`; null when nothing would;
-    /// an addition.
+    /// What would cut σ by more than half, e.g. `"turn about 180°"` (`advice_turn_deg` as
+    /// text); null when nothing would; an addition.
     #[serde(default)]
     pub advice: Option<String>,
-    /// The σ after the advised turn and one more position like this one, degrees; an
-    /// addition.
-    #[serde(default)]
-    pub advice_sigma_deg: Option<f64>,
-    /// The mean gyro vector less the Earth rate the estimate implies, body axes, °/h: the bias
-    /// this power-up shows, observable part only; an addition.
-    #[serde(default)]
-    pub gyro_residual_deg_h: Option<[f64; 3]>,
-    /// The mean specific force less the gravity the estimate implies, body axes, m/s²; an
-    /// addition.
-    #[serde(default)]
-    pub accel_residual_m_s2: Option<[f64; 3]>,
+    /// Frame counts since start.
+    pub frames: Frames,
 }
 
 impl Latitude {
     /// The report for a snapshot at `time`.
     pub fn new(s: &Snapshot, time: SystemTime) -> Self {
-        let e = &s.estimate;
+        let e = s.estimate;
         Latitude {
             class: "LATITUDE".into(),
             time: rfc3339(time),
-            status: e.status,
-            lat_deg: e.lat_deg,
             lat_dms: e.lat_deg.and_then(format_dms),
-            sigma_deg: e.sigma_deg,
-            converged_by: e.converged_by,
-            sigma_floor_deg: e.sigma_floor_deg,
-            window_s: e.window_s,
-            samples: e.samples,
-            eta_s: e.eta_s,
-            earth_rate_deg_h: e.earth_rate_deg_h,
-            gravity_m_s2: e.gravity_m_s2,
-            faults: e.faults.iter().map(|f| f.as_str().to_owned()).collect(),
+            advice: e.advice_turn_deg.map(advice),
             frames: Frames {
                 good: s.frames.good,
                 bad: s.frames.bad(),
                 dropped: s.frames.lost(),
             },
-            lat_paper_deg: e.paper_lat_deg,
-            roll_deg: e.roll_deg,
-            pitch_deg: e.pitch_deg,
-            heading_deg: e.heading_deg,
-            tilt_sigma_deg: e.tilt_sigma_deg,
-            heading_sigma_deg: e.heading_sigma_deg,
-            sway: e.sway,
-            positions: e.positions,
-            heading_spread_deg: e.heading_spread_deg,
-            gyro_bias_deg_h: e.gyro_bias_deg_h,
-            gyro_bias_sigma_deg_h: e.gyro_bias_sigma_deg_h,
-            advice: e.advice_turn_deg.map(advice),
-            advice_sigma_deg: e.advice_sigma_deg,
-            gyro_residual_deg_h: e.gyro_residual_deg_h,
-            accel_residual_m_s2: e.accel_residual_m_s2,
+            estimate: e,
         }
     }
 }
@@ -278,7 +195,7 @@ pub fn rfc3339(t: SystemTime) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::estimator::{Fault, Faults};
+    use crate::estimator::{Fault, Faults, Status};
     use std::time::{Duration, UNIX_EPOCH};
 
     #[test]
@@ -338,6 +255,43 @@ mod tests {
             serde_json::json!({"good": 10, "bad": 3, "dropped": 3})
         );
         assert!(latitude_line(&s, t).len() < MAX_LINE);
+    }
+
+    #[test]
+    fn a_report_reads_back_as_the_estimate_it_was_made_of() {
+        let mut faults = Faults::default();
+        faults.insert(Fault::Stale);
+        let s = Snapshot {
+            estimate: Estimate {
+                status: Status::Converging,
+                lat_deg: Some(-33.9),
+                sigma_deg: Some(0.2),
+                waited_out: true,
+                faults,
+                gyro_bias_deg_h: [Some(0.5), None, Some(-0.25)],
+                advice_turn_deg: Some(180.0),
+                gyro_residual_deg_h: Some([0.5, -1.0, 0.25]),
+                ..Estimate::EMPTY
+            },
+            frames: FrameCounts::default(),
+        };
+        let line = latitude_line(&s, UNIX_EPOCH);
+        let read: Latitude = serde_json::from_str(&line).unwrap();
+        assert_eq!(read.estimate, s.estimate);
+        assert_eq!(read, Latitude::new(&s, UNIX_EPOCH));
+        assert_eq!(read.advice.as_deref(), Some("turn about 180°"));
+        // A report from a daemon that sends fewer fields still reads, with the rest empty.
+        let old: Latitude = serde_json::from_str(
+            r#"{"class":"LATITUDE","time":"t","status":"no_data","lat_deg":null,"lat_dms":null,
+                "sigma_deg":null,"window_s":0.0,"samples":0,"eta_s":null,"faults":["gravity","x"],
+                "frames":{"good":0,"bad":0,"dropped":0}}"#,
+        )
+        .unwrap();
+        assert_eq!(
+            old.estimate.faults.iter().collect::<Vec<_>>(),
+            [Fault::Gravity]
+        );
+        assert_eq!(old.estimate.positions, 0);
     }
 
     #[test]

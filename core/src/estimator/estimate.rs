@@ -69,7 +69,8 @@ pub enum Fault {
     Gravity = 2,
     /// The device flags a channel invalid, or its built-in test fails.
     SensorStatus = 4,
-    /// The source has gone silent (set by the daemon, which has the clock).
+    /// The source has gone silent ([`SourceState::Silent`](super::SourceState::Silent): the
+    /// caller, which has the clock, says so).
     Stale = 8,
 }
 
@@ -93,9 +94,29 @@ impl Fault {
     }
 }
 
-/// A set of [`Fault`]s.
+/// A set of [`Fault`]s; on the wire, the list of their names in [`Fault::ALL`]'s order (a name
+/// this version does not know is left out when read).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Faults(u8);
+
+impl serde::Serialize for Faults {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.iter().map(Fault::as_str))
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for Faults {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let names = Vec::<String>::deserialize(d)?;
+        let mut faults = Faults::default();
+        for f in Fault::ALL {
+            if names.iter().any(|n| n == f.as_str()) {
+                faults.insert(f);
+            }
+        }
+        Ok(faults)
+    }
+}
 
 impl Faults {
     /// Adds a fault.
@@ -119,8 +140,11 @@ impl Faults {
     }
 }
 
-/// What the estimator knows now.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// What the estimator knows now. Serialised, its fields are those of a `LATITUDE` report
+/// (INTERFACE.md §3) under the same names; reading one, a field a report leaves out takes its
+/// [`Estimate::EMPTY`] value.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct Estimate {
     /// The convergence status.
     pub status: Status,
@@ -153,7 +177,7 @@ pub struct Estimate {
     /// Failing checks.
     pub faults: Faults,
     /// Latitude by the paper's form (nominal constants), degrees; `None` where undefined.
-    pub paper_lat_deg: Option<f64>,
+    pub lat_paper_deg: Option<f64>,
     /// Roll of the body, degrees (METHOD.md §9).
     pub roll_deg: Option<f64>,
     /// Pitch of the body, degrees.
@@ -205,7 +229,7 @@ impl Estimate {
         earth_rate_deg_h: None,
         gravity_m_s2: None,
         faults: Faults(0),
-        paper_lat_deg: None,
+        lat_paper_deg: None,
         roll_deg: None,
         pitch_deg: None,
         heading_deg: None,
@@ -221,4 +245,11 @@ impl Estimate {
         gyro_residual_deg_h: None,
         accel_residual_m_s2: None,
     };
+}
+
+impl Default for Estimate {
+    /// [`Estimate::EMPTY`].
+    fn default() -> Self {
+        Estimate::EMPTY
+    }
 }

@@ -261,9 +261,25 @@ pub struct Estimator {
     latest_time: f64,
     /// The advice standing (a turn, degrees), and the device time it was last changed.
     advice: (Option<f64>, f64),
+    /// What the caller knows of the source.
+    source: SourceState,
     /// The window part of the estimate, computed when a block completes.
     solved: Estimate,
     current: Estimate,
+}
+
+/// What only the caller can know of the source, having the clock and the device: whether it is
+/// open and whether it has gone silent. The status it makes is the estimator's to decide, with
+/// the rest ([`Estimator::set_source`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SourceState {
+    /// Samples come, or came and the source has ended (a replay: its last estimate stands).
+    #[default]
+    Open,
+    /// Not open (yet, or again): `no_data`.
+    Closed,
+    /// Open, but no valid sample for the stale time: `no_data` with the `stale` fault.
+    Silent,
 }
 
 impl Estimator {
@@ -299,6 +315,7 @@ impl Estimator {
             bit_failed: false,
             latest_time: f64::NEG_INFINITY,
             advice: (None, f64::NEG_INFINITY),
+            source: SourceState::Open,
             solved: Estimate::EMPTY,
             current: Estimate::EMPTY,
             config,
@@ -439,6 +456,16 @@ impl Estimator {
         self.refresh();
     }
 
+    /// Tells the estimator what the source is doing (the caller has the clock): a source that
+    /// is closed or silent has no data, whatever was averaged (which the caller resets, since
+    /// the base may have moved meanwhile).
+    pub fn set_source(&mut self, source: SourceState) {
+        if source != self.source {
+            self.source = source;
+            self.refresh();
+        }
+    }
+
     /// The current estimate.
     pub fn estimate(&self) -> Estimate {
         self.current
@@ -548,6 +575,14 @@ impl Estimator {
     /// Recomputes the current estimate's status and faults from the solved window and the
     /// estimator's state.
     fn refresh(&mut self) {
+        if self.source != SourceState::Open {
+            let mut e = Estimate::EMPTY;
+            if self.source == SourceState::Silent {
+                e.faults.insert(Fault::Stale);
+            }
+            self.current = e;
+            return;
+        }
         let mut e = match self.phase {
             Phase::Averaging => self.solved,
             Phase::Settling { .. } => Estimate::EMPTY,

@@ -155,7 +155,7 @@ pub(crate) fn solve(window: &Window, positions: &Positions, c: &EstimatorConfig)
         <= (1.0 + super::FLOOR_MARGIN).powi(2) * (settled + (reachable - floor));
     e.earth_rate_deg_h = Some(physics::rad_s_to_deg_h(sol.earth_rate));
     e.gravity_m_s2 = Some(sol.gravity);
-    e.paper_lat_deg = physics::solve_paper(&w, &g).ok().map(f64::to_degrees);
+    e.lat_paper_deg = physics::solve_paper(&w, &g).ok().map(f64::to_degrees);
     let att = sol.attitude();
     e.roll_deg = Some(att.roll.to_degrees());
     e.pitch_deg = Some(att.pitch.to_degrees());

@@ -292,6 +292,30 @@ fn status_from_no_data_to_converged_and_reset() {
 }
 
 #[test]
+fn a_closed_or_silent_source_has_no_data_and_an_open_one_its_estimate() {
+    let mut est = Estimator::new(config());
+    let sim = Simulator::new(
+        ImuSpec::grade(Grade::Navigation),
+        Scenario::still(50.45, 0.0, 0.0, 0.0),
+        100.0,
+        3,
+    );
+    est.extend(sim.take(6000));
+    let averaged = est.estimate();
+    assert_eq!(averaged.status, Status::Converged);
+    est.set_source(SourceState::Closed);
+    assert_eq!(est.estimate(), Estimate::EMPTY);
+    est.set_source(SourceState::Silent);
+    let e = est.estimate();
+    assert_eq!(e.status, Status::NoData);
+    assert_eq!(e.lat_deg, None);
+    assert!(e.faults.contains(Fault::Stale));
+    // Told again that it is open (a replay that has ended, say): the estimate stands.
+    est.set_source(SourceState::Open);
+    assert_eq!(est.estimate(), averaged);
+}
+
+#[test]
 fn bias_floor_can_make_the_target_unreachable() {
     // The tactical datasheet floor (0.05 °/h → 0.19°) is above a 0.1° target: no ETA, and not
     // converged while the data's noise still counts (400 s: σ 0.23°, 1.2 × the floor).
