@@ -56,7 +56,15 @@ fn stim_stream() -> Stream {
     let mut covered = Vec::with_capacity(FRAMES);
     for i in 0..FRAMES {
         let at = bytes.len();
-        stim300::encode(&sample(i), &settings, id, i as u8, true, &mut bytes).expect("a known id");
+        stim300::encode(
+            &sample(i),
+            &settings,
+            id,
+            i as u8,
+            stim300::LineEnd::CrLf,
+            &mut bytes,
+        )
+        .expect("a known id");
         covered.push((at, layout.frame_len() - 4));
     }
     Stream {

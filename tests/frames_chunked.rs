@@ -62,7 +62,15 @@ fn stim300_in_chunks() {
     let settings = stim300::Stim300Settings::default();
     let mut data = Vec::new();
     for i in 0..50 {
-        stim300::encode(&sample(i), &settings, 0x93, i as u8, true, &mut data).unwrap();
+        stim300::encode(
+            &sample(i),
+            &settings,
+            0x93,
+            i as u8,
+            stim300::LineEnd::CrLf,
+            &mut data,
+        )
+        .unwrap();
     }
     data.extend_from_slice(&[0x93, 0x00, 0x01]);
     let (records, codec) = read_all(&SerialProtocol::Stim300(settings), data);
@@ -76,7 +84,16 @@ fn text_in_chunks() {
     let settings = text::TextSettings::default();
     let mut data = b"# t gx gy gz ax ay az\n".to_vec();
     for i in 0..50 {
-        text::encode(&sample(i), &settings, i % 2 == 0, &mut data);
+        text::encode(
+            &sample(i),
+            &settings,
+            if i % 2 == 0 {
+                text::Checksum::Appended
+            } else {
+                text::Checksum::Omitted
+            },
+            &mut data,
+        );
     }
     data.extend_from_slice(b"0.05 0 0 0 0 0 9.81"); // a last line without a newline
     let (records, codec) = read_all(&SerialProtocol::Text(settings), data);

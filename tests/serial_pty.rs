@@ -116,7 +116,16 @@ fn text_lines_over_a_pty_converge() {
     let s = samples(lat, 40.0, 12);
     let mut bytes = b"# t gx gy gz ax ay az (deg/h, m/s2)\n".to_vec();
     for (i, x) in s.iter().enumerate() {
-        text::encode(x, &TextSettings::default(), i % 2 == 0, &mut bytes);
+        text::encode(
+            x,
+            &TextSettings::default(),
+            if i % 2 == 0 {
+                text::Checksum::Appended
+            } else {
+                text::Checksum::Omitted
+            },
+            &mut bytes,
+        );
     }
     run_pty("text", &bytes, s.len() as u64, lat);
 }

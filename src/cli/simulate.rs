@@ -1,33 +1,18 @@
 //! `gyrolat simulate`: a synthetic IMU stream in any protocol, to a file, a serial device or pty,
 //! or stdout, at a given speed.
 
-use crate::config::{Config, ReplayInput};
-use crate::frame::SerialProtocol;
-use crate::frame::candump;
-use crate::frame::dbc::DbcMapping;
-use crate::frame::kvh::{self, KvhFormat, KvhSettings};
-use crate::frame::stim300::{self, Stim300Settings};
-use crate::frame::text::{self, TextSettings};
+use crate::config::{CanSpec, Config, Protocol, ReplayInput};
+use crate::frame::kvh::{KvhFormat, KvhSettings};
+use crate::frame::stim300::{self, LineEnd, Stim300Settings};
+use crate::frame::text::{Checksum, TextSettings};
+use crate::frame::{Emit, SerialProtocol};
 use crate::physics;
-use crate::sample::{DeviceStatus, Sample};
+use crate::sample::DeviceStatus;
 use crate::sim::{Grade, ImuSpec, Scenario, Simulator, Sway, Turn, Vehicle};
 use clap::{Args, ValueEnum};
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-
-/// Output protocol.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum OutProtocol {
-    /// KVH 1750/1775 frames.
-    Kvh1750,
-    /// STIM300 datagrams.
-    Stim300,
-    /// Text lines.
-    Text,
-    /// A candump log of the DBC's CAN frames.
-    Candump,
-}
 
 /// What the simulated vehicle does.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -99,7 +84,7 @@ pub struct SimulateArgs {
     pub seed: u64,
     /// Output protocol.
     #[arg(long, value_enum)]
-    pub protocol: OutProtocol,
+    pub protocol: Protocol,
     /// The DBC for candump output.
     #[arg(long)]
     pub dbc: Option<PathBuf>,
@@ -182,119 +167,92 @@ fn parse_id(s: &str) -> Result<u8, String> {
     r.map_err(|e| format!("{s:?}: {e}"))
 }
 
-/// Turns samples into the protocol's bytes.
-pub enum Encoder {
-    /// KVH frames.
-    Kvh(KvhSettings, KvhFormat),
-    /// STIM300 datagrams.
-    Stim(Stim300Settings, u8, bool, u8),
-    /// Text lines.
-    Text(TextSettings, bool),
-    /// candump lines of the DBC's frames.
-    Candump(Box<DbcMapping>, String),
-}
-
 /// Base of candump timestamps: a fixed epoch, so the same seed gives the same file.
 pub const CANDUMP_EPOCH_S: f64 = 1_700_000_000.0;
 
-impl Encoder {
-    /// Appends the bytes of sample number `i`.
-    pub fn encode(&self, i: u64, s: &Sample, out: &mut Vec<u8>) {
-        match self {
-            Encoder::Kvh(settings, format) => {
-                kvh::encode(s, settings, *format, (i % 128) as u8, out)
-            }
-            Encoder::Stim(settings, id, crlf, step) => {
-                let counter = (i.wrapping_mul(u64::from(*step)) % 256) as u8;
-                stim300::encode(s, settings, *id, counter, *crlf, out).expect("the id was checked");
-            }
-            Encoder::Text(settings, checksum) => text::encode(s, settings, *checksum, out),
-            Encoder::Candump(map, iface) => {
-                let mut shifted = *s;
-                shifted.time_s += CANDUMP_EPOCH_S;
-                for f in map.encode(&shifted, i) {
-                    out.extend_from_slice(candump::format_line(&f, iface).as_bytes());
-                    out.push(b'\n');
-                }
-            }
-        }
-    }
-}
-
-/// Builds the encoder and the sample rate from the arguments.
-fn encoder(args: &SimulateArgs) -> Result<(Encoder, f64), String> {
+/// What the output is, with the choices of the arguments, and its sample rate: the config's
+/// settings serve the protocol it speaks; any other protocol has its defaults.
+fn capture(args: &SimulateArgs) -> Result<(ReplayInput, Emit, f64), String> {
     let config = match &args.config {
         Some(p) => Some(Config::load(p).map_err(|e| e.to_string())?),
         None => None,
     };
-    // The config's settings serve the protocol it speaks; any other protocol has its defaults.
     let capture = config.as_ref().map(Config::capture);
     let rate = args.rate.unwrap_or(crate::config::DEFAULT_SIM_RATE_HZ);
     if !(rate.is_finite() && rate > 0.0) {
         return Err(format!("--rate {rate}: must be positive"));
     }
-    Ok(match args.protocol {
-        OutProtocol::Kvh1750 => {
-            let format = match args.kvh_format {
-                FormatArg::A => KvhFormat::A,
-                FormatArg::B => KvhFormat::B,
-                FormatArg::C => KvhFormat::C,
-            };
-            let settings = KvhSettings {
-                rate_hz: rate,
-                ..match capture {
-                    Some(ReplayInput::Serial(SerialProtocol::Kvh1750(k))) => k,
-                    _ => KvhSettings::default(),
-                }
-            };
-            (Encoder::Kvh(settings, format), rate)
-        }
-        OutProtocol::Stim300 => {
+    let emit = Emit {
+        kvh_format: match args.kvh_format {
+            FormatArg::A => KvhFormat::A,
+            FormatArg::B => KvhFormat::B,
+            FormatArg::C => KvhFormat::C,
+        },
+        stim300_datagram: args.stim_id,
+        stim300_line_end: if args.crlf {
+            LineEnd::CrLf
+        } else {
+            LineEnd::Bare
+        },
+        text_checksum: if args.checksum {
+            Checksum::Appended
+        } else {
+            Checksum::Omitted
+        },
+        can_interface: args.iface.clone(),
+        candump_epoch_s: CANDUMP_EPOCH_S,
+    };
+    let serial = |p| Ok((ReplayInput::Serial(p), emit.clone(), rate));
+    match args.protocol {
+        Protocol::Kvh1750 => serial(SerialProtocol::Kvh1750(KvhSettings {
+            rate_hz: rate,
+            ..match capture {
+                Some(ReplayInput::Serial(SerialProtocol::Kvh1750(k))) => k,
+                _ => KvhSettings::default(),
+            }
+        })),
+        Protocol::Stim300 => {
             if stim300::Layout::of(args.stim_id).is_none() {
                 return Err(format!(
                     "--stim-id {:#04x} is not a STIM300 datagram id",
                     args.stim_id
                 ));
             }
-            let settings = Stim300Settings {
+            serial(SerialProtocol::Stim300(Stim300Settings {
                 rate_hz: rate,
                 ..match capture {
                     Some(ReplayInput::Serial(SerialProtocol::Stim300(st))) => st,
                     _ => Stim300Settings::default(),
                 }
-            };
-            // The counter counts the internal 2000 samples/s (PROTOCOLS.md, "Counter and time").
-            let step = (2000.0 / rate).round().clamp(1.0, 255.0) as u8;
-            (Encoder::Stim(settings, args.stim_id, args.crlf, step), rate)
+            }))
         }
-        OutProtocol::Text => {
-            let settings = match capture {
-                Some(ReplayInput::Serial(SerialProtocol::Text(t))) => t,
-                _ => TextSettings::default(),
-            };
-            (Encoder::Text(settings, args.checksum), rate)
-        }
-        OutProtocol::Candump => {
+        Protocol::Text => serial(SerialProtocol::Text(match capture {
+            Some(ReplayInput::Serial(SerialProtocol::Text(t))) => t,
+            _ => TextSettings::default(),
+        })),
+        Protocol::Candump => {
             let can = match capture {
                 Some(ReplayInput::Candump(can)) => Some(can),
                 _ => None,
             };
-            let (text, signals) = match (&args.dbc, can) {
-                (Some(p), can) => (
+            let spec = match (&args.dbc, can) {
+                (Some(p), can) => CanSpec::new(
+                    p.clone(),
                     std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?,
                     can.map(|c| c.signals).unwrap_or_default(),
+                    args.rate,
                 ),
-                (None, Some(can)) => (can.dbc_text, can.signals),
+                (None, Some(can)) => can.at_rate(args.rate),
                 (None, None) if config.is_some() => {
                     return Err("the config reads no candump: give --dbc".into());
                 }
                 (None, None) => return Err("candump output needs --dbc (or --config)".into()),
-            };
-            let map = DbcMapping::new(&text, &signals, args.rate).map_err(|e| e.to_string())?;
-            let rate = 1.0 / map.period_s();
-            (Encoder::Candump(Box::new(map), args.iface.clone()), rate)
+            }
+            .map_err(|e| e.to_string())?;
+            let rate = 1.0 / spec.mapping().period_s();
+            Ok((ReplayInput::Candump(Box::new(spec)), emit, rate))
         }
-    })
+    }
 }
 
 /// The scenario from the arguments.
@@ -384,7 +342,7 @@ pub fn run(args: &SimulateArgs) -> i32 {
     {
         return fail("--duration and --speed must be 0 or more".into());
     }
-    let (enc, rate) = match encoder(args) {
+    let (output, emit, rate) = match capture(args) {
         Ok(x) => x,
         Err(e) => return fail(e),
     };
@@ -405,7 +363,9 @@ pub fn run(args: &SimulateArgs) -> i32 {
             // The device flags its gyro x channel: bit 0 of the KVH and imu.dbc layouts.
             s.status = DeviceStatus::new([false, true, true], [true; 3], 0x01);
         }
-        enc.encode(i, &s, &mut buf);
+        if let Err(e) = output.encode(i, &s, &emit, &mut buf) {
+            return fail(e.to_string());
+        }
         let last = i + 1 == n;
         // Write in chunks: at least every 10 ms of simulated time when paced, 64 kB otherwise.
         let paced_flush = args.speed > 0.0 && (i + 1) % ((rate / 100.0).ceil() as u64).max(1) == 0;

@@ -55,13 +55,13 @@ impl SourceKind {
     }
 }
 
-/// `[source] protocol`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// `[source] protocol`, and `gyrolat simulate --protocol`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Protocol {
-    /// KVH 1750 / 1775.
+    /// KVH 1750 / 1775 frames.
     Kvh1750,
-    /// Sensonor STIM300.
+    /// Sensonor STIM300 datagrams.
     Stim300,
     /// Text lines.
     Text,

@@ -15,9 +15,11 @@
 
 use super::check::{Invalid, finite, invalid, non_negative, positive};
 use super::raw::{Protocol, RawSource, SourceKind};
-use crate::frame::SerialProtocol;
 use crate::frame::dbc::{CanSignals, DbcDecoder, DbcError, DbcMapping};
+use crate::frame::stim300::Stim300Error;
+use crate::frame::{CaptureDecoder, Emit, SerialCodec, SerialProtocol, write_candump};
 use crate::physics;
+use crate::sample::Sample;
 use crate::sim::{Grade, ImuSpec};
 use std::path::{Path, PathBuf};
 
@@ -180,19 +182,81 @@ impl PartialEq for CanSpec {
 }
 
 impl CanSpec {
+    /// A DBC's text read from `dbc_path`, mapped through `signals`; `rate_hz` pairs messages
+    /// when the DBC gives no cycle time.
+    pub fn new(
+        dbc_path: PathBuf,
+        dbc_text: String,
+        signals: CanSignals,
+        rate_hz: Option<f64>,
+    ) -> Result<CanSpec, DbcError> {
+        let mapping = Box::new(DbcMapping::new(&dbc_text, &signals, rate_hz)?);
+        Ok(CanSpec {
+            dbc_path,
+            dbc_text,
+            signals,
+            rate_hz,
+            mapping,
+        })
+    }
+
+    /// The same DBC and signals at another message rate (`None`: the DBC's cycle time).
+    pub fn at_rate(&self, rate_hz: Option<f64>) -> Result<CanSpec, DbcError> {
+        CanSpec::new(
+            self.dbc_path.clone(),
+            self.dbc_text.clone(),
+            self.signals.clone(),
+            rate_hz,
+        )
+    }
+
+    /// The mapping.
+    pub fn mapping(&self) -> &DbcMapping {
+        &self.mapping
+    }
+
     /// A fresh decoder.
     pub fn decoder(&self) -> DbcDecoder {
         DbcDecoder::from_mapping(DbcMapping::clone(&self.mapping))
     }
 }
 
-/// How a capture is read: what a replay file holds, or how a capture of a live source is.
+/// How a capture is read and written: what a replay file holds, what `gyrolat simulate` writes,
+/// or how a capture of a live source is.
 #[derive(Clone, Debug, PartialEq)]
 pub enum ReplayInput {
     /// Raw bytes of a serial protocol.
     Serial(SerialProtocol),
     /// A candump log, decoded with a DBC.
     Candump(Box<CanSpec>),
+}
+
+impl ReplayInput {
+    /// A fresh decoder of such captures (counts at zero).
+    pub fn decoder(&self) -> CaptureDecoder {
+        match self {
+            ReplayInput::Serial(p) => CaptureDecoder::Serial(SerialCodec::new(p)),
+            ReplayInput::Candump(can) => CaptureDecoder::candump(DbcMapping::clone(&can.mapping)),
+        }
+    }
+
+    /// Appends sample number `n` in this form, with `emit`'s choices; an error only for a
+    /// STIM300 datagram identifier no layout knows.
+    pub fn encode(
+        &self,
+        n: u64,
+        sample: &Sample,
+        emit: &Emit,
+        out: &mut Vec<u8>,
+    ) -> Result<(), Stim300Error> {
+        match self {
+            ReplayInput::Serial(p) => p.encode(n, sample, emit, out),
+            ReplayInput::Candump(can) => {
+                write_candump(&can.mapping, n, sample, emit, out);
+                Ok(())
+            }
+        }
+    }
 }
 
 /// The simulator's settings, in the file's units.
@@ -583,7 +647,7 @@ fn can_spec(s: &RawSource, rate_hz: Option<f64>, base: &Path) -> Result<CanSpec,
     if let Some(r) = rate_hz {
         positive("source.rate_hz", r)?;
     }
-    let mapping = DbcMapping::new(&dbc_text, &signals, rate_hz).map_err(|e| match &e {
+    CanSpec::new(dbc_path.clone(), dbc_text, signals, rate_hz).map_err(|e| match &e {
         DbcError::Name { key, .. }
         | DbcError::NoMessage { key, .. }
         | DbcError::NoSignal { key, .. }
@@ -597,12 +661,5 @@ fn can_spec(s: &RawSource, rate_hz: Option<f64>, base: &Path) -> Result<CanSpec,
             invalid("source.rate_hz", e.to_string())
         }
         _ => invalid("source.dbc", format!("{}: {e}", dbc_path.display())),
-    })?;
-    Ok(CanSpec {
-        dbc_path,
-        dbc_text,
-        signals,
-        rate_hz,
-        mapping: Box::new(mapping),
     })
 }

@@ -5,9 +5,7 @@
 
 use super::{BATCH, Sink, SourceEvent};
 use crate::config::ReplayInput;
-use crate::frame::candump::CandumpCodec;
-use crate::frame::dbc::DbcDecoder;
-use crate::frame::{FrameCounts, SerialCodec};
+use crate::frame::{CaptureDecoder, FrameCounts};
 use crate::sample::Record;
 use bytes::BytesMut;
 use std::os::fd::AsRawFd;
@@ -18,20 +16,12 @@ use tokio::time::Instant;
 /// Bytes read from a capture at a time.
 const CHUNK: usize = 1024 * 1024;
 
-enum Input {
-    Serial(SerialCodec),
-    Candump {
-        lines: CandumpCodec,
-        dbc: Box<DbcDecoder>,
-    },
-}
-
 /// Decodes a capture file record by record, streaming (memory does not grow with the file).
 pub(crate) struct ReplayReader {
     file: std::fs::File,
     buf: BytesMut,
     eof: bool,
-    input: Input,
+    input: CaptureDecoder,
     /// A read error ends the replay early; kept for the report.
     error: Option<std::io::Error>,
 }
@@ -39,13 +29,7 @@ pub(crate) struct ReplayReader {
 impl ReplayReader {
     /// Opens a capture.
     pub(crate) fn open(path: &Path, input: &ReplayInput) -> std::io::Result<ReplayReader> {
-        let input = match input {
-            ReplayInput::Serial(p) => Input::Serial(SerialCodec::new(p)),
-            ReplayInput::Candump(can) => Input::Candump {
-                lines: CandumpCodec::new(),
-                dbc: Box::new(can.decoder()),
-            },
-        };
+        let input = input.decoder();
         Ok(ReplayReader {
             file: std::fs::File::open(path)?,
             buf: BytesMut::with_capacity(2 * CHUNK),
@@ -58,16 +42,7 @@ impl ReplayReader {
     /// Frame counts so far: for a candump log, the DBC decoder's (samples, unknown ids,
     /// unpaired messages) plus the log's bad lines.
     pub(crate) fn counts(&self) -> FrameCounts {
-        match &self.input {
-            Input::Serial(codec) => codec.counts(),
-            Input::Candump { lines, dbc } => {
-                let (mut c, l) = (dbc.counts(), lines.counts());
-                c.parse += l.parse;
-                c.length += l.length;
-                c.garbage_bytes += l.garbage_bytes;
-                c
-            }
-        }
+        self.input.counts()
     }
 
     /// The next records of the capture, `max` at most, into `batch` (emptied first); fewer only
@@ -75,31 +50,7 @@ impl ReplayReader {
     pub(crate) fn next_batch(&mut self, batch: &mut Vec<Record>, max: usize) {
         batch.clear();
         loop {
-            let room = max - batch.len();
-            match &mut self.input {
-                Input::Serial(codec) if self.eof => {
-                    batch.extend(std::iter::from_fn(|| codec.decode_eof(&mut self.buf)).take(room))
-                }
-                Input::Serial(codec) => batch.extend(codec.records(&mut self.buf).take(room)),
-                Input::Candump { lines, dbc } => {
-                    while batch.len() < max {
-                        let frame = if self.eof {
-                            lines.decode_eof(&mut self.buf)
-                        } else {
-                            lines.decode(&mut self.buf)
-                        };
-                        match frame {
-                            Some(frame) => batch.extend(dbc.push(&frame).map(Record::Sample)),
-                            None => {
-                                if self.eof {
-                                    dbc.finish();
-                                }
-                                break;
-                            }
-                        }
-                    }
-                }
-            }
+            self.input.decode_into(&mut self.buf, self.eof, batch, max);
             if batch.len() == max || !self.fill() {
                 return;
             }
@@ -109,7 +60,7 @@ impl ReplayReader {
     /// Feeds the rest of the capture to `estimator` (`gyrolat replay`): the records
     /// [`ReplayReader::next_batch`] gives, a serial capture's straight from the buffer.
     pub(crate) fn feed_all(&mut self, estimator: &mut crate::estimator::Estimator) {
-        while let Input::Serial(codec) = &mut self.input {
+        while let CaptureDecoder::Serial(codec) = &mut self.input {
             estimator.feed(codec.records(&mut self.buf));
             if self.eof || !self.fill() {
                 break;

@@ -46,6 +46,7 @@
 
 pub mod can;
 pub mod candump;
+pub mod capture;
 pub mod dbc;
 pub mod kvh;
 pub mod stim300;
@@ -62,6 +63,7 @@ mod units;
 #[cfg(test)]
 mod tests;
 
+pub use capture::{CaptureDecoder, Emit, write_candump};
 pub use counts::FrameCounts;
 pub use crc::{CRC32_MPEG2, crc32_mpeg2};
 pub use settings::SettingsError;

@@ -2,7 +2,9 @@
 //! round-trip tests').
 
 use super::settings::Stim300Settings;
-use super::wire::{INCL_G_PER_LSB, Layout, Stim300Error, TEMPERATURE_C_PER_LSB, datagram_crc};
+use super::wire::{
+    INCL_G_PER_LSB, Layout, SAMPLE_CLOCK_HZ, Stim300Error, TEMPERATURE_C_PER_LSB, datagram_crc,
+};
 use crate::frame::units::STANDARD_GRAVITY_M_S2;
 use crate::sample::Sample;
 
@@ -24,6 +26,22 @@ fn status_byte(valid: [bool; 3]) -> u8 {
     (0..3).fold(0, |s, i| s | (u8::from(!valid[i]) << i))
 }
 
+/// The counter's step per datagram at `rate_hz`: it counts the unit's internal
+/// [`SAMPLE_CLOCK_HZ`] samples per second (module doc), at least 1, at most 255.
+pub fn counter_step(rate_hz: f64) -> u8 {
+    (SAMPLE_CLOCK_HZ / rate_hz).round().clamp(1.0, 255.0) as u8
+}
+
+/// What follows a written datagram: nothing, or the CR LF of a unit configured to send it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LineEnd {
+    /// The datagram alone.
+    #[default]
+    Bare,
+    /// The datagram and CR LF.
+    CrLf,
+}
+
 /// Writes `sample` as datagram `id`, as the device would with `settings`: the inverse of the
 /// decoder, quantised to the datasheet's LSBs (and saturated at ±2^23). The inclinometer group,
 /// where the ID has one, carries the accelerometer's reading (both measure specific force);
@@ -34,7 +52,7 @@ pub fn encode(
     settings: &Stim300Settings,
     id: u8,
     counter: u8,
-    crlf: bool,
+    line_end: LineEnd,
     out: &mut Vec<u8>,
 ) -> Result<(), Stim300Error> {
     let layout = Layout::of(id).ok_or(Stim300Error::UnknownId(id))?;
@@ -75,7 +93,7 @@ pub fn encode(
     out.extend_from_slice(&ENCODE_LATENCY_US.to_be_bytes());
     let crc = datagram_crc(&out[start..], layout.dummy_bytes);
     out.extend_from_slice(&crc.to_be_bytes());
-    if crlf {
+    if line_end == LineEnd::CrLf {
         out.extend_from_slice(b"\r\n");
     }
     Ok(())

@@ -54,7 +54,7 @@ mod wire;
 mod tests;
 
 pub use codec::Stim300Codec;
-pub use encode::{ENCODE_LATENCY_US, ENCODE_TEMPERATURE_C, encode};
+pub use encode::{ENCODE_LATENCY_US, ENCODE_TEMPERATURE_C, LineEnd, counter_step, encode};
 pub use settings::{
     AccelOutput, AccelRange, DEFAULT_ACCEL_OUTPUT, DEFAULT_ACCEL_RANGE, DEFAULT_GYRO_OUTPUT,
     DEFAULT_RATE_HZ, GyroOutput, Stim300Settings,

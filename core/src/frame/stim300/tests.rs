@@ -171,7 +171,7 @@ fn counter_step_is_learned_and_gaps_counted() {
     let mut bytes = Vec::new();
     // Step 4 (2000 / 500), wrapping at 256, with one datagram lost (counter 8).
     for c in [248u8, 252, 0, 4, 12, 16] {
-        encode(&sample, &s, 0x93, c, true, &mut bytes).unwrap();
+        encode(&sample, &s, 0x93, c, LineEnd::CrLf, &mut bytes).unwrap();
     }
     let mut codec = Stim300Codec::new(&s);
     let out = decode_all(&mut codec, &bytes);
@@ -189,9 +189,9 @@ fn unknown_id_in_step_is_counted_once() {
     let s = Stim300Settings::default();
     let sample = Sample::new(0.0, 5e-4, Vector3::zeros(), Vector3::zeros());
     let mut bytes = Vec::new();
-    encode(&sample, &s, 0x91, 0, false, &mut bytes).unwrap();
+    encode(&sample, &s, 0x91, 0, LineEnd::Bare, &mut bytes).unwrap();
     bytes.extend_from_slice(&[0x55, 0x00, 0x13]);
-    encode(&sample, &s, 0x91, 1, false, &mut bytes).unwrap();
+    encode(&sample, &s, 0x91, 1, LineEnd::Bare, &mut bytes).unwrap();
     let mut codec = Stim300Codec::new(&s);
     assert_eq!(decode_all(&mut codec, &bytes).len(), 2);
     let c = codec.counts();
@@ -267,9 +267,9 @@ fn split_at_every_boundary_decodes_the_same() {
         Vector3::new(0.1, 0.2, 9.8),
     );
     let mut stream = Vec::new();
-    encode(&sample, &s, 0x90, 0, true, &mut stream).unwrap();
-    encode(&sample, &s, 0xA7, 1, false, &mut stream).unwrap();
-    encode(&sample, &s, 0xF3, 2, true, &mut stream).unwrap();
+    encode(&sample, &s, 0x90, 0, LineEnd::CrLf, &mut stream).unwrap();
+    encode(&sample, &s, 0xA7, 1, LineEnd::Bare, &mut stream).unwrap();
+    encode(&sample, &s, 0xF3, 2, LineEnd::CrLf, &mut stream).unwrap();
     let whole = decode_all(&mut Stim300Codec::new(&s), &stream);
     assert_eq!(whole.len(), 3);
     for cut in 0..=stream.len() {
@@ -333,7 +333,7 @@ proptest! {
     #[test]
     fn round_trip(settings in arb_settings(), sample in arb_sample(), id in proptest::sample::select(IDS.to_vec()), counter in any::<u8>(), crlf in any::<bool>()) {
         let mut bytes = Vec::new();
-        encode(&sample, &settings, id, counter, crlf, &mut bytes).unwrap();
+        encode(&sample, &settings, id, counter, line_end(crlf), &mut bytes).unwrap();
         let l = Layout::of(id).unwrap();
         prop_assert_eq!(bytes.len(), l.frame_len() + if crlf { 2 } else { 0 });
         let mut codec = Stim300Codec::new(&settings);
@@ -380,7 +380,7 @@ proptest! {
             }
             garbage_len += g.len();
             stream.extend_from_slice(&g);
-            encode(s, &settings, *id, i as u8, crlf, &mut stream).unwrap();
+            encode(s, &settings, *id, i as u8, line_end(crlf), &mut stream).unwrap();
         }
         let mut codec = Stim300Codec::new(&settings);
         let out = decode_all(&mut codec, &stream);
@@ -392,4 +392,8 @@ proptest! {
         prop_assert_eq!(c.garbage_bytes, garbage_len as u64);
         prop_assert_eq!(c.dropped, 0);
     }
+}
+
+fn line_end(crlf: bool) -> LineEnd {
+    if crlf { LineEnd::CrLf } else { LineEnd::Bare }
 }

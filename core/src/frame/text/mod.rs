@@ -421,10 +421,20 @@ fn write_number(out: &mut Vec<u8>, x: f64) {
     };
 }
 
+/// Whether a written line carries the optional `*hh` checksum.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Checksum {
+    /// No checksum.
+    #[default]
+    Omitted,
+    /// `*hh` before the newline.
+    Appended,
+}
+
 /// Writes `sample` as one line in `settings`' units, ending in `\n`, with a `*hh` checksum if
-/// `checksum`. Numbers are written in their shortest round-trip form, so decoding gives back the
+/// `checksum` says so. Numbers are written in their shortest round-trip form, so decoding gives back the
 /// values up to the unit conversion's rounding. `dt_s` and status are not carried.
-pub fn encode(sample: &Sample, settings: &TextSettings, checksum: bool, out: &mut Vec<u8>) {
+pub fn encode(sample: &Sample, settings: &TextSettings, checksum: Checksum, out: &mut Vec<u8>) {
     let start = out.len();
     write_number(out, sample.time_s);
     let g = settings.gyro_unit.to_rad_s();
@@ -437,7 +447,7 @@ pub fn encode(sample: &Sample, settings: &TextSettings, checksum: bool, out: &mu
         out.push(b' ');
         write_number(out, v / a);
     }
-    if checksum {
+    if checksum == Checksum::Appended {
         let x = out[start..].iter().fold(0u8, |x, &b| x ^ b);
         out.push(b'*');
         out.extend_from_slice(format!("{x:02X}").as_bytes());

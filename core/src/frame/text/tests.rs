@@ -170,7 +170,7 @@ fn split_at_every_boundary_decodes_the_same() {
             Vector3::new(1e-5, 2e-5, 7e-5),
             Vector3::new(0.0, 0.1, 9.8),
         );
-        encode(&sample, &s, i % 2 == 0, &mut stream);
+        encode(&sample, &s, checksum_if(i % 2 == 0), &mut stream);
     }
     let whole = decode_all(&mut TextCodec::new(&s), &stream);
     assert_eq!(whole.len(), 3);
@@ -236,7 +236,7 @@ proptest! {
         for (dt, v) in &steps {
             t += dt;
             let s = Sample::new(t, *dt, Vector3::new(v[0], v[1], v[2]), Vector3::new(v[3], v[4], v[5]));
-            encode(&s, &settings, checksum, &mut bytes);
+            encode(&s, &settings, checksum_if(checksum), &mut bytes);
             sent.push(s);
         }
         let mut codec = TextCodec::new(&settings);
@@ -275,7 +275,7 @@ proptest! {
             stream.extend_from_slice(g);
             stream.push(b'\n');
             let s = Sample::new(i as f64, 1.0, Vector3::zeros(), Vector3::new(0.0, 0.0, 9.8));
-            encode(&s, &settings, i % 2 == 1, &mut stream);
+            encode(&s, &settings, checksum_if(i % 2 == 1), &mut stream);
         }
         let mut codec = TextCodec::new(&settings);
         let out = decode_all(&mut codec, &stream);
@@ -283,5 +283,13 @@ proptest! {
         let c = codec.counts();
         prop_assert_eq!(c.garbage_bytes, garbage_len);
         prop_assert_eq!(c.bad(), n as u64 - comments);
+    }
+}
+
+fn checksum_if(on: bool) -> Checksum {
+    if on {
+        Checksum::Appended
+    } else {
+        Checksum::Omitted
     }
 }
