@@ -26,6 +26,8 @@ use std::time::{Duration, Instant};
 const RATE_HZ: usize = 5000;
 /// Frames per millisecond chunk.
 const PER_CHUNK: usize = RATE_HZ / 1000;
+/// Bytes written each millisecond.
+const CHUNK_LEN: usize = PER_CHUNK * gyrolat::frame::kvh::LEN_FORMAT_A;
 const SUBSCRIBERS: usize = 64;
 const WARM_UP: Duration = Duration::from_secs(5);
 
@@ -139,25 +141,13 @@ fn poll(socket: &Path) -> serde_json::Value {
     panic!("no report");
 }
 
-fn main() {
-    // `cargo bench` passes `--bench`; a filter that is not ours skips this benchmark.
-    if std::env::args()
-        .skip(1)
-        .any(|a| !a.starts_with('-') && !"daemon_cost".contains(&a))
-    {
-        return;
-    }
-    let seconds: u64 = std::env::var("GYROLAT_BENCH_SECONDS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(60);
-    let total = WARM_UP + Duration::from_secs(seconds);
-    let frames = total.as_millis() as usize * PER_CHUNK;
+/// `frames` KVH Format A frames of a tactical IMU (the KVH's own class), parked and tilted:
+/// the estimator does its usual work.
+fn kvh_stream(frames: usize) -> Vec<u8> {
     let settings = gyrolat::frame::kvh::KvhSettings {
         rate_hz: RATE_HZ as f64,
         ..Default::default()
     };
-    // A tactical IMU (the KVH's own class), parked and tilted: the estimator does its usual work.
     let sim = gyrolat::sim::Simulator::new(
         gyrolat::sim::ImuSpec::grade(gyrolat::sim::Grade::Tactical),
         gyrolat::sim::Scenario::still(50.45, 1.5, -2.0, 40.0),
@@ -174,6 +164,104 @@ fn main() {
             &mut stream,
         );
     }
+    stream
+}
+
+/// [`SUBSCRIBERS`] clients of `socket`, each counting the lines it reads into `lines` until
+/// `stop`.
+fn subscribe(
+    socket: &Path,
+    stop: &Arc<AtomicBool>,
+    lines: &Arc<AtomicU64>,
+) -> Vec<std::thread::JoinHandle<()>> {
+    (0..SUBSCRIBERS)
+        .map(|_| {
+            let s = UnixStream::connect(socket).unwrap();
+            s.set_read_timeout(Some(Duration::from_millis(500)))
+                .unwrap();
+            let (stop, lines) = (stop.clone(), lines.clone());
+            std::thread::spawn(move || {
+                let mut r = BufReader::new(s);
+                let mut line = String::new();
+                while !stop.load(Ordering::Relaxed) {
+                    line.clear();
+                    match r.read_line(&mut line) {
+                        Ok(0) => break,
+                        Ok(_) => {
+                            lines.fetch_add(1, Ordering::Relaxed);
+                        }
+                        Err(_) => {}
+                    }
+                }
+            })
+        })
+        .collect()
+}
+
+/// Prints the run: the daemon against `cat`, and the daemon's counts; exits 1 if it lost
+/// frames.
+fn report_run(
+    report: &serde_json::Value,
+    frames: usize,
+    d: &Measured,
+    c: &Measured,
+    (measured_s, late): (f64, Duration),
+    lines: u64,
+    log: &Path,
+) {
+    let good = report["frames"]["good"].as_u64().unwrap_or(0);
+    println!(
+        "daemon cost: KVH Format A at {RATE_HZ} Hz in 1 ms chunks of {CHUNK_LEN} bytes, \
+         {SUBSCRIBERS} subscribers, window_s 600; {measured_s:.0} s measured after {:.0} s of \
+         warm-up (the writer was at most {:.1} ms late)",
+        WARM_UP.as_secs_f64(),
+        late.as_secs_f64() * 1e3
+    );
+    println!(
+        "  {:10} {:>14} {:>18} {:>10} {:>10}",
+        "", "CPU % of a core", "context switches/s", "RSS MiB", "peak MiB"
+    );
+    for (name, m) in [("gyrolatd", d), ("cat", c)] {
+        println!(
+            "  {name:10} {:>14.2} {:>18.0} {:>10.1} {:>10.1}",
+            m.cpu_share * 100.0,
+            m.switches_per_s,
+            m.rss_kib as f64 / 1024.0,
+            m.peak_kib as f64 / 1024.0
+        );
+    }
+    println!(
+        "  gyrolatd / cat: CPU {:.2}×, context switches {:.2}×",
+        d.cpu_share / c.cpu_share,
+        d.switches_per_s / c.switches_per_s
+    );
+    println!(
+        "  frames written {frames}, good {good}, bad {}, dropped {}; {} report lines read by \
+         the subscribers; status {}",
+        report["frames"]["bad"], report["frames"]["dropped"], lines, report["status"]
+    );
+    if good != frames as u64 {
+        println!("  FRAMES LOST: {} of {frames}", frames as u64 - good);
+        println!("{}", std::fs::read_to_string(log).unwrap_or_default());
+        std::process::exit(1);
+    }
+}
+
+fn main() {
+    // `cargo bench` passes `--bench`; a filter that is not ours skips this benchmark.
+    if std::env::args()
+        .skip(1)
+        .any(|a| !a.starts_with('-') && !"daemon_cost".contains(&a))
+    {
+        return;
+    }
+    let seconds: u64 = std::env::var("GYROLAT_BENCH_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(60);
+    let total = WARM_UP + Duration::from_secs(seconds);
+    let frames = total.as_millis() as usize * PER_CHUNK;
+    let stream = kvh_stream(frames);
 
     let dir = tempfile::tempdir().unwrap();
     let (mut daemon_master, _daemon_slave, daemon_tty) = pty();
@@ -222,35 +310,13 @@ fn main() {
     // 64 subscribers, each reading every line.
     let stop = Arc::new(AtomicBool::new(false));
     let lines = Arc::new(AtomicU64::new(0));
-    let subscribers: Vec<_> = (0..SUBSCRIBERS)
-        .map(|_| {
-            let s = UnixStream::connect(&socket).unwrap();
-            s.set_read_timeout(Some(Duration::from_millis(500)))
-                .unwrap();
-            let (stop, lines) = (stop.clone(), lines.clone());
-            std::thread::spawn(move || {
-                let mut r = BufReader::new(s);
-                let mut line = String::new();
-                while !stop.load(Ordering::Relaxed) {
-                    line.clear();
-                    match r.read_line(&mut line) {
-                        Ok(0) => break,
-                        Ok(_) => {
-                            lines.fetch_add(1, Ordering::Relaxed);
-                        }
-                        Err(_) => {}
-                    }
-                }
-            })
-        })
-        .collect();
+    let subscribers = subscribe(&socket, &stop, &lines);
 
     // The writer: every millisecond, the same chunk to both ptys.
-    let chunk_len = PER_CHUNK * gyrolat::frame::kvh::LEN_FORMAT_A;
     let start = Instant::now();
     let (mut before, mut began) = (None, start);
     let mut late = Duration::ZERO;
-    for (k, chunk) in stream.chunks(chunk_len).enumerate() {
+    for (k, chunk) in stream.chunks(CHUNK_LEN).enumerate() {
         let due = start + Duration::from_millis(k as u64);
         let now = Instant::now();
         if due > now {
@@ -280,43 +346,13 @@ fn main() {
         let _ = s.join();
     }
 
-    let good = report["frames"]["good"].as_u64().unwrap_or(0);
-    println!(
-        "daemon cost: KVH Format A at {RATE_HZ} Hz in 1 ms chunks of {chunk_len} bytes, \
-         {SUBSCRIBERS} subscribers, window_s 600; {measured_s:.0} s measured after {:.0} s of \
-         warm-up (the writer was at most {:.1} ms late)",
-        WARM_UP.as_secs_f64(),
-        late.as_secs_f64() * 1e3
-    );
-    println!(
-        "  {:10} {:>14} {:>18} {:>10} {:>10}",
-        "", "CPU % of a core", "context switches/s", "RSS MiB", "peak MiB"
-    );
-    for (name, m) in [("gyrolatd", &d), ("cat", &c)] {
-        println!(
-            "  {name:10} {:>14.2} {:>18.0} {:>10.1} {:>10.1}",
-            m.cpu_share * 100.0,
-            m.switches_per_s,
-            m.rss_kib as f64 / 1024.0,
-            m.peak_kib as f64 / 1024.0
-        );
-    }
-    println!(
-        "  gyrolatd / cat: CPU {:.2}×, context switches {:.2}×",
-        d.cpu_share / c.cpu_share,
-        d.switches_per_s / c.switches_per_s
-    );
-    println!(
-        "  frames written {frames}, good {good}, bad {}, dropped {}; {} report lines read by \
-         the subscribers; status {}",
-        report["frames"]["bad"],
-        report["frames"]["dropped"],
+    report_run(
+        &report,
+        frames,
+        &d,
+        &c,
+        (measured_s, late),
         lines.load(Ordering::Relaxed),
-        report["status"]
+        &log,
     );
-    if good != frames as u64 {
-        println!("  FRAMES LOST: {} of {frames}", frames as u64 - good);
-        println!("{}", std::fs::read_to_string(&log).unwrap_or_default());
-        std::process::exit(1);
-    }
 }

@@ -345,7 +345,11 @@ fn convergence_vs_time(r: &mut Report, runs: usize) {
         &series,
     );
 
-    // (c) coverage with bias instability present and configured as the floor.
+    coverage_with_the_bias_floor(r, runs, lat);
+}
+
+/// (c) Coverage of σ with bias instability present and configured as the floor.
+fn coverage_with_the_bias_floor(r: &mut Report, runs: usize, lat: f64) {
     let n = runs;
     let grade = Grade::Navigation;
     let per_run: Vec<(f64, f64)> = par_map(n, |i| {
@@ -610,6 +614,12 @@ fn heading_steps(r: &mut Report, runs: usize) {
         worst < 4.0,
     );
     let _ = writeln!(r.md, "\n![error against heading](heading.png)\n");
+    plot_heading(&pts);
+}
+
+/// heading.png: per heading (°), the atan2 form's mean error and std, the error model's
+/// prediction and the paper form's mean error, degrees.
+fn plot_heading(pts: &[(f64, f64, f64, f64, f64)]) {
     let path = Path::new(OUT).join("heading.png");
     let root = BitMapBackend::new(&path, (900, 560)).into_drawing_area();
     root.fill(&WHITE).unwrap();
@@ -678,36 +688,7 @@ fn time_to_converge(r: &mut Report, runs: usize) {
         (Grade::Mems, 0.1),
         (Grade::Mems, 3.0),
     ] {
-        let d = grade.datasheet();
-        let g = physics::normal_gravity(lat.to_radians(), 0.0);
-        let floor = (d.gyro_bias_instability() / EARTH_RATE_RAD_S).powi(2)
-            + (d.accel_bias_instability_m_s2 / g).powi(2);
-        let white = (d.gyro_arw() / EARTH_RATE_RAD_S).powi(2) + (d.accel_vrw() / g).powi(2);
-        let t2 = target.to_radians().powi(2);
-        let theory = (floor < t2).then(|| (white / (t2 - floor)).max(30.0));
-        let res: Vec<Option<(f64, f64)>> = par_map(runs, |i| {
-            let seed = 40_000 + i as u64;
-            let (ro, pi, he) = attitude(seed);
-            let mut hit = None;
-            let cfg = EstimatorConfig {
-                target_sigma: target.to_radians(),
-                ..config(grade, true)
-            };
-            let duration = theory.map_or(1800.0, |t| (3.0 * t).max(120.0));
-            session(
-                ImuSpec::grade(grade),
-                Scenario::still(lat, ro, pi, he),
-                seed,
-                cfg,
-                duration,
-                |t, e| {
-                    if hit.is_none() && e.status == Status::Converged {
-                        hit = Some((t, e.lat_deg.unwrap() - lat));
-                    }
-                },
-            );
-            hit
-        });
+        let (theory, res) = converge_runs(grade, target, lat, runs);
         let mut times: Vec<f64> = res.iter().flatten().map(|x| x.0).collect();
         times.sort_by(f64::total_cmp);
         let q = |p: f64| {
@@ -788,6 +769,47 @@ fn time_to_converge(r: &mut Report, runs: usize) {
         (0.0..tmax, 0.0..1.02),
         &series,
     );
+}
+
+/// Section (e)'s runs of one line: theory's time to `target` (None: unreachable) and each run's
+/// first `converged` (time, latitude error), if any.
+fn converge_runs(
+    grade: Grade,
+    target: f64,
+    lat: f64,
+    runs: usize,
+) -> (Option<f64>, Vec<Option<(f64, f64)>>) {
+    let d = grade.datasheet();
+    let g = physics::normal_gravity(lat.to_radians(), 0.0);
+    let floor = (d.gyro_bias_instability() / EARTH_RATE_RAD_S).powi(2)
+        + (d.accel_bias_instability_m_s2 / g).powi(2);
+    let white = (d.gyro_arw() / EARTH_RATE_RAD_S).powi(2) + (d.accel_vrw() / g).powi(2);
+    let t2 = target.to_radians().powi(2);
+    let theory = (floor < t2).then(|| (white / (t2 - floor)).max(30.0));
+    let res = par_map(runs, |i| {
+        let seed = 40_000 + i as u64;
+        let (ro, pi, he) = attitude(seed);
+        let mut hit = None;
+        let cfg = EstimatorConfig {
+            target_sigma: target.to_radians(),
+            ..config(grade, true)
+        };
+        let duration = theory.map_or(1800.0, |t| (3.0 * t).max(120.0));
+        session(
+            ImuSpec::grade(grade),
+            Scenario::still(lat, ro, pi, he),
+            seed,
+            cfg,
+            duration,
+            |t, e| {
+                if hit.is_none() && e.status == Status::Converged {
+                    hit = Some((t, e.lat_deg.unwrap() - lat));
+                }
+            },
+        );
+        hit
+    });
+    (theory, res)
 }
 
 /// Points of a curve, (x, y).
@@ -1232,7 +1254,11 @@ fn positions(r: &mut Report, runs: usize) {
         }
     }
 
-    // Against latitude: one, two and four positions.
+    positions_against_latitude(r, runs);
+}
+
+/// Section (f) against latitude: one, two and four positions, and positions.png.
+fn positions_against_latitude(r: &mut Report, runs: usize) {
     let lats: Vec<f64> = (0..=8).map(|k| k as f64 * 10.0).chain([85.0]).collect();
     let n = (runs / 4).max(10);
     let _ = writeln!(
@@ -1452,25 +1478,7 @@ fn vehicle(r: &mut Report, runs: usize) {
                 (0.85..=1.3).contains(&(sigma / rms_err)),
             );
         }
-        let firsts: Vec<_> = res.iter().filter_map(|v| v.first_converged).collect();
-        let mut times: Vec<f64> = firsts.iter().map(|f| f.0).collect();
-        times.sort_by(f64::total_cmp);
-        let by_floor = firsts.iter().filter(|f| f.3 == ConvergedBy::Floor).count();
-        let within = firsts.iter().filter(|f| f.1.abs() <= 2.0 * f.2).count();
-        let _ = writeln!(
-            r.md,
-            "\n{}: first `converged` in {} of {runs} runs within {} s, median {} s ({} by the floor); \
-             RMS error then {:.3}°, within 2σ in {} of them.\n",
-            grade.as_str(),
-            firsts.len(),
-            VEHICLE_TIMES[VEHICLE_TIMES.len() - 1],
-            times
-                .get(times.len() / 2)
-                .map_or("—".into(), |t| format!("{t:.0}")),
-            by_floor,
-            rms(&firsts.iter().map(|f| f.1).collect::<Vec<_>>()),
-            within
-        );
+        let _ = writeln!(r.md, "{}", first_converged(grade, runs, &res));
         ratio_lines.push((format!("vehicle, {}", grade.as_str()), ratios));
     }
     for (base, name) in [
@@ -1524,6 +1532,28 @@ fn vehicle(r: &mut Report, runs: usize) {
             .collect::<Vec<_>>()
             .join("\n")
     );
+}
+
+/// Section (g)'s line on the first `converged` of a grade's runs.
+fn first_converged(grade: Grade, runs: usize, res: &[VehicleRun]) -> String {
+    let firsts: Vec<_> = res.iter().filter_map(|v| v.first_converged).collect();
+    let mut times: Vec<f64> = firsts.iter().map(|f| f.0).collect();
+    times.sort_by(f64::total_cmp);
+    let by_floor = firsts.iter().filter(|f| f.3 == ConvergedBy::Floor).count();
+    let within = firsts.iter().filter(|f| f.1.abs() <= 2.0 * f.2).count();
+    format!(
+        "\n{}: first `converged` in {} of {runs} runs within {} s, median {} s ({} by the floor); \
+         RMS error then {:.3}°, within 2σ in {} of them.\n",
+        grade.as_str(),
+        firsts.len(),
+        VEHICLE_TIMES[VEHICLE_TIMES.len() - 1],
+        times
+            .get(times.len() / 2)
+            .map_or("—".into(), |t| format!("{t:.0}")),
+        by_floor,
+        rms(&firsts.iter().map(|f| f.1).collect::<Vec<_>>()),
+        within
+    )
 }
 
 /// The shipped `config/gyrolatd.toml` with its `[source]` a simulator: navigation grade at

@@ -173,8 +173,33 @@ impl Config {
 
 fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid> {
     let source = SourceConfig::validate(&raw.source, raw.checks.height_m, base)?;
+    let calibration = calibration(&raw.calibration)?;
+    let estimator = estimator(&raw)?;
+    let publish = publish(&raw.publish)?;
+    let (log_level, summary) = log(&raw.log)?;
+    let stale = Duration::from_secs_f64(raw.checks.stale_s);
+    // The file's own values (no unit conversions, so no float noise), with the source rebuilt
+    // from its validated form.
+    let effective = toml::to_string(&RawConfig {
+        source: source.to_raw(),
+        ..raw
+    })
+    .unwrap_or_else(|e| format!("# cannot print the config: {e}\n"));
+    Ok(Config {
+        path: path.to_path_buf(),
+        source,
+        calibration,
+        estimator,
+        publish,
+        stale,
+        log_level,
+        summary,
+        effective,
+    })
+}
 
-    let c = &raw.calibration;
+/// `[calibration]`: finite biases, invertible matrices.
+fn calibration(c: &raw::RawCalibration) -> Result<Calibration, Invalid> {
     for (key, v) in [
         ("calibration.gyro_bias_deg_h", c.gyro_bias_deg_h),
         ("calibration.accel_bias_m_s2", c.accel_bias_m_s2),
@@ -195,13 +220,16 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
             ));
         }
     }
-    let calibration = Calibration::from_config(
+    Ok(Calibration::from_config(
         c.gyro_bias_deg_h,
         c.gyro_matrix,
         c.accel_bias_m_s2,
         c.accel_matrix,
-    );
+    ))
+}
 
+/// `[averaging]`, `[convergence]`, `[sensor]` and `[checks]`: the estimator's settings.
+fn estimator(raw: &RawConfig) -> Result<EstimatorConfig, Invalid> {
     let a = &raw.averaging;
     positive("averaging.block_s", a.block_s)?;
     non_negative("averaging.window_s", a.window_s)?;
@@ -254,7 +282,7 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
     positive("checks.motion_deg", ch.motion_deg)?;
     positive("checks.motion_m_s2", ch.motion_m_s2)?;
     positive("checks.stale_s", ch.stale_s)?;
-    let estimator = EstimatorConfig {
+    Ok(EstimatorConfig {
         window_s: a.window_s,
         block_s: a.block_s,
         min_duration_s: a.min_duration_s,
@@ -273,9 +301,11 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
         settle_s: ch.settle_s,
         motion_angle: ch.motion_deg.to_radians(),
         motion_accel: ch.motion_m_s2,
-    };
+    })
+}
 
-    let p = &raw.publish;
+/// `[publish]`.
+fn publish(p: &raw::RawPublish) -> Result<PublishConfig, Invalid> {
     if p.socket.as_os_str().is_empty() {
         return Err(invalid("publish.socket", "must be a path"));
     }
@@ -305,43 +335,30 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
     if p.max_clients == 0 {
         return Err(invalid("publish.max_clients", "must be at least 1"));
     }
-    if !is_log_filter(&raw.log.level) {
-        return Err(invalid(
-            "log.level",
-            format!(
-                "{:?} is not a level (error, warn, info, debug, trace) or filter",
-                raw.log.level
-            ),
-        ));
-    }
-    non_negative("log.summary_s", raw.log.summary_s)?;
-    let log_level = raw.log.level.clone();
-    let summary = (raw.log.summary_s > 0.0).then(|| Duration::from_secs_f64(raw.log.summary_s));
-    let publish = PublishConfig {
+    Ok(PublishConfig {
         socket: p.socket.clone(),
         socket_mode,
         interval: Duration::from_secs_f64(p.interval_s),
         max_clients: p.max_clients,
-    };
-    let stale = Duration::from_secs_f64(ch.stale_s);
-    // The file's own values (no unit conversions, so no float noise), with the source rebuilt
-    // from its validated form.
-    let effective = toml::to_string(&RawConfig {
-        source: source.to_raw(),
-        ..raw
     })
-    .unwrap_or_else(|e| format!("# cannot print the config: {e}\n"));
-    Ok(Config {
-        path: path.to_path_buf(),
-        source,
-        calibration,
-        estimator,
-        publish,
-        stale,
-        log_level,
-        summary,
-        effective,
-    })
+}
+
+/// `[log]`: the level or filter, and the summary period (none for 0).
+fn log(l: &raw::RawLog) -> Result<(String, Option<Duration>), Invalid> {
+    if !is_log_filter(&l.level) {
+        return Err(invalid(
+            "log.level",
+            format!(
+                "{:?} is not a level (error, warn, info, debug, trace) or filter",
+                l.level
+            ),
+        ));
+    }
+    non_negative("log.summary_s", l.summary_s)?;
+    Ok((
+        l.level.clone(),
+        (l.summary_s > 0.0).then(|| Duration::from_secs_f64(l.summary_s)),
+    ))
 }
 
 /// A level (`info`) or a list of `target=level` directives (`info,gyrolat=debug`). Stricter

@@ -68,49 +68,14 @@ pub(crate) fn solve(window: &Window, positions: &Positions, c: &EstimatorConfig)
         omega += s.correction;
     }
 
-    // The segment now: its means and the covariances of those means, from the noise that is
-    // in them at the window's length (module `noise`), along north, east and up: the plain
-    // means' own, or under sway the corrected rate's along the horizontal (the correction
-    // takes out the tilt that moves ω and f together, and the accelerometers' noise is then
-    // the same in every direction as along up, which no tilt reaches). Never under the
-    // datasheet white noise (METHOD.md §4).
-    let noise = window.noise();
-    let east = sol.north.cross(&sol.up);
-    let dirs = [sol.north, east, sol.up];
-    let along = |series, d: &Vector3<f64>, mean: &Vector3<f64>, white| {
-        noise.variance_of_mean(series, d, mean, t, white)
-    };
-    let var = |v: Option<f64>| v.unwrap_or(0.0);
-    // Under sway the horizontal corrected rate holds the accelerometers' noise too, which can
-    // hide the gyros' own white noise from the fit: it holds at least the datasheet's.
-    let gyro_var = |i: usize| match &sway {
-        Some(s) if i < 2 => {
-            let white = c.gyro_arw.powi(2);
-            var(along(
-                Series::Corrected { up: sol.up },
-                &dirs[i],
-                &mean_omega,
-                white,
-            )) + s.drift_var
-        }
-        None if i < 2 => var(along(Series::Gyro, &dirs[i], &mean_omega, 0.0)) + tilt_var,
-        _ => var(along(Series::Gyro, &dirs[i], &mean_omega, 0.0)),
-    };
-    let c_omega = (0..3).fold(Matrix3::zeros(), |m, i| {
-        m + dirs[i] * dirs[i].transpose() * gyro_var(i)
-    });
-    let c_f = match &sway {
-        None => (0..3).fold(Matrix3::zeros(), |m, i| {
-            m + dirs[i] * dirs[i].transpose() * var(along(Series::Accel, &dirs[i], &f, 0.0))
-        }),
-        Some(_) => Matrix3::identity() * var(along(Series::Accel, &sol.up, &f, 0.0)),
-    };
-    let segment = Segment {
-        omega,
-        f,
-        c_omega: floored(&c_omega, c.gyro_arw.powi(2) / t),
-        c_f: floored(&c_f, c.accel_vrw.powi(2) / t),
-    };
+    let segment = segment(
+        window,
+        &sol,
+        (omega, mean_omega, f),
+        sway.as_ref(),
+        tilt_var,
+        c,
+    );
     let solved = |estimate| Solved {
         estimate,
         segment: Some(segment),
@@ -156,6 +121,78 @@ pub(crate) fn solve(window: &Window, positions: &Positions, c: &EstimatorConfig)
     e.earth_rate_deg_h = Some(physics::rad_s_to_deg_h(sol.earth_rate));
     e.gravity_m_s2 = Some(sol.gravity);
     e.lat_paper_deg = physics::solve_paper(&w, &g).ok().map(f64::to_degrees);
+    attitude(&mut e, &sol, &comb, positions);
+    biases(&mut e, &sol, &comb, &segment, c);
+    // The best turn and what it would buy; whether to advise it is the estimator's (it keeps
+    // advice steady across block closes).
+    if let Some((deg, after)) =
+        positions.best_turn(&segment, &sol.up, c, |k| latitude(k).map(|(_, v)| v))
+    {
+        e.advice_turn_deg = Some(deg);
+        e.advice_sigma_deg = Some(after.sqrt().to_degrees());
+    }
+    e.eta_s = eta(t, var - floor, floor, c);
+    solved(e)
+}
+
+/// The segment a window makes: its means (`omega` sway-corrected, `mean_omega` as measured, `f`)
+/// and the covariances of those means, from the noise that is in them at the window's length.
+fn segment(
+    window: &Window,
+    sol: &Solution,
+    (omega, mean_omega, f): (Vector3<f64>, Vector3<f64>, Vector3<f64>),
+    sway: Option<&sway::SwayAnalysis>,
+    tilt_var: f64,
+    c: &EstimatorConfig,
+) -> Segment {
+    let t = window.stats().weight;
+    // The segment now: its means and the covariances of those means, from the noise that is
+    // in them at the window's length (module `noise`), along north, east and up: the plain
+    // means' own, or under sway the corrected rate's along the horizontal (the correction
+    // takes out the tilt that moves ω and f together, and the accelerometers' noise is then
+    // the same in every direction as along up, which no tilt reaches). Never under the
+    // datasheet white noise (METHOD.md §4).
+    let noise = window.noise();
+    let east = sol.north.cross(&sol.up);
+    let dirs = [sol.north, east, sol.up];
+    let along = |series, d: &Vector3<f64>, mean: &Vector3<f64>, white| {
+        noise.variance_of_mean(series, d, mean, t, white)
+    };
+    let var = |v: Option<f64>| v.unwrap_or(0.0);
+    // Under sway the horizontal corrected rate holds the accelerometers' noise too, which can
+    // hide the gyros' own white noise from the fit: it holds at least the datasheet's.
+    let gyro_var = |i: usize| match &sway {
+        Some(s) if i < 2 => {
+            let white = c.gyro_arw.powi(2);
+            var(along(
+                Series::Corrected { up: sol.up },
+                &dirs[i],
+                &mean_omega,
+                white,
+            )) + s.drift_var
+        }
+        None if i < 2 => var(along(Series::Gyro, &dirs[i], &mean_omega, 0.0)) + tilt_var,
+        _ => var(along(Series::Gyro, &dirs[i], &mean_omega, 0.0)),
+    };
+    let c_omega = (0..3).fold(Matrix3::zeros(), |m, i| {
+        m + dirs[i] * dirs[i].transpose() * gyro_var(i)
+    });
+    let c_f = match &sway {
+        None => (0..3).fold(Matrix3::zeros(), |m, i| {
+            m + dirs[i] * dirs[i].transpose() * var(along(Series::Accel, &dirs[i], &f, 0.0))
+        }),
+        Some(_) => Matrix3::identity() * var(along(Series::Accel, &sol.up, &f, 0.0)),
+    };
+    Segment {
+        omega,
+        f,
+        c_omega: floored(&c_omega, c.gyro_arw.powi(2) / t),
+        c_f: floored(&c_f, c.accel_vrw.powi(2) / t),
+    }
+}
+
+/// The attitude of METHOD.md §9 with its σ, and the positions combined.
+fn attitude(e: &mut Estimate, sol: &Solution, comb: &Combined, positions: &Positions) {
     let att = sol.attitude();
     e.roll_deg = Some(att.roll.to_degrees());
     e.pitch_deg = Some(att.pitch.to_degrees());
@@ -175,6 +212,17 @@ pub(crate) fn solve(window: &Window, positions: &Positions, c: &EstimatorConfig)
         &sol.north,
         &east,
     ));
+}
+
+/// The gyro bias where turns observed it, and what this power-up's sensors show beyond the
+/// Earth rate and gravity the estimate implies.
+fn biases(
+    e: &mut Estimate,
+    sol: &Solution,
+    comb: &Combined,
+    segment: &Segment,
+    c: &EstimatorConfig,
+) {
     let prior = positions::common(c.gyro_turn_on_bias, c.gyro_bias_instability).sqrt();
     for i in 0..3 {
         let sigma = comb.gyro.bias_cov[(i, i)].max(0.0).sqrt();
@@ -198,16 +246,6 @@ pub(crate) fn solve(window: &Window, positions: &Positions, c: &EstimatorConfig)
             .into(),
     );
     e.accel_residual_m_s2 = Some((segment.f - implied_f).into());
-    // The best turn and what it would buy; whether to advise it is the estimator's (it keeps
-    // advice steady across block closes).
-    if let Some((deg, after)) =
-        positions.best_turn(&segment, &sol.up, c, |k| latitude(k).map(|(_, v)| v))
-    {
-        e.advice_turn_deg = Some(deg);
-        e.advice_sigma_deg = Some(after.sqrt().to_degrees());
-    }
-    e.eta_s = eta(t, var - floor, floor, c);
-    solved(e)
 }
 
 /// `c` raised, if its mean variance is under `white`, by the difference in every direction:

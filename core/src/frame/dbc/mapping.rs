@@ -423,6 +423,142 @@ fn id_parts(id: MessageId) -> (u32, bool) {
     }
 }
 
+/// The message and signal `value` ("MESSAGE.SIGNAL") names for `key`.
+fn resolve<'a>(
+    dbc: &'a Dbc,
+    key: &'static str,
+    value: &str,
+) -> Result<(&'a Message, &'a Signal), DbcError> {
+    let (m, sig) = split_name(key, value)?;
+    let message = find_message(dbc, key, &m)?;
+    Ok((message, find_signal(key, message, &sig)?))
+}
+
+/// The message of a triad's three signals, which must all be in it, and the signals.
+fn triad<'a>(
+    dbc: &'a Dbc,
+    keys: [(&'static str, &String); 3],
+) -> Result<(&'a Message, [&'a Signal; 3]), DbcError> {
+    let [x, y, z] = keys.map(|(key, value)| resolve(dbc, key, value));
+    let (xm, xs) = x?;
+    let (ym, ys) = y?;
+    let (zm, zs) = z?;
+    for (i, m) in [(1, ym), (2, zm)] {
+        if m.name != xm.name {
+            return Err(DbcError::Split {
+                key: keys[i].0,
+                found: m.name.clone(),
+                first_key: keys[0].0,
+                first: xm.name.clone(),
+            });
+        }
+    }
+    Ok((xm, [xs, ys, zs]))
+}
+
+/// The sample period, s: the messages' `GenMsgCycleTime` (which must agree, and agree with
+/// `rate_hz` if given), else `1 / rate_hz`.
+fn sample_period(
+    dbc: &Dbc,
+    gm: &Message,
+    am: &Message,
+    rate_hz: Option<f64>,
+) -> Result<f64, DbcError> {
+    let gyro_ms = cycle_time_ms(dbc, gm.id);
+    let accel_ms = cycle_time_ms(dbc, am.id);
+    match (gyro_ms, accel_ms) {
+        (Some(g), Some(a)) if (g - a).abs() > 1e-9 * g => Err(DbcError::CycleTime {
+            gyro_ms: g,
+            accel_ms: a,
+        }),
+        (Some(ms), _) | (None, Some(ms)) => match rate_hz {
+            Some(r) if (r * ms * 1e-3 - 1.0).abs() > 1e-6 => Err(DbcError::RateContradicts {
+                rate_hz: r,
+                cycle_ms: ms,
+            }),
+            _ => Ok(ms * 1e-3),
+        },
+        (None, None) => match rate_hz {
+            Some(r) if r.is_finite() && r > 0.0 => Ok(1.0 / r),
+            _ => Err(DbcError::Period {
+                message: gm.name.clone(),
+            }),
+        },
+    }
+}
+
+/// The IMU messages of a mapping, the gyro's and the accelerometers' (maybe one and the same),
+/// with the sample period, for resolving the optional signals.
+struct Imu<'a> {
+    dbc: &'a Dbc,
+    gm: &'a Message,
+    am: &'a Message,
+    period_s: f64,
+}
+
+impl Imu<'_> {
+    fn field(
+        &self,
+        key: &'static str,
+        q: Quantity,
+        m: &Message,
+        s: &Signal,
+    ) -> Result<Field, DbcError> {
+        Field::new(key, q, self.dbc, m, s, self.period_s)
+    }
+
+    /// `counter` ("MESSAGE.SIGNAL"), which must be in both messages: its field in each.
+    fn counter(&self, value: &str) -> Result<(Field, Field), DbcError> {
+        let (gm, am) = (self.gm, self.am);
+        let (m, s) = split_name("counter", value)?;
+        let not_in_both = || DbcError::Counter {
+            signal: s.clone(),
+            gyro: gm.name.clone(),
+            accel: am.name.clone(),
+        };
+        find_message(self.dbc, "counter", &m)?;
+        if m != gm.name && m != am.name {
+            return Err(not_in_both());
+        }
+        let in_g = gm.signals.iter().find(|x| x.name == s);
+        let in_a = am.signals.iter().find(|x| x.name == s);
+        match (in_g, in_a) {
+            (Some(g), Some(a)) => Ok((
+                self.field("counter", Quantity::Counter, gm, g)?,
+                self.field("counter", Quantity::Counter, am, a)?,
+            )),
+            _ => {
+                // Name the signal as the message that lacks it would.
+                let named = if m == gm.name { gm } else { am };
+                let other = if m == gm.name { am } else { gm };
+                find_signal("counter", named, &s)?;
+                find_signal("counter", other, &s)?;
+                Err(not_in_both())
+            }
+        }
+    }
+
+    /// `status` ("MESSAGE.SIGNAL"), in either message, with its masks.
+    fn status(&self, value: &str, signals: &CanSignals) -> Result<Status, DbcError> {
+        let (m, s) = split_name("status", value)?;
+        let named = find_message(self.dbc, "status", &m)?;
+        if named.name != self.gm.name && named.name != self.am.name {
+            return Err(DbcError::Status {
+                message: m,
+                gyro: self.gm.name.clone(),
+                accel: self.am.name.clone(),
+            });
+        }
+        let sig = find_signal("status", named, &s)?;
+        Ok(Status {
+            field: self.field("status", Quantity::Counter, named, sig)?,
+            in_gyro: named.name == self.gm.name,
+            fault_mask: signals.status_fault_mask,
+            valid_mask: signals.status_valid_mask,
+        })
+    }
+}
+
 impl DbcMapping {
     /// Parses `dbc_text` and resolves `signals` in it. `rate_hz` is the sample rate to use when
     /// the gyro message has no `GenMsgCycleTime`; where it has one, a `rate_hz` that
@@ -433,131 +569,48 @@ impl DbcMapping {
         rate_hz: Option<f64>,
     ) -> Result<DbcMapping, DbcError> {
         let dbc = Dbc::try_from(dbc_text).map_err(|e| DbcError::Parse(e.to_string()))?;
-        let resolve = |key: &'static str, value: &str| -> Result<(&Message, &Signal), DbcError> {
-            let (m, sig) = split_name(key, value)?;
-            let message = find_message(&dbc, key, &m)?;
-            Ok((message, find_signal(key, message, &sig)?))
-        };
-        let triad =
-            |keys: [(&'static str, &String); 3]| -> Result<(&Message, [&Signal; 3]), DbcError> {
-                let [x, y, z] = keys.map(|(key, value)| resolve(key, value));
-                let (xm, xs) = x?;
-                let (ym, ys) = y?;
-                let (zm, zs) = z?;
-                for (i, m) in [(1, ym), (2, zm)] {
-                    if m.name != xm.name {
-                        return Err(DbcError::Split {
-                            key: keys[i].0,
-                            found: m.name.clone(),
-                            first_key: keys[0].0,
-                            first: xm.name.clone(),
-                        });
-                    }
-                }
-                Ok((xm, [xs, ys, zs]))
-            };
-        let (gm, gs) = triad([
-            ("gyro_x", &signals.gyro_x),
-            ("gyro_y", &signals.gyro_y),
-            ("gyro_z", &signals.gyro_z),
-        ])?;
-        let (am, a_s) = triad([
-            ("accel_x", &signals.accel_x),
-            ("accel_y", &signals.accel_y),
-            ("accel_z", &signals.accel_z),
-        ])?;
-
-        let gyro_ms = cycle_time_ms(&dbc, gm.id);
-        let accel_ms = cycle_time_ms(&dbc, am.id);
-        let period_s = match (gyro_ms, accel_ms) {
-            (Some(g), Some(a)) if (g - a).abs() > 1e-9 * g => {
-                return Err(DbcError::CycleTime {
-                    gyro_ms: g,
-                    accel_ms: a,
-                });
-            }
-            (Some(ms), _) | (None, Some(ms)) => match rate_hz {
-                Some(r) if (r * ms * 1e-3 - 1.0).abs() > 1e-6 => {
-                    return Err(DbcError::RateContradicts {
-                        rate_hz: r,
-                        cycle_ms: ms,
-                    });
-                }
-                _ => ms * 1e-3,
-            },
-            (None, None) => match rate_hz {
-                Some(r) if r.is_finite() && r > 0.0 => 1.0 / r,
-                _ => {
-                    return Err(DbcError::Period {
-                        message: gm.name.clone(),
-                    });
-                }
-            },
+        let (gm, gs) = triad(
+            &dbc,
+            [
+                ("gyro_x", &signals.gyro_x),
+                ("gyro_y", &signals.gyro_y),
+                ("gyro_z", &signals.gyro_z),
+            ],
+        )?;
+        let (am, a_s) = triad(
+            &dbc,
+            [
+                ("accel_x", &signals.accel_x),
+                ("accel_y", &signals.accel_y),
+                ("accel_z", &signals.accel_z),
+            ],
+        )?;
+        let period_s = sample_period(&dbc, gm, am, rate_hz)?;
+        let imu = Imu {
+            dbc: &dbc,
+            gm,
+            am,
+            period_s,
         };
 
         const GYRO_KEYS: [&str; 3] = ["gyro_x", "gyro_y", "gyro_z"];
         const ACCEL_KEYS: [&str; 3] = ["accel_x", "accel_y", "accel_z"];
-        let field = |key, q, m: &Message, s: &Signal| Field::new(key, q, &dbc, m, s, period_s);
-        let gyro = [0, 1, 2].map(|i| field(GYRO_KEYS[i], Quantity::Rate, gm, gs[i]));
-        let accel = [0, 1, 2].map(|i| field(ACCEL_KEYS[i], Quantity::Accel, am, a_s[i]));
+        let gyro = [0, 1, 2].map(|i| imu.field(GYRO_KEYS[i], Quantity::Rate, gm, gs[i]));
+        let accel = [0, 1, 2].map(|i| imu.field(ACCEL_KEYS[i], Quantity::Accel, am, a_s[i]));
         let [g0, g1, g2] = gyro;
         let [a0, a1, a2] = accel;
         let gyro = [g0?, g1?, g2?];
         let accel = [a0?, a1?, a2?];
-
-        let counter = match &signals.counter {
-            None => None,
-            Some(value) => {
-                let (m, s) = split_name("counter", value)?;
-                let not_in_both = || DbcError::Counter {
-                    signal: s.clone(),
-                    gyro: gm.name.clone(),
-                    accel: am.name.clone(),
-                };
-                find_message(&dbc, "counter", &m)?;
-                if m != gm.name && m != am.name {
-                    return Err(not_in_both());
-                }
-                let in_g = gm.signals.iter().find(|x| x.name == s);
-                let in_a = am.signals.iter().find(|x| x.name == s);
-                match (in_g, in_a) {
-                    (Some(g), Some(a)) => Some((
-                        field("counter", Quantity::Counter, gm, g)?,
-                        field("counter", Quantity::Counter, am, a)?,
-                    )),
-                    _ => {
-                        // Name the signal as the message that lacks it would.
-                        let named = if m == gm.name { gm } else { am };
-                        let other = if m == gm.name { am } else { gm };
-                        find_signal("counter", named, &s)?;
-                        find_signal("counter", other, &s)?;
-                        return Err(not_in_both());
-                    }
-                }
-            }
-        };
-
-        let status = match &signals.status {
-            None => None,
-            Some(value) => {
-                let (m, s) = split_name("status", value)?;
-                let named = find_message(&dbc, "status", &m)?;
-                if named.name != gm.name && named.name != am.name {
-                    return Err(DbcError::Status {
-                        message: m,
-                        gyro: gm.name.clone(),
-                        accel: am.name.clone(),
-                    });
-                }
-                let sig = find_signal("status", named, &s)?;
-                Some(Status {
-                    field: field("status", Quantity::Counter, named, sig)?,
-                    in_gyro: named.name == gm.name,
-                    fault_mask: signals.status_fault_mask,
-                    valid_mask: signals.status_valid_mask,
-                })
-            }
-        };
+        let counter = signals
+            .counter
+            .as_deref()
+            .map(|v| imu.counter(v))
+            .transpose()?;
+        let status = signals
+            .status
+            .as_deref()
+            .map(|v| imu.status(v, signals))
+            .transpose()?;
 
         let msg = |m: &Message, fields: &[&Field]| {
             let (id, extended) = id_parts(m.id);
