@@ -25,16 +25,25 @@ use std::path::Path;
 const RATE_HZ: f64 = 20.0;
 const OUT: &str = "docs/accuracy";
 
+/// The datasheet floors under a run's σ.
+#[derive(Clone, Copy, PartialEq)]
+enum Floors {
+    /// The white noise only: for white-noise IMUs.
+    White,
+    /// The white noise and the bias instability.
+    WithBias,
+}
+
 /// The estimator settings of a deployed daemon for a grade: the datasheet figures as floors
 /// (`with_bias_floor` adds the bias instability), a window since the last reset.
-fn config(grade: Grade, with_bias_floor: bool) -> EstimatorConfig {
+fn config(grade: Grade, floors: Floors) -> EstimatorConfig {
     let sheet = grade.datasheet();
     // The model's IMUs have no turn-on bias unless a section gives them one.
     let c = EstimatorConfig {
         window_s: 0.0,
         ..EstimatorConfig::for_calibrated_imu().with_datasheet(sheet)
     };
-    if with_bias_floor {
+    if floors == Floors::WithBias {
         c
     } else {
         EstimatorConfig {
@@ -288,7 +297,7 @@ fn convergence_vs_time(r: &mut Report, runs: usize) {
                 ImuSpec::white_only(grade),
                 Scenario::still(lat, ro, pi, he),
                 i as u64,
-                config(grade, false),
+                config(grade, Floors::White),
                 600.0,
                 |t, e| {
                     if times.contains(&t) {
@@ -359,7 +368,7 @@ fn coverage_with_the_bias_floor(r: &mut Report, runs: usize, lat: f64) {
             ImuSpec::grade(grade),
             Scenario::still(lat, ro, pi, he),
             i as u64 + 10_000,
-            config(grade, true),
+            config(grade, Floors::WithBias),
             300.0,
             |_, e| {
                 if let (Some(l), Some(s)) = (e.lat_deg, e.sigma_deg) {
@@ -424,7 +433,7 @@ fn forms_vs_latitude(r: &mut Report, runs: usize) {
                 ImuSpec::white_only(grade),
                 Scenario::still(lat, ro, pi, he),
                 seed,
-                config(grade, false),
+                config(grade, Floors::White),
                 t,
                 |_, e| {
                     if let Some(l) = e.lat_deg {
@@ -538,7 +547,7 @@ fn heading_steps(r: &mut Report, runs: usize) {
             // One position at a time, as the paper's experiment: each heading's own error.
             EstimatorConfig {
                 multi_position: false,
-                ..config(grade, true)
+                ..config(grade, Floors::WithBias)
             },
             duration,
             |t, e| {
@@ -792,7 +801,7 @@ fn converge_runs(
         let mut hit = None;
         let cfg = EstimatorConfig {
             target_sigma: target.to_radians(),
-            ..config(grade, true)
+            ..config(grade, Floors::WithBias)
         };
         let duration = theory.map_or(1800.0, |t| (3.0 * t).max(120.0));
         session(
@@ -905,7 +914,7 @@ fn sway_and_turn(r: &mut Report, runs: usize) {
                 ImuSpec::white_only(grade),
                 sc,
                 seed,
-                config(grade, false),
+                config(grade, Floors::White),
                 300.0,
                 |_, e| {
                     if let (Some(l), Some(s)) = (e.lat_deg, e.sigma_deg) {
@@ -953,7 +962,7 @@ fn sway_and_turn(r: &mut Report, runs: usize) {
         let mut converged_during = 0;
         let cfg = EstimatorConfig {
             window_s: 300.0,
-            ..config(Grade::Navigation, true)
+            ..config(Grade::Navigation, Floors::WithBias)
         };
         session(
             ImuSpec::grade(Grade::Navigation),
@@ -1120,7 +1129,7 @@ fn positions_run(layout: &Layout, lat: f64, seed: u64) -> Option<PositionsRun> {
     let cfg = EstimatorConfig {
         gyro_turn_on_bias: defaults.gyro_turn_on_bias,
         accel_turn_on_bias: defaults.accel_turn_on_bias,
-        ..config(grade, true)
+        ..config(grade, Floors::WithBias)
     };
     let n = layout.headings.len() as f64;
     let duration = n * dwell + (n - 1.0) * turn_s;
@@ -1389,11 +1398,11 @@ fn vehicle_run(base: Base, grade: Grade, seed: u64) -> VehicleRun {
             spec.with_turn_on(turn_on, 0.0, seed),
             EstimatorConfig {
                 gyro_turn_on_bias: turn_on,
-                ..config(grade, true)
+                ..config(grade, Floors::WithBias)
             },
         )
     } else {
-        (ImuSpec::grade(grade), config(grade, true))
+        (ImuSpec::grade(grade), config(grade, Floors::WithBias))
     };
     let mut at = Vec::new();
     let mut first_converged = None;

@@ -4,6 +4,7 @@
 
 use sd_notify::NotifyState;
 use std::io;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 use tokio::net::UnixListener;
 
@@ -21,9 +22,12 @@ impl Notifier {
         }
     }
 
-    /// How often to send `WATCHDOG=1`: half of `WatchdogSec`, as sd_watchdog_enabled(3) advises.
+    /// How often to send `WATCHDOG=1`: half of `WatchdogSec`, as sd_watchdog_enabled(3) advises
+    /// (at most a day, so that an absurd `WATCHDOG_USEC` is still a period a timer can hold).
     pub(crate) fn watchdog_interval(&self) -> Option<Duration> {
-        self.watchdog.map(|d| d / 2).filter(|d| !d.is_zero())
+        self.watchdog
+            .map(|d| (d / 2).min(Duration::from_secs(86_400)))
+            .filter(|d| !d.is_zero())
     }
 
     fn send(&self, states: &[NotifyState]) {
@@ -61,15 +65,26 @@ impl Notifier {
     }
 }
 
-/// The listening socket systemd passed (socket activation, `LISTEN_FDS`/`LISTEN_PID`), if any.
-/// Call it once, inside the runtime.
+/// Whether [`listener`] has taken the descriptor systemd passed.
+static TAKEN: AtomicBool = AtomicBool::new(false);
+
+/// The listening socket systemd passed (socket activation, `LISTEN_FDS`/`LISTEN_PID`), if any;
+/// inside the runtime. The descriptor is taken once: a second call is an error, never a second
+/// owner of it.
 pub fn listener() -> io::Result<Option<UnixListener>> {
     let Some(fd) = sd_notify::listen_fds()?.next() else {
         return Ok(None);
     };
+    if TAKEN.swap(true, Ordering::SeqCst) {
+        return Err(io::Error::new(
+            io::ErrorKind::AlreadyExists,
+            "the socket systemd passed is taken already",
+        ));
+    }
     use std::os::fd::FromRawFd;
     // SAFETY: systemd hands this process the descriptors from 3 on, and nothing else in the
-    // process owns fd 3 (listen_fds checked LISTEN_PID is ours); we take it exactly once.
+    // process owns fd 3 (listen_fds checked LISTEN_PID is ours); `TAKEN` makes this the only
+    // time it is taken.
     let socket = unsafe { socket2::Socket::from_raw_fd(fd) };
     if socket.domain()? != socket2::Domain::UNIX || socket.r#type()? != socket2::Type::STREAM {
         return Err(io::Error::new(

@@ -547,3 +547,115 @@ fn with_the_default_sensor_a_still_base_converges_by_the_floor_and_says_so() {
         "{last}"
     );
 }
+
+/// Absurd timestamps in a capture (1e300, negative, not a number in a text capture; 1.8e19 s in
+/// a candump log) are frames counted bad: the replay ends, exit 0, with every good frame used;
+/// and the daemon's replay source, paced at the recorded speed, neither panics nor waits on them.
+#[test]
+fn absurd_capture_timestamps_are_bad_frames_not_a_panic_or_a_stall() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let (code, _, err) = gyrolat(&[
+        "simulate",
+        "--protocol",
+        "text",
+        "--rate",
+        "100",
+        "--duration",
+        "3",
+        "--out",
+        &path("good.txt"),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let good = std::fs::read_to_string(path("good.txt")).unwrap();
+    let mut lines: Vec<String> = good.lines().map(str::to_string).collect();
+    let n = lines.len();
+    let tail = |t: &str| format!("{t} 0.0 0.0 0.0 0.0 0.0 9.8");
+    lines.insert(150, tail("1e300"));
+    lines.insert(100, tail("-5"));
+    lines.insert(50, tail("nan"));
+    std::fs::write(path("bad.txt"), lines.join("\n") + "\n").unwrap();
+    // The daemon's helper puts its socket in its own folder (`{dir}`).
+    let replay_config = |file: &str, speed: &str, extra: &str| {
+        format!(
+            "[source]\nkind = \"replay\"\nfile = \"{file}\"\nspeed = {speed}\n{extra}\n\
+             [publish]\nsocket = \"{{dir}}/gyrolat.sock\"\n"
+        )
+    };
+    std::fs::write(
+        path("text.toml"),
+        replay_config(&path("bad.txt"), "0.0", "protocol = \"text\""),
+    )
+    .unwrap();
+    let v = json(&[
+        "replay",
+        "--config",
+        &path("text.toml"),
+        "--file",
+        &path("bad.txt"),
+        "--json",
+    ]);
+    assert_eq!(v["frames"]["good"], n, "{v}");
+    assert_eq!(v["frames"]["bad"], 3, "{v}");
+
+    // The same capture in the daemon, paced at the recorded speed: over in about 3 s.
+    let mut d = Daemon::start(&replay_config(
+        &path("bad.txt"),
+        "1.0",
+        "protocol = \"text\"",
+    ));
+    let mut c = d.client();
+    let last = c.poll_until(Duration::from_secs(20), |v| v["frames"]["good"] == n);
+    assert_eq!(last["frames"]["bad"], 3, "{last}");
+    assert!(!d.log_text().contains("panicked"));
+    d.stop();
+
+    // A candump log with a timestamp of 1.8e19 s.
+    let dbc = concat!(env!("CARGO_MANIFEST_DIR"), "/config/imu.dbc");
+    let (code, _, err) = gyrolat(&[
+        "simulate",
+        "--protocol",
+        "candump",
+        "--dbc",
+        dbc,
+        "--duration",
+        "2",
+        "--out",
+        &path("good.log"),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let log = std::fs::read_to_string(path("good.log")).unwrap();
+    let mut lines: Vec<String> = log.lines().map(str::to_string).collect();
+    let frames = lines.len();
+    let late = lines[10].replacen(
+        &lines[10][1..lines[10].find(')').unwrap()],
+        "18000000000000000000.000000",
+        1,
+    );
+    lines.insert(11, late);
+    std::fs::write(path("bad.log"), lines.join("\n") + "\n").unwrap();
+    let can =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/can.toml")).unwrap();
+    let signals =
+        &can[can.find("[source.can_signals]").unwrap()..can.find("[calibration]").unwrap()];
+    std::fs::write(
+        path("can.toml"),
+        replay_config(
+            &path("bad.log"),
+            "0.0",
+            &format!("protocol = \"candump\"\ndbc = \"{dbc}\"\n{signals}"),
+        ),
+    )
+    .unwrap();
+    let v = json(&[
+        "replay",
+        "--config",
+        &path("can.toml"),
+        "--file",
+        &path("bad.log"),
+        "--json",
+    ]);
+    assert_eq!(v["frames"]["good"], frames, "{v}");
+    assert_eq!(v["frames"]["bad"], 1, "{v}");
+    assert_eq!(v["samples"], frames / 2, "two frames a sample: {v}");
+}

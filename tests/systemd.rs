@@ -156,6 +156,74 @@ fn sighup_reloads_and_keeps_the_old_config_if_the_new_one_is_bad() {
     assert!(daemon.log_text().contains("config reloaded"));
 }
 
+/// A reload is all or nothing: a new config that does not validate (an extreme value, a file
+/// that cannot be read) is logged with its key and the daemon runs on as it was; a key that
+/// needs a restart is said to, and the rest applies.
+#[test]
+fn a_bad_reload_keeps_the_old_config_whole() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = common::sim_config(
+        10.0,
+        "[publish]\ninterval_s = 0.2\nsocket = \"{dir}/gyrolat.sock\"",
+    );
+    let daemon = Daemon::start_in(dir, &good, &[]);
+    let mut c = daemon.client();
+    c.until(Duration::from_secs(20), |v| status(v) == "converged");
+    let written = std::fs::read_to_string(&daemon.config).unwrap();
+    for (i, (bad, key)) in [
+        ("interval_s = 0.2", "interval_s = 1e300"),
+        ("interval_s = 0.2", "interval_s = 1e-300"),
+        ("[averaging]", "[log]\nsummary_s = 1e300\n[averaging]"),
+        ("[averaging]", "[checks]\nstale_s = 1e300\n[averaging]"),
+    ]
+    .map(|(from, to)| (written.replace(from, to), to))
+    .into_iter()
+    .enumerate()
+    {
+        std::fs::write(&daemon.config, &bad).unwrap();
+        daemon.signal(Signal::SIGHUP);
+        std::thread::sleep(Duration::from_millis(500));
+        let log = daemon.log_text();
+        let name = key.split(" =").next().unwrap().rsplit('\n').next().unwrap();
+        assert!(
+            log.matches("reload failed").count() == i + 1 && log.contains(name),
+            "{key}: {log}"
+        );
+        // Still serving, at the old interval: several reports in a second.
+        let start = std::time::Instant::now();
+        let mut reports = 0;
+        while start.elapsed() < Duration::from_secs(1) {
+            if c.next().is_some_and(|v| v["class"] == "LATITUDE") {
+                reports += 1;
+            }
+        }
+        assert!(reports >= 3, "{key}: {reports} reports in a second");
+    }
+    // A file that cannot be read (a folder in its place).
+    std::fs::remove_file(&daemon.config).unwrap();
+    std::fs::create_dir(&daemon.config).unwrap();
+    daemon.signal(Signal::SIGHUP);
+    std::thread::sleep(Duration::from_millis(500));
+    c.send(r#"{"cmd":"poll"}"#);
+    let (v, _) = c.until(Duration::from_secs(2), |v| v["class"] == "LATITUDE");
+    assert_eq!(status(&v), "converged", "{v}");
+    std::fs::remove_dir(&daemon.config).unwrap();
+    // A key that needs a restart: said so, the socket stays where it is, the rest applies.
+    let moved = written
+        .replace("gyrolat.sock", "elsewhere.sock")
+        .replace("interval_s = 0.2", "interval_s = 0.5");
+    std::fs::write(&daemon.config, moved).unwrap();
+    daemon.signal(Signal::SIGHUP);
+    std::thread::sleep(Duration::from_millis(500));
+    let log = daemon.log_text();
+    assert!(log.contains("take effect at the next start"), "{log}");
+    assert!(log.contains("config reloaded"), "{log}");
+    assert!(daemon.socket.exists());
+    let mut again = daemon.client();
+    again.until(Duration::from_secs(5), |v| v["class"] == "LATITUDE");
+    assert!(daemon.log_text().matches("panicked").count() == 0);
+}
+
 #[test]
 fn sigint_is_graceful_too() {
     let mut daemon = Daemon::start(&common::sim_config(10.0, ""));

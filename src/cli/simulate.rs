@@ -335,12 +335,14 @@ pub fn run(args: &SimulateArgs) -> i32 {
     if !matches!(args.fail_gyro_x[..], [] | [_, _]) {
         return fail("--fail-gyro-x takes FROM,TO: two times, seconds".into());
     }
+    let (slowest, fastest) = crate::config::SPEED_RANGE;
     if !(args.duration.is_finite()
         && args.duration >= 0.0
-        && args.speed.is_finite()
-        && args.speed >= 0.0)
+        && (args.speed == 0.0 || (slowest..=fastest).contains(&args.speed)))
     {
-        return fail("--duration and --speed must be 0 or more".into());
+        return fail(format!(
+            "--duration must be 0 or more, --speed 0 (as fast as possible) or {slowest} to {fastest}"
+        ));
     }
     let (output, emit, rate) = match capture(args) {
         Ok(x) => x,
@@ -371,8 +373,10 @@ pub fn run(args: &SimulateArgs) -> i32 {
         let paced_flush = args.speed > 0.0 && (i + 1) % ((rate / 100.0).ceil() as u64).max(1) == 0;
         if last || paced_flush || buf.len() >= 60 * 1024 {
             if args.speed > 0.0 {
-                let due = start + Duration::from_secs_f64(s.time_s / args.speed);
-                if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                let due = Duration::try_from_secs_f64(s.time_s / args.speed)
+                    .ok()
+                    .and_then(|d| start.checked_add(d));
+                if let Some(wait) = due.and_then(|d| d.checked_duration_since(Instant::now())) {
                     std::thread::sleep(wait);
                 }
             }

@@ -81,7 +81,9 @@ pub fn render(r: &Latitude) -> String {
 pub fn run(args: &WatchArgs) -> i32 {
     let deadline = args
         .timeout
-        .map(|t| Instant::now() + Duration::from_secs_f64(t.max(0.0)));
+        // A timeout no clock can hold (inf, 1e300) is none.
+        .and_then(|t| Duration::try_from_secs_f64(t.max(0.0)).ok())
+        .and_then(|d| Instant::now().checked_add(d));
     let left = || deadline.map(|d| d.saturating_duration_since(Instant::now()));
     let timed_out = || {
         if args.until_converged {

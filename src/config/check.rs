@@ -43,3 +43,32 @@ pub(super) fn non_negative(key: &str, v: f64) -> Result<(), Invalid> {
         Err(invalid(key, format!("must be 0 or more, not {v}")))
     }
 }
+
+/// `v` is finite and within `lo ..= hi` (`unit` names what it counts, for the message; a `lo`
+/// of [`f64::MIN_POSITIVE`] means "greater than 0").
+pub(super) fn within(key: &str, v: f64, (lo, hi): (f64, f64), unit: &str) -> Result<f64, Invalid> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        return Ok(v);
+    }
+    let range = if lo == 0.0 {
+        format!("0 or more, at most {hi} {unit}")
+    } else if lo == f64::MIN_POSITIVE {
+        format!("greater than 0, at most {hi} {unit}")
+    } else if lo > 0.0 && (v.is_nan() || v <= 0.0) {
+        format!("greater than 0: between {lo} and {hi} {unit}")
+    } else {
+        format!("between {lo} and {hi} {unit}")
+    };
+    Err(invalid(key, format!("must be {range}, not {v}")))
+}
+
+/// `v` seconds within `lo ..= hi`, as the [`Duration`](std::time::Duration) the daemon waits
+/// for: the one place a period becomes one, so that nothing later builds it from an unchecked
+/// number.
+pub(super) fn seconds(
+    key: &str,
+    v: f64,
+    range: (f64, f64),
+) -> Result<std::time::Duration, Invalid> {
+    within(key, v, range, "s").map(std::time::Duration::from_secs_f64)
+}

@@ -22,13 +22,13 @@ pub use raw::{
 pub use source::{
     CanSpec, DEFAULT_BAUD, DEFAULT_PROTOCOL, DEFAULT_SIM_ATTITUDE_DEG, DEFAULT_SIM_GRADE,
     DEFAULT_SIM_LATITUDE_DEG, DEFAULT_SIM_RATE_HZ, DEFAULT_SIM_SEED, DEFAULT_SPEED,
-    MAX_SIM_RATE_HZ, ReplayInput, SimulatorConfig, SourceConfig,
+    MAX_SIM_RATE_HZ, ReplayInput, SPEED_RANGE, SimulatorConfig, SourceConfig,
 };
 
 use crate::calibration::Calibration;
 use crate::estimator::{self, EstimatorConfig};
 use crate::physics;
-use check::{Invalid, finite, invalid, non_negative, positive};
+use check::{Invalid, invalid, seconds, within};
 use raw::RawConfig;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -171,13 +171,30 @@ impl Config {
     }
 }
 
+/// A day, seconds.
+const DAY_S: f64 = 86_400.0;
+/// What a period the daemon waits for may be (`interval_s`, `stale_s`, `summary_s`): a
+/// millisecond to a day.
+const PERIOD_S: (f64, f64) = (0.001, DAY_S);
+/// `block_s`: a millisecond to an hour.
+const BLOCK_S: (f64, f64) = (0.001, 3600.0);
+/// The longest `window_s` or `min_duration_s`: a week.
+const MAX_WINDOW_S: f64 = 7.0 * DAY_S;
+/// The most blocks a sliding window may hold: some 22 MiB of blocks and Allan points (a day
+/// of 1 s blocks is 86 400).
+const MAX_WINDOW_BLOCKS: f64 = 100_000.0;
+/// `height_m`: from below the Dead Sea shore to well above any mountain.
+const HEIGHT_M: (f64, f64) = (-1_000.0, 20_000.0);
+/// The most clients `max_clients` may allow.
+const MAX_CLIENTS: usize = 65_536;
+
 fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid> {
     let source = SourceConfig::validate(&raw.source, raw.checks.height_m, base)?;
     let calibration = calibration(&raw.calibration)?;
     let estimator = estimator(&raw)?;
+    let stale = seconds("checks.stale_s", raw.checks.stale_s, PERIOD_S)?;
     let publish = publish(&raw.publish)?;
     let (log_level, summary) = log(&raw.log)?;
-    let stale = Duration::from_secs_f64(raw.checks.stale_s);
     // The file's own values (no unit conversions, so no float noise), with the source rebuilt
     // from its validated form.
     let effective = toml::to_string(&RawConfig {
@@ -231,9 +248,14 @@ fn calibration(c: &raw::RawCalibration) -> Result<Calibration, Invalid> {
 /// `[averaging]`, `[convergence]`, `[sensor]` and `[checks]`: the estimator's settings.
 fn estimator(raw: &RawConfig) -> Result<EstimatorConfig, Invalid> {
     let a = &raw.averaging;
-    positive("averaging.block_s", a.block_s)?;
-    non_negative("averaging.window_s", a.window_s)?;
-    non_negative("averaging.min_duration_s", a.min_duration_s)?;
+    within("averaging.block_s", a.block_s, BLOCK_S, "s")?;
+    within("averaging.window_s", a.window_s, (0.0, MAX_WINDOW_S), "s")?;
+    within(
+        "averaging.min_duration_s",
+        a.min_duration_s,
+        (0.0, MAX_WINDOW_S),
+        "s",
+    )?;
     let min_window = estimator::MIN_BLOCKS as f64 * a.block_s;
     if a.window_s > 0.0 && a.window_s < min_window {
         return Err(invalid(
@@ -241,6 +263,17 @@ fn estimator(raw: &RawConfig) -> Result<EstimatorConfig, Invalid> {
             format!(
                 "must be 0 (since the last reset) or at least {} × block_s = {min_window} s",
                 estimator::MIN_BLOCKS
+            ),
+        ));
+    }
+    // A sliding window holds its blocks (and their Allan points), a few hundred bytes each.
+    if a.window_s / a.block_s > MAX_WINDOW_BLOCKS {
+        return Err(invalid(
+            "averaging.window_s",
+            format!(
+                "holds {:.0} blocks of block_s = {} s: at most {MAX_WINDOW_BLOCKS} (or 0, since the last reset, which holds none)",
+                a.window_s / a.block_s,
+                a.block_s
             ),
         ));
     }
@@ -253,35 +286,90 @@ fn estimator(raw: &RawConfig) -> Result<EstimatorConfig, Invalid> {
             ),
         ));
     }
-    positive(
+    within(
         "convergence.target_sigma_deg",
         raw.convergence.target_sigma_deg,
+        (f64::MIN_POSITIVE, 90.0),
+        "°",
     )?;
     let se = &raw.sensor;
-    non_negative("sensor.gyro_arw_deg_rt_h", se.gyro_arw_deg_rt_h)?;
-    non_negative(
-        "sensor.gyro_bias_instability_deg_h",
-        se.gyro_bias_instability_deg_h,
-    )?;
-    non_negative("sensor.accel_vrw_m_s_rt_h", se.accel_vrw_m_s_rt_h)?;
-    non_negative(
-        "sensor.accel_bias_instability_m_s2",
-        se.accel_bias_instability_m_s2,
-    )?;
-    non_negative("sensor.gyro_turn_on_bias_deg_h", se.gyro_turn_on_bias_deg_h)?;
-    non_negative("sensor.accel_turn_on_bias_m_s2", se.accel_turn_on_bias_m_s2)?;
-    positive("averaging.max_move_s", a.max_move_s)?;
+    for (key, v, range, unit) in [
+        (
+            "sensor.gyro_arw_deg_rt_h",
+            se.gyro_arw_deg_rt_h,
+            (0.0, 100.0),
+            "°/√h",
+        ),
+        (
+            "sensor.gyro_bias_instability_deg_h",
+            se.gyro_bias_instability_deg_h,
+            (0.0, 3600.0),
+            "°/h",
+        ),
+        (
+            "sensor.accel_vrw_m_s_rt_h",
+            se.accel_vrw_m_s_rt_h,
+            (0.0, 100.0),
+            "m/s/√h",
+        ),
+        (
+            "sensor.accel_bias_instability_m_s2",
+            se.accel_bias_instability_m_s2,
+            (0.0, 10.0),
+            "m/s²",
+        ),
+        (
+            "sensor.gyro_turn_on_bias_deg_h",
+            se.gyro_turn_on_bias_deg_h,
+            (0.0, 3600.0),
+            "°/h",
+        ),
+        (
+            "sensor.accel_turn_on_bias_m_s2",
+            se.accel_turn_on_bias_m_s2,
+            (0.0, 10.0),
+            "m/s²",
+        ),
+        (
+            "averaging.max_move_s",
+            a.max_move_s,
+            (f64::MIN_POSITIVE, DAY_S),
+            "s",
+        ),
+    ] {
+        within(key, v, range, unit)?;
+    }
     let ch = &raw.checks;
-    positive(
-        "checks.earth_rate_tolerance_deg_h",
-        ch.earth_rate_tolerance_deg_h,
-    )?;
-    positive("checks.gravity_tolerance_m_s2", ch.gravity_tolerance_m_s2)?;
-    finite("checks.height_m", ch.height_m)?;
-    non_negative("checks.settle_s", ch.settle_s)?;
-    positive("checks.motion_deg", ch.motion_deg)?;
-    positive("checks.motion_m_s2", ch.motion_m_s2)?;
-    positive("checks.stale_s", ch.stale_s)?;
+    for (key, v, range, unit) in [
+        (
+            "checks.earth_rate_tolerance_deg_h",
+            ch.earth_rate_tolerance_deg_h,
+            (f64::MIN_POSITIVE, 3600.0),
+            "°/h",
+        ),
+        (
+            "checks.gravity_tolerance_m_s2",
+            ch.gravity_tolerance_m_s2,
+            (f64::MIN_POSITIVE, 10.0),
+            "m/s²",
+        ),
+        ("checks.height_m", ch.height_m, HEIGHT_M, "m"),
+        ("checks.settle_s", ch.settle_s, (0.0, DAY_S), "s"),
+        (
+            "checks.motion_deg",
+            ch.motion_deg,
+            (f64::MIN_POSITIVE, 180.0),
+            "°",
+        ),
+        (
+            "checks.motion_m_s2",
+            ch.motion_m_s2,
+            (f64::MIN_POSITIVE, 100.0),
+            "m/s²",
+        ),
+    ] {
+        within(key, v, range, unit)?;
+    }
     Ok(EstimatorConfig {
         window_s: a.window_s,
         block_s: a.block_s,
@@ -331,14 +419,20 @@ fn publish(p: &raw::RawPublish) -> Result<PublishConfig, Invalid> {
             "the owner needs read and write (0600) to serve it",
         ));
     }
-    positive("publish.interval_s", p.interval_s)?;
-    if p.max_clients == 0 {
-        return Err(invalid("publish.max_clients", "must be at least 1"));
+    let interval = seconds("publish.interval_s", p.interval_s, PERIOD_S)?;
+    if !(1..=MAX_CLIENTS).contains(&p.max_clients) {
+        return Err(invalid(
+            "publish.max_clients",
+            format!(
+                "must be at least 1, at most {MAX_CLIENTS}, not {}",
+                p.max_clients
+            ),
+        ));
     }
     Ok(PublishConfig {
         socket: p.socket.clone(),
         socket_mode,
-        interval: Duration::from_secs_f64(p.interval_s),
+        interval,
         max_clients: p.max_clients,
     })
 }
@@ -354,11 +448,17 @@ fn log(l: &raw::RawLog) -> Result<(String, Option<Duration>), Invalid> {
             ),
         ));
     }
-    non_negative("log.summary_s", l.summary_s)?;
-    Ok((
-        l.level.clone(),
-        (l.summary_s > 0.0).then(|| Duration::from_secs_f64(l.summary_s)),
-    ))
+    let summary = if l.summary_s == 0.0 {
+        None
+    } else {
+        Some(
+            seconds("log.summary_s", l.summary_s, PERIOD_S).map_err(|mut e| {
+                e.message += " (or 0: no summary)";
+                e
+            })?,
+        )
+    };
+    Ok((l.level.clone(), summary))
 }
 
 /// A level (`info`) or a list of `target=level` directives (`info,gyrolat=debug`). Stricter

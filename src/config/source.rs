@@ -29,6 +29,9 @@ pub const DEFAULT_PROTOCOL: Protocol = Protocol::Kvh1750;
 pub const DEFAULT_BAUD: u32 = 921_600;
 /// Default `[source] speed`.
 pub const DEFAULT_SPEED: f64 = 1.0;
+/// What `speed` may be besides 0 (as fast as possible): a thousandth of the recorded pace to a
+/// million times it, so that pacing a capture of any length stays a representable wait.
+pub const SPEED_RANGE: (f64, f64) = (0.001, 1e6);
 /// Default `[source] latitude_deg` (Kyiv, the paper's site).
 pub const DEFAULT_SIM_LATITUDE_DEG: f64 = 50.45;
 /// Default `[source] roll_deg`, `pitch_deg` and `heading_deg`: level, facing north.
@@ -409,8 +412,7 @@ impl SourceConfig {
                         format!("cannot open {}: {e}", file.display()),
                     ));
                 }
-                let speed = s.speed.unwrap_or(DEFAULT_SPEED);
-                non_negative("source.speed", speed)?;
+                let speed = speed(s)?;
                 SourceConfig::Replay {
                     file,
                     speed,
@@ -509,8 +511,7 @@ fn simulator(
             format!("at most {MAX_SIM_RATE_HZ} Hz"),
         ));
     }
-    let speed = s.speed.unwrap_or(DEFAULT_SPEED);
-    non_negative("source.speed", speed)?;
+    let speed = speed(s)?;
     let turn_on_bias = (
         s.gyro_turn_on_bias_deg_h.unwrap_or(0.0),
         s.accel_turn_on_bias_m_s2.unwrap_or(0.0),
@@ -662,4 +663,18 @@ fn can_spec(s: &RawSource, rate_hz: Option<f64>, base: &Path) -> Result<CanSpec,
         }
         _ => invalid("source.dbc", format!("{}: {e}", dbc_path.display())),
     })
+}
+
+/// `speed`: 0 (as fast as possible) or within [`SPEED_RANGE`].
+fn speed(s: &RawSource) -> Result<f64, Invalid> {
+    let v = s.speed.unwrap_or(DEFAULT_SPEED);
+    let (lo, hi) = SPEED_RANGE;
+    if v == 0.0 || (lo..=hi).contains(&v) {
+        Ok(v)
+    } else {
+        Err(invalid(
+            "source.speed",
+            format!("must be 0 (as fast as possible) or between {lo} and {hi}, not {v}"),
+        ))
+    }
 }

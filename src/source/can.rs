@@ -24,7 +24,7 @@ use crate::sample::Record;
 use nix::sys::socket::{ControlMessageOwned, MsgFlags, recvmsg, setsockopt, sockopt};
 use socketcan::{Socket, SocketOptions};
 use std::io::{ErrorKind, IoSliceMut};
-use std::os::fd::{AsRawFd, BorrowedFd};
+use std::os::fd::{AsFd, AsRawFd};
 use std::time::Duration;
 use tokio::time::Instant;
 
@@ -37,8 +37,7 @@ const READ_PERIOD: Duration = Duration::from_millis(10);
 /// Takes the socket's pending error (`SO_ERROR`): `ENODEV` once its interface was removed,
 /// `ENETDOWN` once it went down. `getsockopt` failing counts as an error too.
 fn take_error(socket: &socketcan::CanFdSocket) -> Option<std::io::Error> {
-    // SAFETY: the descriptor is `socket`'s own and stays open for the whole borrow.
-    let fd = unsafe { BorrowedFd::borrow_raw(socket.as_raw_fd()) };
+    let fd = socket.as_fd();
     socket2::SockRef::from(&fd)
         .take_error()
         .unwrap_or_else(Some)
@@ -135,8 +134,7 @@ async fn session(
     if let Err(e) = socket.set_error_filter_accept_all() {
         tracing::debug!("{interface}: cannot ask for error frames: {e}");
     }
-    // SAFETY: the descriptor is `socket`'s own and stays open for the whole borrow.
-    let fd = unsafe { BorrowedFd::borrow_raw(socket.as_raw_fd()) };
+    let fd = socket.as_fd();
     if let Err(e) = setsockopt(&fd, sockopt::RxqOvfl, &1) {
         tracing::warn!("{interface}: the kernel's drops cannot be counted (SO_RXQ_OVFL: {e})");
     }

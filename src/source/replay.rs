@@ -133,8 +133,14 @@ pub(crate) async fn run(file: &Path, speed: f64, input: &ReplayInput, sink: Sink
                 _ => None,
             }) {
                 let t0 = *first_time.get_or_insert(t);
-                let due = start + Duration::from_secs_f64(((t - t0) / speed).max(0.0));
-                if !sink.sleep_until(due).await {
+                // Checked: a time the decoders let through still makes no wait a clock
+                // cannot hold (backwards: none at all).
+                let due = Duration::try_from_secs_f64(((t - t0) / speed).max(0.0))
+                    .ok()
+                    .and_then(|d| start.checked_add(d));
+                if let Some(due) = due
+                    && !sink.sleep_until(due).await
+                {
                     return;
                 }
             }

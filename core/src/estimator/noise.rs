@@ -150,10 +150,17 @@ pub(super) struct Allan {
 }
 
 impl Allan {
-    /// Empty sums for a sliding window (`sliding`) of `capacity` blocks at most, or for an
-    /// unbounded one.
-    pub(super) fn new(sliding: bool, capacity: usize) -> Allan {
-        let keep = if sliding { capacity } else { KEPT };
+    /// Empty sums for a sliding window of `capacity` blocks at most.
+    pub(super) fn sliding(capacity: usize) -> Allan {
+        Allan::new(true, capacity)
+    }
+
+    /// Empty sums for a window that grows until a reset (its last [`KEPT`] points held).
+    pub(super) fn unbounded() -> Allan {
+        Allan::new(false, KEPT)
+    }
+
+    fn new(sliding: bool, keep: usize) -> Allan {
         Allan {
             points: VecDeque::with_capacity(keep + 1),
             sliding,
@@ -513,7 +520,7 @@ mod tests {
         let seeds = 40;
         (0..seeds)
             .map(|seed| {
-                let mut a = Allan::new(false, 0);
+                let mut a = Allan::unbounded();
                 for b in blocks(300, 7e-5, white, phase, seed) {
                     a.push(&b);
                 }
@@ -561,7 +568,7 @@ mod tests {
         for seed in 0..seeds {
             let phase = std::f64::consts::TAU * seed as f64 / seeds as f64;
             let psi = |t: f64| amplitude * (std::f64::consts::TAU * t / period + phase).sin();
-            let mut a = Allan::new(false, 0);
+            let mut a = Allan::unbounded();
             for (i, b) in blocks(300, 7e-5, white, bounded, seed).iter().enumerate() {
                 let mut b = *b;
                 b.gyro.x += psi(i as f64 + 1.0) - psi(i as f64);
@@ -591,14 +598,14 @@ mod tests {
     #[test]
     fn a_sliding_window_s_sums_are_those_of_its_blocks() {
         let all = blocks(700, 7e-5, 1e-6, 1e-6, 3);
-        let mut sliding = Allan::new(true, 302);
+        let mut sliding = Allan::sliding(302);
         for (i, b) in all.iter().enumerate() {
             sliding.push(b);
             if i >= 300 {
                 sliding.remove_front();
             }
         }
-        let mut fresh = Allan::new(true, 302);
+        let mut fresh = Allan::sliding(302);
         for b in &all[all.len() - 300..] {
             fresh.push(b);
         }
@@ -626,7 +633,7 @@ mod tests {
 
     #[test]
     fn an_unbounded_window_keeps_a_bounded_number_of_points() {
-        let mut a = Allan::new(false, 0);
+        let mut a = Allan::unbounded();
         for b in blocks(2 * KEPT + 10, 7e-5, 1e-6, 0.0, 5) {
             a.push(&b);
         }

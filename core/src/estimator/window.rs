@@ -37,7 +37,11 @@ impl Window {
             blocks: VecDeque::with_capacity(capacity),
             stats: BlockStats::default(),
             since_recompute: 0,
-            noise: Allan::new(length_s > 0.0, capacity),
+            noise: if length_s > 0.0 {
+                Allan::sliding(capacity)
+            } else {
+                Allan::unbounded()
+            },
         }
     }
 

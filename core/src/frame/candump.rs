@@ -42,7 +42,7 @@ pub enum CandumpError {
     #[error("line is not UTF-8")]
     NotUtf8,
     /// The `(seconds.fraction)` field is malformed.
-    #[error("bad timestamp: want (seconds.ffffff) or (seconds.fffffffff)")]
+    #[error("bad timestamp: want (seconds.ffffff) or (seconds.fffffffff), at most 1e10 s")]
     Timestamp,
     /// Interface or frame field missing, or extra fields.
     #[error("want `(time) interface frame [R|T]`")]
@@ -98,7 +98,11 @@ fn timestamp(s: &str) -> Result<f64, CandumpError> {
     let secs: u64 = secs.parse().map_err(|_| CandumpError::Timestamp)?;
     let frac: u64 = frac.parse().map_err(|_| CandumpError::Timestamp)?;
     let scale = if frac_len == 6 { 1e-6 } else { 1e-9 };
-    Ok(secs as f64 + frac as f64 * scale)
+    let t = secs as f64 + frac as f64 * scale;
+    if t > super::MAX_TIME_S {
+        return Err(CandumpError::Timestamp);
+    }
+    Ok(t)
 }
 
 /// Parses one candump line (a trailing CR/LF is ignored). `Ok(None)` for a comment or blank line.

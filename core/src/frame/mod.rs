@@ -64,9 +64,14 @@ mod units;
 mod tests;
 
 pub use capture::{CaptureDecoder, Emit, write_candump};
+
+/// The latest time a capture's timestamp may say, seconds: Unix time in the year 2286. Past it
+/// (or before 0) a timestamp is no clock's, and its line or frame is counted bad: pacing a
+/// replay by it would wait for ever.
+pub const MAX_TIME_S: f64 = 1e10;
 pub use counts::FrameCounts;
 pub use crc::{CRC32_MPEG2, crc32_mpeg2};
-pub use settings::SettingsError;
+pub use settings::{MAX_RATE_HZ, SettingsError};
 pub use units::STANDARD_GRAVITY_M_S2;
 
 use bytes::{Buf, BytesMut};

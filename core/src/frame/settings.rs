@@ -12,14 +12,21 @@ pub struct SettingsError {
     pub message: String,
 }
 
-/// Checks a sample rate setting: finite and positive.
+/// The highest sample rate a device setting may say, samples per second: ten times the
+/// fastest unit these protocols serve (a 10 kHz KVH), and a period of 10 µs, which the decoders'
+/// µs clocks still resolve.
+pub const MAX_RATE_HZ: f64 = 100_000.0;
+
+/// Checks a sample rate setting: finite, positive, at most [`MAX_RATE_HZ`].
 pub(crate) fn check_rate(key: &'static str, rate_hz: f64) -> Result<(), SettingsError> {
-    if rate_hz.is_finite() && rate_hz > 0.0 {
+    if rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= MAX_RATE_HZ {
         Ok(())
     } else {
         Err(SettingsError {
             key,
-            message: format!("must be a positive number of samples per second, not {rate_hz}"),
+            message: format!(
+                "must be a positive number of samples per second, at most {MAX_RATE_HZ}, not {rate_hz}"
+            ),
         })
     }
 }

@@ -187,6 +187,12 @@ pub enum TextError {
     /// A `*` not followed by exactly two hex digits.
     #[error("malformed checksum after '*'")]
     ChecksumField,
+    /// A time before 0 or after [`MAX_TIME_S`](crate::frame::MAX_TIME_S): no clock says it.
+    #[error("time {t} s is outside 0 … 1e10 s")]
+    Time {
+        /// The line's time.
+        t: f64,
+    },
     /// The `*hh` checksum does not match.
     #[error("checksum mismatch: calculated {calculated:02X}, found {found:02X}")]
     ChecksumMismatch {
@@ -326,6 +332,9 @@ impl TextCodec {
 
     /// Applies the time rules, then makes the sample.
     fn timed(&mut self, l: &TextLine) -> Result<Sample, TextError> {
+        if !(0.0..=crate::frame::MAX_TIME_S).contains(&l.t) {
+            return Err(TextError::Time { t: l.t });
+        }
         let dt = match self.last_t {
             None => 0.0,
             Some(previous) => {

@@ -112,7 +112,10 @@ fn absurd_times_do_not_overflow() {
 ";
     let mut codec = TextCodec::new(&TextSettings::default());
     let out = decode_all(&mut codec, input);
-    assert_eq!(out.len(), 3);
+    // Before 0 or after 1e10 s no clock says it: bad lines, not samples (a replay paced by
+    // them would wait for ever).
+    assert_eq!(out.len(), 1);
+    assert_eq!(codec.counts().parse, 4);
     assert!(out.iter().all(|s| s.dt_s.is_finite()));
 }
 
@@ -223,7 +226,7 @@ fn arb_value() -> impl Strategy<Value = f64> {
 proptest! {
     #[test]
     fn round_trip(
-        t0 in -1e6f64..1e6,
+        t0 in 0f64..1e6,
         steps in proptest::collection::vec((1e-4f64..1e-2, [arb_value(), arb_value(), arb_value(), arb_value(), arb_value(), arb_value()]), 1..10),
         gyro_unit in prop_oneof![Just(GyroUnit::RadS), Just(GyroUnit::DegS), Just(GyroUnit::DegH)],
         accel_unit in prop_oneof![Just(AccelUnit::MS2), Just(AccelUnit::G)],
