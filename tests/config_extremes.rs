@@ -158,3 +158,34 @@ fn every_numeric_key_at_every_extreme_exits_0_or_78_and_accepted_ones_run() {
         }
     }
 }
+
+use proptest::prelude::Strategy as _;
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(1024))]
+
+    /// The same over the whole f64 and i64 range, in process: validation never panics, and a
+    /// refusal names the key.
+    #[test]
+    fn any_number_in_any_numeric_key_is_accepted_or_refused_by_name(
+        pick in proptest::prelude::any::<proptest::sample::Index>(),
+        value in proptest::prop_oneof![
+            proptest::num::f64::ANY.prop_map(Value::Float),
+            proptest::prelude::any::<i64>().prop_map(Value::Integer),
+        ],
+    ) {
+        let base = shipped();
+        let mut keys = Vec::new();
+        numeric_keys(&base, "", &mut keys);
+        let key = &keys[pick.index(keys.len())];
+        let mut t = base.clone();
+        set(&mut t, key, value.clone());
+        let text = toml::to_string(&t).unwrap();
+        let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/gyrolatd.toml"));
+        let result = std::panic::catch_unwind(|| gyrolat::config::Config::parse(&text, path));
+        proptest::prop_assert!(result.is_ok(), "{key} = {value}: validation panicked");
+        if let Ok(Err(e)) = result {
+            proptest::prop_assert!(e.to_string().contains(key.as_str()), "{key} = {value}: {e}");
+        }
+    }
+}
