@@ -90,6 +90,7 @@ fuzz_target!(|data: &[u8]| {
         accel_y: format!("{accel_msg}.AY"),
         accel_z: format!("{accel_msg}.AZ"),
         counter: (input.byte() & 1 == 1).then(|| "G.CNT".into()),
+        ..CanSignals::default()
     };
     let Ok(map) = DbcMapping::new(&dbc, &signals, Some(100.0)) else {
         return;

@@ -6,8 +6,10 @@ use bytes::BytesMut;
 use gyrolat_core::frame::{SerialCodec, SerialProtocol};
 use gyrolat_core::sample::Record;
 
-
-fn run(protocol: &SerialProtocol, parts: &[&[u8]]) -> (Vec<Record>, gyrolat_core::frame::FrameCounts) {
+fn run(
+    protocol: &SerialProtocol,
+    parts: &[&[u8]],
+) -> (Vec<Record>, gyrolat_core::frame::FrameCounts) {
     let mut codec = SerialCodec::new(protocol);
     let mut buf = BytesMut::new();
     let mut out = Vec::new();

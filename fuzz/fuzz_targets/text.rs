@@ -1,8 +1,11 @@
 #![no_main]
-//! Text-line decoder: arbitrary bytes, every unit setting, any split; and `parse_line` alone.
+//! Text-line decoder: arbitrary bytes, every unit setting, any split, the samples' times; and
+//! `parse_line` alone.
 
-use gyrolat_core::frame::SerialProtocol;
+use bytes::BytesMut;
 use gyrolat_core::frame::text::{AccelUnit, GyroUnit, TextSettings, parse_line};
+use gyrolat_core::frame::{MAX_TIME_S, SerialCodec, SerialProtocol};
+use gyrolat_core::sample::Record;
 use libfuzzer_sys::fuzz_target;
 
 #[path = "serial.rs"]
@@ -16,7 +19,19 @@ fuzz_target!(|data: &[u8]| {
         gyro_unit: [GyroUnit::RadS, GyroUnit::DegS, GyroUnit::DegH][usize::from(choice % 3)],
         accel_unit: [AccelUnit::MS2, AccelUnit::G][usize::from(choice >> 2 & 1)],
     };
-    serial::check(&SerialProtocol::Text(settings), rest);
+    serial::check(&SerialProtocol::Text(settings.clone()), rest);
+    // Every sample's time is one a clock says, rising, with a finite interval: an absurd
+    // timestamp (1e300, negative, backwards) is a bad line, never a sample.
+    let mut codec = SerialCodec::new(&SerialProtocol::Text(settings));
+    let mut buf = BytesMut::from(rest);
+    let mut last = f64::NEG_INFINITY;
+    while let Some(r) = codec.decode_eof(&mut buf) {
+        if let Record::Sample(s) = r {
+            assert!((0.0..=MAX_TIME_S).contains(&s.time_s) && s.time_s > last);
+            assert!(s.dt_s.is_finite());
+            last = s.time_s;
+        }
+    }
     if let Ok(Some(line)) = parse_line(rest) {
         assert!(line.t.is_finite());
         assert!(line.gyro.iter().chain(&line.accel).all(|v| v.is_finite()));
