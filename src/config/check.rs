@@ -59,7 +59,17 @@ pub(super) fn within(key: &str, v: f64, (lo, hi): (f64, f64), unit: &str) -> Res
     } else {
         format!("between {lo} and {hi} {unit}")
     };
-    Err(invalid(key, format!("must be {range}, not {v}")))
+    Err(invalid(key, format!("must be {range}, not {}", show(v))))
+}
+
+/// A number as a message shows it: plainly where that is short, else with an exponent (`1e300`,
+/// not three hundred digits).
+pub(super) fn show(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-4..1e15).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
 }
 
 /// `v` seconds within `lo ..= hi`, as the [`Duration`](std::time::Duration) the daemon waits

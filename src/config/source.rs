@@ -13,7 +13,7 @@
 //! `dbc` belongs to whatever decodes through a DBC: a CAN source, and a replay or simulator with
 //! `protocol = "candump"`.
 
-use super::check::{Invalid, finite, invalid, non_negative, positive};
+use super::check::{Invalid, finite, invalid, non_negative, positive, show};
 use super::raw::{Protocol, RawSource, SourceKind};
 use crate::frame::dbc::{CanSignals, DbcDecoder, DbcError, DbcMapping};
 use crate::frame::stim300::Stim300Error;
@@ -647,6 +647,12 @@ fn can_spec(s: &RawSource, rate_hz: Option<f64>, base: &Path) -> Result<CanSpec,
     })?;
     if let Some(r) = rate_hz {
         positive("source.rate_hz", r)?;
+        if r > crate::frame::MAX_RATE_HZ {
+            return Err(invalid(
+                "source.rate_hz",
+                format!("at most {} Hz, not {}", crate::frame::MAX_RATE_HZ, show(r)),
+            ));
+        }
     }
     CanSpec::new(dbc_path.clone(), dbc_text, signals, rate_hz).map_err(|e| match &e {
         DbcError::Name { key, .. }
@@ -674,7 +680,10 @@ fn speed(s: &RawSource) -> Result<f64, Invalid> {
     } else {
         Err(invalid(
             "source.speed",
-            format!("must be 0 (as fast as possible) or between {lo} and {hi}, not {v}"),
+            format!(
+                "must be 0 (as fast as possible) or between {lo} and {hi}, not {}",
+                show(v)
+            ),
         ))
     }
 }
