@@ -555,20 +555,30 @@ fn with_the_default_sensor_a_still_base_converges_by_the_floor_and_says_so() {
 fn absurd_capture_timestamps_are_bad_frames_not_a_panic_or_a_stall() {
     let dir = tempfile::tempdir().unwrap();
     let path = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
-    let (code, _, err) = gyrolat(&[
-        "simulate",
-        "--protocol",
-        "text",
-        "--rate",
-        "100",
-        "--duration",
-        "3",
-        "--out",
-        &path("good.txt"),
-    ]);
-    assert_eq!(code, 0, "{err}");
-    let good = std::fs::read_to_string(path("good.txt")).unwrap();
-    let mut lines: Vec<String> = good.lines().map(str::to_string).collect();
+    // The lines `gyrolat simulate` writes with these arguments.
+    let simulated = |args: &[&str], name: &str| -> Vec<String> {
+        let out = path(name);
+        let (code, _, err) = gyrolat(&[&["simulate"], args, &["--out", &out]].concat());
+        assert_eq!(code, 0, "{err}");
+        let text = std::fs::read_to_string(out).unwrap();
+        text.lines().map(str::to_string).collect()
+    };
+    // `gyrolat replay --json` of `file` with the config `config` (written first).
+    let replayed = |config: String, file: &str| -> Value {
+        std::fs::write(path("replay.toml"), config).unwrap();
+        json(&[
+            "replay",
+            "--config",
+            &path("replay.toml"),
+            "--file",
+            &path(file),
+            "--json",
+        ])
+    };
+    let mut lines = simulated(
+        &["--protocol", "text", "--rate", "100", "--duration", "3"],
+        "good.txt",
+    );
     let n = lines.len();
     let tail = |t: &str| format!("{t} 0.0 0.0 0.0 0.0 0.0 9.8");
     lines.insert(150, tail("1e300"));
@@ -582,19 +592,10 @@ fn absurd_capture_timestamps_are_bad_frames_not_a_panic_or_a_stall() {
              [publish]\nsocket = \"{{dir}}/gyrolat.sock\"\n"
         )
     };
-    std::fs::write(
-        path("text.toml"),
+    let v = replayed(
         replay_config(&path("bad.txt"), "0.0", "protocol = \"text\""),
-    )
-    .unwrap();
-    let v = json(&[
-        "replay",
-        "--config",
-        &path("text.toml"),
-        "--file",
-        &path("bad.txt"),
-        "--json",
-    ]);
+        "bad.txt",
+    );
     assert_eq!(v["frames"]["good"], n, "{v}");
     assert_eq!(v["frames"]["bad"], 3, "{v}");
 
@@ -612,20 +613,10 @@ fn absurd_capture_timestamps_are_bad_frames_not_a_panic_or_a_stall() {
 
     // A candump log with a timestamp of 1.8e19 s.
     let dbc = concat!(env!("CARGO_MANIFEST_DIR"), "/config/imu.dbc");
-    let (code, _, err) = gyrolat(&[
-        "simulate",
-        "--protocol",
-        "candump",
-        "--dbc",
-        dbc,
-        "--duration",
-        "2",
-        "--out",
-        &path("good.log"),
-    ]);
-    assert_eq!(code, 0, "{err}");
-    let log = std::fs::read_to_string(path("good.log")).unwrap();
-    let mut lines: Vec<String> = log.lines().map(str::to_string).collect();
+    let mut lines = simulated(
+        &["--protocol", "candump", "--dbc", dbc, "--duration", "2"],
+        "good.log",
+    );
     let frames = lines.len();
     let late = lines[10].replacen(
         &lines[10][1..lines[10].find(')').unwrap()],
@@ -638,23 +629,14 @@ fn absurd_capture_timestamps_are_bad_frames_not_a_panic_or_a_stall() {
         std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/can.toml")).unwrap();
     let signals =
         &can[can.find("[source.can_signals]").unwrap()..can.find("[calibration]").unwrap()];
-    std::fs::write(
-        path("can.toml"),
+    let v = replayed(
         replay_config(
             &path("bad.log"),
             "0.0",
             &format!("protocol = \"candump\"\ndbc = \"{dbc}\"\n{signals}"),
         ),
-    )
-    .unwrap();
-    let v = json(&[
-        "replay",
-        "--config",
-        &path("can.toml"),
-        "--file",
-        &path("bad.log"),
-        "--json",
-    ]);
+        "bad.log",
+    );
     assert_eq!(v["frames"]["good"], frames, "{v}");
     assert_eq!(v["frames"]["bad"], 1, "{v}");
     assert_eq!(v["samples"], frames / 2, "two frames a sample: {v}");

@@ -292,7 +292,7 @@ fn estimator(raw: &RawConfig) -> Result<EstimatorConfig, Invalid> {
         (f64::MIN_POSITIVE, 90.0),
         "°",
     )?;
-    let se = &raw.sensor;
+    let (se, ch) = (&raw.sensor, &raw.checks);
     for (key, v, range, unit) in [
         (
             "sensor.gyro_arw_deg_rt_h",
@@ -336,11 +336,6 @@ fn estimator(raw: &RawConfig) -> Result<EstimatorConfig, Invalid> {
             (f64::MIN_POSITIVE, DAY_S),
             "s",
         ),
-    ] {
-        within(key, v, range, unit)?;
-    }
-    let ch = &raw.checks;
-    for (key, v, range, unit) in [
         (
             "checks.earth_rate_tolerance_deg_h",
             ch.earth_rate_tolerance_deg_h,
