@@ -121,14 +121,14 @@ nix::ioctl_read_bad!(
 );
 
 /// A UART's overruns, where its driver counts them (`TIOCGICOUNT`; a pty or a USB adapter
-/// may not): bytes lost because the daemon or the kernel did not read them in time.
+/// may not): bytes lost because the daemon or the kernel did not read them in time, turned
+/// into the frames they cost by a [`LossLedger`].
 struct Overruns {
     fd: std::os::fd::RawFd,
-    /// `overrun + buf_overrun` when the session began; `None` once the driver says it has no
+    /// `overrun + buf_overrun` at the last reading; `None` once the driver says it has no
     /// counters.
-    base: Option<i64>,
-    /// Since the session began.
-    count: u64,
+    last: Option<i64>,
+    ledger: LossLedger,
     next: Instant,
 }
 
@@ -136,11 +136,11 @@ impl Overruns {
     fn new(fd: std::os::fd::RawFd) -> Overruns {
         let mut o = Overruns {
             fd,
-            base: None,
-            count: 0,
+            last: None,
+            ledger: LossLedger::default(),
             next: Instant::now(),
         };
-        o.base = o.read();
+        o.last = o.read();
         o
     }
 
@@ -151,17 +151,66 @@ impl Overruns {
         Some(i64::from(c[7]) + i64::from(c[10]))
     }
 
-    /// The overruns so far, the driver asked at most once a second.
-    fn poll(&mut self) -> u64 {
-        if let Some(base) = self.base
+    /// The frames lost to overruns so far, the driver asked at most once a second; `counts`
+    /// are the decoder's now and `bytes` all bytes read this session.
+    fn poll(&mut self, counts: &FrameCounts, bytes: u64) -> u64 {
+        if let Some(last) = self.last
             && Instant::now() >= self.next
         {
             self.next = Instant::now() + Duration::from_secs(1);
-            if let Some(now) = self.read() {
-                self.count = u64::try_from(now - base).unwrap_or(0);
-            }
+            let now = self.read().unwrap_or(last);
+            let lost = u64::try_from(now - last).unwrap_or(0);
+            self.last = Some(now);
+            return self.ledger.poll(lost, counts, bytes);
         }
-        self.count
+        self.ledger.frames
+    }
+}
+
+/// A UART's lost bytes turned into the frames they cost, each loss counted once.
+///
+/// `TIOCGICOUNT`'s `overrun` and `buf_overrun` count characters (an overrun event loses at
+/// least one), not frames: a run of `n` lost bytes cuts into ⌈n / L⌉ or ⌈n / L⌉ + 1 frames of
+/// `L` bytes. The decoder sees a short loss itself, as the counter gap (`dropped`) and the
+/// frame cut in two (one `crc`): adding the bytes as well would count it twice. A long loss it
+/// cannot see (a KVH counter wraps at 128 frames, and a gap over 64 reads as a restart), nor
+/// any loss in a protocol without a counter. So a loss the driver reports is settled at the
+/// next poll, when the decoder has read past it: what its bytes cost, less what the decoder
+/// counted lost (dropped and bad) from the poll before the loss to now, is added to `frames`.
+/// What the device dropped itself in the same second can hide an overrun's count; nothing is
+/// ever counted twice.
+#[derive(Debug, Default)]
+struct LossLedger {
+    /// Bytes lost and not yet settled, with the decoder's lost count from before them.
+    pending: Option<(u64, u64)>,
+    /// The decoder's lost count at the last poll.
+    seen: u64,
+    /// Frames lost to overruns, settled.
+    frames: u64,
+}
+
+impl LossLedger {
+    /// One poll: `lost` bytes the driver lost since the last; `counts` the decoder's now;
+    /// `bytes` all bytes read so far (with the good frames, the stream's bytes per frame).
+    /// Returns the frames lost to overruns so far.
+    fn poll(&mut self, lost: u64, counts: &FrameCounts, bytes: u64) -> u64 {
+        let seen = counts.lost() + counts.bad();
+        if let Some((n, before)) = self.pending
+            && counts.good > 0
+        {
+            // Bytes per frame as the stream shows them (garbage included: the cost errs low).
+            let cost = n.saturating_mul(counts.good).div_ceil(bytes.max(1));
+            self.frames += cost.saturating_sub(seen.saturating_sub(before));
+            self.pending = None;
+        }
+        if lost > 0 {
+            self.pending = Some(match self.pending {
+                Some((n, before)) => (n + lost, before),
+                None => (lost, self.seen),
+            });
+        }
+        self.seen = seen;
+        self.frames
     }
 }
 
@@ -176,6 +225,7 @@ async fn session(
     let fd = port.as_raw_fd();
     let mut buf = BytesMut::with_capacity(2 * TTY_BUFFER);
     let mut overruns = Overruns::new(fd);
+    let mut bytes = 0u64;
     let reason = loop {
         let read = read_into(fd, &mut buf, 2 * TTY_BUFFER);
         let read_at = Instant::now();
@@ -195,7 +245,9 @@ async fn session(
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
             Err(e) => break CloseReason::Read(e),
         };
-        if !send(&mut codec, &mut buf, overruns.poll(), sink).await {
+        bytes += n as u64;
+        let overrun = overruns.poll(&codec.counts(), bytes);
+        if !send(&mut codec, &mut buf, overrun, sink).await {
             return None;
         }
         if !sink.sleep_until(pace.after(n, read_at)).await {
@@ -206,7 +258,10 @@ async fn session(
     // a frame cut short, counted as such.
     drop(port);
     let tail: Vec<Record> = std::iter::from_fn(|| codec.decode_eof(&mut buf)).collect();
-    let counts = with_overruns(codec.counts(), overruns.count);
+    // A loss the driver reported last is settled against all the decoder has seen.
+    let counts = codec.counts();
+    let overrun = overruns.ledger.poll(0, &counts, bytes);
+    let counts = with_overruns(counts, overrun);
     if !tail.is_empty() && !sink.send(SourceEvent::Records(tail, counts)).await {
         return None;
     }
@@ -242,6 +297,102 @@ async fn send(codec: &mut SerialCodec, buf: &mut BytesMut, overrun: u64, sink: &
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::frame::kvh::{self, KvhFormat, KvhSettings};
+    use crate::sample::Sample;
+    use nalgebra::Vector3;
+
+    /// `frames` KVH Format A frames at 1 kHz, with `lost` bytes cut out at byte `at`, decoded
+    /// the way a session does: the bytes before the cut, a poll at which the driver reports
+    /// the loss, the rest, and the poll that settles it. The counts then, `overrun` set.
+    fn lose(frames: u64, at: usize, lost: usize) -> FrameCounts {
+        let settings = KvhSettings::default();
+        let mut stream = Vec::new();
+        for k in 0..frames {
+            let t = k as f64 / 1000.0;
+            let gyro = Vector3::new(1e-6, -2e-6, 3e-6);
+            let sample = Sample::new(t, 1e-3, gyro, Vector3::new(0.1, -0.2, 9.8));
+            kvh::encode(
+                &sample,
+                &settings,
+                KvhFormat::A,
+                (k % 128) as u8,
+                &mut stream,
+            );
+        }
+        let after: Vec<u8> = stream[at + lost..].to_vec();
+        stream.truncate(at);
+        let mut codec = SerialCodec::new(&SerialProtocol::Kvh1750(settings));
+        let mut ledger = LossLedger::default();
+        let mut read = 0u64;
+        let decode = |codec: &mut SerialCodec, bytes: &[u8], read: &mut u64| {
+            *read += bytes.len() as u64;
+            let mut buf = BytesMut::from(bytes);
+            codec.records(&mut buf).count();
+            assert!(buf.len() < 36, "whole frames left undecoded");
+            buf.to_vec()
+        };
+        ledger.poll(0, &codec.counts(), read);
+        let mut tail = decode(&mut codec, &stream, &mut read);
+        ledger.poll(lost as u64, &codec.counts(), read);
+        tail.extend_from_slice(&after);
+        decode(&mut codec, &tail, &mut read);
+        let overrun = ledger.poll(0, &codec.counts(), read);
+        with_overruns(codec.counts(), overrun)
+    }
+
+    #[test]
+    fn lost_bytes_become_the_frames_they_cost_counted_once() {
+        let sent = 20_000;
+        // Short losses: the decoder's counter gap and the frame cut in two say it all; the
+        // driver's bytes add nothing. Long ones (a KVH counter wraps at 128 frames): the bytes
+        // say what the counter cannot.
+        for (at, lost) in [(36 * 500 + 10, 100), (36 * 700, 36 * 3), (36 * 900 + 35, 1)]
+            .into_iter()
+            .chain([(36 * 1000 + 17, 36 * 1000 + 5), (36 * 300, 36 * 12_345)])
+        {
+            let c = lose(sent, at, lost);
+            let accounted = c.good + c.bad() + c.lost();
+            let cost = lost.div_ceil(36) as u64;
+            assert!(
+                accounted >= sent && accounted <= sent + 2,
+                "{lost} bytes lost at {at}: good {} bad {} dropped {} overrun {}",
+                c.good,
+                c.bad(),
+                c.dropped,
+                c.overrun
+            );
+            assert!(
+                c.good >= sent - cost - 1,
+                "{lost} bytes cost more than they could: {c:?}"
+            );
+            if lost < 36 * 60 {
+                assert_eq!(c.overrun, 0, "{lost} bytes: counted twice: {c:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_loss_is_settled_once_even_when_polled_again() {
+        let mut ledger = LossLedger::default();
+        let counts = |good, dropped| FrameCounts {
+            good,
+            dropped,
+            ..FrameCounts::default()
+        };
+        // 36-byte frames; 3600 bytes lost (100 frames) that the counter did not see.
+        assert_eq!(ledger.poll(0, &counts(1000, 0), 36_000), 0);
+        assert_eq!(ledger.poll(3600, &counts(2000, 0), 72_000), 0);
+        assert_eq!(ledger.poll(0, &counts(3000, 0), 108_000), 100);
+        assert_eq!(ledger.poll(0, &counts(4000, 0), 144_000), 100);
+        // A loss the counter did see in part (28 of 100): the rest.
+        assert_eq!(ledger.poll(3600, &counts(5000, 0), 180_000), 100);
+        assert_eq!(ledger.poll(0, &counts(6000, 28), 216_000), 172);
+        // Before any good frame the cost is unknown: it waits.
+        let mut fresh = LossLedger::default();
+        assert_eq!(fresh.poll(720, &counts(0, 0), 0), 0);
+        assert_eq!(fresh.poll(0, &counts(0, 0), 0), 0);
+        assert_eq!(fresh.poll(0, &counts(100, 0), 3600), 20);
+    }
 
     #[test]
     fn the_pace_follows_what_the_device_sends() {

@@ -24,7 +24,9 @@ pub struct FrameCounts {
     /// stuffing, bus-off...). Each stands for a frame lost on the wire.
     pub bus_errors: u64,
     /// Frames the kernel dropped before the daemon read them, by the kernel's own count: a CAN
-    /// socket's receive queue overflowing (`SO_RXQ_OVFL`), a UART's overruns (`TIOCGICOUNT`).
+    /// socket's receive queue overflowing (`SO_RXQ_OVFL`), and the frames a UART's overruns
+    /// cost (`TIOCGICOUNT` counts bytes; the serial source turns them into frames, less what the
+    /// decoder's own counts already saw of the same loss).
     pub overrun: u64,
 }
 
