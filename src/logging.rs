@@ -1,7 +1,13 @@
 //! Logging through `tracing`: readable on a terminal, and under journald (`JOURNAL_STREAM` set)
-//! without timestamps or colours, since the journal adds its own. `RUST_LOG` overrides
+//! without timestamps or colours, since the journal adds its own, and with each line's level as
+//! a syslog priority prefix (`<4>` for a warning), which journald turns into the entry's
+//! `PRIORITY` (`journalctl -p warning` then shows the faults). `RUST_LOG` overrides
 //! `[log] level`; a reload can change the level.
 
+use tracing::{Event, Level, Subscriber};
+use tracing_subscriber::fmt::format::{Format, Writer};
+use tracing_subscriber::fmt::{FmtContext, FormatEvent, FormatFields};
+use tracing_subscriber::registry::LookupSpan;
 use tracing_subscriber::{EnvFilter, Registry, fmt, prelude::*, reload};
 
 /// Changes the level of the installed subscriber (a reload of `[log] level`).
@@ -37,9 +43,7 @@ pub fn init(level: &str) -> LogLevel {
             .with(
                 fmt::layer()
                     .with_writer(std::io::stderr)
-                    .without_time()
-                    .with_ansi(false)
-                    .with_target(false),
+                    .event_format(Journald::default()),
             )
             .init();
     } else {
@@ -56,5 +60,47 @@ pub fn init(level: &str) -> LogLevel {
     LogLevel {
         handle,
         from_env: from_env.is_some(),
+    }
+}
+
+/// The journal's line format: `<priority>` (sd-daemon(3)), then the message and its fields, no
+/// time, level (the priority says it), target or colour.
+struct Journald(Format<fmt::format::Full, ()>);
+
+impl Default for Journald {
+    fn default() -> Journald {
+        Journald(
+            fmt::format()
+                .without_time()
+                .with_level(false)
+                .with_target(false)
+                .with_ansi(false),
+        )
+    }
+}
+
+/// The syslog priority of a tracing level: error 3, warning 4, info 6, debug and trace 7.
+fn priority(level: &Level) -> u8 {
+    match *level {
+        Level::ERROR => 3,
+        Level::WARN => 4,
+        Level::INFO => 6,
+        _ => 7,
+    }
+}
+
+impl<S, N> FormatEvent<S, N> for Journald
+where
+    S: Subscriber + for<'a> LookupSpan<'a>,
+    N: for<'a> FormatFields<'a> + 'static,
+{
+    fn format_event(
+        &self,
+        ctx: &FmtContext<'_, S, N>,
+        mut writer: Writer<'_>,
+        event: &Event<'_>,
+    ) -> std::fmt::Result {
+        write!(writer, "<{}>", priority(event.metadata().level()))?;
+        self.0.format_event(ctx, writer, event)
     }
 }

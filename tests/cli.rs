@@ -641,3 +641,31 @@ fn absurd_capture_timestamps_are_bad_frames_not_a_panic_or_a_stall() {
     assert_eq!(v["frames"]["bad"], 1, "{v}");
     assert_eq!(v["samples"], frames / 2, "two frames a sample: {v}");
 }
+
+/// A user the socket refuses is told so at once (exit 1, with the group to join), not left
+/// waiting for a daemon that is there: no group joined now would count before the next login.
+#[test]
+fn watch_refused_by_the_socket_says_so_at_once() {
+    use std::os::unix::fs::PermissionsExt;
+    use std::os::unix::process::CommandExt;
+    let daemon = Daemon::start(&common::sim_config(12.0, ""));
+    let mut cmd = Command::new(GYROLAT);
+    cmd.args(["watch", "--socket", daemon.socket.to_str().unwrap()]);
+    cmd.args(["--timeout", "20"]);
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { nix::libc::geteuid() } == 0 {
+        // Root passes every permission check: ask as nobody (std drops root's supplementary
+        // groups too), whom the daemon's private folder (0700) keeps out.
+        cmd.uid(65534).gid(65534);
+    } else {
+        std::fs::set_permissions(&daemon.socket, std::fs::Permissions::from_mode(0o000)).unwrap();
+    }
+    let t = Instant::now();
+    let (code, out, err) = run(&mut cmd);
+    assert_eq!(code, 1, "{out}{err}");
+    assert!(t.elapsed() < Duration::from_secs(5), "it waited");
+    assert!(
+        err.contains("Permission denied") && err.contains("usermod -aG gyrolat"),
+        "{err}"
+    );
+}

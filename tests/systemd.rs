@@ -243,11 +243,18 @@ fn journald_logs_carry_no_timestamp() {
     std::thread::sleep(Duration::from_millis(300));
     daemon.stop();
     let log = daemon.log_text();
-    let first = log.lines().next().unwrap_or_default();
-    assert!(
-        !first.starts_with("20"),
-        "a timestamp under journald: {first}"
-    );
-    assert!(log.contains("listening on"), "{log}");
+    // Each line opens with its syslog priority, which journald takes off and keeps as the
+    // entry's PRIORITY; then the message, with no time or level of its own.
+    for line in log.lines() {
+        let rest = ["<4>", "<6>", "<7>"]
+            .iter()
+            .find_map(|p| line.strip_prefix(p))
+            .unwrap_or_else(|| panic!("no priority prefix: {line}"));
+        assert!(
+            !rest.starts_with("20") && !rest.starts_with("INFO") && !rest.starts_with(' '),
+            "a timestamp or level under journald: {line}"
+        );
+    }
+    assert!(log.contains("<6>listening on"), "{log}");
     assert!(!log.contains('\u{1b}'), "colour codes under journald");
 }

@@ -9,6 +9,8 @@ use std::time::{Duration, Instant};
 
 /// Exit code when `--timeout` passes before a `converged` report.
 pub const EXIT_TIMEOUT: i32 = 3;
+/// Exit code when the socket refuses this user (not in the socket's group).
+pub const EXIT_REFUSED: i32 = 1;
 /// How often a lost daemon is tried again.
 const RECONNECT: Duration = Duration::from_millis(500);
 
@@ -101,6 +103,15 @@ pub fn run(args: &WatchArgs) -> i32 {
         }
         let stream = match UnixStream::connect(&args.socket) {
             Ok(s) => s,
+            // Waiting cannot help here: a group joined now counts only at the next login.
+            Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => {
+                eprintln!(
+                    "gyrolat watch: {}: {e}; only root and group gyrolat may read it \
+                     (sudo usermod -aG gyrolat $USER, then log in again)",
+                    args.socket.display()
+                );
+                return EXIT_REFUSED;
+            }
             Err(e) => {
                 if !said_waiting {
                     eprintln!(

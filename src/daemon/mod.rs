@@ -281,12 +281,14 @@ impl Core {
         self.snapshot.send_replace(snap);
         let status = snap.estimate.status;
         if status != self.published {
-            tracing::info!(
-                "status {} → {}: {}",
-                self.published,
-                status,
-                describe(&snap)
-            );
+            // Losing the data or a fault is a warning (journald's priority 4, so `journalctl
+            // -p warning` lists them); the rest of the way to `converged` is news.
+            let (from, line) = (self.published, describe(&snap));
+            if matches!(status, Status::NoData | Status::Fault) {
+                tracing::warn!("status {from} → {status}: {line}");
+            } else {
+                tracing::info!("status {from} → {status}: {line}");
+            }
             self.published = status;
             self.notifier.status(&self.status_line());
             self.hub

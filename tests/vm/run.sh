@@ -39,20 +39,12 @@ die() { say "ERROR: $*"; exit 1; }
 mkdir -p "$work"
 
 # --- 1. Host tools -------------------------------------------------------------------------------
-missing=()
-command -v qemu-system-x86_64 >/dev/null || missing+=(qemu-system-x86)
-for t in cansend candump canplayer cangen; do
-  command -v "$t" >/dev/null || { missing+=(can-utils); break; }
-done
-command -v cpio >/dev/null || missing+=(cpio)
-command -v ip >/dev/null || missing+=(iproute2)
+. "$here/lib.sh"
+vm_apt_need qemu-system-x86_64:qemu-system-x86 cansend:can-utils candump:can-utils \
+  canplayer:can-utils cangen:can-utils cpio:cpio ip:iproute2
 # The static build: one file, no libraries, and the same applets on every machine.
-dpkg-query -W -f='${Status}' busybox-static 2>/dev/null | grep -q 'ok installed' || missing+=(busybox-static)
-if ((${#missing[@]})); then
-  say "installing ${missing[*]}"
-  apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
-fi
+dpkg-query -W -f='${Status}' busybox-static 2>/dev/null | grep -q 'ok installed' ||
+  vm_apt_install busybox-static
 busybox=$(dpkg -L busybox-static | awk '/\/bin\/busybox$/ && !found { print; found = 1 }')
 [[ -x $busybox ]] || die "busybox-static installed no /bin/busybox"
 
@@ -67,56 +59,7 @@ fi
 for b in gyrolatd gyrolat; do [[ -x $bindir/$b ]] || die "no $bindir/$b"; done
 
 # --- 3. The kernel (cached: only vmlinuz and the CAN modules are kept) ---------------------------
-kcache=$(ls -d "$work"/kernel-*/ 2>/dev/null | sort -V | tail -n 1 || true)
-if [[ -z $kcache || ! -f $kcache/vmlinuz || ! -f $kcache/order ]]; then
-  kpkg() { apt-cache depends linux-image-amd64 2>/dev/null | awk '/Depends: linux-image-[0-9]/ {print $2; exit}'; }
-  pkg=$(kpkg)
-  if [[ -z $pkg ]]; then apt-get update -qq; pkg=$(kpkg); fi
-  [[ -n $pkg ]] || die "apt-cache finds no linux-image-amd64 kernel package"
-  say "fetching the kernel $pkg (once; cached in $work)"
-  rm -rf "$work"/download.*
-  dl=$(mktemp -d "$work/download.XXXXXX")
-  if ! (cd "$dl" && apt-get download "$pkg" >/dev/null 2>&1); then
-    apt-get update -qq
-    (cd "$dl" && apt-get download "$pkg" >/dev/null) || die "apt-get download $pkg failed"
-  fi
-  dpkg -x "$dl"/*.deb "$dl/x"
-  kver=$(ls "$dl/x/lib/modules")
-  mdir=$dl/x/lib/modules/$kver
-  new=$work/kernel-$kver
-  rm -rf "$new.tmp" && mkdir -p "$new.tmp"
-  cp "$dl/x/boot/vmlinuz-$kver" "$new.tmp/vmlinuz"
-  # The modules vcan and can-raw need, dependencies first, from each module's own depends=
-  # (the package ships no modules.dep, and the host may have no depmod).
-  find "$mdir/kernel" -name '*.ko*' >"$dl/modules"
-  order=()
-  add_mod() { # NAME
-    local want=${1//-/_} f b name dep
-    [[ " ${order[*]-} " == *" ${want}.ko "* ]] && return
-    f=$(while read -r f; do b=$(basename "$f"); b=${b%%.ko*}; [[ ${b//-/_} == "$want" ]] && { echo "$f"; break; }; done <"$dl/modules")
-    [[ -n $f ]] || die "the kernel $kver has no module $1"
-    name=$want.ko
-    case $f in
-      *.xz) xz -dc "$f" >"$new.tmp/$name" ;;
-      *.zst) zstd -qdc "$f" >"$new.tmp/$name" ;;
-      *.gz) gzip -dc "$f" >"$new.tmp/$name" ;;
-      *) cp "$f" "$new.tmp/$name" ;;
-    esac
-    for dep in $(tr '\0' '\n' <"$new.tmp/$name" | sed -n 's/^depends=//p' | tr ',' ' '); do
-      add_mod "$dep"
-    done
-    order+=("$name")
-  }
-  add_mod vcan
-  add_mod can-raw
-  printf '%s\n' "${order[@]}" >"$new.tmp/order"
-  echo "$pkg" >"$new.tmp/package"
-  rm -rf "$new" && mv "$new.tmp" "$new"
-  rm -rf "$dl"
-  kcache=$new/
-fi
-kcache=${kcache%/}
-say "kernel $(cat "$kcache/package") ($(basename "$kcache")), modules: $(tr '\n' ' ' <"$kcache/order")"
+vm_kernel "$work"
 
 # --- 4. Inputs -----------------------------------------------------------------------------------
 run=$work/run
@@ -182,29 +125,7 @@ chmod +x "$root/init"
 say "initramfs $(du -h "$run/initrd.gz" | cut -f1)"
 
 # --- 6. Boot -------------------------------------------------------------------------------------
-# KVM where it works; /dev/kvm alone does not say so (under nested virtualisation a KVM guest
-# can hang without a word), so a kernel with no initramfs must print its banner within 5 s.
-kvm_works() {
-  [[ -r /dev/kvm && -w /dev/kvm ]] || return 1
-  local probe=$run/kvm-probe.log
-  timeout 5 qemu-system-x86_64 -accel kvm -cpu max -m 256 -display none -monitor none -no-reboot \
-    -serial "file:$probe" -kernel "$kcache/vmlinuz" -append "console=ttyS0 panic=-1" \
-    </dev/null >/dev/null 2>&1 || true
-  grep -aq 'Linux version' "$probe" 2>/dev/null
-}
-case $accel in
-  auto)
-    if kvm_works; then
-      accel=kvm accel_args=(-accel kvm)
-    else
-      [[ -e /dev/kvm ]] && say "/dev/kvm is there but a KVM guest printed nothing within 5 s: using TCG"
-      accel=tcg accel_args=(-accel tcg)
-    fi
-    ;;
-  kvm) accel_args=(-accel kvm) ;;
-  tcg) accel_args=(-accel tcg) ;;
-  *) die "GYROLAT_VM_ACCEL=$accel: want auto, kvm or tcg" ;;
-esac
+vm_accel "$accel" "$run"
 console=$run/console.log
 data=$run/data.b64
 : >"$console"
@@ -225,8 +146,7 @@ qemu_rc=0
 wait $qemu || qemu_rc=$?
 say "VM ran $((SECONDS - t_boot)) s (qemu exit $qemu_rc)"
 
-clean_console() { sed -e 's/\x1b\[[0-9;?]*[a-zA-Z]//g' -e 's/\r$//' "$console"; }
-vm_exit=$(clean_console | grep -ao 'VM_EXIT=[0-9]*' | tail -n 1 | cut -d= -f2 || true)
+vm_exit=$(vm_clean "$console" | grep -ao 'VM_EXIT=[0-9]*' | tail -n 1 | cut -d= -f2 || true)
 out=$run/out
 if ! tr -d '\r' <"$data" | base64 -d 2>/dev/null | tar -xz -C "$run" 2>/dev/null; then
   say "no results came back from the VM (ttyS1)"
@@ -235,7 +155,7 @@ fi
 # --- 7. Scenario 4, host side: replay the VM's candump -L log ------------------------------------
 declare -A result
 # (The VM says RECORDED for its half of scenario 4: the verdict is the host's.)
-while read -r n verdict rest; do result[$n]="$verdict $rest"; done < <(clean_console | sed -n 's/^SCENARIO \([0-9]\) \(PASS\|FAIL\|RECORDED\)/\1 \2/p')
+while read -r n verdict rest; do result[$n]="$verdict $rest"; done < <(vm_clean "$console" | sed -n 's/^SCENARIO \([0-9]\) \(PASS\|FAIL\|RECORDED\)/\1 \2/p')
 
 s4_host() {
   local log=$out/s4.candump.log vm_report=$out/s4.report.json
@@ -309,13 +229,7 @@ for n in 1 2 3 4 5 6; do
   echo "SCENARIO $n ${r}"
   if [[ $r == PASS* ]]; then passed=$((passed + 1)); else failed=$((failed + 1)); fi
 done
-if ((failed)) || [[ ${vm_exit:-x} != 0 ]]; then
-  echo
-  echo "==================== VM console ($console) ===================="
-  clean_console
-  echo "==================== end of the VM console ===================="
-  [[ -s $run/qemu.log ]] && { echo "qemu: "; cat "$run/qemu.log"; }
-fi
+if ((failed)) || [[ ${vm_exit:-x} != 0 ]]; then vm_show_console "$console" "$run/qemu.log"; fi
 say "done in $((SECONDS - t_start)) s; results in $out"
 echo "vm scenarios: $passed passed, $failed failed"
 ((failed == 0)) && [[ ${vm_exit:-x} == 0 ]]

@@ -1,0 +1,90 @@
+#!/usr/bin/env bash
+# tests/arm64/run.sh: the arm64 package, built on amd64 and run under qemu-user.
+#
+#   bash tests/arm64/run.sh
+#
+# Builds `cargo deb --locked --strip --target aarch64-unknown-linux-gnu` (Debian's cross linker,
+# named in .cargo/config.toml), checks the package is arm64 with AArch64 binaries, and runs its
+# gyrolat under qemu-aarch64-static beside the host's (target/release, built if missing):
+#
+#   solve    the paper's Kyiv input: the same latitude and σ
+#   replay   a simulated 60 s KVH capture through the daemon's pipeline: the same report
+#
+# Needs root: installs gcc-aarch64-linux-gnu, libc6-dev-arm64-cross and qemu-user-static with
+# apt-get and the Rust target with rustup. Exit 0 when all pass.
+set -euo pipefail
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
+repo=$(cd "$here/../.." && pwd)
+target=${CARGO_TARGET_DIR:-$repo/target}
+t_start=$SECONDS
+say() { printf 'arm64 [%3ds]: %s\n' $((SECONDS - t_start)) "$*"; }
+die() { say "ERROR: $*"; exit 1; }
+
+. "$repo/tests/vm/lib.sh"
+vm_apt_need aarch64-linux-gnu-gcc:gcc-aarch64-linux-gnu qemu-aarch64-static:qemu-user-static
+[[ -d /usr/aarch64-linux-gnu/lib ]] || vm_apt_install libc6-dev-arm64-cross
+rustup target list --installed | grep -qx aarch64-unknown-linux-gnu ||
+  rustup target add aarch64-unknown-linux-gnu
+
+say "cargo deb --locked --strip --target aarch64-unknown-linux-gnu"
+deb=$(cd "$repo" && cargo deb --locked --strip --target aarch64-unknown-linux-gnu 2>/dev/null | tail -n 1)
+[[ -f $deb ]] || die "no package at '$deb'"
+[[ -x $target/release/gyrolat ]] || (cd "$repo" && cargo build --release --locked --bin gyrolat)
+host=$target/release/gyrolat
+work=$target/arm64-check
+rm -rf "$work" && mkdir -p "$work"
+dpkg-deb -x "$deb" "$work/pkg"
+arm=(qemu-aarch64-static -L /usr/aarch64-linux-gnu "$work/pkg/usr/bin/gyrolat")
+
+failed=0
+verdict() { # NAME OK WHAT
+  if [[ $2 == yes ]]; then echo "ARM64 $1 PASS $3"; else echo "ARM64 $1 FAIL $3"; failed=$((failed + 1)); fi
+}
+arch=$(dpkg-deb -f "$deb" Architecture)
+machines=$(for b in gyrolat gyrolatd; do readelf -h "$work/pkg/usr/bin/$b" | sed -n 's/ *Machine: *//p'; done | sort -u | tr '\n' ' ')
+ok=no
+[[ $arch == arm64 && $machines == "AArch64 " ]] && ok=yes
+verdict package $ok "$(basename "$deb"): Architecture $arch, binaries ${machines}"
+
+# The same JSON numbers, to 1e-9 relative (libm may round its last bit otherwise).
+same() { # JSON_A JSON_B KEYS...
+  local a=$1 b=$2 k va vb
+  shift 2
+  for k in "$@"; do
+    va=$(sed -n "s/.*\"$k\":\([^,}]*\).*/\1/p" <<<"$a")
+    vb=$(sed -n "s/.*\"$k\":\([^,}]*\).*/\1/p" <<<"$b")
+    awk -v a="$va" -v b="$vb" 'BEGIN { d = a - b; if (d < 0) d = -d; s = (a < 0 ? -a : a); exit !(a != "" && d <= 1e-9 * (s > 1 ? s : 1)) }' ||
+      { echo "$k: amd64 $va, arm64 $vb"; return 1; }
+  done
+}
+kyiv=(solve --gyro 9.426,11.663,1.055 --accel 0.0437,9.8117,0.0070 --json)
+a=$("$host" "${kyiv[@]}")
+b=$("${arm[@]}" "${kyiv[@]}" 2>&1) || true
+ok=no why=$(same "$a" "$b" lat_deg earth_rate_deg_h gravity_m_s2) && ok=yes
+verdict solve $ok "amd64 $a | arm64 $b ${why:-}"
+
+"$host" simulate --protocol kvh1750 --rate 1000 --duration 60 --seed 4 --roll 1.5 --pitch -2 \
+  --heading 75 --out "$work/capture.bin" 2>/dev/null
+cat >"$work/replay.toml" <<'EOF'
+[source]
+kind = "replay"
+protocol = "kvh1750"
+file = "capture.bin"
+speed = 0.0
+
+[sensor]
+gyro_arw_deg_rt_h = 0.002
+gyro_bias_instability_deg_h = 0.003
+accel_vrw_m_s_rt_h = 0.01
+accel_bias_instability_m_s2 = 0.0002
+gyro_turn_on_bias_deg_h = 0.0
+accel_turn_on_bias_m_s2 = 0.0
+EOF
+a=$("$host" replay --config "$work/replay.toml" --json)
+b=$("${arm[@]}" replay --config "$work/replay.toml" --json 2>&1) || true
+ok=no why=$(same "$a" "$b" lat_deg sigma_deg samples good) && ok=yes
+verdict replay $ok "amd64 lat $(sed -n 's/.*"lat_deg":\([^,]*\).*/\1/p' <<<"$a") sigma $(sed -n 's/.*"sigma_deg":\([^,]*\).*/\1/p' <<<"$a"); arm64 $(sed -n 's/.*"lat_deg":\([^,]*\).*"sigma_deg":\([^,]*\).*/lat \1 sigma \2/p' <<<"$b") ${why:-}"
+
+say "done in $((SECONDS - t_start)) s"
+echo "arm64 checks: $((3 - failed)) passed, $failed failed"
+((failed == 0))

@@ -1,0 +1,185 @@
+#!/usr/bin/env bash
+# tests/systemd-vm/run.sh: the Debian package under a real systemd, in a QEMU VM.
+#
+#   bash tests/systemd-vm/run.sh
+#
+# Builds the package (`cargo deb --locked --strip`, unless GYROLAT_SDVM_DEB names one), makes a
+# minimal Debian bookworm root with mmdebstrap (systemd, udev, kmod, iproute2, can-utils; no
+# procps, no /usr/share/doc: what a small vehicle image has; cached under target/systemd-vm/),
+# adds the package, tests/systemd-vm/scenarios.sh and a candump log, and boots it as an
+# initramfs with systemd as PID 1 on the Debian kernel of tests/vm (KVM if it works, else TCG).
+# A QEMU pci-serial (the guest's 16550) is fed from here with `gyrolat simulate` KVH bytes at
+# 1 kHz whenever the guest asks (`FEED seconds seed` on its console). Inside, as root:
+#
+#   install     apt-get install of the .deb: active (READY), StatusText, socket 0660 gyrolat:gyrolat
+#   users       a member of group gyrolat reads reports; a non-member is refused
+#   uart        KVH on the PCI UART at 921600 baud: converged within 3σ
+#   stall       the daemon SIGSTOPped for 30 s (watchdog off for it): no frame lost, serving again
+#   can         vcan0 and canplayer through the sandbox: converged within 3σ
+#   watchdog    SIGSTOP: systemd restarts it (NRestarts + 1) and it converges again
+#   activation  service stopped and /run/gyrolat gone: a member's connect starts it
+#   reload      a bad config keeps the old one (journal names the key); a good one is applied
+#   journal     systemd-analyze security ≤ 2.0; status changes with priorities; no doubled time
+#   remove      apt remove stops it and keeps the config; purge removes the config
+#
+# Exit 0 when all pass; otherwise 1, with the VM console (journal excerpts included). Needs
+# root: installs qemu-system-x86, mmdebstrap and cpio with apt-get. Environment:
+#   GYROLAT_SDVM_DEB       a prebuilt .deb (skips cargo deb)
+#   GYROLAT_SDVM_BREAK     a line for a drop-in [Service] section, to see a scenario fail, e.g.
+#                          'SystemCallFilter=~read'
+#   GYROLAT_VM_ACCEL       auto (kvm if /dev/kvm is usable, else tcg) | kvm | tcg
+#   GYROLAT_VM_TIMEOUT     seconds before the VM is killed (default 1200)
+set -euo pipefail
+
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
+repo=$(cd "$here/../.." && pwd)
+target=${CARGO_TARGET_DIR:-$repo/target}
+work=$target/systemd-vm
+truth_lat=50.45
+accel=${GYROLAT_VM_ACCEL:-auto}
+vm_timeout=${GYROLAT_VM_TIMEOUT:-1200}
+t_start=$SECONDS
+say() { printf 'systemd-vm [%3ds]: %s\n' $((SECONDS - t_start)) "$*"; }
+die() { say "ERROR: $*"; exit 1; }
+mkdir -p "$work"
+
+# --- 1. Host tools -------------------------------------------------------------------------------
+. "$repo/tests/vm/lib.sh"
+vm_apt_need qemu-system-x86_64:qemu-system-x86 mmdebstrap:mmdebstrap cpio:cpio
+
+# --- 2. The package, and the host's gyrolat from it ----------------------------------------------
+if [[ -n ${GYROLAT_SDVM_DEB:-} ]]; then
+  deb=$GYROLAT_SDVM_DEB
+else
+  say "cargo deb --locked --strip"
+  deb=$(cd "$repo" && cargo deb --locked --strip 2>/dev/null | tail -n 1)
+fi
+[[ -f $deb ]] || die "no package at '$deb'"
+run=$work/run
+rm -rf "$run" && mkdir -p "$run/host" "$run/payload/mods"
+dpkg-deb -x "$deb" "$run/host/pkg"
+gyrolat=$run/host/pkg/usr/bin/gyrolat
+say "package $(basename "$deb") ($(du -h "$deb" | cut -f1))"
+
+# --- 3. The kernel (shared with tests/vm) and the root image (cached) ----------------------------
+vm_kernel "$target/can-vm"
+include=systemd,systemd-sysv,udev,kmod,iproute2,can-utils
+# Minimal images drop the documentation; so does this one, to show the package does not need it.
+excludes=(--dpkgopt='path-exclude=/usr/share/doc/*' --dpkgopt='path-exclude=/usr/share/man/*'
+  --dpkgopt='path-exclude=/usr/share/locale/*' --dpkgopt='path-exclude=/usr/share/info/*')
+key=$(printf '%s ' bookworm minbase "$include" "${excludes[@]}" | sha256sum | cut -c1-12)
+image=$work/root-$key.tar
+if [[ ! -s $image ]]; then
+  say "mmdebstrap bookworm ($include), once; cached as $image"
+  rm -rf "$work"/root-*.tar "$work/partial.tar"
+  # (mmdebstrap tells a tarball from a folder by the name's .tar)
+  mmdebstrap --quiet --variant=minbase --include="$include" "${excludes[@]}" bookworm "$work/partial.tar"
+  mv "$work/partial.tar" "$image"
+fi
+
+# --- 4. Inputs and the initramfs -----------------------------------------------------------------
+payload=$run/payload
+cp "$deb" "$payload/gyrolat.deb"
+cp "$here/scenarios.sh" "$payload/scenarios.sh"
+while read -r m; do cp "$kcache/$m" "$payload/mods/"; done <"$kcache/order"
+cp "$kcache/order" "$payload/mods/order"
+# The CAN scenario's log, from the packaged example config and its DBC (beside it).
+sed -e 's/^interface = "can0"/interface = "vcan0"/' \
+  "$run/host/pkg/usr/share/gyrolat/can.toml" >"$run/host/pkg/usr/share/gyrolat/vcan.toml"
+"$gyrolat" simulate --protocol candump --config "$run/host/pkg/usr/share/gyrolat/vcan.toml" --iface vcan0 \
+  --latitude "$truth_lat" --grade navigation --seed 9 --roll 2.5 --pitch -1.2 --heading 137 \
+  --duration 90 --out "$payload/can.log" 2>/dev/null
+# The UART feeds' seeds (scenarios uart and stall), fixed so that a failure is the daemon's.
+seeds=(3 5)
+cat >"$payload/expect" <<EOF
+EXPECT_LAT=$truth_lat
+SEEDS=(${seeds[*]})
+EOF
+
+root=$run/root
+mkdir -p "$root"
+tar -xf "$image" -C "$root"
+cp -r "$payload" "$root/root/payload"
+chmod +x "$root/root/payload/scenarios.sh"
+sd=$root/etc/systemd/system
+cat >"$sd/gyrolat-test.service" <<'EOF'
+[Unit]
+Description=gyrolat package scenarios
+After=multi-user.target
+[Service]
+Type=oneshot
+ExecStart=/root/payload/scenarios.sh
+ExecStopPost=/usr/bin/systemctl poweroff --force --force
+StandardOutput=tty
+StandardError=tty
+TTYPath=/dev/ttyS0
+TimeoutStartSec=infinity
+[Install]
+WantedBy=multi-user.target
+EOF
+mkdir -p "$sd/multi-user.target.wants"
+ln -sf ../gyrolat-test.service "$sd/multi-user.target.wants/gyrolat-test.service"
+# The console is the scenarios' output: no login prompt on it.
+ln -sf /dev/null "$sd/serial-getty@ttyS0.service"
+if [[ -n ${GYROLAT_SDVM_BREAK:-} ]]; then
+  # Shipped with the image, so the package's unit runs broken from its first start.
+  mkdir -p "$sd/gyrolatd.service.d"
+  printf '[Service]\n%s\n' "$GYROLAT_SDVM_BREAK" >"$sd/gyrolatd.service.d/break.conf"
+  say "breaking the unit on purpose: $GYROLAT_SDVM_BREAK"
+fi
+echo gyrolat-test >"$root/etc/hostname"
+(cd "$root" && find . | cpio -o -H newc 2>/dev/null | gzip -1 >"$run/initrd.gz")
+rm -rf "$root"
+say "initramfs $(du -h "$run/initrd.gz" | cut -f1)"
+
+# --- 5. Boot, feeding the UART when asked --------------------------------------------------------
+vm_accel "$accel" "$run"
+console=$run/console.log
+: >"$console"
+mkfifo "$run/uart.in" "$run/uart.out"
+say "booting (${accel_args[*]}); progress:"
+t_boot=$SECONDS
+timeout "$vm_timeout" qemu-system-x86_64 "${accel_args[@]}" -cpu max -smp 2 -m 2048 \
+  -display none -monitor none -no-reboot -serial "file:$console" \
+  -chardev "pipe,id=imu,path=$run/uart" -device pci-serial,chardev=imu \
+  -kernel "$kcache/vmlinuz" -initrd "$run/initrd.gz" \
+  -append "console=ttyS0 quiet loglevel=3 systemd.show_status=0 rdinit=/lib/systemd/systemd panic=-1" \
+  </dev/null >"$run/qemu.log" 2>&1 &
+qemu=$!
+# What the guest writes to the UART (nothing, once the daemon has it raw) goes nowhere.
+cat "$run/uart.out" >/dev/null &
+drain=$!
+trap 'kill $qemu $drain 2>/dev/null || true' EXIT
+feeds=0
+while IFS= read -r line; do
+  line=${line%$'\r'}
+  case $line in
+    FEED\ *)
+      read -r _ seconds seed <<<"$line"
+      feeds=$((feeds + 1))
+      say "feeding the UART: $seconds s of KVH at 1 kHz (seed $seed)"
+      "$gyrolat" simulate --protocol kvh1750 --rate 1000 --latitude "$truth_lat" --grade navigation \
+        --seed "$seed" --roll -3 --pitch 4 --heading 250 --duration "$seconds" --speed 1 \
+        --out "$run/uart.in" 2>"$run/host/feed$feeds.err" &
+      ;;
+    vm:* | SCENARIO*) echo "  | $line" ;;
+  esac
+done < <(tail -n +1 -F --pid=$qemu "$console" 2>/dev/null)
+qemu_rc=0
+wait $qemu || qemu_rc=$?
+say "VM ran $((SECONDS - t_boot)) s (qemu exit $qemu_rc)"
+
+# --- 6. Verdict ----------------------------------------------------------------------------------
+names=(install users uart stall can watchdog activation reload journal remove)
+passed=0 failed=0
+echo
+for n in "${names[@]}"; do
+  r=$(vm_clean "$console" | sed -n "s/^SCENARIO $n \(PASS\|FAIL\)/\1/p" | tail -n 1)
+  echo "SCENARIO $n ${r:-FAIL (no result from the VM)}"
+  if [[ $r == PASS* ]]; then passed=$((passed + 1)); else failed=$((failed + 1)); fi
+done
+vm_exit=$(vm_clean "$console" | grep -ao 'VM_EXIT=[0-9]*' | tail -n 1 | cut -d= -f2 || true)
+if ((failed)) || [[ ${vm_exit:-x} != 0 ]]; then vm_show_console "$console" "$run/qemu.log"; fi
+say "done in $((SECONDS - t_start)) s"
+echo "systemd-vm scenarios: $passed passed, $failed failed"
+((failed == 0)) && [[ ${vm_exit:-x} == 0 ]]

@@ -1,0 +1,245 @@
+#!/bin/bash
+# The package under a real systemd: run by gyrolat-test.service inside the VM that
+# tests/systemd-vm/run.sh boots (Debian bookworm, systemd as PID 1, the package and this folder
+# in /root/payload). Each scenario prints `SCENARIO name PASS|FAIL what was seen`, and a failure
+# prints the journal of gyrolatd beside it. The host feeds the guest's PCI UART when asked with a
+# `FEED seconds seed` line, and reads the verdicts from the console.
+set -u
+P=/root/payload
+. "$P/expect" # EXPECT_LAT, SEEDS
+SOCK=/run/gyrolat/gyrolat.sock
+CONF=/etc/gyrolat/gyrolatd.toml
+FAILS=0
+now() { cut -d' ' -f1 /proc/uptime; }
+log() { echo "vm: [$(now)] $*"; }
+journal() {
+  echo "---- journal of gyrolatd (last 40 lines) ----"
+  journalctl -u gyrolatd.service -u gyrolatd.socket --no-pager -n 40 -o short-monotonic
+  echo "---- end of the journal ----"
+}
+pass() { echo "SCENARIO $1 PASS $2"; }
+fail() { echo "SCENARIO $1 FAIL $2"; FAILS=$((FAILS + 1)); journal; }
+check() { # NAME WHAT CONDITION...: PASS if the command succeeds
+  local name=$1 what=$2
+  shift 2
+  if "$@"; then pass "$name" "$what"; else fail "$name" "$what"; fi
+}
+# The latest LATITUDE report a subscriber gets (as user $1, default root) within $2 s.
+report() {
+  local user=${1:-root} wait=${2:-5}
+  runuser -u "$user" -- timeout "$wait" gyrolat watch --json --socket "$SOCK" 2>/dev/null |
+    grep -m 1 '"class":"LATITUDE"'
+}
+# kill for the daemon's MainPID only: 0 (none) would signal this script's own process group.
+signal() { # SIGNAL PID
+  [[ $2 -gt 1 ]] && kill "-$1" "$2"
+}
+field() { # FIELD REPORT: a number or string field's value
+  sed -n "s/.*\"$1\":\"\{0,1\}\([^\",}]*\).*/\1/p" <<<"$2" | head -n 1
+}
+within_3sigma() { # REPORT
+  awk -v l="$(field lat_deg "$1")" -v s="$(field sigma_deg "$1")" -v t="$EXPECT_LAT" \
+    'BEGIN { d = l - t; if (d < 0) d = -d; exit !(s > 0 && d <= 3 * s) }'
+}
+# wait_status STATUS TIMEOUT_S: polls reports until one has STATUS; the report in REPORT.
+wait_status() {
+  local end=$(($(date +%s) + $2))
+  while (($(date +%s) < end)); do
+    REPORT=$(report root 3)
+    [[ $(field status "$REPORT") == "$1" ]] && return 0
+    sleep 1
+  done
+  return 1
+}
+summary() { # REPORT: the figures a verdict quotes
+  echo "lat $(field lat_deg "$1") sigma $(field sigma_deg "$1") status $(field status "$1")" \
+    "frames good $(field good "$1") bad $(field bad "$1") dropped $(field dropped "$1")"
+}
+restart_with() { # CONFIG_TEXT: writes the config and restarts the service
+  printf '%s\n' "$1" >"$CONF"
+  systemctl restart gyrolatd.service
+}
+SENSOR='[sensor]
+gyro_arw_deg_rt_h = 0.002
+gyro_bias_instability_deg_h = 0.003
+accel_vrw_m_s_rt_h = 0.01
+accel_bias_instability_m_s2 = 0.0002
+gyro_turn_on_bias_deg_h = 0.0
+accel_turn_on_bias_m_s2 = 0.0'
+SIMULATOR="[source]
+kind = \"simulator\"
+latitude_deg = $EXPECT_LAT
+roll_deg = 2.5
+pitch_deg = -1.2
+heading_deg = 137.0
+rate_hz = 200.0
+speed = 1.0
+seed = 1
+$SENSOR"
+
+log "systemd $(systemctl --version | head -n 1 | cut -d' ' -f2), kernel $(uname -r), $(nproc) CPUs"
+for m in $(cat "$P/mods/order"); do insmod "$P/mods/$m" 2>/dev/null || log "insmod $m failed"; done
+
+# --- install: apt, the service started and READY, its status line, the socket -------------------
+log "apt-get install $P/gyrolat.deb"
+if ! DEBIAN_FRONTEND=noninteractive apt-get install -y -q "$P/gyrolat.deb" >/tmp/apt.log 2>&1; then
+  tail -n 20 /tmp/apt.log
+fi
+state=$(systemctl show -p ActiveState --value gyrolatd.service)
+status_text=$(systemctl show -p StatusText --value gyrolatd.service)
+sock=$(stat -c '%a %U:%G' "$SOCK" 2>/dev/null)
+conf=$(stat -c '%a %U:%G' "$CONF" 2>/dev/null)
+procps=$(dpkg-query -W -f='${Status}' procps 2>/dev/null | grep -c 'ok installed')
+check install "active: $state; StatusText: '$status_text'; socket $sock; config $conf; procps installed: $procps" \
+  test "$state" = active -a -n "$status_text" -a "$sock" = "660 gyrolat:gyrolat" \
+  -a "$conf" = "640 root:gyrolat" -a -f /usr/share/gyrolat/imu.dbc -a "$procps" = 0
+
+# --- users: a member of group gyrolat reads reports, anyone else is refused -----------------------
+useradd -m -G gyrolat alice
+useradd -m bob
+r=$(report alice 5)
+bob_err=$(runuser -u bob -- timeout 5 gyrolat watch --json --socket "$SOCK" 2>&1 >/dev/null)
+bob_rc=$?
+check users "alice (in gyrolat): '$(field class "$r")' report; bob: exit $bob_rc, '$bob_err'" \
+  test -n "$r" -a "$bob_rc" = 1 -a -n "$(grep 'Permission denied' <<<"$bob_err")"
+
+# --- uart: KVH at 1 kHz on the guest's 16550 (a QEMU pci-serial the host feeds) ------------------
+uart=
+for t in /sys/class/tty/ttyS*; do
+  readlink -f "$t/device" | grep -q '/pci' && uart=/dev/${t##*/}
+done
+log "the PCI UART is ${uart:-missing}"
+restart_with "[source]
+kind = \"serial\"
+protocol = \"kvh1750\"
+device = \"$uart\"
+baud = 921600
+$SENSOR"
+echo "FEED 45 ${SEEDS[0]}"
+if wait_status converged 90 && within_3sigma "$REPORT"; then
+  pass uart "converged within 3σ of $EXPECT_LAT on $uart: $(summary "$REPORT")"
+else
+  fail uart "no converged report within 3σ of $EXPECT_LAT in 90 s on ${uart:-no UART}: $(summary "${REPORT:-}")"
+fi
+# Let the feed end (45 s of data).
+sleep 20
+
+# --- stall: the daemon stopped for 30 s loses nothing (the UART flow-controls QEMU's chardev) ----
+mkdir -p /run/systemd/system/gyrolatd.service.d
+printf '[Service]\nWatchdogSec=0\n' >/run/systemd/system/gyrolatd.service.d/stall.conf
+systemctl daemon-reload
+systemctl restart gyrolatd.service
+sleep 2
+echo "FEED 60 ${SEEDS[1]}"
+sleep 10
+pid=$(systemctl show -p MainPID --value gyrolatd.service)
+log "SIGSTOP $pid for 30 s"
+signal STOP "$pid"
+sleep 30
+signal CONT "$pid"
+t_cont=$(now)
+r=$(report root 10)
+serving=$(awk -v a="$t_cont" -v b="$(now)" 'BEGIN { printf "%.1f", b - a }')
+# Until the feed ends and the counts stop moving.
+last=-1
+for _ in $(seq 60); do
+  r2=$(report root 3)
+  total=$(($(field good "$r2") + $(field bad "$r2") + $(field dropped "$r2")))
+  [[ $total == "$last" ]] && break
+  last=$total
+  sleep 2
+done
+sent=60000
+check stall "a report $serving s after SIGCONT; host sent $sent frames, good + bad + dropped = $total ($(summary "$r2"))" \
+  test -n "$r" -a "$total" -ge $((sent - 3)) -a "$total" -le $((sent + 3))
+rm -f /run/systemd/system/gyrolatd.service.d/stall.conf
+systemctl daemon-reload
+
+# --- can: SocketCAN through the sandbox (vcan0, canplayer of a simulated candump log) -------------
+ip link add dev vcan0 type vcan && ip link set vcan0 mtu 72 && ip link set vcan0 up
+sed -e 's/^interface = "can0"/interface = "vcan0"/' \
+  -e 's|^dbc = "imu.dbc"|dbc = "/usr/share/gyrolat/imu.dbc"|' /usr/share/gyrolat/can.toml >"$CONF"
+systemctl restart gyrolatd.service
+sleep 1
+canplayer -I "$P/can.log" &
+player=$!
+if wait_status converged 90 && within_3sigma "$REPORT"; then
+  pass can "converged within 3σ of $EXPECT_LAT on vcan0: $(summary "$REPORT")"
+else
+  fail can "no converged report within 3σ of $EXPECT_LAT in 90 s on vcan0: $(summary "${REPORT:-}")"
+fi
+kill "$player" 2>/dev/null
+wait "$player" 2>/dev/null
+
+# --- watchdog: a SIGSTOPped daemon is killed and restarted, and converges again -------------------
+restart_with "$SIMULATOR"
+wait_status converged 90
+n0=$(systemctl show -p NRestarts --value gyrolatd.service)
+pid=$(systemctl show -p MainPID --value gyrolatd.service)
+signal STOP "$pid"
+t0=$(now)
+restarted=
+for _ in $(seq 40); do
+  sleep 1
+  n=$(systemctl show -p NRestarts --value gyrolatd.service)
+  if [[ $n -gt $n0 ]]; then
+    restarted=$(awk -v a="$t0" -v b="$(now)" 'BEGIN { printf "%.1f", b - a }')
+    break
+  fi
+done
+wait_status converged 90
+check watchdog "NRestarts $n0 → $n, $restarted s after SIGSTOP (WatchdogSec=10s); then $(summary "$REPORT")" \
+  test -n "$restarted" -a "$(field status "$REPORT")" = converged
+
+# --- activation: with the service stopped (and /run/gyrolat gone, as at boot), a connect starts it -
+systemctl stop gyrolatd.service gyrolatd.socket
+rm -rf /run/gyrolat
+systemd-tmpfiles --create gyrolatd.conf 2>/dev/null
+systemctl start gyrolatd.socket
+before=$(systemctl show -p ActiveState --value gyrolatd.service)
+r=$(report alice 15)
+after=$(systemctl show -p ActiveState --value gyrolatd.service)
+check activation "service $before before alice's connect, $after after; she read '$(field class "$r")'" \
+  test "$before" = inactive -a "$after" = active -a -n "$r"
+
+# --- reload: a bad config keeps the old one (the journal names the key), a good one is applied ----
+pid=$(systemctl show -p MainPID --value gyrolatd.service)
+cp "$CONF" /tmp/good.toml
+printf '%s\n[averaging]\nwindow_s = -5.0\n' "$SIMULATOR" >"$CONF"
+systemctl reload gyrolatd.service
+sleep 2
+named=$(journalctl -u gyrolatd.service --no-pager -o cat | grep -c 'reload failed.*window_s')
+pid_bad=$(systemctl show -p MainPID --value gyrolatd.service)
+still=$(field class "$(report root 5)")
+printf '%s\n[log]\nsummary_s = 7.0\n' "$SIMULATOR" >"$CONF"
+systemctl reload gyrolatd.service
+sleep 2
+applied=$(journalctl -u gyrolatd.service --no-pager -o cat | grep -c 'config reloaded')
+pid_good=$(systemctl show -p MainPID --value gyrolatd.service)
+check reload "bad: journal lines naming window_s $named, pid $pid → $pid_bad, still reporting '$still'; good: 'config reloaded' $applied, pid $pid_good" \
+  test "$named" -ge 1 -a "$pid_bad" = "$pid" -a "$still" = LATITUDE -a "$applied" -ge 1 -a "$pid_good" = "$pid"
+
+# --- security and journal: exposure ≤ 2.0; status changes with their priorities, no doubled time --
+exposure=$(systemd-analyze security gyrolatd.service 2>/dev/null | sed -n 's/.*exposure level for gyrolatd.service: \([0-9.]*\).*/\1/p')
+# A change to no_data or fault is a warning (4), any other an info (6); a message that starts
+# with a date or time would be a second timestamp beside the journal's own.
+status_json=$(journalctl -u gyrolatd.service --no-pager -o json | grep '"MESSAGE":"status ')
+changes=$(grep -c . <<<"$status_json")
+prios=$(sed -n 's/.*"PRIORITY":"\([0-9]\)".*/\1/p' <<<"$status_json" | sort | uniq -c | awk '{ printf "%s×%s ", $1, $2 }')
+wrong=$(awk '{ p = ($0 ~ /→ (no_data|fault)/) ? 4 : 6; if ($0 !~ "\"PRIORITY\":\"" p "\"") n++ } END { print n + 0 }' <<<"$status_json")
+doubled=$(journalctl -u gyrolatd.service --no-pager -o cat | grep -cE '^\[?[0-9]{4}-[0-9]{2}-[0-9]{2}|^[0-9]{2}:[0-9]{2}:[0-9]{2}')
+check journal "exposure $exposure; $changes status changes at priorities ${prios:-none}($wrong at the wrong one); lines with their own timestamp $doubled" \
+  awk -v e="$exposure" -v c="$changes" -v w="$wrong" -v d="$doubled" 'BEGIN { exit !(e != "" && e <= 2.0 && c >= 1 && w == 0 && d == 0) }'
+
+# --- remove and purge ------------------------------------------------------------------------------
+cp /tmp/good.toml "$CONF"
+apt-get remove -y -q gyrolat >/tmp/apt-remove.log 2>&1
+state=$(systemctl show -p ActiveState --value gyrolatd.service)
+kept=$([[ -f $CONF ]] && echo kept || echo gone)
+apt-get purge -y -q gyrolat >/tmp/apt-purge.log 2>&1
+purged=$([[ -e $CONF ]] && echo still there || echo gone)
+check remove "after remove: service $state, config $kept; after purge: config $purged" \
+  test "$state" = inactive -a "$kept" = kept -a "$purged" = gone
+
+log "done, $FAILS failed"
+echo "VM_EXIT=$FAILS"
