@@ -53,7 +53,7 @@
 //!   wiring of `gyrolatd` and the subcommands of `gyrolat`.
 #![warn(missing_docs, unreachable_pub)]
 
-pub use gyrolat_core::{calibration, estimator, frame, physics, sample, sim};
+pub use gyrolat_core::{allan, calibration, estimator, frame, physics, sample, sim};
 
 #[doc(hidden)]
 pub mod cli;

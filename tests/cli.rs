@@ -669,3 +669,74 @@ fn watch_refused_by_the_socket_says_so_at_once() {
         "{err}"
     );
 }
+
+/// `gyrolat allan` on a simulated navigation-grade capture: octave τ from the KVH's 1 kHz, the
+/// white part read back as the grade's figures, and a `[sensor]` section gyrolatd accepts.
+#[test]
+fn allan_reads_the_simulated_noise_back_and_writes_a_sensor_section() {
+    let dir = tempfile::tempdir().unwrap();
+    let capture = dir.path().join("capture.bin");
+    let (code, _, err) = gyrolat(&[
+        "simulate",
+        "--protocol",
+        "kvh1750",
+        "--duration",
+        "200",
+        "--seed",
+        "5",
+        "--out",
+        capture.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let config = dir.path().join("replay.toml");
+    std::fs::write(
+        &config,
+        "[source]\nkind = \"replay\"\nprotocol = \"kvh1750\"\nfile = \"capture.bin\"\n",
+    )
+    .unwrap();
+    let (code, out, err) = gyrolat(&["allan", "--config", config.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let r: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(r["samples"], 200_000);
+    let taus: Vec<f64> = r["tau_s"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_f64().unwrap())
+        .collect();
+    assert!(
+        (taus[0] - 0.001).abs() < 1e-12 && (taus[10] - 1.024).abs() < 1e-9,
+        "{taus:?}"
+    );
+    // The navigation grade: 0.002 °/√h and 0.01 m/s/√h, white (the model's), read off the fit.
+    for axis in 0..3 {
+        let arw = r["gyro_fit"][axis]["arw_deg_rt_h"]["value"]
+            .as_f64()
+            .unwrap();
+        let vrw = r["accel_fit"][axis]["vrw_m_s_rt_h"]["value"]
+            .as_f64()
+            .unwrap();
+        assert!((arw / 0.002 - 1.0).abs() < 0.05, "gyro {axis}: ARW {arw}");
+        assert!((vrw / 0.01 - 1.0).abs() < 0.05, "accel {axis}: VRW {vrw}");
+        // At 1.024 s, white noise: N/√τ, within its clusters' uncertainty.
+        let adev = r["gyro_adev_deg_h"][10][axis].as_f64().unwrap();
+        let rel = r["relative_error"][10].as_f64().unwrap();
+        assert!(
+            (adev / (0.002 * 60.0 / 1.024f64.sqrt()) - 1.0).abs() < 3.0 * rel,
+            "{adev}"
+        );
+    }
+    // --toml: a [sensor] section that gyrolatd takes, after a [source].
+    let (code, toml, err) = gyrolat(&["allan", "--config", config.to_str().unwrap(), "--toml"]);
+    assert_eq!(code, 0, "{err}");
+    let checked = dir.path().join("checked.toml");
+    let source = "[source]\nkind = \"replay\"\nprotocol = \"kvh1750\"\nfile = \"capture.bin\"\n";
+    std::fs::write(&checked, format!("{source}\n{toml}")).unwrap();
+    let (code, out, err) = run(Command::new(common::GYROLATD).args([
+        "--check-config",
+        "--config",
+        checked.to_str().unwrap(),
+    ]));
+    assert_eq!(code, 0, "{toml}\n{out}{err}");
+    assert!(toml.contains("gyro_arw_deg_rt_h = 0.00"), "{toml}");
+}

@@ -58,9 +58,11 @@
 //! - [`frame`]: device decoders and encoders (bad input counted, never an error).
 //! - [`calibration`]: `M (x − b)` per triad, and its sum form.
 //! - [`estimator`]: sums, blocks, window, σ, motion and sway, the status machine.
+//! - [`allan`]: the overlapping Allan deviation of a record, one pass, bounded memory.
 //! - [`sim`] (feature `sim`, on by default): the seeded IMU model.
 #![warn(missing_docs, unreachable_pub)]
 
+pub mod allan;
 pub mod calibration;
 pub mod estimator;
 pub mod frame;

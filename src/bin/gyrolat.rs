@@ -25,6 +25,8 @@ enum Command {
     Replay(cli::replay::ReplayArgs),
     /// Write a synthetic IMU stream in any protocol.
     Simulate(Box<cli::simulate::SimulateArgs>),
+    /// The Allan deviation of every axis of a capture.
+    Allan(cli::allan::AllanArgs),
 }
 
 fn main() {
@@ -34,6 +36,7 @@ fn main() {
         Command::Watch(a) => cli::watch::run(&a),
         Command::Replay(a) => cli::replay::run(&a),
         Command::Simulate(a) => cli::simulate::run(&a),
+        Command::Allan(a) => cli::allan::run(&a),
     };
     std::process::exit(code);
 }

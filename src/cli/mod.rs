@@ -1,11 +1,35 @@
 //! The `gyrolat` tool's subcommands (INTERFACE.md §4). Each module has a clap `Args` struct and a
 //! `run` that returns the process exit code; `src/bin/gyrolat.rs` only dispatches.
 
+pub mod allan;
 pub mod budget;
 pub mod replay;
 pub mod simulate;
 pub mod solve;
 pub mod watch;
+
+/// The config and the capture a tool reads (`replay`, `allan`): `--file`, else the config's
+/// replay `file`. `Err` with the exit code, said on stderr: 78 an invalid config, 2 no capture.
+pub fn config_and_capture(
+    tool: &str,
+    config: &std::path::Path,
+    file: Option<&std::path::Path>,
+) -> Result<(crate::config::Config, std::path::PathBuf), i32> {
+    use crate::config::{Config, SourceConfig};
+    let config = Config::load(config).map_err(|e| {
+        eprintln!("gyrolat {tool}: invalid config: {e}");
+        78
+    })?;
+    let file = match (file, &config.source) {
+        (Some(f), _) => f.to_path_buf(),
+        (None, SourceConfig::Replay { file, .. }) => file.clone(),
+        (None, _) => {
+            eprintln!("gyrolat {tool}: the config has no replay file: give --file");
+            return Err(2);
+        }
+    };
+    Ok((config, file))
+}
 
 /// Parses `X,Y,Z` (commas and/or spaces) into three numbers.
 pub fn parse_triple(s: &str) -> Result<[f64; 3], String> {

@@ -1,7 +1,7 @@
 //! `gyrolat replay`: the daemon's own pipeline (decode, calibrate, estimate) over a capture, as
 //! fast as possible, no socket; prints the final `LATITUDE` report.
 
-use crate::config::{Config, SourceConfig};
+use crate::config::Config;
 use crate::estimator::Estimator;
 use crate::publish::protocol::{Latitude, Snapshot};
 use crate::source::replay::ReplayReader;
@@ -41,21 +41,11 @@ pub fn replay(config: &Config, file: &std::path::Path) -> Result<Latitude, Strin
 
 /// Runs the subcommand; returns the exit code.
 pub fn run(args: &ReplayArgs) -> i32 {
-    let config = match Config::load(&args.config) {
-        Ok(c) => c,
-        Err(e) => {
-            eprintln!("gyrolat replay: invalid config: {e}");
-            return 78;
-        }
-    };
-    let file = match (&args.file, &config.source) {
-        (Some(f), _) => f.clone(),
-        (None, SourceConfig::Replay { file, .. }) => file.clone(),
-        (None, _) => {
-            eprintln!("gyrolat replay: the config has no replay file: give --file");
-            return 2;
-        }
-    };
+    let (config, file) =
+        match super::config_and_capture("replay", &args.config, args.file.as_deref()) {
+            Ok(c) => c,
+            Err(code) => return code,
+        };
     match replay(&config, &file) {
         Ok(report) if args.json => {
             println!(

@@ -22,6 +22,8 @@ pub(crate) struct ReplayReader {
     buf: BytesMut,
     eof: bool,
     input: CaptureDecoder,
+    /// Bytes read from the file so far.
+    read: u64,
     /// A read error ends the replay early; kept for the report.
     error: Option<std::io::Error>,
 }
@@ -35,6 +37,7 @@ impl ReplayReader {
             buf: BytesMut::with_capacity(2 * CHUNK),
             eof: false,
             input,
+            read: 0,
             error: None,
         })
     }
@@ -76,6 +79,11 @@ impl ReplayReader {
         }
     }
 
+    /// Bytes read from the file so far (a progress bar's).
+    pub(crate) fn position(&self) -> u64 {
+        self.read
+    }
+
     /// The read error that ended the replay early, if any.
     pub(crate) fn error(&self) -> Option<&std::io::Error> {
         self.error.as_ref()
@@ -87,7 +95,10 @@ impl ReplayReader {
             return false;
         }
         match super::read_into(self.file.as_raw_fd(), &mut self.buf, CHUNK) {
-            Ok(n) => self.eof = n == 0,
+            Ok(n) => {
+                self.read += n as u64;
+                self.eof = n == 0;
+            }
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
             Err(e) => {
                 self.error = Some(e);

@@ -42,7 +42,7 @@
 
 use super::sums::Accum;
 use super::vertical::unit;
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{SMatrix, SVector, Vector3};
 use std::collections::VecDeque;
 
 /// Octave lags kept: 1, 2, 4, … `MAX_LAG` blocks.
@@ -376,109 +376,13 @@ fn form(g: &Vector3<f64>, x: &Vector3<f64>, t: f64) -> Z {
     Z::from_column_slice(&[g.x, g.y, g.z, x.x, x.y, x.z, t])
 }
 
-/// Reweighting passes of [`fit`]: the weights follow the model, which moves little after two.
-const ITERATIONS: usize = 3;
-
 /// The parts of an Allan variance: `white / τ + bounded / τ² + flat`, each ≥ 0.
 type Parts = [f64; 3];
+type Obs = crate::allan::Obs<3>;
 
-/// Weighted least squares, non-negative, of each lag's Allan variance by the three
-/// [`Parts`] (`columns`: each part's value at that lag per unit, `avar`, `dof`), each lag weighed
-/// by its degrees of freedom over the model's value squared (an Allan variance's own relative
-/// spread is √(2/dof)), iterated from the observed values. The best of the subsets of parts
-/// whose unconstrained fit is non-negative (an active set small enough to try whole).
+/// The non-negative weighted fit of the lags by the three [`Parts`] ([`crate::allan::fit_parts`]).
 fn fit(obs: &[Obs]) -> Option<Parts> {
-    let top = obs.iter().map(|o| o.avar).fold(0.0, f64::max);
-    if obs.is_empty() || top <= 0.0 || !top.is_finite() {
-        return obs.first().map(|_| [0.0; 3]);
-    }
-    let floor = top * 1e-9;
-    let mut model = [0.0; LEVELS];
-    for (m, o) in model.iter_mut().zip(obs) {
-        *m = o.avar.max(floor);
-    }
-    let mut best = [0.0; 3];
-    for _ in 0..ITERATIONS {
-        let weights: [f64; LEVELS] =
-            std::array::from_fn(|i| obs.get(i).map_or(0.0, |o| o.dof / (model[i] * model[i])));
-        let miss = |p: &Parts| -> f64 {
-            obs.iter()
-                .zip(&weights)
-                .map(|(o, w)| w * (o.avar - dot(&o.columns, p)).powi(2))
-                .sum()
-        };
-        let mut best_miss = f64::INFINITY;
-        // Subsets of the parts, as bit masks, all three first: where that fit is non-negative
-        // it is the best there is. A part needs as many lags as parts fitted.
-        for mask in [7u8, 3, 5, 6, 1, 2, 4] {
-            let parts = mask.count_ones() as usize;
-            if parts > obs.len() {
-                continue;
-            }
-            let Some(p) = solve_subset(obs, &weights, mask) else {
-                continue;
-            };
-            if p.iter().any(|x| *x < 0.0) {
-                continue;
-            }
-            let m = miss(&p);
-            if m < best_miss {
-                (best, best_miss) = (p, m);
-            }
-            if parts == 3 {
-                break;
-            }
-        }
-        for (m, o) in model.iter_mut().zip(obs) {
-            *m = dot(&o.columns, &best).max(floor);
-        }
-    }
-    Some(best)
-}
-
-/// One lag of a fit: each part's column, the Allan variance, its degrees of freedom.
-#[derive(Clone, Copy, Debug, Default)]
-struct Obs {
-    columns: Parts,
-    avar: f64,
-    dof: f64,
-}
-
-fn dot(a: &Parts, b: &Parts) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-/// The weighted least-squares parts of the subset `mask` (the others 0).
-fn solve_subset(obs: &[Obs], weights: &[f64], mask: u8) -> Option<Parts> {
-    let on = |i: usize| mask & (1 << i) != 0;
-    let (mut h, mut g) = (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros());
-    for (o, w) in obs.iter().zip(weights) {
-        for i in (0..3).filter(|&i| on(i)) {
-            g[i] += w * o.columns[i] * o.avar;
-            for j in (0..3).filter(|&j| on(j)) {
-                h[(i, j)] += w * o.columns[i] * o.columns[j];
-            }
-        }
-    }
-    // Scaled to a unit diagonal (the columns differ by many orders of magnitude); the parts
-    // left out are an identity block with nothing to fit.
-    let mut scale = Vector3::repeat(1.0);
-    for i in (0..3).filter(|&i| on(i)) {
-        if h[(i, i)].is_nan() || h[(i, i)] <= 0.0 {
-            return None;
-        }
-        scale[i] = h[(i, i)].sqrt();
-    }
-    let mut hs = Matrix3::identity();
-    for i in (0..3).filter(|&i| on(i)) {
-        for j in (0..3).filter(|&j| on(j)) {
-            hs[(i, j)] = h[(i, j)] / (scale[i] * scale[j]);
-        }
-    }
-    let x = hs.cholesky()?.solve(&g.component_div(&scale));
-    Some(std::array::from_fn(|i| {
-        if on(i) { x[i] / scale[i] } else { 0.0 }
-    }))
+    crate::allan::fit_parts(obs)
 }
 
 #[cfg(test)]

@@ -1,0 +1,485 @@
+//! The overlapping Allan deviation of a sampled rate, in one pass and bounded memory.
+//!
+//! For samples `y_i` every `τ0` (a rate: °/h, m/s²…), the phase is `x_0 = 0`, `x_{i+1} = x_i +
+//! y_i τ0`, and at `τ = m τ0`
+//!
+//! ```text
+//! σ²(τ) = Σ_i (x_{i+2m} − 2 x_{i+m} + x_i)² / (2 τ² (N − 2m))      (N phase points)
+//! ```
+//!
+//! the overlapping estimator (IEEE 1139; allantools' `oadev` with `data_type="freq"`). Every
+//! start `i` is used up to `m = `[`FULL_OVERLAP`]; beyond, the starts are thinned to every
+//! `d = m / FULL_OVERLAP`-th (each term still exact), which keeps `2 FULL_OVERLAP + 1` phases
+//! per octave whatever the record's length: neighbouring terms share all but `d` of their `2m`
+//! samples, so the thinned mean differs from the full one far less than either's own
+//! uncertainty. τ is octave-spaced (`m = 1, 2, 4, …`); a constant is taken off the rate first
+//! (the first sample), which changes no second difference and keeps the phase small for f64.
+
+/// Up to this `m` every overlapping start is used; beyond, every `m / FULL_OVERLAP`-th.
+pub const FULL_OVERLAP: u64 = 1024;
+/// The largest octave kept, `m = 2^MAX_OCTAVE` (at 1 kHz, 12 days).
+const MAX_OCTAVE: u32 = 30;
+/// Octaves with every start used: `m = 1 … FULL_OVERLAP`.
+const FULL_OCTAVES: usize = FULL_OVERLAP.trailing_zeros() as usize + 1;
+
+/// A ring of the last phases, `C` channels each; its capacity a power of two.
+#[derive(Clone, Debug)]
+struct Ring<const C: usize> {
+    data: Vec<[f64; C]>,
+    mask: u64,
+}
+
+impl<const C: usize> Ring<C> {
+    fn new(keep: u64) -> Ring<C> {
+        let cap = (keep + 1).next_power_of_two();
+        Ring {
+            data: vec![[0.0; C]; cap as usize],
+            mask: cap - 1,
+        }
+    }
+
+    #[inline(always)]
+    fn at(&self, index: u64) -> &[f64; C] {
+        &self.data[(index & self.mask) as usize]
+    }
+
+    #[inline(always)]
+    fn set(&mut self, index: u64, x: [f64; C]) {
+        self.data[(index & self.mask) as usize] = x;
+    }
+}
+
+/// One τ: its sums of squared second differences.
+#[derive(Clone, Debug)]
+struct Octave<const C: usize> {
+    m: u64,
+    /// Starts used: every `d`-th (1 up to [`FULL_OVERLAP`]).
+    d: u64,
+    /// Phases every `d` samples, the last `2 m / d + 1` (none for `d = 1`: the shared ring).
+    ring: Option<Ring<C>>,
+    sum: [f64; C],
+    terms: u64,
+}
+
+/// The overlapping Allan deviation of `C` channels sampled every `tau0_s`, fed one sample at a
+/// time ([`AllanStream::push`]); memory does not grow with the record.
+#[derive(Clone, Debug)]
+pub struct AllanStream<const C: usize> {
+    tau0_s: f64,
+    /// The first sample, taken off every sample.
+    offset: Option<[f64; C]>,
+    /// The newest phase and its index (phase points so far − 1).
+    x: [f64; C],
+    n: u64,
+    /// The last `2 FULL_OVERLAP + 1` phases, for every octave with `d = 1`.
+    recent: Ring<C>,
+    octaves: Vec<Octave<C>>,
+}
+
+/// The deviation at one τ.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AllanPoint<const C: usize> {
+    /// τ, seconds.
+    pub tau_s: f64,
+    /// `m`: τ in samples.
+    pub m: u64,
+    /// The overlapping Allan deviation per channel, in the samples' unit.
+    pub adev: [f64; C],
+    /// Non-overlapping clusters of `m` samples in the record: what the deviation's confidence
+    /// rests on.
+    pub clusters: u64,
+    /// Second differences averaged (overlapping, thinned past [`FULL_OVERLAP`]).
+    pub terms: u64,
+}
+
+impl<const C: usize> AllanPoint<C> {
+    /// The 1σ relative uncertainty of each deviation, `1 / √(2 (K − 1))` for `K` clusters
+    /// (IEEE 952 Annex C: white noise, non-overlapping; the overlapping estimate is no worse).
+    pub fn relative_error(&self) -> f64 {
+        1.0 / (2.0 * (self.clusters.max(2) - 1) as f64).sqrt()
+    }
+}
+
+impl<const C: usize> AllanStream<C> {
+    /// A stream of samples `tau0_s` apart (the device's sample interval, > 0).
+    pub fn new(tau0_s: f64) -> AllanStream<C> {
+        let octaves = (0..=MAX_OCTAVE)
+            .map(|k| {
+                let m = 1u64 << k;
+                let d = (m / FULL_OVERLAP).max(1);
+                Octave {
+                    m,
+                    d,
+                    ring: (d > 1).then(|| Ring::new(2 * (m / d))),
+                    sum: [0.0; C],
+                    terms: 0,
+                }
+            })
+            .collect();
+        AllanStream {
+            tau0_s,
+            offset: None,
+            x: [0.0; C],
+            n: 0,
+            recent: Ring::new(2 * FULL_OVERLAP),
+            octaves,
+        }
+    }
+
+    /// Samples taken so far.
+    pub fn samples(&self) -> u64 {
+        if self.offset.is_some() { self.n } else { 0 }
+    }
+
+    /// Takes the next sample.
+    #[inline]
+    pub fn push(&mut self, y: &[f64; C]) {
+        let offset = *self.offset.get_or_insert(*y);
+        for c in 0..C {
+            self.x[c] += (y[c] - offset[c]) * self.tau0_s;
+        }
+        self.n += 1;
+        let (n, x) = (self.n, self.x);
+        self.recent.set(n, x);
+        let (full, thinned) = self.octaves.split_at_mut(FULL_OCTAVES);
+        for o in full {
+            if n < 2 * o.m {
+                // Nor any longer one yet.
+                break;
+            }
+            let (a, b) = (self.recent.at(n - o.m), self.recent.at(n - 2 * o.m));
+            for c in 0..C {
+                let e = x[c] - 2.0 * a[c] + b[c];
+                o.sum[c] += e * e;
+            }
+            o.terms += 1;
+        }
+        for o in thinned {
+            if n % o.d != 0 {
+                // Every longer octave's d is a multiple of this one's.
+                break;
+            }
+            let j = n / o.d;
+            let k = o.m / o.d;
+            let ring = o.ring.as_mut().expect("a thinned octave has its ring");
+            ring.set(j, x);
+            if j >= 2 * k {
+                let (a, b) = (ring.at(j - k), ring.at(j - 2 * k));
+                for c in 0..C {
+                    let e = x[c] - 2.0 * a[c] + b[c];
+                    o.sum[c] += e * e;
+                }
+                o.terms += 1;
+            }
+        }
+    }
+
+    /// The deviation at every τ with at least one term, shortest first.
+    pub fn deviations(&self) -> Vec<AllanPoint<C>> {
+        self.octaves
+            .iter()
+            .filter(|o| o.terms > 0)
+            .map(|o| {
+                let tau = o.m as f64 * self.tau0_s;
+                let adev = o
+                    .sum
+                    .map(|s| (s / (2.0 * tau * tau * o.terms as f64)).sqrt());
+                AllanPoint {
+                    tau_s: tau,
+                    m: o.m,
+                    adev,
+                    clusters: self.n / o.m,
+                    terms: o.terms,
+                }
+            })
+            .collect()
+    }
+}
+
+/// Reweighting passes of [`fit_parts`]: the weights follow the model, which moves little after
+/// two.
+const ITERATIONS: usize = 3;
+
+/// One τ of a fit by parts: each part's value at that τ per unit of the part (`columns`), the
+/// Allan variance there (`avar`) and its degrees of freedom (`dof`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Obs<const P: usize> {
+    /// Each part's Allan variance at this τ, per unit.
+    pub columns: [f64; P],
+    /// The Allan variance measured at this τ.
+    pub avar: f64,
+    /// Its degrees of freedom.
+    pub dof: f64,
+}
+
+impl<const P: usize> Default for Obs<P> {
+    fn default() -> Obs<P> {
+        Obs {
+            columns: [0.0; P],
+            avar: 0.0,
+            dof: 0.0,
+        }
+    }
+}
+
+fn dot<const P: usize>(a: &[f64; P], b: &[f64; P]) -> f64 {
+    a.iter().zip(b).fold(0.0, |s, (x, y)| s + x * y)
+}
+
+/// Weighted least squares, non-negative, of each τ's Allan variance by `P` parts (the
+/// estimator's white, bounded and flat; the tool's quantisation, random walk, bias instability
+/// and rate random walk), each τ weighed by its degrees of freedom over the model's value
+/// squared (an Allan variance's own relative spread is √(2/dof)), iterated from the observed
+/// values. The best of the subsets of parts whose unconstrained fit is non-negative: all parts
+/// first (where that fit is non-negative it is the best there is), then fewer (an active set
+/// small enough to try whole). `None` if no subset can be solved.
+pub fn fit_parts<const P: usize>(obs: &[Obs<P>]) -> Option<[f64; P]> {
+    let top = obs.iter().map(|o| o.avar).fold(0.0, f64::max);
+    if obs.is_empty() || top <= 0.0 || !top.is_finite() {
+        return obs.first().map(|_| [0.0; P]);
+    }
+    let floor = top * 1e-9;
+    let mut model: Vec<f64> = obs.iter().map(|o| o.avar.max(floor)).collect();
+    // Subsets as bit masks, most parts first, then by value.
+    let mut masks: Vec<u32> = (1..1u32 << P).collect();
+    masks.sort_by_key(|m| (std::cmp::Reverse(m.count_ones()), *m));
+    let mut best = [0.0; P];
+    for _ in 0..ITERATIONS {
+        let weights: Vec<f64> = obs
+            .iter()
+            .zip(&model)
+            .map(|(o, m)| o.dof / (m * m))
+            .collect();
+        let miss = |p: &[f64; P]| -> f64 {
+            obs.iter()
+                .zip(&weights)
+                .map(|(o, w)| w * (o.avar - dot(&o.columns, p)).powi(2))
+                .sum()
+        };
+        let mut best_miss = f64::INFINITY;
+        for &mask in &masks {
+            // A part needs as many τ as parts fitted.
+            let parts = mask.count_ones() as usize;
+            if parts > obs.len() {
+                continue;
+            }
+            let Some(p) = solve_subset(obs, &weights, mask) else {
+                continue;
+            };
+            if p.iter().any(|x| *x < 0.0) {
+                continue;
+            }
+            let m = miss(&p);
+            if m < best_miss {
+                (best, best_miss) = (p, m);
+            }
+            if parts == P {
+                break;
+            }
+        }
+        for (m, o) in model.iter_mut().zip(obs) {
+            *m = dot(&o.columns, &best).max(floor);
+        }
+    }
+    Some(best)
+}
+
+/// The weighted least-squares parts of the subset `mask` (the others 0).
+fn solve_subset<const P: usize>(obs: &[Obs<P>], weights: &[f64], mask: u32) -> Option<[f64; P]> {
+    use nalgebra::{SMatrix, SVector};
+    let on = |i: usize| mask & (1 << i) != 0;
+    let (mut h, mut g) = (SMatrix::<f64, P, P>::zeros(), SVector::<f64, P>::zeros());
+    for (o, w) in obs.iter().zip(weights) {
+        for i in (0..P).filter(|&i| on(i)) {
+            g[i] += w * o.columns[i] * o.avar;
+            for j in (0..P).filter(|&j| on(j)) {
+                h[(i, j)] += w * o.columns[i] * o.columns[j];
+            }
+        }
+    }
+    // Scaled to a unit diagonal (the columns differ by many orders of magnitude); the parts
+    // left out are an identity block with nothing to fit.
+    let mut scale = SVector::<f64, P>::repeat(1.0);
+    for i in (0..P).filter(|&i| on(i)) {
+        if h[(i, i)].is_nan() || h[(i, i)] <= 0.0 {
+            return None;
+        }
+        scale[i] = h[(i, i)].sqrt();
+    }
+    let mut hs = SMatrix::<f64, P, P>::identity();
+    for i in (0..P).filter(|&i| on(i)) {
+        for j in (0..P).filter(|&j| on(j)) {
+            hs[(i, j)] = h[(i, j)] / (scale[i] * scale[j]);
+        }
+    }
+    let x = hs.cholesky()?.solve(&g.component_div(&scale));
+    Some(std::array::from_fn(|i| {
+        if on(i) { x[i] / scale[i] } else { 0.0 }
+    }))
+}
+
+/// A noise term read off an Allan deviation curve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Term {
+    /// The coefficient, in the samples' unit and seconds (see [`NoiseTerms`]).
+    pub value: f64,
+    /// Its 1σ relative uncertainty: that of the τ where the term is the largest share of the
+    /// fitted curve (the clusters there).
+    pub relative_error: f64,
+    /// That τ, seconds.
+    pub tau_s: f64,
+}
+
+/// The noise terms of one channel (IEEE 952 Annex C), from the non-negative fit of its Allan
+/// variance by `σ²(τ) = 3 Q²/τ² + N²/τ + (2 ln 2 / π) B² + K² τ / 3` ([`fit_parts`], each τ
+/// weighed by its degrees of freedom). Units for samples in `u` (°/h, m/s²…) and τ in seconds:
+/// `Q` in `u·s` (quantisation), `N` in `u·√s` (angle or velocity random walk; a gyro in °/h
+/// has `N/60` in °/√h), `B` in `u` (bias instability: the flat floor's `σ / 0.664`), `K` in
+/// `u/√s` (rate random walk). A term the fit sets to zero is `None`: the record does not show it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct NoiseTerms {
+    /// Quantisation.
+    pub quantization: Option<Term>,
+    /// Random walk of the integral (white noise of the samples).
+    pub random_walk: Option<Term>,
+    /// Bias instability.
+    pub bias_instability: Option<Term>,
+    /// Rate random walk.
+    pub rate_random_walk: Option<Term>,
+}
+
+/// The flat term's Allan variance per unit of `B²`: `2 ln 2 / π` (0.664²).
+const FLICKER: f64 = 2.0 * std::f64::consts::LN_2 / std::f64::consts::PI;
+
+impl NoiseTerms {
+    /// The terms of channel `c` of `points` (those with at least two clusters).
+    pub fn fit<const C: usize>(points: &[AllanPoint<C>], c: usize) -> NoiseTerms {
+        let columns = |tau: f64| [3.0 / (tau * tau), 1.0 / tau, FLICKER, tau / 3.0];
+        let used: Vec<&AllanPoint<C>> = points.iter().filter(|p| p.clusters >= 2).collect();
+        let obs: Vec<Obs<4>> = used
+            .iter()
+            .map(|p| Obs {
+                columns: columns(p.tau_s),
+                avar: p.adev[c] * p.adev[c],
+                // An overlapping Allan variance, white noise: about 3/2 dof per cluster.
+                dof: (1.5 * p.clusters as f64).min(p.terms as f64).max(1.0),
+            })
+            .collect();
+        let Some(parts) = fit_parts(&obs) else {
+            return NoiseTerms::default();
+        };
+        let term = |i: usize| -> Option<Term> {
+            if parts[i].is_nan() || parts[i] <= 0.0 {
+                return None;
+            }
+            // Where this part is the largest share of the fitted curve.
+            let (p, _) = used.iter().zip(&obs).fold((used[0], -1.0), |best, (p, o)| {
+                let share =
+                    o.columns[i] * parts[i] / dot(&o.columns, &parts).max(f64::MIN_POSITIVE);
+                if share > best.1 { (*p, share) } else { best }
+            });
+            Some(Term {
+                value: parts[i].sqrt(),
+                relative_error: p.relative_error(),
+                tau_s: p.tau_s,
+            })
+        };
+        NoiseTerms {
+            quantization: term(0),
+            random_walk: term(1),
+            bias_instability: term(2),
+            rate_random_walk: term(3),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, StandardNormal};
+
+    /// The textbook estimator over every start, from the whole record (allantools' `oadev`).
+    fn brute(y: &[f64], tau0: f64, m: usize) -> f64 {
+        let mut x = vec![0.0];
+        for v in y {
+            x.push(x.last().unwrap() + v * tau0);
+        }
+        let n = x.len();
+        let s: f64 = (0..n - 2 * m)
+            .map(|i| (x[i + 2 * m] - 2.0 * x[i + m] + x[i]).powi(2))
+            .sum();
+        (s / (2.0 * (m as f64 * tau0).powi(2) * (n - 2 * m) as f64)).sqrt()
+    }
+
+    fn gauss(rng: &mut ChaCha8Rng) -> f64 {
+        StandardNormal.sample(rng)
+    }
+
+    #[test]
+    fn it_is_the_overlapping_estimator_where_every_start_is_used() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        // White rate noise with a random walk and an offset.
+        let mut walk = 0.0;
+        let y: Vec<f64> = (0..20_000)
+            .map(|_| {
+                walk += 0.01 * gauss(&mut rng);
+                15.0 + gauss(&mut rng) + walk
+            })
+            .collect();
+        let mut a = AllanStream::<1>::new(0.001);
+        for v in &y {
+            a.push(&[*v]);
+        }
+        let points = a.deviations();
+        assert_eq!(points.last().unwrap().m, 8192);
+        for p in &points {
+            let want = brute(&y, 0.001, p.m as usize);
+            let tol = if p.m <= FULL_OVERLAP { 1e-9 } else { 0.01 };
+            assert!(
+                (p.adev[0] / want - 1.0).abs() < tol,
+                "m {}: {} vs {want}",
+                p.m,
+                p.adev[0]
+            );
+        }
+    }
+
+    #[test]
+    fn thinned_starts_stay_within_a_percent_of_all_starts() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let y: Vec<f64> = (0..400_000).map(|_| gauss(&mut rng)).collect();
+        let mut a = AllanStream::<1>::new(1.0);
+        for v in &y {
+            a.push(&[*v]);
+        }
+        for p in a.deviations().iter().filter(|p| p.m > FULL_OVERLAP) {
+            let want = brute(&y, 1.0, p.m as usize);
+            assert!((p.adev[0] / want - 1.0).abs() < 0.01, "m {}", p.m);
+            // And white noise's σ/√τ, within the clusters' own uncertainty.
+            let white = 1.0 / (p.m as f64).sqrt();
+            assert!((p.adev[0] / white - 1.0).abs() < 3.0 * p.relative_error());
+        }
+    }
+
+    #[test]
+    fn memory_does_not_grow_with_the_record() {
+        let a = AllanStream::<6>::new(0.001);
+        let size = |a: &AllanStream<6>| {
+            a.recent.data.len()
+                + a.octaves
+                    .iter()
+                    .map(|o| o.ring.as_ref().map_or(0, |r| r.data.len()))
+                    .sum::<usize>()
+        };
+        let before = size(&a);
+        let mut b = a.clone();
+        for i in 0..100_000 {
+            b.push(&[i as f64; 6]);
+        }
+        assert_eq!(size(&b), before);
+        // 6 channels of f64: under 8 MiB whatever the length.
+        assert!(before * 6 * 8 < 8 << 20, "{before}");
+    }
+}

@@ -1,0 +1,337 @@
+//! `gyrolat allan`: the overlapping Allan deviation of every gyro and accelerometer axis of a
+//! capture, read through the config's decoder and calibration in one pass
+//! ([`crate::allan::AllanStream`]: memory does not grow with the capture).
+
+use crate::allan::{AllanPoint, AllanStream, NoiseTerms, Term};
+use crate::config::Config;
+use crate::sample::Record;
+use crate::source::replay::ReplayReader;
+use clap::Args;
+use serde::Serialize;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// rad/s to °/h.
+const DEG_H_PER_RAD_S: f64 = 180.0 / std::f64::consts::PI * 3600.0;
+
+/// `gyrolat allan`.
+#[derive(Args, Debug)]
+pub struct AllanArgs {
+    /// A gyrolatd config: its protocol settings and calibration are used.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// The capture (default: the config's replay `file`).
+    #[arg(long)]
+    pub file: Option<PathBuf>,
+    /// Print one JSON object instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Print a `[sensor]` section for gyrolatd's config, from the fits.
+    #[arg(long, conflicts_with = "json")]
+    pub toml: bool,
+}
+
+/// A fitted term in the unit its name says, with its 1σ relative uncertainty and the τ it was
+/// read at.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Fitted {
+    /// The coefficient.
+    pub value: f64,
+    /// Its 1σ relative uncertainty.
+    pub relative_error: f64,
+    /// Where the term dominates the curve, seconds.
+    pub tau_s: f64,
+}
+
+/// One gyro axis's terms (IEEE 952 Annex C), or `null` where the record does not show one.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct GyroFit {
+    /// Angle quantisation, arcseconds (″).
+    pub quantization_arcsec: Option<Fitted>,
+    /// Angle random walk, °/√h.
+    pub arw_deg_rt_h: Option<Fitted>,
+    /// Bias instability, °/h.
+    pub bias_instability_deg_h: Option<Fitted>,
+    /// Rate random walk, °/h/√h.
+    pub rrw_deg_h_rt_h: Option<Fitted>,
+}
+
+/// One accelerometer axis's terms, or `null` where the record does not show one.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct AccelFit {
+    /// Velocity quantisation, m/s.
+    pub quantization_m_s: Option<Fitted>,
+    /// Velocity random walk, m/s/√h.
+    pub vrw_m_s_rt_h: Option<Fitted>,
+    /// Bias instability, m/s².
+    pub bias_instability_m_s2: Option<Fitted>,
+    /// Acceleration random walk, m/s²/√h.
+    pub arw_m_s2_rt_h: Option<Fitted>,
+}
+
+fn scaled(t: Option<Term>, factor: f64) -> Option<Fitted> {
+    t.map(|t| Fitted {
+        value: t.value * factor,
+        relative_error: t.relative_error,
+        tau_s: t.tau_s,
+    })
+}
+
+impl GyroFit {
+    /// From terms fitted to rates in °/h and τ in s: `Q` in (°/h)·s is arcseconds, `N/60` is
+    /// °/√h, `60 K` is °/h/√h.
+    fn new(t: &NoiseTerms) -> GyroFit {
+        GyroFit {
+            quantization_arcsec: scaled(t.quantization, 1.0),
+            arw_deg_rt_h: scaled(t.random_walk, 1.0 / 60.0),
+            bias_instability_deg_h: scaled(t.bias_instability, 1.0),
+            rrw_deg_h_rt_h: scaled(t.rate_random_walk, 60.0),
+        }
+    }
+}
+
+impl AccelFit {
+    /// From terms fitted to m/s² and τ in s: `60 N` is m/s/√h, `60 K` is m/s²/√h.
+    fn new(t: &NoiseTerms) -> AccelFit {
+        AccelFit {
+            quantization_m_s: scaled(t.quantization, 1.0),
+            vrw_m_s_rt_h: scaled(t.random_walk, 60.0),
+            bias_instability_m_s2: scaled(t.bias_instability, 1.0),
+            arw_m_s2_rt_h: scaled(t.rate_random_walk, 60.0),
+        }
+    }
+}
+
+/// What `--json` prints.
+#[derive(Debug, Serialize)]
+pub struct AllanReport {
+    /// Samples read.
+    pub samples: u64,
+    /// The sample interval, seconds.
+    pub tau0_s: f64,
+    /// τ of each row, seconds (octaves: τ0, 2τ0, 4τ0, …).
+    pub tau_s: Vec<f64>,
+    /// The overlapping Allan deviation of the rate, °/h, `[x, y, z]` per τ.
+    pub gyro_adev_deg_h: Vec<[f64; 3]>,
+    /// The overlapping Allan deviation of the specific force, m/s², `[x, y, z]` per τ.
+    pub accel_adev_m_s2: Vec<[f64; 3]>,
+    /// Each row's 1σ relative uncertainty, from its number of clusters.
+    pub relative_error: Vec<f64>,
+    /// Non-overlapping clusters of τ in the capture, per τ.
+    pub clusters: Vec<u64>,
+    /// The fitted terms of each gyro axis, `[x, y, z]`.
+    pub gyro_fit: [GyroFit; 3],
+    /// The fitted terms of each accelerometer axis, `[x, y, z]`.
+    pub accel_fit: [AccelFit; 3],
+}
+
+impl AllanReport {
+    fn new(samples: u64, tau0_s: f64, points: &[AllanPoint<6>]) -> AllanReport {
+        let triad = |p: &AllanPoint<6>, k: usize| [p.adev[k], p.adev[k + 1], p.adev[k + 2]];
+        AllanReport {
+            samples,
+            tau0_s,
+            tau_s: points.iter().map(|p| p.tau_s).collect(),
+            gyro_adev_deg_h: points.iter().map(|p| triad(p, 0)).collect(),
+            accel_adev_m_s2: points.iter().map(|p| triad(p, 3)).collect(),
+            relative_error: points.iter().map(AllanPoint::relative_error).collect(),
+            clusters: points.iter().map(|p| p.clusters).collect(),
+            gyro_fit: std::array::from_fn(|i| GyroFit::new(&NoiseTerms::fit(points, i))),
+            accel_fit: std::array::from_fn(|i| AccelFit::new(&NoiseTerms::fit(points, 3 + i))),
+        }
+    }
+}
+
+/// The Allan deviation of the capture at `file`, decoded and calibrated as `config` says.
+pub fn allan(config: &Config, file: &Path, progress: bool) -> Result<AllanReport, String> {
+    let name = file.display();
+    let size = std::fs::metadata(file).map(|m| m.len()).unwrap_or(0);
+    let mut reader =
+        ReplayReader::open(file, &config.capture()).map_err(|e| format!("{name}: {e}"))?;
+    let mut stream: Option<AllanStream<6>> = None;
+    let mut tau0 = 0.0;
+    let mut batch = Vec::with_capacity(crate::source::BATCH);
+    let mut shown = Instant::now();
+    loop {
+        reader.next_batch(&mut batch, crate::source::BATCH);
+        if batch.is_empty() {
+            break;
+        }
+        for record in &mut batch {
+            let Record::Sample(s) = record else { continue };
+            config.calibration.apply(s);
+            let a = stream.get_or_insert_with(|| {
+                // The device's own interval (the protocol's rate): the first sample's.
+                tau0 = s.dt_s;
+                AllanStream::new(s.dt_s)
+            });
+            let g = s.gyro * DEG_H_PER_RAD_S;
+            a.push(&[g.x, g.y, g.z, s.accel.x, s.accel.y, s.accel.z]);
+        }
+        if progress && shown.elapsed() > Duration::from_millis(250) {
+            shown = Instant::now();
+            let read = reader.position();
+            eprint!(
+                "\rgyrolat allan: {:3.0} %",
+                100.0 * read as f64 / size.max(1) as f64
+            );
+        }
+    }
+    if progress {
+        eprintln!("\rgyrolat allan: 100 %");
+    }
+    if let Some(e) = reader.error() {
+        return Err(format!("{name}: {e}"));
+    }
+    let stream = stream.ok_or_else(|| format!("{name}: no samples decoded"))?;
+    if tau0.is_nan() || tau0 <= 0.0 {
+        return Err(format!("{name}: the samples carry no interval"));
+    }
+    Ok(AllanReport::new(
+        stream.samples(),
+        tau0,
+        &stream.deviations(),
+    ))
+}
+
+/// The table: τ, then each axis's deviation, with units.
+fn table(r: &AllanReport) -> String {
+    let mut s = format!(
+        "{} samples, τ0 = {} s; overlapping Allan deviation (IEEE 1139)\n{:>12} {:>8} {:>6}  {:>36}  {:>36}\n",
+        r.samples, r.tau0_s, "τ s", "clusters", "±", "gyro x / y / z °/h", "accel x / y / z m/s²"
+    );
+    for i in 0..r.tau_s.len() {
+        let [gx, gy, gz] = r.gyro_adev_deg_h[i];
+        let [ax, ay, az] = r.accel_adev_m_s2[i];
+        s += &format!(
+            "{:>12.4} {:>8} {:>5.1}%  {gx:>11.4e} {gy:>11.4e} {gz:>11.4e}  {ax:>11.4e} {ay:>11.4e} {az:>11.4e}\n",
+            r.tau_s[i],
+            r.clusters[i],
+            100.0 * r.relative_error[i],
+        );
+    }
+    s
+}
+
+/// The fits, a line per term and axis.
+fn fits(r: &AllanReport) -> String {
+    let show = |f: Option<Fitted>| {
+        f.map_or("     -     ".into(), |f| {
+            format!("{:.4e} ±{:>3.0}%", f.value, 100.0 * f.relative_error)
+        })
+    };
+    let mut s = String::from("\nfits (IEEE 952; - where the record does not show the term):\n");
+    let g = &r.gyro_fit;
+    let a = &r.accel_fit;
+    let rows: [(&str, [Option<Fitted>; 3]); 8] = [
+        ("gyro quantisation ″", g.map(|f| f.quantization_arcsec)),
+        ("gyro ARW °/√h", g.map(|f| f.arw_deg_rt_h)),
+        (
+            "gyro bias instability °/h",
+            g.map(|f| f.bias_instability_deg_h),
+        ),
+        ("gyro RRW °/h/√h", g.map(|f| f.rrw_deg_h_rt_h)),
+        ("accel quantisation m/s", a.map(|f| f.quantization_m_s)),
+        ("accel VRW m/s/√h", a.map(|f| f.vrw_m_s_rt_h)),
+        (
+            "accel bias instability m/s²",
+            a.map(|f| f.bias_instability_m_s2),
+        ),
+        ("accel random walk m/s²/√h", a.map(|f| f.arw_m_s2_rt_h)),
+    ];
+    for (name, v) in rows {
+        s += &format!(
+            "{name:>30}  {}  {}  {}\n",
+            show(v[0]),
+            show(v[1]),
+            show(v[2])
+        );
+    }
+    s
+}
+
+/// A `[sensor]` section from the fits: each key the largest of its three axes (a floor under
+/// σ errs high), with the axes in its comment.
+pub fn sensor_toml(r: &AllanReport) -> String {
+    let key = |name: &str, v: [Option<Fitted>; 3], what: &str| {
+        let worst = v.iter().flatten().map(|f| f.value).fold(0.0, f64::max);
+        let axes: Vec<String> = v
+            .iter()
+            .map(|f| f.map_or("-".into(), |f| format!("{:.3e}", f.value)))
+            .collect();
+        format!(
+            "{name} = {}    # {what}: the largest of x, y, z = {}\n",
+            significant(worst),
+            axes.join(", ")
+        )
+    };
+    let g = &r.gyro_fit;
+    let a = &r.accel_fit;
+    let mut s = format!(
+        "# From `gyrolat allan`: {} samples, τ0 = {} s, overlapping Allan deviation fitted by\n\
+         # quantisation, random walk, bias instability and rate random walk (IEEE 952 Annex C).\n\
+         [sensor]\n",
+        r.samples, r.tau0_s
+    );
+    s += &key(
+        "gyro_arw_deg_rt_h",
+        g.map(|f| f.arw_deg_rt_h),
+        "angle random walk, °/√h",
+    );
+    s += &key(
+        "gyro_bias_instability_deg_h",
+        g.map(|f| f.bias_instability_deg_h),
+        "bias instability (the flat floor / 0.664), °/h",
+    );
+    s += &key(
+        "accel_vrw_m_s_rt_h",
+        a.map(|f| f.vrw_m_s_rt_h),
+        "velocity random walk, m/s/√h",
+    );
+    s += &key(
+        "accel_bias_instability_m_s2",
+        a.map(|f| f.bias_instability_m_s2),
+        "bias instability, m/s²",
+    );
+    s += "gyro_turn_on_bias_deg_h = 0.0      # one record cannot tell a turn-on bias: keep 0 for a \
+          calibrated IMU, else the datasheet's repeatability\n";
+    s += "accel_turn_on_bias_m_s2 = 0.0      # likewise\n";
+    s
+}
+
+/// `v` to four significant digits, as a TOML float (0.002000, 12.35, 0.0).
+fn significant(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return "0.0".into();
+    }
+    let decimals = (3 - v.abs().log10().floor() as i32).clamp(1, 17) as usize;
+    format!("{v:.decimals$}")
+}
+
+/// Runs the subcommand; returns the exit code.
+pub fn run(args: &AllanArgs) -> i32 {
+    let (config, file) =
+        match super::config_and_capture("allan", &args.config, args.file.as_deref()) {
+            Ok(c) => c,
+            Err(code) => return code,
+        };
+    match allan(&config, &file, std::io::stderr().is_terminal()) {
+        Ok(r) if args.json => {
+            println!("{}", serde_json::to_string(&r).expect("reports serialise"));
+            0
+        }
+        Ok(r) if args.toml => {
+            print!("{}", sensor_toml(&r));
+            0
+        }
+        Ok(r) => {
+            print!("{}{}", table(&r), fits(&r));
+            0
+        }
+        Err(e) => {
+            eprintln!("gyrolat allan: {e}");
+            1
+        }
+    }
+}
