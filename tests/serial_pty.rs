@@ -272,3 +272,85 @@ fn a_replay_of_the_bytes_gives_the_live_latitude() {
     );
     assert_eq!(status(&later), "converged", "{later}");
 }
+
+/// `[record]`: the bytes the port gave, in a file that replays to the live report, bit for bit.
+#[test]
+fn the_recording_is_the_bytes_read_and_replays_to_the_live_report() {
+    let lat = 41.0;
+    let s = samples(lat, 30.0, 21);
+    let bytes = kvh_bytes(&s);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().to_path_buf();
+    let mut pty = Pty::open(&path.join("imu"));
+    let cfg = config("kvh1750") + "[record]\ndir = \"rec\"\nmax_mib = 8.0\n";
+    let mut daemon = Daemon::start_in(dir, &cfg, &[]);
+    let mut sub = daemon.client();
+    for chunk in bytes.chunks(4096) {
+        pty.write(chunk);
+    }
+    let live = sub.poll_until(Duration::from_secs(30), |v| {
+        v["frames"]["good"].as_u64() == Some(s.len() as u64)
+    });
+    // Stopping writes out what is buffered.
+    daemon.stop();
+    let files: Vec<std::path::PathBuf> = std::fs::read_dir(path.join("rec"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(files.len(), 1, "{files:?}");
+    let name = files[0].file_name().unwrap().to_str().unwrap();
+    assert!(
+        name.starts_with("gyrolat-") && name.ends_with(".kvh1750"),
+        "{name}"
+    );
+    assert!(
+        std::fs::read(&files[0]).unwrap() == bytes,
+        "the recording is not the bytes sent"
+    );
+    let replay_cfg = config("kvh1750").replace(
+        "kind = \"serial\"\ndevice = \"{dir}/imu\"",
+        &format!(
+            "kind = \"replay\"\nfile = \"{}\"\nspeed = 0.0",
+            files[0].display()
+        ),
+    );
+    let cfg_path = path.join("replay.toml");
+    std::fs::write(&cfg_path, replay_cfg).unwrap();
+    let (code, out, err) = common::run(std::process::Command::new(common::GYROLAT).args([
+        "replay",
+        "--config",
+        cfg_path.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(code, 0, "{err}");
+    let replay: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    for key in ["lat_deg", "sigma_deg", "status", "samples", "window_s"] {
+        assert_eq!(replay[key], live[key], "{key}: {replay}\n{live}");
+    }
+    assert_eq!(replay["frames"]["good"], live["frames"]["good"]);
+}
+
+/// A recording folder that cannot be made is said once in the log; the estimate goes on.
+#[test]
+fn a_recording_that_cannot_be_written_never_stops_the_estimate() {
+    let lat = -12.5;
+    let s = samples(lat, 40.0, 8);
+    let dir = tempfile::tempdir().unwrap();
+    // A file where the folder would be: not even root can make it.
+    std::fs::write(dir.path().join("blocked"), b"a file").unwrap();
+    let path = dir.path().to_path_buf();
+    let mut pty = Pty::open(&path.join("imu"));
+    let cfg = config("kvh1750") + "[record]\ndir = \"blocked/rec\"\n";
+    let daemon = Daemon::start_in(dir, &cfg, &[]);
+    let mut sub = daemon.client();
+    for chunk in kvh_bytes(&s).chunks(4096) {
+        pty.write(chunk);
+    }
+    let last = sub.poll_until(Duration::from_secs(30), |v| {
+        v["frames"]["good"].as_u64() == Some(s.len() as u64)
+    });
+    assert_eq!(status(&last), "converged", "{last}");
+    let log = daemon.log_text();
+    assert_eq!(log.matches("record:").count(), 1, "{log}");
+    assert_eq!(std::fs::read(path.join("blocked")).unwrap(), b"a file");
+}

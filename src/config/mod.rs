@@ -68,9 +68,24 @@ pub struct Config {
     pub log_level: String,
     /// Time between summary log lines; `None` for none.
     pub summary: Option<Duration>,
+    /// Recording what the source reads (`[record]`); `None` when off.
+    pub record: Option<RecordConfig>,
     /// The effective config as TOML, rendered at validation ([`Config::effective_toml`]).
     effective: String,
 }
+
+/// `[record]`: where the raw bytes (serial) or a candump log (CAN) of what the source read go,
+/// and how much of them is kept.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RecordConfig {
+    /// The folder (made if missing), absolute.
+    pub dir: PathBuf,
+    /// The recordings kept at most, bytes: the oldest go first.
+    pub max_bytes: u64,
+}
+
+/// `[record] max_mib`: 1 MiB to 1 TiB.
+const RECORD_MAX_MIB: (f64, f64) = (1.0, 1_048_576.0);
 
 /// An invalid config: the file, the dotted key, the position where known, and why.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -195,6 +210,7 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
     let stale = seconds("checks.stale_s", raw.checks.stale_s, PERIOD_S)?;
     let publish = publish(&raw.publish)?;
     let (log_level, summary) = log(&raw.log)?;
+    let record = record(&raw.record, base)?;
     // The file's own values (no unit conversions, so no float noise), with the source rebuilt
     // from its validated form.
     let effective = toml::to_string(&RawConfig {
@@ -211,8 +227,23 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
         stale,
         log_level,
         summary,
+        record,
         effective,
     })
+}
+
+/// `[record]`: off without a `dir`; the folder need not exist yet (the daemon makes it, and a
+/// folder it cannot write is logged, not fatal: recording never stops the estimate).
+fn record(r: &raw::RawRecord, base: &Path) -> Result<Option<RecordConfig>, Invalid> {
+    let mib = within("record.max_mib", r.max_mib, RECORD_MAX_MIB, "MiB")?;
+    if r.dir.as_os_str().is_empty() {
+        return Ok(None);
+    }
+    let joined = base.join(&r.dir);
+    Ok(Some(RecordConfig {
+        dir: std::path::absolute(&joined).unwrap_or(joined),
+        max_bytes: (mib * 1024.0 * 1024.0) as u64,
+    }))
 }
 
 /// `[calibration]`: finite biases, invertible matrices.

@@ -26,6 +26,9 @@ pub const DEFAULT_MAX_CLIENTS: usize = 64;
 pub const DEFAULT_LOG_LEVEL: &str = "info";
 /// Default `[log] summary_s`: a one-line summary in the log this often.
 pub const DEFAULT_SUMMARY_S: f64 = 60.0;
+/// Default `[record] max_mib`: the recordings kept, at most, MiB (at 5 kHz of KVH, 180 kB/s,
+/// about 25 minutes).
+pub(super) const DEFAULT_RECORD_MAX_MIB: f64 = 256.0;
 /// Default `[checks] stale_s`: no valid frame for this long is `no_data` with `stale`.
 pub const DEFAULT_STALE_S: f64 = 1.0;
 
@@ -94,6 +97,7 @@ pub(super) struct RawConfig {
     pub checks: RawChecks,
     pub publish: RawPublish,
     pub log: RawLog,
+    pub record: RawRecord,
 }
 
 /// `[source]`: the keys of every kind in one flat table, as the file has them; `None` where a
@@ -286,6 +290,23 @@ impl Default for RawPublish {
             socket_mode: DEFAULT_SOCKET_MODE.into(),
             interval_s: DEFAULT_INTERVAL_S,
             max_clients: DEFAULT_MAX_CLIENTS,
+        }
+    }
+}
+
+/// `[record]`: off while `dir` is empty.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(super) struct RawRecord {
+    pub dir: PathBuf,
+    pub max_mib: f64,
+}
+
+impl Default for RawRecord {
+    fn default() -> Self {
+        RawRecord {
+            dir: PathBuf::new(),
+            max_mib: DEFAULT_RECORD_MAX_MIB,
         }
     }
 }

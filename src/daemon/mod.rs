@@ -163,8 +163,11 @@ impl Core {
         let (tx, rx) = mpsc::channel(SOURCE_QUEUE);
         self.source_rx = rx;
         let sink = Sink::new(tx, self.source_cancel.clone());
-        self.tracker
-            .spawn(source::run(self.config.source.clone(), sink));
+        self.tracker.spawn(source::run(
+            self.config.source.clone(),
+            self.config.record.clone(),
+            sink,
+        ));
     }
 
     async fn run(
@@ -334,7 +337,7 @@ impl Core {
                     self.estimator =
                         Estimator::new(new.estimator).with_calibration(new.calibration);
                 }
-                if old.source != new.source {
+                if old.source != new.source || old.record != new.record {
                     tracing::info!("source settings changed: reopening the source");
                     self.link.restart();
                     self.estimator.reset();

@@ -15,10 +15,12 @@
 //! read with `recvmsg` rather than through socketcan: each drop is counted, as frames, in
 //! `overrun`, and the decoder is told so that the counter gap after it is not counted twice.
 
+use super::record::{Recorder, Shared};
 use super::{BATCH, CloseReason, Sink, SourceEvent, readable, reopening};
 use crate::config::CanSpec;
 use crate::frame::FrameCounts;
 use crate::frame::can::CanFrame;
+use crate::frame::candump;
 use crate::frame::dbc::DbcDecoder;
 use crate::sample::Record;
 use nix::sys::socket::{ControlMessageOwned, MsgFlags, recvmsg, setsockopt, sockopt};
@@ -107,7 +109,7 @@ fn went_down(interface: &str, down: &mut bool) {
 }
 
 /// Reads `interface` until cancelled, reopening it whenever it goes away.
-pub(crate) async fn run(interface: &str, can: &CanSpec, sink: Sink) {
+pub(crate) async fn run(interface: &str, can: &CanSpec, recorder: Option<Recorder>, sink: Sink) {
     // One clock for all sessions: the samples' times keep increasing across reopenings.
     let epoch = Instant::now();
     // A non-blocking socket, not registered with the reactor (socketcan's tokio socket would be,
@@ -117,8 +119,14 @@ pub(crate) async fn run(interface: &str, can: &CanSpec, sink: Sink) {
         socket.set_nonblocking(true)?;
         Ok((socket, format!("CAN interface {interface}")))
     };
+    let recorder = recorder.map(Shared::new);
+    // candump -L's times are Unix times: the frames' own, from the source's start.
+    let wall = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64());
     reopening(&sink, interface, open, |socket| {
-        session(socket, interface, can.decoder(), epoch, &sink)
+        let record = recorder.clone().map(|r| (r, wall));
+        session(socket, interface, can.decoder(), epoch, record, &sink)
     })
     .await;
 }
@@ -129,8 +137,13 @@ async fn session(
     interface: &str,
     mut decoder: DbcDecoder,
     epoch: Instant,
+    record: Option<(Shared, f64)>,
     sink: &Sink,
 ) -> Option<(CloseReason, FrameCounts)> {
+    if let Some((r, _)) = &record {
+        r.start();
+    }
+    let mut lines = String::new();
     if let Err(e) = socket.set_error_filter_accept_all() {
         tracing::debug!("{interface}: cannot ask for error frames: {e}");
     }
@@ -167,10 +180,15 @@ async fn session(
                         decoder.lost(u64::from(d - kernel_drops));
                         kernel_drops = d;
                     }
-                    if let Some(f) = parse(&buf[..n], now)
-                        && let Some(s) = decoder.push(&f)
-                    {
-                        records.push(Record::Sample(s));
+                    if let Some(f) = parse(&buf[..n], now) {
+                        if let Some((_, wall)) = &record {
+                            let at = f.with_time(f.time_s() + wall);
+                            lines += &candump::format_line(&at, interface);
+                            lines.push('\n');
+                        }
+                        if let Some(s) = decoder.push(&f) {
+                            records.push(Record::Sample(s));
+                        }
                     }
                 }
                 Err(e) if e.kind() == ErrorKind::WouldBlock => break,
@@ -195,6 +213,12 @@ async fn session(
                 _ = tokio::time::sleep_until(health_at) => {}
             }
             continue;
+        }
+        if let Some((r, _)) = &record
+            && !lines.is_empty()
+        {
+            r.write(lines.as_bytes());
+            lines.clear();
         }
         if down && read > 0 {
             tracing::info!("{interface}: up again");

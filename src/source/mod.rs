@@ -13,12 +13,13 @@
 //! it at every arrival, read or not); only a device found empty is waited on ([`readable`]).
 
 pub(crate) mod can;
+pub(crate) mod record;
 pub(crate) mod replay;
 pub(crate) mod serial;
 pub(crate) mod simulator;
 
-use crate::config::SourceConfig;
-use crate::frame::FrameCounts;
+use crate::config::{RecordConfig, SourceConfig};
+use crate::frame::{FrameCounts, SerialProtocol};
 use crate::sample::Record;
 use std::future::Future;
 use std::os::fd::RawFd;
@@ -100,15 +101,27 @@ impl Sink {
     }
 }
 
-/// Runs the configured source until cancelled.
-pub(crate) async fn run(config: SourceConfig, sink: Sink) {
+/// Runs the configured source until cancelled; a device source records what it reads where
+/// `record` says (`[record]`; a replay or the simulator has nothing new to record).
+pub(crate) async fn run(config: SourceConfig, record: Option<RecordConfig>, sink: Sink) {
     match config {
         SourceConfig::Serial {
             device,
             baud,
             protocol,
-        } => serial::run(&device, baud, &protocol, sink).await,
-        SourceConfig::Can { interface, can } => can::run(&interface, &can, sink).await,
+        } => {
+            let ext = match protocol {
+                SerialProtocol::Kvh1750(_) => "kvh1750",
+                SerialProtocol::Stim300(_) => "stim300",
+                SerialProtocol::Text(_) => "txt",
+            };
+            let recorder = record.map(|r| record::Recorder::new(r, ext));
+            serial::run(&device, baud, &protocol, recorder, sink).await
+        }
+        SourceConfig::Can { interface, can } => {
+            let recorder = record.map(|r| record::Recorder::new(r, "candump.log"));
+            can::run(&interface, &can, recorder, sink).await
+        }
         SourceConfig::Replay { file, speed, input } => {
             replay::run(&file, speed, &input, sink).await
         }

@@ -10,6 +10,7 @@
 //! more than half full at the rate the device sends, nor three quarters full at the line's full
 //! rate. A port found empty is waited on until it is readable.
 
+use super::record::{Recorder, Shared};
 use super::{BATCH, CloseReason, Sink, SourceEvent, read_into, readable, reopening};
 use crate::frame::{FrameCounts, SerialCodec, SerialProtocol};
 use crate::sample::Record;
@@ -85,7 +86,13 @@ impl Pace {
 }
 
 /// Reads `device` until cancelled, reopening it whenever it goes away.
-pub(crate) async fn run(device: &Path, baud: u32, protocol: &SerialProtocol, sink: Sink) {
+pub(crate) async fn run(
+    device: &Path,
+    baud: u32,
+    protocol: &SerialProtocol,
+    recorder: Option<Recorder>,
+    sink: Sink,
+) {
     let name = device.display().to_string();
     // A descriptor made non-blocking, not registered with the reactor (tokio-serial's own
     // stream would be, for good).
@@ -96,8 +103,15 @@ pub(crate) async fn run(device: &Path, baud: u32, protocol: &SerialProtocol, sin
         set_nonblocking(&port)?;
         Ok((port, format!("{name} at {baud} baud")))
     };
+    let recorder = recorder.map(Shared::new);
     reopening(&sink, &name, open, |port| {
-        session(port, SerialCodec::new(protocol), Pace::new(baud), &sink)
+        session(
+            port,
+            SerialCodec::new(protocol),
+            Pace::new(baud),
+            recorder.clone(),
+            &sink,
+        )
     })
     .await;
 }
@@ -219,8 +233,13 @@ async fn session(
     port: impl AsRawFd,
     mut codec: SerialCodec,
     mut pace: Pace,
+    recorder: Option<Shared>,
     sink: &Sink,
 ) -> Option<(CloseReason, FrameCounts)> {
+    // A file per session: what one decoder saw.
+    if let Some(r) = &recorder {
+        r.start();
+    }
     // `port` owns the descriptor and outlives the loop.
     let fd = port.as_raw_fd();
     let mut buf = BytesMut::with_capacity(2 * TTY_BUFFER);
@@ -246,6 +265,9 @@ async fn session(
             Err(e) => break CloseReason::Read(e),
         };
         bytes += n as u64;
+        if let Some(r) = &recorder {
+            r.write(&buf[buf.len() - n..]);
+        }
         let overrun = overruns.poll(&codec.counts(), bytes);
         if !send(&mut codec, &mut buf, overrun, sink).await {
             return None;

@@ -16,6 +16,8 @@
 #   uart        KVH on the PCI UART at 921600 baud: converged within 3σ
 #   stall       the daemon SIGSTOPped for 30 s (watchdog off for it): no frame lost, serving again
 #   can         vcan0 and canplayer through the sandbox: converged within 3σ
+#   record      [record] in /var/lib/gyrolat (StateDirectory): its candump -L log replays to the
+#               daemon's own report
 #   watchdog    SIGSTOP: systemd restarts it (NRestarts + 1) and it converges again
 #   activation  service stopped and /run/gyrolat gone: a member's connect starts it
 #   reload      a bad config keeps the old one (journal names the key); a good one is applied
@@ -170,7 +172,7 @@ wait $qemu || qemu_rc=$?
 say "VM ran $((SECONDS - t_boot)) s (qemu exit $qemu_rc)"
 
 # --- 6. Verdict ----------------------------------------------------------------------------------
-names=(install users uart stall can watchdog activation reload journal remove)
+names=(install users uart stall can record watchdog activation reload journal remove)
 passed=0 failed=0
 echo
 for n in "${names[@]}"; do

@@ -156,11 +156,16 @@ rm -f /run/systemd/system/gyrolatd.service.d/stall.conf
 systemctl daemon-reload
 
 # --- can: SocketCAN through the sandbox (vcan0, canplayer of a simulated candump log) -------------
+# ... with [record] in the unit's StateDirectory, the one place the sandbox lets it write.
 ip link add dev vcan0 type vcan && ip link set vcan0 mtu 72 && ip link set vcan0 up
 sed -e 's/^interface = "can0"/interface = "vcan0"/' \
-  -e 's|^dbc = "imu.dbc"|dbc = "/usr/share/gyrolat/imu.dbc"|' /usr/share/gyrolat/can.toml >"$CONF"
+  -e 's|^dbc = "imu.dbc"|dbc = "/usr/share/gyrolat/imu.dbc"|' /usr/share/gyrolat/can.toml >/tmp/can.toml
+printf '%s\n[record]\ndir = "/var/lib/gyrolat/record"\n' "$(cat /tmp/can.toml)" >"$CONF"
+rm -rf /var/lib/gyrolat/record
 systemctl restart gyrolatd.service
 sleep 1
+runuser -u alice -- gyrolat watch --json --socket "$SOCK" >/tmp/can-reports.jsonl 2>/dev/null &
+watcher=$!
 canplayer -I "$P/can.log" &
 player=$!
 if wait_status converged 90 && within_3sigma "$REPORT"; then
@@ -168,8 +173,28 @@ if wait_status converged 90 && within_3sigma "$REPORT"; then
 else
   fail can "no converged report within 3σ of $EXPECT_LAT in 90 s on vcan0: $(summary "${REPORT:-}")"
 fi
-kill "$player" 2>/dev/null
+# --- record: the candump -L log it kept replays to the daemon's own report -----------------------
+# The whole log played; then (stale_s = 2 s on) no_data: the last estimate before it has every
+# frame the log holds.
 wait "$player" 2>/dev/null
+sleep 4
+kill "$watcher" 2>/dev/null
+live=$(grep '"class":"LATITUDE"' /tmp/can-reports.jsonl | grep -v '"lat_deg":null' | tail -n 1)
+systemctl stop gyrolatd.service # writes out what is buffered
+logs=$(ls /var/lib/gyrolat/record/gyrolat-*.candump.log 2>/dev/null)
+owner=$(stat -c '%U:%G %a' /var/lib/gyrolat 2>/dev/null)
+sed -e 's/^kind = "can"/kind = "replay"\nprotocol = "candump"\nfile = "REC"/' -e '/^interface = /d' \
+  /tmp/can.toml >/tmp/replay.toml
+sed -i "s|REC|$(head -n 1 <<<"$logs")|" /tmp/replay.toml
+replayed=$(gyrolat replay --config /tmp/replay.toml --json 2>&1)
+same=no
+for k in lat_deg sigma_deg status samples; do
+  [[ $(field "$k" "$live") == "$(field "$k" "$replayed")" ]] || { same="no ($k: daemon $(field "$k" "$live"), replay $(field "$k" "$replayed"))"; break; }
+  same=yes
+done
+check record "$(wc -l <<<"$logs") log(s) in /var/lib/gyrolat ($owner), $(cat $logs 2>/dev/null | wc -l) lines; replay identical: $same; daemon $(summary "$live"); replay $(summary "$replayed")" \
+  test "$(wc -l <<<"$logs")" = 1 -a -n "$logs" -a "$same" = yes
+systemctl start gyrolatd.service
 
 # --- watchdog: a SIGSTOPped daemon is killed and restarted, and converges again -------------------
 restart_with "$SIMULATOR"
