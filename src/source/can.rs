@@ -140,9 +140,8 @@ async fn session(
     record: Option<(Shared, f64)>,
     sink: &Sink,
 ) -> Option<(CloseReason, FrameCounts)> {
-    if let Some((r, _)) = &record {
-        r.start();
-    }
+    // A file per session, closed when it ends.
+    let _file = record.as_ref().map(|(r, _)| r.session());
     let mut lines = String::new();
     if let Err(e) = socket.set_error_filter_accept_all() {
         tracing::debug!("{interface}: cannot ask for error frames: {e}");

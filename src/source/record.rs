@@ -174,14 +174,26 @@ impl Shared {
         self.0.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// A new session of the source: a new file ([`Recorder::start`]).
-    pub(crate) fn start(&self) {
+    /// A new session of the source: a new file ([`Recorder::start`]), closed when the session
+    /// ends however it ends (the port gone, the source stopped, a reload), so that a file is
+    /// whole on disk as soon as its session is over, not only once the next one starts.
+    pub(crate) fn session(&self) -> Session<'_> {
         self.lock().start();
+        Session(self)
     }
 
     /// [`Recorder::write`] (the lock is never contended: one source task).
     pub(crate) fn write(&self, bytes: &[u8]) {
         self.lock().write(bytes);
+    }
+}
+
+/// One session's file, open while this lives ([`Shared::session`]).
+pub(crate) struct Session<'a>(&'a Shared);
+
+impl Drop for Session<'_> {
+    fn drop(&mut self) {
+        self.0.lock().close();
     }
 }
 

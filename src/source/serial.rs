@@ -237,9 +237,7 @@ async fn session(
     sink: &Sink,
 ) -> Option<(CloseReason, FrameCounts)> {
     // A file per session: what one decoder saw.
-    if let Some(r) = &recorder {
-        r.start();
-    }
+    let _file = recorder.as_ref().map(Shared::session);
     // `port` owns the descriptor and outlives the loop.
     let fd = port.as_raw_fd();
     let mut buf = BytesMut::with_capacity(2 * TTY_BUFFER);
