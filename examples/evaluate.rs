@@ -5,7 +5,7 @@
 //!
 //!     cargo run --release --example evaluate            # the full evaluation (a few minutes)
 //!     cargo run --release --example evaluate -- --quick # a tenth of the runs, to try changes
-//!     cargo run --release --example evaluate -- --only g  # one section (a, b, d, e, sway, f, g, h)
+//!     cargo run --release --example evaluate -- --only g  # one section (a, b, d, e, sway, f, g, h, i)
 //!
 //! The same seeds give the same table, bit for bit: every run is seeded by its index, and
 //! results are gathered in index order whatever the threads did.
@@ -91,13 +91,7 @@ fn session_at(
     for second in 1..=(duration_s as usize) {
         bytes.clear();
         for _ in 0..per_second {
-            kvh::encode(
-                &sim.next_sample(),
-                &settings,
-                KvhFormat::A,
-                (k % 128) as u8,
-                &mut bytes,
-            );
+            encode_next(&mut sim, &settings, k, &mut bytes);
             k += 1;
         }
         buf.extend_from_slice(&bytes);
@@ -108,6 +102,17 @@ fn session_at(
         codec.counts().bad(),
         0,
         "the codec rejected simulated frames"
+    );
+}
+
+/// The simulator's next sample as the `k`-th KVH 1750 Format A frame, onto `bytes`.
+fn encode_next(sim: &mut Simulator, settings: &KvhSettings, k: u64, bytes: &mut Vec<u8>) {
+    kvh::encode(
+        &sim.next_sample(),
+        settings,
+        KvhFormat::A,
+        (k % 128) as u8,
+        bytes,
     );
 }
 
@@ -195,7 +200,7 @@ const COLORS: [RGBColor; 4] = [
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let scale = |n: usize| if quick { (n / 10).max(20) } else { n };
-    register_font();
+    gyrolat::cli::plot::register_font().expect("a font for the plots");
     std::fs::create_dir_all(OUT).expect("creating docs/accuracy");
     let started = std::time::Instant::now();
     let mut r = Report {
@@ -215,10 +220,10 @@ fn main() {
             ""
         }
     );
-    // `--only LETTER` runs one section (a–h), to try a change; the files it writes are then
+    // `--only LETTER` runs one section (a–i), to try a change; the files it writes are then
     // partial.
     let only = std::env::args().skip_while(|a| a != "--only").nth(1);
-    let sections: [(&str, Section, usize); 8] = [
+    let sections: [(&str, Section, usize); 9] = [
         ("a", convergence_vs_time, 2000),
         ("b", forms_vs_latitude, 1000),
         ("d", heading_steps, 40),
@@ -227,6 +232,7 @@ fn main() {
         ("f", positions, 200),
         ("g", vehicle, 200),
         ("h", shipped_defaults, 200),
+        ("i", allan_presets, 200),
     ];
     for (name, section, runs) in sections {
         if only.as_deref().is_none_or(|o| o == name) {
@@ -252,22 +258,6 @@ fn main() {
     if r.checks.iter().any(|c| !c.pass) && !quick && only.is_none() {
         std::process::exit(1);
     }
-}
-
-fn register_font() {
-    for path in [
-        "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-        "/usr/share/fonts/TTF/DejaVuSans.ttf",
-        "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-    ] {
-        if let Ok(bytes) = std::fs::read(path) {
-            let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-            if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
-                return;
-            }
-        }
-    }
-    panic!("no DejaVuSans.ttf found for the plots: apt-get install fonts-dejavu-core");
 }
 
 /// (a) RMS error and mean σ against averaging time, per grade, with the bound; (c) coverage.
@@ -1655,4 +1645,230 @@ fn shipped_defaults(r: &mut Report, runs: usize) {
         );
     }
     let _ = writeln!(r.md);
+}
+
+/// Section (i)'s IMU rate and capture length: 2 h at 1 kHz, as the issue's captures.
+const ALLAN_RATE_HZ: f64 = 1000.0;
+const ALLAN_DURATION_S: usize = 7200;
+
+/// A still capture of `grade`'s model (white noise and a Gauss–Markov bias instability), as KVH
+/// 1750 bytes in `path`.
+fn allan_capture(grade: Grade, seed: u64, path: &Path) {
+    use std::io::Write as _;
+    let settings = KvhSettings {
+        rate_hz: ALLAN_RATE_HZ,
+        ..KvhSettings::default()
+    };
+    let scenario = Scenario::still(50.45, 0.0, 0.0, 0.0);
+    let mut sim = Simulator::new(ImuSpec::grade(grade), scenario, ALLAN_RATE_HZ, seed);
+    let mut out = std::io::BufWriter::new(std::fs::File::create(path).expect("a capture file"));
+    let mut bytes = Vec::new();
+    for k in 0..ALLAN_DURATION_S as u64 * ALLAN_RATE_HZ as u64 {
+        bytes.clear();
+        encode_next(&mut sim, &settings, k, &mut bytes);
+        out.write_all(&bytes).expect("writing the capture");
+    }
+    out.flush().expect("writing the capture");
+}
+
+/// `gyrolat allan`'s report and `[sensor]` section on a fresh capture of `grade`.
+fn allan_of(grade: Grade, seed: u64) -> (gyrolat::cli::allan::AllanReport, String) {
+    let dir = std::env::temp_dir().join(format!("gyrolat-eval-allan-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("a temporary directory");
+    let file = dir.join(format!("{}-{seed}.kvh1750", grade.as_str()));
+    allan_capture(grade, seed, &file);
+    let text = format!(
+        "[source]\nkind = \"replay\"\nprotocol = \"kvh1750\"\nfile = \"{}\"\n",
+        file.display()
+    );
+    let config =
+        gyrolat::config::Config::parse(&text, Path::new("allan.toml")).expect("a replay config");
+    let report = gyrolat::cli::allan::allan(&config, &file, false).expect("gyrolat allan");
+    let _ = std::fs::remove_file(&file);
+    let toml = gyrolat::cli::allan::sensor_toml(&report);
+    (report, toml)
+}
+
+/// Section (i): `gyrolat allan` on 2 h captures of the model with known noise, and the
+/// `[sensor]` section it writes, fed back to the estimator on fresh runs of the same model.
+fn allan_presets(r: &mut Report, runs: usize) {
+    let captures = (runs / 20).max(2);
+    let _ = writeln!(
+        r.md,
+        "## (i) `gyrolat allan` on the model's presets\n\n{captures} captures per grade of the \
+         still model, 2 h at 1 kHz as KVH 1750 bytes (white noise and a Gauss–Markov bias \
+         instability of correlation time {} s), read by `gyrolat allan`'s own code. Each fitted \
+         term over the model's (min–max over captures and axes; `–` where the fit did not show \
+         the term; a triad's fit is that of its three axes' mean Allan variance, the figure a \
+         `[sensor]` key holds), and the `[sensor]` section of the first capture fed back to the estimator \
+         (the default 300 s sliding window, no turn-on bias) on {runs} fresh still runs of the \
+         same model per grade (random attitudes and sites).\n\n| grade | ARW | VRW | gyro bias \
+         instability (shown) | within 30 % | accel bias instability (shown) | within 30 % | \
+         the gyro triad's (its `[sensor]` key), within 30 % | the accel triad's | fed back: 2σ \
+         coverage at 300 s / 600 s, σ / RMS at 600 s | the model's own datasheet, the same \
+         |\n|---|---|---|---|---|---|---|---|---|---|---|",
+        gyrolat::sim::BIAS_CORRELATION_S
+    );
+    for grade in [Grade::Navigation, Grade::Tactical, Grade::Mems] {
+        let sheet = grade.datasheet();
+        let fits = par_map(captures, |i| allan_of(grade, 7_000 + i as u64));
+        let ratio = |v: Option<gyrolat::cli::allan::Fitted>, truth: f64| v.map(|f| f.value / truth);
+        let (mut arw, mut vrw, mut gbi, mut abi) = (vec![], vec![], vec![], vec![]);
+        let (mut gyro_triad, mut accel_triad) = (vec![], vec![]);
+        for (report, _) in &fits {
+            gyro_triad.push(ratio(
+                report.gyro_triad_fit.bias_instability_deg_h,
+                sheet.gyro_bias_instability_deg_h,
+            ));
+            accel_triad.push(ratio(
+                report.accel_triad_fit.bias_instability_m_s2,
+                sheet.accel_bias_instability_m_s2,
+            ));
+            for g in &report.gyro_fit {
+                arw.push(ratio(g.arw_deg_rt_h, sheet.gyro_arw_deg_rt_h));
+                gbi.push(ratio(
+                    g.bias_instability_deg_h,
+                    sheet.gyro_bias_instability_deg_h,
+                ));
+            }
+            for a in &report.accel_fit {
+                vrw.push(ratio(a.vrw_m_s_rt_h, sheet.accel_vrw_m_s_rt_h));
+                abi.push(ratio(
+                    a.bias_instability_m_s2,
+                    sheet.accel_bias_instability_m_s2,
+                ));
+            }
+        }
+        let range = |v: &[Option<f64>]| {
+            let shown: Vec<f64> = v.iter().flatten().copied().collect();
+            let lo = shown.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = shown.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            if shown.is_empty() {
+                format!("– (0/{})", v.len())
+            } else {
+                format!("{lo:.3}–{hi:.3} ({}/{})", shown.len(), v.len())
+            }
+        };
+        let within = |v: &[Option<f64>], tol: f64| {
+            v.iter()
+                .filter(|x| x.is_some_and(|x| (x - 1.0).abs() <= tol))
+                .count()
+        };
+        // The first capture's [sensor], fed back.
+        let source = format!(
+            "[source]\nkind = \"simulator\"\ngrade = \"{}\"\n",
+            grade.as_str()
+        );
+        let config = gyrolat::config::Config::parse(
+            &format!("{source}\n{}", fits[0].1),
+            Path::new("fed-back.toml"),
+        )
+        .expect("gyrolat allan's [sensor] section is a valid config");
+        let fed_back = still_runs(grade, config.estimator, runs);
+        // The same runs with the model's own datasheet: what a perfect fit would give.
+        let own = EstimatorConfig {
+            window_s: config.estimator.window_s,
+            ..EstimatorConfig::for_calibrated_imu().with_datasheet(sheet)
+        };
+        let truth = still_runs(grade, own, runs);
+        let coverage = |res: &[[(f64, f64); 2]], k: usize| {
+            res.iter().filter(|a| a[k].0.abs() <= 2.0 * a[k].1).count() as f64 / runs as f64
+        };
+        let ratio_600 = |res: &[[(f64, f64); 2]]| {
+            let errors: Vec<f64> = res.iter().map(|a| a[1].0).collect();
+            let sigmas: Vec<f64> = res.iter().map(|a| a[1].1).collect();
+            mean(&sigmas) / rms(&errors)
+        };
+        let n = arw.len();
+        let _ = writeln!(
+            r.md,
+            "| {} | {} | {} | {} | {}/{n} | {} | {}/{n} | {}, {}/{captures} | {}, {}/{captures} | {:.1} % / {:.1} %, {:.2} | {:.1} % / {:.1} %, {:.2} |",
+            grade.as_str(),
+            range(&arw),
+            range(&vrw),
+            range(&gbi),
+            within(&gbi, 0.3),
+            range(&abi),
+            within(&abi, 0.3),
+            range(&gyro_triad),
+            within(&gyro_triad, 0.3),
+            range(&accel_triad),
+            within(&accel_triad, 0.3),
+            100.0 * coverage(&fed_back, 0),
+            100.0 * coverage(&fed_back, 1),
+            ratio_600(&fed_back),
+            100.0 * coverage(&truth, 0),
+            100.0 * coverage(&truth, 1),
+            ratio_600(&truth),
+        );
+        r.check(
+            format!(
+                "allan, {}: random walks within 10 % on every axis ({captures} captures of 2 h)",
+                grade.as_str()
+            ),
+            format!("ARW {}, VRW {}", range(&arw), range(&vrw)),
+            within(&arw, 0.1) == n && within(&vrw, 0.1) == n,
+        );
+        r.check(
+            format!(
+                "allan, {}: bias instability within 30 % on every axis",
+                grade.as_str()
+            ),
+            format!(
+                "gyro {}/{n}, accel {}/{n}",
+                within(&gbi, 0.3),
+                within(&abi, 0.3)
+            ),
+            within(&gbi, 0.3) == n && within(&abi, 0.3) == n,
+        );
+        r.check(
+            format!("allan, {}: its [sensor] fed back, 2σ coverage 93–97 % at 300 s and 600 s ({runs} runs)", grade.as_str()),
+            format!(
+                "{:.1} %, {:.1} % (the model's own datasheet: {:.1} %, {:.1} %)",
+                100.0 * coverage(&fed_back, 0),
+                100.0 * coverage(&fed_back, 1),
+                100.0 * coverage(&truth, 0),
+                100.0 * coverage(&truth, 1)
+            ),
+            (0..2).all(|k| (0.93..=0.97).contains(&coverage(&fed_back, k))),
+        );
+        let _ = writeln!(
+            r.md,
+            "\n<details><summary>{}: the [sensor] fed back</summary>\n\n```toml\n{}```\n</details>\n",
+            grade.as_str(),
+            fits[0].1
+        );
+    }
+    let _ = writeln!(r.md);
+}
+
+/// `runs` still sessions of `grade`'s model estimated with `est`: the error and σ at 300 s and
+/// at 600 s.
+fn still_runs(grade: Grade, est: EstimatorConfig, runs: usize) -> Vec<[(f64, f64); 2]> {
+    par_map(runs, |i| {
+        let seed = 95_000 + i as u64;
+        let (ro, pi, he) = attitude(seed);
+        let lat = site_latitude(seed);
+        let mut at = [(f64::NAN, f64::NAN); 2];
+        session(
+            ImuSpec::grade(grade),
+            Scenario::still(lat, ro / 3.0, pi / 3.0, he),
+            seed,
+            est,
+            600.0,
+            |t, e| {
+                let k = if t == 300.0 {
+                    0
+                } else if t == 600.0 {
+                    1
+                } else {
+                    return;
+                };
+                if let (Some(l), Some(s)) = (e.lat_deg, e.sigma_deg) {
+                    at[k] = (l - lat, s);
+                }
+            },
+        );
+        at
+    })
 }

@@ -234,9 +234,17 @@ fn dot<const P: usize>(a: &[f64; P], b: &[f64; P]) -> f64 {
 /// first (where that fit is non-negative it is the best there is), then fewer (an active set
 /// small enough to try whole). `None` if no subset can be solved.
 pub fn fit_parts<const P: usize>(obs: &[Obs<P>]) -> Option<[f64; P]> {
+    fit_parts_scored(obs, &[0.0; P]).map(|(parts, _)| parts)
+}
+
+/// [`fit_parts`], each subset scored by its χ² (`Σ dof (σ² − model)² / 2 model²`: an Allan
+/// variance's relative variance is `2 / dof`) plus the `cost` of each part it uses, an
+/// information criterion that keeps a part only where the record shows it. The parts and the
+/// score.
+fn fit_parts_scored<const P: usize>(obs: &[Obs<P>], cost: &[f64; P]) -> Option<([f64; P], f64)> {
     let top = obs.iter().map(|o| o.avar).fold(0.0, f64::max);
     if obs.is_empty() || top <= 0.0 || !top.is_finite() {
-        return obs.first().map(|_| [0.0; P]);
+        return obs.first().map(|_| ([0.0; P], 0.0));
     }
     let floor = top * 1e-9;
     let mut model: Vec<f64> = obs.iter().map(|o| o.avar.max(floor)).collect();
@@ -251,11 +259,19 @@ pub fn fit_parts<const P: usize>(obs: &[Obs<P>]) -> Option<[f64; P]> {
             .map(|(o, m)| o.dof / (m * m))
             .collect();
         let miss = |p: &[f64; P]| -> f64 {
-            obs.iter()
+            let chi2: f64 = obs
+                .iter()
                 .zip(&weights)
-                .map(|(o, w)| w * (o.avar - dot(&o.columns, p)).powi(2))
-                .sum()
+                .map(|(o, w)| w * (o.avar - dot(&o.columns, p)).powi(2) / 2.0)
+                .sum();
+            chi2 + p
+                .iter()
+                .zip(cost)
+                .filter(|(x, _)| **x > 0.0)
+                .map(|(_, c)| c)
+                .sum::<f64>()
         };
+        let free = cost.iter().all(|c| *c == 0.0);
         let mut best_miss = f64::INFINITY;
         for &mask in &masks {
             // A part needs as many τ as parts fitted.
@@ -273,7 +289,7 @@ pub fn fit_parts<const P: usize>(obs: &[Obs<P>]) -> Option<[f64; P]> {
             if m < best_miss {
                 (best, best_miss) = (p, m);
             }
-            if parts == P {
+            if parts == P && free {
                 break;
             }
         }
@@ -281,7 +297,18 @@ pub fn fit_parts<const P: usize>(obs: &[Obs<P>]) -> Option<[f64; P]> {
             *m = dot(&o.columns, &best).max(floor);
         }
     }
-    Some(best)
+    let chi2: f64 = obs
+        .iter()
+        .zip(&model)
+        .map(|(o, m)| o.dof * ((o.avar - m) / m).powi(2) / 2.0)
+        .sum();
+    let used: f64 = best
+        .iter()
+        .zip(cost)
+        .filter(|(x, _)| **x > 0.0)
+        .map(|(_, c)| c)
+        .sum();
+    Some((best, chi2 + used))
 }
 
 /// The weighted least-squares parts of the subset `mask` (the others 0).
@@ -331,11 +358,23 @@ pub struct Term {
 }
 
 /// The noise terms of one channel (IEEE 952 Annex C), from the non-negative fit of its Allan
-/// variance by `σ²(τ) = 3 Q²/τ² + N²/τ + (2 ln 2 / π) B² + K² τ / 3` ([`fit_parts`], each τ
-/// weighed by its degrees of freedom). Units for samples in `u` (°/h, m/s²…) and τ in seconds:
-/// `Q` in `u·s` (quantisation), `N` in `u·√s` (angle or velocity random walk; a gyro in °/h
-/// has `N/60` in °/√h), `B` in `u` (bias instability: the flat floor's `σ / 0.664`), `K` in
-/// `u/√s` (rate random walk). A term the fit sets to zero is `None`: the record does not show it.
+/// variance by
+///
+/// ```text
+/// σ²(τ) = 3 Q²/τ² + N²/τ + (2 ln 2 / π) F² + K² τ / 3 + S² M(τ / T)
+/// M(x) = (2 / x) (1 − (3 − 4 e^−x + e^−2x) / (2 x))
+/// ```
+///
+/// ([`fit_parts`], each τ weighed by its degrees of freedom), the last part an exponentially
+/// correlated (first-order Markov) bias of spread `S` and correlation time `T`, `T` the one of a
+/// half-octave grid that fits best. Bias instability shows as either: flicker's flat floor, or
+/// a Markov bump that rises like a rate random walk below `T` and falls like white noise above
+/// it, which a flat part alone would read as a random walk and a rate random walk. Units for
+/// samples in `u` (°/h, m/s²…) and τ in seconds: `Q` in `u·s` (quantisation), `N` in `u·√s`
+/// (angle or velocity random walk; a gyro in °/h has `N/60` in °/√h), `K` in `u/√s` (rate
+/// random walk). Bias instability `B` is read as IEEE 952 reads the floor, its peak Allan
+/// deviation over 0.664: `B² = F² + 0.381 S² / 0.441` (0.381 the peak of `M`, at `τ = 1.89 T`,
+/// where `B` is 0.93 `S`). A term the fit sets to zero is `None`: the record does not show it.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct NoiseTerms {
     /// Quantisation.
@@ -344,51 +383,137 @@ pub struct NoiseTerms {
     pub random_walk: Option<Term>,
     /// Bias instability.
     pub bias_instability: Option<Term>,
+    /// The correlation time of a Markov bias instability, seconds (`None`: flicker alone).
+    pub bias_correlation_s: Option<f64>,
     /// Rate random walk.
     pub rate_random_walk: Option<Term>,
+    /// The fitted parts `[Q², N², F², K², S²]` and the Markov part's `T`, for [`NoiseTerms::adev`].
+    parts: [f64; 5],
+    correlation_s: f64,
 }
 
 /// The flat term's Allan variance per unit of `B²`: `2 ln 2 / π` (0.664²).
 const FLICKER: f64 = 2.0 * std::f64::consts::LN_2 / std::f64::consts::PI;
 
+/// The peak of a first-order Markov process's Allan variance per unit of its variance: `M(x)`'s
+/// maximum, at `x = τ / T = 1.8926`.
+const MARKOV_PEAK: f64 = 0.381_138_658;
+
+/// What each part of [`NoiseTerms::fit`] costs in χ²: white noise nothing (every record has
+/// it), quantisation and flicker 8, a rate random walk and the Markov part 16 (the two read the
+/// same rise; the Markov part is two parameters, its spread and its correlation time, and at
+/// equal price the bump wins where the record shows its fall). A part is kept where it lowers
+/// χ² by more than it costs. Nominally 8 is a 2.8σ gain for one parameter, but the octaves'
+/// estimates share samples, so χ² overstates small excesses: with the Markov part at 8, white
+/// records showed a bias instability in 5 of 40 seeds, at 16 in none (the tests).
+const COST: [f64; 5] = [8.0, 0.0, 8.0, 16.0, 16.0];
+
+/// The degrees of freedom of an overlapping Allan variance of white rate noise (Howe, Allan and
+/// Barnes 1981; Riley, NIST SP 1065 §5.3): `(3 (c − 1) / 2 − 2 (c − 2) / c) · 4m² / (4m² + 5)`
+/// for `c` clusters of `m` samples, about `3c/2 − 2`: at a few clusters far fewer than `3c/2`,
+/// which would let the last τ, the noisiest, pull a term into the fit.
+fn dof<const C: usize>(p: &AllanPoint<C>) -> f64 {
+    let (c, m) = (p.clusters as f64, p.m as f64);
+    let edf = (1.5 * (c - 1.0) - 2.0 * (c - 2.0) / c) * (4.0 * m * m / (4.0 * m * m + 5.0));
+    edf.min(p.terms as f64).max(1.0)
+}
+
+/// Each part's Allan variance per unit at `tau`, the Markov part's correlation time `correlation_s`.
+fn columns(tau: f64, correlation_s: f64) -> [f64; 5] {
+    [
+        3.0 / (tau * tau),
+        1.0 / tau,
+        FLICKER,
+        tau / 3.0,
+        markov(tau / correlation_s),
+    ]
+}
+
+/// A first-order Markov process's Allan variance per unit of its variance, at `x = τ / T`.
+fn markov(x: f64) -> f64 {
+    if x < 1e-3 {
+        // The series, where the closed form cancels.
+        return x * (2.0 / 3.0 - x * (0.5 - x * 7.0 / 30.0));
+    }
+    let bracket = 3.0 - 4.0 * (-x).exp() + (-2.0 * x).exp();
+    (2.0 / x * (1.0 - bracket / (2.0 * x))).max(0.0)
+}
+
 impl NoiseTerms {
-    /// The terms of channel `c` of `points` (those with at least two clusters).
-    pub fn fit<const C: usize>(points: &[AllanPoint<C>], c: usize) -> NoiseTerms {
-        let columns = |tau: f64| [3.0 / (tau * tau), 1.0 / tau, FLICKER, tau / 3.0];
+    /// The fitted curve: the Allan deviation the terms add up to at `tau_s` (0 for no fit).
+    pub fn adev(&self, tau_s: f64) -> f64 {
+        let columns = columns(tau_s, self.correlation_s);
+        dot(&columns, &self.parts).max(0.0).sqrt()
+    }
+
+    /// The terms of the mean Allan variance of `channels` of `points` (those with at least two
+    /// clusters): one channel's own, or a triad's (its axes' records are independent, so the
+    /// mean has their degrees of freedom added, and a term too small to show on one axis may
+    /// show on three).
+    pub fn fit<const C: usize>(points: &[AllanPoint<C>], channels: &[usize]) -> NoiseTerms {
         let used: Vec<&AllanPoint<C>> = points.iter().filter(|p| p.clusters >= 2).collect();
-        let obs: Vec<Obs<4>> = used
-            .iter()
-            .map(|p| Obs {
-                columns: columns(p.tau_s),
-                avar: p.adev[c] * p.adev[c],
-                // An overlapping Allan variance, white noise: about 3/2 dof per cluster.
-                dof: (1.5 * p.clusters as f64).min(p.terms as f64).max(1.0),
-            })
-            .collect();
-        let Some(parts) = fit_parts(&obs) else {
+        let (Some(first), Some(last)) = (used.first(), used.last()) else {
             return NoiseTerms::default();
         };
-        let term = |i: usize| -> Option<Term> {
-            if parts[i].is_nan() || parts[i] <= 0.0 {
+        if channels.is_empty() {
+            return NoiseTerms::default();
+        }
+        let k = channels.len() as f64;
+        let observe = |correlation_s: f64| -> Vec<Obs<5>> {
+            used.iter()
+                .map(|p| Obs {
+                    columns: columns(p.tau_s, correlation_s),
+                    avar: channels.iter().map(|&c| p.adev[c] * p.adev[c]).sum::<f64>() / k,
+                    dof: k * dof(p),
+                })
+                .collect()
+        };
+        // Correlation times whose bump the record shows whole: from 8 of its shortest τ (below,
+        // the bump is white noise) to half its longest (beyond, a rate random walk).
+        let (lowest, highest) = (8.0 * first.tau_s, 0.5 * last.tau_s);
+        let grid = (0..)
+            .map(|k| lowest * std::f64::consts::SQRT_2.powi(k))
+            .take_while(|t| *t <= highest);
+        let mut best: Option<(f64, Vec<Obs<5>>, [f64; 5], f64)> = None;
+        for correlation_s in grid.chain([highest.max(lowest)]) {
+            let obs = observe(correlation_s);
+            if let Some((parts, miss)) = fit_parts_scored(&obs, &COST)
+                && best.as_ref().is_none_or(|b| miss < b.3)
+            {
+                best = Some((correlation_s, obs, parts, miss));
+            }
+        }
+        let Some((correlation_s, obs, parts, _)) = best else {
+            return NoiseTerms::default();
+        };
+        let term = |share_of: &dyn Fn(&Obs<5>) -> f64, value: f64| -> Option<Term> {
+            if value.is_nan() || value <= 0.0 {
                 return None;
             }
             // Where this part is the largest share of the fitted curve.
             let (p, _) = used.iter().zip(&obs).fold((used[0], -1.0), |best, (p, o)| {
-                let share =
-                    o.columns[i] * parts[i] / dot(&o.columns, &parts).max(f64::MIN_POSITIVE);
+                let share = share_of(o) / dot(&o.columns, &parts).max(f64::MIN_POSITIVE);
                 if share > best.1 { (*p, share) } else { best }
             });
             Some(Term {
-                value: parts[i].sqrt(),
-                relative_error: p.relative_error(),
+                value,
+                relative_error: p.relative_error() / k.sqrt(),
                 tau_s: p.tau_s,
             })
         };
+        let part = |i: usize| term(&|o: &Obs<5>| o.columns[i] * parts[i], parts[i].sqrt());
+        let bias = (parts[2] + parts[4] * MARKOV_PEAK / FLICKER).sqrt();
         NoiseTerms {
-            quantization: term(0),
-            random_walk: term(1),
-            bias_instability: term(2),
-            rate_random_walk: term(3),
+            quantization: part(0),
+            random_walk: part(1),
+            bias_instability: term(
+                &|o: &Obs<5>| o.columns[2] * parts[2] + o.columns[4] * parts[4],
+                bias,
+            ),
+            bias_correlation_s: (parts[4] > 0.0).then_some(correlation_s),
+            rate_random_walk: part(3),
+            parts,
+            correlation_s,
         }
     }
 }
@@ -461,6 +586,97 @@ mod tests {
             let white = 1.0 / (p.m as f64).sqrt();
             assert!((p.adev[0] / white - 1.0).abs() < 3.0 * p.relative_error());
         }
+    }
+
+    /// White noise and a first-order Markov bias, one sample a second.
+    fn white_and_markov(
+        n: usize,
+        white: f64,
+        spread: f64,
+        correlation_s: f64,
+        seed: u64,
+    ) -> Vec<AllanPoint<1>> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let a = (-1.0 / correlation_s).exp();
+        let mut bias = spread * gauss(&mut rng);
+        let mut stream = AllanStream::<1>::new(1.0);
+        for _ in 0..n {
+            bias = a * bias + spread * (1.0 - a * a).sqrt() * gauss(&mut rng);
+            stream.push(&[white * gauss(&mut rng) + bias]);
+        }
+        stream.deviations()
+    }
+
+    #[test]
+    fn a_markov_bias_is_read_as_its_bump_not_as_a_rate_random_walk() {
+        // 1000 correlation times, the bump's peak 3× the white noise there: B = 0.93 S.
+        let points = white_and_markov(300_000, 1.0, 0.1, 300.0, 11);
+        let t = NoiseTerms::fit(&points, &[0]);
+        let b = t.bias_instability.expect("the bump is shown").value;
+        assert!((b / (0.9298 * 0.1) - 1.0).abs() < 0.1, "B {b}");
+        let tc = t.bias_correlation_s.expect("a Markov bias");
+        assert!((tc / 300.0).log2().abs() <= 1.0, "T {tc}");
+        assert!((t.random_walk.unwrap().value - 1.0).abs() < 0.02);
+        assert!(t.rate_random_walk.is_none(), "{t:?}");
+    }
+
+    #[test]
+    fn the_fit_shows_a_bias_instability_where_there_is_one_and_rarely_where_there_is_none() {
+        // 40 records of white noise alone, and 40 with a bump whose peak is 1.3× the white
+        // noise's Allan deviation there: the price of each part keeps false ones rare (the
+        // octaves' estimates are correlated, so χ² overstates a small excess).
+        let (mut false_ones, mut missed) = (0, 0);
+        for seed in 0..40 {
+            let t = NoiseTerms::fit(&white_and_markov(200_000, 1.0, 0.0, 300.0, seed), &[0]);
+            assert!((t.random_walk.unwrap().value - 1.0).abs() < 0.01);
+            if t.bias_instability.is_some() || t.rate_random_walk.is_some() {
+                false_ones += 1;
+            }
+            let t = NoiseTerms::fit(
+                &white_and_markov(200_000, 1.0, 0.1, 300.0, 100 + seed),
+                &[0],
+            );
+            if t.bias_instability
+                .is_none_or(|b| (b.value / (0.9298 * 0.1) - 1.0).abs() > 0.3)
+            {
+                missed += 1;
+            }
+        }
+        assert!(
+            false_ones <= 2,
+            "{false_ones} of 40 white records show a bias instability"
+        );
+        assert_eq!(
+            missed, 0,
+            "{missed} of 40 bumps missed or more than 30 % off"
+        );
+    }
+
+    #[test]
+    fn a_rate_random_walk_is_read_as_one() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (mut stream, mut walk) = (AllanStream::<1>::new(1.0), 0.0);
+        for _ in 0..200_000 {
+            walk += 0.01 * gauss(&mut rng);
+            stream.push(&[gauss(&mut rng) + walk]);
+        }
+        let t = NoiseTerms::fit(&stream.deviations(), &[0]);
+        let k = t.rate_random_walk.expect("the walk is shown").value;
+        assert!((k / 0.01 - 1.0).abs() < 0.2, "K {k}: {t:?}");
+        assert!((t.random_walk.unwrap().value - 1.0).abs() < 0.02);
+    }
+
+    #[test]
+    fn the_markov_columns_series_meets_its_closed_form() {
+        for x in [0.9e-3f64, 1.1e-3] {
+            let closed = 2.0 / x * (1.0 - (3.0 - 4.0 * (-x).exp() + (-2.0 * x).exp()) / (2.0 * x));
+            assert!((markov(x) / closed - 1.0).abs() < 1e-6, "{x}");
+        }
+        // Its peak: 0.381 at 1.89.
+        let peak = (1..10_000)
+            .map(|i| markov(i as f64 * 1e-3))
+            .fold(0.0, f64::max);
+        assert!((peak / MARKOV_PEAK - 1.0).abs() < 1e-6);
     }
 
     #[test]

@@ -18,18 +18,19 @@ const DEG_H_PER_RAD_S: f64 = 180.0 / std::f64::consts::PI * 3600.0;
 /// `gyrolat allan`.
 #[derive(Args, Debug)]
 pub struct AllanArgs {
-    /// A gyrolatd config: its protocol settings and calibration are used.
-    #[arg(long)]
-    pub config: PathBuf,
-    /// The capture (default: the config's replay `file`).
-    #[arg(long)]
-    pub file: Option<PathBuf>,
+    /// The config and the capture.
+    #[command(flatten)]
+    pub capture: super::CaptureArgs,
     /// Print one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
     /// Print a `[sensor]` section for gyrolatd's config, from the fits.
     #[arg(long, conflicts_with = "json")]
     pub toml: bool,
+    /// Also write a log–log PNG here: each axis's Allan deviation with its 1σ bars and fitted
+    /// curve (needs DejaVu Sans, Debian's fonts-dejavu-core).
+    #[arg(long, value_name = "PNG")]
+    pub plot: Option<PathBuf>,
 }
 
 /// A fitted term in the unit its name says, with its 1σ relative uncertainty and the τ it was
@@ -51,8 +52,11 @@ pub struct GyroFit {
     pub quantization_arcsec: Option<Fitted>,
     /// Angle random walk, °/√h.
     pub arw_deg_rt_h: Option<Fitted>,
-    /// Bias instability, °/h.
+    /// Bias instability, °/h: the peak of its Allan deviation over 0.664.
     pub bias_instability_deg_h: Option<Fitted>,
+    /// The correlation time of the bias instability where it is a Markov bump, seconds
+    /// (`null`: a flat floor, flicker).
+    pub bias_correlation_s: Option<f64>,
     /// Rate random walk, °/h/√h.
     pub rrw_deg_h_rt_h: Option<Fitted>,
 }
@@ -64,8 +68,10 @@ pub struct AccelFit {
     pub quantization_m_s: Option<Fitted>,
     /// Velocity random walk, m/s/√h.
     pub vrw_m_s_rt_h: Option<Fitted>,
-    /// Bias instability, m/s².
+    /// Bias instability, m/s²: the peak of its Allan deviation over 0.664.
     pub bias_instability_m_s2: Option<Fitted>,
+    /// As the gyro's, seconds.
+    pub bias_correlation_s: Option<f64>,
     /// Acceleration random walk, m/s²/√h.
     pub arw_m_s2_rt_h: Option<Fitted>,
 }
@@ -86,6 +92,7 @@ impl GyroFit {
             quantization_arcsec: scaled(t.quantization, 1.0),
             arw_deg_rt_h: scaled(t.random_walk, 1.0 / 60.0),
             bias_instability_deg_h: scaled(t.bias_instability, 1.0),
+            bias_correlation_s: t.bias_correlation_s,
             rrw_deg_h_rt_h: scaled(t.rate_random_walk, 60.0),
         }
     }
@@ -98,6 +105,7 @@ impl AccelFit {
             quantization_m_s: scaled(t.quantization, 1.0),
             vrw_m_s_rt_h: scaled(t.random_walk, 60.0),
             bias_instability_m_s2: scaled(t.bias_instability, 1.0),
+            bias_correlation_s: t.bias_correlation_s,
             arw_m_s2_rt_h: scaled(t.rate_random_walk, 60.0),
         }
     }
@@ -124,11 +132,20 @@ pub struct AllanReport {
     pub gyro_fit: [GyroFit; 3],
     /// The fitted terms of each accelerometer axis, `[x, y, z]`.
     pub accel_fit: [AccelFit; 3],
+    /// The terms of the gyro triad: the fit of its three axes' mean Allan variance, what a
+    /// `[sensor]` key describes (`--toml` prints these).
+    pub gyro_triad_fit: GyroFit,
+    /// The accelerometer triad's, likewise.
+    pub accel_triad_fit: AccelFit,
+    /// The fits in the samples' units (gyros °/h, then accelerometers m/s²), for the plot.
+    #[serde(skip)]
+    pub terms: [NoiseTerms; 6],
 }
 
 impl AllanReport {
     fn new(samples: u64, tau0_s: f64, points: &[AllanPoint<6>]) -> AllanReport {
         let triad = |p: &AllanPoint<6>, k: usize| [p.adev[k], p.adev[k + 1], p.adev[k + 2]];
+        let terms: [NoiseTerms; 6] = std::array::from_fn(|c| NoiseTerms::fit(points, &[c]));
         AllanReport {
             samples,
             tau0_s,
@@ -137,8 +154,11 @@ impl AllanReport {
             accel_adev_m_s2: points.iter().map(|p| triad(p, 3)).collect(),
             relative_error: points.iter().map(AllanPoint::relative_error).collect(),
             clusters: points.iter().map(|p| p.clusters).collect(),
-            gyro_fit: std::array::from_fn(|i| GyroFit::new(&NoiseTerms::fit(points, i))),
-            accel_fit: std::array::from_fn(|i| AccelFit::new(&NoiseTerms::fit(points, 3 + i))),
+            gyro_fit: std::array::from_fn(|i| GyroFit::new(&terms[i])),
+            accel_fit: std::array::from_fn(|i| AccelFit::new(&terms[3 + i])),
+            gyro_triad_fit: GyroFit::new(&NoiseTerms::fit(points, &[0, 1, 2])),
+            accel_triad_fit: AccelFit::new(&NoiseTerms::fit(points, &[3, 4, 5])),
+            terms,
         }
     }
 }
@@ -217,52 +237,101 @@ fn table(r: &AllanReport) -> String {
 /// The fits, a line per term and axis.
 fn fits(r: &AllanReport) -> String {
     let show = |f: Option<Fitted>| {
-        f.map_or("     -     ".into(), |f| {
+        f.map_or(format!("{:^15}", "-"), |f| {
             format!("{:.4e} ±{:>3.0}%", f.value, 100.0 * f.relative_error)
         })
     };
-    let mut s = String::from("\nfits (IEEE 952; - where the record does not show the term):\n");
-    let g = &r.gyro_fit;
-    let a = &r.accel_fit;
-    let rows: [(&str, [Option<Fitted>; 3]); 8] = [
-        ("gyro quantisation ″", g.map(|f| f.quantization_arcsec)),
-        ("gyro ARW °/√h", g.map(|f| f.arw_deg_rt_h)),
+    let mut s = String::from(
+        "\nfits (IEEE 952; - where the record does not show the term; the triad's is the fit of \
+         its axes' mean, what --toml prints):\n",
+    );
+    s += &format!(
+        "{:>30}  {:^15}  {:^15}  {:^15}  {:^15}\n",
+        "", "x", "y", "z", "triad"
+    );
+    let (g, a) = (&r.gyro_fit, &r.accel_fit);
+    let (gt, at) = (&r.gyro_triad_fit, &r.accel_triad_fit);
+    let four =
+        |axes: [Option<Fitted>; 3], triad: Option<Fitted>| [axes[0], axes[1], axes[2], triad];
+    let rows: [(&str, [Option<Fitted>; 4]); 8] = [
+        (
+            "gyro quantisation ″",
+            four(g.map(|f| f.quantization_arcsec), gt.quantization_arcsec),
+        ),
+        (
+            "gyro ARW °/√h",
+            four(g.map(|f| f.arw_deg_rt_h), gt.arw_deg_rt_h),
+        ),
         (
             "gyro bias instability °/h",
-            g.map(|f| f.bias_instability_deg_h),
+            four(
+                g.map(|f| f.bias_instability_deg_h),
+                gt.bias_instability_deg_h,
+            ),
         ),
-        ("gyro RRW °/h/√h", g.map(|f| f.rrw_deg_h_rt_h)),
-        ("accel quantisation m/s", a.map(|f| f.quantization_m_s)),
-        ("accel VRW m/s/√h", a.map(|f| f.vrw_m_s_rt_h)),
+        (
+            "gyro RRW °/h/√h",
+            four(g.map(|f| f.rrw_deg_h_rt_h), gt.rrw_deg_h_rt_h),
+        ),
+        (
+            "accel quantisation m/s",
+            four(a.map(|f| f.quantization_m_s), at.quantization_m_s),
+        ),
+        (
+            "accel VRW m/s/√h",
+            four(a.map(|f| f.vrw_m_s_rt_h), at.vrw_m_s_rt_h),
+        ),
         (
             "accel bias instability m/s²",
-            a.map(|f| f.bias_instability_m_s2),
+            four(a.map(|f| f.bias_instability_m_s2), at.bias_instability_m_s2),
         ),
-        ("accel random walk m/s²/√h", a.map(|f| f.arw_m_s2_rt_h)),
+        (
+            "accel random walk m/s²/√h",
+            four(a.map(|f| f.arw_m_s2_rt_h), at.arw_m_s2_rt_h),
+        ),
     ];
     for (name, v) in rows {
         s += &format!(
-            "{name:>30}  {}  {}  {}\n",
+            "{name:>30}  {}  {}  {}  {}\n",
             show(v[0]),
             show(v[1]),
-            show(v[2])
+            show(v[2]),
+            show(v[3])
         );
     }
+    let correlation = |axes: [Option<f64>; 3], triad: Option<f64>| {
+        [axes[0], axes[1], axes[2], triad]
+            .map(|t| {
+                t.map_or(format!("{:^15}", "-"), |t| {
+                    format!("{:^15}", format!("{t:.0} s"))
+                })
+            })
+            .join("  ")
+    };
+    s += &format!(
+        "{:>30}  {}\n{:>30}  {}\n",
+        "gyro bias correlation time",
+        correlation(g.map(|f| f.bias_correlation_s), gt.bias_correlation_s),
+        "accel bias correlation time",
+        correlation(a.map(|f| f.bias_correlation_s), at.bias_correlation_s),
+    );
     s
 }
 
-/// A `[sensor]` section from the fits: each key the largest of its three axes (a floor under
-/// σ errs high), with the axes in its comment.
+/// A `[sensor]` section from the triads' fits ([`AllanReport::gyro_triad_fit`]), with each
+/// axis's own in the comment. The estimator weighs one figure per triad, and the latitude draws
+/// on all three axes: the fit of their mean Allan variance is the triad's. Neither the largest
+/// axis (σ too large by the spread of the axes' fits) nor a mean of the axes that show a term
+/// (those whose realisation ran high) would be.
 pub fn sensor_toml(r: &AllanReport) -> String {
-    let key = |name: &str, v: [Option<Fitted>; 3], what: &str| {
-        let worst = v.iter().flatten().map(|f| f.value).fold(0.0, f64::max);
+    let key = |name: &str, triad: Option<Fitted>, v: [Option<Fitted>; 3], what: &str| {
         let axes: Vec<String> = v
             .iter()
             .map(|f| f.map_or("-".into(), |f| format!("{:.3e}", f.value)))
             .collect();
         format!(
-            "{name} = {}    # {what}: the largest of x, y, z = {}\n",
-            significant(worst),
+            "{name} = {}    # {what}: the triad's fit; x, y, z alone {}\n",
+            significant(triad.map_or(0.0, |f| f.value)),
             axes.join(", ")
         )
     };
@@ -270,27 +339,31 @@ pub fn sensor_toml(r: &AllanReport) -> String {
     let a = &r.accel_fit;
     let mut s = format!(
         "# From `gyrolat allan`: {} samples, τ0 = {} s, overlapping Allan deviation fitted by\n\
-         # quantisation, random walk, bias instability and rate random walk (IEEE 952 Annex C).\n\
+         # quantisation, random walk, bias instability (flat or Markov) and rate random walk (IEEE 952).\n\
          [sensor]\n",
         r.samples, r.tau0_s
     );
     s += &key(
         "gyro_arw_deg_rt_h",
+        r.gyro_triad_fit.arw_deg_rt_h,
         g.map(|f| f.arw_deg_rt_h),
         "angle random walk, °/√h",
     );
     s += &key(
         "gyro_bias_instability_deg_h",
+        r.gyro_triad_fit.bias_instability_deg_h,
         g.map(|f| f.bias_instability_deg_h),
-        "bias instability (the flat floor / 0.664), °/h",
+        "bias instability (the floor's or bump's peak / 0.664), °/h",
     );
     s += &key(
         "accel_vrw_m_s_rt_h",
+        r.accel_triad_fit.vrw_m_s_rt_h,
         a.map(|f| f.vrw_m_s_rt_h),
         "velocity random walk, m/s/√h",
     );
     s += &key(
         "accel_bias_instability_m_s2",
+        r.accel_triad_fit.bias_instability_m_s2,
         a.map(|f| f.bias_instability_m_s2),
         "bias instability, m/s²",
     );
@@ -311,12 +384,18 @@ fn significant(v: f64) -> String {
 
 /// Runs the subcommand; returns the exit code.
 pub fn run(args: &AllanArgs) -> i32 {
-    let (config, file) =
-        match super::config_and_capture("allan", &args.config, args.file.as_deref()) {
-            Ok(c) => c,
-            Err(code) => return code,
-        };
-    match allan(&config, &file, std::io::stderr().is_terminal()) {
+    let (config, file) = match args.capture.load("allan") {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
+    let report = allan(&config, &file, std::io::stderr().is_terminal());
+    if let (Ok(r), Some(png)) = (&report, &args.plot)
+        && let Err(e) = super::plot::allan(r, png)
+    {
+        eprintln!("gyrolat allan: the plot: {e}");
+        return 1;
+    }
+    match report {
         Ok(r) if args.json => {
             println!("{}", serde_json::to_string(&r).expect("reports serialise"));
             0

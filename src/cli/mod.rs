@@ -3,32 +3,43 @@
 
 pub mod allan;
 pub mod budget;
+pub mod plot;
 pub mod replay;
 pub mod simulate;
 pub mod solve;
 pub mod watch;
 
-/// The config and the capture a tool reads (`replay`, `allan`): `--file`, else the config's
-/// replay `file`. `Err` with the exit code, said on stderr: 78 an invalid config, 2 no capture.
-pub fn config_and_capture(
-    tool: &str,
-    config: &std::path::Path,
-    file: Option<&std::path::Path>,
-) -> Result<(crate::config::Config, std::path::PathBuf), i32> {
-    use crate::config::{Config, SourceConfig};
-    let config = Config::load(config).map_err(|e| {
-        eprintln!("gyrolat {tool}: invalid config: {e}");
-        78
-    })?;
-    let file = match (file, &config.source) {
-        (Some(f), _) => f.to_path_buf(),
-        (None, SourceConfig::Replay { file, .. }) => file.clone(),
-        (None, _) => {
-            eprintln!("gyrolat {tool}: the config has no replay file: give --file");
-            return Err(2);
-        }
-    };
-    Ok((config, file))
+/// The config and the capture a tool reads (`replay`, `allan`), flattened into its arguments.
+#[derive(clap::Args, Debug)]
+pub struct CaptureArgs {
+    /// A gyrolatd config: its protocol settings and calibration are used (by `replay`, its
+    /// averaging too).
+    #[arg(long)]
+    pub config: std::path::PathBuf,
+    /// The capture (default: the config's replay `file`).
+    #[arg(long)]
+    pub file: Option<std::path::PathBuf>,
+}
+
+impl CaptureArgs {
+    /// The config, and `--file` or else the config's replay `file`. `Err` with the exit code,
+    /// said on stderr: 78 an invalid config, 2 no capture.
+    pub fn load(&self, tool: &str) -> Result<(crate::config::Config, std::path::PathBuf), i32> {
+        use crate::config::{Config, SourceConfig};
+        let config = Config::load(&self.config).map_err(|e| {
+            eprintln!("gyrolat {tool}: invalid config: {e}");
+            78
+        })?;
+        let file = match (&self.file, &config.source) {
+            (Some(f), _) => f.clone(),
+            (None, SourceConfig::Replay { file, .. }) => file.clone(),
+            (None, _) => {
+                eprintln!("gyrolat {tool}: the config has no replay file: give --file");
+                return Err(2);
+            }
+        };
+        Ok((config, file))
+    }
 }
 
 /// Parses `X,Y,Z` (commas and/or spaces) into three numbers.

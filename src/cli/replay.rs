@@ -6,18 +6,14 @@ use crate::estimator::Estimator;
 use crate::publish::protocol::{Latitude, Snapshot};
 use crate::source::replay::ReplayReader;
 use clap::Args;
-use std::path::PathBuf;
 use std::time::SystemTime;
 
 /// `gyrolat replay`.
 #[derive(Args, Debug)]
 pub struct ReplayArgs {
-    /// A gyrolatd config: its protocol settings, calibration and averaging are used.
-    #[arg(long)]
-    pub config: PathBuf,
-    /// The capture (default: the config's replay `file`).
-    #[arg(long)]
-    pub file: Option<PathBuf>,
+    /// The config and the capture.
+    #[command(flatten)]
+    pub capture: super::CaptureArgs,
     /// Print the report as one JSON line.
     #[arg(long)]
     pub json: bool,
@@ -41,11 +37,10 @@ pub fn replay(config: &Config, file: &std::path::Path) -> Result<Latitude, Strin
 
 /// Runs the subcommand; returns the exit code.
 pub fn run(args: &ReplayArgs) -> i32 {
-    let (config, file) =
-        match super::config_and_capture("replay", &args.config, args.file.as_deref()) {
-            Ok(c) => c,
-            Err(code) => return code,
-        };
+    let (config, file) = match args.capture.load("replay") {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
     match replay(&config, &file) {
         Ok(report) if args.json => {
             println!(
