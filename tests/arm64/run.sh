@@ -22,13 +22,20 @@ die() { say "ERROR: $*"; exit 1; }
 
 . "$repo/tests/vm/lib.sh"
 vm_apt_need aarch64-linux-gnu-gcc:gcc-aarch64-linux-gnu qemu-aarch64-static:qemu-user-static
-[[ -d /usr/aarch64-linux-gnu/lib ]] || vm_apt_install libc6-dev-arm64-cross
+# The C runtime objects the linker needs (Scrt1.o, crti.o) are in the -dev package; the
+# libraries alone come with gcc-aarch64-linux-gnu, so the folder is not the test.
+[[ -e /usr/aarch64-linux-gnu/lib/Scrt1.o ]] || vm_apt_install libc6-dev-arm64-cross
 rustup target list --installed | grep -qx aarch64-unknown-linux-gnu ||
   rustup target add aarch64-unknown-linux-gnu
 
 say "cargo deb --locked --strip --target aarch64-unknown-linux-gnu"
-deb=$(cd "$repo" && cargo deb --locked --strip --target aarch64-unknown-linux-gnu 2>/dev/null | tail -n 1)
-[[ -f $deb ]] || die "no package at '$deb'"
+build_log=$(mktemp)
+deb=$(cd "$repo" && cargo deb --locked --strip --target aarch64-unknown-linux-gnu 2>"$build_log" | tail -n 1) || true
+if [[ ! -f $deb ]]; then
+  grep -v '^ *\(Compiling\|Downloaded\|Downloading\)' "$build_log" | tail -n 20 >&2
+  die "no package at '$deb' (the build's errors above)"
+fi
+rm -f "$build_log"
 [[ -x $target/release/gyrolat ]] || (cd "$repo" && cargo build --release --locked --bin gyrolat)
 host=$target/release/gyrolat
 work=$target/arm64-check
