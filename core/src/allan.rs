@@ -405,7 +405,7 @@ const MARKOV_PEAK: f64 = 0.381_138_658;
 /// equal price the bump wins where the record shows its fall). A part is kept where it lowers
 /// χ² by more than it costs. Nominally 8 is a 2.8σ gain for one parameter, but the octaves'
 /// estimates share samples, so χ² overstates small excesses: with the Markov part at 8, white
-/// records showed a bias instability in 5 of 40 seeds, at 16 in none (the tests).
+/// records showed a bias instability in 5 of 40 seeds, at 16 in 1 (the tests).
 const COST: [f64; 5] = [8.0, 0.0, 8.0, 16.0, 16.0];
 
 /// The degrees of freedom of an overlapping Allan variance of white rate noise (Howe, Allan and
