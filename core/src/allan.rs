@@ -15,6 +15,8 @@
 //! uncertainty. τ is octave-spaced (`m = 1, 2, 4, …`); a constant is taken off the rate first
 //! (the first sample), which changes no second difference and keeps the phase small for f64.
 
+use nalgebra::{Cholesky, Const, SMatrix, SVector};
+
 /// Up to this `m` every overlapping start is used; beyond, every `m / FULL_OVERLAP`-th.
 pub const FULL_OVERLAP: u64 = 1024;
 /// The largest octave kept, `m = 2^MAX_OCTAVE` (at 1 kHz, 12 days).
@@ -313,9 +315,44 @@ fn fit_parts_scored<const P: usize>(obs: &[Obs<P>], cost: &[f64; P]) -> Option<(
 
 /// The weighted least-squares parts of the subset `mask` (the others 0).
 fn solve_subset<const P: usize>(obs: &[Obs<P>], weights: &[f64], mask: u32) -> Option<[f64; P]> {
-    use nalgebra::{SMatrix, SVector};
+    let (h, g) = normal_equations(obs, weights, mask);
+    let (chol, scale) = scaled_cholesky(&h, mask)?;
+    let x = chol.solve(&g.component_div(&scale));
     let on = |i: usize| mask & (1 << i) != 0;
-    let (mut h, mut g) = (SMatrix::<f64, P, P>::zeros(), SVector::<f64, P>::zeros());
+    Some(std::array::from_fn(|i| {
+        if on(i) { x[i] / scale[i] } else { 0.0 }
+    }))
+}
+
+/// The variance of each part of a fit of `obs` whose parts are `parts`: the inverse of the
+/// Fisher information at the fitted model (an Allan variance's own variance is
+/// `2 model² / dof`), every part free, those the fit set to 0 included (how well the record
+/// tells a part from the others, not how well a chosen subset fits). `None` where the columns
+/// cannot be told apart at all.
+pub fn part_variances<const P: usize>(obs: &[Obs<P>], parts: &[f64; P]) -> Option<[f64; P]> {
+    let top = obs.iter().map(|o| o.avar).fold(0.0, f64::max);
+    if obs.len() < P || top <= 0.0 || !top.is_finite() {
+        return None;
+    }
+    let weights: Vec<f64> = obs
+        .iter()
+        .map(|o| o.dof / (2.0 * dot(&o.columns, parts).max(top * 1e-9).powi(2)))
+        .collect();
+    let all = (1u32 << P) - 1;
+    let (h, _) = normal_equations(obs, &weights, all);
+    let (chol, scale) = scaled_cholesky(&h, all)?;
+    let inverse = chol.inverse();
+    Some(std::array::from_fn(|i| {
+        inverse[(i, i)] / (scale[i] * scale[i])
+    }))
+}
+
+type Normal<const P: usize> = (SMatrix<f64, P, P>, SVector<f64, P>);
+
+/// `Σ w c cᵀ` and `Σ w c σ²` over the parts of `mask`.
+fn normal_equations<const P: usize>(obs: &[Obs<P>], weights: &[f64], mask: u32) -> Normal<P> {
+    let on = |i: usize| mask & (1 << i) != 0;
+    let (mut h, mut g) = (SMatrix::zeros(), SVector::zeros());
     for (o, w) in obs.iter().zip(weights) {
         for i in (0..P).filter(|&i| on(i)) {
             g[i] += w * o.columns[i] * o.avar;
@@ -324,8 +361,17 @@ fn solve_subset<const P: usize>(obs: &[Obs<P>], weights: &[f64], mask: u32) -> O
             }
         }
     }
-    // Scaled to a unit diagonal (the columns differ by many orders of magnitude); the parts
-    // left out are an identity block with nothing to fit.
+    (h, g)
+}
+
+/// The Cholesky factor of `h` scaled to a unit diagonal (the columns differ by many orders of
+/// magnitude), with the scale; the parts outside `mask` are an identity block with nothing to
+/// fit.
+fn scaled_cholesky<const P: usize>(
+    h: &SMatrix<f64, P, P>,
+    mask: u32,
+) -> Option<(Cholesky<f64, Const<P>>, SVector<f64, P>)> {
+    let on = |i: usize| mask & (1 << i) != 0;
     let mut scale = SVector::<f64, P>::repeat(1.0);
     for i in (0..P).filter(|&i| on(i)) {
         if h[(i, i)].is_nan() || h[(i, i)] <= 0.0 {
@@ -339,10 +385,7 @@ fn solve_subset<const P: usize>(obs: &[Obs<P>], weights: &[f64], mask: u32) -> O
             hs[(i, j)] = h[(i, j)] / (scale[i] * scale[j]);
         }
     }
-    let x = hs.cholesky()?.solve(&g.component_div(&scale));
-    Some(std::array::from_fn(|i| {
-        if on(i) { x[i] / scale[i] } else { 0.0 }
-    }))
+    Some((hs.cholesky()?, scale))
 }
 
 /// A noise term read off an Allan deviation curve.
@@ -540,6 +583,51 @@ mod tests {
 
     fn gauss(rng: &mut ChaCha8Rng) -> f64 {
         StandardNormal.sample(rng)
+    }
+
+    #[test]
+    fn part_variances_are_the_scatter_of_the_fitted_parts() {
+        // Allan variances of a white and a bounded part at octave lags, each off the model by
+        // its own χ² scatter: the fitted white part's spread over many draws is what
+        // `part_variances` says, within the spread of 400 draws.
+        use rand_distr::ChiSquared;
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let truth = [1e-12, 3e-11];
+        let lags: Vec<(f64, f64)> = (0..7)
+            .map(|k| {
+                let m = f64::from(1u32 << k);
+                (m, (1.5 * 3000.0 / m).min(3000.0))
+            })
+            .collect();
+        let draws = 400;
+        let (mut sum, mut sq, mut said) = (0.0, 0.0, 0.0);
+        for _ in 0..draws {
+            let obs: Vec<Obs<2>> = lags
+                .iter()
+                .map(|&(tau, dof)| {
+                    let columns = [1.0 / tau, 1.0 / (tau * tau)];
+                    let model = dot(&columns, &truth);
+                    let chi2: f64 = ChiSquared::new(dof).unwrap().sample(&mut rng);
+                    Obs {
+                        columns,
+                        avar: model * chi2 / dof,
+                        dof,
+                    }
+                })
+                .collect();
+            let parts = fit_parts(&obs).unwrap();
+            sum += parts[0];
+            sq += parts[0] * parts[0];
+            said += part_variances(&obs, &parts).unwrap()[0];
+        }
+        let mean = sum / draws as f64;
+        let scatter = sq / draws as f64 - mean * mean;
+        let said = said / draws as f64;
+        assert!((mean / truth[0] - 1.0).abs() < 0.05, "mean {mean:e}");
+        assert!(
+            (scatter / said - 1.0).abs() < 0.2,
+            "scatter {scatter:e}, said {said:e}"
+        );
     }
 
     #[test]

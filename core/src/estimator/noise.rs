@@ -65,6 +65,9 @@ const BOUNDED_IN_MEAN: f64 = 2.0 / 3.0;
 const MODIFIED_FROM: usize = 4;
 /// The modified Allan variance of white rate noise over its Allan variance at long lags.
 const MODIFIED_WHITE: f64 = 0.5;
+/// A fitted white part counts over the datasheet's only this many of its standard errors above
+/// it ([`white_part`]).
+const RESOLVED: f64 = 2.0;
 /// Variance of the least-squares slope of a random walk over that of its endpoint difference:
 /// the sway correction's slope under white rate noise.
 const RANDOM_WALK_SLOPE: f64 = 1.2;
@@ -266,16 +269,17 @@ impl Allan {
 
     /// The variance of the window's mean along `dir` (unit, body axes; rad²/s² or m²/s⁴), with
     /// `mean` the window's mean rate (gyro and corrected series) or specific force
-    /// (accelerometers), `seconds` its length, and `white_at_least` a white noise density the
-    /// series is known to hold at least (the datasheet's, where other noise can hide it from
-    /// the fit). `None` without a second difference to go on.
+    /// (accelerometers), `seconds` its length, and `datasheet_white` a white noise density
+    /// (rad²/s) the series is known to hold, where other noise can hide it from the fit (0:
+    /// the fit's white part as it is; see [`white_part`]). `None` without a second difference
+    /// to go on.
     pub(super) fn variance_of_mean(
         &self,
         series: Series,
         dir: &Vector3<f64>,
         mean: &Vector3<f64>,
         seconds: f64,
-        white_at_least: f64,
+        datasheet_white: f64,
     ) -> Option<f64> {
         if self.blocks < 3 || seconds <= 0.0 {
             return None;
@@ -316,8 +320,9 @@ impl Allan {
             };
             k += 1;
         }
-        let [a, b, _] = fit(&obs[..fitted])?;
-        let a = a.max(white_at_least);
+        let parts = fit(&obs[..fitted])?;
+        let [_, b, _] = parts;
+        let a = white_part(&obs[..fitted], &parts, datasheet_white);
         let t2 = seconds * seconds;
         let variance = if mid {
             // The corrected rate is a least-squares slope through every block: white rate
@@ -369,6 +374,23 @@ impl Allan {
         };
         Some(variance)
     }
+}
+
+/// The white part of a fit whose series holds at least `datasheet` (0: no datasheet figure):
+/// the fit's where it is resolved above the datasheet's, by [`RESOLVED`] of its own standard
+/// error, else the datasheet's. Where other noise dominates every lag (the accelerometers'
+/// noise in the sway-corrected rate), the fitted white part scatters from 0 to several times
+/// the true one; the larger of it and the datasheet's would then be biased high by most of
+/// that scatter (the corrected horizontal rate's σ² 1.8× its variance for a tactical IMU in the
+/// wind, the latitude's 1.4×).
+fn white_part(obs: &[Obs], parts: &Parts, datasheet: f64) -> f64 {
+    let fitted = parts[0];
+    if datasheet <= 0.0 {
+        return fitted;
+    }
+    let resolved = crate::allan::part_variances(obs, parts)
+        .is_some_and(|v| fitted - datasheet > RESOLVED * v[0].max(0.0).sqrt());
+    if resolved { fitted } else { datasheet }
 }
 
 /// The linear form on z = (gyro, velocity or direction, time) with those three parts.

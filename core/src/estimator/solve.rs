@@ -159,8 +159,9 @@ fn segment(
         noise.variance_of_mean(series, d, mean, t, white)
     };
     let var = |v: Option<f64>| v.unwrap_or(0.0);
-    // Under sway the horizontal corrected rate holds the accelerometers' noise too, which can
-    // hide the gyros' own white noise from the fit: it holds at least the datasheet's.
+    // Under sway the horizontal corrected rate holds the accelerometers' noise too, which hides
+    // the gyros' own white noise from the fit: it is the datasheet's unless the fit resolves a
+    // larger one.
     let gyro_var = |i: usize| match &sway {
         Some(s) if i < 2 => {
             let white = c.gyro_arw.powi(2);

@@ -532,6 +532,39 @@ fn sway_is_compensated_and_sigma_stays_honest() {
 }
 
 #[test]
+fn under_sway_the_datasheet_white_noise_does_not_inflate_sigma() {
+    // A tactical IMU in the wind with its datasheet's white noise as the floor: the
+    // accelerometers' noise dominates the corrected rate's Allan variance at every lag, so the
+    // fitted white part scatters from 0 to several times the gyros'. Taking the larger of it
+    // and the datasheet's made σ² 1.4× the error's mean square (2σ coverage 97–98 %).
+    use crate::sim::Sway;
+    let (lat, t, rate, runs) = (50.0, 300.0, 10.0, 200);
+    let spec = ImuSpec::white_only(Grade::Tactical);
+    let c = EstimatorConfig {
+        window_s: 0.0,
+        gyro_bias_instability: 0.0,
+        accel_bias_instability: 0.0,
+        ..with_floors_of(Grade::Tactical)
+    };
+    let (mut sq, mut var, mut covered) = (0.0, 0.0, 0);
+    for seed in 0..runs {
+        let (r, p, h) = attitude(seed);
+        let mut scenario = Scenario::still(lat, r / 4.0, p / 4.0, h);
+        scenario.sway = Some(Sway::WIND);
+        let e = run(spec, scenario, rate, 7_000 + seed, c, t);
+        assert!(e.sway, "seed {seed}: sway not detected");
+        let (err, sigma) = (e.lat_deg.unwrap() - lat, e.sigma_deg.unwrap());
+        sq += err * err;
+        var += sigma * sigma;
+        covered += usize::from(err.abs() <= 2.0 * sigma);
+    }
+    let (ratio, coverage) = (var / sq, covered as f64 / runs as f64);
+    eprintln!("σ² / error² {ratio}, coverage {coverage}");
+    assert!((0.8..=1.25).contains(&ratio), "σ² / error² {ratio}");
+    assert!((0.92..=0.98).contains(&coverage), "coverage {coverage}");
+}
+
+#[test]
 fn calibration_in_the_sums_equals_calibrating_each_sample() {
     use crate::calibration::Calibration;
     let cal = Calibration::from_config(
