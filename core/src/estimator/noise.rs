@@ -65,7 +65,7 @@ const BOUNDED_IN_MEAN: f64 = 2.0 / 3.0;
 const MODIFIED_FROM: usize = 4;
 /// The modified Allan variance of white rate noise over its Allan variance at long lags.
 const MODIFIED_WHITE: f64 = 0.5;
-/// A fitted white part counts over the datasheet's only this many of its standard errors above
+/// A fitted white part counts over what is known only this many of its standard errors above
 /// it ([`white_part`]).
 const RESOLVED: f64 = 2.0;
 /// Variance of the least-squares slope of a random walk over that of its endpoint difference:
@@ -269,60 +269,29 @@ impl Allan {
 
     /// The variance of the window's mean along `dir` (unit, body axes; rad²/s² or m²/s⁴), with
     /// `mean` the window's mean rate (gyro and corrected series) or specific force
-    /// (accelerometers), `seconds` its length, and `datasheet_white` a white noise density
-    /// (rad²/s) the series is known to hold, where other noise can hide it from the fit (0:
-    /// the fit's white part as it is; see [`white_part`]). `None` without a second difference
-    /// to go on.
+    /// (accelerometers), `seconds` its length, and `known_white` a white noise density (rad²/s)
+    /// the series is known to hold, where other noise can hide it from the fit (0: the fit's
+    /// white part as it is; see [`white_part`]). `None` without a second difference to go on.
     pub(super) fn variance_of_mean(
         &self,
         series: Series,
         dir: &Vector3<f64>,
         mean: &Vector3<f64>,
         seconds: f64,
-        datasheet_white: f64,
+        known_white: f64,
     ) -> Option<f64> {
-        if self.blocks < 3 || seconds <= 0.0 {
-            return None;
-        }
-        let block_s = seconds / self.blocks as f64;
-        // The direction as a linear form of z: its phase along `dir`, less the mean's drift.
-        let d = *dir;
-        let zero = Vector3::zeros();
-        let (q, mid) = match series {
-            Series::Gyro => (form(&d, &zero, -d.dot(mean)), false),
-            Series::Accel => (form(&zero, &d, -d.dot(mean)), false),
-            Series::Corrected { up } => (form(&d, &-up.cross(&d), -d.dot(mean)), true),
-        };
-        let most = ((self.blocks as f64 * MAX_LAG_FRACTION) as usize).max(1);
-        let wander_most = ((self.blocks as f64 * WANDER_LAG_FRACTION) as usize).max(1);
-        // Lags observed (up to `wander_most`), of which the first `fitted` (up to `most`).
-        let (mut k, mut fitted) = (0, 0);
-        let mut obs = [Obs::default(); LEVELS];
-        for (level, lag) in self.lags.iter().enumerate() {
-            let m = 1usize << level;
-            if m > wander_most || lag.n < 0.5 {
-                break;
-            }
-            if m <= most {
-                fitted += 1;
-            }
-            let tau = m as f64 * block_s;
-            let sums = if mid { &lag.mid } else { &lag.end };
-            let avar = (q.dot(&(sums * q)) / (2.0 * tau * tau * lag.n)).max(0.0);
-            // A block-mean phase keeps 1 − 1/(2m) of white noise's Allan variance.
-            let white = if mid { 1.0 - 0.5 / m as f64 } else { 1.0 } / tau;
-            // Degrees of freedom of an overlapping Allan variance, white noise (about 3N/2m).
-            let dof = lag.n.min(1.5 * lag.n / m as f64).max(1.0);
-            obs[k] = Obs {
-                columns: [white, 1.0 / (tau * tau), 1.0],
-                avar,
-                dof,
-            };
-            k += 1;
-        }
-        let parts = fit(&obs[..fitted])?;
+        let Observed {
+            obs,
+            k,
+            fitted,
+            parts,
+            q,
+            mid,
+            block_s,
+            most,
+        } = self.observe(series, dir, mean, seconds)?;
         let [_, b, _] = parts;
-        let a = white_part(&obs[..fitted], &parts, datasheet_white);
+        let a = white_part(&obs[..fitted], &parts, known_white);
         let t2 = seconds * seconds;
         let variance = if mid {
             // The corrected rate is a least-squares slope through every block: white rate
@@ -374,23 +343,111 @@ impl Allan {
         };
         Some(variance)
     }
+
+    /// The white noise density (rad²/s) of the series along `dir`: the fit's white part where
+    /// it is resolved over `known_white`, else that ([`white_part`]).
+    pub(super) fn white_density(
+        &self,
+        series: Series,
+        dir: &Vector3<f64>,
+        mean: &Vector3<f64>,
+        seconds: f64,
+        known_white: f64,
+    ) -> Option<f64> {
+        let o = self.observe(series, dir, mean, seconds)?;
+        Some(white_part(&o.obs[..o.fitted], &o.parts, known_white))
+    }
+
+    /// The Allan variance of the series along `dir` at each octave lag up to half the window,
+    /// and the fit of those up to a quarter of it.
+    fn observe(
+        &self,
+        series: Series,
+        dir: &Vector3<f64>,
+        mean: &Vector3<f64>,
+        seconds: f64,
+    ) -> Option<Observed> {
+        if self.blocks < 3 || seconds <= 0.0 {
+            return None;
+        }
+        let block_s = seconds / self.blocks as f64;
+        // The direction as a linear form of z: its phase along `dir`, less the mean's drift.
+        let d = *dir;
+        let zero = Vector3::zeros();
+        let (q, mid) = match series {
+            Series::Gyro => (form(&d, &zero, -d.dot(mean)), false),
+            Series::Accel => (form(&zero, &d, -d.dot(mean)), false),
+            Series::Corrected { up } => (form(&d, &-up.cross(&d), -d.dot(mean)), true),
+        };
+        let most = ((self.blocks as f64 * MAX_LAG_FRACTION) as usize).max(1);
+        let wander_most = ((self.blocks as f64 * WANDER_LAG_FRACTION) as usize).max(1);
+        // Lags observed (up to `wander_most`), of which the first `fitted` (up to `most`).
+        let (mut k, mut fitted) = (0, 0);
+        let mut obs = [Obs::default(); LEVELS];
+        for (level, lag) in self.lags.iter().enumerate() {
+            let m = 1usize << level;
+            if m > wander_most || lag.n < 0.5 {
+                break;
+            }
+            if m <= most {
+                fitted += 1;
+            }
+            let tau = m as f64 * block_s;
+            let sums = if mid { &lag.mid } else { &lag.end };
+            let avar = (q.dot(&(sums * q)) / (2.0 * tau * tau * lag.n)).max(0.0);
+            // A block-mean phase keeps 1 − 1/(2m) of white noise's Allan variance.
+            let white = if mid { 1.0 - 0.5 / m as f64 } else { 1.0 } / tau;
+            // Degrees of freedom of an overlapping Allan variance, white noise (about 3N/2m).
+            let dof = lag.n.min(1.5 * lag.n / m as f64).max(1.0);
+            obs[k] = Obs {
+                columns: [white, 1.0 / (tau * tau), 1.0],
+                avar,
+                dof,
+            };
+            k += 1;
+        }
+        let parts = fit(&obs[..fitted])?;
+        Some(Observed {
+            obs,
+            k,
+            fitted,
+            parts,
+            q,
+            mid,
+            block_s,
+            most,
+        })
+    }
 }
 
-/// The white part of a fit whose series holds at least `datasheet` (0: no datasheet figure):
-/// the fit's where it is resolved above the datasheet's, by [`RESOLVED`] of its own standard
-/// error, else the datasheet's. Where other noise dominates every lag (the accelerometers'
-/// noise in the sway-corrected rate), the fitted white part scatters from 0 to several times
-/// the true one; the larger of it and the datasheet's would then be biased high by most of
-/// that scatter (the corrected horizontal rate's σ² 1.8× its variance for a tactical IMU in the
-/// wind, the latitude's 1.4×).
-fn white_part(obs: &[Obs], parts: &Parts, datasheet: f64) -> f64 {
+/// A series' Allan variances at its octave lags (`obs[..k]`), the fit of the first `fitted`,
+/// the linear form `q` of the phase along the direction, whether it is the block-mean series,
+/// the block length and the longest lag fitted, blocks.
+struct Observed {
+    obs: [Obs; LEVELS],
+    k: usize,
+    fitted: usize,
+    parts: Parts,
+    q: Z,
+    mid: bool,
+    block_s: f64,
+    most: usize,
+}
+
+/// The white part of a fit whose series holds at least `known` (0: nothing known): the fit's
+/// where it is resolved above `known`, by [`RESOLVED`] of its own standard error, else `known`.
+/// Where other noise dominates every lag (the accelerometers' noise in the sway-corrected
+/// rate), the fitted white part scatters from 0 to several times the true one; the larger of
+/// it and the datasheet's would then be biased high by most of that scatter (the corrected
+/// horizontal rate's σ² 1.8× its variance for a tactical IMU in the wind, the latitude's 1.4×).
+fn white_part(obs: &[Obs], parts: &Parts, known: f64) -> f64 {
     let fitted = parts[0];
-    if datasheet <= 0.0 {
+    if known <= 0.0 {
         return fitted;
     }
     let resolved = crate::allan::part_variances(obs, parts)
-        .is_some_and(|v| fitted - datasheet > RESOLVED * v[0].max(0.0).sqrt());
-    if resolved { fitted } else { datasheet }
+        .is_some_and(|v| fitted - known > RESOLVED * v[0].max(0.0).sqrt());
+    if resolved { fitted } else { known }
 }
 
 /// The linear form on z = (gyro, velocity or direction, time) with those three parts.

@@ -160,11 +160,19 @@ fn segment(
     };
     let var = |v: Option<f64>| v.unwrap_or(0.0);
     // Under sway the horizontal corrected rate holds the accelerometers' noise too, which hides
-    // the gyros' own white noise from the fit: it is the datasheet's unless the fit resolves a
-    // larger one.
+    // the gyros' own white noise from the fit. The gyros' white noise is then what the
+    // vertical gyro (which a sway about horizontal axes does not reach) resolves over the
+    // datasheet's, else the datasheet's; the corrected rate's own fit only where it resolves
+    // more.
+    let gyro_white = sway.map_or(0.0, |_| {
+        let sheet = c.gyro_arw.powi(2);
+        noise
+            .white_density(Series::Gyro, &sol.up, &mean_omega, t, sheet)
+            .unwrap_or(sheet)
+    });
     let gyro_var = |i: usize| match &sway {
         Some(s) if i < 2 => {
-            let white = c.gyro_arw.powi(2);
+            let white = gyro_white;
             var(along(
                 Series::Corrected { up: sol.up },
                 &dirs[i],
