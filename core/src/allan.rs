@@ -318,9 +318,8 @@ fn solve_subset<const P: usize>(obs: &[Obs<P>], weights: &[f64], mask: u32) -> O
     let (h, g) = normal_equations(obs, weights, mask);
     let (chol, scale) = scaled_cholesky(&h, mask)?;
     let x = chol.solve(&g.component_div(&scale));
-    let on = |i: usize| mask & (1 << i) != 0;
     Some(std::array::from_fn(|i| {
-        if on(i) { x[i] / scale[i] } else { 0.0 }
+        if on(mask, i) { x[i] / scale[i] } else { 0.0 }
     }))
 }
 
@@ -347,16 +346,20 @@ pub fn part_variances<const P: usize>(obs: &[Obs<P>], parts: &[f64; P]) -> Optio
     }))
 }
 
+/// Whether part `i` is in the subset `mask`.
+fn on(mask: u32, i: usize) -> bool {
+    mask & (1 << i) != 0
+}
+
 type Normal<const P: usize> = (SMatrix<f64, P, P>, SVector<f64, P>);
 
 /// `Σ w c cᵀ` and `Σ w c σ²` over the parts of `mask`.
 fn normal_equations<const P: usize>(obs: &[Obs<P>], weights: &[f64], mask: u32) -> Normal<P> {
-    let on = |i: usize| mask & (1 << i) != 0;
     let (mut h, mut g) = (SMatrix::zeros(), SVector::zeros());
     for (o, w) in obs.iter().zip(weights) {
-        for i in (0..P).filter(|&i| on(i)) {
+        for i in (0..P).filter(|&i| on(mask, i)) {
             g[i] += w * o.columns[i] * o.avar;
-            for j in (0..P).filter(|&j| on(j)) {
+            for j in (0..P).filter(|&j| on(mask, j)) {
                 h[(i, j)] += w * o.columns[i] * o.columns[j];
             }
         }
@@ -371,17 +374,16 @@ fn scaled_cholesky<const P: usize>(
     h: &SMatrix<f64, P, P>,
     mask: u32,
 ) -> Option<(Cholesky<f64, Const<P>>, SVector<f64, P>)> {
-    let on = |i: usize| mask & (1 << i) != 0;
     let mut scale = SVector::<f64, P>::repeat(1.0);
-    for i in (0..P).filter(|&i| on(i)) {
+    for i in (0..P).filter(|&i| on(mask, i)) {
         if h[(i, i)].is_nan() || h[(i, i)] <= 0.0 {
             return None;
         }
         scale[i] = h[(i, i)].sqrt();
     }
     let mut hs = SMatrix::<f64, P, P>::identity();
-    for i in (0..P).filter(|&i| on(i)) {
-        for j in (0..P).filter(|&j| on(j)) {
+    for i in (0..P).filter(|&i| on(mask, i)) {
+        for j in (0..P).filter(|&j| on(mask, j)) {
             hs[(i, j)] = h[(i, j)] / (scale[i] * scale[j]);
         }
     }

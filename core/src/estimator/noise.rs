@@ -23,7 +23,10 @@
 //!   which the slope hardly sees.
 //!
 //! Bias instability, flat in the Allan variance and invisible in one mean, is not carried: the
-//! datasheet floor holds it, and the caller floors the white part by the datasheet's.
+//! datasheet floor holds it. The caller floors the plain means' variance by the datasheet's
+//! white noise, and under sway gives the corrected rate the white noise it knows the gyros hold
+//! (`known_white`): where the accelerometers' noise hides it, the fit's counts only where it
+//! resolves more.
 //!
 //! Two phase series, one per kind of mean: **at block ends**, the gyro integral, the velocity and
 //! the time since the window began (the plain mean is their difference over the window's span);
@@ -269,8 +272,8 @@ impl Allan {
 
     /// The variance of the window's mean along `dir` (unit, body axes; rad²/s² or m²/s⁴), with
     /// `mean` the window's mean rate (gyro and corrected series) or specific force
-    /// (accelerometers), `seconds` its length, and `known_white` a white noise density (rad²/s)
-    /// the series is known to hold, where other noise can hide it from the fit (0: the fit's
+    /// (accelerometers), `seconds` its length, and `known_white` a white noise density (rad²/s or
+    /// m²/s³) the series is known to hold, where other noise can hide it from the fit (0: the fit's
     /// white part as it is; see [`white_part`]). `None` without a second difference to go on.
     pub(super) fn variance_of_mean(
         &self,
@@ -445,8 +448,9 @@ fn white_part(obs: &[Obs], parts: &Parts, known: f64) -> f64 {
     if known <= 0.0 {
         return fitted;
     }
+    // A variance that is not a positive number (a singular fit) resolves nothing.
     let resolved = crate::allan::part_variances(obs, parts)
-        .is_some_and(|v| fitted - known > RESOLVED * v[0].max(0.0).sqrt());
+        .is_some_and(|v| v[0].is_finite() && v[0] > 0.0 && fitted - known > RESOLVED * v[0].sqrt());
     if resolved { fitted } else { known }
 }
 

@@ -161,9 +161,9 @@ fn segment(
     let var = |v: Option<f64>| v.unwrap_or(0.0);
     // Under sway the horizontal corrected rate holds the accelerometers' noise too, which hides
     // the gyros' own white noise from the fit. The gyros' white noise is then what the
-    // vertical gyro (which a sway about horizontal axes does not reach) resolves over the
-    // datasheet's, else the datasheet's; the corrected rate's own fit only where it resolves
-    // more.
+    // vertical gyro (which a sway about horizontal axes reaches only by its coning, which can
+    // only raise it) resolves over the datasheet's, else the datasheet's; the corrected rate's
+    // own fit counts only where it resolves more. (The gyros of a triad are taken alike.)
     let gyro_white = sway.map_or(0.0, |_| {
         let sheet = c.gyro_arw.powi(2);
         noise
@@ -172,12 +172,11 @@ fn segment(
     });
     let gyro_var = |i: usize| match &sway {
         Some(s) if i < 2 => {
-            let white = gyro_white;
             var(along(
                 Series::Corrected { up: sol.up },
                 &dirs[i],
                 &mean_omega,
-                white,
+                gyro_white,
             )) + s.drift_var
         }
         None if i < 2 => var(along(Series::Gyro, &dirs[i], &mean_omega, 0.0)) + tilt_var,

@@ -545,9 +545,9 @@ fn under_sway_the_datasheet_white_noise_does_not_inflate_sigma() {
 
 #[test]
 fn under_sway_gyros_noisier_than_their_datasheet_are_seen() {
-    // The same with gyros of three times the datasheet's white noise: the fit resolves it over
-    // the datasheet's, and σ follows the gyros, not the datasheet (which would make σ a third
-    // of the error).
+    // The same with gyros of three times the datasheet's white noise: the vertical gyro's fit
+    // resolves it over the datasheet's, and σ follows the gyros, not the datasheet (which
+    // would make σ a third of the error).
     let (ratio, coverage, swaying) = sway_sigma_against_error(3.0);
     assert!(swaying > 0.5, "sway detected in {swaying} of the runs");
     assert!((0.7..=1.3).contains(&ratio), "σ² / error² {ratio}");
