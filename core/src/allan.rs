@@ -244,11 +244,9 @@ pub fn fit_parts<const P: usize>(obs: &[Obs<P>]) -> Option<[f64; P]> {
 /// information criterion that keeps a part only where the record shows it. The parts and the
 /// score.
 fn fit_parts_scored<const P: usize>(obs: &[Obs<P>], cost: &[f64; P]) -> Option<([f64; P], f64)> {
-    let top = obs.iter().map(|o| o.avar).fold(0.0, f64::max);
-    if obs.is_empty() || top <= 0.0 || !top.is_finite() {
+    let Some(floor) = model_floor(obs) else {
         return obs.first().map(|_| ([0.0; P], 0.0));
-    }
-    let floor = top * 1e-9;
+    };
     let mut model: Vec<f64> = obs.iter().map(|o| o.avar.max(floor)).collect();
     // Subsets as bit masks, most parts first, then by value.
     let mut masks: Vec<u32> = (1..1u32 << P).collect();
@@ -266,12 +264,7 @@ fn fit_parts_scored<const P: usize>(obs: &[Obs<P>], cost: &[f64; P]) -> Option<(
                 .zip(&weights)
                 .map(|(o, w)| w * (o.avar - dot(&o.columns, p)).powi(2) / 2.0)
                 .sum();
-            chi2 + p
-                .iter()
-                .zip(cost)
-                .filter(|(x, _)| **x > 0.0)
-                .map(|(_, c)| c)
-                .sum::<f64>()
+            chi2 + price(p, cost)
         };
         let free = cost.iter().all(|c| *c == 0.0);
         let mut best_miss = f64::INFINITY;
@@ -304,13 +297,23 @@ fn fit_parts_scored<const P: usize>(obs: &[Obs<P>], cost: &[f64; P]) -> Option<(
         .zip(&model)
         .map(|(o, m)| o.dof * ((o.avar - m) / m).powi(2) / 2.0)
         .sum();
-    let used: f64 = best
-        .iter()
+    Some((best, chi2 + price(&best, cost)))
+}
+
+/// What the parts `p` uses cost: the `cost` of each that is not 0.
+fn price<const P: usize>(p: &[f64; P], cost: &[f64; P]) -> f64 {
+    p.iter()
         .zip(cost)
         .filter(|(x, _)| **x > 0.0)
         .map(|(_, c)| c)
-        .sum();
-    Some((best, chi2 + used))
+        .sum()
+}
+
+/// The least model value a fit weighs by, a billionth of the largest Allan variance (a part
+/// set to 0 leaves some τ with nothing); `None` where no Allan variance is positive and finite.
+fn model_floor<const P: usize>(obs: &[Obs<P>]) -> Option<f64> {
+    let top = obs.iter().map(|o| o.avar).fold(0.0, f64::max);
+    (top > 0.0 && top.is_finite()).then_some(top * 1e-9)
 }
 
 /// The weighted least-squares parts of the subset `mask` (the others 0).
@@ -329,13 +332,13 @@ fn solve_subset<const P: usize>(obs: &[Obs<P>], weights: &[f64], mask: u32) -> O
 /// tells a part from the others, not how well a chosen subset fits). `None` where the columns
 /// cannot be told apart at all.
 pub fn part_variances<const P: usize>(obs: &[Obs<P>], parts: &[f64; P]) -> Option<[f64; P]> {
-    let top = obs.iter().map(|o| o.avar).fold(0.0, f64::max);
-    if obs.len() < P || top <= 0.0 || !top.is_finite() {
+    if obs.len() < P {
         return None;
     }
+    let floor = model_floor(obs)?;
     let weights: Vec<f64> = obs
         .iter()
-        .map(|o| o.dof / (2.0 * dot(&o.columns, parts).max(top * 1e-9).powi(2)))
+        .map(|o| o.dof / (2.0 * dot(&o.columns, parts).max(floor).powi(2)))
         .collect();
     let all = (1u32 << P) - 1;
     let (h, _) = normal_equations(obs, &weights, all);

@@ -64,18 +64,13 @@ pub fn allan(report: &AllanReport, path: &Path) -> Result<(), String> {
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
-/// A plotters error as text.
-fn text(e: impl std::fmt::Display) -> String {
-    e.to_string()
-}
-
 fn panel(
     area: &Area,
     r: &AllanReport,
     unit: &str,
     adev: &[[f64; 3]],
     first: usize,
-) -> Result<(), String> {
+) -> Result<(), Box<dyn std::error::Error>> {
     let taus = &r.tau_s;
     let (Some(&t0), Some(&t1)) = (taus.first(), taus.last()) else {
         return Ok(());
@@ -105,15 +100,13 @@ fn panel(
         .build_cartesian_2d(
             (t0 / 1.5..t1 * 1.5).log_scale(),
             (lo / 1.5..hi * 1.5).log_scale(),
-        )
-        .map_err(text)?;
+        )?;
     chart
         .configure_mesh()
         .x_desc("τ, s")
         .y_desc(unit)
         .label_style(("sans-serif", 14))
-        .draw()
-        .map_err(text)?;
+        .draw()?;
     for (axis, (name, colour)) in AXES.iter().enumerate() {
         let c = *colour;
         let terms = &r.terms[first + axis];
@@ -124,8 +117,7 @@ fn panel(
             .map(|t| (t, terms.adev(t)))
             .filter(|(_, v)| *v > 0.0);
         chart
-            .draw_series(LineSeries::new(curve, c.stroke_width(2)))
-            .map_err(text)?
+            .draw_series(LineSeries::new(curve, c.stroke_width(2)))?
             .label(format!("{name}: fit"))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
         let points: Vec<(f64, f64, f64, f64)> = (0..taus.len())
@@ -135,20 +127,17 @@ fn panel(
             })
             .filter(|p| p.1 > 0.0)
             .collect();
-        chart
-            .draw_series(
-                points
-                    .iter()
-                    .map(|p| PathElement::new(vec![(p.0, p.2), (p.0, p.3)], c.stroke_width(1))),
-            )
-            .map_err(text)?;
+        chart.draw_series(
+            points
+                .iter()
+                .map(|p| PathElement::new(vec![(p.0, p.2), (p.0, p.3)], c.stroke_width(1))),
+        )?;
         chart
             .draw_series(
                 points
                     .iter()
                     .map(|p| Circle::new((p.0, p.1), 3, c.filled())),
-            )
-            .map_err(text)?
+            )?
             .label(format!("{name}: data, 1σ bars"))
             .legend(move |(x, y)| Circle::new((x + 10, y), 3, c.filled()));
     }
@@ -157,6 +146,6 @@ fn panel(
         .background_style(WHITE)
         .border_style(BLACK)
         .label_font(("sans-serif", 13))
-        .draw()
-        .map_err(text)
+        .draw()?;
+    Ok(())
 }
