@@ -170,7 +170,10 @@ pub fn allan(config: &Config, file: &Path, progress: bool) -> Result<AllanReport
     let mut reader =
         ReplayReader::open(file, &config.capture()).map_err(|e| format!("{name}: {e}"))?;
     let mut stream: Option<AllanStream<6>> = None;
-    let mut tau0 = 0.0;
+    // Seconds and samples summed: the interval is their ratio, the device's rate for a
+    // device protocol and the timestamps' mean step for text or candump captures (whose first
+    // sample has no interval, and whose printed times may be coarse).
+    let (mut seconds, mut weighted) = (0.0, 0u64);
     let mut batch = Vec::with_capacity(crate::source::BATCH);
     let mut shown = Instant::now();
     loop {
@@ -180,12 +183,17 @@ pub fn allan(config: &Config, file: &Path, progress: bool) -> Result<AllanReport
         }
         for record in &mut batch {
             let Record::Sample(s) = record else { continue };
+            // A sample with no interval (a text capture's first line) carries no weight, as
+            // in the estimator.
+            if !(s.dt_s.is_finite() && s.dt_s > 0.0) {
+                continue;
+            }
             config.calibration.apply(s);
-            let a = stream.get_or_insert_with(|| {
-                // The device's own interval (the protocol's rate): the first sample's.
-                tau0 = s.dt_s;
-                AllanStream::new(s.dt_s)
-            });
+            seconds += s.dt_s;
+            weighted += 1;
+            // The deviations do not depend on the interval the stream is made with (the
+            // phase and τ scale alike): only τ does, set from the mean interval at the end.
+            let a = stream.get_or_insert_with(|| AllanStream::new(s.dt_s));
             let g = s.gyro * DEG_H_PER_RAD_S;
             a.push(&[g.x, g.y, g.z, s.accel.x, s.accel.y, s.accel.z]);
         }
@@ -204,15 +212,17 @@ pub fn allan(config: &Config, file: &Path, progress: bool) -> Result<AllanReport
     if let Some(e) = reader.error() {
         return Err(format!("{name}: {e}"));
     }
-    let stream = stream.ok_or_else(|| format!("{name}: no samples decoded"))?;
-    if tau0.is_nan() || tau0 <= 0.0 {
-        return Err(format!("{name}: the samples carry no interval"));
-    }
-    Ok(AllanReport::new(
-        stream.samples(),
-        tau0,
-        &stream.deviations(),
-    ))
+    let stream = stream.ok_or_else(|| format!("{name}: no samples with an interval decoded"))?;
+    let tau0 = seconds / weighted as f64;
+    let points: Vec<AllanPoint<6>> = stream
+        .deviations()
+        .into_iter()
+        .map(|p| AllanPoint {
+            tau_s: p.m as f64 * tau0,
+            ..p
+        })
+        .collect();
+    Ok(AllanReport::new(stream.samples(), tau0, &points))
 }
 
 /// The table: τ, then each axis's deviation, with units.
