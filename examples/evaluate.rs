@@ -20,6 +20,9 @@ use plotters::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
 
+#[path = "../tests/common/record.rs"]
+mod record;
+
 /// Sample rate of the simulated IMU. White-noise statistics of the window means do not depend
 /// on it; a low rate keeps the evaluation short.
 const RATE_HZ: f64 = 20.0;
@@ -178,6 +181,8 @@ struct Check {
 struct Report {
     md: String,
     checks: Vec<Check>,
+    /// Section (g)'s σ / RMS of the record's model at 300 and 600 s, for section (j).
+    model_ratios: Option<[f64; 2]>,
 }
 
 impl Report {
@@ -206,6 +211,7 @@ fn main() {
     let mut r = Report {
         md: String::new(),
         checks: Vec::new(),
+        model_ratios: None,
     };
     let _ = writeln!(
         r.md,
@@ -223,7 +229,7 @@ fn main() {
     // `--only LETTER` runs one section (a–i), to try a change; the files it writes are then
     // partial.
     let only = std::env::args().skip_while(|a| a != "--only").nth(1);
-    let sections: [(&str, Section, usize); 9] = [
+    let sections: [(&str, Section, usize); 10] = [
         ("a", convergence_vs_time, 2000),
         ("b", forms_vs_latitude, 1000),
         ("d", heading_steps, 40),
@@ -233,6 +239,7 @@ fn main() {
         ("g", vehicle, 200),
         ("h", shipped_defaults, 200),
         ("i", allan_presets, 200),
+        ("j", real_record, 1),
     ];
     for (name, section, runs) in sections {
         if only.as_deref().is_none_or(|o| o == name) {
@@ -1450,6 +1457,10 @@ fn vehicle(r: &mut Report, runs: usize) {
         for (k, &t) in VEHICLE_TIMES.iter().enumerate() {
             let (rms_err, sigma, cover) = at_time(&res, k);
             ratios.push((t, sigma / rms_err));
+            if grade == Grade::Navigation && (t == 300.0 || t == 600.0) {
+                let k = usize::from(t == 600.0);
+                r.model_ratios.get_or_insert([f64::NAN; 2])[k] = sigma / rms_err;
+            }
             if t != 300.0 && t != 600.0 {
                 continue;
             }
@@ -1871,4 +1882,94 @@ fn still_runs(grade: Grade, est: EstimatorConfig, runs: usize) -> Vec<[(f64, f64
         );
         at
     })
+}
+
+/// Section (j): the real record (`tests/data`), its windows replayed as `tests/real_record.rs`
+/// replays them, beside the model of it (section (g)).
+fn real_record(r: &mut Report, _runs: usize) {
+    let lines = record::lines();
+    let _ = writeln!(
+        r.md,
+        "## (j) The real record\n\n\
+         The first 1200 s of a ring-laser-gyro IMU on a parked vehicle (PSINS `lasergyro.imu`, \
+         100 Hz, {}° N; `tests/data/README.md`) as text, each window replayed as a capture of its own \
+         through `gyrolat replay` with `window_s = 0` and the README's `[sensor]` (ARW 0.005 °/√h, \
+         bias instability 0.01 °/h, turn-on biases 0.03 °/h and 0.001 m/s²). Max |error| / σ is the \
+         worst window's.\n\n\
+         | windows | count | RMS error ° | mean σ ° | σ / RMS | max abs(error) / σ | model σ / RMS |\n\
+         |---|---|---|---|---|---|---|",
+        record::LATITUDE_DEG
+    );
+    for (length, stride, k) in [
+        (300.0, 60.0, Some(0)),
+        (600.0, 60.0, Some(1)),
+        (1200.0, 1200.0, None),
+    ] {
+        let ws = record::windows(&lines, length, stride);
+        let (rms, sigma) = record::rms_and_mean_sigma(&ws);
+        let worst = ws
+            .iter()
+            .map(|w| w.error_deg().abs() / w.sigma_deg())
+            .fold(0.0, f64::max);
+        let model = k.and_then(|k| r.model_ratios.map(|m| m[k]));
+        let _ = writeln!(
+            r.md,
+            "| {length} s, {stride} s stride | {} | {rms:.3} | {sigma:.3} | {:.2} | {worst:.2} | {} |",
+            ws.len(),
+            sigma / rms,
+            model.map_or("–".into(), |m| format!("{m:.2}"))
+        );
+        r.check(
+            format!("real record, {length} s windows: every error within 3σ"),
+            format!("{worst:.2} σ at worst"),
+            worst <= 3.0,
+        );
+        if length == 1200.0 {
+            r.check(
+                "real record, the 1200 s: σ ≤ 0.18°, error ≤ 0.12°",
+                format!("σ {sigma:.3}°, error {rms:.3}°"),
+                sigma <= 0.18 && rms <= 0.12,
+            );
+            continue;
+        }
+        r.check(
+            format!("real record, {length} s windows: mean σ ≤ 1.6 × RMS"),
+            format!("{:.2}", sigma / rms),
+            sigma <= 1.6 * rms,
+        );
+        if let Some(m) = model {
+            let off = m / (sigma / rms);
+            r.check(
+                format!("the record's model, {length} s: σ / RMS within 25 % of the record's"),
+                format!("{m:.2} against {:.2}", sigma / rms),
+                (0.75..=1.25).contains(&off),
+            );
+        }
+    }
+    let extra = format!(
+        "[averaging]\nwindow_s = 0\n[convergence]\ntarget_sigma_deg = 0.2\n{}",
+        record::SENSOR
+    );
+    let ends: Vec<String> = [600.0, 900.0, 1200.0]
+        .iter()
+        .map(|&end| {
+            let w = record::window(&lines, 0.0, end, &extra);
+            format!(
+                "{end} s: {} (σ {:.3}°)",
+                w.estimate.status.as_str(),
+                w.sigma_deg()
+            )
+        })
+        .collect();
+    let all = ends.iter().all(|e| e.contains("converged"));
+    let _ = writeln!(
+        r.md,
+        "\nWith `target_sigma_deg = 0.2`, from the start: {}.\n",
+        ends.join("; ")
+    );
+    r.check(
+        "real record, target 0.2°: converged at 600, 900 and 1200 s",
+        ends.join("; "),
+        all,
+    );
 }

@@ -1,8 +1,71 @@
-//! A real record (tests/data): the first 1200 s of a ring-laser-gyro IMU on a parked vehicle,
-//! engine idling, rocking and settling.
+//! σ on a real record (METHOD.md §4, ACCURACY.md "The real record"): the first 1200 s of a
+//! ring-laser-gyro IMU on a parked vehicle, engine idling, rocking and settling, replayed in
+//! windows through the daemon's pipeline with the `[sensor]` of its README. σ must say what the
+//! error is: neither under it (every window's error within 3σ) nor far over it (a parked
+//! vehicle that never converges), and the estimate itself must not get worse.
 
 #[path = "common/record.rs"]
 mod record;
+
+use gyrolat::estimator::Status;
+use record::SENSOR;
+
+/// Windows of 300 s and 600 s at a 60 s stride: every error within 3σ, and σ on average at
+/// most 1.6 times the RMS error.
+#[test]
+fn sigma_is_informative_on_the_real_record() {
+    let lines = record::lines();
+    for length in [300.0, 600.0] {
+        let ws = record::windows(&lines, length, 60.0);
+        let (rms, sigma) = record::rms_and_mean_sigma(&ws);
+        for w in &ws {
+            assert!(
+                w.error_deg().abs() <= 3.0 * w.sigma_deg(),
+                "{length} s from {} s: error {:.3}° over 3σ ({:.3}°)",
+                w.start_s,
+                w.error_deg(),
+                w.sigma_deg()
+            );
+        }
+        assert!(
+            sigma <= 1.6 * rms,
+            "{length} s: mean σ {sigma:.3}° over 1.6 × the RMS error {rms:.3}°"
+        );
+        // The sway correction keeps the estimate at the sensor's floor.
+        if length == 600.0 {
+            assert!(rms <= 0.15, "600 s RMS error {rms:.3}°");
+        }
+    }
+    let whole = &record::windows(&lines, 1200.0, 1200.0)[0];
+    assert!(
+        whole.sigma_deg() <= 0.18,
+        "1200 s: σ {:.3}°",
+        whole.sigma_deg()
+    );
+    assert!(
+        whole.error_deg().abs() <= 0.12,
+        "1200 s: error {:.3}°",
+        whole.error_deg()
+    );
+}
+
+/// A subscriber waiting for `converged` with a target of 0.2° is not kept waiting: from the
+/// record's start to 600, 900 and 1200 s.
+#[test]
+fn a_parked_laser_gyro_converges_at_a_target_of_0_2_degrees() {
+    let lines = record::lines();
+    let extra =
+        format!("[averaging]\nwindow_s = 0\n[convergence]\ntarget_sigma_deg = 0.2\n{SENSOR}");
+    for end in [600.0, 900.0, 1200.0] {
+        let w = record::window(&lines, 0.0, end, &extra);
+        assert_eq!(
+            w.estimate.status,
+            Status::Converged,
+            "to {end} s: σ {:.3}°",
+            w.sigma_deg()
+        );
+    }
+}
 
 /// `gyrolat allan` reads a text capture (its interval from the timestamps; the first line has
 /// none) and gives the record's Allan deviations as its README measured them, to their 2

@@ -11,11 +11,17 @@
 //! those two parts and a flat one (so that a slow wander is not taken for white noise), and
 //! carried to T as each part moves a mean:
 //!
-//! - **a plain mean** (the gyros and accelerometers along north, east, up): `N²/T + 2 s²/T²`,
-//!   plus, as a bounded angle of its lag, what the lags up to half the window hold beyond the
-//!   white and bounded parts and beyond twice the Allan variance's own scatter, each octave
-//!   with an equal say (a parked vehicle's slow heading wander, whose periods are as long as the
-//!   window: it shows only at the longest lags);
+//! - **a plain mean** (the gyros and accelerometers along north, east, up), an endpoint
+//!   difference `(x(T) − x(0)) / T`: the sensor's white noise `N²/T`, with `N²` the datasheet's
+//!   where `[sensor]` gives one (else the fit's), and the rest by the ends: `2 s²/T²`, `s²` the
+//!   variance of the window's phase about its trend line less what white noise leaves there
+//!   (`N² T / 15`), or what the Allan variance says of bounded angles if that is more (the fit's
+//!   bounded part, plus the excess of the lags up to half the window over the white and bounded
+//!   parts beyond twice their own scatter, each octave with an equal say, counted as an angle of
+//!   its lag). A parked base's motion is bounded in angle however white its Allan variance
+//!   looks within one window: on the real record the vertical gyro (the base's yaw wobble) is
+//!   white-like to 200 s at 50 times the datasheet's white noise, while its 600 s means differ
+//!   by a sixth of what that white noise would make them, as its spread says;
 //! - **the sway correction's slope** (module `sway`: the gyro tilt less the accelerometer tilt
 //!   through the block mean times): `(6/5) N²/T` for white rate noise, and a phase noise only by
 //!   its power at low frequencies, `12 s²/(n T²)` for `n` blocks, with `s²` from the *modified*
@@ -24,9 +30,10 @@
 //!
 //! Bias instability, flat in the Allan variance and invisible in one mean, is not carried: the
 //! datasheet floor holds it. The caller floors the plain means' variance by the datasheet's
-//! white noise, and under sway gives the corrected rate the white noise it knows the gyros hold
-//! (`known_white`): where the accelerometers' noise hides it, the fit's counts only where it
-//! resolves more.
+//! white noise, and under sway gives the corrected rate the datasheet's white noise
+//! (`known_white`): where the accelerometers' noise hides the gyros', the fit's counts only
+//! where it resolves more. The sensors are taken to be as noisy as their datasheet says:
+//! `gyrolat allan` is how a wrong `[sensor]` shows.
 //!
 //! Two phase series, one per kind of mean: **at block ends**, the gyro integral, the velocity and
 //! the time since the window began (the plain mean is their difference over the window's span);
@@ -46,6 +53,7 @@
 use super::sums::Accum;
 use super::vertical::unit;
 use nalgebra::{SMatrix, SVector, Vector3};
+use std::cell::Cell;
 use std::collections::VecDeque;
 
 /// Octave lags kept: 1, 2, 4, … `MAX_LAG` blocks.
@@ -61,8 +69,6 @@ const MAX_LAG_FRACTION: f64 = 0.25;
 /// period is near the window's length shows there and hardly under a quarter of it, and its
 /// few degrees of freedom only raise the bar it must clear (its own scatter).
 const WANDER_LAG_FRACTION: f64 = 0.5;
-/// Of a bounded angle's Allan variance `3 s²/τ²`, a mean over `T` keeps `2 s²/T²`.
-const BOUNDED_IN_MEAN: f64 = 2.0 / 3.0;
 /// The modified Allan variance of the corrected series is read from lags of this many octaves
 /// (16 blocks) on: past a vehicle's rocking periods.
 const MODIFIED_FROM: usize = 4;
@@ -71,6 +77,9 @@ const MODIFIED_WHITE: f64 = 0.5;
 /// A fitted white part counts over what is known only this many of its standard errors above
 /// it ([`white_part`]).
 const RESOLVED: f64 = 2.0;
+/// The mean square of a random walk of unit density over `T` seconds about its least-squares
+/// line, per second: `1/15`, what white rate noise leaves in [`Allan::spread`].
+const DETRENDED_WHITE: f64 = 1.0 / 15.0;
 /// Variance of the least-squares slope of a random walk over that of its endpoint difference:
 /// the sway correction's slope under white rate noise.
 const RANDOM_WALK_SLOPE: f64 = 1.2;
@@ -145,6 +154,10 @@ pub(super) enum Series {
 pub(super) struct Allan {
     /// The points behind the sums: all the window's (sliding) or the last `KEPT`.
     points: VecDeque<Point>,
+    /// The block ends' mean and their scatter about it and about the line through the first
+    /// and last (time left as it is), made once per change of the points when a spread is asked
+    /// for: every direction's is a quadratic form of it ([`Allan::spread`]).
+    moments: Cell<Option<(Z, Outer)>>,
     /// Whether the window slides (its oldest points are taken out of the sums).
     sliding: bool,
     /// Gyro integral, velocity and seconds at the end of the last block.
@@ -169,6 +182,7 @@ impl Allan {
     fn new(sliding: bool, keep: usize) -> Allan {
         Allan {
             points: VecDeque::with_capacity(keep + 1),
+            moments: Cell::new(None),
             sliding,
             total: Z::zeros(),
             lags: Box::new([Lag::default(); LEVELS]),
@@ -179,6 +193,7 @@ impl Allan {
     /// Forgets every block.
     pub(super) fn clear(&mut self) {
         self.points.clear();
+        self.moments.set(None);
         self.total = Z::zeros();
         *self.lags = [Lag::default(); LEVELS];
         self.blocks = 0;
@@ -203,6 +218,7 @@ impl Allan {
         );
         self.total = end;
         self.points.push_back(Point { end, mid });
+        self.moments.set(None);
         self.blocks += 1;
         let last = self.points.len() - 1;
         for (level, lag) in self.lags.iter_mut().enumerate() {
@@ -247,6 +263,7 @@ impl Allan {
             }
         }
         self.points.pop_front();
+        self.moments.set(None);
         self.blocks -= 1;
     }
 
@@ -272,9 +289,9 @@ impl Allan {
 
     /// The variance of the window's mean along `dir` (unit, body axes; rad²/s² or m²/s⁴), with
     /// `mean` the window's mean rate (gyro and corrected series) or specific force
-    /// (accelerometers), `seconds` its length, and `known_white` a white noise density (rad²/s or
-    /// m²/s³) the series is known to hold, where other noise can hide it from the fit (0: the fit's
-    /// white part as it is; see [`white_part`]). `None` without a second difference to go on.
+    /// (accelerometers), `seconds` its length and `known_white` the sensor's white noise density
+    /// (rad²/s or m²/s³: its datasheet's; 0, unknown: the fit's white part). `None` without a
+    /// second difference to go on.
     pub(super) fn variance_of_mean(
         &self,
         series: Series,
@@ -294,7 +311,14 @@ impl Allan {
             most,
         } = self.observe(series, dir, mean, seconds)?;
         let [_, b, _] = parts;
-        let a = white_part(&obs[..fitted], &parts, known_white);
+        // The corrected rate's fit, where the accelerometers' noise hides the gyros', counts
+        // only where it resolves more than what is known; a plain mean's white noise is what is
+        // known where anything is (module doc).
+        let a = if mid || known_white <= 0.0 {
+            white_part(&obs[..fitted], &parts, known_white)
+        } else {
+            known_white
+        };
         let t2 = seconds * seconds;
         let variance = if mid {
             // The corrected rate is a least-squares slope through every block: white rate
@@ -319,19 +343,25 @@ impl Allan {
             let phase = if weight > 0.0 { sum / weight } else { b / 3.0 };
             RANDOM_WALK_SLOPE * a / seconds + 12.0 * phase / (self.blocks as f64 * t2)
         } else {
-            // The plain mean is an endpoint difference: a bounded angle counts at both ends,
-            // `2 s² / T²`. What the longest lags hold beyond the white and the short bounded
-            // noise (a slow wander of the base: the heading of a parked vehicle), counted
-            // beyond twice the Allan variance's own scatter, counts so as a bounded angle of
-            // its lag, `s² = excess τ² / 3`, averaged over the lags that show it with each
-            // octave's say equal (its degrees of freedom times its lag, about 3n/2 at every
-            // lag). Weighed by degrees of freedom alone, the short lags, where a wander as
-            // slow as the window hides, outvote the long ones where it shows (σ² a third of
-            // the mean's error on such a wander); the largest alone is biased high by the
-            // longest lags' few degrees of freedom and by a wander's resonance near half its
-            // period, where its Allan variance is 8/3 of a bounded angle's. The fit's flat
-            // part keeps that wander out of the white part; a sensor's own flicker is the
-            // datasheet floor's.
+            // The plain mean is an endpoint difference, `(x(T) − x(0)) / T`: the sensor's white
+            // noise counts `N² / T`, and the rest by the angle's spread at the ends. A parked
+            // base's motion (vibration, rocking, a yaw wobble, a slow heading wander) is bounded
+            // in angle: its ends differ by `2 s²` in variance, `s²` the spread of the angle
+            // about its trend over the window, which the window measures directly (the detrended
+            // phase's variance, less the `N² T / 15` white noise leaves in it), and never less
+            // than the fit's bounded part says (`b / 3`). No window's Allan variance tells such a
+            // motion from white noise where its periods are as long as the window (on the
+            // real record the vertical gyro is white-like to 200 s, 50 times the datasheet's
+            // white noise, yet its 600 s means differ by 1/6 of what white noise would make
+            // them); its spread does.
+            let spread = self
+                .spread(&q)
+                .map_or(0.0, |(s, span)| (s - a * span * DETRENDED_WHITE).max(0.0));
+            // What the longest lags hold beyond the fit (white, bounded) and beyond twice the
+            // Allan variance's own scatter: a wander of the base as slow as the window, whose
+            // curve a trend line takes in part, counted as a bounded angle of its lag,
+            // `s² = excess τ² / 3`, averaged over the lags that show it with each octave's say
+            // equal (its degrees of freedom times its lag, about 3n/2 at every lag).
             let (sum, say) = obs[..k]
                 .iter()
                 .filter_map(|o| {
@@ -342,23 +372,39 @@ impl Allan {
                 })
                 .fold((0.0, 0.0), |(s, d), (x, w)| (s + x, d + w));
             let wander = if say > 0.0 { sum / say } else { 0.0 };
-            a / seconds + BOUNDED_IN_MEAN * (b + wander) / t2
+            a / seconds + 2.0 * spread.max((b + wander) / 3.0) / t2
         };
         Some(variance)
     }
 
-    /// The white noise density (rad²/s) of the series along `dir`: the fit's white part where
-    /// it is resolved over `known_white`, else that ([`white_part`]).
-    pub(super) fn white_density(
-        &self,
-        series: Series,
-        dir: &Vector3<f64>,
-        mean: &Vector3<f64>,
-        seconds: f64,
-        known_white: f64,
-    ) -> Option<f64> {
-        let o = self.observe(series, dir, mean, seconds)?;
-        Some(white_part(&o.obs[..o.fitted], &o.parts, known_white))
+    /// The variance of the phase `q · z` at the block ends held about its least-squares line in
+    /// time, and the seconds those ends span; `None` under three points.
+    fn spread(&self, q: &Z) -> Option<(f64, f64)> {
+        let n = self.points.len();
+        if n < 3 {
+            return None;
+        }
+        let (_, scatter) = self.moments.get().unwrap_or_else(|| {
+            // About the mean and the line from the first end to the last, against rounding: the
+            // integrals grow without bound (the velocity along up by g every second), their
+            // spread is a few microradians. Time stays as it is, about its mean, for the fit.
+            let (first, last) = (self.points[0].end, self.points[n - 1].end);
+            let rate = (last - first) / (last[6] - first[6]).max(f64::MIN_POSITIVE);
+            let mean = self.points.iter().fold(Z::zeros(), |m, p| m + p.end) / n as f64;
+            let scatter = self.points.iter().fold(Outer::zeros(), |s, p| {
+                let dt = p.end[6] - mean[6];
+                let mut d = p.end - mean - rate * dt;
+                d[6] = dt;
+                s + d * d.transpose()
+            });
+            self.moments.set(Some((mean, scatter)));
+            (mean, scatter)
+        });
+        let sq = scatter * q;
+        let (yy, ty, tt) = (q.dot(&sq), sq[6], scatter[(6, 6)]);
+        let residual = if tt > 0.0 { yy - ty * ty / tt } else { yy };
+        let span = self.points[n - 1].end[6] - self.points[0].end[6];
+        Some(((residual / n as f64).max(0.0), span))
     }
 
     /// The Allan variance of the series along `dir` at each octave lag up to half the window,

@@ -159,37 +159,33 @@ fn segment(
         noise.variance_of_mean(series, d, mean, t, white)
     };
     let var = |v: Option<f64>| v.unwrap_or(0.0);
-    // Under sway the horizontal corrected rate holds the accelerometers' noise too, which hides
-    // the gyros' own white noise from the fit. The gyros' white noise is then what the
-    // vertical gyro (which a sway about horizontal axes reaches only by its coning, which can
-    // only raise it) resolves over the datasheet's, else the datasheet's; the corrected rate's
-    // own fit counts only where it resolves more. (The gyros of a triad are taken alike.)
-    let gyro_white = sway.map_or(0.0, |_| {
-        let sheet = c.gyro_arw.powi(2);
-        noise
-            .white_density(Series::Gyro, &sol.up, &mean_omega, t, sheet)
-            .unwrap_or(sheet)
-    });
+    // The sensors' white noise is their datasheet's (`[sensor]`): what a parked vehicle's means
+    // hold beyond it is the base's motion, bounded in angle (a yaw wobble in the vertical gyro,
+    // which no window tells from white noise by its Allan variance, but whose spread it
+    // measures), and counts as such (module `noise`). Under sway the horizontal corrected rate
+    // holds the accelerometers' noise too, which hides the gyros' white noise from its fit: its
+    // own fit counts only where it resolves more than the datasheet's.
+    let (gyro, accel) = (c.gyro_arw.powi(2), c.accel_vrw.powi(2));
     let gyro_var = |i: usize| match &sway {
         Some(s) if i < 2 => {
             var(along(
                 Series::Corrected { up: sol.up },
                 &dirs[i],
                 &mean_omega,
-                gyro_white,
+                gyro,
             )) + s.drift_var
         }
-        None if i < 2 => var(along(Series::Gyro, &dirs[i], &mean_omega, 0.0)) + tilt_var,
-        _ => var(along(Series::Gyro, &dirs[i], &mean_omega, 0.0)),
+        None if i < 2 => var(along(Series::Gyro, &dirs[i], &mean_omega, gyro)) + tilt_var,
+        _ => var(along(Series::Gyro, &dirs[i], &mean_omega, gyro)),
     };
     let c_omega = (0..3).fold(Matrix3::zeros(), |m, i| {
         m + dirs[i] * dirs[i].transpose() * gyro_var(i)
     });
     let c_f = match &sway {
         None => (0..3).fold(Matrix3::zeros(), |m, i| {
-            m + dirs[i] * dirs[i].transpose() * var(along(Series::Accel, &dirs[i], &f, 0.0))
+            m + dirs[i] * dirs[i].transpose() * var(along(Series::Accel, &dirs[i], &f, accel))
         }),
-        Some(_) => Matrix3::identity() * var(along(Series::Accel, &sol.up, &f, 0.0)),
+        Some(_) => Matrix3::identity() * var(along(Series::Accel, &sol.up, &f, accel)),
     };
     Segment {
         omega,

@@ -537,32 +537,19 @@ fn under_sway_the_datasheet_white_noise_does_not_inflate_sigma() {
     // accelerometers' noise dominates the corrected rate's Allan variance at every lag, so the
     // fitted white part scatters from 0 to several times the gyros'. Taking the larger of it
     // and the datasheet's made σ² 1.4× the error's mean square (2σ coverage 97–98 %).
-    let (ratio, coverage, swaying) = sway_sigma_against_error(1.0);
+    let (ratio, coverage, swaying) = sway_sigma_against_error();
     assert_eq!(swaying, 1.0, "sway not always detected");
     assert!((0.8..=1.25).contains(&ratio), "σ² / error² {ratio}");
     assert!((0.92..=0.98).contains(&coverage), "coverage {coverage}");
 }
 
-#[test]
-fn under_sway_gyros_noisier_than_their_datasheet_are_seen() {
-    // The same with gyros of three times the datasheet's white noise: the vertical gyro's fit
-    // resolves it over the datasheet's, and σ follows the gyros, not the datasheet (which
-    // would make σ a third of the error).
-    let (ratio, coverage, swaying) = sway_sigma_against_error(3.0);
-    assert!(swaying > 0.5, "sway detected in {swaying} of the runs");
-    assert!((0.7..=1.3).contains(&ratio), "σ² / error² {ratio}");
-    assert!((0.9..=0.98).contains(&coverage), "coverage {coverage}");
-}
-
 /// Over the runs that saw sway (the corrected rate's σ), mean σ² over the mean square error and
 /// the 2σ coverage; and the fraction of runs that saw it; of 200 runs of a tactical IMU in the
-/// wind for 300 s whose gyros have `noisier` times the white noise of the datasheet it is
-/// configured with (white floors only).
-fn sway_sigma_against_error(noisier: f64) -> (f64, f64, f64) {
+/// wind for 300 s with its datasheet's white noise configured (white floors only).
+fn sway_sigma_against_error() -> (f64, f64, f64) {
     use crate::sim::Sway;
     let (lat, t, rate, runs) = (50.0, 300.0, 10.0, 200);
-    let mut spec = ImuSpec::white_only(Grade::Tactical);
-    spec.gyro.white *= noisier;
+    let spec = ImuSpec::white_only(Grade::Tactical);
     let c = EstimatorConfig {
         window_s: 0.0,
         gyro_bias_instability: 0.0,
@@ -586,9 +573,7 @@ fn sway_sigma_against_error(noisier: f64) -> (f64, f64, f64) {
     }
     let n = swaying as f64;
     let (ratio, coverage, swaying) = (var / sq, covered as f64 / n, n / runs as f64);
-    eprintln!(
-        "gyros {noisier}× the datasheet: σ² / error² {ratio}, coverage {coverage}, sway in {swaying}"
-    );
+    eprintln!("σ² / error² {ratio}, coverage {coverage}, sway in {swaying}");
     (ratio, coverage, swaying)
 }
 
