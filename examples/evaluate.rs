@@ -5,7 +5,7 @@
 //!
 //!     cargo run --release --example evaluate            # the full evaluation (a few minutes)
 //!     cargo run --release --example evaluate -- --quick # a tenth of the runs, to try changes
-//!     cargo run --release --example evaluate -- --only g  # one section (a, b, d, e, sway, f, g, h, i)
+//!     cargo run --release --example evaluate -- --only g  # one section (a, b, d, e, sway, f, g, h, i, j: the real record)
 //!
 //! The same seeds give the same table, bit for bit: every run is seeded by its index, and
 //! results are gathered in index order whatever the threads did.
@@ -226,7 +226,7 @@ fn main() {
             ""
         }
     );
-    // `--only LETTER` runs one section (a–i), to try a change; the files it writes are then
+    // `--only LETTER` runs one section (a–j; j beside the model only after g, in a full run), to try a change; the files it writes are then
     // partial.
     let only = std::env::args().skip_while(|a| a != "--only").nth(1);
     let sections: [(&str, Section, usize); 10] = [
@@ -1950,18 +1950,16 @@ fn real_record(r: &mut Report, _runs: usize) {
         "[averaging]\nwindow_s = 0\n[convergence]\ntarget_sigma_deg = 0.2\n{}",
         record::SENSOR
     );
-    let ends: Vec<String> = [600.0, 900.0, 1200.0]
+    let (statuses, ends): (Vec<Status>, Vec<String>) = [600.0, 900.0, 1200.0]
         .iter()
         .map(|&end| {
             let w = record::window(&lines, 0.0, end, &extra);
-            format!(
-                "{end} s: {} (σ {:.3}°)",
-                w.estimate.status.as_str(),
-                w.sigma_deg()
-            )
+            let status = w.estimate.status;
+            let said = format!("{end} s: {} (σ {:.3}°)", status.as_str(), w.sigma_deg());
+            (status, said)
         })
-        .collect();
-    let all = ends.iter().all(|e| e.contains("converged"));
+        .unzip();
+    let all = statuses.iter().all(|s| *s == Status::Converged);
     let _ = writeln!(
         r.md,
         "\nWith `target_sigma_deg = 0.2`, from the start: {}.\n",

@@ -170,10 +170,10 @@ pub fn allan(config: &Config, file: &Path, progress: bool) -> Result<AllanReport
     let mut reader =
         ReplayReader::open(file, &config.capture()).map_err(|e| format!("{name}: {e}"))?;
     let mut stream: Option<AllanStream<6>> = None;
-    // Seconds and samples summed: the interval is their ratio, the device's rate for a
+    // Seconds summed: the interval is their ratio to the samples, the device's rate for a
     // device protocol and the timestamps' mean step for text or candump captures (whose first
     // sample has no interval, and whose printed times may be coarse).
-    let (mut seconds, mut weighted) = (0.0, 0u64);
+    let mut seconds = 0.0;
     let mut batch = Vec::with_capacity(crate::source::BATCH);
     let mut shown = Instant::now();
     loop {
@@ -190,7 +190,6 @@ pub fn allan(config: &Config, file: &Path, progress: bool) -> Result<AllanReport
             }
             config.calibration.apply(s);
             seconds += s.dt_s;
-            weighted += 1;
             // The deviations do not depend on the interval the stream is made with (the
             // phase and τ scale alike): only τ does, set from the mean interval at the end.
             let a = stream.get_or_insert_with(|| AllanStream::new(s.dt_s));
@@ -213,7 +212,7 @@ pub fn allan(config: &Config, file: &Path, progress: bool) -> Result<AllanReport
         return Err(format!("{name}: {e}"));
     }
     let stream = stream.ok_or_else(|| format!("{name}: no samples with an interval decoded"))?;
-    let tau0 = seconds / weighted as f64;
+    let tau0 = seconds / stream.samples() as f64;
     let points: Vec<AllanPoint<6>> = stream
         .deviations()
         .into_iter()

@@ -19,9 +19,10 @@
 //!   bounded part, plus the excess of the lags up to half the window over the white and bounded
 //!   parts beyond twice their own scatter, each octave with an equal say, counted as an angle of
 //!   its lag). A parked base's motion is bounded in angle however white its Allan variance
-//!   looks within one window: on the real record the vertical gyro (the base's yaw wobble) is
-//!   white-like to 200 s at 50 times the datasheet's white noise, while its 600 s means differ
-//!   by a sixth of what that white noise would make them, as its spread says;
+//!   looks within one window: on the real record the vertical gyro (the base's yaw wobble)
+//!   falls as τ^−0.7 to 200 s and fits a white part of 100 times the datasheet's variance,
+//!   while its 600 s means differ by a sixth of what that white noise would make them; read
+//!   as a bounded angle, its spread gives what they do;
 //! - **the sway correction's slope** (module `sway`: the gyro tilt less the accelerometer tilt
 //!   through the block mean times): `(6/5) N²/T` for white rate noise, and a phase noise only by
 //!   its power at low frequencies, `12 s²/(n T²)` for `n` blocks, with `s²` from the *modified*
@@ -154,10 +155,10 @@ pub(super) enum Series {
 pub(super) struct Allan {
     /// The points behind the sums: all the window's (sliding) or the last `KEPT`.
     points: VecDeque<Point>,
-    /// The block ends' mean and their scatter about it and about the line through the first
-    /// and last (time left as it is), made once per change of the points when a spread is asked
-    /// for: every direction's is a quadratic form of it ([`Allan::spread`]).
-    moments: Cell<Option<(Z, Outer)>>,
+    /// The block ends' scatter about their mean and about the line through the first and last
+    /// (time left as it is, about its mean), made once per change of the points when a spread is
+    /// asked for: every direction's is a quadratic form of it ([`Allan::spread`]).
+    moments: Cell<Option<Outer>>,
     /// Whether the window slides (its oldest points are taken out of the sums).
     sliding: bool,
     /// Gyro integral, velocity and seconds at the end of the last block.
@@ -349,16 +350,16 @@ impl Allan {
             // in angle: its ends differ by `2 s²` in variance, `s²` the spread of the angle
             // about its trend over the window, which the window measures directly (the detrended
             // phase's variance, less the `N² T / 15` white noise leaves in it), and never less
-            // than the fit's bounded part says (`b / 3`). No window's Allan variance tells such a
-            // motion from white noise where its periods are as long as the window (on the
-            // real record the vertical gyro is white-like to 200 s, 50 times the datasheet's
-            // white noise, yet its 600 s means differ by 1/6 of what white noise would make
-            // them); its spread does.
+            // than the Allan variance says (below). No window tells such a motion from white
+            // noise where its periods are as long as the window, neither by its Allan variance
+            // nor by its spread (on the real record the vertical gyro fits a white part of 100
+            // times the datasheet's, yet its 600 s means differ by 1/6 of what that white noise
+            // would make them): what decides is the datasheet, which says the sensor's.
             let spread = self
                 .spread(&q)
                 .map_or(0.0, |(s, span)| (s - a * span * DETRENDED_WHITE).max(0.0));
-            // What the longest lags hold beyond the fit (white, bounded) and beyond twice the
-            // Allan variance's own scatter: a wander of the base as slow as the window, whose
+            // What the lags up to half the window hold beyond the sensor's white noise and the
+            // fit's bounded part, and beyond twice the Allan variance's own scatter: a wander of the base as slow as the window, whose
             // curve a trend line takes in part, counted as a bounded angle of its lag,
             // `s² = excess τ² / 3`, averaged over the lags that show it with each octave's say
             // equal (its degrees of freedom times its lag, about 3n/2 at every lag).
@@ -384,7 +385,7 @@ impl Allan {
         if n < 3 {
             return None;
         }
-        let (_, scatter) = self.moments.get().unwrap_or_else(|| {
+        let scatter = self.moments.get().unwrap_or_else(|| {
             // About the mean and the line from the first end to the last, against rounding: the
             // integrals grow without bound (the velocity along up by g every second), their
             // spread is a few microradians. Time stays as it is, about its mean, for the fit.
@@ -397,9 +398,13 @@ impl Allan {
                 d[6] = dt;
                 s + d * d.transpose()
             });
-            self.moments.set(Some((mean, scatter)));
-            (mean, scatter)
+            self.moments.set(Some(scatter));
+            scatter
         });
+        // The phase's own trend (its time coefficient) drops out of the residual; leaving it
+        // out keeps the quadratic form free of the trend the scatter was taken without.
+        let mut q = *q;
+        q[6] = 0.0;
         let sq = scatter * q;
         let (yy, ty, tt) = (q.dot(&sq), sq[6], scatter[(6, 6)]);
         let residual = if tt > 0.0 { yy - ty * ty / tt } else { yy };
