@@ -35,11 +35,10 @@ pub fn lines() -> Vec<String> {
     s.lines().map(str::to_owned).collect()
 }
 
-/// One window's outcome: its start and length, seconds, and the final estimate.
+/// One window's outcome: its start, seconds, and the final estimate.
 #[derive(Clone, Copy, Debug)]
 pub struct Window {
     pub start_s: f64,
-    pub length_s: f64,
     pub estimate: Estimate,
 }
 
@@ -94,7 +93,6 @@ pub fn window(lines: &[String], start_s: f64, length_s: f64, extra: &str) -> Win
     let report = replay(&config, &capture).expect("the window replays");
     Window {
         start_s,
-        length_s,
         estimate: report.estimate,
     }
 }
