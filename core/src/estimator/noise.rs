@@ -359,10 +359,11 @@ impl Allan {
                 .spread(&q)
                 .map_or(0.0, |(s, span)| (s - a * span * DETRENDED_WHITE).max(0.0));
             // What the lags up to half the window hold beyond the sensor's white noise and the
-            // fit's bounded part, and beyond twice the Allan variance's own scatter: a wander of the base as slow as the window, whose
-            // curve a trend line takes in part, counted as a bounded angle of its lag,
-            // `s² = excess τ² / 3`, averaged over the lags that show it with each octave's say
-            // equal (its degrees of freedom times its lag, about 3n/2 at every lag).
+            // fit's bounded part, and beyond twice the Allan variance's own scatter: a wander of
+            // the base as slow as the window, whose curve a trend line takes in part, counted as
+            // a bounded angle of its lag, `s² = excess τ² / 3`, averaged over the lags that show
+            // it with each octave's say equal (its degrees of freedom times its lag, about 3n/2
+            // at every lag).
             let (sum, say) = obs[..k]
                 .iter()
                 .filter_map(|o| {
