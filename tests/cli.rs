@@ -642,6 +642,45 @@ fn absurd_capture_timestamps_are_bad_frames_not_a_panic_or_a_stall() {
     assert_eq!(v["samples"], frames / 2, "two frames a sample: {v}");
 }
 
+/// A replay that has ended leaves the daemon serving its last estimate idle, not polling the
+/// finished source (it spun a core at 99 %).
+#[test]
+fn a_finished_replay_idles() {
+    let dir = tempfile::tempdir().unwrap();
+    let capture = dir.path().join("short.txt");
+    let (code, _, err) = gyrolat(&[
+        "simulate",
+        "--protocol",
+        "text",
+        "--rate",
+        "100",
+        "--duration",
+        "3",
+        "--out",
+        capture.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let mut d = Daemon::start(&format!(
+        "[source]\nkind = \"replay\"\nprotocol = \"text\"\nfile = \"{}\"\nspeed = 0.0\n\
+         [publish]\nsocket = \"{{dir}}/gyrolat.sock\"\n",
+        capture.display()
+    ));
+    let mut c = d.client();
+    c.poll_until(Duration::from_secs(20), |v| v["frames"]["good"] == 300);
+    let (before, t) = (d.cpu_time(), Instant::now());
+    std::thread::sleep(Duration::from_secs(3));
+    let used = d.cpu_time() - before;
+    assert!(
+        used.as_secs_f64() < 0.02 * t.elapsed().as_secs_f64(),
+        "{used:?} of CPU in {:?} after the replay ended",
+        t.elapsed()
+    );
+    // And it still answers.
+    c.send("{\"cmd\":\"poll\"}");
+    assert!(c.next().is_some());
+    d.stop();
+}
+
 /// A user the socket refuses is told so at once (exit 1, with the group to join), not left
 /// waiting for a daemon that is there: no group joined now would count before the next login.
 #[test]

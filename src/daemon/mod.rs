@@ -128,6 +128,9 @@ struct Core {
     tasks: CancellationToken,
     tracker: TaskTracker,
     source_rx: mpsc::Receiver<SourceEvent>,
+    /// The source task still holds its sender: once it ends (a replay's end, a cancellation)
+    /// the closed receiver would be ready at once, and the loop must stop asking it.
+    source_live: bool,
     source_cancel: CancellationToken,
     published: Status,
 }
@@ -152,6 +155,7 @@ impl Core {
             tasks,
             tracker,
             source_rx: mpsc::channel(1).1,
+            source_live: false,
             published: Status::NoData,
         }
     }
@@ -162,6 +166,7 @@ impl Core {
         self.source_cancel = self.tasks.child_token();
         let (tx, rx) = mpsc::channel(SOURCE_QUEUE);
         self.source_rx = rx;
+        self.source_live = true;
         let sink = Sink::new(tx, self.source_cancel.clone());
         self.tracker.spawn(source::run(
             self.config.source.clone(),
@@ -197,10 +202,11 @@ impl Core {
             }
             tokio::select! {
                 _ = shutdown.cancelled() => return,
-                event = self.source_rx.recv() => match event {
+                event = self.source_rx.recv(), if self.source_live => match event {
                     Some(event) => self.on_source(event),
-                    // The source task ended (only on cancellation): wait for the next one.
-                    None => self.source_rx = mpsc::channel(1).1,
+                    // The source task ended (a replay's end, or cancelled for a new one): idle
+                    // until `start_source` gives the loop another.
+                    None => self.source_live = false,
                 },
                 _ = publish.tick() => self.publish(),
                 _ = &mut stale_check, if stale_at.is_some() => {
