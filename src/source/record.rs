@@ -8,7 +8,8 @@
 //! started, `gyrolat-20261217T172000.123Z.kvh1750`; the oldest of *these* names go when the
 //! total would pass `max_mib` (nothing else in the folder is touched). A folder that cannot be
 //! made or written, or a full disk, is logged once and stops only the recording, never the
-//! estimate; it is tried again each minute (and said again once it works).
+//! estimate; it is tried again each minute (and said again once it works). All of that runs on a
+//! thread of its own ([`Shared`]): the source task only queues what it read.
 
 use crate::config::RecordConfig;
 use std::fs::File;
@@ -161,16 +162,87 @@ impl Drop for Recorder {
     }
 }
 
-/// A recorder that outlives the sessions of its source (the future of each borrows it in turn).
+/// What the source's reads are gathered into before they go to the writer thread: one wake-up
+/// of it per 64 KiB (a third of a second of a 5 kHz KVH) or per [`FLUSH`], not per read.
+const BATCH: usize = 64 * 1024;
+/// Batches the writer thread may have queued: a megabyte, some seconds of a 5 kHz IMU. Past it
+/// the disk is behind, and what comes is dropped (and counted) rather than waited for.
+const QUEUE: usize = 16;
+/// How long the source's end waits for the writer thread to write out what is queued (so that
+/// stopping leaves whole files), before leaving a stalled disk to it.
+const DRAIN: Duration = Duration::from_secs(1);
+
+/// What the writer thread is asked to do, in order.
+enum Job {
+    /// A new session: close the file, start the next.
+    Start,
+    Write(Vec<u8>),
+    Close,
+}
+
+/// A recorder that outlives the sessions of its source, on a thread of its own: the source task
+/// only queues what it read (a copy, never a wait), so directory creation, pruning, writes and
+/// flushes on a slow SD card stall neither the reports nor the watchdog on the daemon's one
+/// runtime thread. A full queue drops what comes, counted and said in the log, and the
+/// recording goes on in a new file once the queue takes jobs again (a file has no hole in it).
 #[derive(Clone)]
-pub(crate) struct Shared(std::sync::Arc<std::sync::Mutex<Recorder>>);
+pub(crate) struct Shared(std::sync::Arc<std::sync::Mutex<Queue>>);
+
+struct Queue {
+    /// `None` once the writer thread is gone (it could not start, or it panicked).
+    tx: Option<std::sync::mpsc::SyncSender<Job>>,
+    /// The thread's end, to wait for at the last handle's drop.
+    done: Option<std::sync::mpsc::Receiver<()>>,
+    /// Read, not yet queued, and since when.
+    pending: Vec<u8>,
+    since: Instant,
+    /// Bytes dropped since the queue was last full, and whether the next job must start a file.
+    dropped: u64,
+    broken: bool,
+}
 
 impl Shared {
-    pub(crate) fn new(r: Recorder) -> Shared {
-        Shared(std::sync::Arc::new(std::sync::Mutex::new(r)))
+    /// Starts the writer thread for `r`; without a thread (the system refused one) nothing is
+    /// recorded, which is logged.
+    pub(crate) fn new(mut r: Recorder) -> Shared {
+        Shared::spawn(move |job| match job {
+            Job::Start => r.start(),
+            Job::Write(bytes) => r.write(&bytes),
+            Job::Close => r.close(),
+        })
     }
 
-    fn lock(&self) -> std::sync::MutexGuard<'_, Recorder> {
+    /// The writer thread, doing each job with `apply` in order; the recorder it owns closes its
+    /// file when the queue's last handle goes.
+    fn spawn(mut apply: impl FnMut(Job) + Send + 'static) -> Shared {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Job>(QUEUE);
+        let (done_tx, done) = std::sync::mpsc::channel();
+        let spawned = std::thread::Builder::new()
+            .name("gyrolat-record".into())
+            .spawn(move || {
+                for job in rx {
+                    apply(job);
+                }
+                let _ = done_tx.send(());
+            });
+        let (tx, done) = match spawned {
+            Ok(_) => (Some(tx), Some(done)),
+            Err(e) => {
+                tracing::warn!("record: no writer thread ({e}); not recording");
+                (None, None)
+            }
+        };
+        Shared(std::sync::Arc::new(std::sync::Mutex::new(Queue {
+            tx,
+            done,
+            pending: Vec::new(),
+            since: Instant::now(),
+            dropped: 0,
+            broken: false,
+        })))
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Queue> {
         self.0.lock().unwrap_or_else(|e| e.into_inner())
     }
 
@@ -178,13 +250,97 @@ impl Shared {
     /// ends however it ends (the port gone, the source stopped, a reload), so that a file is
     /// whole on disk as soon as its session is over, not only once the next one starts.
     pub(crate) fn session(&self) -> Session<'_> {
-        self.lock().start();
+        let mut q = self.lock();
+        q.flush();
+        q.send(Job::Start);
+        drop(q);
         Session(self)
     }
 
-    /// [`Recorder::write`] (the lock is never contended: one source task).
+    /// [`Recorder::write`], gathered and queued (the lock is never contended: one source task).
     pub(crate) fn write(&self, bytes: &[u8]) {
-        self.lock().write(bytes);
+        let mut q = self.lock();
+        if q.pending.is_empty() {
+            q.since = Instant::now();
+        }
+        q.pending.extend_from_slice(bytes);
+        if q.pending.len() >= BATCH || q.since.elapsed() >= FLUSH {
+            q.flush();
+        }
+    }
+}
+
+impl Queue {
+    /// Queues what is gathered.
+    fn flush(&mut self) {
+        if !self.pending.is_empty() {
+            let bytes = std::mem::replace(&mut self.pending, Vec::with_capacity(BATCH));
+            self.send(Job::Write(bytes));
+        }
+    }
+
+    fn send(&mut self, job: Job) {
+        let Some(tx) = &self.tx else { return };
+        // After a loss, what follows goes into a new file.
+        let job = if self.broken && !matches!(job, Job::Start) {
+            match tx.try_send(Job::Start) {
+                Ok(()) => job,
+                Err(e) => return self.refused(e, job_len(&job)),
+            }
+        } else {
+            job
+        };
+        let len = job_len(&job);
+        match tx.try_send(job) {
+            Ok(()) if self.broken => {
+                tracing::warn!(
+                    "record: {} bytes not recorded while the disk was behind; recording again, \
+                     in a new file",
+                    self.dropped
+                );
+                (self.broken, self.dropped) = (false, 0);
+            }
+            Ok(()) => {}
+            Err(e) => self.refused(e, len),
+        }
+    }
+
+    /// A job the queue did not take (`len` bytes of data lost).
+    fn refused<T>(&mut self, e: std::sync::mpsc::TrySendError<T>, len: u64) {
+        match e {
+            std::sync::mpsc::TrySendError::Full(_) => {
+                if !self.broken {
+                    tracing::warn!(
+                        "record: the disk is behind; dropping what cannot be queued (the \
+                         estimate goes on)"
+                    );
+                }
+                self.broken = true;
+                self.dropped += len;
+            }
+            std::sync::mpsc::TrySendError::Disconnected(_) => {
+                tracing::warn!("record: the writer thread is gone; not recording");
+                self.tx = None;
+            }
+        }
+    }
+}
+
+fn job_len(job: &Job) -> u64 {
+    match job {
+        Job::Write(b) => b.len() as u64,
+        Job::Start | Job::Close => 0,
+    }
+}
+
+impl Drop for Queue {
+    fn drop(&mut self) {
+        self.flush();
+        // The thread ends once its queue is empty and closed; a stalled disk is left to it.
+        self.tx = None;
+        if let Some(done) = self.done.take() {
+            let _ = done.recv_timeout(DRAIN);
+        }
     }
 }
 
@@ -193,7 +349,9 @@ pub(crate) struct Session<'a>(&'a Shared);
 
 impl Drop for Session<'_> {
     fn drop(&mut self) {
-        self.0.lock().close();
+        let mut q = self.0.lock();
+        q.flush();
+        q.send(Job::Close);
     }
 }
 
@@ -319,6 +477,60 @@ mod tests {
         );
         assert_eq!(ours.len(), 4, "{files:?}");
         assert!(files.contains(&("gyrolat-notes.kvh1750".into(), 5000)));
+    }
+
+    /// A writer thread stuck on the disk never holds up the source: writes past the queue are
+    /// dropped and counted, and the recording goes on in a new file once the disk catches up.
+    #[test]
+    fn a_stalled_disk_drops_and_counts_instead_of_waiting() {
+        let (entered_tx, entered) = std::sync::mpsc::channel::<()>();
+        let (release_tx, release) = std::sync::mpsc::channel::<()>();
+        let (seen_tx, seen) = std::sync::mpsc::channel::<String>();
+        let mut stalled = true;
+        let shared = Shared::spawn(move |job| {
+            if stalled {
+                // The disk is stuck on the first job until the test says otherwise.
+                let _ = entered_tx.send(());
+                let _ = release.recv();
+                stalled = false;
+            }
+            let _ = seen_tx.send(match job {
+                Job::Start => "start".into(),
+                Job::Write(b) => b[0].to_string(),
+                Job::Close => "close".into(),
+            });
+        });
+        let session = shared.session();
+        entered.recv().unwrap();
+        // Twice what the queue holds, from another thread: none of them may wait.
+        let (done_tx, done) = std::sync::mpsc::channel();
+        let writer = shared.clone();
+        std::thread::spawn(move || {
+            for i in 0..2 * QUEUE {
+                writer.write(&vec![(i % 200) as u8; BATCH]);
+            }
+            let _ = done_tx.send(());
+        });
+        done.recv_timeout(Duration::from_secs(10))
+            .expect("a write waited for the stalled disk");
+        {
+            let q = shared.lock();
+            assert!(q.broken);
+            assert_eq!(q.dropped, (BATCH * QUEUE) as u64, "the queue holds {QUEUE}");
+        }
+        release_tx.send(()).unwrap();
+        let drained: Vec<String> = (0..=QUEUE)
+            .map(|_| seen.recv_timeout(Duration::from_secs(10)).unwrap())
+            .collect();
+        assert_eq!(drained[0], "start");
+        assert_eq!(drained[QUEUE], ((QUEUE - 1) % 200).to_string());
+        // The disk caught up: what comes next is in a new file, with nothing missing inside it.
+        shared.write(&[201; 10]);
+        drop(session);
+        assert!(!shared.lock().broken);
+        drop(shared);
+        let rest: Vec<String> = seen.try_iter().collect();
+        assert_eq!(rest, ["start", "201", "close"], "after the stall");
     }
 
     #[test]
