@@ -5,6 +5,7 @@
 //!     cargo bench --bench daemon_cost                              # 60 s
 //!     GYROLAT_BENCH_SECONDS=600 cargo bench --bench daemon_cost    # the 10-minute run
 //!     GYROLAT_BENCH_RECORD=1 cargo bench --bench daemon_cost       # with [record] on
+//!     GYROLAT_BENCH_STATE=1 cargo bench --bench daemon_cost        # with [state] on
 //!
 //! The stream: KVH 1750 Format A at 5000 Hz, written every millisecond in chunks of 5 frames
 //! (180 bytes), as a fast UART delivers it, to two ptys at once. `gyrolatd` reads one (serial
@@ -275,7 +276,7 @@ fn main() {
             "[source]\nkind = \"serial\"\ndevice = \"{daemon_tty}\"\nbaud = 4147200\n\
              [source.kvh1750]\nrate_hz = {RATE_HZ}.0\n[averaging]\nwindow_s = 600.0\n\
              [checks]\nstale_s = 5.0\n[publish]\nsocket = \"{}\"\nmax_clients = {}\n\
-             [log]\nsummary_s = 0.0\n{}",
+             [log]\nsummary_s = 0.0\n{}{}",
             socket.display(),
             SUBSCRIBERS + 1,
             // GYROLAT_BENCH_RECORD=1: [record] on, into the run's folder.
@@ -283,6 +284,15 @@ fn main() {
                 format!(
                     "[record]\ndir = \"{}\"\n",
                     dir.path().join("record").display()
+                )
+            } else {
+                String::new()
+            },
+            // GYROLAT_BENCH_STATE=1: [state] on, into the run's folder.
+            if std::env::var_os("GYROLAT_BENCH_STATE").is_some() {
+                format!(
+                    "[state]\nfile = \"{}\"\n",
+                    dir.path().join("state").display()
                 )
             } else {
                 String::new()

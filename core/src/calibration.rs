@@ -10,7 +10,7 @@ use crate::sample::Sample;
 use nalgebra::{Matrix3, Vector3};
 
 /// The calibration of both triads, in SI units.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Calibration {
     /// Gyro bias, rad/s.
     pub gyro_bias: Vector3<f64>,

@@ -31,6 +31,7 @@ pub fn replay(config: &Config, file: &std::path::Path) -> Result<Latitude, Strin
     let snap = Snapshot {
         estimate: estimator.estimate(),
         frames: reader.counts(),
+        restored: None,
     };
     Ok(Latitude::new(&snap, SystemTime::now()))
 }

@@ -70,6 +70,9 @@ pub struct Config {
     pub summary: Option<Duration>,
     /// Recording what the source reads (`[record]`); `None` when off.
     pub record: Option<RecordConfig>,
+    /// Where the window and the last result are kept across restarts (`[state]`); `None` when
+    /// off.
+    pub state: Option<StateConfig>,
     /// The effective config as TOML, rendered at validation ([`Config::effective_toml`]).
     effective: String,
 }
@@ -83,6 +86,18 @@ pub struct RecordConfig {
     /// The recordings kept at most, bytes: the oldest go first.
     pub max_bytes: u64,
 }
+
+/// `[state]`: the file the estimator's checkpoint is kept in, and how young it must be to go on.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StateConfig {
+    /// The file, absolute (its folder must exist: the unit's `StateDirectory`).
+    pub file: PathBuf,
+    /// A checkpoint at most this old continues its window.
+    pub resume: Duration,
+}
+
+/// `[state] resume_s`: 0 (never resume, only show the last result) to a day.
+const RESUME_S: (f64, f64) = (0.0, DAY_S);
 
 /// `[record] max_mib`: 1 MiB to 1 TiB.
 const RECORD_MAX_MIB: (f64, f64) = (1.0, 1_048_576.0);
@@ -211,6 +226,7 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
     let publish = publish(&raw.publish)?;
     let (log_level, summary) = log(&raw.log)?;
     let record = record(&raw.record, base)?;
+    let state = state(&raw.state, base)?;
     // The file's own values (no unit conversions, so no float noise), with the source rebuilt
     // from its validated form.
     let effective = toml::to_string(&RawConfig {
@@ -228,8 +244,22 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
         log_level,
         summary,
         record,
+        state,
         effective,
     })
+}
+
+/// `[state]`: off without a `file`. What is wrong with the file itself (missing folder,
+/// someone else's file) is the daemon's to log: a state file never stops the estimate.
+fn state(r: &raw::RawState, base: &Path) -> Result<Option<StateConfig>, Invalid> {
+    let resume_s = within("state.resume_s", r.resume_s, RESUME_S, "s")?;
+    if r.file.as_os_str().is_empty() {
+        return Ok(None);
+    }
+    Ok(Some(StateConfig {
+        file: source::resolve(base, &r.file),
+        resume: Duration::from_secs_f64(resume_s),
+    }))
 }
 
 /// `[record]`: off without a `dir`; the folder need not exist yet (the daemon makes it, and a
@@ -239,9 +269,8 @@ fn record(r: &raw::RawRecord, base: &Path) -> Result<Option<RecordConfig>, Inval
     if r.dir.as_os_str().is_empty() {
         return Ok(None);
     }
-    let joined = base.join(&r.dir);
     Ok(Some(RecordConfig {
-        dir: std::path::absolute(&joined).unwrap_or(joined),
+        dir: source::resolve(base, &r.dir),
         max_bytes: (mib * 1024.0 * 1024.0) as u64,
     }))
 }
@@ -312,7 +341,7 @@ fn estimator(raw: &RawConfig) -> Result<EstimatorConfig, Invalid> {
         return Err(invalid(
             "averaging.min_duration_s",
             format!(
-                "{} s is longer than the window ({} s): it could never be met",
+                "{} s is longer than the window (averaging.window_s, {} s): it could never be met",
                 a.min_duration_s, a.window_s
             ),
         ));

@@ -98,6 +98,7 @@ pub(super) struct RawConfig {
     pub publish: RawPublish,
     pub log: RawLog,
     pub record: RawRecord,
+    pub state: RawState,
 }
 
 /// `[source]`: the keys of every kind in one flat table, as the file has them; `None` where a
@@ -307,6 +308,27 @@ impl Default for RawRecord {
         RawRecord {
             dir: PathBuf::new(),
             max_mib: DEFAULT_RECORD_MAX_MIB,
+        }
+    }
+}
+
+/// Default `[state] resume_s`: a checkpoint this young goes on (a restart, an upgrade, a
+/// watchdog's kill), an older one is only shown (`restored`).
+pub(super) const DEFAULT_RESUME_S: f64 = 120.0;
+
+/// `[state]`: off while `file` is empty.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(super) struct RawState {
+    pub file: PathBuf,
+    pub resume_s: f64,
+}
+
+impl Default for RawState {
+    fn default() -> Self {
+        RawState {
+            file: PathBuf::new(),
+            resume_s: DEFAULT_RESUME_S,
         }
     }
 }

@@ -571,7 +571,7 @@ fn put_capture(raw: &mut RawSource, input: &ReplayInput) {
 
 /// A path of the file, relative to `base` (the config's folder) unless absolute; made absolute
 /// so that the printed effective config reads the same file from anywhere.
-fn resolve(base: &Path, p: &Path) -> PathBuf {
+pub(super) fn resolve(base: &Path, p: &Path) -> PathBuf {
     let joined = base.join(p);
     std::path::absolute(&joined).unwrap_or(joined)
 }

@@ -10,15 +10,17 @@
 //! `select!`, so the watchdog it feeds proves the loop itself is alive.
 
 mod link;
+mod state;
 
 use crate::config::Config;
-use crate::estimator::{Estimator, Status};
-use crate::publish::protocol::{self, Snapshot};
+use crate::estimator::{Estimator, Status, Verdict};
+use crate::publish::protocol::{self, Restored, Snapshot};
 use crate::publish::server::{self, Command, Hub};
 use crate::sample::Record;
 use crate::source::{self, Sink, SourceEvent};
 use crate::systemd::Notifier;
 use link::{Effect, SourceLink};
+use state::{Store, Stored};
 use std::pin::pin;
 use std::sync::Arc;
 use std::time::{Duration, SystemTime};
@@ -32,6 +34,17 @@ use tokio_util::task::TaskTracker;
 const SOURCE_QUEUE: usize = 64;
 /// How long shutdown waits for client tasks to finish.
 const SHUTDOWN_GRACE: Duration = Duration::from_secs(2);
+/// How often the daemon looks whether `[state]` is due: it is written once the window has
+/// changed by [`STATE_WINDOW_S`] of data (a kill loses at most that, and one look's worth of a
+/// replay at speed), the status has changed, or [`STATE_EVERY`] has passed; and at a reset
+/// and at the stop.
+const STATE_LOOK: Duration = Duration::from_millis(500);
+/// Seconds of window data a kill may lose.
+const STATE_WINDOW_S: f64 = 10.0;
+/// The longest time between writes (the age a restart reads stays current).
+const STATE_EVERY: Duration = Duration::from_secs(60);
+/// How long the stop waits for a state write in flight before writing the last one.
+const STATE_GRACE: Duration = Duration::from_secs(2);
 /// Far enough ahead to stand for "never" in a timer.
 const NEVER: Duration = Duration::from_secs(365 * 24 * 3600);
 
@@ -106,6 +119,7 @@ pub async fn run(
     core.run(&shutdown, command_rx, &mut hangup, &hooks).await;
 
     tracing::info!("stopping");
+    core.save_state_now();
     notifier.stopping();
     tasks.cancel();
     tracker.close();
@@ -133,6 +147,14 @@ struct Core {
     source_live: bool,
     source_cancel: CancellationToken,
     published: Status,
+    /// `[state]`'s file, when on.
+    store: Option<Store>,
+    /// The last converged result, to keep (this run's, or the one kept before it).
+    kept: Option<Restored>,
+    /// The kept result reports show, where the window did not go on.
+    restored: Option<Restored>,
+    /// The window's seconds and status at the last `[state]` write, and its time.
+    saved: (f64, Status, Instant),
 }
 
 impl Core {
@@ -144,7 +166,7 @@ impl Core {
         tasks: CancellationToken,
         tracker: TaskTracker,
     ) -> Self {
-        Core {
+        let mut core = Core {
             estimator: Estimator::new(config.estimator).with_calibration(config.calibration),
             link: SourceLink::new(config.stale),
             config,
@@ -157,6 +179,111 @@ impl Core {
             source_rx: mpsc::channel(1).1,
             source_live: false,
             published: Status::NoData,
+            store: None,
+            kept: None,
+            restored: None,
+            saved: (0.0, Status::NoData, Instant::now()),
+        };
+        if let Some(c) = &core.config.state {
+            let (store, stored) = Store::open(c);
+            core.store = Some(store);
+            if let Some(stored) = stored {
+                core.take_up(stored, c.resume);
+            }
+        }
+        core
+    }
+
+    /// What a state file held: its window goes on if it is young enough and the estimator takes
+    /// it (the same settings); its last converged result is kept, and shown where the window
+    /// does not go on.
+    fn take_up(&mut self, stored: Stored, resume: Duration) {
+        self.kept = stored.converged;
+        let age = protocol::unix_s(SystemTime::now()) - stored.written_unix_s;
+        let resumed = match stored.checkpoint {
+            None => {
+                tracing::info!("state: no window kept (there was none); averaging starts afresh");
+                false
+            }
+            // A clock set back, or a file from elsewhere: its age is unknown.
+            Some(_) if age < -1.0 => {
+                tracing::warn!(
+                    "state: written {:.0} s in the future: not resumed (is the clock right?)",
+                    -age
+                );
+                false
+            }
+            Some(_) if age > resume.as_secs_f64() => {
+                tracing::info!(
+                    "state: the window is {age:.0} s old, more than resume_s ({} s): not resumed",
+                    resume.as_secs_f64()
+                );
+                false
+            }
+            Some(c) => {
+                let window_s = c.window_s();
+                match self.estimator.resume(c) {
+                    Ok(()) => {
+                        tracing::info!(
+                            "state: resumed {window_s:.0} s of window ({age:.0} s old), on \
+                             probation for the first {:.0} s of new data",
+                            crate::estimator::PROBATION_S
+                        );
+                        true
+                    }
+                    Err(e) => {
+                        tracing::info!("state: not resumed: {e}");
+                        false
+                    }
+                }
+            }
+        };
+        if !resumed {
+            self.restored = self.kept;
+        }
+    }
+
+    /// What `[state]` keeps now.
+    fn stored(&mut self) -> Stored {
+        let now = SystemTime::now();
+        if let Some(r) = Restored::of(&self.estimator.estimate(), now) {
+            self.kept = Some(r);
+        }
+        Stored {
+            written_unix_s: protocol::unix_s(now),
+            checkpoint: self.estimator.checkpoint(),
+            converged: self.kept,
+        }
+    }
+
+    /// Whether `[state]` is due (see [`STATE_LOOK`]).
+    fn state_due(&self) -> bool {
+        let e = self.estimator.estimate();
+        let (window_s, status, at) = self.saved;
+        (e.window_s - window_s).abs() >= STATE_WINDOW_S
+            || e.window_s < window_s
+            || e.status != status
+            || at.elapsed() >= STATE_EVERY
+    }
+
+    /// Writes `[state]` in the background (a write in flight makes this one wait for the next).
+    fn save_state(&mut self) {
+        if self.store.is_some() {
+            let e = self.estimator.estimate();
+            let stored = self.stored();
+            if self.store.as_ref().is_some_and(|s| s.save(stored)) {
+                self.saved = (e.window_s, e.status, Instant::now());
+            }
+        }
+    }
+
+    /// Writes `[state]` now (the stop).
+    fn save_state_now(&mut self) {
+        if self.store.is_some() {
+            let stored = self.stored();
+            if let Some(store) = &self.store {
+                store.save_now(stored, STATE_GRACE);
+            }
         }
     }
 
@@ -191,6 +318,7 @@ impl Core {
         let mut watchdog = interval(watchdog_every.unwrap_or(NEVER));
         let mut summary_every = self.config.summary;
         let mut summary = interval_after(summary_every);
+        let mut state_look = interval_after(Some(STATE_LOOK));
         loop {
             let stale_at = self.link.stale_at();
             // Armed at `at` when it would fire later (at first it waits for ever) or has fired
@@ -221,8 +349,15 @@ impl Core {
                         tracing::info!("averaging reset by a client");
                         self.estimator.reset();
                         self.changed();
+                        // A restart must not bring back what the reset dropped.
+                        self.save_state();
                     }
                 },
+                _ = state_look.tick(), if self.store.is_some() => {
+                    if self.state_due() {
+                        self.save_state();
+                    }
+                }
                 _ = watchdog.tick(), if watchdog_every.is_some() => self.notifier.watchdog(),
                 _ = summary.tick(), if summary_every.is_some() => {
                     let line = self.status_line();
@@ -250,6 +385,9 @@ impl Core {
             SourceEvent::Records(records, counts) => {
                 let samples = records.iter().any(|r| matches!(r, Record::Sample(_)));
                 self.estimator.feed(&records);
+                if let Some(v) = self.estimator.take_verdict() {
+                    self.on_verdict(v);
+                }
                 if self.link.records(samples, counts, now) == Effect::Revived {
                     tracing::info!("valid frames again");
                 }
@@ -266,6 +404,33 @@ impl Core {
         self.changed();
     }
 
+    /// The end of a resumed window's probation: logged; where the base had moved, the kept
+    /// result is shown beside the fresh estimate.
+    fn on_verdict(&mut self, v: Verdict) {
+        match v {
+            Verdict::Kept { resumed_s } => {
+                tracing::info!(
+                    "state: the base has not moved; {resumed_s:.0} s of window carried over"
+                );
+            }
+            Verdict::Tilted { deg, bound_deg } => {
+                tracing::warn!(
+                    "state: the base was tilted by {deg:.2}° while the daemon was down (more \
+                     than {bound_deg:.2}°): the carried-over window is dropped"
+                );
+                self.restored = self.kept;
+            }
+            Verdict::Turned { deg_h, bound_deg_h } => {
+                tracing::warn!(
+                    "state: the base was turned while the daemon was down (its horizontal Earth \
+                     rate moved by {deg_h:.2} °/h, more than {bound_deg_h:.2}): the carried-over \
+                     window is dropped"
+                );
+                self.restored = self.kept;
+            }
+        }
+    }
+
     fn check_stale(&mut self) {
         if self.link.check_stale(Instant::now()) == Effect::Reset {
             tracing::warn!("no valid frames for {:?}: no_data", self.config.stale);
@@ -279,6 +444,7 @@ impl Core {
         Snapshot {
             estimate: self.estimator.estimate(),
             frames: self.link.frames(),
+            restored: self.restored,
         }
     }
 
@@ -335,6 +501,9 @@ impl Core {
                     tracing::warn!(
                         "publish.socket and publish.socket_mode take effect at the next start"
                     );
+                }
+                if new.state != old.state {
+                    tracing::warn!("[state] takes effect at the next start");
                 }
                 self.hub.set_max_clients(new.publish.max_clients);
                 self.link.set_stale_after(new.stale);

@@ -2,7 +2,7 @@
 //! most [`MAX_LINE`] bytes, every server object with a `class`. Pure: the time of a report is an
 //! argument.
 
-use crate::estimator::Estimate;
+use crate::estimator::{Estimate, Status};
 use crate::frame::FrameCounts;
 use crate::physics::format_dms;
 use serde::Serialize;
@@ -33,13 +33,91 @@ pub fn version_line() -> String {
 }
 
 /// What a `LATITUDE` report is made from: the estimate as the daemon publishes it (its status
-/// and faults already include the daemon's own view: source closed, stale) and the frame counts.
+/// and faults already include the daemon's own view: source closed, stale), the frame counts,
+/// and a result kept from before a restart.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Snapshot {
     /// The estimate.
     pub estimate: Estimate,
     /// Frame counts since start.
     pub frames: FrameCounts,
+    /// The last converged result from before the start, where the window did not go on
+    /// (`[state]`); shown beside the estimate, never instead of it.
+    pub restored: Option<Restored>,
+}
+
+/// A converged result as `[state]` keeps it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
+pub struct Restored {
+    /// Latitude, degrees.
+    pub lat_deg: f64,
+    /// Its σ, degrees.
+    pub sigma_deg: f64,
+    /// The heading then, degrees; `None` where there was none.
+    pub heading_deg: Option<f64>,
+    /// When it was last converged, Unix seconds.
+    pub at_unix_s: f64,
+}
+
+impl Restored {
+    /// The estimate's result at `now`, if it is converged.
+    pub fn of(e: &Estimate, now: SystemTime) -> Option<Restored> {
+        match (e.status, e.lat_deg, e.sigma_deg) {
+            (Status::Converged, Some(lat_deg), Some(sigma_deg)) => Some(Restored {
+                lat_deg,
+                sigma_deg,
+                heading_deg: e.heading_deg,
+                at_unix_s: unix_s(now),
+            }),
+            _ => None,
+        }
+    }
+}
+
+/// The `restored` object of a report: the kept result, its age, and whether the fresh estimate
+/// agrees with it within 3 combined σ (`null` until the fresh one has converged).
+#[derive(Serialize, Debug, PartialEq, serde::Deserialize)]
+pub struct RestoredReport {
+    /// Latitude, degrees.
+    pub lat_deg: f64,
+    /// Its σ, degrees.
+    pub sigma_deg: f64,
+    /// The heading then, degrees.
+    pub heading_deg: Option<f64>,
+    /// Seconds since it was last converged.
+    pub age_s: f64,
+    /// Whether the fresh estimate agrees; `None` until it can tell.
+    pub agrees: Option<bool>,
+}
+
+impl RestoredReport {
+    /// Agreement within this many combined σ.
+    pub const AGREE_SIGMAS: f64 = 3.0;
+
+    fn new(r: &Restored, e: &Estimate, time: SystemTime) -> RestoredReport {
+        let agrees = match (e.status, e.lat_deg, e.sigma_deg) {
+            (Status::Converged, Some(lat), Some(sigma)) => Some(
+                (lat - r.lat_deg).abs()
+                    <= Self::AGREE_SIGMAS * (sigma.powi(2) + r.sigma_deg.powi(2)).sqrt(),
+            ),
+            _ => None,
+        };
+        RestoredReport {
+            lat_deg: r.lat_deg,
+            sigma_deg: r.sigma_deg,
+            heading_deg: r.heading_deg,
+            age_s: (unix_s(time) - r.at_unix_s).max(0.0),
+            agrees,
+        }
+    }
+}
+
+/// Seconds since the Unix epoch (negative before it).
+pub fn unix_s(t: SystemTime) -> f64 {
+    match t.duration_since(SystemTime::UNIX_EPOCH) {
+        Ok(d) => d.as_secs_f64(),
+        Err(e) => -e.duration().as_secs_f64(),
+    }
 }
 
 impl Snapshot {
@@ -57,6 +135,7 @@ impl Snapshot {
             bus_errors: 0,
             overrun: 0,
         },
+        restored: None,
     };
 }
 
@@ -91,6 +170,10 @@ pub struct Latitude {
     pub advice: Option<String>,
     /// Frame counts since start.
     pub frames: Frames,
+    /// The last converged result from before the daemon's start, where its window did not go
+    /// on (`[state]`); null when there is none; an addition.
+    #[serde(default)]
+    pub restored: Option<RestoredReport>,
 }
 
 impl Latitude {
@@ -107,6 +190,7 @@ impl Latitude {
                 bad: s.frames.bad(),
                 dropped: s.frames.lost(),
             },
+            restored: s.restored.map(|r| RestoredReport::new(&r, &e, time)),
             estimate: e,
         }
     }
@@ -245,6 +329,7 @@ mod tests {
                 dropped: 3,
                 ..FrameCounts::default()
             },
+            restored: None,
         };
         let v: serde_json::Value = serde_json::from_str(&latitude_line(&s, t)).unwrap();
         assert_eq!(v["status"], "fault");
@@ -255,6 +340,29 @@ mod tests {
             serde_json::json!({"good": 10, "bad": 3, "dropped": 3})
         );
         assert!(latitude_line(&s, t).len() < MAX_LINE);
+    }
+
+    /// `restored.agrees`: within 3 combined σ of a converged fresh estimate.
+    #[test]
+    fn a_restored_result_agrees_within_three_combined_sigma() {
+        let kept = Restored {
+            lat_deg: 10.0,
+            sigma_deg: 0.03,
+            heading_deg: Some(90.0),
+            at_unix_s: 0.0,
+        };
+        let at = |lat: f64| {
+            let e = Estimate {
+                status: Status::Converged,
+                lat_deg: Some(lat),
+                sigma_deg: Some(0.04),
+                ..Estimate::EMPTY
+            };
+            RestoredReport::new(&kept, &e, UNIX_EPOCH).agrees
+        };
+        // 3 × 0.05 = 0.15°.
+        assert_eq!(at(10.14), Some(true));
+        assert_eq!(at(9.84), Some(false));
     }
 
     #[test]
@@ -274,11 +382,20 @@ mod tests {
                 ..Estimate::EMPTY
             },
             frames: FrameCounts::default(),
+            restored: Some(Restored {
+                lat_deg: -33.95,
+                sigma_deg: 0.05,
+                heading_deg: None,
+                at_unix_s: -100.0,
+            }),
         };
         let line = latitude_line(&s, UNIX_EPOCH);
         let read: Latitude = serde_json::from_str(&line).unwrap();
         assert_eq!(read.estimate, s.estimate);
         assert_eq!(read, Latitude::new(&s, UNIX_EPOCH));
+        let r = read.restored.unwrap();
+        // Not converged yet: the fresh estimate cannot tell.
+        assert_eq!((r.age_s, r.agrees), (100.0, None));
         assert_eq!(read.advice.as_deref(), Some("turn about 180°"));
         // A report from a daemon that sends fewer fields still reads, with the rest empty.
         let old: Latitude = serde_json::from_str(

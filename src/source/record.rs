@@ -509,6 +509,8 @@ mod tests {
             for i in 0..2 * QUEUE {
                 writer.write(&vec![(i % 200) as u8; BATCH]);
             }
+            // Its handle gone before it says so: the last one is then the test's.
+            drop(writer);
             let _ = done_tx.send(());
         });
         done.recv_timeout(Duration::from_secs(10))

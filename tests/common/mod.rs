@@ -146,6 +146,13 @@ impl Daemon {
         }
     }
 
+    /// Sends `sig`, waits for the exit, and gives back the folder (to start again in it).
+    pub fn end_with(mut self, sig: nix::sys::signal::Signal) -> tempfile::TempDir {
+        self.signal(sig);
+        self.wait(Duration::from_secs(10));
+        std::mem::replace(&mut self.dir, tempfile::tempdir().unwrap())
+    }
+
     /// Open file descriptors of the daemon.
     pub fn fd_count(&self) -> usize {
         std::fs::read_dir(format!("/proc/{}/fd", self.pid()))

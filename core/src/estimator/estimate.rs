@@ -166,6 +166,11 @@ pub struct Estimate {
     pub waited_out: bool,
     /// Seconds of still data behind the estimate.
     pub window_s: f64,
+    /// Seconds of the window carried over from before a restart ([`Estimator::resume`]); 0
+    /// when none.
+    ///
+    /// [`Estimator::resume`]: super::Estimator::resume
+    pub resumed_s: f64,
     /// Samples behind the estimate.
     pub samples: u64,
     /// Estimated seconds until `converged`; `None` if unknown or unreachable.
@@ -224,6 +229,7 @@ impl Estimate {
         converged_by: None,
         waited_out: false,
         window_s: 0.0,
+        resumed_s: 0.0,
         samples: 0,
         eta_s: None,
         earth_rate_deg_h: None,

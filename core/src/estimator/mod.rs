@@ -22,6 +22,7 @@
 //! | `solve` | the window's latitude, σ, scalar checks, attitude and time to converge |
 //! | `estimate` | what comes out: [`Estimate`], [`Status`], [`Fault`] |
 
+mod checkpoint;
 mod estimate;
 mod motion;
 mod noise;
@@ -33,6 +34,7 @@ mod sway;
 mod vertical;
 mod window;
 
+pub use checkpoint::{BASE_SIGMAS, Checkpoint, PROBATION_S, Refused, Verdict};
 pub use estimate::{ConvergedBy, Estimate, Fault, Faults, Status};
 
 use crate::calibration::Calibration;
@@ -94,7 +96,7 @@ pub const DEFAULT_MOTION_DEG: f64 = 0.5;
 pub const DEFAULT_MOTION_M_S2: f64 = 0.2;
 
 /// The estimator's settings, in SI units (the config layer converts from the file's units).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EstimatorConfig {
     /// Sliding window, seconds; 0 = everything since the last reset.
     pub window_s: f64,
@@ -211,7 +213,7 @@ impl EstimatorConfig {
 pub const ADVICE_HOLD_S: f64 = 60.0;
 
 /// Whether averaging is on, or suspended by motion.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 enum Phase {
     Averaging,
     /// Motion seen; `still_s` seconds of still data since.
@@ -266,6 +268,13 @@ pub struct Estimator {
     /// The window part of the estimate, computed when a block completes.
     solved: Estimate,
     current: Estimate,
+    /// Seconds carried over by [`Estimator::resume`], and new seconds since.
+    resumed_s: f64,
+    since_resume_s: f64,
+    /// A resumed window not yet off probation (boxed: a window of its own, rarely there), and
+    /// what the last one's ended in.
+    probation: Option<Box<checkpoint::Probation>>,
+    verdict: Option<Verdict>,
 }
 
 /// What only the caller can know of the source, having the clock and the device: whether it is
@@ -318,6 +327,10 @@ impl Estimator {
             source: SourceState::Open,
             solved: Estimate::EMPTY,
             current: Estimate::EMPTY,
+            resumed_s: 0.0,
+            since_resume_s: 0.0,
+            probation: None,
+            verdict: None,
             config,
         }
     }
@@ -525,10 +538,19 @@ impl Estimator {
     }
 
     fn close_block(&mut self) {
-        self.window.push(std::mem::take(&mut self.block));
+        let block = std::mem::take(&mut self.block);
+        self.window.push(block);
+        self.on_probation(&block);
         let solved = solve::solve(&self.window, &self.positions, &self.config);
         self.positions.block_closed(solved.segment);
         self.solved = solved.estimate;
+        if self.resumed_s > 0.0 {
+            // A sliding window lets the carried-over seconds go first.
+            self.since_resume_s += block.weight;
+            let kept = (self.solved.window_s - self.since_resume_s).max(0.0);
+            self.resumed_s = self.resumed_s.min(kept);
+            self.solved.resumed_s = self.resumed_s;
+        }
         self.steady_advice();
         if let Some(w) = solved.earth_rate_body {
             self.earth_rate_body = w;
@@ -566,6 +588,8 @@ impl Estimator {
     }
 
     fn drop_window(&mut self) {
+        // Whatever was carried over goes with the window.
+        (self.resumed_s, self.since_resume_s, self.probation) = (0.0, 0.0, None);
         self.advice = (None, f64::NEG_INFINITY);
         self.block = Accum::default();
         self.window.clear();

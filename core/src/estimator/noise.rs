@@ -89,7 +89,7 @@ type Z = SVector<f64, 7>;
 type Outer = SMatrix<f64, 7, 7>;
 
 /// A block's place on the two phase series (module doc).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Point {
     /// At the block's end: gyro integral (rad), velocity (m/s), seconds.
     end: Z,
@@ -97,11 +97,20 @@ struct Point {
     mid: Z,
 }
 
+impl Point {
+    fn is_finite(&self) -> bool {
+        self.end
+            .iter()
+            .chain(self.mid.iter())
+            .all(|v| v.is_finite())
+    }
+}
+
 /// The sums of one lag: `Σ z zᵀ` of the second differences on each series, and their number;
 /// and on the block-mean series the same of the *modified* second differences (of the phase
 /// averaged over the lag: the mean of `m` consecutive second differences), with the running sum
 /// of the last `m` second differences that makes them.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Lag {
     end: Outer,
     mid: Outer,
@@ -151,13 +160,14 @@ pub(super) enum Series {
 }
 
 /// The Allan sums of a window's blocks (module doc).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub(super) struct Allan {
     /// The points behind the sums: all the window's (sliding) or the last `KEPT`.
     points: VecDeque<Point>,
     /// The block ends' scatter about their mean and about the line through the first and last
     /// (time left as it is, about its mean), made once per change of the points when a spread is
     /// asked for: every direction's is a quadratic form of it ([`Allan::spread`]).
+    #[serde(skip)]
     moments: Cell<Option<Outer>>,
     /// Whether the window slides (its oldest points are taken out of the sums).
     sliding: bool,
@@ -189,6 +199,28 @@ impl Allan {
             lags: Box::new([Lag::default(); LEVELS]),
             blocks: 0,
         }
+    }
+
+    /// Whether sums read back from a checkpoint could be a window's of `capacity` blocks (0:
+    /// unbounded): as many points as it keeps at most, and finite sums.
+    pub(super) fn is_sane(&self, capacity: usize) -> bool {
+        let (sliding, keep) = if capacity > 0 {
+            (true, capacity)
+        } else {
+            (false, KEPT)
+        };
+        self.sliding == sliding
+            && self.points.len() <= keep + 1
+            && self.total.iter().all(|v| v.is_finite())
+            && self.points.iter().all(|p| p.is_finite())
+    }
+
+    /// Room for the points a window of `capacity` blocks (0: unbounded) keeps, once, so that a
+    /// window read back does not grow its store block by block.
+    pub(super) fn reserve(&mut self, capacity: usize) {
+        let keep = if capacity > 0 { capacity } else { KEPT };
+        self.points
+            .reserve((keep + 1).saturating_sub(self.points.len()));
     }
 
     /// Forgets every block.

@@ -39,7 +39,7 @@ pub(crate) const ADVICE_GAIN: f64 = 0.5;
 pub(crate) const ADVICE_KEEP: f64 = 0.6;
 
 /// A still segment: window means and the covariances of those means, in one set of body axes.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(crate) struct Segment {
     /// Mean gyro rate (sway-corrected), rad/s.
     pub omega: Vector3<f64>,
@@ -77,14 +77,14 @@ impl Segment {
 
 /// A stored position: its segment in the body axes of now, and `map`, its body axes into those
 /// of now (what the bias, fixed in the body, turned by).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Position {
     segment: Segment,
     map: Matrix3<f64>,
 }
 
 /// A move in progress: the rotation from the body now to the body of the stored positions.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Move {
     turned: Rotation3<f64>,
     /// The Earth rate in the stored positions' body axes, rad/s.
@@ -172,7 +172,7 @@ fn plus_isotropic(c: &Matrix3<f64>, var: f64) -> Matrix3<f64> {
 }
 
 /// The positions kept since the last reset, and the move in progress.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub(crate) struct Positions {
     /// `[averaging] positions = "auto"`: keep positions across moves.
     enabled: bool,

@@ -16,7 +16,7 @@ pub(super) type Mat6 = SMatrix<f64, 6, 6>;
 /// the window mean, and the covariance of that mean estimated from the spread of the blocks
 /// (METHOD.md §4), which does not assume white noise at the sample rate. Also the sums a sway
 /// compensation needs ([`SwaySums`]).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(super) struct BlockStats {
     /// Number of blocks.
     pub blocks: usize,
@@ -100,7 +100,7 @@ impl BlockStats {
 /// accelerometer direction. All linear in the blocks, so they add up in an unbounded window, and
 /// a sliding one takes its oldest block out and moves its origin; the final mean rate and up
 /// direction are applied afterwards.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(super) struct SwaySums {
     /// Seconds so far (the next block starts here).
     pub elapsed: f64,
@@ -198,7 +198,7 @@ fn step(a: &Accum, b: &Accum) -> Step {
 /// Second moments of the [`Step`]s between consecutive blocks, from which the mean square of
 /// the steps of the tilt difference `d` (module `sway`) follows once the window's mean rate and
 /// up are known.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(super) struct StepSums {
     /// Number of steps (a float: it is added and taken out like the rest).
     pub n: f64,

@@ -6,7 +6,7 @@ use crate::calibration::Calibration;
 use nalgebra::Vector3;
 
 /// Sums over a run of samples.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(super) struct Accum {
     /// `Σ dt`, seconds.
     pub weight: f64,
@@ -102,7 +102,7 @@ impl Accum {
 /// instead of [`Accum::add`]'s products. The estimator sums all but the first sample of each
 /// interval this way; a run ends where its sub-block closes or the interval changes, never
 /// where a batch of input ends, so the sums do not depend on how the input was split.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(super) struct EvenRun {
     /// The interval of every sample of the run, seconds.
     pub dt: f64,

@@ -16,7 +16,7 @@ pub(super) fn vertical_turn(block: &Accum) -> f64 {
 
 /// Weighted Welford of the blocks' vertical rates ([`vertical_turn`] / seconds), which a
 /// sliding window can also take blocks out of: (count, seconds, mean, Σ w (r − r̄)²).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(super) struct VerticalRates(usize, f64, f64, f64);
 
 impl VerticalRates {

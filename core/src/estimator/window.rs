@@ -3,13 +3,23 @@
 //! O(window / block), never O(samples): a sliding window keeps its blocks (to take the oldest
 //! out), an unbounded one only running sums and the last points of its Allan sums.
 
+use super::EstimatorConfig;
 use super::noise::Allan;
 use super::stats::BlockStats;
 use super::sums::Accum;
 use std::collections::VecDeque;
 
+/// Blocks a sliding window of `length_s` holds at most (0: unbounded, none kept).
+fn capacity(length_s: f64, block_s: f64) -> usize {
+    if length_s > 0.0 {
+        (length_s / block_s).ceil() as usize + 2
+    } else {
+        0
+    }
+}
+
 /// The blocks behind the estimate.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub(crate) struct Window {
     /// Seconds the window holds; 0 = everything since the last reset.
     length_s: f64,
@@ -27,11 +37,7 @@ impl Window {
     /// An empty window of `length_s` seconds (0 = unbounded) of blocks of `block_s`; a sliding
     /// window allocates its block store once, here.
     pub(crate) fn new(length_s: f64, block_s: f64) -> Window {
-        let capacity = if length_s > 0.0 {
-            (length_s / block_s).ceil() as usize + 2
-        } else {
-            0
-        };
+        let capacity = capacity(length_s, block_s);
         Window {
             length_s,
             blocks: VecDeque::with_capacity(capacity),
@@ -43,6 +49,32 @@ impl Window {
                 Allan::unbounded()
             },
         }
+    }
+
+    /// Whether a window read back from a checkpoint could be one of `c`'s: its length, no more
+    /// blocks than it holds, finite sums.
+    pub(crate) fn is_sane(&self, c: &EstimatorConfig) -> bool {
+        let capacity = capacity(c.window_s, c.block_s);
+        let (s, m) = (&self.stats, self.stats.mean());
+        self.length_s == c.window_s
+            && self.blocks.len() <= capacity
+            && (capacity == 0 || self.blocks.len() == s.blocks)
+            && s.weight.is_finite()
+            && m.iter().all(|v| v.is_finite())
+            && self
+                .blocks
+                .iter()
+                .all(|b| b.weight.is_finite() && b.weight >= 0.0)
+            && self.noise.is_sane(capacity)
+    }
+
+    /// Room for what a window of `c` holds, allocated once (a window read back has only what
+    /// it held).
+    pub(crate) fn reserve(&mut self, c: &EstimatorConfig) {
+        let capacity = capacity(c.window_s, c.block_s);
+        self.blocks
+            .reserve(capacity.saturating_sub(self.blocks.len()));
+        self.noise.reserve(capacity);
     }
 
     /// Adds a completed block; a sliding window lets its oldest blocks go.
