@@ -13,8 +13,13 @@ use tokio::time::Instant;
 enum State {
     /// Not open (yet, or again).
     Closed,
-    /// Open; the last sign of life (opening or a valid sample) at `alive`.
-    Open { alive: Instant, stale: bool },
+    /// Open; the last sign of life (opening or a valid sample) at `alive`; `fed` once a valid
+    /// sample has come in this session.
+    Open {
+        alive: Instant,
+        stale: bool,
+        fed: bool,
+    },
     /// A replay has ended: the final estimate is served unchanged.
     Ended,
 }
@@ -61,6 +66,7 @@ impl SourceLink {
             self.state = State::Open {
                 alive: now,
                 stale: false,
+                fed: false,
             };
         }
     }
@@ -73,9 +79,10 @@ impl SourceLink {
         }
         self.current = counts;
         match &mut self.state {
-            State::Open { alive, stale } if samples => {
+            State::Open { alive, stale, fed } if samples => {
                 let revived = std::mem::replace(stale, false);
                 *alive = now;
+                *fed = true;
                 if revived {
                     Effect::Revived
                 } else {
@@ -86,15 +93,18 @@ impl SourceLink {
         }
     }
 
-    /// The source closed with its decoder's final counts; it will be tried again.
+    /// The source closed with its decoder's final counts; it will be tried again. `Reset` if
+    /// the session gave samples: a session that gave none added nothing to average afresh
+    /// from, and a window carried over a restart (`[state]`) stays for the device to come.
     pub(crate) fn closed(&mut self, counts: FrameCounts) -> Effect {
+        let fed = matches!(self.state, State::Open { fed: true, .. });
         if self.state == State::Ended {
             return Effect::None;
         }
         self.current = counts;
         self.end_session();
         self.state = State::Closed;
-        Effect::Reset
+        if fed { Effect::Reset } else { Effect::None }
     }
 
     /// A replay reached its end with these counts: nothing more will come, and the estimate
@@ -125,20 +135,24 @@ impl SourceLink {
             State::Open {
                 alive,
                 stale: false,
+                ..
             } => Some(alive + self.stale_after),
             _ => None,
         }
     }
 
-    /// Whether the source has gone stale by `now`; `Reset` the moment it does.
+    /// Whether the source has gone stale by `now`; `Reset` the moment it does, if it had given
+    /// samples (an IMU still booting behind an open port has not: a window carried over a
+    /// restart waits for it, and its probation tells whether the base moved meanwhile).
     pub(crate) fn check_stale(&mut self, now: Instant) -> Effect {
         match &mut self.state {
             State::Open {
                 alive,
                 stale: stale @ false,
+                fed,
             } if now.saturating_duration_since(*alive) >= self.stale_after => {
                 *stale = true;
-                Effect::Reset
+                if *fed { Effect::Reset } else { Effect::None }
             }
             _ => Effect::None,
         }
@@ -213,6 +227,19 @@ mod tests {
         );
         assert_eq!(link.source(), SourceState::Open);
         assert_eq!(link.frames().good, 11);
+    }
+
+    /// A session that never gave a sample (the IMU still booting, a wrong baud) asks for no
+    /// reset: there is nothing of it to forget.
+    #[tokio::test(start_paused = true)]
+    async fn a_session_without_samples_resets_nothing() {
+        let mut link = SourceLink::new(Duration::from_secs(1));
+        link.opened(Instant::now());
+        tokio::time::advance(Duration::from_secs(2)).await;
+        assert_eq!(link.check_stale(Instant::now()), Effect::None);
+        assert_eq!(link.source(), SourceState::Silent);
+        assert_eq!(link.closed(counts(0)), Effect::None);
+        assert_eq!(link.source(), SourceState::Closed);
     }
 
     #[tokio::test(start_paused = true)]

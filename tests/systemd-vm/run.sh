@@ -59,6 +59,13 @@ fi
 [[ -f $deb ]] || die "no package at '$deb'"
 run=$work/run
 rm -rf "$run" && mkdir -p "$run/host" "$run/payload/mods"
+# A copy: cargo deb below clears the packages it made before from target/debian.
+cp "$deb" "$run/host/gyrolat.deb"
+deb=$run/host/gyrolat.deb
+# The same build under a newer version, for the upgrade scenario (apt installs it over the first).
+upgrade=$run/host/gyrolat-upgrade.deb
+(cd "$repo" && cargo deb --locked --strip --deb-version "$(dpkg-deb -f "$deb" Version)+upgrade" \
+  -o "$upgrade" >/dev/null 2>&1) || die "cargo deb of the upgrade package failed"
 dpkg-deb -x "$deb" "$run/host/pkg"
 gyrolat=$run/host/pkg/usr/bin/gyrolat
 say "package $(basename "$deb") ($(du -h "$deb" | cut -f1))"
@@ -82,6 +89,7 @@ fi
 # --- 4. Inputs and the initramfs -----------------------------------------------------------------
 payload=$run/payload
 cp "$deb" "$payload/gyrolat.deb"
+cp "$upgrade" "$payload/gyrolat-upgrade.deb"
 cp "$here/scenarios.sh" "$payload/scenarios.sh"
 while read -r m; do cp "$kcache/$m" "$payload/mods/"; done <"$kcache/order"
 cp "$kcache/order" "$payload/mods/order"
@@ -172,7 +180,7 @@ wait $qemu || qemu_rc=$?
 say "VM ran $((SECONDS - t_boot)) s (qemu exit $qemu_rc)"
 
 # --- 6. Verdict ----------------------------------------------------------------------------------
-names=(install users uart stall can record watchdog activation reload journal remove)
+names=(install users uart stall can record watchdog activation reload journal upgrade remove)
 passed=0 failed=0
 echo
 for n in "${names[@]}"; do

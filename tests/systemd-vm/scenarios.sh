@@ -256,6 +256,31 @@ doubled=$(journalctl -u gyrolatd.service --no-pager -o cat | grep -cE '^\[?[0-9]
 check journal "exposure $exposure; $changes status changes at priorities ${prios:-none}($wrong at the wrong one); lines with their own timestamp $doubled" \
   awk -v e="$exposure" -v c="$changes" -v w="$wrong" -v d="$doubled" 'BEGIN { exit !(e != "" && e <= 2.0 && c >= 1 && w == 0 && d == 0) }'
 
+# --- upgrade: a newer package over the installed one, while converged: the new daemon goes on ----
+# with the window `[state]` kept (the unit's StateDirectory), converged again within 5 s.
+restart_with "$SIMULATOR
+[state]
+file = \"/var/lib/gyrolat/state\""
+wait_status converged 90
+sleep 12 # a state written after the convergence, and the window grown past it
+pid0=$(systemctl show -p MainPID --value gyrolatd.service)
+log "apt-get install $P/gyrolat-upgrade.deb over $(dpkg-query -W -f='${Version}' gyrolat)"
+DEBIAN_FRONTEND=noninteractive apt-get install -y -q -o Dpkg::Options::=--force-confold \
+  "$P/gyrolat-upgrade.deb" >/tmp/apt-upgrade.log 2>&1 || tail -n 20 /tmp/apt-upgrade.log
+pid1=$(systemctl show -p MainPID --value gyrolatd.service)
+started=$(systemctl show -p ExecMainStartTimestampMonotonic --value gyrolatd.service)
+r=
+for _ in $(seq 20); do
+  r=$(report root 3)
+  [[ $(field status "$r") == converged ]] && break
+  sleep 0.25
+done
+t_conv=$(awk '{ printf "%d", $1 * 1000000 }' /proc/uptime)
+after_s=$(awk -v a="$started" -v b="$t_conv" 'BEGIN { printf "%.1f", (b - a) / 1e6 }')
+check upgrade "$(dpkg-query -W -f='${Version}' gyrolat) installed; pid $pid0 → $pid1; converged ${after_s} s after the new start; resumed_s $(field resumed_s "$r"); $(summary "$r")" \
+  awk -v p0="$pid0" -v p1="$pid1" -v s="$(field status "$r")" -v a="$after_s" -v rs="$(field resumed_s "$r")" \
+  'BEGIN { exit !(p0 != p1 && s == "converged" && a <= 5.0 && rs > 0) }'
+
 # --- remove and purge ------------------------------------------------------------------------------
 cp /tmp/good.toml "$CONF"
 apt-get remove -y -q gyrolat >/tmp/apt-remove.log 2>&1
