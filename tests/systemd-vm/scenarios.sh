@@ -275,11 +275,15 @@ for _ in $(seq 20); do
   [[ $(field status "$r") == converged ]] && break
   sleep 0.25
 done
-t_conv=$(awk '{ printf "%d", $1 * 1000000 }' /proc/uptime)
-after_s=$(awk -v a="$started" -v b="$t_conv" 'BEGIN { printf "%.1f", (b - a) / 1e6 }')
+# When the new process logged its change to converged (the journal's monotonic clock, as the start's):
+# the report above only shows it, later, through a `gyrolat watch` that takes its own while under TCG.
+t_conv=$(journalctl -u gyrolatd.service _PID="$pid1" -o json --no-pager |
+  grep -m 1 '"MESSAGE":"status [a-z_]* → converged' |
+  sed -n 's/.*"__MONOTONIC_TIMESTAMP":"\([0-9]*\)".*/\1/p')
+after_s=$(awk -v a="$started" -v b="${t_conv:-0}" 'BEGIN { if (b == 0) print "never"; else printf "%.1f", (b - a) / 1e6 }')
 check upgrade "$(dpkg-query -W -f='${Version}' gyrolat) installed; pid $pid0 → $pid1; converged ${after_s} s after the new start; resumed_s $(field resumed_s "$r"); $(summary "$r")" \
   awk -v p0="$pid0" -v p1="$pid1" -v s="$(field status "$r")" -v a="$after_s" -v rs="$(field resumed_s "$r")" \
-  'BEGIN { exit !(p0 != p1 && s == "converged" && a <= 5.0 && rs > 0) }'
+  'BEGIN { exit !(p0 != p1 && s == "converged" && a != "never" && a <= 5.0 && rs > 0) }'
 
 # --- remove and purge ------------------------------------------------------------------------------
 cp /tmp/good.toml "$CONF"
