@@ -165,6 +165,26 @@ fn no_state_file_stops_the_daemon_and_others_files_are_left_alone() {
         }
         assert!(!log.contains("panicked"), "{name}");
     }
+    // Our own format, but another user's file (only root can make one here).
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { nix::libc::geteuid() } == 0 {
+        std::fs::write(&path, &good).unwrap();
+        std::os::unix::fs::chown(&path, Some(65534), Some(65534)).unwrap();
+        let d = Daemon::start_in(dir, &config(2.0, ""), &[]);
+        d.client()
+            .poll_until(Duration::from_secs(30), |v| status(v) == "converged");
+        let log = d.log_text();
+        dir = d.end_with(Signal::SIGTERM);
+        assert!(
+            log.contains("belongs to uid 65534") && log.contains("left as it is"),
+            "{log}"
+        );
+        assert_eq!(
+            std::fs::read(&path).unwrap(),
+            good,
+            "another user's file touched"
+        );
+    }
     std::fs::remove_file(&path).unwrap();
     std::fs::create_dir(&path).unwrap();
     let d = Daemon::start_in(dir, &config(2.0, ""), &[]);

@@ -104,7 +104,8 @@ impl Estimator {
         if self.window.stats().blocks < MIN_BLOCKS || self.phase != super::Phase::Averaging {
             return None;
         }
-        // On probation, what is known good is the new data; what is not yet, the old window.
+        // On probation the window holds the carried-over part and the new data together: a restart
+        // then carries both on, and the next start's probation tests them as one.
         Some(Checkpoint {
             config: self.config,
             calibration: self.calibration,
