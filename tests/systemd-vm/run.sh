@@ -144,52 +144,80 @@ say "initramfs $(du -h "$run/initrd.gz" | cut -f1)"
 
 # --- 5. Boot, feeding the UART when asked --------------------------------------------------------
 vm_accel "$accel" "$run"
-console=$run/console.log
-: >"$console"
+# The disk that outlives a power cut: /var/lib/gyrolat of the powercut scenario (the guest makes
+# its file system), the same image in both boots.
+disk=$run/state.img
+truncate -s 64M "$disk"
 mkfifo "$run/uart.in" "$run/uart.out"
-say "booting (${accel_args[*]}); progress:"
-t_boot=$SECONDS
-timeout "$vm_timeout" qemu-system-x86_64 "${accel_args[@]}" -cpu max -smp 2 -m 2048 \
-  -display none -monitor none -no-reboot -serial "file:$console" \
-  -chardev "pipe,id=imu,path=$run/uart" -device pci-serial,chardev=imu \
-  -kernel "$kcache/vmlinuz" -initrd "$run/initrd.gz" \
-  -append "console=ttyS0 quiet loglevel=3 systemd.show_status=0 rdinit=/lib/systemd/systemd panic=-1" \
-  </dev/null >"$run/qemu.log" 2>&1 &
-qemu=$!
-# What the guest writes to the UART (nothing, once the daemon has it raw) goes nowhere.
-cat "$run/uart.out" >/dev/null &
-drain=$!
-trap 'kill $qemu $drain 2>/dev/null || true' EXIT
+# boot N: boots the VM (its scenarios.sh reads gyrolat.boot=N), follows the console, feeds the
+# UART when asked, and kills QEMU outright (no shutdown: a power cut) when the guest says
+# POWERCUT, then sets powercut=yes. The console is $run/console-N.log.
+boot() {
+  local n=$1 console=$run/console-$1.log line seconds seed qemu_rc=0 cut=
+  : >"$console"
+  say "boot $n (${accel_args[*]}); progress:"
+  t_boot=$SECONDS
+  timeout "$vm_timeout" qemu-system-x86_64 "${accel_args[@]}" -cpu max -smp 2 -m 2048 \
+    -display none -monitor none -no-reboot -serial "file:$console" -pidfile "$run/qemu.pid" \
+    -chardev "pipe,id=imu,path=$run/uart" -device pci-serial,chardev=imu \
+    -drive "file=$disk,if=virtio,format=raw,cache=writeback" \
+    -kernel "$kcache/vmlinuz" -initrd "$run/initrd.gz" \
+    -append "console=ttyS0 quiet loglevel=3 systemd.show_status=0 rdinit=/lib/systemd/systemd panic=-1 gyrolat.boot=$n" \
+    </dev/null >"$run/qemu-$n.log" 2>&1 &
+  qemu=$!
+  # What the guest writes to the UART (nothing, once the daemon has it raw) goes nowhere.
+  cat "$run/uart.out" >/dev/null &
+  drain=$!
+  trap 'kill ${qemu:-} ${drain:-} 2>/dev/null || true' EXIT
+  while IFS= read -r line; do
+    line=${line%$'\r'}
+    case $line in
+      FEED\ *)
+        read -r _ seconds seed <<<"$line"
+        feeds=$((feeds + 1))
+        say "feeding the UART: $seconds s of KVH at 1 kHz (seed $seed)"
+        "$gyrolat" simulate --protocol kvh1750 --rate 1000 --latitude "$truth_lat" --grade navigation \
+          --seed "$seed" --roll -3 --pitch 4 --heading 250 --duration "$seconds" --speed 1 \
+          --out "$run/uart.in" 2>"$run/host/feed$feeds.err" &
+        ;;
+      POWERCUT*)
+        say "power cut: kill -9 of QEMU"
+        cut=yes
+        # QEMU itself (\$qemu is the timeout around it), so that nothing of it writes on.
+        kill -9 "$(cat "$run/qemu.pid")" 2>/dev/null
+        ;;
+      vm:* | SCENARIO*) echo "  | $line" ;;
+    esac
+  done < <(tail -n +1 -F --pid=$qemu "$console" 2>/dev/null)
+  wait $qemu || qemu_rc=$?
+  kill $drain 2>/dev/null || true
+  say "boot $n ran $((SECONDS - t_boot)) s (qemu exit $qemu_rc${cut:+, killed})"
+  powercut=$cut
+}
 feeds=0
-while IFS= read -r line; do
-  line=${line%$'\r'}
-  case $line in
-    FEED\ *)
-      read -r _ seconds seed <<<"$line"
-      feeds=$((feeds + 1))
-      say "feeding the UART: $seconds s of KVH at 1 kHz (seed $seed)"
-      "$gyrolat" simulate --protocol kvh1750 --rate 1000 --latitude "$truth_lat" --grade navigation \
-        --seed "$seed" --roll -3 --pitch 4 --heading 250 --duration "$seconds" --speed 1 \
-        --out "$run/uart.in" 2>"$run/host/feed$feeds.err" &
-      ;;
-    vm:* | SCENARIO*) echo "  | $line" ;;
-  esac
-done < <(tail -n +1 -F --pid=$qemu "$console" 2>/dev/null)
-qemu_rc=0
-wait $qemu || qemu_rc=$?
-say "VM ran $((SECONDS - t_boot)) s (qemu exit $qemu_rc)"
+boot 1
+# The power came back: the same disk, a fresh RAM.
+if [[ -n $powercut ]]; then boot 2; fi
 
 # --- 6. Verdict ----------------------------------------------------------------------------------
-names=(install users uart stall can record watchdog activation reload journal upgrade remove)
+names=(install users uart stall can record watchdog activation reload journal upgrade remove powercut)
+consoles=("$run"/console-*.log)
 passed=0 failed=0
 echo
 for n in "${names[@]}"; do
-  r=$(vm_clean "$console" | sed -n "s/^SCENARIO $n \(PASS\|FAIL\)/\1/p" | tail -n 1)
+  r=$(cat "${consoles[@]}" | vm_clean /dev/stdin | sed -n "s/^SCENARIO $n \(PASS\|FAIL\)/\1/p" | tail -n 1)
   echo "SCENARIO $n ${r:-FAIL (no result from the VM)}"
   if [[ $r == PASS* ]]; then passed=$((passed + 1)); else failed=$((failed + 1)); fi
 done
-vm_exit=$(vm_clean "$console" | grep -ao 'VM_EXIT=[0-9]*' | tail -n 1 | cut -d= -f2 || true)
-if ((failed)) || [[ ${vm_exit:-x} != 0 ]]; then vm_show_console "$console" "$run/qemu.log"; fi
+# Every boot says how many of its scenarios failed.
+vm_exit=0
+for c in "${consoles[@]}"; do
+  e=$(vm_clean "$c" | grep -ao 'VM_EXIT=[0-9]*' | tail -n 1 | cut -d= -f2 || true)
+  [[ ${e:-x} == 0 ]] || vm_exit=${e:-x}
+done
+if ((failed)) || [[ $vm_exit != 0 ]]; then
+  for c in "${consoles[@]}"; do vm_show_console "$c" "$run/qemu-$(basename "$c" .log | cut -d- -f2).log"; done
+fi
 say "done in $((SECONDS - t_start)) s"
 echo "systemd-vm scenarios: $passed passed, $failed failed"
-((failed == 0)) && [[ ${vm_exit:-x} == 0 ]]
+((failed == 0)) && [[ $vm_exit == 0 ]]

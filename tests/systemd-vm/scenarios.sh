@@ -77,8 +77,36 @@ speed = 1.0
 seed = 1
 $SENSOR"
 
-log "systemd $(systemctl --version | head -n 1 | cut -d' ' -f2), kernel $(uname -r), $(nproc) CPUs"
+# The simulator with the state kept, on the powercut scenario's disk.
+STATE_CONF="$SIMULATOR
+[state]
+file = \"/var/lib/gyrolat/state\"
+resume_s = 600.0"
+BOOT=$(sed -n 's/.*gyrolat\.boot=\([0-9]*\).*/\1/p' /proc/cmdline)
+
+log "boot ${BOOT:-1}: systemd $(systemctl --version | head -n 1 | cut -d' ' -f2), kernel $(uname -r), $(nproc) CPUs"
 for m in $(cat "$P/mods/order"); do insmod "$P/mods/$m" 2>/dev/null || log "insmod $m failed"; done
+udevadm settle 2>/dev/null
+
+# --- powercut, after it: the same disk (the root, in RAM, is new: the package again) -------------
+if [[ ${BOOT:-1} == 2 ]]; then
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -q "$P/gyrolat.deb" >/tmp/apt.log 2>&1 || tail -n 20 /tmp/apt.log
+  systemctl stop gyrolatd.service
+  mkdir -p /var/lib/gyrolat
+  mount /dev/vda /var/lib/gyrolat || log "mount /dev/vda failed"
+  kept=$(ls -A /var/lib/gyrolat | tr '\n' ' ')
+  header=$(head -n 1 /var/lib/gyrolat/state 2>/dev/null | cut -d' ' -f1-2)
+  restart_with "$STATE_CONF"
+  sleep 3
+  active=$(systemctl show -p ActiveState --value gyrolatd.service)
+  r=$(report root 15)
+  how=$(journalctl -u gyrolatd.service --no-pager -o cat | grep -m 1 -E 'state: (resumed|.*not resumed|.*afresh)')
+  check powercut "after the cut the folder held '$kept' (header '$header'); service $active, status $(field status "$r"), window $(field window_s "$r") s, resumed_s $(field resumed_s "$r"); the log: '$how'" \
+    test "$active" = active -a -n "$r" -a -n "$how"
+  log "done, $FAILS failed"
+  echo "VM_EXIT=$FAILS"
+  exit 0
+fi
 
 # --- install: apt, the service started and READY, its status line, the socket -------------------
 log "apt-get install $P/gyrolat.deb"
@@ -258,9 +286,7 @@ check journal "exposure $exposure; $changes status changes at priorities ${prios
 
 # --- upgrade: a newer package over the installed one, while converged: the new daemon goes on ----
 # with the window `[state]` kept (the unit's StateDirectory), converged again within 5 s.
-restart_with "$SIMULATOR
-[state]
-file = \"/var/lib/gyrolat/state\""
+restart_with "$STATE_CONF"
 wait_status converged 90
 sleep 12 # a state written after the convergence, and the window grown past it
 pid0=$(systemctl show -p MainPID --value gyrolatd.service)
@@ -295,5 +321,22 @@ purged=$([[ -e $CONF ]] && echo still there || echo gone)
 check remove "after remove: service $state, config $kept; after purge: config $purged" \
   test "$state" = inactive -a "$kept" = kept -a "$purged" = gone
 
+# --- powercut, before it: the package again, /var/lib/gyrolat on a disk, averaging; then the host
+# kills QEMU (no shutdown, nothing synced but what the daemon fsynced) and boots it again (above).
+DEBIAN_FRONTEND=noninteractive apt-get install -y -q "$P/gyrolat.deb" >/tmp/apt.log 2>&1 || tail -n 20 /tmp/apt.log
+systemctl stop gyrolatd.service
+mkdir -p /var/lib/gyrolat
+if [[ -b /dev/vda ]] && mkfs.ext4 -q -F -O ^metadata_csum /dev/vda && mount /dev/vda /var/lib/gyrolat; then
+  chown gyrolat:gyrolat /var/lib/gyrolat && chmod 750 /var/lib/gyrolat
+  restart_with "$STATE_CONF"
+  wait_status converged 90
+  sleep 15 # some state writes, the last a few seconds before the cut
+  log "cutting the power at window $(field window_s "$(report root 5)") s; the folder: $(ls -A /var/lib/gyrolat | tr '\n' ' ')"
+  log "done, $FAILS failed"
+  echo "VM_EXIT=$FAILS"
+  echo POWERCUT
+  sleep infinity
+fi
+fail powercut "no disk to keep the state on (/dev/vda: $(ls -l /dev/vda 2>&1))"
 log "done, $FAILS failed"
 echo "VM_EXIT=$FAILS"

@@ -20,12 +20,13 @@ vm_apt_need() {
 }
 
 # vm_kernel WORK: sets kcache to a folder under WORK holding vmlinuz, the CAN modules (vcan,
-# can-raw and what they need, uncompressed), `order` (the order to insmod them) and `package`.
+# can-raw and what they need, uncompressed), the disk's (virtio-blk on PCI, ext4: the systemd
+# VM's power cut), `order` (the order to insmod them) and `package`.
 vm_kernel() {
   local work=$1 pkg dl kver mdir new order
   mkdir -p "$work"
   kcache=$(ls -d "$work"/kernel-*/ 2>/dev/null | sort -V | tail -n 1 || true)
-  if [[ -z $kcache || ! -f $kcache/vmlinuz || ! -f $kcache/order ]]; then
+  if [[ -z $kcache || ! -f $kcache/vmlinuz || ! -f $kcache/order || ! -f $kcache/ext4.ko ]]; then
     kpkg() { apt-cache depends linux-image-amd64 2>/dev/null | awk '/Depends: linux-image-[0-9]/ {print $2; exit}'; }
     pkg=$(kpkg)
     if [[ -z $pkg ]]; then apt-get update -qq; pkg=$(kpkg); fi
@@ -66,6 +67,10 @@ vm_kernel() {
     }
     add_mod vcan
     add_mod can-raw
+    add_mod virtio_pci
+    add_mod virtio_blk
+    add_mod ext4
+    add_mod crc32c_generic
     printf '%s\n' "${order[@]}" >"$new.tmp/order"
     echo "$pkg" >"$new.tmp/package"
     rm -rf "$new" && mv "$new.tmp" "$new"
