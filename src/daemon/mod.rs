@@ -119,7 +119,7 @@ pub async fn run(
     core.run(&shutdown, command_rx, &mut hangup, &hooks).await;
 
     tracing::info!("stopping");
-    core.save_state_now();
+    core.save_state(true);
     notifier.stopping();
     tasks.cancel();
     tracker.close();
@@ -266,24 +266,19 @@ impl Core {
             || at.elapsed() >= STATE_EVERY
     }
 
-    /// Writes `[state]` in the background (a write in flight makes this one wait for the next).
-    fn save_state(&mut self) {
-        if self.store.is_some() {
-            let e = self.estimator.estimate();
-            let stored = self.stored();
-            if self.store.as_ref().is_some_and(|s| s.save(stored)) {
-                self.saved = (e.window_s, e.status, Instant::now());
-            }
+    /// Writes `[state]`: in the background (a write in flight makes this one wait for the
+    /// next), or, at the stop, now.
+    fn save_state(&mut self, stop: bool) {
+        if self.store.is_none() {
+            return;
         }
-    }
-
-    /// Writes `[state]` now (the stop).
-    fn save_state_now(&mut self) {
-        if self.store.is_some() {
-            let stored = self.stored();
-            if let Some(store) = &self.store {
-                store.save_now(stored, STATE_GRACE);
-            }
+        let e = self.estimator.estimate();
+        let stored = self.stored();
+        let Some(store) = &self.store else { return };
+        if stop {
+            store.save_now(stored, STATE_GRACE);
+        } else if store.save(stored) {
+            self.saved = (e.window_s, e.status, Instant::now());
         }
     }
 
@@ -350,12 +345,12 @@ impl Core {
                         self.estimator.reset();
                         self.changed();
                         // A restart must not bring back what the reset dropped.
-                        self.save_state();
+                        self.save_state(false);
                     }
                 },
                 _ = state_look.tick(), if self.store.is_some() => {
                     if self.state_due() {
-                        self.save_state();
+                        self.save_state(false);
                     }
                 }
                 _ = watchdog.tick(), if watchdog_every.is_some() => self.notifier.watchdog(),

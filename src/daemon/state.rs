@@ -92,24 +92,8 @@ impl Store {
         if !self.ours || self.busy.swap(true, Ordering::AcqRel) {
             return false;
         }
-        let (file, busy, failing) = (self.file.clone(), self.busy.clone(), self.failing.clone());
-        tokio::task::spawn_blocking(move || {
-            let result = write(&file, &stored);
-            match result {
-                Ok(()) if failing.swap(false, Ordering::AcqRel) => {
-                    tracing::info!("state: writing {} again", file.display());
-                }
-                Ok(()) => {}
-                Err(e) if !failing.swap(true, Ordering::AcqRel) => {
-                    tracing::warn!(
-                        "state: {}: {e}; not kept until it works (the estimate goes on)",
-                        file.display()
-                    );
-                }
-                Err(_) => {}
-            }
-            busy.store(false, Ordering::Release);
-        });
+        let writer = self.writer();
+        tokio::task::spawn_blocking(move || writer.write(&stored));
         true
     }
 
@@ -125,8 +109,41 @@ impl Store {
             }
             std::thread::sleep(Duration::from_millis(5));
         }
-        if let Err(e) = write(&self.file, &stored) {
-            tracing::warn!("state: {}: {e}; not kept", self.file.display());
+        self.writer().write(&stored);
+    }
+
+    /// What a write needs, to run on another thread.
+    fn writer(&self) -> Writer {
+        Writer {
+            file: self.file.clone(),
+            busy: self.busy.clone(),
+            failing: self.failing.clone(),
+        }
+    }
+}
+
+/// One write of the state file, by whoever set `busy`.
+struct Writer {
+    file: PathBuf,
+    busy: Arc<AtomicBool>,
+    failing: Arc<AtomicBool>,
+}
+
+impl Writer {
+    /// Writes `stored`, logs a failure once until a write works again, and clears `busy`.
+    fn write(self, stored: &Stored) {
+        match write(&self.file, stored) {
+            Ok(()) if self.failing.swap(false, Ordering::AcqRel) => {
+                tracing::info!("state: writing {} again", self.file.display());
+            }
+            Ok(()) => {}
+            Err(e) if !self.failing.swap(true, Ordering::AcqRel) => {
+                tracing::warn!(
+                    "state: {}: {e}; not kept until it works (the estimate goes on)",
+                    self.file.display()
+                );
+            }
+            Err(_) => {}
         }
         self.busy.store(false, Ordering::Release);
     }

@@ -42,11 +42,6 @@ impl Checkpoint {
     pub fn window_s(&self) -> f64 {
         self.window.stats().weight
     }
-
-    /// The estimate the window gave when it was taken.
-    pub fn estimate(&self) -> &Estimate {
-        &self.solved
-    }
 }
 
 /// Why a checkpoint was not taken up.
@@ -87,8 +82,6 @@ pub enum Verdict {
 /// A resumed window on probation: the new data kept apart, and what it is compared with.
 #[derive(Clone, Debug)]
 pub(super) struct Probation {
-    /// Seconds carried over.
-    resumed_s: f64,
     /// The window's mean up and body-axes Earth rate before the restart.
     up: Vector3<f64>,
     earth_rate: Vector3<f64>,
@@ -137,7 +130,6 @@ impl Estimator {
         }
         self.reset();
         self.probation = Some(Box::new(Probation {
-            resumed_s: t,
             up: up.normalize(),
             earth_rate: c.earth_rate_body,
             fresh: Vec::new(),
@@ -168,7 +160,7 @@ impl Estimator {
         };
         p.fresh.push(*block);
         p.stats.push(block);
-        let verdict = p.test(&self.config);
+        let verdict = p.test(&self.config, self.resumed_s);
         if let Some(v) = verdict {
             if !matches!(v, Verdict::Kept { .. }) {
                 // Moved: only the new data is of this base.
@@ -187,8 +179,8 @@ impl Estimator {
 
 impl Probation {
     /// The base test on the new data so far: a verdict once it fails, or once it has passed for
-    /// [`PROBATION_S`].
-    fn test(&self, c: &EstimatorConfig) -> Option<Verdict> {
+    /// [`PROBATION_S`] (`resumed_s`: the seconds carried over, for the verdict).
+    fn test(&self, c: &EstimatorConfig, resumed_s: f64) -> Option<Verdict> {
         let stats = &self.stats;
         let m = stats.mean();
         let (w, f) = (
@@ -225,9 +217,7 @@ impl Probation {
                 });
             }
         }
-        (stats.weight >= PROBATION_S * (1.0 - 1e-9)).then_some(Verdict::Kept {
-            resumed_s: self.resumed_s,
-        })
+        (stats.weight >= PROBATION_S * (1.0 - 1e-9)).then_some(Verdict::Kept { resumed_s })
     }
 }
 
