@@ -22,7 +22,11 @@
 #   activation  service stopped and /run/gyrolat gone: a member's connect starts it
 #   reload      a bad config keeps the old one (journal names the key); a good one is applied
 #   journal     systemd-analyze security ≤ 2.0; status changes with priorities; no doubled time
+#   upgrade     a newer package over the installed one while converged: converged again
+#               within 5 s of the new daemon's start ([state])
 #   remove      apt remove stops it and keeps the config; purge removes the config
+#   powercut    [state] on the VM's virtio disk; QEMU killed mid-window, the same disk booted
+#               again: the daemon starts and resumes or starts afresh
 #
 # Exit 0 when all pass; otherwise 1, with the VM console (journal excerpts included). Needs
 # root: installs qemu-system-x86, mmdebstrap and cpio with apt-get. Environment:
