@@ -25,7 +25,7 @@ fn requests_are_answered_and_the_connection_kept() {
     let mut c = daemon.client();
     let (v, _) = c.until(Duration::from_secs(5), |v| v["class"] == "VERSION");
     assert_eq!(v["release"], env!("CARGO_PKG_VERSION"));
-    assert_eq!(v["proto_minor"], 0);
+    assert!(v["proto_minor"].as_u64() >= Some(1), "{v}");
     let is_reply = |v: &serde_json::Value| v["class"] != "LATITUDE";
 
     // poll: one LATITUDE now (it may be preceded by a periodic one; the reply comes at once).
@@ -433,4 +433,107 @@ fn a_client_sending_a_byte_a_second_delays_nobody() {
             got.0
         );
     }
+}
+
+/// Not a test of its own: the other user's side of the test below, which runs this binary again
+/// as that user with `GYROLAT_TEST_RESET_SOCKET` set. It sends `reset` and prints the reply.
+#[test]
+fn reset_as_this_process_user() {
+    let Ok(path) = std::env::var("GYROLAT_TEST_RESET_SOCKET") else {
+        return;
+    };
+    let mut c = Client::connect(Path::new(&path));
+    c.send(r#"{"cmd":"reset"}"#);
+    let (v, _) = c.until(Duration::from_secs(5), |v| {
+        v["class"] == "ACK" || v["class"] == "ERROR"
+    });
+    println!("REPLY {v}");
+}
+
+/// `reset` from another user's process, as the kernel tells the daemon (SO_PEERCRED).
+fn reset_as(uid: u32, gid: u32, socket: &Path) -> serde_json::Value {
+    use std::os::unix::process::CommandExt;
+    let out = std::process::Command::new(std::env::current_exe().unwrap())
+        .args(["reset_as_this_process_user", "--exact", "--nocapture"])
+        .env("GYROLAT_TEST_RESET_SOCKET", socket)
+        .uid(uid)
+        .gid(gid)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let reply = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("REPLY "))
+        .unwrap_or_else(|| {
+            panic!(
+                "no reply as uid {uid}: {stdout} {}",
+                String::from_utf8_lossy(&out.stderr)
+            )
+        });
+    serde_json::from_str(reply).unwrap()
+}
+
+/// A reader that is not root, the daemon's user or in `[publish] control_group` cannot reset
+/// everyone's averaging; once its group is the control group (a reload), it can; root always can.
+#[test]
+fn only_root_our_user_and_the_control_group_may_reset() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { nix::libc::geteuid() } != 0 {
+        eprintln!("skipped: only root can connect as another user");
+        return;
+    }
+    let (nobody, nogroup) = (65534, 65534);
+    let group = nix::unistd::Group::from_gid(nix::unistd::Gid::from_raw(nogroup))
+        .unwrap()
+        .expect("a group 65534")
+        .name;
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let publish = "[publish]\nsocket = \"{dir}/gyrolat.sock\"\nsocket_mode = \"0666\"\n";
+    let mut d = Daemon::start_in(dir, &sim_config(publish), &[]);
+    let mut c = d.client();
+    c.until(Duration::from_secs(20), |v| status(v) == "converged");
+
+    // Not in the default group (gyrolat-admin, absent here): refused, averaging goes on.
+    let refused = reset_as(nobody, nogroup, &d.socket);
+    assert_eq!(refused["class"], "ERROR", "{refused}");
+    let why = refused["message"].as_str().unwrap();
+    assert!(
+        why.contains("reset refused") && why.contains("uid 65534"),
+        "{why}"
+    );
+    assert!(why.contains("control_group"), "{why}");
+    let after = c.poll_until(Duration::from_secs(2), |_| true);
+    assert_eq!(status(&after), "converged", "{after}");
+    assert!(after["window_s"].as_f64().unwrap() > 5.0, "{after}");
+    assert_eq!(d.log_text().matches("reset refused").count(), 1);
+
+    // Its group made the control group by a reload: honoured.
+    let config = std::fs::read_to_string(&d.config).unwrap();
+    std::fs::write(
+        &d.config,
+        config.replace(
+            "[publish]\n",
+            &format!("[publish]\ncontrol_group = \"{group}\"\n"),
+        ),
+    )
+    .unwrap();
+    d.signal(nix::sys::signal::Signal::SIGHUP);
+    let t = Instant::now();
+    while !d.log_text().contains("config reloaded") && t.elapsed() < Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let ack = reset_as(nobody, nogroup, &d.socket);
+    assert_eq!(ack, serde_json::json!({"class": "ACK", "cmd": "reset"}));
+    let reset = c.poll_until(Duration::from_secs(2), |v| {
+        v["window_s"].as_f64() < Some(2.0)
+    });
+    assert_ne!(status(&reset), "converged", "{reset}");
+
+    // Root: always.
+    c.until(Duration::from_secs(20), |v| status(v) == "converged");
+    c.send(r#"{"cmd":"reset"}"#);
+    let (v, _) = c.until(Duration::from_secs(2), |v| v["class"] == "ACK");
+    assert_eq!(v["cmd"], "reset");
+    d.stop();
 }

@@ -47,6 +47,9 @@ pub struct PublishConfig {
     pub interval: Duration,
     /// Most clients at once.
     pub max_clients: usize,
+    /// The group whose members may send `reset` besides root and the daemon's user; empty for
+    /// none.
+    pub control_group: String,
 }
 
 /// The validated config.
@@ -484,11 +487,20 @@ fn publish(p: &raw::RawPublish) -> Result<PublishConfig, Invalid> {
             ),
         ));
     }
+    // What a group database can hold: no NUL (the C lookup), no ':' or newline (/etc/group's
+    // separators), and no longer than any system allows.
+    if p.control_group.len() > 256 || p.control_group.contains(['\0', ':', '\n']) {
+        return Err(invalid(
+            "publish.control_group",
+            format!("{:?} is not a group name", p.control_group),
+        ));
+    }
     Ok(PublishConfig {
         socket: p.socket.clone(),
         socket_mode,
         interval,
         max_clients: p.max_clients,
+        control_group: p.control_group.clone(),
     })
 }
 

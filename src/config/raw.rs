@@ -22,6 +22,9 @@ pub const DEFAULT_SOCKET_MODE: &str = "0660";
 pub const DEFAULT_INTERVAL_S: f64 = 1.0;
 /// Default `[publish] max_clients`.
 pub const DEFAULT_MAX_CLIENTS: usize = 64;
+/// Default `[publish] control_group`: the group whose members may send `reset`, besides root
+/// and the daemon's own user (the package creates it, empty).
+pub(super) const DEFAULT_CONTROL_GROUP: &str = "gyrolat-admin";
 /// Default `[log] level`.
 pub const DEFAULT_LOG_LEVEL: &str = "info";
 /// Default `[log] summary_s`: a one-line summary in the log this often.
@@ -282,6 +285,7 @@ pub(super) struct RawPublish {
     pub socket_mode: String,
     pub interval_s: f64,
     pub max_clients: usize,
+    pub control_group: String,
 }
 
 impl Default for RawPublish {
@@ -291,6 +295,7 @@ impl Default for RawPublish {
             socket_mode: DEFAULT_SOCKET_MODE.into(),
             interval_s: DEFAULT_INTERVAL_S,
             max_clients: DEFAULT_MAX_CLIENTS,
+            control_group: DEFAULT_CONTROL_GROUP.into(),
         }
     }
 }

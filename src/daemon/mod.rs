@@ -96,7 +96,7 @@ pub async fn run(
 
     let (snapshot_tx, snapshot_rx) = watch::channel(Snapshot::EMPTY);
     let (command_tx, command_rx) = mpsc::channel(16);
-    let hub = Hub::new(config.publish.max_clients, snapshot_rx, command_tx);
+    let hub = Hub::new(&config.publish, snapshot_rx, command_tx);
     let tracker = TaskTracker::new();
     let tasks = shutdown.child_token();
     tracker.spawn(server::serve(
@@ -500,7 +500,7 @@ impl Core {
                 if new.state != old.state {
                     tracing::warn!("[state] takes effect at the next start");
                 }
-                self.hub.set_max_clients(new.publish.max_clients);
+                self.hub.configure(&new.publish);
                 self.link.set_stale_after(new.stale);
                 if new.calibration != old.calibration || new.estimator != old.estimator {
                     tracing::info!("calibration or averaging settings changed: averaging restarts");

@@ -12,8 +12,10 @@ use std::time::SystemTime;
 pub const MAX_LINE: usize = 4096;
 /// Protocol version, major: changes that break clients.
 pub const PROTO_MAJOR: u32 = 1;
-/// Protocol version, minor: additions.
-pub const PROTO_MINOR: u32 = 0;
+/// Protocol version, minor: how many times the protocol has gained something since 1.0 (keys,
+/// fields, requests, replies; INTERFACE.md §5 lists each step). A client may rely on what its
+/// minor had, and ignores what it does not know.
+pub const PROTO_MINOR: u32 = 1;
 
 /// `{"class":"VERSION",...}`, sent on connect.
 pub fn version_line() -> String {
@@ -288,7 +290,47 @@ mod tests {
         assert_eq!(v["class"], "VERSION");
         assert_eq!(v["release"], env!("CARGO_PKG_VERSION"));
         assert_eq!(v["proto_major"], 1);
-        assert_eq!(v["proto_minor"], 0);
+        assert_eq!(v["proto_minor"], PROTO_MINOR);
+        const { assert!(PROTO_MINOR >= 1, "fields were added since 1.0") };
+    }
+
+    /// The field names of the table under `heading` in INTERFACE.md (its first column, where a
+    /// cell may name several: `` `roll_deg`, `pitch_deg` ``).
+    fn documented(heading: &str) -> Vec<String> {
+        let doc = include_str!("../../docs/INTERFACE.md");
+        let section = doc
+            .split("\n### ")
+            .find(|s| s.starts_with(heading))
+            .unwrap_or_else(|| panic!("INTERFACE.md has no section {heading}"));
+        let mut names = Vec::new();
+        for row in section.lines().filter(|l| l.starts_with("| `")) {
+            let cell = row.split('|').nth(1).unwrap_or("");
+            names.extend(
+                cell.split(',')
+                    .map(|n| n.trim().trim_matches('`').to_string()),
+            );
+        }
+        names
+    }
+
+    /// Every key of a `LATITUDE` report, and of its `frames`, is in INTERFACE.md's table, and every
+    /// key there is in the report: a field added, renamed or dropped without the contract fails
+    /// here.
+    #[test]
+    fn latitude_keys_are_the_documented_ones() {
+        let keys = |v: &serde_json::Value| -> Vec<String> {
+            let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+            k.sort();
+            k
+        };
+        let sorted = |mut v: Vec<String>| {
+            v.sort();
+            v
+        };
+        let line = latitude_line(&Snapshot::EMPTY, SystemTime::UNIX_EPOCH);
+        let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+        assert_eq!(keys(&v), sorted(documented("`LATITUDE`")));
+        assert_eq!(keys(&v["frames"]), sorted(documented("`frames`")));
     }
 
     #[test]

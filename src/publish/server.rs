@@ -4,7 +4,9 @@
 //! writing it to the socket. A client that stops reading fills its socket buffer, then its
 //! queue; the next report that does not fit drops it. Nobody else waits for it.
 
+use super::control::{self, Peer};
 use super::protocol::{self, MAX_LINE, Request, RequestError, Snapshot};
+use crate::config::PublishConfig;
 use bytes::BytesMut;
 use futures::StreamExt;
 use std::collections::HashMap;
@@ -176,29 +178,52 @@ pub(crate) struct Hub {
     clients: Mutex<HashMap<u64, Client>>,
     next_id: AtomicU64,
     max_clients: AtomicUsize,
+    /// `[publish] control_group`.
+    control_group: Mutex<Arc<str>>,
     snapshot: watch::Receiver<Snapshot>,
     commands: mpsc::Sender<Command>,
 }
 
 impl Hub {
-    /// A hub serving `snapshot` for polls and forwarding client commands to `commands`.
+    /// A hub under `publish`'s limits, serving `snapshot` for polls and forwarding client
+    /// commands to `commands`.
     pub(crate) fn new(
-        max_clients: usize,
+        publish: &PublishConfig,
         snapshot: watch::Receiver<Snapshot>,
         commands: mpsc::Sender<Command>,
     ) -> Arc<Hub> {
         Arc::new(Hub {
             clients: Mutex::new(HashMap::new()),
             next_id: AtomicU64::new(1),
-            max_clients: AtomicUsize::new(max_clients),
+            max_clients: AtomicUsize::new(publish.max_clients),
+            control_group: Mutex::new(Arc::from(publish.control_group.as_str())),
             snapshot,
             commands,
         })
     }
 
-    /// Changes the client limit (on reload). Clients already connected stay.
-    pub(crate) fn set_max_clients(&self, n: usize) {
-        self.max_clients.store(n, Ordering::Relaxed);
+    /// Takes up a reloaded `[publish]`'s client limit and control group. Clients already
+    /// connected stay.
+    pub(crate) fn configure(&self, publish: &PublishConfig) {
+        self.max_clients
+            .store(publish.max_clients, Ordering::Relaxed);
+        *self.control_group.lock().unwrap_or_else(|e| e.into_inner()) =
+            Arc::from(publish.control_group.as_str());
+    }
+
+    /// Whether `peer` may reset (see [`control`]), looked up off the daemon's thread.
+    async fn may_reset(&self, peer: Option<Peer>) -> Result<(), String> {
+        let Some(peer) = peer else {
+            return Err("reset refused: the kernel gave no credentials for this client".into());
+        };
+        let group = self
+            .control_group
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone();
+        tokio::task::spawn_blocking(move || control::may_reset(peer, &group))
+            .await
+            .unwrap_or_else(|e| Err(format!("reset refused: the check failed ({e})")))
     }
 
     /// Connected clients.
@@ -289,8 +314,13 @@ pub(crate) async fn serve(
             }
         };
         if admitted {
-            tracing::debug!(client = id, "client connected");
-            tracker.spawn(client(stream, id, hub.clone(), rx, stop));
+            // SO_PEERCRED: who connected, as the kernel saw it then.
+            let peer = stream.peer_cred().ok().map(|c| Peer {
+                uid: c.uid(),
+                gid: c.gid(),
+            });
+            tracing::debug!(client = id, ?peer, "client connected");
+            tracker.spawn(client(stream, id, peer, hub.clone(), rx, stop));
         } else {
             tracing::warn!(
                 "refusing a client: already {} connected (max_clients)",
@@ -334,12 +364,15 @@ impl Decoder for RequestCodec {
 async fn client(
     stream: UnixStream,
     id: u64,
+    peer: Option<Peer>,
     hub: Arc<Hub>,
     mut queue: mpsc::Receiver<Arc<str>>,
     stop: CancellationToken,
 ) {
     let (rd, mut wr) = stream.into_split();
     let mut requests = FramedRead::new(rd, RequestCodec(LinesCodec::new_with_max_length(MAX_LINE)));
+    // A refused reset is logged once a client: one that repeats it must not flood the journal.
+    let mut refused = false;
     loop {
         tokio::select! {
             _ = stop.cancelled() => break,
@@ -363,12 +396,21 @@ async fn client(
                 };
                 let reply = match reply {
                     Ok(Request::Poll) => protocol::latitude_line(&hub.snapshot.borrow(), SystemTime::now()),
-                    Ok(Request::Reset) => {
-                        if hub.commands.send(Command::Reset).await.is_err() {
-                            break;
+                    Ok(Request::Reset) => match hub.may_reset(peer).await {
+                        Ok(()) => {
+                            if hub.commands.send(Command::Reset).await.is_err() {
+                                break;
+                            }
+                            protocol::ack_line("reset")
                         }
-                        protocol::ack_line("reset")
-                    }
+                        Err(why) => {
+                            if !refused {
+                                tracing::info!(client = id, "{why}");
+                                refused = true;
+                            }
+                            protocol::error_line(&why)
+                        }
+                    },
                     Err(e) => protocol::error_line(&e.to_string()),
                 };
                 hub.send_to(id, reply);

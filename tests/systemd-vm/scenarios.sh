@@ -118,9 +118,11 @@ status_text=$(systemctl show -p StatusText --value gyrolatd.service)
 sock=$(stat -c '%a %U:%G' "$SOCK" 2>/dev/null)
 conf=$(stat -c '%a %U:%G' "$CONF" 2>/dev/null)
 procps=$(dpkg-query -W -f='${Status}' procps 2>/dev/null | grep -c 'ok installed')
-check install "active: $state; StatusText: '$status_text'; socket $sock; config $conf; procps installed: $procps" \
+admin=$(getent group gyrolat-admin | cut -d: -f1)
+check install "active: $state; StatusText: '$status_text'; socket $sock; config $conf; procps installed: $procps; control group '$admin'" \
   test "$state" = active -a -n "$status_text" -a "$sock" = "660 gyrolat:gyrolat" \
-  -a "$conf" = "640 root:gyrolat" -a -f /usr/share/gyrolat/imu.dbc -a "$procps" = 0
+  -a "$conf" = "640 root:gyrolat" -a -f /usr/share/gyrolat/imu.dbc -a "$procps" = 0 \
+  -a "$admin" = gyrolat-admin
 
 # --- users: a member of group gyrolat reads reports, anyone else is refused -----------------------
 useradd -m -G gyrolat alice
