@@ -1,4 +1,5 @@
-//! The README's examples work: its Python subscriber against the real daemon.
+//! The README's examples work: its Python subscriber, with the Python client, against the real
+//! daemon.
 
 mod common;
 
@@ -19,9 +20,13 @@ fn the_python_subscriber_in_the_readme_runs() {
          [sensor]\ngyro_arw_deg_rt_h = 0.002\ngyro_bias_instability_deg_h = 0.003\ngyro_turn_on_bias_deg_h = 0.0\naccel_turn_on_bias_m_s2 = 0.0\n",
     );
     let code = code.replace("/run/gyrolat/gyrolat.sock", daemon.socket.to_str().unwrap());
+    // The client from the source tree (tests/clients.rs installs it with pip).
+    let client = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("clients/python");
     let mut child = std::process::Command::new("python3")
         .arg("-c")
         .arg(&code)
+        .env("PYTHONPATH", client)
+        .env("PYTHONDONTWRITEBYTECODE", "1")
         .stdout(std::process::Stdio::piped())
         .spawn()
         .expect("python3 is needed (.ci/run installs it)");
@@ -57,7 +62,8 @@ fn every_section_the_code_cites_is_a_heading_of_the_repository_s_documents() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut files = Vec::new();
     for dir in [
-        "src", "core", "tests", "examples", "benches", "fuzz", "config", "systemd", "docs",
+        "src", "core", "proto", "client", "clients", "tests", "examples", "benches", "fuzz",
+        "config", "systemd", "docs",
     ] {
         if root.join(dir).is_dir() {
             texts(&root.join(dir), &mut files);

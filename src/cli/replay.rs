@@ -3,7 +3,7 @@
 
 use crate::config::Config;
 use crate::estimator::Estimator;
-use crate::publish::protocol::{Latitude, Snapshot};
+use crate::publish::protocol::{self, Latitude, Snapshot};
 use crate::source::replay::ReplayReader;
 use clap::Args;
 use std::time::SystemTime;
@@ -33,7 +33,7 @@ pub fn replay(config: &Config, file: &std::path::Path) -> Result<Latitude, Strin
         frames: reader.counts(),
         restored: None,
     };
-    Ok(Latitude::new(&snap, SystemTime::now()))
+    Ok(protocol::latitude(&snap, SystemTime::now()))
 }
 
 /// Runs the subcommand; returns the exit code.

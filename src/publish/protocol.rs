@@ -1,4 +1,5 @@
-//! The socket protocol's messages (INTERFACE.md §3): newline-delimited JSON, one object a line, at
+//! The socket protocol's messages as the daemon makes them (INTERFACE.md §3; their types are
+//! `gyrolat-proto`'s, shared with the clients): newline-delimited JSON, one object a line, at
 //! most [`MAX_LINE`] bytes, every server object with a `class`. Pure: the time of a report is an
 //! argument.
 
@@ -8,30 +9,13 @@ use crate::physics::format_dms;
 use serde::Serialize;
 use std::time::SystemTime;
 
-/// Longest line either side may send, bytes, without the newline.
-pub const MAX_LINE: usize = 4096;
-/// Protocol version, major: changes that break clients.
-pub const PROTO_MAJOR: u32 = 1;
-/// Protocol version, minor: how many times the protocol has gained something since 1.0 (keys,
-/// fields, requests, replies; INTERFACE.md §5 lists each step). A client may rely on what its
-/// minor had, and ignores what it does not know.
-pub const PROTO_MINOR: u32 = 1;
+pub use gyrolat_proto::{
+    Frames, Latitude, MAX_LINE, PROTO_MAJOR, PROTO_MINOR, RestoredReport, Version,
+};
 
 /// `{"class":"VERSION",...}`, sent on connect.
 pub fn version_line() -> String {
-    #[derive(Serialize)]
-    struct Version {
-        class: &'static str,
-        release: &'static str,
-        proto_major: u32,
-        proto_minor: u32,
-    }
-    to_line(&Version {
-        class: "VERSION",
-        release: env!("CARGO_PKG_VERSION"),
-        proto_major: PROTO_MAJOR,
-        proto_minor: PROTO_MINOR,
-    })
+    to_line(&Version::ours(env!("CARGO_PKG_VERSION")))
 }
 
 /// What a `LATITUDE` report is made from: the estimate as the daemon publishes it (its status
@@ -76,41 +60,22 @@ impl Restored {
     }
 }
 
-/// The `restored` object of a report: the kept result, its age, and whether the fresh estimate
-/// agrees with it within 3 combined σ (`null` until the fresh one has converged).
-#[derive(Serialize, Debug, PartialEq, serde::Deserialize)]
-pub struct RestoredReport {
-    /// Latitude, degrees.
-    pub lat_deg: f64,
-    /// Its σ, degrees.
-    pub sigma_deg: f64,
-    /// The heading then, degrees.
-    pub heading_deg: Option<f64>,
-    /// Seconds since it was last converged.
-    pub age_s: f64,
-    /// Whether the fresh estimate agrees; `None` until it can tell.
-    pub agrees: Option<bool>,
-}
-
-impl RestoredReport {
-    /// Agreement within this many combined σ.
-    pub const AGREE_SIGMAS: f64 = 3.0;
-
-    fn new(r: &Restored, e: &Estimate, time: SystemTime) -> RestoredReport {
-        let agrees = match (e.status, e.lat_deg, e.sigma_deg) {
-            (Status::Converged, Some(lat), Some(sigma)) => Some(
-                (lat - r.lat_deg).abs()
-                    <= Self::AGREE_SIGMAS * (sigma.powi(2) + r.sigma_deg.powi(2)).sqrt(),
-            ),
-            _ => None,
-        };
-        RestoredReport {
-            lat_deg: r.lat_deg,
-            sigma_deg: r.sigma_deg,
-            heading_deg: r.heading_deg,
-            age_s: (unix_s(time) - r.at_unix_s).max(0.0),
-            agrees,
-        }
+/// The `restored` object of a report at `time`: the kept result, its age, and whether the fresh
+/// estimate agrees with it within [`RestoredReport::AGREE_SIGMAS`] combined σ.
+fn restored_report(r: &Restored, e: &Estimate, time: SystemTime) -> RestoredReport {
+    let agrees = match (e.status, e.lat_deg, e.sigma_deg) {
+        (Status::Converged, Some(lat), Some(sigma)) => Some(
+            (lat - r.lat_deg).abs()
+                <= RestoredReport::AGREE_SIGMAS * (sigma.powi(2) + r.sigma_deg.powi(2)).sqrt(),
+        ),
+        _ => None,
+    };
+    RestoredReport {
+        lat_deg: r.lat_deg,
+        sigma_deg: r.sigma_deg,
+        heading_deg: r.heading_deg,
+        age_s: (unix_s(time) - r.at_unix_s).max(0.0),
+        agrees,
     }
 }
 
@@ -141,60 +106,22 @@ impl Snapshot {
     };
 }
 
-/// The `frames` object.
-#[derive(Serialize, Debug, PartialEq, serde::Deserialize)]
-pub struct Frames {
-    /// Frames decoded and used.
-    pub good: u64,
-    /// Frames seen but unusable (CRC, length, unknown id, parse).
-    pub bad: u64,
-    /// Samples lost, from sequence gaps, and frames the kernel dropped (`overrun`).
-    pub dropped: u64,
-}
-
-/// A `LATITUDE` report, as sent and as a client reads it: the estimate under its own field
-/// names (INTERFACE.md §3), with the report's time, the frame counts and two renderings for
-/// people (`lat_dms`, `advice`).
-#[derive(Serialize, Debug, PartialEq, serde::Deserialize)]
-pub struct Latitude {
-    /// `"LATITUDE"`.
-    pub class: String,
-    /// RFC 3339 UTC time of the report.
-    pub time: String,
-    /// The estimate: `status`, `lat_deg`, `sigma_deg` and the rest.
-    #[serde(flatten)]
-    pub estimate: Estimate,
-    /// Latitude as degrees, minutes, seconds and hemisphere.
-    pub lat_dms: Option<String>,
-    /// What would cut σ by more than half, e.g. `"turn about 180°"` (`advice_turn_deg` as
-    /// text); null when nothing would; an addition.
-    #[serde(default)]
-    pub advice: Option<String>,
-    /// Frame counts since start.
-    pub frames: Frames,
-    /// The last converged result from before the daemon's start, where its window did not go
-    /// on (`[state]`); null when there is none; an addition.
-    #[serde(default)]
-    pub restored: Option<RestoredReport>,
-}
-
-impl Latitude {
-    /// The report for a snapshot at `time`.
-    pub fn new(s: &Snapshot, time: SystemTime) -> Self {
-        let e = s.estimate;
-        Latitude {
-            class: "LATITUDE".into(),
-            time: rfc3339(time),
-            lat_dms: e.lat_deg.and_then(format_dms),
-            advice: e.advice_turn_deg.map(advice),
-            frames: Frames {
-                good: s.frames.good,
-                bad: s.frames.bad(),
-                dropped: s.frames.lost(),
-            },
-            restored: s.restored.map(|r| RestoredReport::new(&r, &e, time)),
-            estimate: e,
-        }
+/// The `LATITUDE` report for a snapshot at `time`.
+pub fn latitude(s: &Snapshot, time: SystemTime) -> Latitude {
+    let e = s.estimate;
+    Latitude {
+        class: "LATITUDE".into(),
+        time: rfc3339(time),
+        lat_dms: e.lat_deg.and_then(format_dms),
+        advice: e.advice_turn_deg.map(advice),
+        frames: Frames {
+            good: s.frames.good,
+            bad: s.frames.bad(),
+            dropped: s.frames.lost(),
+        },
+        restored: s.restored.map(|r| restored_report(&r, &e, time)),
+        estimate: e,
+        extra: Default::default(),
     }
 }
 
@@ -205,7 +132,7 @@ fn advice(deg: f64) -> String {
 
 /// The `LATITUDE` line for a snapshot at `time`.
 pub fn latitude_line(s: &Snapshot, time: SystemTime) -> String {
-    to_line(&Latitude::new(s, time))
+    to_line(&latitude(s, time))
 }
 
 /// `{"class":"ACK","cmd":...}`.
@@ -400,7 +327,7 @@ mod tests {
                 sigma_deg: Some(0.04),
                 ..Estimate::EMPTY
             };
-            RestoredReport::new(&kept, &e, UNIX_EPOCH).agrees
+            restored_report(&kept, &e, UNIX_EPOCH).agrees
         };
         // 3 × 0.05 = 0.15°.
         assert_eq!(at(10.14), Some(true));
@@ -434,7 +361,7 @@ mod tests {
         let line = latitude_line(&s, UNIX_EPOCH);
         let read: Latitude = serde_json::from_str(&line).unwrap();
         assert_eq!(read.estimate, s.estimate);
-        assert_eq!(read, Latitude::new(&s, UNIX_EPOCH));
+        assert_eq!(read, latitude(&s, UNIX_EPOCH));
         let r = read.restored.unwrap();
         // Not converged yet: the fresh estimate cannot tell.
         assert_eq!((r.age_s, r.agrees), (100.0, None));

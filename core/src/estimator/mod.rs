@@ -20,10 +20,9 @@
 //! | `sway` | the sway analysis and its correction |
 //! | `positions` | still segments kept across moves, the rotation between them, and their combination |
 //! | `solve` | the window's latitude, σ, scalar checks, attitude and time to converge |
-//! | `estimate` | what comes out: [`Estimate`], [`Status`], [`Fault`] |
-
+//! | crate `gyrolat-proto` | what comes out: [`Estimate`], [`Status`], [`Fault`], a report's part, so shared with the socket's clients |
+//!
 mod checkpoint;
-mod estimate;
 mod motion;
 mod noise;
 mod positions;
@@ -35,7 +34,9 @@ mod vertical;
 mod window;
 
 pub use checkpoint::{BASE_SIGMAS, Checkpoint, PROBATION_S, Refused, Verdict};
-pub use estimate::{ConvergedBy, Estimate, Fault, Faults, Status};
+// What comes out is a report's part too: its types are the protocol's crate's, shared with the
+// daemon and the clients.
+pub use gyrolat_proto::{ConvergedBy, Estimate, Fault, Faults, Status};
 
 use crate::calibration::Calibration;
 use crate::physics;

@@ -3,10 +3,10 @@
 //! Jacobian of METHOD.md §4 floored by the datasheet figures, the scalar checks of METHOD.md §7, the
 //! attitude of METHOD.md §9 and the time still needed to converge.
 
-use super::estimate::{Estimate, Fault, Faults};
 use super::noise::Series;
 use super::positions::{self, Combined, Positions, Segment};
 use super::window::Window;
+use super::{Estimate, Fault, Faults};
 use super::{EstimatorConfig, MIN_BLOCKS, sway};
 use crate::physics::{self, Solution};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};

@@ -1,4 +1,4 @@
-//! What the estimator says: the [`Estimate`], its [`Status`] (INTERFACE.md §3) and the failing
+//! What the estimator says, and a report carries: the [`Estimate`], its [`Status`] (INTERFACE.md §3) and the failing
 //! checks ([`Fault`]s).
 
 /// The convergence status of INTERFACE.md §3.
@@ -44,7 +44,7 @@ pub enum ConvergedBy {
     Target,
     /// More averaging in the positions held cannot cut σ meaningfully: σ, less the turn-on
     /// bias no turn observed (waiting never removes it), is within
-    /// [`FLOOR_MARGIN`](super::FLOOR_MARGIN) of the least it can reach; `advice` says what a
+    /// gyrolat-core's `FLOOR_MARGIN` of the least it can reach; `advice` says what a
     /// turn would buy.
     Floor,
 }
@@ -69,7 +69,7 @@ pub enum Fault {
     Gravity = 2,
     /// The device flags a channel invalid, or its built-in test fails.
     SensorStatus = 4,
-    /// The source has gone silent ([`SourceState::Silent`](super::SourceState::Silent): the
+    /// The source has gone silent (gyrolat-core's `SourceState::Silent`: the
     /// caller, which has the clock, says so).
     Stale = 8,
 }
@@ -159,17 +159,13 @@ pub struct Estimate {
     /// Why the status is `converged`; `None` when it is not.
     pub converged_by: Option<ConvergedBy>,
     /// Whether waiting here can no longer cut σ meaningfully (what `converged` by the floor
-    /// needs): σ less the turn-on bias no turn observed is within [`FLOOR_MARGIN`] of what it
+    /// needs): σ less the turn-on bias no turn observed is within gyrolat-core's `FLOOR_MARGIN` of what it
     /// can reach.
-    ///
-    /// [`FLOOR_MARGIN`]: super::FLOOR_MARGIN
     pub waited_out: bool,
     /// Seconds of still data behind the estimate.
     pub window_s: f64,
-    /// Seconds of the window carried over from before a restart ([`Estimator::resume`]); 0
+    /// Seconds of the window carried over from before a restart (gyrolat-core's `Estimator::resume`); 0
     /// when none.
-    ///
-    /// [`Estimator::resume`]: super::Estimator::resume
     pub resumed_s: f64,
     /// Samples behind the estimate.
     pub samples: u64,

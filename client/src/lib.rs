@@ -1,0 +1,412 @@
+//! gyrolat-client: subscribe to `gyrolatd`, the daemon that tells a parked vehicle its latitude
+//! from its own IMU, from another Rust program.
+//!
+//! A [`Subscriber`] connects to the daemon's Unix socket, checks that it speaks the protocol's
+//! major version, and yields its `LATITUDE` [`Report`]s (one per `[publish] interval_s`). When
+//! the daemon restarts, or the connection drops, it says so with one
+//! [`Error::Disconnected`] and reconnects by itself, with a backoff from 0.1 s to 5 s, so a
+//! loop over [`Subscriber::next`] keeps going for the life of the vehicle. Fields of a newer
+//! daemon are kept in [`Report::extra`], never an error.
+//!
+//! ```
+//! # use tokio::io::{AsyncReadExt, AsyncWriteExt};
+//! # #[tokio::main(flavor = "current_thread")]
+//! # async fn main() -> Result<(), gyrolat_client::Error> {
+//! # // A stand-in for the daemon, so that the example runs: what gyrolatd sends on connect.
+//! # let dir = std::env::temp_dir().join(format!("gyrolat-client-doc-{}", std::process::id()));
+//! # std::fs::create_dir_all(&dir).unwrap();
+//! # let socket = dir.join("gyrolat.sock");
+//! # let _ = std::fs::remove_file(&socket);
+//! # let listener = tokio::net::UnixListener::bind(&socket).unwrap();
+//! # tokio::spawn(async move {
+//! #     let (mut s, _) = listener.accept().await.unwrap();
+//! #     s.write_all(concat!(
+//! #         r#"{"class":"VERSION","release":"0.1.0","proto_major":1,"proto_minor":1}"#, "\n",
+//! #         r#"{"class":"LATITUDE","time":"2026-12-22T08:00:00.000Z","status":"converged","#,
+//! #         r#""lat_deg":50.4501,"sigma_deg":0.021,"lat_dms":"50°27'00.4\"N","window_s":300.0,"#,
+//! #         r#""samples":300000,"faults":[],"frames":{"good":300000,"bad":0,"dropped":0}}"#, "\n",
+//! #     ).as_bytes()).await.unwrap();
+//! #     let mut rest = Vec::new();
+//! #     let _ = s.read_to_end(&mut rest).await;
+//! # });
+//! # let path = &socket;
+//! // The daemon's socket: "/run/gyrolat/gyrolat.sock" under systemd.
+//! let mut sub = gyrolat_client::Subscriber::connect(path).await?;
+//! println!("gyrolatd {}", sub.version().release);
+//! while let Some(report) = sub.next().await {
+//!     match report {
+//!         Ok(r) => {
+//!             let e = &r.estimate;
+//!             println!("{} {:?} ± {:?}°", e.status, r.lat_dms, e.sigma_deg);
+//!             if e.status == gyrolat_client::Status::Converged {
+//!                 break;
+//!             }
+//!         }
+//!         // The daemon restarted, refused a line, or sent something unreadable: the
+//!         // subscriber goes on (it reconnects by itself).
+//!         Err(e) => eprintln!("gyrolatd: {e}"),
+//!     }
+//! }
+//! # std::fs::remove_dir_all(&dir).unwrap();
+//! # Ok(())
+//! # }
+//! ```
+//!
+//! Besides the stream, [`Subscriber::poll`] asks for a report now and [`Subscriber::reset`]
+//! restarts the daemon's averaging (which the daemon grants only to root, its own user and the
+//! members of its `[publish] control_group`). The protocol itself is in the daemon's
+//! `docs/INTERFACE.md` §3; [`gyrolat_proto`] holds its types.
+#![warn(missing_docs, unreachable_pub)]
+
+pub use gyrolat_proto::{
+    self as proto, ConvergedBy, Estimate, Fault, Faults, Frames, PROTO_MAJOR, RestoredReport,
+    Status, Version,
+};
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
+use tokio::net::UnixStream;
+use tokio::net::unix::{OwnedReadHalf, OwnedWriteHalf};
+
+/// A `LATITUDE` report: the estimate (`r.estimate.status`, `r.estimate.lat_deg`,
+/// `r.estimate.sigma_deg`, …), its time, the frame counts, and the fields this version does not
+/// know in `r.extra`.
+pub type Report = gyrolat_proto::Latitude;
+
+/// The first wait before reconnecting; doubled after each failed attempt.
+pub const BACKOFF_MIN: Duration = Duration::from_millis(100);
+/// The longest wait between two attempts to reconnect.
+pub const BACKOFF_MAX: Duration = Duration::from_secs(5);
+/// How long a request ([`Subscriber::poll`], [`Subscriber::reset`]) waits for its answer, and a
+/// new connection for the daemon's `VERSION` (under socket activation the kernel accepts before
+/// the daemon runs).
+pub const TIMEOUT: Duration = Duration::from_secs(10);
+
+/// What can go wrong. Only [`Error::Connect`] (from [`Subscriber::connect`]) and
+/// [`Error::Incompatible`] end a subscription; after any other, [`Subscriber::next`] goes on.
+#[derive(Debug)]
+pub enum Error {
+    /// The socket could not be reached, or the daemon did not greet.
+    Connect {
+        /// The socket.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The daemon speaks another major version of the protocol: this client cannot read it.
+    Incompatible {
+        /// The daemon's `proto_major`.
+        proto_major: u32,
+    },
+    /// The connection dropped (the daemon stopped or restarted); the next call reconnects.
+    Disconnected(std::io::Error),
+    /// A line from the daemon that is not a message this version can read.
+    Parse(serde_json::Error),
+    /// The daemon's `ERROR` reply: a request refused (a `reset` without the right), or the
+    /// connection refused (`max_clients`).
+    Server(String),
+    /// No answer to a request within [`TIMEOUT`].
+    Timeout,
+}
+
+impl std::fmt::Display for Error {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Error::Connect { path, source } => {
+                write!(f, "cannot subscribe at {}: {source}", path.display())?;
+                if source.kind() == std::io::ErrorKind::PermissionDenied {
+                    f.write_str(" (subscribers join group gyrolat)")?;
+                }
+                Ok(())
+            }
+            Error::Incompatible { proto_major } => write!(
+                f,
+                "the daemon speaks protocol {proto_major}.x; this client reads {PROTO_MAJOR}.x"
+            ),
+            Error::Disconnected(e) => write!(f, "disconnected ({e}); reconnecting"),
+            Error::Parse(e) => write!(f, "unreadable line from the daemon: {e}"),
+            Error::Server(m) => write!(f, "the daemon says: {m}"),
+            Error::Timeout => write!(f, "no answer within {} s", TIMEOUT.as_secs()),
+        }
+    }
+}
+
+impl std::error::Error for Error {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Error::Connect { source, .. } | Error::Disconnected(source) => Some(source),
+            Error::Parse(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+/// One message from the daemon.
+enum Message {
+    Version(Version),
+    Report(Box<Report>),
+    Ack(String),
+    Error(String),
+    /// A class this version does not know: ignored.
+    Other,
+}
+
+impl Message {
+    fn parse(line: &[u8]) -> Result<Message, serde_json::Error> {
+        let v: serde_json::Value = serde_json::from_slice(line)?;
+        let text = |key: &str| {
+            v.get(key)
+                .and_then(|m| m.as_str())
+                .unwrap_or("")
+                .to_string()
+        };
+        Ok(match v.get("class").and_then(|c| c.as_str()) {
+            Some("VERSION") => Message::Version(serde_json::from_value(v)?),
+            Some("LATITUDE") => Message::Report(Box::new(serde_json::from_value(v)?)),
+            Some("ACK") => Message::Ack(text("cmd")),
+            Some("ERROR") => Message::Error(text("message")),
+            _ => Message::Other,
+        })
+    }
+}
+
+/// A connection: its halves, and the line being read.
+struct Conn {
+    reader: BufReader<OwnedReadHalf>,
+    writer: OwnedWriteHalf,
+    line: Vec<u8>,
+}
+
+impl Conn {
+    /// The next line's message; an I/O error when the connection is no longer usable.
+    /// Cancel-safe: a line cut short by a dropped future goes on at the next call.
+    async fn read(&mut self) -> std::io::Result<Result<Message, serde_json::Error>> {
+        use std::io::{Error, ErrorKind};
+        // One byte over the longest line, and its newline, so that a longer line is seen.
+        let limit = gyrolat_proto::MAX_LINE + 2;
+        let room = limit.saturating_sub(self.line.len()) as u64;
+        let n = (&mut self.reader)
+            .take(room)
+            .read_until(b'\n', &mut self.line)
+            .await?;
+        if self.line.last() != Some(&b'\n') {
+            let why = if self.line.len() >= limit {
+                "a line over the protocol's limit"
+            } else if n == 0 && self.line.is_empty() {
+                "the daemon closed the connection"
+            } else {
+                "the daemon closed the connection mid-line"
+            };
+            return Err(Error::new(ErrorKind::UnexpectedEof, why));
+        }
+        let message = Message::parse(&self.line[..self.line.len() - 1]);
+        self.line.clear();
+        Ok(message)
+    }
+
+    async fn send(&mut self, request: &str) -> std::io::Result<()> {
+        self.writer
+            .write_all(format!("{request}\n").as_bytes())
+            .await
+    }
+}
+
+/// Connects and reads the greeting.
+async fn open(path: &Path) -> Result<(Conn, Version), Error> {
+    use std::io::{Error as Io, ErrorKind};
+    let connect = |source| Error::Connect {
+        path: path.to_path_buf(),
+        source,
+    };
+    let stream = UnixStream::connect(path).await.map_err(connect)?;
+    let (r, w) = stream.into_split();
+    let mut conn = Conn {
+        reader: BufReader::new(r),
+        writer: w,
+        line: Vec::new(),
+    };
+    let first = tokio::time::timeout(TIMEOUT, conn.read())
+        .await
+        .map_err(|_| connect(Io::new(ErrorKind::TimedOut, "no VERSION from the daemon")))?
+        .map_err(connect)?;
+    match first {
+        Ok(Message::Version(v)) if v.proto_major == PROTO_MAJOR => Ok((conn, v)),
+        Ok(Message::Version(v)) => Err(Error::Incompatible {
+            proto_major: v.proto_major,
+        }),
+        Ok(Message::Error(m)) => Err(Error::Server(m)),
+        Ok(_) => Err(connect(Io::new(
+            ErrorKind::InvalidData,
+            "the first line is not VERSION",
+        ))),
+        Err(e) => Err(Error::Parse(e)),
+    }
+}
+
+/// A subscription to `gyrolatd`'s reports. See the [crate] documentation.
+pub struct Subscriber {
+    path: PathBuf,
+    conn: Option<Conn>,
+    version: Version,
+    /// Reports that came while a request waited for its answer, next out of [`Self::next`].
+    queued: VecDeque<Report>,
+    backoff: Duration,
+    reconnects: u64,
+    /// Set after [`Error::Incompatible`]: nothing more to read.
+    ended: bool,
+}
+
+impl std::fmt::Debug for Subscriber {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Subscriber")
+            .field("path", &self.path)
+            .field("connected", &self.conn.is_some())
+            .field("version", &self.version)
+            .field("reconnects", &self.reconnects)
+            .finish()
+    }
+}
+
+impl Subscriber {
+    /// Connects to the daemon's socket at `path` and reads its `VERSION`. Fails when the socket
+    /// cannot be reached (a wrong path, or a user not in group `gyrolat`), or when the daemon
+    /// speaks another major version; later losses are reconnected by [`Self::next`].
+    pub async fn connect(path: impl AsRef<Path>) -> Result<Subscriber, Error> {
+        let path = path.as_ref().to_path_buf();
+        let (conn, version) = open(&path).await?;
+        Ok(Subscriber {
+            path,
+            conn: Some(conn),
+            version,
+            queued: VecDeque::new(),
+            backoff: BACKOFF_MIN,
+            reconnects: 0,
+            ended: false,
+        })
+    }
+
+    /// The daemon's `VERSION`, from the latest connection.
+    pub fn version(&self) -> &Version {
+        &self.version
+    }
+
+    /// How many times the subscriber has reconnected.
+    pub fn reconnects(&self) -> u64 {
+        self.reconnects
+    }
+
+    /// The next report, or what kept it: `None` only after [`Error::Incompatible`]. A lost
+    /// connection gives one [`Error::Disconnected`], and the next call waits for the daemon
+    /// (reconnecting with backoff, for as long as it takes).
+    pub async fn next(&mut self) -> Option<Result<Report, Error>> {
+        if let Some(r) = self.queued.pop_front() {
+            return Some(Ok(r));
+        }
+        if self.ended {
+            return None;
+        }
+        loop {
+            let conn = match &mut self.conn {
+                Some(c) => c,
+                None => match self.reconnect().await {
+                    Ok(c) => c,
+                    Err(e) => return Some(Err(e)),
+                },
+            };
+            match conn.read().await {
+                Ok(Ok(Message::Report(r))) => return Some(Ok(*r)),
+                Ok(Ok(Message::Error(m))) => return Some(Err(Error::Server(m))),
+                Ok(Ok(_)) => {}
+                Ok(Err(e)) => return Some(Err(Error::Parse(e))),
+                Err(e) => {
+                    self.conn = None;
+                    return Some(Err(Error::Disconnected(e)));
+                }
+            }
+        }
+    }
+
+    /// Asks for a report now (`{"cmd":"poll"}`) and returns the first one that comes.
+    pub async fn poll(&mut self) -> Result<Report, Error> {
+        self.request("poll", |m| match m {
+            Message::Report(r) => Some(Ok(*r)),
+            Message::Error(m) => Some(Err(Error::Server(m))),
+            _ => None,
+        })
+        .await
+    }
+
+    /// Restarts the daemon's averaging (`{"cmd":"reset"}`): `Ok` on its `ACK`,
+    /// [`Error::Server`] with the daemon's reason when it refuses (a peer that is not root, the
+    /// daemon's user, or in its `[publish] control_group`).
+    pub async fn reset(&mut self) -> Result<(), Error> {
+        let mut reports = Vec::new();
+        let answer = self
+            .request("reset", |m| match m {
+                Message::Ack(cmd) if cmd == "reset" => Some(Ok(())),
+                Message::Error(m) => Some(Err(Error::Server(m))),
+                Message::Report(r) => {
+                    reports.push(*r);
+                    None
+                }
+                _ => None,
+            })
+            .await;
+        self.queued.extend(reports);
+        answer
+    }
+
+    /// Sends `{"cmd":cmd}` and reads until `answer` says what came back; reports read on the way
+    /// are the callback's to keep or drop.
+    async fn request<T>(
+        &mut self,
+        cmd: &str,
+        mut answer: impl FnMut(Message) -> Option<Result<T, Error>>,
+    ) -> Result<T, Error> {
+        if self.conn.is_none() {
+            let (conn, version) = open(&self.path).await?;
+            (self.conn, self.version) = (Some(conn), version);
+            self.reconnects += 1;
+        }
+        let conn = self.conn.as_mut().expect("connected above");
+        let exchange = async {
+            conn.send(&format!(r#"{{"cmd":"{cmd}"}}"#)).await?;
+            loop {
+                if let Ok(m) = conn.read().await?
+                    && let Some(a) = answer(m)
+                {
+                    return Ok(a);
+                }
+            }
+        };
+        match tokio::time::timeout(TIMEOUT, exchange).await {
+            Ok(Ok(a)) => a,
+            Ok(Err(e)) => {
+                self.conn = None;
+                Err(Error::Disconnected(e))
+            }
+            Err(_) => Err(Error::Timeout),
+        }
+    }
+
+    /// Waits for the daemon and connects again, doubling the wait after each failure.
+    async fn reconnect(&mut self) -> Result<&mut Conn, Error> {
+        loop {
+            tokio::time::sleep(self.backoff).await;
+            match open(&self.path).await {
+                Ok((conn, version)) => {
+                    self.backoff = BACKOFF_MIN;
+                    self.reconnects += 1;
+                    self.version = version;
+                    return Ok(self.conn.insert(conn));
+                }
+                Err(e @ Error::Incompatible { .. }) => {
+                    self.ended = true;
+                    return Err(e);
+                }
+                Err(_) => self.backoff = (self.backoff * 2).min(BACKOFF_MAX),
+            }
+        }
+    }
+}
