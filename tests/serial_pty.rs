@@ -354,3 +354,49 @@ fn a_recording_that_cannot_be_written_never_stops_the_estimate() {
     assert_eq!(log.matches("record:").count(), 1, "{log}");
     assert_eq!(std::fs::read(path.join("blocked")).unwrap(), b"a file");
 }
+
+/// A KVH whose status byte flags gyro Z at 71 °C, then sends a failing built-in test: the
+/// report's `device` names the channel, the temperature and the failed test, beside the
+/// `sensor_status` fault.
+#[test]
+fn a_kvh_flagging_gyro_z_at_71_c_and_failing_its_bit_is_named_in_the_report() {
+    let mut bytes = kvh_bytes(&samples(45.0, 2.0, 5));
+    for f in bytes.chunks_mut(kvh::LEN_FORMAT_A) {
+        f[28] = 0x73;
+        f[30..32].copy_from_slice(&71i16.to_be_bytes());
+        let crc = gyrolat::frame::crc32_mpeg2(&f[..32]);
+        f[32..].copy_from_slice(&crc.to_be_bytes());
+    }
+    // Byte 1, bit 3 failed: test 11.
+    kvh::encode_bit(
+        kvh::BitMessage::Bit,
+        &[0x7F, 0x77, 0x7F, 0x7F, 0x7F, 0x7F],
+        &mut bytes,
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let mut pty = Pty::open(&dir.path().join("imu"));
+    let daemon = Daemon::start_in(dir, &config("kvh1750"), &[]);
+    let mut sub = daemon.client();
+    sub.until(Duration::from_secs(5), |v| v["class"] == "VERSION");
+    pty.write(&bytes);
+    let last = sub.poll_until(Duration::from_secs(20), |v| !v["device"]["bit"].is_null());
+    let d = &last["device"];
+    assert_eq!(d["kind"], "kvh1750", "{last}");
+    assert_eq!(d["invalid"], serde_json::json!(["gyro_z"]), "{last}");
+    assert_eq!(d["status"], 0x73);
+    assert_eq!(d["temperature_c"], 71.0);
+    assert_eq!(
+        d["bit"],
+        serde_json::json!({"passed": false, "message": "bit", "failed_tests": [11]})
+    );
+    assert!(
+        last["faults"]
+            .as_array()
+            .unwrap()
+            .contains(&serde_json::json!("sensor_status")),
+        "{last}"
+    );
+    // The journal's status line names the channel too.
+    let log = daemon.log_text();
+    assert!(log.contains("sensor_status (gyro_z invalid)"), "{log}");
+}

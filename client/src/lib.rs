@@ -21,7 +21,7 @@
 //! # tokio::spawn(async move {
 //! #     let (mut s, _) = listener.accept().await.unwrap();
 //! #     s.write_all(concat!(
-//! #         r#"{"class":"VERSION","release":"0.1.0","proto_major":1,"proto_minor":1}"#, "\n",
+//! #         r#"{"class":"VERSION","release":"0.1.0","proto_major":1,"proto_minor":2}"#, "\n",
 //! #         r#"{"class":"LATITUDE","time":"2026-12-22T08:00:00.000Z","status":"converged","#,
 //! #         r#""lat_deg":50.4501,"sigma_deg":0.021,"lat_dms":"50°27'00.4\"N","window_s":300.0,"#,
 //! #         r#""samples":300000,"faults":[],"frames":{"good":300000,"bad":0,"dropped":0}}"#, "\n",

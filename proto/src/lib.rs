@@ -25,7 +25,7 @@ pub const PROTO_MAJOR: u32 = 1;
 /// Protocol version, minor: how many times the protocol has gained something since 1.0 (keys,
 /// fields, requests, replies; INTERFACE.md §5 lists each step). A client may rely on what its
 /// minor had, and ignores what it does not know.
-pub const PROTO_MINOR: u32 = 1;
+pub const PROTO_MINOR: u32 = 2;
 
 /// `{"class":"VERSION",...}`, the first line on every connection.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -86,6 +86,46 @@ impl RestoredReport {
     pub const AGREE_SIGMAS: f64 = 3.0;
 }
 
+/// The `device` object of a report: what the IMU says of itself, as its frames carry it
+/// (PROTOCOLS.md describes each device's fields). The fault list's `sensor_status` says that
+/// something is wrong; this says what.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Device {
+    /// The decoder: `"kvh1750"`, `"stim300"`, `"text"`, `"dbc"` or `"simulator"`.
+    pub kind: String,
+    /// The channels the device flagged invalid within the last second of its own time (the
+    /// hold of the `sensor_status` fault), each of `gyro_x`, `gyro_y`, `gyro_z`, `accel_x`,
+    /// `accel_y`, `accel_z`.
+    pub invalid: Vec<String>,
+    /// The latest status word as the device sent it (KVH: the status byte; STIM300: its groups'
+    /// status bytes, gyro in bits 0–7, accelerometer 8–15, inclinometer 16–23, temperatures and
+    /// AUX 24–31; DBC: the status signal); `None` where the format has none.
+    pub status: Option<u32>,
+    /// What that status word says beyond the channels' flags, e.g. `"gyro: overload"` (STIM300).
+    pub conditions: Vec<String>,
+    /// The device's temperature, °C: the KVH's own field; the STIM300's gyro temperatures'
+    /// mean; `None` before one came or where the format has none.
+    pub temperature_c: Option<f64>,
+    /// Each sensor's temperature, °C, where the device sends one per sensor (STIM300:
+    /// `gyro_x` … `accel_z`, `incl_x` … `incl_z`, for the groups its datagram has).
+    pub temperatures_c: Option<std::collections::BTreeMap<String, f64>>,
+    /// The latest built-in test the device reported (KVH extended BIT); `None` before one.
+    pub bit: Option<Bit>,
+}
+
+/// A built-in-test report, in a [`Device`].
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Bit {
+    /// Every test passed.
+    pub passed: bool,
+    /// Which message: `"bit"` (`?bit`, 6 result bytes) or `"bit2"` (`?bit,2`, 8).
+    pub message: String,
+    /// The tests that failed, numbered as the KVH manual's tables do: result byte × 8 + bit.
+    pub failed_tests: Vec<u32>,
+}
+
 /// A `LATITUDE` report, as sent and as a client reads it: the estimate under its own field
 /// names (INTERFACE.md §3), with the report's time, the frame counts and two renderings for
 /// people (`lat_dms`, `advice`).
@@ -112,6 +152,10 @@ pub struct Latitude {
     /// on (`[state]`); null when there is none; an addition.
     #[serde(default)]
     pub restored: Option<RestoredReport>,
+    /// What the device says of itself; null before the first frame and while no source is
+    /// open; an addition (`proto_minor` 2).
+    #[serde(default)]
+    pub device: Option<Device>,
     /// Fields of a newer daemon that this version does not know, as they came; empty from a
     /// daemon of this version (and sent as they are, so a report read and written again loses
     /// nothing).
@@ -127,7 +171,7 @@ mod tests {
     fn a_newer_report_reads_with_its_unknown_fields_kept() {
         let line = r#"{"class":"LATITUDE","time":"t","status":"converged","lat_deg":50.45,
             "sigma_deg":0.02,"faults":["gravity","from_the_future"],"frames":{"good":3},
-            "device":{"temperature_c":71.0},"new_flag":true}"#;
+            "sensors":{"temperature_c":71.0},"new_flag":true}"#;
         let r: Latitude = serde_json::from_str(line).unwrap();
         assert_eq!(r.estimate.status, Status::Converged);
         assert_eq!(r.estimate.lat_deg, Some(50.45));
@@ -145,8 +189,8 @@ mod tests {
         );
         let mut keys: Vec<&str> = r.extra.keys().map(String::as_str).collect();
         keys.sort();
-        assert_eq!(keys, ["device", "new_flag"]);
-        assert_eq!(r.extra["device"]["temperature_c"], 71.0);
+        assert_eq!(keys, ["new_flag", "sensors"]);
+        assert_eq!(r.extra["sensors"]["temperature_c"], 71.0);
         // Written again, the unknown fields go with it.
         let again: serde_json::Value = serde_json::to_value(&r).unwrap();
         assert_eq!(again["new_flag"], true);

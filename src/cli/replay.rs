@@ -32,6 +32,7 @@ pub fn replay(config: &Config, file: &std::path::Path) -> Result<Latitude, Strin
         estimate: estimator.estimate(),
         frames: reader.counts(),
         restored: None,
+        device: Some(reader.health()),
     };
     Ok(protocol::latitude(&snap, SystemTime::now()))
 }

@@ -76,6 +76,22 @@ pub fn render(r: &Latitude) -> String {
         let names: Vec<&str> = e.faults.iter().map(|f| f.as_str()).collect();
         s += &format!("  faults {}", names.join(","));
     }
+    // What the device says of itself, where it says something is wrong.
+    if let Some(d) = &r.device {
+        if !d.invalid.is_empty() {
+            s += &format!("  invalid {}", d.invalid.join(","));
+        }
+        if !d.conditions.is_empty() {
+            s += &format!("  ({})", d.conditions.join("; "));
+        }
+        if let Some(b) = d.bit.as_ref().filter(|b| !b.passed) {
+            let t: Vec<String> = b.failed_tests.iter().map(u32::to_string).collect();
+            s += &format!("  BIT failed tests {}", t.join(","));
+        }
+        if let Some(t) = d.temperature_c {
+            s += &format!("  {t:.1} °C");
+        }
+    }
     s
 }
 
@@ -168,5 +184,24 @@ pub fn run(args: &WatchArgs) -> i32 {
         }
         eprintln!("gyrolat watch: the daemon closed the connection; reconnecting");
         std::thread::sleep(RECONNECT);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_line_names_what_the_device_says_is_wrong() {
+        let line = r#"{"class":"LATITUDE","time":"t","status":"fault","faults":["sensor_status"],
+            "device":{"kind":"kvh1750","invalid":["gyro_z"],"status":115,"temperature_c":71.0,
+            "bit":{"passed":false,"message":"bit","failed_tests":[11]}}}"#;
+        let r: Latitude = serde_json::from_str(line).unwrap();
+        let text = render(&r);
+        assert!(
+            text.contains("faults sensor_status  invalid gyro_z"),
+            "{text}"
+        );
+        assert!(text.contains("BIT failed tests 11  71.0 °C"), "{text}");
     }
 }

@@ -238,7 +238,7 @@ impl ReplayInput {
     /// A fresh decoder of such captures (counts at zero).
     pub fn decoder(&self) -> CaptureDecoder {
         match self {
-            ReplayInput::Serial(p) => CaptureDecoder::Serial(SerialCodec::new(p)),
+            ReplayInput::Serial(p) => CaptureDecoder::Serial(Box::new(SerialCodec::new(p))),
             ReplayInput::Candump(can) => CaptureDecoder::candump(DbcMapping::clone(&can.mapping)),
         }
     }

@@ -13,7 +13,8 @@ mod link;
 mod state;
 
 use crate::config::Config;
-use crate::estimator::{Estimator, Status, Verdict};
+use crate::estimator::{Estimator, Fault, SENSOR_FAULT_HOLD_S, Status, Verdict};
+use crate::frame::DeviceHealth;
 use crate::publish::protocol::{self, Restored, Snapshot};
 use crate::publish::server::{self, Command, Hub};
 use crate::sample::Record;
@@ -153,6 +154,8 @@ struct Core {
     kept: Option<Restored>,
     /// The kept result reports show, where the window did not go on.
     restored: Option<Restored>,
+    /// What the source's device has said of itself; `None` while it is closed.
+    device: Option<DeviceHealth>,
     /// The window's seconds and status at the last `[state]` write, and its time.
     saved: (f64, Status, Instant),
 }
@@ -182,6 +185,7 @@ impl Core {
             store: None,
             kept: None,
             restored: None,
+            device: None,
             saved: (0.0, Status::NoData, Instant::now()),
         };
         if let Some(c) = &core.config.state {
@@ -377,8 +381,9 @@ impl Core {
                 tracing::info!("source open: {what}");
                 self.link.opened(now);
             }
-            SourceEvent::Records(records, counts) => {
+            SourceEvent::Records(records, counts, health) => {
                 let samples = records.iter().any(|r| matches!(r, Record::Sample(_)));
+                self.device = Some(health);
                 self.estimator.feed(&records);
                 if let Some(v) = self.estimator.take_verdict() {
                     self.on_verdict(v);
@@ -389,6 +394,7 @@ impl Core {
             }
             SourceEvent::Closed { reason, counts } => {
                 tracing::debug!("source closed: {reason}");
+                self.device = None;
                 if self.link.closed(counts) == Effect::Reset {
                     // What happened while the device was away is unknown: average afresh.
                     self.estimator.reset();
@@ -440,6 +446,7 @@ impl Core {
             estimate: self.estimator.estimate(),
             frames: self.link.frames(),
             restored: self.restored,
+            device: self.device,
         }
     }
 
@@ -544,6 +551,19 @@ fn describe(s: &Snapshot) -> String {
     let faults: Vec<&str> = e.faults.iter().map(|f| f.as_str()).collect();
     if !faults.is_empty() {
         out += &format!(", faults {}", faults.join(","));
+    }
+    // What the device itself says is wrong, so that the journal names it.
+    if e.faults.contains(Fault::SensorStatus)
+        && let Some(h) = &s.device
+    {
+        let invalid: Vec<&str> = h.invalid(SENSOR_FAULT_HOLD_S).collect();
+        if !invalid.is_empty() {
+            out += &format!(" ({} invalid)", invalid.join(","));
+        }
+        if let Some(bit) = h.bit().filter(|b| !b.ok) {
+            let failed: Vec<String> = bit.failed_tests().map(|t| t.to_string()).collect();
+            out += &format!(" (BIT failed tests {})", failed.join(","));
+        }
     }
     out += &format!(
         ", frames good {} bad {} dropped {}",

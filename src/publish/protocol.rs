@@ -3,8 +3,9 @@
 //! most [`MAX_LINE`] bytes, every server object with a `class`. Pure: the time of a report is an
 //! argument.
 
+use crate::estimator::SENSOR_FAULT_HOLD_S;
 use crate::estimator::{Estimate, Status};
-use crate::frame::FrameCounts;
+use crate::frame::{DeviceHealth, FrameCounts};
 use crate::physics::format_dms;
 use serde::Serialize;
 use std::time::SystemTime;
@@ -30,6 +31,8 @@ pub struct Snapshot {
     /// The last converged result from before the start, where the window did not go on
     /// (`[state]`); shown beside the estimate, never instead of it.
     pub restored: Option<Restored>,
+    /// What the device has said of itself; `None` while no source is open.
+    pub device: Option<DeviceHealth>,
 }
 
 /// A converged result as `[state]` keeps it.
@@ -103,6 +106,7 @@ impl Snapshot {
             overrun: 0,
         },
         restored: None,
+        device: None,
     };
 }
 
@@ -121,6 +125,7 @@ pub fn latitude(s: &Snapshot, time: SystemTime) -> Latitude {
         },
         restored: s.restored.map(|r| restored_report(&r, &e, time)),
         estimate: e,
+        device: s.device.map(|h| h.report(SENSOR_FAULT_HOLD_S)),
         extra: Default::default(),
     }
 }
@@ -258,6 +263,13 @@ mod tests {
         let v: serde_json::Value = serde_json::from_str(&line).unwrap();
         assert_eq!(keys(&v), sorted(documented("`LATITUDE`")));
         assert_eq!(keys(&v["frames"]), sorted(documented("`frames`")));
+        let with_device = Snapshot {
+            device: Some(DeviceHealth::new(crate::frame::DeviceKind::Kvh1750)),
+            ..Snapshot::EMPTY
+        };
+        let v: serde_json::Value =
+            serde_json::from_str(&latitude_line(&with_device, SystemTime::UNIX_EPOCH)).unwrap();
+        assert_eq!(keys(&v["device"]), sorted(documented("`device`")));
     }
 
     #[test]
@@ -299,6 +311,7 @@ mod tests {
                 ..FrameCounts::default()
             },
             restored: None,
+            device: None,
         };
         let v: serde_json::Value = serde_json::from_str(&latitude_line(&s, t)).unwrap();
         assert_eq!(v["status"], "fault");
@@ -357,6 +370,7 @@ mod tests {
                 heading_deg: None,
                 at_unix_s: -100.0,
             }),
+            device: None,
         };
         let line = latitude_line(&s, UNIX_EPOCH);
         let read: Latitude = serde_json::from_str(&line).unwrap();

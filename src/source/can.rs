@@ -224,7 +224,11 @@ async fn session(
             down = false;
         }
         if !sink
-            .send(SourceEvent::Records(records, decoder.counts()))
+            .send(SourceEvent::Records(
+                records,
+                decoder.counts(),
+                decoder.health(),
+            ))
             .await
         {
             return None;

@@ -19,7 +19,7 @@ pub(crate) mod serial;
 pub(crate) mod simulator;
 
 use crate::config::{RecordConfig, SourceConfig};
-use crate::frame::{FrameCounts, SerialProtocol};
+use crate::frame::{DeviceHealth, FrameCounts, SerialProtocol};
 use crate::sample::Record;
 use std::future::Future;
 use std::os::fd::RawFd;
@@ -38,8 +38,9 @@ pub(crate) const BATCH: usize = 512;
 pub(crate) enum SourceEvent {
     /// The device is open (or the replay started); what it is, for the log.
     Opened(String),
-    /// Decoded records, with the counts of the current decoder so far.
-    Records(Vec<Record>, FrameCounts),
+    /// Decoded records, with the counts of the current decoder so far and what the device has
+    /// said of itself.
+    Records(Vec<Record>, FrameCounts, DeviceHealth),
     /// The device went away (unplugged, interface removed, a read error); it will be tried
     /// again.
     Closed {

@@ -5,7 +5,7 @@
 
 use super::{BATCH, Sink, SourceEvent};
 use crate::config::ReplayInput;
-use crate::frame::{CaptureDecoder, FrameCounts};
+use crate::frame::{CaptureDecoder, DeviceHealth, FrameCounts};
 use crate::sample::Record;
 use bytes::BytesMut;
 use std::os::fd::AsRawFd;
@@ -46,6 +46,11 @@ impl ReplayReader {
     /// unpaired messages) plus the log's bad lines.
     pub(crate) fn counts(&self) -> FrameCounts {
         self.input.counts()
+    }
+
+    /// What the recorded device said of itself, up to where the replay is.
+    pub(crate) fn health(&self) -> DeviceHealth {
+        self.input.health()
     }
 
     /// The next records of the capture, `max` at most, into `batch` (emptied first); fewer only
@@ -157,7 +162,11 @@ pub(crate) async fn run(file: &Path, speed: f64, input: &ReplayInput, sink: Sink
             }
         }
         if !sink
-            .send(SourceEvent::Records(batch, reader.counts()))
+            .send(SourceEvent::Records(
+                batch,
+                reader.counts(),
+                reader.health(),
+            ))
             .await
         {
             return;

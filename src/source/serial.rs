@@ -282,7 +282,8 @@ async fn session(
     let counts = codec.counts();
     let overrun = overruns.ledger.poll(0, &counts, bytes);
     let counts = with_overruns(counts, overrun);
-    if !tail.is_empty() && !sink.send(SourceEvent::Records(tail, counts)).await {
+    let health = codec.health();
+    if !tail.is_empty() && !sink.send(SourceEvent::Records(tail, counts, health)).await {
         return None;
     }
     Some((reason, counts))
@@ -303,6 +304,7 @@ async fn send(codec: &mut SerialCodec, buf: &mut BytesMut, overrun: u64, sink: &
             .send(SourceEvent::Records(
                 records,
                 with_overruns(codec.counts(), overrun),
+                codec.health(),
             ))
             .await
         {

@@ -3,7 +3,7 @@
 
 use super::{BATCH, Sink, SourceEvent};
 use crate::config::SimulatorConfig;
-use crate::frame::FrameCounts;
+use crate::frame::{DeviceHealth, DeviceKind, FrameCounts};
 use crate::sample::Record;
 use crate::sim::{Scenario, Simulator};
 use std::time::Duration;
@@ -29,6 +29,7 @@ pub(crate) async fn run(cfg: &SimulatorConfig, sink: Sink) {
         return;
     }
     let mut counts = FrameCounts::default();
+    let mut health = DeviceHealth::new(DeviceKind::Simulator);
     let start = Instant::now();
     let mut sent: u64 = 0;
     loop {
@@ -39,10 +40,16 @@ pub(crate) async fn run(cfg: &SimulatorConfig, sink: Sink) {
         };
         while sent < due {
             let n = (due - sent).min(BATCH as u64) as usize;
-            let batch: Vec<Record> = (0..n).map(|_| Record::Sample(sim.next_sample())).collect();
+            let batch: Vec<Record> = (0..n)
+                .map(|_| {
+                    let s = sim.next_sample();
+                    health.observe(&s.status, s.time_s);
+                    Record::Sample(s)
+                })
+                .collect();
             sent += n as u64;
             counts.good += n as u64;
-            if !sink.send(SourceEvent::Records(batch, counts)).await {
+            if !sink.send(SourceEvent::Records(batch, counts, health)).await {
                 return;
             }
         }

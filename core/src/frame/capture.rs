@@ -8,7 +8,7 @@ use super::dbc::{DbcDecoder, DbcMapping};
 use super::kvh::{self, KvhFormat};
 use super::stim300::{self, LineEnd, Stim300Error};
 use super::text::{self, Checksum};
-use super::{FrameCounts, SerialCodec, SerialProtocol};
+use super::{DeviceHealth, FrameCounts, SerialCodec, SerialProtocol};
 use crate::sample::{Record, Sample};
 use bytes::BytesMut;
 
@@ -85,8 +85,9 @@ pub fn write_candump(
 /// The decoder of a capture: a serial protocol's bytes, or a candump log decoded with a DBC.
 #[derive(Clone, Debug)]
 pub enum CaptureDecoder {
-    /// Raw bytes of a serial protocol.
-    Serial(SerialCodec),
+    /// Raw bytes of a serial protocol (boxed, as the DBC decoder is: either is a few hundred
+    /// bytes, and the enum should not be the size of the larger).
+    Serial(Box<SerialCodec>),
     /// candump lines, then the DBC's signals.
     Candump {
         /// The log's lines.
@@ -117,6 +118,14 @@ impl CaptureDecoder {
                 c.garbage_bytes += l.garbage_bytes;
                 c
             }
+        }
+    }
+
+    /// What the device has said of itself (for a candump log, by its status signal).
+    pub fn health(&self) -> DeviceHealth {
+        match self {
+            CaptureDecoder::Serial(codec) => codec.health(),
+            CaptureDecoder::Candump { dbc, .. } => dbc.health(),
         }
     }
 

@@ -48,6 +48,7 @@ pub mod can;
 pub mod candump;
 pub mod capture;
 pub mod dbc;
+pub mod health;
 pub mod kvh;
 pub mod stim300;
 pub mod text;
@@ -71,6 +72,7 @@ pub use capture::{CaptureDecoder, Emit, write_candump};
 pub const MAX_TIME_S: f64 = 1e10;
 pub use counts::FrameCounts;
 pub use crc::{CRC32_MPEG2, crc32_mpeg2};
+pub use health::{DeviceHealth, DeviceKind};
 pub use settings::{MAX_RATE_HZ, SettingsError};
 pub use units::STANDARD_GRAVITY_M_S2;
 
@@ -117,6 +119,15 @@ impl SerialCodec {
             SerialCodec::Kvh1750(c) => c.counts(),
             SerialCodec::Stim300(c) => c.counts(),
             SerialCodec::Text(c) => c.counts(),
+        }
+    }
+
+    /// What the device has said of itself ([`DeviceHealth`]).
+    pub fn health(&self) -> DeviceHealth {
+        match self {
+            SerialCodec::Kvh1750(c) => c.health(),
+            SerialCodec::Stim300(c) => c.health(),
+            SerialCodec::Text(c) => c.health(),
         }
     }
 

@@ -8,6 +8,7 @@ use super::signal::Field;
 use crate::frame::can::{CanFrame, CanKind};
 use crate::frame::counter::Counter;
 use crate::frame::counts::FrameCounts;
+use crate::frame::health::{DeviceHealth, DeviceKind};
 use crate::sample::{DeviceStatus, Sample};
 
 /// Without a counter, two halves pair when their times differ by at most this many periods.
@@ -37,6 +38,7 @@ pub struct DbcDecoder {
     /// learned step shrinks.
     index: u64,
     counts: FrameCounts,
+    health: DeviceHealth,
     /// Frames the kernel dropped before the next one ([`DbcDecoder::lost`]), not yet accounted
     /// for in the sample clock.
     lost_frames: u64,
@@ -66,6 +68,7 @@ impl DbcDecoder {
             last_slot: None,
             index: 0,
             counts: FrameCounts::default(),
+            health: DeviceHealth::new(DeviceKind::Dbc),
         }
     }
 
@@ -86,6 +89,11 @@ impl DbcDecoder {
     /// The counts since this decoder was made.
     pub fn counts(&self) -> FrameCounts {
         self.counts
+    }
+
+    /// What the device has said of itself: the status signal, where one is mapped.
+    pub fn health(&self) -> DeviceHealth {
+        self.health
     }
 
     /// Ends the stream: a half still waiting for its partner counts as dropped.
@@ -204,7 +212,7 @@ impl DbcDecoder {
 
     /// The sample of a pair, flagged invalid on every channel when the mapped status word
     /// `status` says so.
-    fn sample(&self, g: [f64; 3], a: [f64; 3], status: Option<u64>, frame_time: f64) -> Sample {
+    fn sample(&mut self, g: [f64; 3], a: [f64; 3], status: Option<u64>, frame_time: f64) -> Sample {
         let time_s = match &self.counter {
             Some(_) => self.index as f64 * self.map.period_s,
             None => frame_time,
@@ -218,7 +226,9 @@ impl DbcDecoder {
         if let (Some(st), Some(raw)) = (&self.map.status, status) {
             let ok = st.valid(raw);
             s.status = DeviceStatus::new([ok; 3], [ok; 3], u32::try_from(raw).unwrap_or(u32::MAX));
+            self.health.status = Some(s.status.raw);
         }
+        self.health.observe(&s.status, time_s);
         s
     }
 }

@@ -225,6 +225,12 @@ fn a_status_signal_flags_the_sample() {
             [true, false, true],
             "masks {fault_mask:#x}, {valid_mask:#x}"
         );
+        // The report names every channel (the word flags the sample whole) for a second of
+        // the device's time, and carries the word.
+        let h = d.health().report(1.0);
+        assert_eq!(h.kind, "dbc");
+        assert_eq!(h.invalid.len(), 6, "{h:?}");
+        assert!(h.status.is_some());
     }
     // In neither message: named.
     let signals = CanSignals {

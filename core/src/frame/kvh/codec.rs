@@ -11,6 +11,7 @@ use super::wire::{
 };
 use crate::frame::counter::Counter;
 use crate::frame::counts::FrameCounts;
+use crate::frame::health::{DeviceHealth, DeviceKind};
 use crate::frame::resync::{self, FrameCodec, Start};
 use crate::sample::{DeviceStatus, Record, Sample};
 
@@ -76,6 +77,7 @@ pub struct KvhCodec {
     /// Last raw timestamp and the unwrapped µs count (Format B).
     clock: Option<(u32, u64)>,
     counts: FrameCounts,
+    health: DeviceHealth,
 }
 
 impl KvhCodec {
@@ -92,12 +94,18 @@ impl KvhCodec {
             sequence: Counter::fixed(SEQUENCE_MODULUS.trailing_zeros(), 1),
             clock: None,
             counts: FrameCounts::default(),
+            health: DeviceHealth::new(DeviceKind::Kvh1750),
         }
     }
 
     /// The counts since this decoder was made.
     pub fn counts(&self) -> FrameCounts {
         self.counts
+    }
+
+    /// What the device has said of itself: status, temperature, built-in test.
+    pub fn health(&self) -> DeviceHealth {
+        self.health
     }
 
     /// Converts a checked frame to a sample and advances the sequence and clock.
@@ -125,12 +133,21 @@ impl KvhCodec {
             None => self.units.time_of(self.sequence.ticks()),
         };
         let (gyro, accel) = self.units.si(f.rotation, f.acceleration);
+        let status = STATUS[usize::from(f.status)];
+        self.health.observe(&status, time_s);
+        self.health.status = Some(u32::from(f.status));
+        // Formats A and B carry the temperature in every frame, C in every fourth.
+        match (f.temperature, f.aux) {
+            (Some(t), _) => self.health.temperature_c = f32::from(t),
+            (None, Some(t)) if f.sequence.is_multiple_of(4) => self.health.temperature_c = t,
+            _ => {}
+        }
         Sample {
             time_s,
             dt_s: self.units.period_s,
             gyro,
             accel,
-            status: STATUS[usize::from(f.status)],
+            status,
         }
     }
 }
@@ -216,7 +233,10 @@ impl FrameCodec for KvhCodec {
     fn record(&mut self, message: KvhMessage) -> Record {
         match message {
             KvhMessage::Imu(frame) => Record::Sample(self.sample(&frame)),
-            KvhMessage::Bit(report) => Record::SelfTest { passed: report.ok },
+            KvhMessage::Bit(report) => {
+                self.health.bit = Some(report);
+                Record::SelfTest { passed: report.ok }
+            }
         }
     }
 

@@ -165,6 +165,51 @@ fn bit_report_lists_failed_tests() {
     assert!(!BitReport::new(BitMessage::Bit2, &[0x7F; 6]).ok);
 }
 
+/// PROTOCOLS.md's real frame with gyro Z flagged invalid (status `0x73`) at 71 °C, its CRC
+/// made again.
+fn gyro_z_invalid_at_71_c(sequence: u8) -> Vec<u8> {
+    let mut f = REAL_A.to_vec();
+    f[28] = 0x73;
+    f[29] = sequence;
+    f[30..32].copy_from_slice(&71i16.to_be_bytes());
+    let crc = crc32_of(&f[..32]);
+    f[32..].copy_from_slice(&crc.to_be_bytes());
+    f
+}
+
+#[test]
+fn the_device_names_an_invalid_channel_its_temperature_and_a_failed_bit() {
+    let mut codec = KvhCodec::new(&KvhSettings::default());
+    let mut bytes = gyro_z_invalid_at_71_c(0);
+    bytes.extend_from_slice(&BIT2_SAMPLE);
+    decode_all(&mut codec, &bytes);
+    let d = codec.health().report(1.0);
+    assert_eq!(d.kind, "kvh1750");
+    assert_eq!(d.invalid, ["gyro_z"]);
+    assert_eq!((d.status, d.temperature_c), (Some(0x73), Some(71.0)));
+    assert!(d.conditions.is_empty() && d.temperatures_c.is_none());
+    let bit = d.bit.unwrap();
+    assert_eq!((bit.passed, bit.message.as_str()), (false, "bit2"));
+    assert_eq!(bit.failed_tests, [51, 54]);
+
+    // Valid again for over a second of the device's time (1000 frames at 1 kHz): no channel is
+    // named, the temperature is the latest, and a passing BIT replaces the failed one.
+    let mut bytes = Vec::new();
+    for k in 1..=1100u32 {
+        let mut f = REAL_A.to_vec();
+        f[29] = (k % 128) as u8;
+        let crc = crc32_of(&f[..32]);
+        f[32..].copy_from_slice(&crc.to_be_bytes());
+        bytes.extend_from_slice(&f);
+    }
+    bytes.extend_from_slice(&BIT_NORMAL);
+    decode_all(&mut codec, &bytes);
+    let d = codec.health().report(1.0);
+    assert!(d.invalid.is_empty(), "{:?}", d.invalid);
+    assert_eq!((d.status, d.temperature_c), (Some(0x77), Some(29.0)));
+    assert!(d.bit.unwrap().passed);
+}
+
 #[test]
 fn bit_messages_are_recognised() {
     let mut codec = KvhCodec::new(&KvhSettings::default());

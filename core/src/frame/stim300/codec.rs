@@ -8,8 +8,12 @@ use super::settings::Stim300Settings;
 use super::wire::{SAMPLE_CLOCK_HZ, STATUS_TRIAD_BITS, Stim300Error, Stim300Frame, parse};
 use crate::frame::counter::Counter;
 use crate::frame::counts::FrameCounts;
+use crate::frame::health::{DeviceHealth, DeviceKind};
 use crate::frame::resync::{self, FrameCodec, Start};
 use crate::sample::{DeviceStatus, Record, Sample};
+
+/// °C per LSB of a temperature (PROTOCOLS.md, "Scales").
+const TEMPERATURE_SCALE_C: f32 = 1.0 / 256.0;
 
 fn valid(status: u8) -> [bool; 3] {
     let triad_ok = status & STATUS_TRIAD_BITS == 0;
@@ -37,6 +41,7 @@ pub struct Stim300Codec {
     /// The last bytes consumed were a good datagram itself: a CR LF may follow.
     crlf_may_follow: bool,
     counts: FrameCounts,
+    health: DeviceHealth,
 }
 
 impl Stim300Codec {
@@ -50,12 +55,18 @@ impl Stim300Codec {
             in_step: false,
             crlf_may_follow: false,
             counts: FrameCounts::default(),
+            health: DeviceHealth::new(DeviceKind::Stim300),
         }
     }
 
     /// The counts since this decoder was made.
     pub fn counts(&self) -> FrameCounts {
         self.counts
+    }
+
+    /// What the device has said of itself: status bytes, temperatures.
+    pub fn health(&self) -> DeviceHealth {
+        self.health
     }
 
     fn sample(&mut self, f: &Stim300Frame) -> Sample {
@@ -89,12 +100,28 @@ impl Stim300Codec {
             | u32::from(accel_status) << 8
             | u32::from(f.incl.map_or(0, |t| t.status)) << 16
             | u32::from(others) << 24;
+        let time_s = self.counter.ticks() as f64 / SAMPLE_CLOCK_HZ;
+        let status = DeviceStatus::new(valid(f.gyro.status), accel_valid, raw);
+        self.health.observe(&status, time_s);
+        self.health.status = Some(raw);
+        if let Some(groups) = f.temperatures {
+            let present = [true, f.accel.is_some(), f.incl.is_some()];
+            for (g, ((t, _), here)) in groups.iter().zip(present).enumerate() {
+                for (axis, &lsb) in t.iter().enumerate() {
+                    self.health.temperatures_c[3 * g + axis] = if here {
+                        f32::from(lsb) * TEMPERATURE_SCALE_C
+                    } else {
+                        f32::NAN
+                    };
+                }
+            }
+        }
         Sample {
-            time_s: self.counter.ticks() as f64 / SAMPLE_CLOCK_HZ,
+            time_s,
             dt_s: self.period_s,
             gyro,
             accel,
-            status: DeviceStatus::new(valid(f.gyro.status), accel_valid, raw),
+            status,
         }
     }
 }

@@ -162,6 +162,35 @@ fn status_bytes_set_the_valid_flags() {
 }
 
 #[test]
+fn the_device_names_flagged_channels_conditions_and_temperatures() {
+    let mut g = GYRO;
+    g[9] = 0x04; // channel Z flagged
+    let mut a = ACCEL;
+    a[9] = 0x10; // overload: the whole triad
+    let mut i = INCL;
+    i[9] = 0x02; // inclinometer channel Y
+    // 71 °C on every gyro (71 × 256 LSB), 30 °C and 20 °C on the others.
+    let hot = [0x47, 0x00, 0x47, 0x00, 0x47, 0x00, 0x00];
+    let (t30, t20) = (
+        [0x1E, 0, 0x1E, 0, 0x1E, 0, 0],
+        [0x14, 0, 0x14, 0, 0x14, 0, 0],
+    );
+    let bytes = datasheet_datagram(0xA7, &[&g, &a, &i, &hot, &t30, &t20], 0, 1);
+    let mut codec = Stim300Codec::new(&Stim300Settings::default());
+    assert_eq!(decode_all(&mut codec, &bytes).len(), 1);
+    let d = codec.health().report(1.0);
+    assert_eq!(d.kind, "stim300");
+    assert_eq!(d.invalid, ["gyro_z", "accel_x", "accel_y", "accel_z"]);
+    assert_eq!(d.status, Some(0x04 | 0x10 << 8 | 0x02 << 16));
+    assert_eq!(d.conditions, ["accel: overload", "incl: channel y flagged"]);
+    assert_eq!(d.temperature_c, Some(71.0));
+    let t = d.temperatures_c.unwrap();
+    assert_eq!((t["gyro_z"], t["accel_x"], t["incl_y"]), (71.0, 30.0, 20.0));
+    assert_eq!(t.len(), 9);
+    assert!(d.bit.is_none());
+}
+
+#[test]
 fn counter_step_is_learned_and_gaps_counted() {
     let s = Stim300Settings {
         rate_hz: 500.0,

@@ -35,6 +35,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::frame::counts::FrameCounts;
+use crate::frame::health::{DeviceHealth, DeviceKind};
 use crate::frame::lines::{self, LineCodec};
 use crate::frame::units::{DEG, STANDARD_GRAVITY_M_S2};
 use crate::sample::{Record, Sample};
@@ -304,6 +305,11 @@ impl TextCodec {
     /// The counts since this decoder was made.
     pub fn counts(&self) -> FrameCounts {
         self.counts
+    }
+
+    /// What the device has said of itself: nothing, text lines carry no status.
+    pub fn health(&self) -> DeviceHealth {
+        DeviceHealth::new(DeviceKind::Text)
     }
 
     /// Handles one complete line of `consumed` bytes (newline included).
