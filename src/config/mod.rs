@@ -52,6 +52,19 @@ pub struct PublishConfig {
     pub control_group: String,
 }
 
+/// A validated `[nmea]`: NMEA 0183 sentences out on a serial port.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NmeaConfig {
+    /// The serial port.
+    pub device: PathBuf,
+    /// Its baud rate.
+    pub baud: u32,
+    /// The two-character talker of `HDT` and `THS` (`"HE"`).
+    pub talker: String,
+    /// Time between the sentences.
+    pub interval: Duration,
+}
+
 /// The validated config.
 #[derive(Clone, Debug)]
 pub struct Config {
@@ -76,6 +89,8 @@ pub struct Config {
     /// Where the window and the last result are kept across restarts (`[state]`); `None` when
     /// off.
     pub state: Option<StateConfig>,
+    /// NMEA 0183 out (`[nmea]`); `None` when off.
+    pub nmea: Option<NmeaConfig>,
     /// The effective config as TOML, rendered at validation ([`Config::effective_toml`]).
     effective: String,
 }
@@ -230,6 +245,7 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
     let (log_level, summary) = log(&raw.log)?;
     let record = record(&raw.record, base)?;
     let state = state(&raw.state, base)?;
+    let nmea = nmea(&raw.nmea, base)?;
     // The file's own values (no unit conversions, so no float noise), with the source rebuilt
     // from its validated form.
     let effective = toml::to_string(&RawConfig {
@@ -248,8 +264,45 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
         summary,
         record,
         state,
+        nmea,
         effective,
     })
+}
+
+/// `[nmea]`: off without a `device`; one that is not there yet is the daemon's to wait for,
+/// as an input port is.
+fn nmea(n: &raw::RawNmea, base: &Path) -> Result<Option<NmeaConfig>, Invalid> {
+    if n.baud == 0 {
+        return Err(invalid(
+            "nmea.baud",
+            "must be a positive baud rate, e.g. 38400",
+        ));
+    }
+    // NMEA 0183's talker identifiers are two characters, upper-case letters or digits.
+    if n.talker.len() != 2
+        || !n
+            .talker
+            .bytes()
+            .all(|b| b.is_ascii_uppercase() || b.is_ascii_digit())
+    {
+        return Err(invalid(
+            "nmea.talker",
+            format!(
+                "{:?} is not two upper-case letters or digits, e.g. \"HE\"",
+                n.talker
+            ),
+        ));
+    }
+    let interval = seconds("nmea.interval_s", n.interval_s, PERIOD_S)?;
+    if n.device.as_os_str().is_empty() {
+        return Ok(None);
+    }
+    Ok(Some(NmeaConfig {
+        device: source::resolve(base, &n.device),
+        baud: n.baud,
+        talker: n.talker.clone(),
+        interval,
+    }))
 }
 
 /// `[state]`: off without a `file`. What is wrong with the file itself (missing folder,

@@ -102,6 +102,7 @@ pub(super) struct RawConfig {
     pub log: RawLog,
     pub record: RawRecord,
     pub state: RawState,
+    pub nmea: RawNmea,
 }
 
 /// `[source]`: the keys of every kind in one flat table, as the file has them; `None` where a
@@ -334,6 +335,34 @@ impl Default for RawState {
         RawState {
             file: PathBuf::new(),
             resume_s: DEFAULT_RESUME_S,
+        }
+    }
+}
+
+/// Default `[nmea] baud`: a common rate of gyrocompasses' NMEA outputs.
+pub(super) const DEFAULT_NMEA_BAUD: u32 = 38_400;
+/// Default `[nmea] talker`: "heading, north-seeking gyro", as gyrocompasses send.
+pub(super) const DEFAULT_NMEA_TALKER: &str = "HE";
+/// Default `[nmea] interval_s`.
+pub(super) const DEFAULT_NMEA_INTERVAL_S: f64 = 1.0;
+
+/// `[nmea]`: off while `device` is empty.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(super) struct RawNmea {
+    pub device: PathBuf,
+    pub baud: u32,
+    pub talker: String,
+    pub interval_s: f64,
+}
+
+impl Default for RawNmea {
+    fn default() -> Self {
+        RawNmea {
+            device: PathBuf::new(),
+            baud: DEFAULT_NMEA_BAUD,
+            talker: DEFAULT_NMEA_TALKER.into(),
+            interval_s: DEFAULT_NMEA_INTERVAL_S,
         }
     }
 }

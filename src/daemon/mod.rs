@@ -12,9 +12,10 @@
 mod link;
 mod state;
 
-use crate::config::Config;
+use crate::config::{Config, SourceConfig};
 use crate::estimator::{Estimator, Fault, SENSOR_FAULT_HOLD_S, Status, Verdict};
 use crate::frame::DeviceHealth;
+use crate::publish::nmea::{self, NmeaCounts};
 use crate::publish::protocol::{self, Restored, Snapshot};
 use crate::publish::server::{self, Command, Hub};
 use crate::sample::Record;
@@ -24,6 +25,7 @@ use link::{Effect, SourceLink};
 use state::{Store, Stored};
 use std::pin::pin;
 use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, SystemTime};
 use tokio::net::UnixListener;
 use tokio::sync::{mpsc, watch};
@@ -116,6 +118,7 @@ pub async fn run(
         tracker.clone(),
     );
     core.start_source();
+    core.start_nmea();
     notifier.ready(&core.status_line());
     core.run(&shutdown, command_rx, &mut hangup, &hooks).await;
 
@@ -147,6 +150,9 @@ struct Core {
     /// the closed receiver would be ready at once, and the loop must stop asking it.
     source_live: bool,
     source_cancel: CancellationToken,
+    /// The `[nmea]` writer's cancellation, and what it has written and lost.
+    nmea_cancel: CancellationToken,
+    nmea_counts: Arc<NmeaCounts>,
     published: Status,
     /// `[state]`'s file, when on.
     store: Option<Store>,
@@ -177,6 +183,8 @@ impl Core {
             snapshot,
             notifier,
             source_cancel: tasks.child_token(),
+            nmea_cancel: tasks.child_token(),
+            nmea_counts: Arc::default(),
             tasks,
             tracker,
             source_rx: mpsc::channel(1).1,
@@ -299,6 +307,22 @@ impl Core {
             self.config.record.clone(),
             sink,
         ));
+    }
+
+    /// (Re)starts the `[nmea]` writer for the current config, if there is one.
+    fn start_nmea(&mut self) {
+        self.nmea_cancel.cancel();
+        self.nmea_cancel = self.tasks.child_token();
+        if let Some(config) = self.config.nmea.clone() {
+            let simulated = matches!(self.config.source, SourceConfig::Simulator(_));
+            self.tracker.spawn(nmea::run(
+                config,
+                simulated,
+                self.snapshot.subscribe(),
+                self.nmea_counts.clone(),
+                self.nmea_cancel.clone(),
+            ));
+        }
     }
 
     async fn run(
@@ -483,7 +507,16 @@ impl Core {
     /// One line for `STATUS=` and the periodic log summary.
     fn status_line(&self) -> String {
         let snap = self.snapshot_now();
-        format!("{}; {} clients", describe(&snap), self.hub.clients())
+        let mut line = format!("{}; {} clients", describe(&snap), self.hub.clients());
+        if self.config.nmea.is_some() {
+            let c = &self.nmea_counts;
+            line += &format!(
+                "; nmea {} sentences written, {} lost",
+                c.written.load(Ordering::Relaxed),
+                c.lost.load(Ordering::Relaxed)
+            );
+        }
+        line
     }
 
     fn reload(&mut self, hooks: &Hooks) {
@@ -514,11 +547,15 @@ impl Core {
                     self.estimator =
                         Estimator::new(new.estimator).with_calibration(new.calibration);
                 }
+                let nmea_changed = old.nmea != new.nmea || old.source != new.source;
                 if old.source != new.source || old.record != new.record {
                     tracing::info!("source settings changed: reopening the source");
                     self.link.restart();
                     self.estimator.reset();
                     self.start_source();
+                }
+                if nmea_changed {
+                    self.start_nmea();
                 }
                 tracing::info!("config reloaded from {}", path.display());
                 self.changed();

@@ -117,7 +117,7 @@ pub(crate) async fn run(
 }
 
 /// Sets `O_NONBLOCK` on the port's descriptor (the serialport crate clears it after opening).
-fn set_nonblocking(port: &impl AsRawFd) -> std::io::Result<()> {
+pub(crate) fn set_nonblocking(port: &impl AsRawFd) -> std::io::Result<()> {
     use nix::fcntl::{FcntlArg, OFlag, fcntl};
     // SAFETY: the port owns the descriptor and is alive for the call.
     let fd = unsafe { BorrowedFd::borrow_raw(port.as_raw_fd()) };
