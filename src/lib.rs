@@ -60,6 +60,7 @@ pub mod cli;
 pub mod config;
 #[doc(hidden)]
 pub mod daemon;
+mod gnss;
 pub mod logging;
 pub mod publish;
 mod source;

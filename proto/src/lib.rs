@@ -25,7 +25,7 @@ pub const PROTO_MAJOR: u32 = 1;
 /// Protocol version, minor: how many times the protocol has gained something since 1.0 (keys,
 /// fields, requests, replies; INTERFACE.md §5 lists each step). A client may rely on what its
 /// minor had, and ignores what it does not know.
-pub const PROTO_MINOR: u32 = 2;
+pub const PROTO_MINOR: u32 = 3;
 
 /// `{"class":"VERSION",...}`, the first line on every connection.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -126,6 +126,24 @@ pub struct Bit {
     pub failed_tests: Vec<u32>,
 }
 
+/// The `gnss` object of a report: gpsd's latest fix beside the inertial latitude, and whether
+/// the two agree. A GNSS fix that disagrees is not a fault of the inertial estimate: a spoofer
+/// can move a GNSS position, not the Earth's rotation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Gnss {
+    /// The fix's latitude, degrees.
+    pub lat_deg: f64,
+    /// GNSS less inertial, degrees; `None` without an inertial latitude.
+    pub diff_deg: Option<f64>,
+    /// `diff_deg` over the combined σ (the inertial σ and gpsd's `epy`, where it gives one).
+    pub z: Option<f64>,
+    /// `|z|` at most 4; `None` while the inertial estimate is not `converged`.
+    pub consistent: Option<bool>,
+    /// Seconds since the fix came.
+    pub age_s: f64,
+}
+
 /// A `LATITUDE` report, as sent and as a client reads it: the estimate under its own field
 /// names (INTERFACE.md §3), with the report's time, the frame counts and two renderings for
 /// people (`lat_dms`, `advice`).
@@ -156,6 +174,11 @@ pub struct Latitude {
     /// open; an addition (`proto_minor` 2).
     #[serde(default)]
     pub device: Option<Device>,
+    /// gpsd's latest fix and its agreement with the inertial latitude (`[gnss]`); null when
+    /// off, while gpsd is not connected, or when its last fix is over 10 s old; an addition
+    /// (`proto_minor` 3).
+    #[serde(default)]
+    pub gnss: Option<Gnss>,
     /// Fields of a newer daemon that this version does not know, as they came; empty from a
     /// daemon of this version (and sent as they are, so a report read and written again loses
     /// nothing).

@@ -33,6 +33,7 @@ pub fn replay(config: &Config, file: &std::path::Path) -> Result<Latitude, Strin
         frames: reader.counts(),
         restored: None,
         device: Some(reader.health()),
+        gnss: None,
     };
     Ok(protocol::latitude(&snap, SystemTime::now()))
 }

@@ -65,6 +65,13 @@ pub struct NmeaConfig {
     pub interval: Duration,
 }
 
+/// A validated `[gnss]`: where gpsd listens.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GnssConfig {
+    /// `host:port`.
+    pub gpsd: String,
+}
+
 /// The validated config.
 #[derive(Clone, Debug)]
 pub struct Config {
@@ -91,6 +98,8 @@ pub struct Config {
     pub state: Option<StateConfig>,
     /// NMEA 0183 out (`[nmea]`); `None` when off.
     pub nmea: Option<NmeaConfig>,
+    /// The GNSS cross-check through gpsd (`[gnss]`); `None` when off.
+    pub gnss: Option<GnssConfig>,
     /// The effective config as TOML, rendered at validation ([`Config::effective_toml`]).
     effective: String,
 }
@@ -246,6 +255,7 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
     let record = record(&raw.record, base)?;
     let state = state(&raw.state, base)?;
     let nmea = nmea(&raw.nmea, base)?;
+    let gnss = gnss(&raw.gnss)?;
     // The file's own values (no unit conversions, so no float noise), with the source rebuilt
     // from its validated form.
     let effective = toml::to_string(&RawConfig {
@@ -265,8 +275,48 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
         record,
         state,
         nmea,
+        gnss,
         effective,
     })
+}
+
+/// `[gnss]`: off without `gpsd`; `host:port`, and unless `allow_remote`, a loopback host
+/// (`localhost`, 127.0.0.0/8, `::1`): the unit lets the daemon reach nothing else.
+fn gnss(g: &raw::RawGnss) -> Result<Option<GnssConfig>, Invalid> {
+    if g.gpsd.is_empty() {
+        return Ok(None);
+    }
+    let bad = |why: &str| {
+        invalid(
+            "gnss.gpsd",
+            format!("{:?} {why}, e.g. \"127.0.0.1:2947\"", g.gpsd),
+        )
+    };
+    let (host, port) = g
+        .gpsd
+        .rsplit_once(':')
+        .ok_or_else(|| bad("is not host:port"))?;
+    port.parse::<u16>()
+        .ok()
+        .filter(|p| *p > 0)
+        .ok_or_else(|| bad("has no port (1 to 65535)"))?;
+    let host = host.trim_start_matches('[').trim_end_matches(']');
+    let loopback = host == "localhost"
+        || host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback());
+    if host.is_empty() || host.contains(char::is_whitespace) {
+        return Err(bad("has no host"));
+    }
+    if !loopback && !g.allow_remote {
+        return Err(bad(
+            "is not a loopback address (localhost, 127.0.0.0/8, ::1); a remote gpsd needs \
+             gnss.allow_remote = true and a unit that may reach it",
+        ));
+    }
+    Ok(Some(GnssConfig {
+        gpsd: g.gpsd.clone(),
+    }))
 }
 
 /// `[nmea]`: off without a `device`; one that is not there yet is the daemon's to wait for,

@@ -103,6 +103,7 @@ pub(super) struct RawConfig {
     pub record: RawRecord,
     pub state: RawState,
     pub nmea: RawNmea,
+    pub gnss: RawGnss,
 }
 
 /// `[source]`: the keys of every kind in one flat table, as the file has them; `None` where a
@@ -365,6 +366,14 @@ impl Default for RawNmea {
             interval_s: DEFAULT_NMEA_INTERVAL_S,
         }
     }
+}
+
+/// `[gnss]`: off while `gpsd` is empty.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(super) struct RawGnss {
+    pub gpsd: String,
+    pub allow_remote: bool,
 }
 
 /// `[log]`.

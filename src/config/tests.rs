@@ -230,3 +230,31 @@ fn a_dbc_changed_under_the_same_path_changes_the_source() {
     let after = parse(&text).unwrap();
     assert_ne!(after.source, before.source);
 }
+
+#[test]
+fn gpsd_is_loopback_unless_remote_is_allowed() {
+    let with = |gnss: &str| format!("[source]\nkind = \"simulator\"\n[gnss]\n{gnss}\n");
+    for ok in [
+        "127.0.0.1:2947",
+        "localhost:2947",
+        "[::1]:2947",
+        "127.0.0.53:1",
+    ] {
+        let c = parse(&with(&format!("gpsd = \"{ok}\""))).unwrap();
+        assert_eq!(c.gnss.unwrap().gpsd, ok);
+    }
+    assert!(parse(&with("")).unwrap().gnss.is_none());
+    let remote = "gpsd = \"192.0.2.7:2947\"";
+    assert!(error(&with(remote)).contains("gnss.gpsd"));
+    assert!(parse(&with(&format!("{remote}\nallow_remote = true"))).is_ok());
+    for bad in [
+        "127.0.0.1",
+        "127.0.0.1:0",
+        "127.0.0.1:99999",
+        ":2947",
+        "gps host:2947",
+    ] {
+        let e = error(&with(&format!("gpsd = \"{bad}\"\nallow_remote = true")));
+        assert!(e.contains("gnss.gpsd"), "{bad}: {e}");
+    }
+}

@@ -15,6 +15,7 @@ mod state;
 use crate::config::{Config, SourceConfig};
 use crate::estimator::{Estimator, Fault, SENSOR_FAULT_HOLD_S, Status, Verdict};
 use crate::frame::DeviceHealth;
+use crate::gnss::{self, Fix};
 use crate::publish::nmea::{self, NmeaCounts};
 use crate::publish::protocol::{self, Restored, Snapshot};
 use crate::publish::server::{self, Command, Hub};
@@ -119,6 +120,7 @@ pub async fn run(
     );
     core.start_source();
     core.start_nmea();
+    core.start_gnss();
     notifier.ready(&core.status_line());
     core.run(&shutdown, command_rx, &mut hangup, &hooks).await;
 
@@ -153,6 +155,11 @@ struct Core {
     /// The `[nmea]` writer's cancellation, and what it has written and lost.
     nmea_cancel: CancellationToken,
     nmea_counts: Arc<NmeaCounts>,
+    /// gpsd's latest fix (`[gnss]`), its client's cancellation, and whether the GNSS is in an
+    /// episode of disagreeing with the inertial latitude (logged once an episode).
+    gnss: watch::Sender<Option<Fix>>,
+    gnss_cancel: CancellationToken,
+    gnss_inconsistent: bool,
     published: Status,
     /// `[state]`'s file, when on.
     store: Option<Store>,
@@ -185,6 +192,9 @@ impl Core {
             source_cancel: tasks.child_token(),
             nmea_cancel: tasks.child_token(),
             nmea_counts: Arc::default(),
+            gnss: watch::channel(None).0,
+            gnss_cancel: tasks.child_token(),
+            gnss_inconsistent: false,
             tasks,
             tracker,
             source_rx: mpsc::channel(1).1,
@@ -322,6 +332,53 @@ impl Core {
                 self.nmea_counts.clone(),
                 self.nmea_cancel.clone(),
             ));
+        }
+    }
+
+    /// (Re)starts gpsd's client for the current config, if there is one.
+    fn start_gnss(&mut self) {
+        self.gnss_cancel.cancel();
+        self.gnss_cancel = self.tasks.child_token();
+        self.gnss.send_replace(None);
+        if let Some(g) = &self.config.gnss {
+            self.tracker.spawn(gnss::run(
+                g.gpsd.clone(),
+                self.gnss.clone(),
+                self.gnss_cancel.clone(),
+            ));
+        }
+    }
+
+    /// Logs the start and the end of an episode of the GNSS disagreeing with the inertial
+    /// latitude: a warning once, not a fault of the estimate.
+    fn check_gnss(&mut self, snap: &Snapshot) {
+        let Some(fix) = snap.gnss else { return };
+        let Some(g) = gnss::report(&fix, &snap.estimate, SystemTime::now()) else {
+            return;
+        };
+        match g.consistent {
+            Some(false) if !self.gnss_inconsistent => {
+                self.gnss_inconsistent = true;
+                let e = &snap.estimate;
+                tracing::warn!(
+                    "gnss: the GNSS latitude {:.4}° is {:+.4}° from the inertial {:.4}° ± {:.4}° \
+                     ({:.1} σ): the GNSS is not to be trusted (jammed, spoofed or a bad fix); \
+                     the inertial estimate goes on",
+                    g.lat_deg,
+                    g.diff_deg.unwrap_or(f64::NAN),
+                    e.lat_deg.unwrap_or(f64::NAN),
+                    e.sigma_deg.unwrap_or(f64::NAN),
+                    g.z.unwrap_or(f64::NAN),
+                );
+            }
+            Some(true) if self.gnss_inconsistent => {
+                self.gnss_inconsistent = false;
+                tracing::info!(
+                    "gnss: the GNSS latitude {:.4}° agrees with the inertial one again",
+                    g.lat_deg
+                );
+            }
+            _ => {}
         }
     }
 
@@ -471,6 +528,7 @@ impl Core {
             frames: self.link.frames(),
             restored: self.restored,
             device: self.device,
+            gnss: *self.gnss.borrow(),
         }
     }
 
@@ -499,6 +557,7 @@ impl Core {
 
     fn publish(&mut self) {
         let snap = self.snapshot_now();
+        self.check_gnss(&snap);
         self.snapshot.send_replace(snap);
         self.hub
             .broadcast(&protocol::latitude_line(&snap, SystemTime::now()));
@@ -548,6 +607,7 @@ impl Core {
                         Estimator::new(new.estimator).with_calibration(new.calibration);
                 }
                 let nmea_changed = old.nmea != new.nmea || old.source != new.source;
+                let gnss_changed = old.gnss != new.gnss;
                 if old.source != new.source || old.record != new.record {
                     tracing::info!("source settings changed: reopening the source");
                     self.link.restart();
@@ -556,6 +616,9 @@ impl Core {
                 }
                 if nmea_changed {
                     self.start_nmea();
+                }
+                if gnss_changed {
+                    self.start_gnss();
                 }
                 tracing::info!("config reloaded from {}", path.display());
                 self.changed();

@@ -6,6 +6,7 @@
 use crate::estimator::SENSOR_FAULT_HOLD_S;
 use crate::estimator::{Estimate, Status};
 use crate::frame::{DeviceHealth, FrameCounts};
+use crate::gnss::{self, Fix};
 use crate::physics::format_dms;
 use serde::Serialize;
 use std::time::SystemTime;
@@ -33,6 +34,8 @@ pub struct Snapshot {
     pub restored: Option<Restored>,
     /// What the device has said of itself; `None` while no source is open.
     pub device: Option<DeviceHealth>,
+    /// gpsd's latest fix (`[gnss]`); `None` when off or not connected.
+    pub(crate) gnss: Option<Fix>,
 }
 
 /// A converged result as `[state]` keeps it.
@@ -107,6 +110,7 @@ impl Snapshot {
         },
         restored: None,
         device: None,
+        gnss: None,
     };
 }
 
@@ -126,6 +130,7 @@ pub fn latitude(s: &Snapshot, time: SystemTime) -> Latitude {
         restored: s.restored.map(|r| restored_report(&r, &e, time)),
         estimate: e,
         device: s.device.map(|h| h.report(SENSOR_FAULT_HOLD_S)),
+        gnss: s.gnss.and_then(|f| gnss::report(&f, &e, time)),
         extra: Default::default(),
     }
 }
@@ -270,6 +275,17 @@ mod tests {
         let v: serde_json::Value =
             serde_json::from_str(&latitude_line(&with_device, SystemTime::UNIX_EPOCH)).unwrap();
         assert_eq!(keys(&v["device"]), sorted(documented("`device`")));
+        let with_gnss = Snapshot {
+            gnss: Some(Fix {
+                lat_deg: 48.0,
+                epy_m: None,
+                received: SystemTime::UNIX_EPOCH,
+            }),
+            ..Snapshot::EMPTY
+        };
+        let v: serde_json::Value =
+            serde_json::from_str(&latitude_line(&with_gnss, SystemTime::UNIX_EPOCH)).unwrap();
+        assert_eq!(keys(&v["gnss"]), sorted(documented("`gnss`")));
     }
 
     #[test]
@@ -312,6 +328,7 @@ mod tests {
             },
             restored: None,
             device: None,
+            gnss: None,
         };
         let v: serde_json::Value = serde_json::from_str(&latitude_line(&s, t)).unwrap();
         assert_eq!(v["status"], "fault");
@@ -371,6 +388,7 @@ mod tests {
                 at_unix_s: -100.0,
             }),
             device: None,
+            gnss: None,
         };
         let line = latitude_line(&s, UNIX_EPOCH);
         let read: Latitude = serde_json::from_str(&line).unwrap();

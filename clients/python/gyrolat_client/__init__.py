@@ -32,13 +32,13 @@ BACKOFF_MAX = 5.0
 
 log = logging.getLogger("gyrolat_client")
 
-# The LATITUDE fields of protocol 1.2: those an older daemon leaves out read as None.
+# The LATITUDE fields of protocol 1.3: those an older daemon leaves out read as None.
 _FIELDS = (
     "class time status lat_deg lat_dms sigma_deg sigma_floor_deg converged_by waited_out "
     "window_s resumed_s samples eta_s earth_rate_deg_h gravity_m_s2 faults lat_paper_deg "
     "roll_deg pitch_deg heading_deg tilt_sigma_deg heading_sigma_deg sway positions "
     "heading_spread_deg gyro_bias_deg_h gyro_bias_sigma_deg_h advice_turn_deg advice_sigma_deg "
-    "advice gyro_residual_deg_h accel_residual_m_s2 frames restored device"
+    "advice gyro_residual_deg_h accel_residual_m_s2 frames restored device gnss"
 ).split()
 
 
