@@ -21,6 +21,10 @@
 #   watchdog    SIGSTOP: systemd restarts it (NRestarts + 1) and it converges again
 #   activation  service stopped and /run/gyrolat gone: a member's connect starts it
 #   reload      a bad config keeps the old one (journal names the key); a good one is applied
+#   gnss        Debian's gpsd on loopback, fed over UDP: the hardened unit follows it, and the
+#               report's gnss agrees at 50.45°
+#   nmea        [nmea] on the PCI UART: every sentence the host reads there has a good checksum,
+#               THS mode S and HDT once converged, $PGYL with the latitude (checked on the host)
 #   journal     systemd-analyze security ≤ 2.0; status changes with priorities; no doubled time
 #   upgrade     a newer package over the installed one while converged: converged again
 #               within 5 s of the new daemon's start ([state])
@@ -76,7 +80,7 @@ say "package $(basename "$deb") ($(du -h "$deb" | cut -f1))"
 
 # --- 3. The kernel (shared with tests/vm) and the root image (cached) ----------------------------
 vm_kernel "$target/can-vm"
-include=systemd,systemd-sysv,udev,kmod,iproute2,can-utils
+include=systemd,systemd-sysv,udev,kmod,iproute2,can-utils,gpsd
 # Minimal images drop the documentation; so does this one, to show the package does not need it.
 excludes=(--dpkgopt='path-exclude=/usr/share/doc/*' --dpkgopt='path-exclude=/usr/share/man/*'
   --dpkgopt='path-exclude=/usr/share/locale/*' --dpkgopt='path-exclude=/usr/share/info/*')
@@ -169,8 +173,8 @@ boot() {
     -append "console=ttyS0 quiet loglevel=3 systemd.show_status=0 rdinit=/lib/systemd/systemd panic=-1 gyrolat.boot=$n" \
     </dev/null >"$run/qemu-$n.log" 2>&1 &
   qemu=$!
-  # What the guest writes to the UART (nothing, once the daemon has it raw) goes nowhere.
-  cat "$run/uart.out" >/dev/null &
+  # What the guest writes to the UART: [nmea]'s sentences in the gnss scenario, checked below.
+  cat "$run/uart.out" >>"$run/uart-out.bin" &
   drain=$!
   trap 'kill ${qemu:-} ${drain:-} 2>/dev/null || true' EXIT
   while IFS= read -r line; do
@@ -204,12 +208,29 @@ boot 1
 if [[ -n $powercut ]]; then boot 2; fi
 
 # --- 6. Verdict ----------------------------------------------------------------------------------
-names=(install users uart stall can record watchdog activation reload journal upgrade remove powercut)
+# nmea: what the guest's daemon wrote on the PCI UART in the gnss scenario, each line's checksum
+# checked here, the heading's mode S (the simulator) once converged, $PGYL with the latitude.
+python3 - "$run/uart-out.bin" >"$run/host.verdicts" <<'EOF'
+import functools, re, sys
+data = open(sys.argv[1], "rb").read().decode("ascii", "replace")
+# Ours only (the talker HE, or $PGYL): the bytes before are the UART's other scenarios'.
+lines = re.findall(r"\$((?:HE|PGYL)[^$*\r\n]*)\*([0-9A-F]{2})\r\n", data)
+xor = lambda body: functools.reduce(lambda a, c: a ^ ord(c), body, 0)
+good = [b for b, c in lines if int(c, 16) == xor(b)]
+ths_s = [b for b in good if re.fullmatch(r"HETHS,\d+\.\d\d,S", b)]
+hdt = [b for b in good if b.startswith("HEHDT,")]
+pgyl = [b for b in good if b.startswith("PGYL,50.4")]
+ok = bool(lines) and len(good) == len(lines) and bool(ths_s and hdt and pgyl)
+print(f"SCENARIO nmea {'PASS' if ok else 'FAIL'} {len(lines)} sentences on the UART, "
+      f"{len(good)} with a good checksum; THS mode S {len(ths_s)}, HDT {len(hdt)}, "
+      f"PGYL at 50.4x {len(pgyl)}; the last: {good[-3:]}")
+EOF
+names=(install users uart stall can record watchdog activation reload gnss nmea journal upgrade remove powercut)
 consoles=("$run"/console-*.log)
 passed=0 failed=0
 echo
 for n in "${names[@]}"; do
-  r=$(cat "${consoles[@]}" | vm_clean /dev/stdin | sed -n "s/^SCENARIO $n \(PASS\|FAIL\)/\1/p" | tail -n 1)
+  r=$(cat "${consoles[@]}" "$run/host.verdicts" | vm_clean /dev/stdin | sed -n "s/^SCENARIO $n \(PASS\|FAIL\)/\1/p" | tail -n 1)
   echo "SCENARIO $n ${r:-FAIL (no result from the VM)}"
   if [[ $r == PASS* ]]; then passed=$((passed + 1)); else failed=$((failed + 1)); fi
 done

@@ -274,6 +274,47 @@ pid_good=$(systemctl show -p MainPID --value gyrolatd.service)
 check reload "bad: journal lines naming window_s $named, pid $pid → $pid_bad, still reporting '$still'; good: 'config reloaded' $applied, pid $pid_good" \
   test "$named" -ge 1 -a "$pid_bad" = "$pid" -a "$still" = LATITUDE -a "$applied" -ge 1 -a "$pid_good" = "$pid"
 
+# --- gnss: Debian's gpsd on loopback (fed NMEA over its udp:// source) followed through the -------
+# hardened unit (AF_INET to loopback only); [nmea] out on the PCI UART, which the host reads.
+nmea_line() { # BODY: $BODY*hh CR LF
+  local b=$1 c=0 i o
+  for ((i = 0; i < ${#b}; i++)); do printf -v o '%d' "'${b:i:1}"; c=$((c ^ o)); done
+  printf '$%s*%02X\r\n' "$b" "$c"
+}
+printf '%s\n' 'START_DAEMON="true"' 'GPSD_OPTIONS="-n"' 'DEVICES="udp://127.0.0.1:29471"' \
+  'USBAUTO="false"' >/etc/default/gpsd
+systemctl restart gpsd.socket gpsd.service
+(for ((i = 0; i < 900; i++)); do
+  nmea_line "GPGGA,$(date -u +%H%M%S).00,5027.0000,N,03031.0000,E,1,09,0.9,120.0,M,0.0,M,," >/dev/udp/127.0.0.1/29471
+  sleep 0.2
+done) 2>/dev/null &
+gnss_feed=$!
+restart_with "${SIMULATOR/speed = 1.0/speed = 5.0}
+[averaging]
+min_duration_s = 10.0
+[gnss]
+gpsd = \"127.0.0.1:2947\"
+[nmea]
+device = \"$uart\"
+interval_s = 0.5
+[log]
+summary_s = 2.0"
+end=$(($(date +%s) + 120))
+gnss=
+while (($(date +%s) < end)); do
+  REPORT=$(report root 3)
+  gnss=$(sed -n 's/.*"gnss":{\([^}]*\)}.*/\1/p' <<<"$REPORT")
+  [[ $(field status "$REPORT") == converged && $(field consistent "$gnss") == true ]] && break
+  sleep 1
+done
+# Converged sentences on the UART for the host to read, and a summary that counts them.
+sleep 4
+nmea=$(journalctl -u gyrolatd.service --no-pager -o cat | grep -o 'nmea [0-9]* sentences written, [0-9]* lost' | tail -n 1)
+written=$(awk '{ print $2 }' <<<"$nmea")
+kill $gnss_feed 2>/dev/null
+check gnss "gpsd $(systemctl show -p ActiveState --value gpsd.service); report $(summary "$REPORT"); gnss {${gnss:-none}}; $nmea on $uart" \
+  test "$(field status "$REPORT")" = converged -a "$(field consistent "$gnss")" = true -a "$(field lat_deg "$gnss")" = 50.45 -a "${written:-0}" -gt 0
+
 # --- security and journal: exposure ≤ 2.0; status changes with their priorities, no doubled time --
 exposure=$(systemd-analyze security gyrolatd.service 2>/dev/null | sed -n 's/.*exposure level for gyrolatd.service: \([0-9.]*\).*/\1/p')
 # A change to no_data or fault is a warning (4), any other an info (6); a message that starts
