@@ -383,7 +383,7 @@ fn a_kvh_flagging_gyro_z_at_71_c_and_failing_its_bit_is_named_in_the_report() {
     let d = &last["device"];
     assert_eq!(d["kind"], "kvh1750", "{last}");
     assert_eq!(d["invalid"], serde_json::json!(["gyro_z"]), "{last}");
-    assert_eq!(d["status"], 0x73);
+    assert_eq!(d["status_word"], 0x73);
     assert_eq!(d["temperature_c"], 71.0);
     assert_eq!(
         d["bit"],

@@ -100,8 +100,9 @@ pub struct Device {
     pub invalid: Vec<String>,
     /// The latest status word as the device sent it (KVH: the status byte; STIM300: its groups'
     /// status bytes, gyro in bits 0–7, accelerometer 8–15, inclinometer 16–23, temperatures and
-    /// AUX 24–31; DBC: the status signal); `None` where the format has none.
-    pub status: Option<u32>,
+    /// AUX 24–31; DBC: the status signal); `None` where the format has none. Not `status`, which
+    /// is the report's own.
+    pub status_word: Option<u32>,
     /// What that status word says beyond the channels' flags, e.g. `"gyro: overload"` (STIM300).
     pub conditions: Vec<String>,
     /// The device's temperature, °C: the KVH's own field; the STIM300's gyro temperatures'

@@ -194,7 +194,7 @@ mod tests {
     #[test]
     fn a_line_names_what_the_device_says_is_wrong() {
         let line = r#"{"class":"LATITUDE","time":"t","status":"fault","faults":["sensor_status"],
-            "device":{"kind":"kvh1750","invalid":["gyro_z"],"status":115,"temperature_c":71.0,
+            "device":{"kind":"kvh1750","invalid":["gyro_z"],"status_word":115,"temperature_c":71.0,
             "bit":{"passed":false,"message":"bit","failed_tests":[11]}}}"#;
         let r: Latitude = serde_json::from_str(line).unwrap();
         let text = render(&r);

@@ -324,7 +324,11 @@ impl Core {
         self.nmea_cancel.cancel();
         self.nmea_cancel = self.tasks.child_token();
         if let Some(config) = self.config.nmea.clone() {
-            let simulated = matches!(self.config.source, SourceConfig::Simulator(_));
+            // THS mode S: data that is not the vehicle's now (IEC 61162-1's simulator mode).
+            let simulated = matches!(
+                self.config.source,
+                SourceConfig::Simulator(_) | SourceConfig::Replay { .. }
+            );
             self.tracker.spawn(nmea::run(
                 config,
                 simulated,

@@ -37,7 +37,7 @@ pub(crate) fn sentence(body: &str) -> String {
 }
 
 /// The sentences for `s`: `HDT` (only while the heading is valid), `THS` (mode `A` when valid,
-/// `S` when valid and the source is the simulator, `V` otherwise) and `$PGYL`.
+/// `S` when valid and the source is the simulator or a replay, `V` otherwise) and `$PGYL`.
 pub(crate) fn sentences(s: &Snapshot, talker: &str, simulated: bool) -> Vec<String> {
     let e = &s.estimate;
     let valid = valid_heading(e);

@@ -34,8 +34,9 @@ report() {
 signal() { # SIGNAL PID
   [[ $2 -gt 1 ]] && kill "-$1" "$2"
 }
-field() { # FIELD REPORT: a number or string field's value
-  sed -n "s/.*\"$1\":\"\{0,1\}\([^\",}]*\).*/\1/p" <<<"$2" | head -n 1
+field() { # FIELD REPORT: a number or string field's value, where it first occurs (the report's
+  # own keys come before its objects', which may use the same names: gnss's lat_deg)
+  grep -o "\"$1\":\"\{0,1\}[^\",}]*" <<<"$2" | head -n 1 | sed "s/^\"$1\":\"\{0,1\}//"
 }
 within_3sigma() { # REPORT
   awk -v l="$(field lat_deg "$1")" -v s="$(field sigma_deg "$1")" -v t="$EXPECT_LAT" \

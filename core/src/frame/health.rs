@@ -131,7 +131,7 @@ impl DeviceHealth {
         Device {
             kind: self.kind.as_str().into(),
             invalid: self.invalid(hold_s).map(String::from).collect(),
-            status: self.status,
+            status_word: self.status,
             conditions: match (self.kind, self.status) {
                 (DeviceKind::Stim300, Some(raw)) => stim300_conditions(raw),
                 _ => Vec::new(),
@@ -201,7 +201,7 @@ mod tests {
         h.observe(&DeviceStatus::new([true; 3], [true; 3], 0x77), 2.01);
         assert_eq!(h.invalid(1.0).count(), 0);
         let d = h.report(1.0);
-        assert_eq!((d.kind.as_str(), d.status), ("kvh1750", None));
+        assert_eq!((d.kind.as_str(), d.status_word), ("kvh1750", None));
     }
 
     #[test]

@@ -230,7 +230,7 @@ fn a_status_signal_flags_the_sample() {
         let h = d.health().report(1.0);
         assert_eq!(h.kind, "dbc");
         assert_eq!(h.invalid.len(), 6, "{h:?}");
-        assert!(h.status.is_some());
+        assert!(h.status_word.is_some());
     }
     // In neither message: named.
     let signals = CanSignals {

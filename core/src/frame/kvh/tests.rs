@@ -186,7 +186,7 @@ fn the_device_names_an_invalid_channel_its_temperature_and_a_failed_bit() {
     let d = codec.health().report(1.0);
     assert_eq!(d.kind, "kvh1750");
     assert_eq!(d.invalid, ["gyro_z"]);
-    assert_eq!((d.status, d.temperature_c), (Some(0x73), Some(71.0)));
+    assert_eq!((d.status_word, d.temperature_c), (Some(0x73), Some(71.0)));
     assert!(d.conditions.is_empty() && d.temperatures_c.is_none());
     let bit = d.bit.unwrap();
     assert_eq!((bit.passed, bit.message.as_str()), (false, "bit2"));
@@ -206,7 +206,7 @@ fn the_device_names_an_invalid_channel_its_temperature_and_a_failed_bit() {
     decode_all(&mut codec, &bytes);
     let d = codec.health().report(1.0);
     assert!(d.invalid.is_empty(), "{:?}", d.invalid);
-    assert_eq!((d.status, d.temperature_c), (Some(0x77), Some(29.0)));
+    assert_eq!((d.status_word, d.temperature_c), (Some(0x77), Some(29.0)));
     assert!(d.bit.unwrap().passed);
 }
 

@@ -181,7 +181,7 @@ fn the_device_names_flagged_channels_conditions_and_temperatures() {
     let d = codec.health().report(1.0);
     assert_eq!(d.kind, "stim300");
     assert_eq!(d.invalid, ["gyro_z", "accel_x", "accel_y", "accel_z"]);
-    assert_eq!(d.status, Some(0x04 | 0x10 << 8 | 0x02 << 16));
+    assert_eq!(d.status_word, Some(0x04 | 0x10 << 8 | 0x02 << 16));
     assert_eq!(d.conditions, ["accel: overload", "incl: channel y flagged"]);
     assert_eq!(d.temperature_c, Some(71.0));
     let t = d.temperatures_c.unwrap();
