@@ -219,11 +219,15 @@ xor = lambda body: functools.reduce(lambda a, c: a ^ ord(c), body, 0)
 good = [b for b, c in lines if int(c, 16) == xor(b)]
 ths_s = [b for b in good if re.fullmatch(r"HETHS,\d+\.\d\d,S", b)]
 hdt = [b for b in good if b.startswith("HEHDT,")]
-pgyl = [b for b in good if b.startswith("PGYL,50.4")]
+# $PGYL with a latitude within 4σ of the truth (the daemon's own σ; a converging one is wide).
+def near(b):
+    f = b.split(",")
+    return len(f) == 5 and f[1] and f[2] and abs(float(f[1]) - 50.45) <= 4 * float(f[2]) + 0.01
+pgyl = [b for b in good if b.startswith("PGYL,") and near(b)]
 ok = bool(lines) and len(good) == len(lines) and bool(ths_s and hdt and pgyl)
 print(f"SCENARIO nmea {'PASS' if ok else 'FAIL'} {len(lines)} sentences on the UART, "
       f"{len(good)} with a good checksum; THS mode S {len(ths_s)}, HDT {len(hdt)}, "
-      f"PGYL at 50.4x {len(pgyl)}; the last: {good[-3:]}")
+      f"PGYL within 4σ of 50.45 {len(pgyl)}; the last: {good[-3:]}")
 EOF
 names=(install users uart stall can record watchdog activation reload gnss nmea journal upgrade remove powercut)
 consoles=("$run"/console-*.log)
