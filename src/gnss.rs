@@ -159,8 +159,16 @@ async fn session(
             return Error::new(ErrorKind::UnexpectedEof, "gpsd closed the connection");
         }
         if line.last() != Some(&b'\n') {
-            // Over the limit: no JSON of gpsd's is that long, so this is not gpsd.
-            return Error::new(ErrorKind::InvalidData, "a line over 64 KiB");
+            // Over the limit (no JSON of gpsd's is that long, so this is not gpsd), or the end
+            // of the stream in the middle of a line.
+            return if n as u64 == MAX_LINE {
+                Error::new(ErrorKind::InvalidData, "a line over 64 KiB")
+            } else {
+                Error::new(
+                    ErrorKind::UnexpectedEof,
+                    "gpsd closed the connection mid-line",
+                )
+            };
         }
         // Anything but a TPV with a latitude (VERSION, DEVICES, SKY, garbage) is passed over.
         if let Some(fix) = fix_of(&line, SystemTime::now()) {

@@ -152,11 +152,12 @@ fn gpsd_s_fixes_are_checked_against_the_inertial_latitude() {
     feeder.join().unwrap();
     gpsd_child.kill().unwrap();
     let _ = gpsd_child.wait();
-    // One warning for the one episode, through gpsd's restart.
+    // One warning an episode: the spoof, and the spoof again once gpsd is back (an episode ends
+    // when there is no fix), not one a report.
     let log = daemon.log_text();
     assert_eq!(
         log.matches("the GNSS is not to be trusted").count(),
-        1,
+        2,
         "{log}"
     );
     assert!(log.contains("gnss: gpsd at"), "{log}");

@@ -21,7 +21,7 @@
 //! # tokio::spawn(async move {
 //! #     let (mut s, _) = listener.accept().await.unwrap();
 //! #     s.write_all(concat!(
-//! #         r#"{"class":"VERSION","release":"0.1.0","proto_major":1,"proto_minor":2}"#, "\n",
+//! #         r#"{"class":"VERSION","release":"0.1.0","proto_major":1,"proto_minor":3}"#, "\n",
 //! #         r#"{"class":"LATITUDE","time":"2026-12-22T08:00:00.000Z","status":"converged","#,
 //! #         r#""lat_deg":50.4501,"sigma_deg":0.021,"lat_dms":"50°27'00.4\"N","window_s":300.0,"#,
 //! #         r#""samples":300000,"faults":[],"frames":{"good":300000,"bad":0,"dropped":0}}"#, "\n",
@@ -252,6 +252,9 @@ pub struct Subscriber {
     /// Reports that came while a request waited for its answer, next out of [`Self::next`].
     queued: VecDeque<Report>,
     backoff: Duration,
+    /// When the next attempt to reconnect is due: kept across calls, so that a caller that
+    /// drops [`Self::next`] (a timeout around it) does not start the wait again each time.
+    next_attempt: Option<tokio::time::Instant>,
     reconnects: u64,
     /// Set after [`Error::Incompatible`]: nothing more to read.
     ended: bool,
@@ -281,6 +284,7 @@ impl Subscriber {
             version,
             queued: VecDeque::new(),
             backoff: BACKOFF_MIN,
+            next_attempt: None,
             reconnects: 0,
             ended: false,
         })
@@ -327,7 +331,8 @@ impl Subscriber {
         }
     }
 
-    /// Asks for a report now (`{"cmd":"poll"}`) and returns the first one that comes.
+    /// Asks for a report now (`{"cmd":"poll"}`) and returns the first one that comes after the
+    /// request is sent (a periodic report already on its way may be it).
     pub async fn poll(&mut self) -> Result<Report, Error> {
         self.request("poll", |m| match m {
             Message::Report(r) => Some(Ok(*r)),
@@ -393,7 +398,11 @@ impl Subscriber {
     /// Waits for the daemon and connects again, doubling the wait after each failure.
     async fn reconnect(&mut self) -> Result<&mut Conn, Error> {
         loop {
-            tokio::time::sleep(self.backoff).await;
+            let backoff = self.backoff;
+            let at =
+                *(self.next_attempt).get_or_insert_with(|| tokio::time::Instant::now() + backoff);
+            tokio::time::sleep_until(at).await;
+            self.next_attempt = None;
             match open(&self.path).await {
                 Ok((conn, version)) => {
                     self.backoff = BACKOFF_MIN;

@@ -300,7 +300,14 @@ fn gnss(g: &raw::RawGnss) -> Result<Option<GnssConfig>, Invalid> {
         .ok()
         .filter(|p| *p > 0)
         .ok_or_else(|| bad("has no port (1 to 65535)"))?;
-    let host = host.trim_start_matches('[').trim_end_matches(']');
+    // An IPv6 address in brackets, as a socket address writes it (`[::1]:2947`); unbracketed,
+    // `::1:2947` would not connect.
+    let host = match host.strip_prefix('[').and_then(|h| h.strip_suffix(']')) {
+        Some(v6) if v6.parse::<std::net::Ipv6Addr>().is_ok() => v6,
+        Some(_) => return Err(bad("has no host")),
+        None if host.contains(':') => return Err(bad("has an IPv6 address without brackets")),
+        None => host,
+    };
     let loopback = host == "localhost"
         || host
             .parse::<std::net::IpAddr>()

@@ -253,6 +253,8 @@ fn gpsd_is_loopback_unless_remote_is_allowed() {
         "127.0.0.1:99999",
         ":2947",
         "gps host:2947",
+        "::1:2947",
+        "[gpsd]:2947",
     ] {
         let e = error(&with(&format!("gpsd = \"{bad}\"\nallow_remote = true")));
         assert!(e.contains("gnss.gpsd"), "{bad}: {e}");

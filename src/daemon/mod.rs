@@ -307,6 +307,9 @@ impl Core {
     /// (Re)starts the source task for the current config.
     fn start_source(&mut self) {
         self.source_cancel.cancel();
+        // The old source's Closed goes into the channel dropped below: what its device said
+        // goes now, not at the new source's first frame.
+        self.device = None;
         self.source_cancel = self.tasks.child_token();
         let (tx, rx) = mpsc::channel(SOURCE_QUEUE);
         self.source_rx = rx;
@@ -344,6 +347,7 @@ impl Core {
         self.gnss_cancel.cancel();
         self.gnss_cancel = self.tasks.child_token();
         self.gnss.send_replace(None);
+        self.gnss_inconsistent = false;
         if let Some(g) = &self.config.gnss {
             self.tracker.spawn(gnss::run(
                 g.gpsd.clone(),
@@ -356,8 +360,11 @@ impl Core {
     /// Logs the start and the end of an episode of the GNSS disagreeing with the inertial
     /// latitude: a warning once, not a fault of the estimate.
     fn check_gnss(&mut self, snap: &Snapshot) {
-        let Some(fix) = snap.gnss else { return };
-        let Some(g) = gnss::report(&fix, &snap.estimate, SystemTime::now()) else {
+        // No fix (gpsd gone, a stale fix): the episode, if any, is over; the next disagreement
+        // is news again.
+        let Some(g) = (snap.gnss).and_then(|f| gnss::report(&f, &snap.estimate, SystemTime::now()))
+        else {
+            self.gnss_inconsistent = false;
             return;
         };
         match g.consistent {

@@ -131,7 +131,14 @@ pub(crate) async fn run(
                 Ok(_) => {
                     counts.lost.fetch_add(1, Ordering::Relaxed);
                 }
-                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                // serialport's write polls with the port's timeout (0) first and says TimedOut
+                // when there is no room; a plain non-blocking write says WouldBlock.
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) =>
+                {
                     counts.lost.fetch_add(1, Ordering::Relaxed);
                 }
                 Err(e) => {

@@ -64,6 +64,10 @@ class Report:
         self.raw = raw
 
     def __getattr__(self, name):
+        # Only for the report's fields: not `raw` itself (unset while copy or pickle rebuild
+        # a Report) nor the dunders they look for.
+        if name == "raw" or name.startswith("__"):
+            raise AttributeError(name)
         try:
             return self.raw[name]
         except KeyError:
@@ -203,6 +207,9 @@ class Client:
         while True:
             while self._queued:
                 yield self._queued.pop(0)
+            if self._conn is None:
+                # A request failed, or close() was called, between two reports.
+                self._reconnect()
             try:
                 message = self._conn.read(None)
             except OSError as e:
@@ -235,7 +242,8 @@ class Client:
             raise
 
     def poll(self):
-        """Asks for a report now and returns the first one that comes."""
+        """Asks for a report now and returns the first one that comes after the request (a
+        periodic report already on its way may be it)."""
 
         def answer(m):
             if m.get("class") == "LATITUDE":
