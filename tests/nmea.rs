@@ -168,3 +168,41 @@ fn the_simulator_s_heading_goes_out_as_nmea_that_pynmea2_reads() {
     let log = daemon.log_text();
     assert!(log.contains("nmea: writing to"), "{log}");
 }
+
+/// A port that takes nothing (a pty nobody reads) fills up: the sentences it has no room for
+/// are counted lost, and the port stays open (no "closed", no reopening), the estimate going on.
+#[test]
+fn a_port_that_does_not_drain_loses_sentences_and_stays_open() {
+    let dir = tempfile::tempdir().unwrap();
+    let _pty = Pty::open(&dir.path().join("nmea"));
+    let config = common::sim_config(
+        50.45,
+        "[nmea]\ndevice = \"{dir}/nmea\"\ninterval_s = 0.001\n[log]\nsummary_s = 0.5\n",
+    );
+    let daemon = Daemon::start_in(dir, &config, &[]);
+    let lost = |log: &str| -> u64 {
+        log.lines()
+            .filter_map(|l| l.split("sentences written, ").nth(1))
+            .filter_map(|l| l.split(' ').next()?.parse().ok())
+            .next_back()
+            .unwrap_or(0)
+    };
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while lost(&daemon.log_text()) == 0 {
+        assert!(
+            Instant::now() < deadline,
+            "nothing lost: {}",
+            daemon.log_text()
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let log = daemon.log_text();
+    assert!(
+        !log.lines()
+            .any(|l| l.contains("nmea: ") && l.contains("closed (")),
+        "{log}"
+    );
+    assert_eq!(log.matches("nmea: writing to").count(), 1, "{log}");
+    let mut sub = daemon.client();
+    sub.poll_until(Duration::from_secs(10), |v| v["samples"].as_u64() > Some(0));
+}
