@@ -419,3 +419,63 @@ impl Subscriber {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tokio::io::AsyncWriteExt;
+
+    const VERSION: &str = r#"{"class":"VERSION","release":"t","proto_major":1,"proto_minor":3}"#;
+    const REPORT: &str = r#"{"class":"LATITUDE","time":"t","status":"converging"}"#;
+
+    /// A stand-in daemon at `path`: greets each connection, sends one report, then hangs up.
+    async fn serve_once(listener: &tokio::net::UnixListener) {
+        let (mut s, _) = listener.accept().await.unwrap();
+        s.write_all(format!("{VERSION}\n{REPORT}\n").as_bytes())
+            .await
+            .unwrap();
+    }
+
+    /// A caller that gives `next()` only a short while each time (a timer in its select!) still
+    /// reconnects once the daemon is back, though the backoff has grown past that while.
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_next_cut_short_again_and_again_still_reconnects() {
+        let dir = std::env::temp_dir().join(format!("gyrolat-client-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("s.sock");
+        let _ = std::fs::remove_file(&path);
+        let listener = tokio::net::UnixListener::bind(&path).unwrap();
+        let server = async {
+            serve_once(&listener).await;
+            listener
+        };
+        let (sub, listener) = tokio::join!(Subscriber::connect(&path), server);
+        let mut sub = sub.unwrap();
+        assert!(sub.next().await.unwrap().is_ok());
+        assert!(matches!(
+            sub.next().await,
+            Some(Err(Error::Disconnected(_)))
+        ));
+        // The daemon is away for 2 s: the backoff grows to 1.6 s and more.
+        drop(listener);
+        std::fs::remove_file(&path).unwrap();
+        let cut = Duration::from_millis(300);
+        let away = tokio::time::Instant::now() + Duration::from_secs(2);
+        while tokio::time::Instant::now() < away {
+            assert!(tokio::time::timeout(cut, sub.next()).await.is_err());
+        }
+        let listener = tokio::net::UnixListener::bind(&path).unwrap();
+        let back = async {
+            for _ in 0..100 {
+                if let Ok(Some(r)) = tokio::time::timeout(cut, sub.next()).await {
+                    return Some(r);
+                }
+            }
+            None
+        };
+        let (r, ()) = tokio::join!(back, serve_once(&listener));
+        assert!(matches!(r, Some(Ok(_))), "{r:?}");
+        assert_eq!(sub.reconnects(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
