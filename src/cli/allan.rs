@@ -2,6 +2,7 @@
 //! capture, read through the config's decoder and calibration in one pass
 //! ([`crate::allan::AllanStream`]: memory does not grow with the capture).
 
+use super::plot::{Curve, Panel};
 use crate::allan::{AllanPoint, AllanStream, NoiseTerms, Term};
 use crate::config::Config;
 use crate::sample::Record;
@@ -391,6 +392,44 @@ fn significant(v: f64) -> String {
     format!("{v:.decimals$}")
 }
 
+/// The Allan deviation of the gyros (°/h) and the accelerometers (m/s²), log–log side by side,
+/// 1400 × 560: each τ with its 1σ bar (from the clusters there), and each axis's fitted curve
+/// (the sum of its IEEE 952 terms, 20 points an octave).
+fn plot(r: &AllanReport, png: &Path) -> Result<(), String> {
+    let panel = |unit: &str, adev: &[[f64; 3]], first: usize| {
+        let (t0, t1) = match (r.tau_s.first(), r.tau_s.last()) {
+            (Some(&t0), Some(&t1)) => (t0, t1),
+            _ => (1.0, 1.0),
+        };
+        let octaves = (t1 / t0).log2().max(0.0);
+        let curves = ["x", "y", "z"]
+            .iter()
+            .enumerate()
+            .map(|(axis, name)| Curve {
+                name: (*name).into(),
+                points: (0..r.tau_s.len())
+                    .map(|k| (r.tau_s[k], adev[k][axis], r.relative_error[k]))
+                    .collect(),
+                fit: (0..=(20.0 * octaves) as usize)
+                    .map(|i| t0 * 2f64.powf(i as f64 / 20.0))
+                    .map(|t| (t, r.terms[first + axis].adev(t)))
+                    .collect(),
+            })
+            .collect();
+        Panel {
+            caption: format!("Overlapping Allan deviation, {unit}"),
+            x_desc: "τ, s".into(),
+            y_desc: unit.into(),
+            curves,
+        }
+    };
+    let panels = [
+        panel("gyro, °/h", &r.gyro_adev_deg_h, 0),
+        panel("accelerometer, m/s²", &r.accel_adev_m_s2, 3),
+    ];
+    super::plot::log_log(png, (1400, 560), &panels)
+}
+
 /// Runs the subcommand; returns the exit code.
 pub fn run(args: &AllanArgs) -> i32 {
     let (config, file) = match args.capture.load("allan") {
@@ -399,7 +438,7 @@ pub fn run(args: &AllanArgs) -> i32 {
     };
     let report = allan(&config, &file, std::io::stderr().is_terminal());
     if let (Ok(r), Some(png)) = (&report, &args.plot)
-        && let Err(e) = super::plot::allan(r, png)
+        && let Err(e) = plot(r, png)
     {
         eprintln!("gyrolat allan: the plot: {e}");
         return 1;

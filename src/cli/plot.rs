@@ -1,6 +1,7 @@
-//! PNG plots: `gyrolat allan --plot`, and the font the evaluation's plots use too.
+//! PNG plots: log–log panels of measured points and fitted curves (`gyrolat allan --plot`), and
+//! the font the evaluation's plots use too. It knows nothing of what is plotted: the caller
+//! hands it plain series.
 
-use super::allan::AllanReport;
 use plotters::prelude::*;
 use std::path::Path;
 use std::sync::OnceLock;
@@ -36,64 +37,80 @@ pub fn register_font() -> Result<(), String> {
         .clone()
 }
 
-/// One axis's colour, x red, y green, z blue.
-const AXES: [(&str, RGBColor); 3] = [
-    ("x", RGBColor(214, 39, 40)),
-    ("y", RGBColor(44, 160, 44)),
-    ("z", RGBColor(31, 119, 180)),
+/// A curve's colour by its place in its panel: the first red, the second green, the third
+/// blue (an IMU's x, y, z), then again.
+const COLOURS: [RGBColor; 3] = [
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(31, 119, 180),
 ];
 
-/// The Allan deviation of the gyros (°/h) and the accelerometers (m/s²), log–log side by side:
-/// each τ with its 1σ bar (from the clusters there), and each axis's fitted curve (the sum of
-/// its IEEE 952 terms).
-pub fn allan(report: &AllanReport, path: &Path) -> Result<(), String> {
+/// One curve of a log–log panel: measured points with 1σ bars, and the line fitted to them.
+#[derive(Clone, Debug)]
+pub struct Curve {
+    /// Its name in the legend (`x`: `x: fit`, `x: data, 1σ bars`).
+    pub name: String,
+    /// Each measured point: (τ, σ, the 1σ relative uncertainty of σ). A point whose σ is not
+    /// positive is not drawn (a log scale has no place for it), but its τ still spans the axis.
+    pub points: Vec<(f64, f64, f64)>,
+    /// The fitted line, (τ, σ); the points whose σ is not positive are left out.
+    pub fit: Vec<(f64, f64)>,
+}
+
+/// One panel: a caption, the axes' descriptions, and its curves.
+#[derive(Clone, Debug)]
+pub struct Panel {
+    /// Above the chart.
+    pub caption: String,
+    /// Under the x axis.
+    pub x_desc: String,
+    /// Beside the y axis.
+    pub y_desc: String,
+    /// The curves, coloured by their place ([`COLOURS`]).
+    pub curves: Vec<Curve>,
+}
+
+/// Writes `panels` side by side, log–log, as a PNG of `size` pixels at `path`. The x axis spans
+/// the points' τ, the y axis their bars (half an octave more each way); a panel with nothing
+/// to show is left blank. `Err` names the path, or the font package.
+pub fn log_log(path: &Path, size: (u32, u32), panels: &[Panel]) -> Result<(), String> {
     register_font()?;
-    let root = BitMapBackend::new(path, (1400, 560)).into_drawing_area();
+    let root = BitMapBackend::new(path, size).into_drawing_area();
     let fail = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
     root.fill(&WHITE).map_err(|e| fail(&e))?;
-    let halves = root.split_evenly((1, 2));
-    let panels: [(&str, &[[f64; 3]], usize); 2] = [
-        ("gyro, °/h", &report.gyro_adev_deg_h, 0),
-        ("accelerometer, m/s²", &report.accel_adev_m_s2, 3),
-    ];
-    for (area, (unit, adev, first)) in halves.iter().zip(panels) {
-        panel(area, report, unit, adev, first).map_err(|e| fail(&e))?;
+    let areas = root.split_evenly((1, panels.len().max(1)));
+    for (area, p) in areas.iter().zip(panels) {
+        panel(area, p).map_err(|e| fail(&e))?;
     }
     root.present().map_err(|e| fail(&e))
 }
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
-fn panel(
-    area: &Area,
-    r: &AllanReport,
-    unit: &str,
-    adev: &[[f64; 3]],
-    first: usize,
-) -> Result<(), Box<dyn std::error::Error>> {
-    let taus = &r.tau_s;
-    let (Some(&t0), Some(&t1)) = (taus.first(), taus.last()) else {
-        return Ok(());
-    };
-    let bars = |k: usize, axis: usize| {
-        let (v, e) = (adev[k][axis], r.relative_error[k]);
-        (v * (1.0 - e).max(0.05), v * (1.0 + e))
-    };
-    let (lo, hi) = (0..taus.len())
-        .flat_map(|k| (0..3).map(move |a| (k, a)))
-        .map(|(k, a)| bars(k, a))
+/// A point's 1σ bar, kept above 5 % of its value for the log scale.
+fn bar(&(_, v, e): &(f64, f64, f64)) -> (f64, f64) {
+    (v * (1.0 - e).max(0.05), v * (1.0 + e))
+}
+
+fn panel(area: &Area, p: &Panel) -> Result<(), Box<dyn std::error::Error>> {
+    let points = p.curves.iter().flat_map(|c| &c.points);
+    let (t0, t1) = points
+        .clone()
+        .map(|q| q.0)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| {
+            (lo.min(t), hi.max(t))
+        });
+    let (lo, hi) = points
+        .map(bar)
         .filter(|(l, h)| *l > 0.0 && h.is_finite())
         .fold((f64::INFINITY, 0.0f64), |(lo, hi), (l, h)| {
             (lo.min(l), hi.max(h))
         });
-    if lo.is_infinite() || hi <= 0.0 {
+    if !(t0 > 0.0 && t1.is_finite()) || lo.is_infinite() || hi <= 0.0 {
         return Ok(());
     }
     let mut chart = ChartBuilder::on(area)
-        .caption(
-            format!("Overlapping Allan deviation, {unit}"),
-            ("sans-serif", 20),
-        )
+        .caption(&p.caption, ("sans-serif", 20))
         .margin(15)
         .x_label_area_size(45)
         .y_label_area_size(80)
@@ -103,41 +120,33 @@ fn panel(
         )?;
     chart
         .configure_mesh()
-        .x_desc("τ, s")
-        .y_desc(unit)
+        .x_desc(&p.x_desc)
+        .y_desc(&p.y_desc)
         .label_style(("sans-serif", 14))
         .draw()?;
-    for (axis, (name, colour)) in AXES.iter().enumerate() {
-        let c = *colour;
-        let terms = &r.terms[first + axis];
-        // The fitted curve, 20 points an octave.
-        let octaves = (t1 / t0).log2().max(0.0);
-        let curve = (0..=(20.0 * octaves) as usize)
-            .map(|i| t0 * 2f64.powf(i as f64 / 20.0))
-            .map(|t| (t, terms.adev(t)))
-            .filter(|(_, v)| *v > 0.0);
+    for (curve, c) in p.curves.iter().zip(COLOURS.iter().copied().cycle()) {
+        let name = &curve.name;
+        let fit = curve.fit.iter().copied().filter(|(_, v)| *v > 0.0);
         chart
-            .draw_series(LineSeries::new(curve, c.stroke_width(2)))?
+            .draw_series(LineSeries::new(fit, c.stroke_width(2)))?
             .label(format!("{name}: fit"))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-        let points: Vec<(f64, f64, f64, f64)> = (0..taus.len())
-            .map(|k| {
-                let (l, h) = bars(k, axis);
-                (taus[k], adev[k][axis], l, h)
+        let shown: Vec<(f64, f64, f64, f64)> = curve
+            .points
+            .iter()
+            .filter(|q| q.1 > 0.0)
+            .map(|q| {
+                let (l, h) = bar(q);
+                (q.0, q.1, l, h)
             })
-            .filter(|p| p.1 > 0.0)
             .collect();
         chart.draw_series(
-            points
+            shown
                 .iter()
-                .map(|p| PathElement::new(vec![(p.0, p.2), (p.0, p.3)], c.stroke_width(1))),
+                .map(|q| PathElement::new(vec![(q.0, q.2), (q.0, q.3)], c.stroke_width(1))),
         )?;
         chart
-            .draw_series(
-                points
-                    .iter()
-                    .map(|p| Circle::new((p.0, p.1), 3, c.filled())),
-            )?
+            .draw_series(shown.iter().map(|q| Circle::new((q.0, q.1), 3, c.filled())))?
             .label(format!("{name}: data, 1σ bars"))
             .legend(move |(x, y)| Circle::new((x + 10, y), 3, c.filled()));
     }
