@@ -2,6 +2,8 @@
 
 use clap::{Parser, Subcommand};
 use gyrolat::cli;
+use std::io::Write;
+use std::process::ExitCode;
 
 #[derive(Parser)]
 #[command(
@@ -29,8 +31,8 @@ enum Command {
     Allan(cli::allan::AllanArgs),
 }
 
-fn main() {
-    let code = match Cli::parse().command {
+fn main() -> ExitCode {
+    let done = match Cli::parse().command {
         Command::Solve(a) => cli::solve::run(&a),
         Command::Budget(a) => cli::budget::run(&a),
         Command::Watch(a) => cli::watch::run(&a),
@@ -38,5 +40,15 @@ fn main() {
         Command::Simulate(a) => cli::simulate::run(&a),
         Command::Allan(a) => cli::allan::run(&a),
     };
-    std::process::exit(code);
+    match done {
+        Ok(()) => ExitCode::SUCCESS,
+        // The reader of the output went away (a pipe to `head` that has read enough): nothing
+        // is wrong and nothing more is wanted.
+        Err(e) if e.is_broken_pipe() => ExitCode::SUCCESS,
+        Err(e) => {
+            // Said here and only here; a stderr that cannot take it leaves the exit code.
+            let _ = writeln!(std::io::stderr(), "{e}");
+            ExitCode::from(e.code())
+        }
+    }
 }

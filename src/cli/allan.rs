@@ -2,6 +2,7 @@
 //! capture, read through the config's decoder and calibration in one pass
 //! ([`crate::allan::AllanStream`]: memory does not grow with the capture).
 
+use super::error::{CliError, Stdout, note};
 use super::plot::{Curve, Panel};
 use crate::allan::{AllanPoint, AllanStream, NoiseTerms, Term};
 use crate::config::Config;
@@ -200,14 +201,14 @@ pub fn allan(config: &Config, file: &Path, progress: bool) -> Result<AllanReport
         if progress && shown.elapsed() > Duration::from_millis(250) {
             shown = Instant::now();
             let read = reader.position();
-            eprint!(
+            note(format_args!(
                 "\rgyrolat allan: {:3.0} %",
                 100.0 * read as f64 / size.max(1) as f64
-            );
+            ));
         }
     }
     if progress {
-        eprintln!("\rgyrolat allan: 100 %");
+        note("\rgyrolat allan: 100 %\n");
     }
     if let Some(e) = reader.error() {
         return Err(format!("{name}: {e}"));
@@ -430,35 +431,27 @@ fn plot(r: &AllanReport, png: &Path) -> Result<(), String> {
     super::plot::log_log(png, (1400, 560), &panels)
 }
 
-/// Runs the subcommand; returns the exit code.
-pub fn run(args: &AllanArgs) -> i32 {
-    let (config, file) = match args.capture.load("allan") {
-        Ok(c) => c,
-        Err(code) => return code,
-    };
-    let report = allan(&config, &file, std::io::stderr().is_terminal());
-    if let (Ok(r), Some(png)) = (&report, &args.plot)
-        && let Err(e) = plot(r, png)
-    {
-        eprintln!("gyrolat allan: the plot: {e}");
-        return 1;
+/// Runs the subcommand. `Err` exits 78 for an invalid config, 2 for no capture, 1 when the
+/// capture cannot be read, holds no samples, or the plot cannot be written.
+pub fn run(args: &AllanArgs) -> Result<(), CliError> {
+    let (config, file) = args.capture.load("allan")?;
+    let r = allan(&config, &file, std::io::stderr().is_terminal())
+        .map_err(|e| CliError::failed("allan", e, 1))?;
+    // The plot first: a plot that cannot be written fails the command before any report.
+    if let Some(png) = &args.plot {
+        plot(&r, png).map_err(|e| CliError::failed("allan", format!("the plot: {e}"), 1))?;
     }
-    match report {
-        Ok(r) if args.json => {
-            println!("{}", serde_json::to_string(&r).expect("reports serialise"));
-            0
-        }
-        Ok(r) if args.toml => {
-            print!("{}", sensor_toml(&r));
-            0
-        }
-        Ok(r) => {
-            print!("{}{}", table(&r), fits(&r));
-            0
-        }
-        Err(e) => {
-            eprintln!("gyrolat allan: {e}");
-            1
-        }
+    let mut out = Stdout::new("allan");
+    if args.json {
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string(&r).expect("reports serialise")
+        )?;
+    } else if args.toml {
+        write!(out, "{}", sensor_toml(&r))?;
+    } else {
+        write!(out, "{}{}", table(&r), fits(&r))?;
     }
+    out.flush()
 }

@@ -1,6 +1,7 @@
 //! `gyrolat budget`: the sensor accuracy a latitude error needs (METHOD.md §3), and the paper's
 //! table.
 
+use super::error::{CliError, Stdout};
 use super::solve::FormArg;
 use crate::physics::{self, Form, PAPER_TABLE_EARTH_RADIUS_M};
 use clap::{ArgGroup, Args};
@@ -44,23 +45,31 @@ fn error_rad(args: &BudgetArgs) -> Option<f64> {
         .or(args.error_m.map(|m| m / PAPER_TABLE_EARTH_RADIUS_M))
 }
 
-/// Runs the subcommand; returns the exit code.
-pub fn run(args: &BudgetArgs) -> i32 {
+/// Runs the subcommand. `Err` exits 2 without a latitude and an error, or with one out of
+/// range.
+pub fn run(args: &BudgetArgs) -> Result<(), CliError> {
+    let mut out = Stdout::new("budget");
     if args.paper_table {
         let rows = physics::paper_table();
         if args.json {
-            println!(
+            writeln!(
+                out,
                 "{}",
                 serde_json::to_string(&rows).expect("plain numbers serialise")
-            );
+            )?;
         } else {
-            println!("paper's table: φ = 60°, paper's form, Ω = 15 °/h, R = 6371 km");
-            println!(
+            writeln!(
+                out,
+                "paper's table: φ = 60°, paper's form, Ω = 15 °/h, R = 6371 km"
+            )?;
+            writeln!(
+                out,
                 "{:>8} {:>12} {:>12} {:>14} {:>14} {:>14}",
                 "error m", "error °", "error '", "gyro °/h", "accel m/s²", "accel g"
-            );
+            )?;
             for r in rows {
-                println!(
+                writeln!(
+                    out,
                     "{:>8} {:>12.9} {:>12.9} {:>14.6e} {:>14.6e} {:>14.6e}",
                     r.error_m,
                     r.error_deg,
@@ -68,31 +77,35 @@ pub fn run(args: &BudgetArgs) -> i32 {
                     r.gyro_drift_deg_h,
                     r.accel_error_m_s2,
                     r.accel_error_g
-                );
+                )?;
             }
         }
-        return 0;
+        return out.flush();
     }
     let (Some(lat), Some(err)) = (args.latitude, error_rad(args)) else {
-        eprintln!(
-            "gyrolat budget: give --latitude and one of --error-deg, --error-arcmin, --error-m"
-        );
-        return 2;
+        return Err(CliError::failed(
+            "budget",
+            "give --latitude and one of --error-deg, --error-arcmin, --error-m",
+            2,
+        ));
     };
     if !(-90.0..=90.0).contains(&lat) || !err.is_finite() || err < 0.0 {
-        eprintln!(
-            "gyrolat budget: the latitude must be within ±90° and the error a non-negative number"
-        );
-        return 2;
+        return Err(CliError::failed(
+            "budget",
+            "the latitude must be within ±90° and the error a non-negative number",
+            2,
+        ));
     }
     let b = physics::budget(lat.to_radians(), err, Form::from(args.form));
     if args.json {
-        println!(
+        writeln!(
+            out,
             "{}",
             serde_json::to_string(&b).expect("plain numbers serialise")
-        );
+        )?;
     } else {
-        println!(
+        writeln!(
+            out,
             "for {:.6}° ({:.4}', {:.1} m) at latitude {lat}°, {} form:\n  gyro drift        ≤ {:.4} °/h\n  accelerometer     ≤ {:.4} m/s² ({:.3e} g)",
             err.to_degrees(),
             err.to_degrees() * 60.0,
@@ -104,7 +117,7 @@ pub fn run(args: &BudgetArgs) -> i32 {
             b.gyro_drift_deg_h,
             b.accel_error_m_s2,
             b.accel_error_g
-        );
+        )?;
     }
-    0
+    out.flush()
 }

@@ -1,13 +1,22 @@
 //! The `gyrolat` tool's subcommands (INTERFACE.md §4). Each module has a clap `Args` struct and a
-//! `run` that returns the process exit code; `src/bin/gyrolat.rs` only dispatches.
+//! `run` that prints through [`error::Stdout`] and returns a [`CliError`] when it fails;
+//! `src/bin/gyrolat.rs` only dispatches, and says the error.
+//!
+//! The modules import one another one way only, with no cycle: `allan` uses `plot` (which
+//! takes plain curves), `budget` uses `solve`'s formula choice, `replay` uses `watch`'s
+//! rendering; they use `error` and this module's shared arguments, and this module uses only
+//! `error`.
 
 pub mod allan;
 pub mod budget;
+pub mod error;
 pub mod plot;
 pub mod replay;
 pub mod simulate;
 pub mod solve;
 pub mod watch;
+
+pub use error::CliError;
 
 /// The config and the capture a tool reads (`replay`, `allan`), flattened into its arguments.
 #[derive(clap::Args, Debug)]
@@ -22,20 +31,24 @@ pub struct CaptureArgs {
 }
 
 impl CaptureArgs {
-    /// The config, and `--file` or else the config's replay `file`. `Err` with the exit code,
-    /// said on stderr: 78 an invalid config, 2 no capture.
-    pub fn load(&self, tool: &str) -> Result<(crate::config::Config, std::path::PathBuf), i32> {
+    /// The config, and `--file` or else the config's replay `file`. `Err` exits 78 for an
+    /// invalid config, 2 for no capture.
+    pub fn load(
+        &self,
+        tool: &'static str,
+    ) -> Result<(crate::config::Config, std::path::PathBuf), CliError> {
         use crate::config::{Config, SourceConfig};
-        let config = Config::load(&self.config).map_err(|e| {
-            eprintln!("gyrolat {tool}: invalid config: {e}");
-            78
-        })?;
+        let config = Config::load(&self.config)
+            .map_err(|e| CliError::failed(tool, format!("invalid config: {e}"), 78))?;
         let file = match (&self.file, &config.source) {
             (Some(f), _) => f.clone(),
             (None, SourceConfig::Replay { file, .. }) => file.clone(),
             (None, _) => {
-                eprintln!("gyrolat {tool}: the config has no replay file: give --file");
-                return Err(2);
+                return Err(CliError::failed(
+                    tool,
+                    "the config has no replay file: give --file",
+                    2,
+                ));
             }
         };
         Ok((config, file))

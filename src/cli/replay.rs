@@ -1,6 +1,7 @@
 //! `gyrolat replay`: the daemon's own pipeline (decode, calibrate, estimate) over a capture, as
 //! fast as possible, no socket; prints the final `LATITUDE` report.
 
+use super::error::{CliError, Stdout};
 use crate::config::Config;
 use crate::estimator::Estimator;
 use crate::publish::protocol::{self, Latitude, Snapshot};
@@ -38,27 +39,20 @@ pub fn replay(config: &Config, file: &std::path::Path) -> Result<Latitude, Strin
     Ok(protocol::latitude(&snap, SystemTime::now()))
 }
 
-/// Runs the subcommand; returns the exit code.
-pub fn run(args: &ReplayArgs) -> i32 {
-    let (config, file) = match args.capture.load("replay") {
-        Ok(c) => c,
-        Err(code) => return code,
-    };
-    match replay(&config, &file) {
-        Ok(report) if args.json => {
-            println!(
-                "{}",
-                serde_json::to_string(&report).expect("reports serialise")
-            );
-            0
-        }
-        Ok(report) => {
-            println!("{}", super::watch::render(&report));
-            0
-        }
-        Err(e) => {
-            eprintln!("gyrolat replay: {e}");
-            1
-        }
+/// Runs the subcommand. `Err` exits 78 for an invalid config, 2 for no capture, 1 when the
+/// capture cannot be read.
+pub fn run(args: &ReplayArgs) -> Result<(), CliError> {
+    let (config, file) = args.capture.load("replay")?;
+    let report = replay(&config, &file).map_err(|e| CliError::failed("replay", e, 1))?;
+    let mut out = Stdout::new("replay");
+    if args.json {
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string(&report).expect("reports serialise")
+        )?;
+    } else {
+        writeln!(out, "{}", super::watch::render(&report))?;
     }
+    out.flush()
 }

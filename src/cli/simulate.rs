@@ -1,6 +1,7 @@
 //! `gyrolat simulate`: a synthetic IMU stream in any protocol, to a file, a serial device or pty,
 //! or stdout, at a given speed.
 
+use super::error::{CliError, note};
 use crate::config::{CanSpec, Config, Protocol, ReplayInput};
 use crate::frame::kvh::{KvhFormat, KvhSettings};
 use crate::frame::stim300::{self, LineEnd, Stim300Settings};
@@ -323,35 +324,33 @@ fn open(args: &SimulateArgs) -> Result<Box<dyn Write>, String> {
     }
 }
 
-/// Runs the subcommand; returns the exit code.
-pub fn run(args: &SimulateArgs) -> i32 {
-    let fail = |e: String| {
-        eprintln!("gyrolat simulate: {e}");
-        2
-    };
+/// Runs the subcommand. `Err` exits 2 for an invalid argument, an unreadable `--config` or
+/// `--dbc`, an output that cannot be opened, or a write error; a write whose reader went
+/// away is a broken pipe (exit 0, with no summary).
+pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
+    let fail = |e: String| CliError::failed("simulate", e, 2);
     if !(-90.0..=90.0).contains(&args.latitude) {
-        return fail(format!("--latitude {} is outside ±90°", args.latitude));
+        return Err(fail(format!(
+            "--latitude {} is outside ±90°",
+            args.latitude
+        )));
     }
     if !matches!(args.fail_gyro_x[..], [] | [_, _]) {
-        return fail("--fail-gyro-x takes FROM,TO: two times, seconds".into());
+        return Err(fail(
+            "--fail-gyro-x takes FROM,TO: two times, seconds".into(),
+        ));
     }
     let (slowest, fastest) = crate::config::SPEED_RANGE;
     if !(args.duration.is_finite()
         && args.duration >= 0.0
         && (args.speed == 0.0 || (slowest..=fastest).contains(&args.speed)))
     {
-        return fail(format!(
+        return Err(fail(format!(
             "--duration must be 0 or more, --speed 0 (as fast as possible) or {slowest} to {fastest}"
-        ));
+        )));
     }
-    let (output, emit, rate) = match capture(args) {
-        Ok(x) => x,
-        Err(e) => return fail(e),
-    };
-    let mut out = match open(args) {
-        Ok(o) => o,
-        Err(e) => return fail(e),
-    };
+    let (output, emit, rate) = capture(args).map_err(fail)?;
+    let mut out = open(args).map_err(fail)?;
     let mut sim = Simulator::new(imu(args), scenario(args), rate, args.seed);
     let n = (args.duration * rate).round() as u64;
     let start = Instant::now();
@@ -365,9 +364,9 @@ pub fn run(args: &SimulateArgs) -> i32 {
             // The device flags its gyro x channel: bit 0 of the KVH and imu.dbc layouts.
             s.status = DeviceStatus::new([false, true, true], [true; 3], 0x01);
         }
-        if let Err(e) = output.encode(i, &s, &emit, &mut buf) {
-            return fail(e.to_string());
-        }
+        output
+            .encode(i, &s, &emit, &mut buf)
+            .map_err(|e| fail(e.to_string()))?;
         let last = i + 1 == n;
         // Write in chunks: at least every 10 ms of simulated time when paced, 64 kB otherwise.
         let paced_flush = args.speed > 0.0 && (i + 1) % ((rate / 100.0).ceil() as u64).max(1) == 0;
@@ -380,12 +379,16 @@ pub fn run(args: &SimulateArgs) -> i32 {
                     std::thread::sleep(wait);
                 }
             }
-            if let Err(e) = out.write_all(&buf).and_then(|_| out.flush()) {
-                if e.kind() == std::io::ErrorKind::BrokenPipe {
-                    return 0;
-                }
-                return fail(format!("writing: {e}"));
-            }
+            // Stdout, a file or a serial port alike: a reader gone (a pipe to `head`, or a
+            // FIFO) is a broken pipe, anything else a write error.
+            out.write_all(&buf)
+                .and_then(|_| out.flush())
+                .map_err(|source| CliError::Write {
+                    tool: "simulate",
+                    what: "writing",
+                    code: 2,
+                    source,
+                })?;
             written += buf.len() as u64;
             buf.clear();
         }
@@ -394,11 +397,11 @@ pub fn run(args: &SimulateArgs) -> i32 {
         None => args.grade.as_str(),
         Some(ImuPreset::RealRecord) => "real-record",
     };
-    eprintln!(
-        "gyrolat simulate: {n} samples ({written} bytes) of a {imu} IMU at {}°, {:?}",
+    note(format_args!(
+        "gyrolat simulate: {n} samples ({written} bytes) of a {imu} IMU at {}°, {:?}\n",
         args.latitude, args.protocol
-    );
-    0
+    ));
+    Ok(())
 }
 
 #[cfg(test)]

@@ -1,5 +1,6 @@
 //! `gyrolat solve`: the latitude from averaged vectors, by hand (METHOD.md §2).
 
+use super::error::{CliError, Stdout};
 use crate::frame::text::{AccelUnit, GyroUnit};
 use crate::physics::{self, Form, format_dms};
 use clap::{Args, ValueEnum};
@@ -77,30 +78,26 @@ pub fn solve(args: &SolveArgs) -> Result<SolveOutput, physics::SolveError> {
     })
 }
 
-/// Runs the subcommand; returns the exit code.
-pub fn run(args: &SolveArgs) -> i32 {
-    match solve(args) {
-        Ok(out) if args.json => {
-            println!(
-                "{}",
-                serde_json::to_string(&out).expect("plain numbers serialise")
-            );
-            0
-        }
-        Ok(out) => {
-            println!(
-                "latitude {:.6}° ({})\n|ω| {:.4} °/h (Earth rate {:.4} °/h)\n|f| {:.5} m/s²",
-                out.lat_deg,
-                out.lat_dms,
-                out.earth_rate_deg_h,
-                physics::EARTH_RATE_DEG_H,
-                out.gravity_m_s2
-            );
-            0
-        }
-        Err(e) => {
-            eprintln!("gyrolat solve: {e}");
-            1
-        }
+/// Runs the subcommand. `Err` exits 1 when there is no latitude.
+pub fn run(args: &SolveArgs) -> Result<(), CliError> {
+    let out = solve(args).map_err(|e| CliError::failed("solve", e.to_string(), 1))?;
+    let mut stdout = Stdout::new("solve");
+    if args.json {
+        writeln!(
+            stdout,
+            "{}",
+            serde_json::to_string(&out).expect("plain numbers serialise")
+        )?;
+    } else {
+        writeln!(
+            stdout,
+            "latitude {:.6}° ({})\n|ω| {:.4} °/h (Earth rate {:.4} °/h)\n|f| {:.5} m/s²",
+            out.lat_deg,
+            out.lat_dms,
+            out.earth_rate_deg_h,
+            physics::EARTH_RATE_DEG_H,
+            out.gravity_m_s2
+        )?;
     }
+    stdout.flush()
 }

@@ -1,16 +1,17 @@
 //! `gyrolat watch`: a live view of the daemon's reports; reconnects when the daemon restarts.
 
+use super::error::{CliError, Stdout, note};
 use crate::publish::protocol::Latitude;
 use clap::Args;
-use std::io::{BufRead, BufReader, Write};
+use std::io::{BufRead, BufReader};
 use std::os::unix::net::UnixStream;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 /// Exit code when `--timeout` passes before a `converged` report.
-pub const EXIT_TIMEOUT: i32 = 3;
+pub const EXIT_TIMEOUT: u8 = 3;
 /// Exit code when the socket refuses this user (not in the socket's group).
-pub const EXIT_REFUSED: i32 = 1;
+pub const EXIT_REFUSED: u8 = 1;
 /// How often a lost daemon is tried again.
 const RECONNECT: Duration = Duration::from_millis(500);
 
@@ -95,8 +96,11 @@ pub fn render(r: &Latitude) -> String {
     s
 }
 
-/// Runs the subcommand; returns the exit code.
-pub fn run(args: &WatchArgs) -> i32 {
+/// Runs the subcommand: `Ok` at the first `converged` report with `--until-converged`, or when
+/// `--timeout` passes without it. `Err` exits [`EXIT_TIMEOUT`] when the timeout passes first
+/// with `--until-converged`, [`EXIT_REFUSED`] when the socket refuses this user; a stdout
+/// whose reader went away is a broken pipe (exit 0).
+pub fn run(args: &WatchArgs) -> Result<(), CliError> {
     let deadline = args
         .timeout
         // A timeout no clock can hold (inf, 1e300) is none.
@@ -105,14 +109,17 @@ pub fn run(args: &WatchArgs) -> i32 {
     let left = || deadline.map(|d| d.saturating_duration_since(Instant::now()));
     let timed_out = || {
         if args.until_converged {
-            eprintln!("gyrolat watch: no converged report within the timeout");
-            EXIT_TIMEOUT
+            Err(CliError::failed(
+                "watch",
+                "no converged report within the timeout",
+                EXIT_TIMEOUT,
+            ))
         } else {
-            0
+            Ok(())
         }
     };
     let mut said_waiting = false;
-    let stdout = std::io::stdout();
+    let mut out = Stdout::new("watch");
     loop {
         if left() == Some(Duration::ZERO) {
             return timed_out();
@@ -121,19 +128,22 @@ pub fn run(args: &WatchArgs) -> i32 {
             Ok(s) => s,
             // Waiting cannot help here: a group joined now counts only at the next login.
             Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => {
-                eprintln!(
-                    "gyrolat watch: {}: {e}; only root and group gyrolat may read it \
-                     (sudo usermod -aG gyrolat $USER, then log in again)",
-                    args.socket.display()
-                );
-                return EXIT_REFUSED;
+                return Err(CliError::failed(
+                    "watch",
+                    format!(
+                        "{}: {e}; only root and group gyrolat may read it \
+                         (sudo usermod -aG gyrolat $USER, then log in again)",
+                        args.socket.display()
+                    ),
+                    EXIT_REFUSED,
+                ));
             }
             Err(e) => {
                 if !said_waiting {
-                    eprintln!(
-                        "gyrolat watch: {}: {e}; waiting for the daemon",
+                    note(format_args!(
+                        "gyrolat watch: {}: {e}; waiting for the daemon\n",
                         args.socket.display()
-                    );
+                    ));
                     said_waiting = true;
                 }
                 std::thread::sleep(left().map_or(RECONNECT, |l| l.min(RECONNECT)));
@@ -165,24 +175,20 @@ pub fn run(args: &WatchArgs) -> i32 {
                 Err(_) => break,
             }
             let report: Option<Latitude> = serde_json::from_str(line.trim_end()).ok();
-            let mut out = stdout.lock();
-            let written = if args.json {
-                out.write_all(line.as_bytes())
+            if args.json {
+                write!(out, "{line}")?;
             } else if let Some(r) = &report {
-                writeln!(out, "{}", render(r))
-            } else {
-                Ok(())
-            };
-            if written.and_then(|_| out.flush()).is_err() {
-                return 0; // stdout closed (a pipe to `head`): nothing more to do.
+                writeln!(out, "{}", render(r))?;
             }
+            // Each report as it comes, also down a pipe.
+            out.flush()?;
             if args.until_converged
                 && report.is_some_and(|r| r.estimate.status == crate::estimator::Status::Converged)
             {
-                return 0;
+                return Ok(());
             }
         }
-        eprintln!("gyrolat watch: the daemon closed the connection; reconnecting");
+        note("gyrolat watch: the daemon closed the connection; reconnecting\n");
         std::thread::sleep(RECONNECT);
     }
 }
