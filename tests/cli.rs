@@ -295,3 +295,24 @@ fn watch_refused_by_the_socket_says_so_at_once() {
         "{err}"
     );
 }
+
+/// `watch` into a pipe whose reader has gone (`gyrolat watch | head -1` after its line) exits 0
+/// at its first write, quietly: the daemon's socket it reads is another matter, and SIGPIPE
+/// stays ignored for it.
+#[test]
+fn watch_into_a_closed_pipe_exits_0_at_once() {
+    let daemon = Daemon::start(&common::sim_config(12.0, ""));
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let t = Instant::now();
+    let out = Command::new(GYROLAT)
+        .args(["watch", "--socket", daemon.socket.to_str().unwrap()])
+        .args(["--json", "--timeout", "20"])
+        .stdout(writer)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    assert!(err.is_empty(), "{err}");
+    assert!(t.elapsed() < Duration::from_secs(10), "{:?}", t.elapsed());
+}

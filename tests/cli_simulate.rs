@@ -1,4 +1,4 @@
-//! The `gyrolat` tool: simulate and replay.
+//! The `gyrolat` tool: simulate, replay, and what they write down a pipe.
 
 mod common;
 #[path = "common/cli.rs"]
@@ -414,4 +414,66 @@ fn a_finished_replay_idles() {
     c.send("{\"cmd\":\"poll\"}");
     assert!(c.next().is_some());
     d.stop();
+}
+
+/// Output down a pipe whose reader has gone, as `gyrolat replay --json … | head -c 300` can
+/// leave it: the tool exits 0 and says nothing (it panicked in `println!` with "failed printing
+/// to stdout: Broken pipe", exit 101). SIGPIPE stays ignored, so the closed pipe reaches the
+/// tool as EPIPE from its write. `replay` writes into a pipe closed before it starts, so that
+/// its one write fails; `simulate` streams into one its reader closes after 300 bytes.
+#[test]
+fn output_into_a_pipe_closed_early_exits_0_quietly() {
+    use std::io::Read;
+    use std::process::Stdio;
+    let dir = tempfile::tempdir().unwrap();
+    let capture = dir.path().join("short.txt");
+    let (code, _, err) = gyrolat(&[
+        "simulate",
+        "--protocol",
+        "text",
+        "--rate",
+        "100",
+        "--duration",
+        "3",
+        "--out",
+        capture.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let config = dir.path().join("replay.toml");
+    std::fs::write(
+        &config,
+        "[source]\nkind = \"replay\"\nprotocol = \"text\"\nfile = \"short.txt\"\n",
+    )
+    .unwrap();
+    let quiet = |what: &str, out: std::process::Output| {
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "{what}: {err}");
+        assert!(err.is_empty(), "{what}: {err}");
+    };
+
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = Command::new(GYROLAT)
+        .args(["replay", "--config", config.to_str().unwrap(), "--json"])
+        .stdout(writer)
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    quiet("replay", out);
+
+    // An hour at 1 kHz is far more than the pipe holds: the stream is cut short.
+    let (mut reader, writer) = std::io::pipe().unwrap();
+    let child = Command::new(GYROLAT)
+        .args(["simulate", "--protocol", "text", "--duration", "3600"])
+        .args(["--out", "-"])
+        .stdout(writer)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut head = [0u8; 300];
+    reader.read_exact(&mut head).unwrap();
+    drop(reader);
+    let t = Instant::now();
+    quiet("simulate", child.wait_with_output().unwrap());
+    assert!(t.elapsed() < Duration::from_secs(30), "{:?}", t.elapsed());
 }
