@@ -101,3 +101,134 @@ fn every_section_the_code_cites_is_a_heading_of_the_repository_s_documents() {
     }
     assert!(cited > 50, "only {cited} citations found");
 }
+
+#[path = "common/markdown.rs"]
+mod markdown;
+
+/// The `.rs` files under `dir` (recursively), as paths from the repository's root.
+fn rust_files(root: &std::path::Path, dir: &str, out: &mut Vec<String>) {
+    for entry in std::fs::read_dir(root.join(dir)).unwrap() {
+        let path = entry.unwrap().path();
+        let rel = path
+            .strip_prefix(root)
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
+        if path.is_dir() {
+            rust_files(root, &rel, out);
+        } else if rel.ends_with(".rs") {
+            out.push(rel);
+        }
+    }
+}
+
+#[test]
+fn the_readme_counts_the_bad_configs_there_are() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let fixtures = std::fs::read_dir(root.join("tests/configs/bad"))
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "toml")
+        })
+        .count();
+    // "47 bad configs": the word before, where it is a number.
+    let said: Vec<&str> = readme
+        .match_indices(" bad configs")
+        .map(|(at, _)| readme[..at].rsplit(' ').next().unwrap())
+        .filter(|w| !w.is_empty() && w.bytes().all(|b| b.is_ascii_digit()))
+        .collect();
+    assert!(
+        !said.is_empty(),
+        "the README no longer counts the bad configs"
+    );
+    for n in said {
+        assert_eq!(
+            n,
+            fixtures.to_string(),
+            "the README says {n} bad configs; tests/configs/bad has {fixtures}"
+        );
+    }
+}
+
+/// The README's table of the code ("room | holds") against the tree: every module file of the
+/// crates' `src` folders is named, by its path in the first column or, in the row of a folder
+/// it is in, by its path from that folder or its file name (`mod.rs` by its folder); and every
+/// path the table names exists. Files on disk, not `pub mod` lines: a private module is a room
+/// too. Test modules (`tests.rs`) are the rooms' own.
+#[test]
+fn the_readme_s_module_table_names_every_module_and_nothing_else() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let table = markdown::tables(&readme)
+        .into_iter()
+        .find(|t| t.header.first().is_some_and(|c| c.text == "room"))
+        .expect("the README has the table of the code (room | holds)");
+    // Each row: the paths of its first column, and every code span of the row.
+    let rows: Vec<(Vec<String>, Vec<String>)> = table
+        .rows
+        .iter()
+        .map(|r| {
+            (
+                r[0].code.clone(),
+                r.iter().flat_map(|c| c.code.clone()).collect(),
+            )
+        })
+        .collect();
+    let mut files = Vec::new();
+    for dir in ["src", "core/src", "proto/src", "client/src"] {
+        rust_files(root, dir, &mut files);
+    }
+    files.retain(|f| !f.ends_with("/tests.rs"));
+    assert!(files.len() > 60, "only {} module files", files.len());
+    let named_in = |file: &str, (first, all): &(Vec<String>, Vec<String>)| {
+        first.iter().any(|p| p == file)
+            || first.iter().filter(|d| d.ends_with('/')).any(|d| {
+                let Some(rel) = file.strip_prefix(d.as_str()) else {
+                    return false;
+                };
+                let name = rel.rsplit('/').next().unwrap();
+                rel == "mod.rs"
+                    || all.iter().any(|s| s == rel || s == name)
+                    || rel
+                        .strip_suffix("mod.rs")
+                        .is_some_and(|sub| all.iter().any(|s| s == sub))
+            })
+    };
+    let unnamed: Vec<&String> = files
+        .iter()
+        .filter(|f| !rows.iter().any(|row| named_in(f, row)))
+        .collect();
+    assert!(
+        unnamed.is_empty(),
+        "the README's table of the code does not name {unnamed:?}"
+    );
+    for (first, all) in &rows {
+        for p in first.iter().filter(|p| p.contains('/')) {
+            assert!(
+                root.join(p).exists(),
+                "the README's table names {p}, which is not there"
+            );
+        }
+        for dir in first.iter().filter(|d| d.ends_with('/')) {
+            let mut under = Vec::new();
+            if dir.contains("src") {
+                rust_files(root, dir, &mut under);
+            }
+            let names = all.iter().filter(|s| {
+                (s.ends_with(".rs") || s.ends_with('/')) && !s.contains([' ', ':']) && s != &dir
+            });
+            for name in names {
+                assert!(
+                    root.join(dir).join(name).exists()
+                        || under.iter().any(|f| f.ends_with(&format!("/{name}"))),
+                    "the README's row of {dir} names {name}, which is not in it"
+                );
+            }
+        }
+    }
+}
