@@ -232,3 +232,51 @@ fn the_readme_s_module_table_names_every_module_and_nothing_else() {
         }
     }
 }
+
+/// The README's figures of a turn (the error in one position and after two at headings 180°
+/// apart) are the evaluation's (`docs/accuracy/results.md`, section (f)), to the digits the
+/// README gives.
+#[test]
+fn the_readme_s_figures_of_a_turn_are_the_evaluation_s() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let results = std::fs::read_to_string(root.join("docs/accuracy/results.md")).unwrap();
+    let table = markdown::tables(&results)
+        .into_iter()
+        .find(|t| t.section.starts_with("(f) "))
+        .expect("results.md has section (f)");
+    let rms = table
+        .column("latitude RMS °")
+        .expect("a latitude RMS column");
+    let measured = |layout: &str| -> f64 {
+        let row = table
+            .rows
+            .iter()
+            .find(|r| r[0].text == layout)
+            .unwrap_or_else(|| panic!("results.md (f) has no row {layout:?}"));
+        row[rms].text.parse().unwrap()
+    };
+    // The number written just before `marker` in the README.
+    let written = |marker: &str| -> String {
+        let at = readme
+            .find(marker)
+            .unwrap_or_else(|| panic!("the README no longer says {marker:?}"));
+        readme[..at].rsplit(' ').next().unwrap().to_owned()
+    };
+    for (marker, layout) in [
+        (
+            "° RMS for a KVH-class FOG",
+            "two, 180° apart, turned in place",
+        ),
+        ("° in one (", "one position"),
+    ] {
+        let said = written(marker);
+        let decimals = said.split_once('.').map_or(0, |(_, d)| d.len());
+        let value = measured(layout);
+        assert_eq!(
+            said,
+            format!("{value:.decimals$}"),
+            "the README says {said}° where results.md (f), {layout:?}, has {value}°"
+        );
+    }
+}
