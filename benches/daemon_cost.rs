@@ -249,6 +249,102 @@ fn report_run(
     }
 }
 
+/// The daemon's config: the serial source on `tty`, the socket at `socket`, [`SUBSCRIBERS`]
+/// and one more client, and `[record]` and `[state]` into `dir` when the environment asks.
+fn daemon_config(dir: &Path, tty: &str, socket: &Path) -> String {
+    format!(
+        "[source]\nkind = \"serial\"\ndevice = \"{tty}\"\nbaud = 4147200\n\
+         [source.kvh1750]\nrate_hz = {RATE_HZ}.0\n[averaging]\nwindow_s = 600.0\n\
+         [checks]\nstale_s = 5.0\n[publish]\nsocket = \"{}\"\nmax_clients = {}\n\
+         [log]\nsummary_s = 0.0\n{}{}",
+        socket.display(),
+        SUBSCRIBERS + 1,
+        // GYROLAT_BENCH_RECORD=1: [record] on, into the run's folder.
+        if std::env::var_os("GYROLAT_BENCH_RECORD").is_some() {
+            format!("[record]\ndir = \"{}\"\n", dir.join("record").display())
+        } else {
+            String::new()
+        },
+        // GYROLAT_BENCH_STATE=1: [state] on, into the run's folder.
+        if std::env::var_os("GYROLAT_BENCH_STATE").is_some() {
+            format!("[state]\nfile = \"{}\"\n", dir.join("state").display())
+        } else {
+            String::new()
+        }
+    )
+}
+
+/// `gyrolatd` on `config`, its log in `log`.
+fn spawn_daemon(config: &Path, log: &Path) -> Killed {
+    Killed(
+        Command::new(env!("CARGO_BIN_EXE_gyrolatd"))
+            .arg("--config")
+            .arg(config)
+            .env("RUST_LOG", "warn")
+            .env_remove("NOTIFY_SOCKET")
+            .env_remove("LISTEN_FDS")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(log).unwrap())
+            .spawn()
+            .unwrap(),
+    )
+}
+
+/// Waits up to 20 s for the daemon to listen on `socket`.
+fn wait_listening(socket: &Path) {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while UnixStream::connect(socket).is_err() {
+        assert!(Instant::now() < deadline, "gyrolatd did not listen");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// What [`write_paced`] measured: the daemon's and `cat`'s use after the warm-up, how long
+/// that was, seconds, and how late the writer was at worst.
+struct Paced {
+    daemon: Measured,
+    cat: Measured,
+    measured_s: f64,
+    late: Duration,
+}
+
+/// The writer: every millisecond, the same chunk of `stream` to both ptys; the daemon's and
+/// `cat`'s use from the end of the warm-up to the last chunk.
+fn write_paced(
+    stream: &[u8],
+    (daemon_master, cat_master): (&mut std::fs::File, &mut std::fs::File),
+    (daemon, cat): (u32, u32),
+) -> Paced {
+    let start = Instant::now();
+    let (mut before, mut began) = (None, start);
+    let mut late = Duration::ZERO;
+    for (k, chunk) in stream.chunks(CHUNK_LEN).enumerate() {
+        let due = start + Duration::from_millis(k as u64);
+        let now = Instant::now();
+        if due > now {
+            std::thread::sleep(due - now);
+        } else {
+            late = late.max(now - due);
+        }
+        daemon_master.write_all(chunk).unwrap();
+        cat_master.write_all(chunk).unwrap();
+        if before.is_none() && start.elapsed() >= WARM_UP {
+            began = Instant::now();
+            before = Some((usage(daemon), usage(cat)));
+        }
+    }
+    let after = (usage(daemon), usage(cat));
+    let measured_s = began.elapsed().as_secs_f64();
+    let (d0, c0) = before.expect("the run outlasts its warm-up");
+    Paced {
+        daemon: measure(daemon, d0, after.0, measured_s),
+        cat: measure(cat, c0, after.1, measured_s),
+        measured_s,
+        late,
+    }
+}
+
 fn main() {
     // `cargo bench` passes `--bench`; a filter that is not ours skips this benchmark.
     if std::env::args()
@@ -270,50 +366,9 @@ fn main() {
     let (mut cat_master, _cat_slave, cat_tty) = pty();
     let socket = dir.path().join("gyrolat.sock");
     let config = dir.path().join("gyrolatd.toml");
-    std::fs::write(
-        &config,
-        format!(
-            "[source]\nkind = \"serial\"\ndevice = \"{daemon_tty}\"\nbaud = 4147200\n\
-             [source.kvh1750]\nrate_hz = {RATE_HZ}.0\n[averaging]\nwindow_s = 600.0\n\
-             [checks]\nstale_s = 5.0\n[publish]\nsocket = \"{}\"\nmax_clients = {}\n\
-             [log]\nsummary_s = 0.0\n{}{}",
-            socket.display(),
-            SUBSCRIBERS + 1,
-            // GYROLAT_BENCH_RECORD=1: [record] on, into the run's folder.
-            if std::env::var_os("GYROLAT_BENCH_RECORD").is_some() {
-                format!(
-                    "[record]\ndir = \"{}\"\n",
-                    dir.path().join("record").display()
-                )
-            } else {
-                String::new()
-            },
-            // GYROLAT_BENCH_STATE=1: [state] on, into the run's folder.
-            if std::env::var_os("GYROLAT_BENCH_STATE").is_some() {
-                format!(
-                    "[state]\nfile = \"{}\"\n",
-                    dir.path().join("state").display()
-                )
-            } else {
-                String::new()
-            }
-        ),
-    )
-    .unwrap();
+    std::fs::write(&config, daemon_config(dir.path(), &daemon_tty, &socket)).unwrap();
     let log = dir.path().join("gyrolatd.log");
-    let gyrolatd = Killed(
-        Command::new(env!("CARGO_BIN_EXE_gyrolatd"))
-            .arg("--config")
-            .arg(&config)
-            .env("RUST_LOG", "warn")
-            .env_remove("NOTIFY_SOCKET")
-            .env_remove("LISTEN_FDS")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(&log).unwrap())
-            .spawn()
-            .unwrap(),
-    );
+    let gyrolatd = spawn_daemon(&config, &log);
     let cat = Killed(
         Command::new("cat")
             .arg(&cat_tty)
@@ -322,40 +377,17 @@ fn main() {
             .spawn()
             .unwrap(),
     );
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while UnixStream::connect(&socket).is_err() {
-        assert!(Instant::now() < deadline, "gyrolatd did not listen");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_listening(&socket);
     // 64 subscribers, each reading every line.
     let stop = Arc::new(AtomicBool::new(false));
     let lines = Arc::new(AtomicU64::new(0));
     let subscribers = subscribe(&socket, &stop, &lines);
 
-    // The writer: every millisecond, the same chunk to both ptys.
-    let start = Instant::now();
-    let (mut before, mut began) = (None, start);
-    let mut late = Duration::ZERO;
-    for (k, chunk) in stream.chunks(CHUNK_LEN).enumerate() {
-        let due = start + Duration::from_millis(k as u64);
-        let now = Instant::now();
-        if due > now {
-            std::thread::sleep(due - now);
-        } else {
-            late = late.max(now - due);
-        }
-        daemon_master.write_all(chunk).unwrap();
-        cat_master.write_all(chunk).unwrap();
-        if before.is_none() && start.elapsed() >= WARM_UP {
-            began = Instant::now();
-            before = Some((usage(gyrolatd.id()), usage(cat.id())));
-        }
-    }
-    let after = (usage(gyrolatd.id()), usage(cat.id()));
-    let measured_s = began.elapsed().as_secs_f64();
-    let (d0, c0) = before.expect("the run outlasts its warm-up");
-    let d = measure(gyrolatd.id(), d0, after.0, measured_s);
-    let c = measure(cat.id(), c0, after.1, measured_s);
+    let paced = write_paced(
+        &stream,
+        (&mut daemon_master, &mut cat_master),
+        (gyrolatd.id(), cat.id()),
+    );
 
     // Let the daemon read the tail, then ask for its counts.
     std::thread::sleep(Duration::from_millis(500));
@@ -369,9 +401,9 @@ fn main() {
     report_run(
         &report,
         frames,
-        &d,
-        &c,
-        (measured_s, late),
+        &paced.daemon,
+        &paced.cat,
+        (paced.measured_s, paced.late),
         lines.load(Ordering::Relaxed),
         &log,
     );
