@@ -306,6 +306,7 @@ impl CandumpCodec {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::frame::can::{CANFD_LENGTHS, EFF_MAX, SFF_MAX};
     use proptest::prelude::*;
 
     #[test]
@@ -467,6 +468,122 @@ mod tests {
         }
     }
 
+    /// A candump line made from its parts, and the frame (and interface) it stands for.
+    #[derive(Clone, Debug)]
+    struct Built {
+        line: String,
+        iface: String,
+        frame: CanFrame,
+    }
+
+    /// What follows the id's `#`, before it is written out.
+    #[derive(Clone, Debug)]
+    enum Body {
+        /// Classical data; a raw DLC `_X` (9–F) where there are 8 bytes and one is given.
+        Data(Vec<u8>, Option<u8>),
+        /// `R`, or `R` and a length.
+        Remote(Option<u8>),
+        /// `##`, the flags nibble, a CAN FD length of data.
+        Fd(u8, Vec<u8>),
+        /// An error frame: the class goes in the id with `CAN_ERR_FLAG`.
+        Error(Vec<u8>),
+    }
+
+    fn body() -> impl Strategy<Value = Body> {
+        let classical = || proptest::collection::vec(any::<u8>(), 0..=CAN_MAX_LEN);
+        prop_oneof![
+            (classical(), proptest::option::of(9u8..=15)).prop_map(|(d, x)| Body::Data(d, x)),
+            proptest::option::of(0u8..=8).prop_map(Body::Remote),
+            (
+                0u8..=15,
+                proptest::sample::select(&CANFD_LENGTHS[..])
+                    .prop_flat_map(|n| proptest::collection::vec(any::<u8>(), n)),
+            )
+                .prop_map(|(flags, d)| Body::Fd(flags, d)),
+            classical().prop_map(Body::Error),
+        ]
+    }
+
+    /// `data` in hex (lower or upper case), with a `.` after byte `i` where `dots[i]`.
+    fn hex(data: &[u8], lower: bool, dots: &[bool]) -> String {
+        let mut s = String::new();
+        for (i, b) in data.iter().enumerate() {
+            if i > 0 && dots[i - 1] {
+                s.push('.');
+            }
+            s += &if lower {
+                format!("{b:02x}")
+            } else {
+                format!("{b:02X}")
+            };
+        }
+        s
+    }
+
+    prop_compose! {
+        /// A valid line in any form [`parse_line`] takes: `candump -l`'s (6-digit time, single
+        /// spaces, upper case), 9-digit times, leading zeros, lower-case hex, `.` between bytes,
+        /// more blanks between fields, a direction, a line end. Standard and extended ids over
+        /// their whole range; data, remote, CAN FD and error frames.
+        fn built_line()(
+            secs in prop_oneof![0u64..1000, 0u64..10_000_000_000],
+            zeros in 0usize..=2,
+            nanos in any::<bool>(),
+            frac in 0u64..1_000_000_000,
+            iface in "[a-zA-Z0-9_.-]{1,15}",
+            extended in any::<bool>(),
+            id in 0u32..=EFF_MAX,
+            body in body(),
+            lower in any::<bool>(),
+            dots in proptest::collection::vec(any::<bool>(), 63),
+            blanks in proptest::collection::vec("[ \t]{0,2}", 4),
+            direction in proptest::option::of(proptest::sample::select(&["R", "T", "r", "t"][..])),
+            end in proptest::sample::select(&["", "\n", "\r", "\r\n"][..]),
+        ) -> Built {
+            let frac = if nanos { format!("{frac:09}") } else { format!("{:06}", frac / 1000) };
+            let time = format!("{}{secs}.{frac}", "0".repeat(zeros));
+            // The time the line says, read as a decimal: what the parser must come close to.
+            let time_s: f64 = time.parse().unwrap();
+            let id = if extended { id } else { id & SFF_MAX };
+            let id_hex = |id: u32, extended: bool| match (extended, lower) {
+                (true, true) => format!("{id:08x}"),
+                (true, false) => format!("{id:08X}"),
+                (false, true) => format!("{id:03x}"),
+                (false, false) => format!("{id:03X}"),
+            };
+            let nibble = |v: u8| if lower { format!("{v:x}") } else { format!("{v:X}") };
+            let (frame, written) = match &body {
+                Body::Data(d, raw_dlc) => {
+                    let mut w = format!("{}#{}", id_hex(id, extended), hex(d, lower, &dots));
+                    if let Some(x) = raw_dlc.filter(|_| d.len() == CAN_MAX_LEN) {
+                        w += &format!("_{}", nibble(x));
+                    }
+                    (CanFrame::new(id, extended, d, time_s), w)
+                }
+                Body::Remote(len) => {
+                    let w = format!("{}#R{}", id_hex(id, extended), len.map_or(String::new(), |n| n.to_string()));
+                    (CanFrame::new_remote(id, extended, len.unwrap_or(0), time_s), w)
+                }
+                Body::Fd(flags, d) => {
+                    let w = format!("{}##{}{}", id_hex(id, extended), nibble(*flags), hex(d, lower, &dots));
+                    (CanFrame::new_fd(id, extended, *flags, d, time_s), w)
+                }
+                Body::Error(d) => {
+                    let class = id & EFF_MAX;
+                    let w = format!("{}#{}", id_hex(class | CAN_ERR_FLAG, true), hex(d, lower, &dots));
+                    (CanFrame::new_error(class, d, time_s), w)
+                }
+            };
+            let mut line = format!("({time}) {}{iface} {}{written}", blanks[0], blanks[1]);
+            if let Some(dir) = direction {
+                line += &format!(" {}{dir}", blanks[2]);
+            }
+            line += &blanks[3];
+            line += end;
+            Built { line, iface, frame: frame.expect("the parts make a valid frame") }
+        }
+    }
+
     proptest! {
         #[test]
         fn garbage_lines_between_frames_lose_nothing(
@@ -499,14 +616,35 @@ mod tests {
             let _ = parse_line(&line);
         }
 
+        /// Near misses of the grammar (about one in 100 000 of them is a frame): no panic.
+        /// What a valid line gives is [`built_lines_give_back_their_parts`]'s business.
         #[test]
         fn arbitrary_candump_like_lines_never_panic(line in "\\([0-9.]{0,25}\\) [a-z0-9]{0,17} [0-9A-Fa-f#R._]{0,140}( [RTX])?") {
-            if let Ok(Some(f)) = parse_line(&line) {
-                // Whatever parses formats and parses back to the same frame (6-digit time).
-                let again = parse_line(&format_line(&f, "can0")).unwrap().unwrap();
-                prop_assert_eq!(again.data(), f.data());
-                prop_assert_eq!((again.id(), again.kind(), again.len()), (f.id(), f.kind(), f.len()));
-            }
+            let _ = parse_line(&line);
+        }
+
+        /// Every valid line, built from its parts in every form the grammar allows, parses to
+        /// exactly the frame of those parts; and that frame formats to a line that parses back
+        /// to it (the time to the microsecond `format_line` writes).
+        #[test]
+        fn built_lines_give_back_their_parts(b in built_line()) {
+            prop_assert!(b.line.len() <= MAX_LINE_LEN, "the generator made {} bytes", b.line.len());
+            let got = match parse_line(&b.line) {
+                Ok(Some(f)) => f,
+                other => return Err(TestCaseError::fail(format!("{:?} gave {other:?}", b.line))),
+            };
+            prop_assert_eq!(got.with_time(0.0), b.frame.with_time(0.0), "{:?}", b.line);
+            // The time as written, read as a decimal (correctly rounded), against the parser's
+            // sum of two parts: within the last bit or two of an f64.
+            let tolerance = 2.0 * f64::EPSILON * b.frame.time_s().max(1.0);
+            prop_assert!(
+                (got.time_s() - b.frame.time_s()).abs() <= tolerance,
+                "{:?}: {} s, want {} s", b.line, got.time_s(), b.frame.time_s()
+            );
+            let formatted = format_line(&got, &b.iface);
+            let again = parse_line(&formatted).unwrap().unwrap();
+            prop_assert_eq!(again.with_time(0.0), got.with_time(0.0), "{:?}", formatted);
+            prop_assert!((again.time_s() - got.time_s()).abs() <= 0.5e-6 + tolerance, "{:?}", formatted);
         }
 
         #[test]
