@@ -116,7 +116,12 @@ pub(crate) async fn run(
     .await;
 }
 
-/// Sets `O_NONBLOCK` on the port's descriptor (the serialport crate clears it after opening).
+/// Sets `O_NONBLOCK` on the port's descriptor. serialport opens the port non-blocking (so that
+/// the open cannot wait for a carrier) and clears the flag once it has configured it, and
+/// `open_native` hands over serialport's port as it is. mio-serial sets the flag again (its
+/// `TryFrom<TTYPort>`), but only on the way to tokio-serial's stream, which registers the
+/// descriptor with the reactor for good: what the serial source's pace and the NMEA writer do
+/// without. So it is set here, as mio-serial does it.
 pub(crate) fn set_nonblocking(port: &impl AsRawFd) -> std::io::Result<()> {
     use nix::fcntl::{FcntlArg, OFlag, fcntl};
     // SAFETY: the port owns the descriptor and is alive for the call.
@@ -126,13 +131,42 @@ pub(crate) fn set_nonblocking(port: &impl AsRawFd) -> std::io::Result<()> {
     Ok(())
 }
 
-nix::ioctl_read_bad!(
-    /// `TIOCGICOUNT`: a UART driver's interrupt counters, `struct serial_icounter_struct`
-    /// (cts, dsr, rng, dcd, rx, tx, frame, overrun, parity, brk, buf_overrun, reserved[9]).
-    tiocgicount,
-    nix::libc::TIOCGICOUNT,
-    [nix::libc::c_int; 20]
-);
+/// The UART's ioctls, in a module of their own as serialport-rs keeps its own: nix's macro
+/// makes the function `pub`, and this keeps it to this file.
+mod ioctl {
+    use nix::libc::c_int;
+
+    /// `struct serial_icounter_struct` (linux/serial.h), which `TIOCGICOUNT` fills: a UART
+    /// driver's interrupt counters since the port was set up. libc does not declare it.
+    #[repr(C)]
+    #[derive(Clone, Copy, Debug, Default)]
+    pub(super) struct SerialIcounter {
+        pub(super) cts: c_int,
+        pub(super) dsr: c_int,
+        pub(super) rng: c_int,
+        pub(super) dcd: c_int,
+        pub(super) rx: c_int,
+        pub(super) tx: c_int,
+        pub(super) frame: c_int,
+        /// Characters the UART received with no room in its FIFO.
+        pub(super) overrun: c_int,
+        pub(super) parity: c_int,
+        pub(super) brk: c_int,
+        /// Characters the tty layer had no buffer for.
+        pub(super) buf_overrun: c_int,
+        pub(super) reserved: [c_int; 9],
+    }
+
+    // The kernel's layout: twenty ints.
+    const _: () = assert!(size_of::<SerialIcounter>() == 20 * size_of::<c_int>());
+
+    nix::ioctl_read_bad!(
+        /// `TIOCGICOUNT`: the counters of the UART behind `fd`.
+        tiocgicount,
+        nix::libc::TIOCGICOUNT,
+        SerialIcounter
+    );
+}
 
 /// A UART's overruns, where its driver counts them (`TIOCGICOUNT`; a pty or a USB adapter
 /// may not): bytes lost because the daemon or the kernel did not read them in time, turned
@@ -159,10 +193,10 @@ impl Overruns {
     }
 
     fn read(&self) -> Option<i64> {
-        let mut c = [0; 20];
-        // SAFETY: the descriptor is the open port's, and `c` is the size the kernel writes.
-        unsafe { tiocgicount(self.fd, &mut c) }.ok()?;
-        Some(i64::from(c[7]) + i64::from(c[10]))
+        let mut c = ioctl::SerialIcounter::default();
+        // SAFETY: the descriptor is the open port's, and `c` is the struct the kernel writes.
+        unsafe { ioctl::tiocgicount(self.fd, &mut c) }.ok()?;
+        Some(i64::from(c.overrun) + i64::from(c.buf_overrun))
     }
 
     /// The frames lost to overruns so far, the driver asked at most once a second; `counts`
