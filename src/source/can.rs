@@ -23,6 +23,12 @@ use crate::frame::can::CanFrame;
 use crate::frame::candump;
 use crate::frame::dbc::DbcDecoder;
 use crate::sample::Record;
+// linux/can.h as libc has it: `CAN_MTU` and `CANFD_MTU`, the sizes of `struct can_frame` and
+// `struct canfd_frame` (what one `recvmsg` returns, bytes), and the `can_id` flags and masks.
+use nix::libc::{
+    CAN_EFF_FLAG, CAN_EFF_MASK, CAN_ERR_FLAG, CAN_ERR_MASK, CAN_MTU, CAN_RTR_FLAG, CAN_SFF_MASK,
+    CANFD_MTU,
+};
 use nix::sys::socket::{ControlMessageOwned, MsgFlags, recvmsg, setsockopt, sockopt};
 use socketcan::{Socket, SocketOptions};
 use std::io::{ErrorKind, IoSliceMut};
@@ -45,15 +51,6 @@ fn take_error(socket: &socketcan::CanFdSocket) -> Option<std::io::Error> {
         .unwrap_or_else(Some)
 }
 
-/// `struct can_frame` and `struct canfd_frame`: what one `recvmsg` returns, bytes.
-const CAN_MTU: usize = 16;
-const CANFD_MTU: usize = 72;
-/// `can_id` flags (linux/can.h).
-const CAN_EFF_FLAG: u32 = 0x8000_0000;
-const CAN_RTR_FLAG: u32 = 0x4000_0000;
-const CAN_ERR_FLAG: u32 = 0x2000_0000;
-const CAN_ERR_MASK: u32 = 0x1FFF_FFFF;
-
 /// The pure core's frame of the `bytes` one read returned (a `can_frame` or a `canfd_frame`,
 /// native endian), stamped with `time_s`; `None` for what no frame can be made of.
 fn parse(bytes: &[u8], time_s: f64) -> Option<CanFrame> {
@@ -62,9 +59,9 @@ fn parse(bytes: &[u8], time_s: f64) -> Option<CanFrame> {
     let (len, flags) = (usize::from(*bytes.get(4)?), *bytes.get(5)?);
     let extended = can_id & CAN_EFF_FLAG != 0;
     let id = if extended {
-        can_id & CAN_ERR_MASK
+        can_id & CAN_EFF_MASK
     } else {
-        can_id & 0x7FF
+        can_id & CAN_SFF_MASK
     };
     let data = bytes.get(8..)?;
     match bytes.len() {
