@@ -168,8 +168,20 @@ pub(crate) enum Command {
     Reset,
 }
 
+/// A line as a client's queue holds it: with its newline, so that it goes out in one write;
+/// made once for all the clients it goes to.
+type Line = Arc<str>;
+
+/// `line` with its newline, for the queues.
+fn framed(line: &str) -> Line {
+    let mut framed = String::with_capacity(line.len() + 1);
+    framed.push_str(line);
+    framed.push('\n');
+    Arc::from(framed)
+}
+
 struct Client {
-    queue: mpsc::Sender<Arc<str>>,
+    queue: mpsc::Sender<Line>,
     stop: CancellationToken,
 }
 
@@ -240,7 +252,7 @@ impl Hub {
     /// Queues a line for every client. A client whose queue is full is not reading: it is
     /// dropped, and the others are not delayed.
     pub(crate) fn broadcast(&self, line: &str) {
-        let line: Arc<str> = Arc::from(line);
+        let line = framed(line);
         self.lock()
             .retain(|id, c| match c.queue.try_send(line.clone()) {
                 Ok(()) => true,
@@ -260,7 +272,7 @@ impl Hub {
     fn send_to(&self, id: u64, line: String) {
         let mut clients = self.lock();
         if let Some(c) = clients.get(&id)
-            && c.queue.try_send(Arc::from(line)).is_err()
+            && c.queue.try_send(framed(&line)).is_err()
         {
             tracing::warn!(
                 client = id,
@@ -302,7 +314,7 @@ pub(crate) async fn serve(
                 false
             } else {
                 // The VERSION greeting is the first thing in the queue.
-                let _ = tx.try_send(Arc::from(protocol::version_line()));
+                let _ = tx.try_send(framed(&protocol::version_line()));
                 clients.insert(
                     id,
                     Client {
@@ -366,7 +378,7 @@ async fn client(
     id: u64,
     peer: Option<Peer>,
     hub: Arc<Hub>,
-    mut queue: mpsc::Receiver<Arc<str>>,
+    mut queue: mpsc::Receiver<Line>,
     stop: CancellationToken,
 ) {
     let (rd, mut wr) = stream.into_split();
@@ -380,13 +392,9 @@ async fn client(
                 let Some(line) = line else { break };
                 // The write itself can block on a client that does not read; it must still end
                 // when the client is dropped or the daemon stops.
-                let write = async {
-                    wr.write_all(line.as_bytes()).await?;
-                    wr.write_all(b"\n").await
-                };
                 tokio::select! {
                     _ = stop.cancelled() => break,
-                    r = write => if r.is_err() { break },
+                    r = wr.write_all(line.as_bytes()) => if r.is_err() { break },
                 }
             }
             req = requests.next() => {
