@@ -373,6 +373,13 @@ impl Decoder for RequestCodec {
     }
 }
 
+/// A client's `reset`: checked, then passed to the daemon. `Ok(false)` when the daemon is
+/// no longer taking commands; `Err` says why the client may not.
+async fn reset(hub: &Hub, peer: Option<Peer>) -> Result<bool, String> {
+    hub.may_reset(peer).await?;
+    Ok(hub.commands.send(Command::Reset).await.is_ok())
+}
+
 async fn client(
     stream: UnixStream,
     id: u64,
@@ -404,21 +411,26 @@ async fn client(
                 };
                 let reply = match reply {
                     Ok(Request::Poll) => protocol::latitude_line(&hub.snapshot.borrow(), SystemTime::now()),
-                    Ok(Request::Reset) => match hub.may_reset(peer).await {
-                        Ok(()) => {
-                            if hub.commands.send(Command::Reset).await.is_err() {
-                                break;
+                    // The check reads the user and group databases, which may hang (a remote
+                    // NSS); the daemon's command queue may be full. Neither may keep the client
+                    // from stopping.
+                    Ok(Request::Reset) => {
+                        let done = tokio::select! {
+                            _ = stop.cancelled() => break,
+                            r = reset(&hub, peer) => r,
+                        };
+                        match done {
+                            Ok(true) => protocol::ack_line("reset"),
+                            Ok(false) => break,
+                            Err(why) => {
+                                if !refused {
+                                    tracing::info!(client = id, "{why}");
+                                    refused = true;
+                                }
+                                protocol::error_line(&why)
                             }
-                            protocol::ack_line("reset")
                         }
-                        Err(why) => {
-                            if !refused {
-                                tracing::info!(client = id, "{why}");
-                                refused = true;
-                            }
-                            protocol::error_line(&why)
-                        }
-                    },
+                    }
                     Err(e) => protocol::error_line(&e.to_string()),
                 };
                 hub.send_to(id, reply);
