@@ -9,9 +9,10 @@
 
 use crate::estimator::{Estimate, Status};
 use gyrolat_proto::Gnss;
-use std::time::{Duration, SystemTime};
+use std::time::Duration;
 use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
 use tokio::sync::watch;
+use tokio::time::Instant;
 use tokio_util::sync::CancellationToken;
 
 /// A fix is shown while it is at most this old, seconds.
@@ -35,16 +36,15 @@ pub(crate) struct Fix {
     pub(crate) lat_deg: f64,
     /// gpsd's latitude error estimate, metres, where it gives one.
     pub(crate) epy_m: Option<f64>,
-    /// When it came.
-    pub(crate) received: SystemTime,
+    /// When it came, on the monotonic clock: a step of the wall clock (NTP, an operator) must
+    /// make a fix neither stale nor fresh.
+    pub(crate) received: Instant,
 }
 
 /// The report's `gnss` for `fix` beside the estimate `e` at `now`; `None` for a fix over
 /// [`MAX_AGE_S`] old.
-pub(crate) fn report(fix: &Fix, e: &Estimate, now: SystemTime) -> Option<Gnss> {
-    let age_s = now
-        .duration_since(fix.received)
-        .map_or(0.0, |d| d.as_secs_f64());
+pub(crate) fn report(fix: &Fix, e: &Estimate, now: Instant) -> Option<Gnss> {
+    let age_s = now.saturating_duration_since(fix.received).as_secs_f64();
     if age_s > MAX_AGE_S {
         return None;
     }
@@ -70,7 +70,7 @@ pub(crate) fn report(fix: &Fix, e: &Estimate, now: SystemTime) -> Option<Gnss> {
 }
 
 /// A fix from one line of gpsd's JSON, if it is a `TPV` with a latitude.
-fn fix_of(line: &[u8], now: SystemTime) -> Option<Fix> {
+fn fix_of(line: &[u8], now: Instant) -> Option<Fix> {
     #[derive(serde::Deserialize)]
     struct Tpv {
         class: String,
@@ -171,7 +171,7 @@ async fn session(
             };
         }
         // Anything but a TPV with a latitude (VERSION, DEVICES, SKY, garbage) is passed over.
-        if let Some(fix) = fix_of(&line, SystemTime::now()) {
+        if let Some(fix) = fix_of(&line, Instant::now()) {
             fixes.send_replace(Some(fix));
         }
     }
@@ -192,7 +192,7 @@ mod tests {
 
     #[test]
     fn gpsd_s_tpv_lines_give_fixes_and_the_rest_none() {
-        let t = SystemTime::UNIX_EPOCH;
+        let t = Instant::now();
         let tpv = br#"{"class":"TPV","device":"udp://127.0.0.1:1","mode":3,"lat":50.45,"lon":30.5,"epy":12.5}"#;
         assert_eq!(
             fix_of(tpv, t),
@@ -216,7 +216,7 @@ mod tests {
 
     #[test]
     fn the_cross_check_is_the_difference_over_the_combined_sigma() {
-        let at = SystemTime::UNIX_EPOCH + Duration::from_secs(100);
+        let at = Instant::now() + Duration::from_secs(100);
         let fix = |lat: f64, epy_m: Option<f64>| Fix {
             lat_deg: lat,
             epy_m,

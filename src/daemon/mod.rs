@@ -362,7 +362,7 @@ impl Core {
     fn check_gnss(&mut self, snap: &Snapshot) {
         // No fix (gpsd gone, a stale fix): the episode, if any, is over; the next disagreement
         // is news again.
-        let Some(g) = (snap.gnss).and_then(|f| gnss::report(&f, &snap.estimate, SystemTime::now()))
+        let Some(g) = (snap.gnss).and_then(|f| gnss::report(&f, &snap.estimate, Instant::now()))
         else {
             self.gnss_inconsistent = false;
             return;

@@ -10,6 +10,7 @@ use crate::gnss::{self, Fix};
 use crate::physics::format_dms;
 use serde::Serialize;
 use std::time::SystemTime;
+use tokio::time::Instant;
 
 pub use gyrolat_proto::{
     Frames, Latitude, MAX_LINE, PROTO_MAJOR, PROTO_MINOR, RestoredReport, Version,
@@ -114,7 +115,8 @@ impl Snapshot {
     };
 }
 
-/// The `LATITUDE` report for a snapshot at `time`.
+/// The `LATITUDE` report for a snapshot at `time`; a GNSS fix's age is its age now, on the
+/// monotonic clock.
 pub fn latitude(s: &Snapshot, time: SystemTime) -> Latitude {
     let e = s.estimate;
     Latitude {
@@ -130,7 +132,9 @@ pub fn latitude(s: &Snapshot, time: SystemTime) -> Latitude {
         restored: s.restored.map(|r| restored_report(&r, &e, time)),
         estimate: e,
         device: s.device.map(|h| h.report(SENSOR_FAULT_HOLD_S)),
-        gnss: s.gnss.and_then(|f| gnss::report(&f, &e, time)),
+        // A fix's age is on the monotonic clock, now, not from `time`: a step of the wall clock
+        // must make it neither stale nor fresh.
+        gnss: s.gnss.and_then(|f| gnss::report(&f, &e, Instant::now())),
         extra: Default::default(),
     }
 }
@@ -279,7 +283,7 @@ mod tests {
             gnss: Some(Fix {
                 lat_deg: 48.0,
                 epy_m: None,
-                received: SystemTime::UNIX_EPOCH,
+                received: Instant::now(),
             }),
             ..Snapshot::EMPTY
         };
