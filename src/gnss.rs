@@ -89,7 +89,9 @@ fn fix_of(line: &[u8], now: Instant) -> Option<Fix> {
 }
 
 /// Follows gpsd at `address` (`host:port`) until cancelled: each fix goes into `fixes`, and
-/// `None` whenever the connection is lost. Logged once per outage.
+/// `None` whenever the connection is lost. Logged once per outage. The task owns `fixes`, and
+/// the daemon gives each task a channel of its own, so a task being stopped cannot publish
+/// into its successor's: what it sends after the stop goes to no one.
 pub(crate) async fn run(
     address: String,
     fixes: watch::Sender<Option<Fix>>,

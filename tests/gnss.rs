@@ -162,3 +162,65 @@ fn gpsd_s_fixes_are_checked_against_the_inertial_latitude() {
     );
     assert!(log.contains("gnss: gpsd at"), "{log}");
 }
+
+/// A reload that points `[gnss]` elsewhere (here: at nothing) drops the fix at once, and the
+/// client it replaces, cancelled, cannot bring it back: it publishes into a channel no one
+/// reads any more. Every report after the reload is without `gnss`.
+#[test]
+fn a_reload_drops_the_old_gpsd_s_fix_for_good() {
+    let (tcp, udp) = (free_port(), free_port());
+    let mut gpsd_child = gpsd(tcp, udp);
+    let lat = Arc::new(AtomicI64::new(50_450_000));
+    let stop = Arc::new(AtomicBool::new(false));
+    let feeder = std::thread::spawn({
+        let (lat, stop) = (lat.clone(), stop.clone());
+        move || feed(udp, lat, stop)
+    });
+    let extra = format!(
+        "[gnss]\ngpsd = \"127.0.0.1:{tcp}\"\n[publish]\nsocket = \"{{dir}}/gyrolat.sock\"\ninterval_s = 0.1\n"
+    );
+    let daemon = Daemon::start(&common::sim_config(50.45, &extra));
+    let mut sub = daemon.client();
+    sub.until(Duration::from_secs(20), |v| {
+        v["gnss"]["lat_deg"].is_number()
+    });
+
+    let nowhere = free_port();
+    let config = std::fs::read_to_string(&daemon.config).unwrap();
+    std::fs::write(
+        &daemon.config,
+        config.replace(&format!(":{tcp}\""), &format!(":{nowhere}\"")),
+    )
+    .unwrap();
+    daemon.signal(nix::sys::signal::Signal::SIGHUP);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !daemon.log_text().contains("config reloaded") {
+        assert!(Instant::now() < deadline, "{}", daemon.log_text());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Reports queued before the reload may still carry the fix; from the first without it on,
+    // none may (an old fix would show for its 10 s).
+    sub.until(Duration::from_secs(5), |v| {
+        v["class"] == "LATITUDE" && v["gnss"].is_null()
+    });
+    let end = Instant::now() + Duration::from_secs(3);
+    let mut reports = 0;
+    while Instant::now() < end {
+        let v = sub.next().expect("the daemon went away");
+        if v["class"] == "LATITUDE" {
+            assert!(v["gnss"].is_null(), "a fix after the reload: {v}");
+            reports += 1;
+        }
+    }
+    assert!(reports >= 10, "{reports} reports in 3 s");
+
+    stop.store(true, Ordering::Relaxed);
+    feeder.join().unwrap();
+    gpsd_child.kill().unwrap();
+    let _ = gpsd_child.wait();
+    let log = daemon.log_text();
+    assert!(
+        log.contains(&format!("gnss: gpsd at 127.0.0.1:{nowhere}")),
+        "{log}"
+    );
+}

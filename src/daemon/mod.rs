@@ -30,6 +30,7 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, SystemTime};
 use tokio::net::UnixListener;
 use tokio::sync::{mpsc, watch};
+use tokio::task::JoinHandle;
 use tokio::time::{Instant, MissedTickBehavior, interval};
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
@@ -49,6 +50,8 @@ const STATE_WINDOW_S: f64 = 10.0;
 const STATE_EVERY: Duration = Duration::from_secs(60);
 /// How long the stop waits for a state write in flight before writing the last one.
 const STATE_GRACE: Duration = Duration::from_secs(2);
+/// How long a restarted task waits for the one it replaces to end before it starts anyway.
+const HANDOVER_GRACE: Duration = Duration::from_secs(2);
 /// Far enough ahead to stand for "never" in a timer.
 const NEVER: Duration = Duration::from_secs(365 * 24 * 3600);
 
@@ -152,12 +155,15 @@ struct Core {
     /// the closed receiver would be ready at once, and the loop must stop asking it.
     source_live: bool,
     source_cancel: CancellationToken,
-    /// The `[nmea]` writer's cancellation, and what it has written and lost.
+    /// The `[nmea]` writer's cancellation, its task (the last one started: a new one waits for
+    /// it to end), and what it has written and lost.
     nmea_cancel: CancellationToken,
+    nmea_task: Option<JoinHandle<()>>,
     nmea_counts: Arc<NmeaCounts>,
-    /// gpsd's latest fix (`[gnss]`), its client's cancellation, and whether the GNSS is in an
-    /// episode of disagreeing with the inertial latitude (logged once an episode).
-    gnss: watch::Sender<Option<Fix>>,
+    /// gpsd's latest fix (`[gnss]`) from the running client's own channel, its client's
+    /// cancellation, and whether the GNSS is in an episode of disagreeing with the inertial
+    /// latitude (logged once an episode).
+    gnss: watch::Receiver<Option<Fix>>,
     gnss_cancel: CancellationToken,
     gnss_inconsistent: bool,
     published: Status,
@@ -191,8 +197,9 @@ impl Core {
             notifier,
             source_cancel: tasks.child_token(),
             nmea_cancel: tasks.child_token(),
+            nmea_task: None,
             nmea_counts: Arc::default(),
-            gnss: watch::channel(None).0,
+            gnss: watch::channel(None).1,
             gnss_cancel: tasks.child_token(),
             gnss_inconsistent: false,
             tasks,
@@ -322,38 +329,46 @@ impl Core {
         ));
     }
 
-    /// (Re)starts the `[nmea]` writer for the current config, if there is one.
+    /// (Re)starts the `[nmea]` writer for the current config, if there is one. The new writer
+    /// starts once the old one has ended ([`after`]): the port is opened exclusive (TIOCEXCL),
+    /// so while the old writer holds it, the new one's open would fail.
     fn start_nmea(&mut self) {
         self.nmea_cancel.cancel();
         self.nmea_cancel = self.tasks.child_token();
-        if let Some(config) = self.config.nmea.clone() {
-            // THS mode S: data that is not the vehicle's now (IEC 61162-1's simulator mode).
-            let simulated = matches!(
-                self.config.source,
-                SourceConfig::Simulator(_) | SourceConfig::Replay { .. }
-            );
-            self.tracker.spawn(nmea::run(
-                config,
-                simulated,
-                self.snapshot.subscribe(),
-                self.nmea_counts.clone(),
-                self.nmea_cancel.clone(),
-            ));
-        }
+        let old = self.nmea_task.take();
+        let Some(config) = self.config.nmea.clone() else {
+            // Kept, so that a writer a later reload starts waits for this one too.
+            self.nmea_task = old;
+            return;
+        };
+        // THS mode S: data that is not the vehicle's now (IEC 61162-1's simulator mode).
+        let simulated = matches!(
+            self.config.source,
+            SourceConfig::Simulator(_) | SourceConfig::Replay { .. }
+        );
+        let run = nmea::run(
+            config,
+            simulated,
+            self.snapshot.subscribe(),
+            self.nmea_counts.clone(),
+            self.nmea_cancel.clone(),
+        );
+        let cancel = self.nmea_cancel.clone();
+        self.nmea_task = Some(self.tracker.spawn(after(old, "nmea", cancel, run)));
     }
 
-    /// (Re)starts gpsd's client for the current config, if there is one.
+    /// (Re)starts gpsd's client for the current config, if there is one. Each client gets a
+    /// channel of its own and owns its sender: the old one, cancelled, may still read a fix
+    /// before it sees the cancellation, and that fix must not reach the reports.
     fn start_gnss(&mut self) {
         self.gnss_cancel.cancel();
         self.gnss_cancel = self.tasks.child_token();
-        self.gnss.send_replace(None);
+        let (fixes, latest) = watch::channel(None);
+        self.gnss = latest;
         self.gnss_inconsistent = false;
         if let Some(g) = &self.config.gnss {
-            self.tracker.spawn(gnss::run(
-                g.gpsd.clone(),
-                self.gnss.clone(),
-                self.gnss_cancel.clone(),
-            ));
+            self.tracker
+                .spawn(gnss::run(g.gpsd.clone(), fixes, self.gnss_cancel.clone()));
         }
     }
 
@@ -639,6 +654,30 @@ impl Core {
     }
 }
 
+/// Runs `task` once `old`, the task it replaces (already told to stop), has ended: the old one
+/// may still hold what the new one opens. If the old one has not ended within
+/// [`HANDOVER_GRACE`], the new one starts anyway (and its own retries take over); if `cancel`
+/// comes first, it does not start.
+async fn after(
+    old: Option<JoinHandle<()>>,
+    what: &str,
+    cancel: CancellationToken,
+    task: impl Future<Output = ()>,
+) {
+    if let Some(old) = old {
+        tokio::select! {
+            _ = cancel.cancelled() => return,
+            ended = tokio::time::timeout(HANDOVER_GRACE, old) => if ended.is_err() {
+                tracing::warn!(
+                    "{what}: the task being replaced did not stop within {HANDOVER_GRACE:?}; \
+                     starting the new one anyway"
+                );
+            },
+        }
+    }
+    task.await
+}
+
 /// An interval whose first tick is one period from now (never, in effect, when there is none:
 /// the branch using it is disabled then).
 fn interval_after(period: Option<Duration>) -> tokio::time::Interval {
@@ -690,4 +729,82 @@ fn describe(s: &Snapshot) -> String {
         );
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Mutex;
+    use std::sync::atomic::AtomicBool;
+
+    /// A task standing for the old writer: it holds its port until `hold` has passed, or for
+    /// ever.
+    fn old_task(held: &Arc<AtomicBool>, hold: Option<Duration>) -> JoinHandle<()> {
+        let held = held.clone();
+        held.store(true, Ordering::SeqCst);
+        tokio::spawn(async move {
+            match hold {
+                Some(hold) => tokio::time::sleep(hold).await,
+                None => std::future::pending().await,
+            }
+            held.store(false, Ordering::SeqCst);
+        })
+    }
+
+    /// The new task, started by [`after`]: when it started, and whether the old one held on.
+    fn new_task(
+        held: &Arc<AtomicBool>,
+        old: Option<JoinHandle<()>>,
+        cancel: CancellationToken,
+    ) -> JoinHandle<Option<(Duration, bool)>> {
+        let held = held.clone();
+        let t0 = Instant::now();
+        let started = Arc::new(Mutex::new(None));
+        let task = {
+            let started = started.clone();
+            async move {
+                *started.lock().unwrap() = Some((t0.elapsed(), held.load(Ordering::SeqCst)));
+            }
+        };
+        tokio::spawn(async move {
+            after(old, "test", cancel, task).await;
+            *started.lock().unwrap()
+        })
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn a_new_task_starts_once_the_old_one_has_ended() {
+        let held = Arc::new(AtomicBool::new(false));
+        let old = old_task(&held, Some(Duration::from_millis(300)));
+        let started = new_task(&held, Some(old), CancellationToken::new());
+        let (at, old_held) = started.await.unwrap().expect("the new task did not start");
+        assert!(!old_held, "the new task started while the old one held on");
+        assert_eq!(at, Duration::from_millis(300));
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn with_no_old_task_the_new_one_starts_at_once() {
+        let held = Arc::new(AtomicBool::new(false));
+        let started = new_task(&held, None, CancellationToken::new());
+        assert_eq!(started.await.unwrap(), Some((Duration::ZERO, false)));
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn an_old_task_that_does_not_end_holds_the_new_one_up_for_the_grace_only() {
+        let held = Arc::new(AtomicBool::new(false));
+        let old = old_task(&held, None);
+        let started = new_task(&held, Some(old), CancellationToken::new());
+        assert_eq!(started.await.unwrap(), Some((HANDOVER_GRACE, true)));
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn a_new_task_cancelled_while_it_waits_never_starts() {
+        let held = Arc::new(AtomicBool::new(false));
+        let old = old_task(&held, None);
+        let cancel = CancellationToken::new();
+        let started = new_task(&held, Some(old), cancel.clone());
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        cancel.cancel();
+        assert_eq!(started.await.unwrap(), None);
+    }
 }
