@@ -155,6 +155,8 @@ struct Core {
     /// the closed receiver would be ready at once, and the loop must stop asking it.
     source_live: bool,
     source_cancel: CancellationToken,
+    /// The source task: a new one waits for it to end.
+    source_task: Option<JoinHandle<()>>,
     /// The `[nmea]` writer's cancellation, its task (the last one started: a new one waits for
     /// it to end), and what it has written and lost.
     nmea_cancel: CancellationToken,
@@ -196,6 +198,7 @@ impl Core {
             snapshot,
             notifier,
             source_cancel: tasks.child_token(),
+            source_task: None,
             nmea_cancel: tasks.child_token(),
             nmea_task: None,
             nmea_counts: Arc::default(),
@@ -311,7 +314,9 @@ impl Core {
         }
     }
 
-    /// (Re)starts the source task for the current config.
+    /// (Re)starts the source task for the current config. The new source starts once the old
+    /// one has ended ([`after`]): a serial port is opened exclusive (TIOCEXCL), so the same
+    /// device reopened with new settings would fail to open while the old task held it.
     fn start_source(&mut self) {
         self.source_cancel.cancel();
         // The old source's Closed goes into the channel dropped below: what its device said
@@ -322,11 +327,9 @@ impl Core {
         self.source_rx = rx;
         self.source_live = true;
         let sink = Sink::new(tx, self.source_cancel.clone());
-        self.tracker.spawn(source::run(
-            self.config.source.clone(),
-            self.config.record.clone(),
-            sink,
-        ));
+        let run = source::run(self.config.source.clone(), self.config.record.clone(), sink);
+        let (old, cancel) = (self.source_task.take(), self.source_cancel.clone());
+        self.source_task = Some(self.tracker.spawn(after(old, "source", cancel, run)));
     }
 
     /// (Re)starts the `[nmea]` writer for the current config, if there is one. The new writer
