@@ -29,7 +29,7 @@ const RATE_HZ: usize = 5000;
 /// Frames per millisecond chunk.
 const PER_CHUNK: usize = RATE_HZ / 1000;
 /// Bytes written each millisecond.
-const CHUNK_LEN: usize = PER_CHUNK * gyrolat::frame::kvh::LEN_FORMAT_A;
+const CHUNK_LEN: usize = PER_CHUNK * gyrolat::frame::kvh::KvhFormat::A.frame_len();
 const SUBSCRIBERS: usize = 64;
 const WARM_UP: Duration = Duration::from_secs(5);
 
@@ -156,7 +156,7 @@ fn kvh_stream(frames: usize) -> Vec<u8> {
         RATE_HZ as f64,
         1,
     );
-    let mut stream = Vec::with_capacity(frames * gyrolat::frame::kvh::LEN_FORMAT_A);
+    let mut stream = Vec::with_capacity(frames * gyrolat::frame::kvh::KvhFormat::A.frame_len());
     for (i, s) in sim.take(frames).enumerate() {
         gyrolat::frame::kvh::encode(
             &s,

@@ -22,7 +22,7 @@ use std::time::Duration;
 use bytes::BytesMut;
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use gyrolat::estimator::{Estimator, EstimatorConfig};
-use gyrolat::frame::{SerialCodec, SerialProtocol, crc32_mpeg2, kvh, stim300};
+use gyrolat::frame::{SerialCodec, SerialProtocol, kvh, stim300};
 use gyrolat::sample::Record;
 
 /// A protocol's benchmark input.
@@ -38,7 +38,7 @@ fn kvh_stream() -> Stream {
     let settings = kvh::KvhSettings::default();
     let bytes = kvh_bytes(&settings);
     let covered = (0..FRAMES)
-        .map(|i| (i * kvh::LEN_FORMAT_A, kvh::LEN_FORMAT_A - 4))
+        .map(|i| (i * common::KVH_LEN, common::KVH_LEN - 4))
         .collect();
     Stream {
         name: "kvh_format_a",
@@ -51,8 +51,7 @@ fn kvh_stream() -> Stream {
 fn stim_stream() -> Stream {
     let settings = stim300::Stim300Settings::default();
     let id = 0x93; // rate + accel + incl, the usual navigation setting: 38 bytes
-    let layout = stim300::Layout::of(id).expect("a known id");
-    let mut bytes = Vec::with_capacity(FRAMES * (layout.frame_len() + 2));
+    let mut bytes = Vec::with_capacity(FRAMES * 40);
     let mut covered = Vec::with_capacity(FRAMES);
     for i in 0..FRAMES {
         let at = bytes.len();
@@ -65,7 +64,8 @@ fn stim_stream() -> Stream {
             &mut bytes,
         )
         .expect("a known id");
-        covered.push((at, layout.frame_len() - 4));
+        // All but the CRC and the CR LF.
+        covered.push((at, bytes.len() - at - 4 - 2));
     }
     Stream {
         name: "stim300_0x93",
@@ -92,10 +92,9 @@ fn bench_protocol(c: &mut Criterion, stream: &Stream) {
     group.bench_function("crc_alone", |b| {
         b.iter(|| {
             let bytes = black_box(&stream.bytes[..]);
-            stream
-                .covered
-                .iter()
-                .fold(0u32, |x, &(at, len)| x ^ crc32_mpeg2(&bytes[at..at + len]))
+            stream.covered.iter().fold(0u32, |x, &(at, len)| {
+                x ^ common::crc32_mpeg2(&bytes[at..at + len])
+            })
         })
     });
     group.bench_function("decode", |b| {

@@ -9,7 +9,9 @@
 //! temporary file, replayed with the default config (a 300 s sliding window). Each command runs
 //! `ROUNDS` times, in turn; the median and the best are reported, as frames per second.
 
-use gyrolat::frame::{crc32_mpeg2, kvh};
+mod common;
+
+use gyrolat::frame::kvh;
 use gyrolat::sim::{Grade, ImuSpec, Scenario, Simulator};
 use std::hint::black_box;
 use std::process::{Command, Stdio};
@@ -38,7 +40,7 @@ fn main() {
         1000.0,
         1,
     );
-    let mut bytes = Vec::with_capacity(FRAMES * kvh::LEN_FORMAT_A);
+    let mut bytes = Vec::with_capacity(FRAMES * common::KVH_LEN);
     for (i, s) in sim.take(FRAMES).enumerate() {
         kvh::encode(
             &s,
@@ -76,11 +78,9 @@ fn main() {
         ));
         cat.push(time(Command::new("cat").arg(&capture)));
         let t = Instant::now();
-        black_box(
-            bytes
-                .chunks_exact(kvh::LEN_FORMAT_A)
-                .fold(0u32, |x, f| x ^ crc32_mpeg2(&f[..kvh::LEN_FORMAT_A - 4])),
-        );
+        black_box(bytes.chunks_exact(common::KVH_LEN).fold(0u32, |x, f| {
+            x ^ common::crc32_mpeg2(&f[..common::KVH_LEN - 4])
+        }));
         crc.push(t.elapsed().as_secs_f64());
     }
     // The replay read every frame.

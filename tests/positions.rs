@@ -26,7 +26,7 @@ const SEEDS: u64 = 200;
 fn config() -> EstimatorConfig {
     EstimatorConfig {
         window_s: 0.0,
-        ..EstimatorConfig::for_uncalibrated_imu().with_datasheet(Grade::Tactical.datasheet())
+        ..EstimatorConfig::default().with_datasheet(Grade::Tactical.datasheet())
     }
 }
 

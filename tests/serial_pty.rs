@@ -361,10 +361,11 @@ fn a_recording_that_cannot_be_written_never_stops_the_estimate() {
 #[test]
 fn a_kvh_flagging_gyro_z_at_71_c_and_failing_its_bit_is_named_in_the_report() {
     let mut bytes = kvh_bytes(&samples(45.0, 2.0, 5));
-    for f in bytes.chunks_mut(kvh::LEN_FORMAT_A) {
+    let crc32 = crc::Crc::<u32>::new(&crc::CRC_32_MPEG_2);
+    for f in bytes.chunks_mut(kvh::KvhFormat::A.frame_len()) {
         f[28] = 0x73;
         f[30..32].copy_from_slice(&71i16.to_be_bytes());
-        let crc = gyrolat::frame::crc32_mpeg2(&f[..32]);
+        let crc = crc32.checksum(&f[..32]);
         f[32..].copy_from_slice(&crc.to_be_bytes());
     }
     // Byte 1, bit 3 failed: test 11.

@@ -6,6 +6,17 @@ use gyrolat::frame::kvh;
 use gyrolat::sample::Sample;
 use nalgebra::Vector3;
 
+/// One KVH Format A frame, bytes.
+pub const KVH_LEN: usize = kvh::KvhFormat::A.frame_len();
+
+/// CRC-32/MPEG-2, as the core's decoder computes it (the `crc` crate, a 16-table slice): the
+/// yardstick the decoders are measured against.
+pub fn crc32_mpeg2(bytes: &[u8]) -> u32 {
+    const CRC: crc::Crc<u32, crc::Table<16>> =
+        crc::Crc::<u32, crc::Table<16>>::new(&crc::CRC_32_MPEG_2);
+    CRC.checksum(bytes)
+}
+
 /// Frames per stream: 10 000 KVH frames are 360 kB, which stays in L2 like a serial buffer does.
 pub const FRAMES: usize = 10_000;
 
@@ -22,7 +33,7 @@ pub fn sample(i: usize) -> Sample {
 
 /// The KVH input: [`FRAMES`] Format A frames of [`sample`]s with default settings, in sequence.
 pub fn kvh_bytes(settings: &kvh::KvhSettings) -> Vec<u8> {
-    let mut bytes = Vec::with_capacity(FRAMES * kvh::LEN_FORMAT_A);
+    let mut bytes = Vec::with_capacity(FRAMES * KVH_LEN);
     for i in 0..FRAMES {
         kvh::encode(
             &sample(i),

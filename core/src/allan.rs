@@ -8,7 +8,7 @@
 //! ```
 //!
 //! the overlapping estimator (IEEE 1139; allantools' `oadev` with `data_type="freq"`). Every
-//! start `i` is used up to `m = `[`FULL_OVERLAP`]; beyond, the starts are thinned to every
+//! start `i` is used up to `m = ``FULL_OVERLAP`; beyond, the starts are thinned to every
 //! `d = m / FULL_OVERLAP`-th (each term still exact), which keeps `2 FULL_OVERLAP + 1` phases
 //! per octave whatever the record's length: neighbouring terms share all but `d` of their `2m`
 //! samples, so the thinned mean differs from the full one far less than either's own
@@ -18,7 +18,7 @@
 use nalgebra::{Cholesky, Const, SMatrix, SVector};
 
 /// Up to this `m` every overlapping start is used; beyond, every `m / FULL_OVERLAP`-th.
-pub const FULL_OVERLAP: u64 = 1024;
+pub(crate) const FULL_OVERLAP: u64 = 1024;
 /// The largest octave kept, `m = 2^MAX_OCTAVE` (at 1 kHz, 12 days).
 const MAX_OCTAVE: u32 = 30;
 /// Octaves with every start used: `m = 1 … FULL_OVERLAP`.
@@ -90,7 +90,7 @@ pub struct AllanPoint<const C: usize> {
     /// Non-overlapping clusters of `m` samples in the record: what the deviation's confidence
     /// rests on.
     pub clusters: u64,
-    /// Second differences averaged (overlapping, thinned past [`FULL_OVERLAP`]).
+    /// Second differences averaged (overlapping, thinned past `FULL_OVERLAP`).
     pub terms: u64,
 }
 
@@ -205,7 +205,7 @@ const ITERATIONS: usize = 3;
 /// One τ of a fit by parts: each part's value at that τ per unit of the part (`columns`), the
 /// Allan variance there (`avar`) and its degrees of freedom (`dof`).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Obs<const P: usize> {
+pub(crate) struct Obs<const P: usize> {
     /// Each part's Allan variance at this τ, per unit.
     pub columns: [f64; P],
     /// The Allan variance measured at this τ.
@@ -235,7 +235,7 @@ fn dot<const P: usize>(a: &[f64; P], b: &[f64; P]) -> f64 {
 /// values. The best of the subsets of parts whose unconstrained fit is non-negative: all parts
 /// first (where that fit is non-negative it is the best there is), then fewer (an active set
 /// small enough to try whole). `None` if no subset can be solved.
-pub fn fit_parts<const P: usize>(obs: &[Obs<P>]) -> Option<[f64; P]> {
+pub(crate) fn fit_parts<const P: usize>(obs: &[Obs<P>]) -> Option<[f64; P]> {
     fit_parts_scored(obs, &[0.0; P]).map(|(parts, _)| parts)
 }
 
@@ -331,7 +331,7 @@ fn solve_subset<const P: usize>(obs: &[Obs<P>], weights: &[f64], mask: u32) -> O
 /// `2 model² / dof`), every part free, those the fit set to 0 included (how well the record
 /// tells a part from the others, not how well a chosen subset fits). `None` where the columns
 /// cannot be told apart at all.
-pub fn part_variances<const P: usize>(obs: &[Obs<P>], parts: &[f64; P]) -> Option<[f64; P]> {
+pub(crate) fn part_variances<const P: usize>(obs: &[Obs<P>], parts: &[f64; P]) -> Option<[f64; P]> {
     if obs.len() < P {
         return None;
     }
@@ -413,7 +413,7 @@ pub struct Term {
 /// M(x) = (2 / x) (1 − (3 − 4 e^−x + e^−2x) / (2 x))
 /// ```
 ///
-/// ([`fit_parts`], each τ weighed by its degrees of freedom), the last part an exponentially
+/// (`fit_parts`, each τ weighed by its degrees of freedom), the last part an exponentially
 /// correlated (first-order Markov) bias of spread `S` and correlation time `T`, `T` the one of a
 /// half-octave grid that fits best. Bias instability shows as either: flicker's flat floor, or
 /// a Markov bump that rises like a rate random walk below `T` and falls like white noise above

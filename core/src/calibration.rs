@@ -63,18 +63,18 @@ impl Calibration {
 
     /// The sum form for the gyros: `Σ M (ω − b) dt = M (Σ ω dt − b W)` over a run of `weight`
     /// W seconds.
-    pub fn gyro_sum(&self, sum: &Vector3<f64>, weight: f64) -> Vector3<f64> {
+    pub(crate) fn gyro_sum(&self, sum: &Vector3<f64>, weight: f64) -> Vector3<f64> {
         self.gyro_matrix * (sum - self.gyro_bias * weight)
     }
 
     /// The sum form for the accelerometers: `M (Σ f dt − b W)`.
-    pub fn accel_sum(&self, sum: &Vector3<f64>, weight: f64) -> Vector3<f64> {
+    pub(crate) fn accel_sum(&self, sum: &Vector3<f64>, weight: f64) -> Vector3<f64> {
         self.accel_matrix * (sum - self.accel_bias * weight)
     }
 
     /// The sum form of the gyro integral's moment `∫ α dt` (α(t) the turn since the run's
     /// start): `∫ M (α − b t) dt = M (∫ α dt − b W² / 2)`.
-    pub fn gyro_moment(&self, moment: &Vector3<f64>, weight: f64) -> Vector3<f64> {
+    pub(crate) fn gyro_moment(&self, moment: &Vector3<f64>, weight: f64) -> Vector3<f64> {
         self.gyro_matrix * (moment - self.gyro_bias * (weight * weight / 2.0))
     }
 }

@@ -60,7 +60,9 @@
 //! - [`estimator`]: sums, blocks, window, σ, motion and sway, the status machine.
 //! - [`allan`]: the overlapping Allan deviation of a record, one pass, bounded memory.
 //! - [`sim`] (feature `sim`, on by default): the seeded IMU model.
-#![warn(missing_docs, unreachable_pub)]
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+#![warn(unreachable_pub)]
 
 pub mod allan;
 pub mod calibration;
@@ -70,6 +72,10 @@ pub mod physics;
 pub mod sample;
 #[cfg(feature = "sim")]
 pub mod sim;
+
+#[cfg(fuzzing)]
+#[doc(hidden)]
+pub mod fuzzing;
 
 pub use calibration::Calibration;
 pub use estimator::{ConvergedBy, Estimate, Estimator, EstimatorConfig, Status};

@@ -5,7 +5,7 @@
 //! mean in m/s² (specific force, pointing **up** at rest). Angles are radians unless the name
 //! says `_deg`.
 
-use nalgebra::{SVector, Vector3};
+use nalgebra::Vector3;
 use std::f64::consts::PI;
 
 /// Earth's sidereal rotation rate, WGS-84, rad/s (METHOD.md §1).
@@ -17,17 +17,18 @@ pub const EARTH_RATE_DEG_H: f64 = EARTH_RATE_RAD_S * DEG_H_PER_RAD_S;
 /// value; the KVH drivers (TRECVT/ros_kvh1750 `types.h`) too.
 pub const STANDARD_GRAVITY: f64 = 9.806_65;
 /// The paper's nominal gravity in its eq. (1.4), m/s².
-pub const PAPER_GRAVITY: f64 = 9.81;
+pub(crate) const PAPER_GRAVITY: f64 = 9.81;
 /// The paper's nominal Earth rate in its eq. (1.4), °/h.
-pub const PAPER_EARTH_RATE_DEG_H: f64 = 15.04;
+pub(crate) const PAPER_EARTH_RATE_DEG_H: f64 = 15.04;
 /// The Earth rate the paper's table is computed with, °/h (METHOD.md §3).
-pub const PAPER_TABLE_EARTH_RATE_DEG_H: f64 = 15.0;
+pub(crate) const PAPER_TABLE_EARTH_RATE_DEG_H: f64 = 15.0;
 /// The Earth radius the paper's table converts metres to angle with (METHOD.md §3).
 pub const PAPER_TABLE_EARTH_RADIUS_M: f64 = 6_371_000.0;
 /// The paper's table latitude, degrees.
-pub const PAPER_TABLE_LATITUDE_DEG: f64 = 60.0;
+pub(crate) const PAPER_TABLE_LATITUDE_DEG: f64 = 60.0;
 /// The position errors along the meridian of the paper's table, metres.
-pub const PAPER_TABLE_ERRORS_M: [f64; 7] = [50.0, 100.0, 200.0, 300.0, 500.0, 1000.0, 2000.0];
+pub(crate) const PAPER_TABLE_ERRORS_M: [f64; 7] =
+    [50.0, 100.0, 200.0, 300.0, 500.0, 1000.0, 2000.0];
 
 /// Somigliana's normal gravity at the equator, WGS-84, m/s² (METHOD.md §7).
 const SOMIGLIANA_GAMMA_E: f64 = 9.780_325_335_9;
@@ -39,7 +40,7 @@ const WGS84_E2: f64 = 0.006_694_379_990_13;
 const FREE_AIR_GRADIENT: f64 = 3.086e-6;
 
 /// °/h per rad/s.
-pub const DEG_H_PER_RAD_S: f64 = 180.0 / PI * 3600.0;
+pub(crate) const DEG_H_PER_RAD_S: f64 = 180.0 / PI * 3600.0;
 
 /// Converts °/h to rad/s.
 pub fn deg_h_to_rad_s(x: f64) -> f64 {
@@ -155,15 +156,16 @@ impl Solution {
     /// The unit vector, body axes, along which gyro errors move the latitude:
     /// `cos φ · u − sin φ · n`, in the meridian plane, perpendicular to the Earth's axis
     /// (METHOD.md §3).
-    pub fn gyro_sensitive_axis(&self) -> Vector3<f64> {
+    pub(crate) fn gyro_sensitive_axis(&self) -> Vector3<f64> {
         self.latitude.cos() * self.up - self.latitude.sin() * self.north
     }
 
     /// The row `J` of METHOD.md §4: `δφ = J · (δω, δf)`, with `δω` in rad/s and `δf` in m/s².
-    pub fn jacobian(&self) -> SVector<f64, 6> {
+    #[cfg(test)]
+    pub(crate) fn jacobian(&self) -> nalgebra::SVector<f64, 6> {
         let g = self.gyro_sensitive_axis() / self.earth_rate;
         let a = self.north / self.gravity;
-        SVector::<f64, 6>::from_column_slice(&[g.x, g.y, g.z, a.x, a.y, a.z])
+        nalgebra::SVector::<f64, 6>::from_column_slice(&[g.x, g.y, g.z, a.x, a.y, a.z])
     }
 
     /// Latitude change, radians, for small errors in the mean vectors (the linear error model
@@ -176,7 +178,7 @@ impl Solution {
     /// Roll and pitch of the body x/y axes from the vertical, and true heading of the body
     /// x-axis from north (METHOD.md §9), radians, relative to local north-east-down.
     /// Heading is `None` at a pole, where north is undefined.
-    pub fn attitude(&self) -> Attitude {
+    pub(crate) fn attitude(&self) -> Attitude {
         // Down in body axes is −u; roll and pitch as for a ZYX (heading, pitch, roll) sequence.
         let d = -self.up;
         let pitch = (-d.x).clamp(-1.0, 1.0).asin();
@@ -199,7 +201,7 @@ impl Solution {
 
 /// Body attitude relative to local north-east-down, radians (ZYX Euler angles).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Attitude {
+pub(crate) struct Attitude {
     /// Rotation about the body x-axis.
     pub roll: f64,
     /// Rotation about the body y-axis.
@@ -210,7 +212,8 @@ pub struct Attitude {
 
 /// The latitude error of the paper's nominal form, its eq. (4.4), radians:
 /// `δφ = δω_up / (Ω cos φ) + δf_north / g + tan φ · δf_up / g`.
-pub fn paper_form_error(latitude: f64, d_omega_up: f64, d_f_north: f64, d_f_up: f64) -> f64 {
+#[cfg(test)]
+pub(crate) fn paper_form_error(latitude: f64, d_omega_up: f64, d_f_north: f64, d_f_up: f64) -> f64 {
     let omega = deg_h_to_rad_s(PAPER_EARTH_RATE_DEG_H);
     d_omega_up / (omega * latitude.cos())
         + d_f_north / PAPER_GRAVITY
@@ -265,7 +268,7 @@ pub fn budget(latitude: f64, error: f64, form: Form) -> Budget {
 }
 
 /// [`budget`] with explicit constants: `earth_rate_deg_h` and `gravity` in m/s².
-pub fn budget_with(
+pub(crate) fn budget_with(
     latitude: f64,
     error: f64,
     form: Form,

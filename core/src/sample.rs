@@ -7,6 +7,10 @@
 
 use nalgebra::Vector3;
 
+/// How long a sample flagged invalid by the device keeps the `sensor_status` fault up, seconds
+/// of device time.
+pub(crate) const SENSOR_FAULT_HOLD_S: f64 = 1.0;
+
 /// One IMU sample, decoded to SI units.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sample {
@@ -52,7 +56,7 @@ impl DeviceStatus {
     const ALL: u8 = 0x77;
 
     /// Every channel valid.
-    pub const OK: DeviceStatus = DeviceStatus {
+    pub(crate) const OK: DeviceStatus = DeviceStatus {
         valid: Self::ALL,
         raw: 0,
     };
@@ -69,33 +73,26 @@ impl DeviceStatus {
     }
 
     /// Gyro channels x, y, z reported valid.
-    pub fn gyro_valid(&self) -> [bool; 3] {
+    pub(crate) fn gyro_valid(&self) -> [bool; 3] {
         [0, 1, 2].map(|i| self.valid & (1 << i) != 0)
     }
 
     /// Accelerometer channels x, y, z reported valid.
-    pub fn accel_valid(&self) -> [bool; 3] {
+    pub(crate) fn accel_valid(&self) -> [bool; 3] {
         [4, 5, 6].map(|i| self.valid & (1 << i) != 0)
     }
 
-    /// Flags gyro channel `axis` (0, 1, 2) valid or not.
-    pub fn set_gyro_valid(&mut self, axis: usize, valid: bool) {
-        self.set(axis.min(2), valid);
-    }
-
-    /// Flags accelerometer channel `axis` (0, 1, 2) valid or not.
-    pub fn set_accel_valid(&mut self, axis: usize, valid: bool) {
-        self.set(4 + axis.min(2), valid);
-    }
-
-    fn set(&mut self, bit: usize, valid: bool) {
+    /// Flags gyro channel `axis` (0, 1, 2) valid or not: the tests' way to a bad sample.
+    #[cfg(test)]
+    pub(crate) fn set_gyro_valid(&mut self, axis: usize, valid: bool) {
+        let bit = axis.min(2);
         self.valid = self.valid & !(1 << bit) | (valid as u8) << bit;
     }
 
     /// True when every gyro and accelerometer channel is valid. All three axes of both triads
     /// are used by the latitude, so one invalid channel spoils the sample.
     #[inline(always)]
-    pub fn all_valid(&self) -> bool {
+    pub(crate) fn all_valid(&self) -> bool {
         self.valid == Self::ALL
     }
 }

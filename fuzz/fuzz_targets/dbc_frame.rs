@@ -4,7 +4,8 @@
 //! made of it (it may rightly refuse), and then the rest of the input is pushed as CAN frames.
 //! The encoder's frames must decode back to a sample.
 
-use gyrolat_core::frame::dbc::{CanFrame, CanSignals, DbcDecoder, DbcMapping};
+use gyrolat_core::frame::can::CanFrame;
+use gyrolat_core::frame::dbc::{CanSignals, DbcDecoder, DbcMapping};
 use gyrolat_core::sample::Sample;
 use libfuzzer_sys::fuzz_target;
 

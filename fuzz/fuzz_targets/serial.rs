@@ -15,9 +15,7 @@ fn run(
     let mut out = Vec::new();
     for part in parts {
         buf.extend_from_slice(part);
-        while let Some(r) = codec.decode(&mut buf) {
-            out.push(r);
-        }
+        out.extend(codec.records(&mut buf));
     }
     while let Some(r) = codec.decode_eof(&mut buf) {
         out.push(r);

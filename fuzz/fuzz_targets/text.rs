@@ -3,8 +3,9 @@
 //! `parse_line` alone.
 
 use bytes::BytesMut;
-use gyrolat_core::frame::text::{AccelUnit, GyroUnit, TextSettings, parse_line};
-use gyrolat_core::frame::{MAX_TIME_S, SerialCodec, SerialProtocol};
+use gyrolat_core::frame::text::{AccelUnit, GyroUnit, TextSettings};
+use gyrolat_core::frame::{SerialCodec, SerialProtocol};
+use gyrolat_core::fuzzing::{self, MAX_SAMPLE_TIME_S};
 use gyrolat_core::sample::Record;
 use libfuzzer_sys::fuzz_target;
 
@@ -27,13 +28,10 @@ fuzz_target!(|data: &[u8]| {
     let mut last = f64::NEG_INFINITY;
     while let Some(r) = codec.decode_eof(&mut buf) {
         if let Record::Sample(s) = r {
-            assert!((0.0..=MAX_TIME_S).contains(&s.time_s) && s.time_s > last);
+            assert!((0.0..=MAX_SAMPLE_TIME_S).contains(&s.time_s) && s.time_s > last);
             assert!(s.dt_s.is_finite());
             last = s.time_s;
         }
     }
-    if let Ok(Some(line)) = parse_line(rest) {
-        assert!(line.t.is_finite());
-        assert!(line.gyro.iter().chain(&line.accel).all(|v| v.is_finite()));
-    }
+    fuzzing::text_line(rest);
 });

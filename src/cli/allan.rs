@@ -14,9 +14,6 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-/// rad/s to °/h.
-const DEG_H_PER_RAD_S: f64 = 180.0 / std::f64::consts::PI * 3600.0;
-
 /// `gyrolat allan`.
 #[derive(Args, Debug)]
 pub struct AllanArgs {
@@ -195,7 +192,7 @@ pub fn allan(config: &Config, file: &Path, progress: bool) -> Result<AllanReport
             // The deviations do not depend on the interval the stream is made with (the
             // phase and τ scale alike): only τ does, set from the mean interval at the end.
             let a = stream.get_or_insert_with(|| AllanStream::new(s.dt_s));
-            let g = s.gyro * DEG_H_PER_RAD_S;
+            let g = s.gyro.map(crate::physics::rad_s_to_deg_h);
             a.push(&[g.x, g.y, g.z, s.accel.x, s.accel.y, s.accel.z]);
         }
         if progress && shown.elapsed() > Duration::from_millis(250) {

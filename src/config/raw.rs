@@ -5,11 +5,11 @@
 //! reads (`source.rs`), and the defaults of a source depend on its kind, so they are filled in
 //! there. The other tables fill their defaults here, from named constants.
 
-use crate::estimator;
 use crate::frame::dbc::CanSignals;
 use crate::frame::kvh::KvhSettings;
 use crate::frame::stim300::Stim300Settings;
 use crate::frame::text::TextSettings;
+use crate::physics::{Datasheet, STANDARD_GRAVITY};
 use crate::sim::Grade;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -34,6 +34,35 @@ pub const DEFAULT_SUMMARY_S: f64 = 60.0;
 pub(super) const DEFAULT_RECORD_MAX_MIB: f64 = 256.0;
 /// Default `[checks] stale_s`: no valid frame for this long is `no_data` with `stale`.
 pub const DEFAULT_STALE_S: f64 = 1.0;
+
+// The estimator's keys. `EstimatorConfig::default()` in the core holds the same figures in SI
+// for an embedder; `tests.rs` checks that the two agree.
+/// Default `[averaging] window_s`.
+const DEFAULT_WINDOW_S: f64 = 300.0;
+/// Default `[averaging] block_s`.
+const DEFAULT_BLOCK_S: f64 = 1.0;
+/// Default `[averaging] min_duration_s`.
+const DEFAULT_MIN_DURATION_S: f64 = 30.0;
+/// Default `[averaging] max_move_s`: a move longer than this starts afresh.
+const DEFAULT_MAX_MOVE_S: f64 = 120.0;
+/// Default `[convergence] target_sigma_deg`.
+const DEFAULT_TARGET_SIGMA_DEG: f64 = 0.1;
+/// Default `[sensor]` noise figures: a KVH 1750 class FOG.
+const DEFAULT_DATASHEET: Datasheet = Datasheet::TACTICAL;
+/// Default `[sensor] gyro_turn_on_bias_deg_h`: a tactical FOG's bias repeatability.
+const DEFAULT_GYRO_TURN_ON_BIAS_DEG_H: f64 = 1.0;
+/// Default `[sensor] accel_turn_on_bias_m_s2`: 1 mg.
+const DEFAULT_ACCEL_TURN_ON_BIAS_M_S2: f64 = 0.001 * STANDARD_GRAVITY;
+/// Default `[checks] earth_rate_tolerance_deg_h`.
+const DEFAULT_EARTH_RATE_TOLERANCE_DEG_H: f64 = 1.0;
+/// Default `[checks] gravity_tolerance_m_s2`.
+const DEFAULT_GRAVITY_TOLERANCE_M_S2: f64 = 0.05;
+/// Default `[checks] settle_s`.
+const DEFAULT_SETTLE_S: f64 = 5.0;
+/// Default `[checks] motion_deg`: an attitude change that is motion, not sway.
+const DEFAULT_MOTION_DEG: f64 = 0.5;
+/// Default `[checks] motion_m_s2`: a change of mean specific force that is motion.
+const DEFAULT_MOTION_M_S2: f64 = 0.2;
 
 /// `[source] kind`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
@@ -192,11 +221,11 @@ pub(super) struct RawAveraging {
 impl Default for RawAveraging {
     fn default() -> Self {
         RawAveraging {
-            window_s: estimator::DEFAULT_WINDOW_S,
-            block_s: estimator::DEFAULT_BLOCK_S,
-            min_duration_s: estimator::DEFAULT_MIN_DURATION_S,
+            window_s: DEFAULT_WINDOW_S,
+            block_s: DEFAULT_BLOCK_S,
+            min_duration_s: DEFAULT_MIN_DURATION_S,
             positions: PositionsMode::Auto,
-            max_move_s: estimator::DEFAULT_MAX_MOVE_S,
+            max_move_s: DEFAULT_MAX_MOVE_S,
         }
     }
 }
@@ -222,7 +251,7 @@ pub(super) struct RawConvergence {
 impl Default for RawConvergence {
     fn default() -> Self {
         RawConvergence {
-            target_sigma_deg: estimator::DEFAULT_TARGET_SIGMA_DEG,
+            target_sigma_deg: DEFAULT_TARGET_SIGMA_DEG,
         }
     }
 }
@@ -242,12 +271,12 @@ pub(super) struct RawSensor {
 impl Default for RawSensor {
     fn default() -> Self {
         RawSensor {
-            gyro_arw_deg_rt_h: estimator::DEFAULT_GYRO_ARW_DEG_RT_H,
-            gyro_bias_instability_deg_h: estimator::DEFAULT_GYRO_BIAS_INSTABILITY_DEG_H,
-            accel_vrw_m_s_rt_h: estimator::DEFAULT_ACCEL_VRW_M_S_RT_H,
-            accel_bias_instability_m_s2: estimator::DEFAULT_ACCEL_BIAS_INSTABILITY_M_S2,
-            gyro_turn_on_bias_deg_h: estimator::DEFAULT_GYRO_TURN_ON_BIAS_DEG_H,
-            accel_turn_on_bias_m_s2: estimator::DEFAULT_ACCEL_TURN_ON_BIAS_M_S2,
+            gyro_arw_deg_rt_h: DEFAULT_DATASHEET.gyro_arw_deg_rt_h,
+            gyro_bias_instability_deg_h: DEFAULT_DATASHEET.gyro_bias_instability_deg_h,
+            accel_vrw_m_s_rt_h: DEFAULT_DATASHEET.accel_vrw_m_s_rt_h,
+            accel_bias_instability_m_s2: DEFAULT_DATASHEET.accel_bias_instability_m_s2,
+            gyro_turn_on_bias_deg_h: DEFAULT_GYRO_TURN_ON_BIAS_DEG_H,
+            accel_turn_on_bias_m_s2: DEFAULT_ACCEL_TURN_ON_BIAS_M_S2,
         }
     }
 }
@@ -268,12 +297,12 @@ pub(super) struct RawChecks {
 impl Default for RawChecks {
     fn default() -> Self {
         RawChecks {
-            earth_rate_tolerance_deg_h: estimator::DEFAULT_EARTH_RATE_TOLERANCE_DEG_H,
-            gravity_tolerance_m_s2: estimator::DEFAULT_GRAVITY_TOLERANCE_M_S2,
+            earth_rate_tolerance_deg_h: DEFAULT_EARTH_RATE_TOLERANCE_DEG_H,
+            gravity_tolerance_m_s2: DEFAULT_GRAVITY_TOLERANCE_M_S2,
             height_m: 0.0,
-            settle_s: estimator::DEFAULT_SETTLE_S,
-            motion_deg: estimator::DEFAULT_MOTION_DEG,
-            motion_m_s2: estimator::DEFAULT_MOTION_M_S2,
+            settle_s: DEFAULT_SETTLE_S,
+            motion_deg: DEFAULT_MOTION_DEG,
+            motion_m_s2: DEFAULT_MOTION_M_S2,
             stale_s: DEFAULT_STALE_S,
         }
     }

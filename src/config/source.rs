@@ -17,7 +17,7 @@ use super::check::{Invalid, finite, invalid, non_negative, positive, show};
 use super::raw::{Protocol, RawSource, SourceKind};
 use crate::frame::dbc::{CanSignals, DbcDecoder, DbcError, DbcMapping};
 use crate::frame::stim300::Stim300Error;
-use crate::frame::{CaptureDecoder, Emit, SerialCodec, SerialProtocol, write_candump};
+use crate::frame::{CaptureDecoder, Emit, SerialProtocol, write_candump};
 use crate::physics;
 use crate::sample::Sample;
 use crate::sim::{Grade, ImuSpec};
@@ -238,7 +238,7 @@ impl ReplayInput {
     /// A fresh decoder of such captures (counts at zero).
     pub fn decoder(&self) -> CaptureDecoder {
         match self {
-            ReplayInput::Serial(p) => CaptureDecoder::Serial(Box::new(SerialCodec::new(p))),
+            ReplayInput::Serial(p) => CaptureDecoder::serial(p),
             ReplayInput::Candump(can) => CaptureDecoder::candump(DbcMapping::clone(&can.mapping)),
         }
     }

@@ -260,3 +260,11 @@ fn gpsd_is_loopback_unless_remote_is_allowed() {
         assert!(e.contains("gnss.gpsd"), "{bad}: {e}");
     }
 }
+
+#[test]
+fn the_daemons_defaults_are_the_estimators() {
+    // The TOML keys' defaults live here, the estimator's for an embedder in the core: a
+    // config that writes none of the estimator's keys must be `EstimatorConfig::default()`.
+    let c = parse("[source]\nkind = \"simulator\"\n").expect("a minimal config");
+    assert_eq!(c.estimator, crate::estimator::EstimatorConfig::default());
+}

@@ -124,7 +124,7 @@ impl SourceLink {
     }
 
     fn end_session(&mut self) {
-        self.closed.add(&self.current);
+        self.closed += &self.current;
         self.current = FrameCounts::default();
     }
 
@@ -178,7 +178,7 @@ impl SourceLink {
     /// Frame counts since the daemon started, over every session.
     pub(crate) fn frames(&self) -> FrameCounts {
         let mut c = self.closed;
-        c.add(&self.current);
+        c += &self.current;
         c
     }
 }

@@ -3,7 +3,6 @@
 //! most [`MAX_LINE`] bytes, every server object with a `class`. Pure: the time of a report is an
 //! argument.
 
-use crate::estimator::SENSOR_FAULT_HOLD_S;
 use crate::estimator::{Estimate, Status};
 use crate::frame::{DeviceHealth, FrameCounts};
 use crate::gnss::{self, Fix};
@@ -131,7 +130,7 @@ pub fn latitude(s: &Snapshot, time: SystemTime) -> Latitude {
         },
         restored: s.restored.map(|r| restored_report(&r, &e, time)),
         estimate: e,
-        device: s.device.map(|h| h.report(SENSOR_FAULT_HOLD_S)),
+        device: s.device.map(|h| h.report()),
         // A fix's age is on the monotonic clock, now, not from `time`: a step of the wall clock
         // must make it neither stale nor fresh.
         gnss: s.gnss.and_then(|f| gnss::report(&f, &e, Instant::now())),

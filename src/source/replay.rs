@@ -68,7 +68,7 @@ impl ReplayReader {
     /// Feeds the rest of the capture to `estimator` (`gyrolat replay`): the records
     /// [`ReplayReader::next_batch`] gives, a serial capture's straight from the buffer.
     pub(crate) fn feed_all(&mut self, estimator: &mut crate::estimator::Estimator) {
-        while let CaptureDecoder::Serial(codec) = &mut self.input {
+        while let Some(codec) = self.input.serial_mut() {
             estimator.feed(codec.records(&mut self.buf));
             if self.eof || !self.fill() {
                 break;

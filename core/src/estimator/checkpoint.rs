@@ -20,9 +20,9 @@ use crate::calibration::Calibration;
 use nalgebra::Vector3;
 
 /// Seconds of new data after which a resumed window is off probation.
-pub const PROBATION_S: f64 = 30.0;
+pub(crate) const PROBATION_S: f64 = 30.0;
 /// How far the new data's horizontal Earth rate may be from the resumed window's, in its σ.
-pub const BASE_SIGMAS: f64 = 4.0;
+pub(crate) const BASE_SIGMAS: f64 = 4.0;
 
 /// An estimator's averaging between blocks, to go on from after a restart
 /// ([`Estimator::checkpoint`], [`Estimator::resume`]); any serde format stores it.
@@ -37,11 +37,13 @@ pub struct Checkpoint {
     solved: Estimate,
 }
 
-impl Checkpoint {
-    /// Seconds of still data in the window.
-    pub fn window_s(&self) -> f64 {
-        self.window.stats().weight
-    }
+/// What [`Estimator::resume`] took up.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Resumed {
+    /// Seconds of still data in the resumed window.
+    pub window_s: f64,
+    /// Seconds of new data the window is on probation for ([`Estimator::take_verdict`]).
+    pub probation_s: f64,
 }
 
 /// Why a checkpoint was not taken up.
@@ -113,7 +115,7 @@ impl Estimator {
     /// Goes on from `c` (made by [`Estimator::checkpoint`] under this estimator's settings): its
     /// window and estimate at once, on probation ([`Estimator::take_verdict`] says when it ends,
     /// and how). What this estimator had averaged is replaced. `Err` leaves it as it was.
-    pub fn resume(&mut self, c: Checkpoint) -> Result<(), Refused> {
+    pub fn resume(&mut self, c: Checkpoint) -> Result<Resumed, Refused> {
         if c.config != self.config || c.calibration != self.calibration {
             return Err(Refused::Settings);
         }
@@ -144,7 +146,10 @@ impl Estimator {
         self.resumed_s = t;
         self.solved.resumed_s = t;
         self.refresh();
-        Ok(())
+        Ok(Resumed {
+            window_s: t,
+            probation_s: PROBATION_S,
+        })
     }
 
     /// What the probation of a resumed window decided, once, when it has (for the caller's

@@ -33,15 +33,15 @@ mod sway;
 mod vertical;
 mod window;
 
-pub use checkpoint::{BASE_SIGMAS, Checkpoint, PROBATION_S, Refused, Verdict};
+pub use checkpoint::{Checkpoint, Refused, Resumed, Verdict};
 // What comes out is a report's part too: its types are the protocol's crate's, shared with the
 // daemon and the clients.
 pub use gyrolat_proto::{ConvergedBy, Estimate, Fault, Faults, Status};
 
 use crate::calibration::Calibration;
 use crate::physics;
-pub use crate::physics::Datasheet;
-use crate::sample::{Record, Sample};
+use crate::physics::Datasheet;
+use crate::sample::{Record, SENSOR_FAULT_HOLD_S, Sample};
 use motion::{MotionConfig, MotionDetector, SUB_BLOCK_S};
 use nalgebra::Vector3;
 use positions::Positions;
@@ -52,49 +52,33 @@ use window::Window;
 /// Blocks needed before the estimator gives a latitude: two for a spread, one more so that the
 /// first figure is not a two-point guess.
 pub const MIN_BLOCKS: usize = 3;
-/// How long a sample flagged invalid by the device keeps the `sensor_status` fault up, seconds
-/// of device time.
-pub const SENSOR_FAULT_HOLD_S: f64 = 1.0;
 
 /// `converged` by the floor when σ, less the turn-on bias no turn observed, is within this
 /// fraction over the least it can reach here: four times the averaging would then cut it by
 /// under 4 % (the data's part of it is under a third of the floor).
-pub const FLOOR_MARGIN: f64 = 0.05;
+pub(crate) const FLOOR_MARGIN: f64 = 0.05;
 
-/// Default `[averaging] window_s`.
-pub const DEFAULT_WINDOW_S: f64 = 300.0;
-/// Default `[averaging] block_s`.
-pub const DEFAULT_BLOCK_S: f64 = 1.0;
-/// Default `[averaging] min_duration_s`.
-pub const DEFAULT_MIN_DURATION_S: f64 = 30.0;
-/// Default `[convergence] target_sigma_deg`.
-pub const DEFAULT_TARGET_SIGMA_DEG: f64 = 0.1;
-/// Default `[sensor]` noise figures: a KVH 1750 class FOG.
-pub const DEFAULT_DATASHEET: Datasheet = Datasheet::TACTICAL;
-/// Default `[sensor] gyro_arw_deg_rt_h`.
-pub const DEFAULT_GYRO_ARW_DEG_RT_H: f64 = DEFAULT_DATASHEET.gyro_arw_deg_rt_h;
-/// Default `[sensor] gyro_bias_instability_deg_h`.
-pub const DEFAULT_GYRO_BIAS_INSTABILITY_DEG_H: f64 = DEFAULT_DATASHEET.gyro_bias_instability_deg_h;
-/// Default `[sensor] accel_vrw_m_s_rt_h`.
-pub const DEFAULT_ACCEL_VRW_M_S_RT_H: f64 = DEFAULT_DATASHEET.accel_vrw_m_s_rt_h;
-/// Default `[sensor] accel_bias_instability_m_s2`.
-pub const DEFAULT_ACCEL_BIAS_INSTABILITY_M_S2: f64 = DEFAULT_DATASHEET.accel_bias_instability_m_s2;
-/// Default `[sensor] gyro_turn_on_bias_deg_h`: a tactical FOG's bias repeatability.
-pub const DEFAULT_GYRO_TURN_ON_BIAS_DEG_H: f64 = 1.0;
-/// Default `[sensor] accel_turn_on_bias_m_s2`: 1 mg.
-pub const DEFAULT_ACCEL_TURN_ON_BIAS_M_S2: f64 = 0.001 * physics::STANDARD_GRAVITY;
-/// Default `[averaging] max_move_s`: a move longer than this starts afresh.
-pub const DEFAULT_MAX_MOVE_S: f64 = 120.0;
-/// Default `[checks] earth_rate_tolerance_deg_h`.
-pub const DEFAULT_EARTH_RATE_TOLERANCE_DEG_H: f64 = 1.0;
-/// Default `[checks] gravity_tolerance_m_s2`.
-pub const DEFAULT_GRAVITY_TOLERANCE_M_S2: f64 = 0.05;
-/// Default `[checks] settle_s`.
-pub const DEFAULT_SETTLE_S: f64 = 5.0;
-/// Default `[checks] motion_deg`: an attitude change that is motion, not sway.
-pub const DEFAULT_MOTION_DEG: f64 = 0.5;
-/// Default `[checks] motion_m_s2`: a change of mean specific force that is motion.
-pub const DEFAULT_MOTION_M_S2: f64 = 0.2;
+// The defaults of [`EstimatorConfig::default`], in datasheet units. The daemon's config keeps
+// its own (its TOML keys' defaults, `gyrolat::config`), held equal to these by a test there.
+const DEFAULT_WINDOW_S: f64 = 300.0;
+const DEFAULT_BLOCK_S: f64 = 1.0;
+const DEFAULT_MIN_DURATION_S: f64 = 30.0;
+const DEFAULT_TARGET_SIGMA_DEG: f64 = 0.1;
+/// The noise figures of [`EstimatorConfig::default`]: a KVH 1750 class FOG.
+const DEFAULT_DATASHEET: Datasheet = Datasheet::TACTICAL;
+/// A tactical FOG's bias repeatability, °/h.
+const DEFAULT_GYRO_TURN_ON_BIAS_DEG_H: f64 = 1.0;
+/// 1 mg.
+const DEFAULT_ACCEL_TURN_ON_BIAS_M_S2: f64 = 0.001 * physics::STANDARD_GRAVITY;
+/// A move longer than this starts afresh.
+const DEFAULT_MAX_MOVE_S: f64 = 120.0;
+const DEFAULT_EARTH_RATE_TOLERANCE_DEG_H: f64 = 1.0;
+const DEFAULT_GRAVITY_TOLERANCE_M_S2: f64 = 0.05;
+const DEFAULT_SETTLE_S: f64 = 5.0;
+/// An attitude change that is motion, not sway.
+const DEFAULT_MOTION_DEG: f64 = 0.5;
+/// A change of mean specific force that is motion.
+const DEFAULT_MOTION_M_S2: f64 = 0.2;
 
 /// The estimator's settings, in SI units (the config layer converts from the file's units).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -138,6 +122,9 @@ pub struct EstimatorConfig {
     pub motion_accel: f64,
 }
 
+/// The daemon's defaults, for an uncalibrated IMU: a turn-on bias of 1 °/h and 1 mg per axis in
+/// σ wherever no turn observes it (in one position: 3.8° of latitude); noise figures of
+/// [`Datasheet::TACTICAL`].
 impl Default for EstimatorConfig {
     fn default() -> Self {
         EstimatorConfig {
@@ -145,10 +132,10 @@ impl Default for EstimatorConfig {
             block_s: DEFAULT_BLOCK_S,
             min_duration_s: DEFAULT_MIN_DURATION_S,
             target_sigma: DEFAULT_TARGET_SIGMA_DEG.to_radians(),
-            gyro_arw: physics::arw_deg_rt_h_to_rad_rt_s(DEFAULT_GYRO_ARW_DEG_RT_H),
-            gyro_bias_instability: physics::deg_h_to_rad_s(DEFAULT_GYRO_BIAS_INSTABILITY_DEG_H),
-            accel_vrw: physics::vrw_m_s_rt_h_to_m_s_rt_s(DEFAULT_ACCEL_VRW_M_S_RT_H),
-            accel_bias_instability: DEFAULT_ACCEL_BIAS_INSTABILITY_M_S2,
+            gyro_arw: DEFAULT_DATASHEET.gyro_arw(),
+            gyro_bias_instability: DEFAULT_DATASHEET.gyro_bias_instability(),
+            accel_vrw: DEFAULT_DATASHEET.accel_vrw(),
+            accel_bias_instability: DEFAULT_DATASHEET.accel_bias_instability_m_s2,
             gyro_turn_on_bias: physics::deg_h_to_rad_s(DEFAULT_GYRO_TURN_ON_BIAS_DEG_H),
             accel_turn_on_bias: DEFAULT_ACCEL_TURN_ON_BIAS_M_S2,
             multi_position: true,
@@ -166,16 +153,9 @@ impl Default for EstimatorConfig {
 impl EstimatorConfig {
     /// The daemon's defaults for an IMU whose turn-on biases `[calibration]` has taken out
     /// (this power-up's, measured): no turn-on bias in σ, so one still position can reach the
-    /// datasheet's floors. Noise figures: [`DEFAULT_DATASHEET`] until [`Self::with_datasheet`].
+    /// datasheet's floors. Noise figures: [`Datasheet::TACTICAL`] until [`Self::with_datasheet`].
     pub fn for_calibrated_imu() -> Self {
         EstimatorConfig::default().calibrated()
-    }
-
-    /// The daemon's defaults for an uncalibrated IMU (the same as [`Default`]): a turn-on bias
-    /// of [`DEFAULT_GYRO_TURN_ON_BIAS_DEG_H`] and [`DEFAULT_ACCEL_TURN_ON_BIAS_M_S2`] per axis in
-    /// σ wherever no turn observes it (in one position: 3.8° of latitude).
-    pub fn for_uncalibrated_imu() -> Self {
-        EstimatorConfig::default()
     }
 
     /// This config with `sheet`'s noise figures as the floors.
@@ -190,7 +170,8 @@ impl EstimatorConfig {
     }
 
     /// This config with no datasheet floors and no turn-on bias: σ from the data alone.
-    pub fn without_floors(self) -> Self {
+    #[cfg(test)]
+    pub(crate) fn without_floors(self) -> Self {
         EstimatorConfig {
             gyro_arw: 0.0,
             gyro_bias_instability: 0.0,
@@ -201,7 +182,7 @@ impl EstimatorConfig {
     }
 
     /// This config for an IMU whose turn-on biases are calibrated out (`[calibration]`).
-    pub fn calibrated(self) -> Self {
+    pub(crate) fn calibrated(self) -> Self {
         EstimatorConfig {
             gyro_turn_on_bias: 0.0,
             accel_turn_on_bias: 0.0,
@@ -211,7 +192,7 @@ impl EstimatorConfig {
 }
 
 /// Advice, once given or withdrawn, stands for at least this many seconds of device time.
-pub const ADVICE_HOLD_S: f64 = 60.0;
+pub(crate) const ADVICE_HOLD_S: f64 = 60.0;
 
 /// Whether averaging is on, or suspended by motion.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -256,6 +237,7 @@ pub struct Estimator {
     /// Samples accepted since the last reset.
     seen: u64,
     /// Samples refused: not finite or no weight.
+    #[cfg(test)]
     rejected: u64,
     /// Device time up to which `sensor_status` is raised.
     sensor_fault_until: f64,
@@ -320,6 +302,7 @@ impl Estimator {
             earth_rate_body: Vector3::zeros(),
             positions: Positions::new(&config),
             seen: 0,
+            #[cfg(test)]
             rejected: 0,
             sensor_fault_until: f64::NEG_INFINITY,
             bit_failed: false,
@@ -342,13 +325,8 @@ impl Estimator {
         self
     }
 
-    /// The settings.
-    pub fn config(&self) -> &EstimatorConfig {
-        &self.config
-    }
-
     /// Adds what a decoder yields, in order: samples, and built-in-test verdicts
-    /// ([`Estimator::push_self_test`]). Records by value (straight from a decoder) or borrowed
+    /// (`Estimator::push_self_test`). Records by value (straight from a decoder) or borrowed
     /// (a batch).
     pub fn feed<R: Borrow<Record>>(&mut self, records: impl IntoIterator<Item = R>) {
         let mut c = self.cursor();
@@ -389,7 +367,10 @@ impl Estimator {
         let (g, a) = (&s.gyro, &s.accel);
         let total = (g.x + g.y) + (g.z + a.x) + (a.y + a.z);
         if !((total * 0.0 == 0.0) & s.dt_s.is_finite() & (s.dt_s > 0.0)) {
-            self.rejected += 1;
+            #[cfg(test)]
+            {
+                self.rejected += 1;
+            }
             return;
         }
         c.latest = s.time_s;
@@ -453,7 +434,7 @@ impl Estimator {
 
     /// Records the device's built-in-test result: a failure raises `sensor_status` until a
     /// passing one.
-    pub fn push_self_test(&mut self, passed: bool) {
+    pub(crate) fn push_self_test(&mut self, passed: bool) {
         self.bit_failed = !passed;
         self.refresh();
     }
@@ -491,17 +472,20 @@ impl Estimator {
     }
 
     /// Completed blocks held in memory: O(window / block), whatever the sample rate.
-    pub fn blocks_held(&self) -> usize {
+    #[cfg(test)]
+    pub(crate) fn blocks_held(&self) -> usize {
         self.window.blocks_held()
     }
 
     /// Capacity of the block store, in blocks: it is allocated once and never grows.
-    pub fn blocks_capacity(&self) -> usize {
+    #[cfg(test)]
+    pub(crate) fn blocks_capacity(&self) -> usize {
         self.window.blocks_capacity()
     }
 
     /// Samples refused as not finite or weightless since the estimator was made.
-    pub fn rejected(&self) -> u64 {
+    #[cfg(test)]
+    pub(crate) fn rejected(&self) -> u64 {
         self.rejected
     }
 

@@ -124,11 +124,13 @@ impl Window {
     }
 
     /// Blocks held in memory.
+    #[cfg(test)]
     pub(crate) fn blocks_held(&self) -> usize {
         self.blocks.len()
     }
 
     /// Capacity of the block store, in blocks.
+    #[cfg(test)]
     pub(crate) fn blocks_capacity(&self) -> usize {
         self.blocks.capacity()
     }

@@ -2,15 +2,16 @@
 //! reader share. No socketcan types here; the CAN source converts at the edge.
 
 /// Largest standard (11-bit) identifier.
-pub const SFF_MAX: u32 = 0x7FF;
+pub(crate) const SFF_MAX: u32 = 0x7FF;
 /// Largest extended (29-bit) identifier.
-pub const EFF_MAX: u32 = 0x1FFF_FFFF;
+pub(crate) const EFF_MAX: u32 = 0x1FFF_FFFF;
 /// Payload of a classical CAN frame, bytes.
-pub const CAN_MAX_LEN: usize = 8;
+pub(crate) const CAN_MAX_LEN: usize = 8;
 /// Payload of a CAN FD frame, bytes.
-pub const CANFD_MAX_LEN: usize = 64;
+pub(crate) const CANFD_MAX_LEN: usize = 64;
 /// The payload lengths a CAN FD frame can have (DLC 0–15, ISO 11898-1:2015).
-pub const CANFD_LENGTHS: [usize; 16] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64];
+pub(crate) const CANFD_LENGTHS: [usize; 16] =
+    [0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64];
 
 /// What kind of frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -108,7 +109,7 @@ impl CanFrame {
         Self::make(id, extended, CanKind::Data, data, time_s)
     }
 
-    /// A CAN FD frame; `data.len()` must be one of [`CANFD_LENGTHS`].
+    /// A CAN FD frame; `data.len()` must be one of `CANFD_LENGTHS`.
     pub fn new_fd(
         id: u32,
         extended: bool,
@@ -175,12 +176,12 @@ impl CanFrame {
     }
 
     /// The length code: payload bytes, or for a remote frame the length it asks for.
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         usize::from(self.len)
     }
 
     /// True when [`CanFrame::len`] is 0.
-    pub fn is_empty(&self) -> bool {
+    pub(crate) fn is_empty(&self) -> bool {
         self.len == 0
     }
 

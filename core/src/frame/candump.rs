@@ -13,25 +13,26 @@
 //! (3 hex digits standard, 8 extended; `800#` is an error, not an extended id); an 8-digit id with
 //! `CAN_ERR_FLAG` (`0x20000000`) is an error frame; a classical 8-byte frame may end in `_X`, a
 //! raw DLC of 9–F (accepted and dropped). The timestamp has 6 or 9 fractional digits. Lines not
-//! starting with `(` are comments. Lines are capped at [`MAX_LINE_LEN`] bytes, so a corrupt log
+//! starting with `(` are comments. Lines are capped at `MAX_LINE_LEN` bytes, so a corrupt log
 //! cannot make the reader buffer without bound.
 
 use bytes::BytesMut;
 
-pub use super::can::{CAN_MAX_LEN, CanFrame, CanFrameError, CanKind};
+use super::can::CAN_MAX_LEN;
+use super::can::{CanFrame, CanFrameError, CanKind};
 use super::counts::FrameCounts;
 
 /// The longest line accepted, bytes, without its newline. The longest real line (a 64-byte
 /// CAN FD frame, a 9-digit timestamp, a 15-character interface name, a direction) is about 180.
-pub const MAX_LINE_LEN: usize = 256;
+pub(crate) const MAX_LINE_LEN: usize = 256;
 /// Error-frame flag in an 8-digit id (`CAN_ERR_FLAG`, linux/can.h).
-pub const CAN_ERR_FLAG: u32 = 0x2000_0000;
+pub(crate) const CAN_ERR_FLAG: u32 = 0x2000_0000;
 /// Longest interface name (`IFNAMSIZ` − 1, linux/if.h).
-pub const MAX_IFACE_LEN: usize = 15;
+pub(crate) const MAX_IFACE_LEN: usize = 15;
 
 /// Why a candump line is not a frame.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-pub enum CandumpError {
+pub(crate) enum CandumpError {
     /// Over [`MAX_LINE_LEN`].
     #[error("line of {len} bytes is over the {MAX_LINE_LEN}-byte cap")]
     TooLong {
@@ -106,7 +107,7 @@ fn timestamp(s: &str) -> Result<f64, CandumpError> {
 }
 
 /// Parses one candump line (a trailing CR/LF is ignored). `Ok(None)` for a comment or blank line.
-pub fn parse_line(line: &str) -> Result<Option<CanFrame>, CandumpError> {
+pub(crate) fn parse_line(line: &str) -> Result<Option<CanFrame>, CandumpError> {
     if line.len() > MAX_LINE_LEN {
         return Err(CandumpError::TooLong { len: line.len() });
     }
@@ -236,19 +237,19 @@ pub fn format_line(frame: &CanFrame, iface: &str) -> String {
 /// (`parse`; `length` for lines over the cap, which are dropped up to the next newline without
 /// being buffered; their bytes go to `garbage_bytes`).
 #[derive(Clone, Debug, Default)]
-pub struct CandumpCodec {
+pub(crate) struct CandumpCodec {
     discarding: bool,
     counts: FrameCounts,
 }
 
 impl CandumpCodec {
     /// A fresh reader.
-    pub fn new() -> CandumpCodec {
+    pub(crate) fn new() -> CandumpCodec {
         CandumpCodec::default()
     }
 
     /// The counts since this reader was made.
-    pub fn counts(&self) -> FrameCounts {
+    pub(crate) fn counts(&self) -> FrameCounts {
         self.counts
     }
 
@@ -292,13 +293,13 @@ impl super::lines::LineCodec for CandumpCodec {
 impl CandumpCodec {
     /// The next item from the start of `buf`, which loses the bytes it took; `None` when
     /// `buf` holds no whole frame (what is left is the start of one).
-    pub fn decode(&mut self, buf: &mut BytesMut) -> Option<CanFrame> {
+    pub(crate) fn decode(&mut self, buf: &mut BytesMut) -> Option<CanFrame> {
         super::lines::decode(self, buf)
     }
 
     /// As [`Self::decode`] at the end of the stream: a frame cut short is counted
     /// (`length`) and dropped, so that `buf` ends empty.
-    pub fn decode_eof(&mut self, buf: &mut BytesMut) -> Option<CanFrame> {
+    pub(crate) fn decode_eof(&mut self, buf: &mut BytesMut) -> Option<CanFrame> {
         super::lines::decode_eof(self, buf)
     }
 }

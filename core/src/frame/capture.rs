@@ -84,34 +84,49 @@ pub fn write_candump(
 
 /// The decoder of a capture: a serial protocol's bytes, or a candump log decoded with a DBC.
 #[derive(Clone, Debug)]
-pub enum CaptureDecoder {
+pub struct CaptureDecoder(Capture);
+
+#[derive(Clone, Debug)]
+enum Capture {
     /// Raw bytes of a serial protocol (boxed, as the DBC decoder is: either is a few hundred
     /// bytes, and the enum should not be the size of the larger).
     Serial(Box<SerialCodec>),
     /// candump lines, then the DBC's signals.
     Candump {
-        /// The log's lines.
         lines: CandumpCodec,
-        /// The frames' signals.
         dbc: Box<DbcDecoder>,
     },
 }
 
 impl CaptureDecoder {
+    /// A decoder of a serial capture of `protocol`.
+    pub fn serial(protocol: &SerialProtocol) -> CaptureDecoder {
+        CaptureDecoder(Capture::Serial(Box::new(SerialCodec::new(protocol))))
+    }
+
     /// A decoder of a candump log with `mapping`.
     pub fn candump(mapping: DbcMapping) -> CaptureDecoder {
-        CaptureDecoder::Candump {
+        CaptureDecoder(Capture::Candump {
             lines: CandumpCodec::new(),
             dbc: Box::new(DbcDecoder::from_mapping(mapping)),
+        })
+    }
+
+    /// A serial capture's codec, to take its records straight from the buffer
+    /// ([`SerialCodec::records`]); `None` for a candump log.
+    pub fn serial_mut(&mut self) -> Option<&mut SerialCodec> {
+        match &mut self.0 {
+            Capture::Serial(codec) => Some(codec),
+            Capture::Candump { .. } => None,
         }
     }
 
     /// Counts so far: for a candump log, the DBC decoder's (samples, unknown ids, unpaired
     /// messages) plus the log's bad lines.
     pub fn counts(&self) -> FrameCounts {
-        match self {
-            CaptureDecoder::Serial(codec) => codec.counts(),
-            CaptureDecoder::Candump { lines, dbc } => {
+        match &self.0 {
+            Capture::Serial(codec) => codec.counts(),
+            Capture::Candump { lines, dbc } => {
                 let (mut c, l) = (dbc.counts(), lines.counts());
                 c.parse += l.parse;
                 c.length += l.length;
@@ -123,9 +138,9 @@ impl CaptureDecoder {
 
     /// What the device has said of itself (for a candump log, by its status signal).
     pub fn health(&self) -> DeviceHealth {
-        match self {
-            CaptureDecoder::Serial(codec) => codec.health(),
-            CaptureDecoder::Candump { dbc, .. } => dbc.health(),
+        match &self.0 {
+            Capture::Serial(codec) => codec.health(),
+            Capture::Candump { dbc, .. } => dbc.health(),
         }
     }
 
@@ -140,12 +155,12 @@ impl CaptureDecoder {
         max: usize,
     ) {
         let room = max.saturating_sub(batch.len());
-        match self {
-            CaptureDecoder::Serial(codec) if eof => {
+        match &mut self.0 {
+            Capture::Serial(codec) if eof => {
                 batch.extend(std::iter::from_fn(|| codec.decode_eof(buf)).take(room))
             }
-            CaptureDecoder::Serial(codec) => batch.extend(codec.records(buf).take(room)),
-            CaptureDecoder::Candump { lines, dbc } => {
+            Capture::Serial(codec) => batch.extend(codec.records(buf).take(room)),
+            Capture::Candump { lines, dbc } => {
                 while batch.len() < max {
                     let frame = if eof {
                         lines.decode_eof(buf)

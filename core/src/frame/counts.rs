@@ -42,9 +42,11 @@ impl FrameCounts {
     pub fn lost(&self) -> u64 {
         self.dropped + self.overrun
     }
+}
 
+impl std::ops::AddAssign<&FrameCounts> for FrameCounts {
     /// Adds another decoder's counts to these (a daemon that reopens its port keeps one total).
-    pub fn add(&mut self, other: &FrameCounts) {
+    fn add_assign(&mut self, other: &FrameCounts) {
         self.good += other.good;
         self.crc += other.crc;
         self.length += other.length;
@@ -77,7 +79,7 @@ mod tests {
         assert_eq!(a.bad(), 22);
         assert_eq!(a.lost(), 16);
         let b = a;
-        a.add(&b);
+        a += &b;
         assert_eq!(a.good, 2);
         assert_eq!(a.dropped, 14);
         assert_eq!(a.bus_errors, 16);

@@ -6,7 +6,7 @@
 /// 32-byte frames. A `const`, not a `static`, on purpose: the crate reads the algorithm's
 /// parameters at run time, and only a `const` lets the compiler fold them away in every crate
 /// that inlines a decoder (measured: docs/BENCHMARKS.md).
-pub const CRC32_MPEG2: crc::Crc<u32, crc::Table<16>> =
+pub(super) const CRC32_MPEG2: crc::Crc<u32, crc::Table<16>> =
     crc::Crc::<u32, crc::Table<16>>::new(&crc::CRC_32_MPEG_2);
 
 /// CRC-32/MPEG-2 of exactly 32 bytes (a KVH Format A frame's covered bytes), from the crate's
@@ -39,9 +39,9 @@ pub(crate) fn crc32_mpeg2_32(bytes: &[u8; 32]) -> u32 {
     crc
 }
 
-/// CRC-32/MPEG-2 of `bytes` (see [`CRC32_MPEG2`]).
-#[inline]
-pub fn crc32_mpeg2(bytes: &[u8]) -> u32 {
+/// CRC-32/MPEG-2 of `bytes` (see [`CRC32_MPEG2`]): the tests' reference for the unrolled one.
+#[cfg(test)]
+pub(crate) fn crc32_mpeg2(bytes: &[u8]) -> u32 {
     CRC32_MPEG2.checksum(bytes)
 }
 

@@ -5,11 +5,11 @@
 //! `device` object.
 
 use super::kvh::{BitMessage, BitReport};
-use crate::sample::DeviceStatus;
+use crate::sample::{DeviceStatus, SENSOR_FAULT_HOLD_S};
 use gyrolat_proto::{Bit, Device};
 
 /// The channels' names in a report, in [`DeviceStatus`]'s order.
-pub const CHANNELS: [&str; 6] = [
+pub(crate) const CHANNELS: [&str; 6] = [
     "gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z",
 ];
 
@@ -78,7 +78,7 @@ impl DeviceHealth {
     }
 
     /// A sample's channel flags at device time `time_s` (the status word, where the format has
-    /// one, the decoder sets in [`Self::status`]).
+    /// one, the decoder sets in `Self::status`).
     #[inline(always)]
     pub fn observe(&mut self, status: &DeviceStatus, time_s: f64) {
         self.latest_s = time_s;
@@ -102,18 +102,18 @@ impl DeviceHealth {
         self.bit
     }
 
-    /// The channels flagged within `hold_s` of the latest sample, by name.
-    pub fn invalid(&self, hold_s: f64) -> impl Iterator<Item = &'static str> + '_ {
+    /// The channels flagged within the estimator's sensor-fault hold (1 s of device time) of
+    /// the latest sample, by name: the channels its `sensor_status` fault is up for.
+    pub fn invalid(&self) -> impl Iterator<Item = &'static str> + '_ {
         CHANNELS
             .into_iter()
             .zip(self.flagged_s)
-            .filter(move |(_, at)| self.latest_s - at <= hold_s)
+            .filter(move |(_, at)| self.latest_s - at <= SENSOR_FAULT_HOLD_S)
             .map(|(name, _)| name)
     }
 
-    /// The report's `device` object; channels flagged within `hold_s` of device time count as
-    /// invalid.
-    pub fn report(&self, hold_s: f64) -> Device {
+    /// The report's `device` object; its invalid channels are [`Self::invalid`]'s.
+    pub fn report(&self) -> Device {
         let sensors = ["gyro", "accel", "incl"];
         let known = |t: f32| (!t.is_nan()).then_some(f64::from(t));
         let temperatures: std::collections::BTreeMap<String, f64> = (self.temperatures_c.iter())
@@ -130,7 +130,7 @@ impl DeviceHealth {
         let gyro_mean = (!gyro.is_empty()).then(|| gyro.iter().sum::<f64>() / gyro.len() as f64);
         Device {
             kind: self.kind.as_str().into(),
-            invalid: self.invalid(hold_s).map(String::from).collect(),
+            invalid: self.invalid().map(String::from).collect(),
             status_word: self.status,
             conditions: match (self.kind, self.status) {
                 (DeviceKind::Stim300, Some(raw)) => stim300_conditions(raw),
@@ -191,16 +191,16 @@ mod tests {
     fn a_channel_is_invalid_for_the_hold_after_its_last_flag() {
         let mut h = DeviceHealth::new(DeviceKind::Kvh1750);
         h.observe(&DeviceStatus::OK, 0.0);
-        assert_eq!(h.invalid(1.0).count(), 0);
+        assert_eq!(h.invalid().count(), 0);
         h.observe(
             &DeviceStatus::new([true, true, false], [true; 3], 0x73),
             1.0,
         );
         h.observe(&DeviceStatus::new([true; 3], [true; 3], 0x77), 1.5);
-        assert_eq!(h.invalid(1.0).collect::<Vec<_>>(), ["gyro_z"]);
+        assert_eq!(h.invalid().collect::<Vec<_>>(), ["gyro_z"]);
         h.observe(&DeviceStatus::new([true; 3], [true; 3], 0x77), 2.01);
-        assert_eq!(h.invalid(1.0).count(), 0);
-        let d = h.report(1.0);
+        assert_eq!(h.invalid().count(), 0);
+        let d = h.report();
         assert_eq!((d.kind.as_str(), d.status_word), ("kvh1750", None));
     }
 

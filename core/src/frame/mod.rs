@@ -46,12 +46,13 @@
 
 pub mod can;
 pub mod candump;
-pub mod capture;
 pub mod dbc;
-pub mod health;
 pub mod kvh;
 pub mod stim300;
 pub mod text;
+
+mod capture;
+mod health;
 
 mod counter;
 mod counts;
@@ -69,12 +70,12 @@ pub use capture::{CaptureDecoder, Emit, write_candump};
 /// The latest time a capture's timestamp may say, seconds: Unix time in the year 2286. Past it
 /// (or before 0) a timestamp is no clock's, and its line or frame is counted bad: pacing a
 /// replay by it would wait for ever.
-pub const MAX_TIME_S: f64 = 1e10;
+pub(crate) const MAX_TIME_S: f64 = 1e10;
 pub use counts::FrameCounts;
-pub use crc::{CRC32_MPEG2, crc32_mpeg2};
+#[cfg(test)]
+use crc::crc32_mpeg2;
 pub use health::{DeviceHealth, DeviceKind};
 pub use settings::{MAX_RATE_HZ, SettingsError};
-pub use units::STANDARD_GRAVITY_M_S2;
 
 use bytes::{Buf, BytesMut};
 
@@ -94,12 +95,13 @@ pub enum SerialProtocol {
 
 /// A decoder for any [`SerialProtocol`].
 #[derive(Clone, Debug)]
-pub enum SerialCodec {
-    /// KVH 1750 / 1775.
+pub struct SerialCodec(Codec);
+
+/// The device's own codec, behind [`SerialCodec`]: its wire layout is not the embedder's.
+#[derive(Clone, Debug)]
+enum Codec {
     Kvh1750(kvh::KvhCodec),
-    /// Sensonor STIM300.
     Stim300(stim300::Stim300Codec),
-    /// Text lines.
     Text(text::TextCodec),
 }
 
@@ -107,27 +109,29 @@ impl SerialCodec {
     /// A fresh decoder for `protocol` (counts at zero, no sequence history).
     pub fn new(protocol: &SerialProtocol) -> SerialCodec {
         match protocol {
-            SerialProtocol::Kvh1750(s) => SerialCodec::Kvh1750(kvh::KvhCodec::new(s)),
-            SerialProtocol::Stim300(s) => SerialCodec::Stim300(stim300::Stim300Codec::new(s)),
-            SerialProtocol::Text(s) => SerialCodec::Text(text::TextCodec::new(s)),
+            SerialProtocol::Kvh1750(s) => SerialCodec(Codec::Kvh1750(kvh::KvhCodec::new(s))),
+            SerialProtocol::Stim300(s) => {
+                SerialCodec(Codec::Stim300(stim300::Stim300Codec::new(s)))
+            }
+            SerialProtocol::Text(s) => SerialCodec(Codec::Text(text::TextCodec::new(s))),
         }
     }
 
     /// The counts since this decoder was made.
     pub fn counts(&self) -> FrameCounts {
-        match self {
-            SerialCodec::Kvh1750(c) => c.counts(),
-            SerialCodec::Stim300(c) => c.counts(),
-            SerialCodec::Text(c) => c.counts(),
+        match &self.0 {
+            Codec::Kvh1750(c) => c.counts(),
+            Codec::Stim300(c) => c.counts(),
+            Codec::Text(c) => c.counts(),
         }
     }
 
     /// What the device has said of itself ([`DeviceHealth`]).
     pub fn health(&self) -> DeviceHealth {
-        match self {
-            SerialCodec::Kvh1750(c) => c.health(),
-            SerialCodec::Stim300(c) => c.health(),
-            SerialCodec::Text(c) => c.health(),
+        match &self.0 {
+            Codec::Kvh1750(c) => c.health(),
+            Codec::Stim300(c) => c.health(),
+            Codec::Text(c) => c.health(),
         }
     }
 
@@ -146,10 +150,10 @@ impl SerialCodec {
     /// The next record from the bytes at the start of `bytes`, and how many it took.
     #[inline(always)]
     fn decode_slice(&mut self, bytes: &[u8]) -> (Option<Record>, usize) {
-        match self {
-            SerialCodec::Kvh1750(c) => c.decode_slice(bytes),
-            SerialCodec::Stim300(c) => c.decode_slice(bytes),
-            SerialCodec::Text(c) => c.decode_slice(bytes),
+        match &mut self.0 {
+            Codec::Kvh1750(c) => c.decode_slice(bytes),
+            Codec::Stim300(c) => c.decode_slice(bytes),
+            Codec::Text(c) => c.decode_slice(bytes),
         }
     }
 }
@@ -185,21 +189,22 @@ impl SerialCodec {
     /// The next item from the start of `buf`, which loses the bytes it took; `None` when
     /// `buf` holds no whole frame (what is left is the start of one).
     #[inline]
-    pub fn decode(&mut self, buf: &mut BytesMut) -> Option<Record> {
-        match self {
-            SerialCodec::Kvh1750(c) => c.decode(buf),
-            SerialCodec::Stim300(c) => c.decode(buf),
-            SerialCodec::Text(c) => c.decode(buf),
+    #[cfg(test)]
+    pub(crate) fn decode(&mut self, buf: &mut BytesMut) -> Option<Record> {
+        match &mut self.0 {
+            Codec::Kvh1750(c) => c.decode(buf),
+            Codec::Stim300(c) => c.decode(buf),
+            Codec::Text(c) => c.decode(buf),
         }
     }
 
-    /// As [`Self::decode`] at the end of the stream: a frame cut short is counted
+    /// As `Self::decode` at the end of the stream: a frame cut short is counted
     /// (`length`) and dropped, so that `buf` ends empty.
     pub fn decode_eof(&mut self, buf: &mut BytesMut) -> Option<Record> {
-        match self {
-            SerialCodec::Kvh1750(c) => c.decode_eof(buf),
-            SerialCodec::Stim300(c) => c.decode_eof(buf),
-            SerialCodec::Text(c) => c.decode_eof(buf),
+        match &mut self.0 {
+            Codec::Kvh1750(c) => c.decode_eof(buf),
+            Codec::Stim300(c) => c.decode_eof(buf),
+            Codec::Text(c) => c.decode_eof(buf),
         }
     }
 }

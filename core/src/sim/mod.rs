@@ -14,10 +14,9 @@
 
 mod vehicle;
 
-pub use vehicle::{
-    ENGINE_ORDERS, Engine, ROCKING_WAVES, Rocking, SETTLING_SPAN_S, Settling, Vehicle, YAW_WAVES,
-    YawWander,
-};
+#[cfg(test)]
+pub(crate) use vehicle::Settling;
+pub use vehicle::Vehicle;
 
 use crate::physics::{self, Datasheet, EARTH_RATE_RAD_S, deg_h_to_rad_s};
 use crate::sample::Sample;
@@ -49,7 +48,7 @@ pub enum Grade {
 
 impl Grade {
     /// Every grade.
-    pub const ALL: [Grade; 4] = [
+    pub(crate) const ALL: [Grade; 4] = [
         Grade::Ideal,
         Grade::Navigation,
         Grade::Tactical,
@@ -107,7 +106,7 @@ pub struct TriadErrors {
 
 impl TriadErrors {
     /// No error.
-    pub const NONE: TriadErrors = TriadErrors {
+    pub(crate) const NONE: TriadErrors = TriadErrors {
         white: 0.0,
         bias: Vector3::new(0.0, 0.0, 0.0),
         bias_instability: 0.0,
@@ -431,11 +430,6 @@ impl Simulator {
     /// The sample interval, seconds.
     pub fn dt(&self) -> f64 {
         self.dt
-    }
-
-    /// The scenario.
-    pub fn scenario(&self) -> &Scenario {
-        &self.scenario
     }
 
     /// Body-to-NED rotation at time `t`: the initial attitude, turned about the vertical by the

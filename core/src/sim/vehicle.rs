@@ -23,17 +23,17 @@ use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
 
 /// Engine orders in the vibration, per axis.
-pub const ENGINE_ORDERS: usize = 3;
+pub(crate) const ENGINE_ORDERS: usize = 3;
 
 /// Sinusoids per axis in the rocking.
-pub const ROCKING_WAVES: usize = 4;
+pub(crate) const ROCKING_WAVES: usize = 4;
 
 /// Sinusoids in the yaw wander.
-pub const YAW_WAVES: usize = 2;
+pub(crate) const YAW_WAVES: usize = 2;
 
 /// How far ahead the settling's steps are drawn, seconds of simulated time: a day. Past it the
 /// base stays where the last step left it (vibration, rocking and yaw wander go on).
-pub const SETTLING_SPAN_S: f64 = 86_400.0;
+pub(crate) const SETTLING_SPAN_S: f64 = 86_400.0;
 
 /// Engine vibration: per body axis, one sinusoid of angle and one of velocity at each order,
 /// sharing the axis's RMS equally, phases drawn from the seed.
@@ -42,7 +42,7 @@ pub const SETTLING_SPAN_S: f64 = 86_400.0;
 /// keeps `sinc(π f dt)` of a component at `f`: at 100 Hz, 0.98, 0.90 and 0.79 of the
 /// [`REAL_RECORD`](Vehicle::REAL_RECORD) orders, 0.89 of their RMS together.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Engine {
+pub(crate) struct Engine {
     /// The orders' frequencies, Hz.
     pub hz: [f64; ENGINE_ORDERS],
     /// RMS angular rate of the angular vibration about body x, y, z, °/h.
@@ -54,7 +54,7 @@ pub struct Engine {
 /// The body rocking on its suspension: per axis (north, east, down) a sum of
 /// [`ROCKING_WAVES`] sinusoids, frequencies and phases drawn from the seed.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Rocking {
+pub(crate) struct Rocking {
     /// Peak angle about north, east and down, degrees (the sum of the waves' amplitudes).
     pub peak_deg: [f64; 3],
     /// Lowest frequency, Hz.
@@ -66,7 +66,7 @@ pub struct Rocking {
 /// Occupants and a settling suspension: tilt steps about a random horizontal axis at random
 /// times, and one exponential settling from the start. Ranges are drawn uniformly.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Settling {
+pub(crate) struct Settling {
     /// Mean time between steps, seconds; each gap is drawn in 0.5–1.5 times it. 0: no steps.
     pub step_interval_s: f64,
     /// Smallest step, degrees.
@@ -95,7 +95,7 @@ pub struct Settling {
 /// A slow heading wander: a sum of [`YAW_WAVES`] sinusoids, periods and phases drawn from the
 /// seed. Its range is at most twice the peak.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct YawWander {
+pub(crate) struct YawWander {
     /// Peak heading deviation, degrees (the sum of the waves' amplitudes).
     pub peak_deg: f64,
     /// Shortest period, seconds.
@@ -108,13 +108,13 @@ pub struct YawWander {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Vehicle {
     /// Engine vibration.
-    pub engine: Option<Engine>,
+    pub(crate) engine: Option<Engine>,
     /// Rocking on the suspension.
-    pub rocking: Option<Rocking>,
+    pub(crate) rocking: Option<Rocking>,
     /// Tilt steps and settling.
-    pub settling: Option<Settling>,
+    pub(crate) settling: Option<Settling>,
     /// Heading wander.
-    pub yaw_wander: Option<YawWander>,
+    pub(crate) yaw_wander: Option<YawWander>,
 }
 
 impl Vehicle {
@@ -132,7 +132,7 @@ impl Vehicle {
     /// 2.7 / 0.23 °/h; the tilt wandering by up to ±0.2° in steps and drifts (accelerometer tilt
     /// ranges of 0.40° and 0.29° over 31 min); the heading by at most 0.07°. The engine's
     /// figures are those per-sample SDs less the rocking's share and the quanta's, divided by
-    /// what 100 Hz sampling keeps ([`Engine`]); the rocking gives the 1 s blocks; the steps
+    /// what 100 Hz sampling keeps (`Engine`); the rocking gives the 1 s blocks; the steps
     /// and the settling the 100 s blocks and the ranges; the yaw wander the 100 s z figure. Its
     /// x, y figures hold for a body level and heading north (rocking and tilt act about north
     /// and east).
@@ -179,7 +179,7 @@ impl Vehicle {
     };
 
     /// Whether any part is on.
-    pub fn moves(&self) -> bool {
+    pub(crate) fn moves(&self) -> bool {
         self.engine.is_some()
             || self.rocking.is_some()
             || self.settling.is_some()

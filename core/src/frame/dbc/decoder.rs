@@ -3,7 +3,7 @@
 
 use nalgebra::Vector3;
 
-use super::mapping::{CanSignals, DbcError, DbcMapping};
+use super::mapping::DbcMapping;
 use super::signal::Field;
 use crate::frame::can::{CanFrame, CanKind};
 use crate::frame::counter::Counter;
@@ -12,7 +12,7 @@ use crate::frame::health::{DeviceHealth, DeviceKind};
 use crate::sample::{DeviceStatus, Sample};
 
 /// Without a counter, two halves pair when their times differ by at most this many periods.
-pub const PAIR_WINDOW_PERIODS: f64 = 0.5;
+pub(super) const PAIR_WINDOW_PERIODS: f64 = 0.5;
 
 /// One message's worth of a sample, waiting for its partner.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -46,11 +46,12 @@ pub struct DbcDecoder {
 
 impl DbcDecoder {
     /// Parses `dbc_text` and maps `signals` ([`DbcMapping::new`]).
-    pub fn new(
+    #[cfg(test)]
+    pub(crate) fn new(
         dbc_text: &str,
-        signals: &CanSignals,
+        signals: &super::CanSignals,
         rate_hz: Option<f64>,
-    ) -> Result<DbcDecoder, DbcError> {
+    ) -> Result<DbcDecoder, super::DbcError> {
         Ok(DbcDecoder::from_mapping(DbcMapping::new(
             dbc_text, signals, rate_hz,
         )?))

@@ -9,13 +9,13 @@ use crate::frame::can::{CANFD_LENGTHS, CanFrame};
 use crate::sample::Sample;
 
 /// Flags of CAN FD frames written by [`DbcMapping::encode`]: BRS | FDF.
-pub const ENCODE_FD_FLAGS: u8 = 0x05;
+pub(super) const ENCODE_FD_FLAGS: u8 = 0x05;
 
 impl DbcMapping {
     /// The CAN frames the IMU would send for `sample` (gyro message, then accelerometer message;
     /// one frame if they are the same), quantised to the signals' resolution and saturated to
     /// their range. `counter` goes into the counter signal, modulo its range. Messages over 8
-    /// bytes become CAN FD frames ([`ENCODE_FD_FLAGS`]), padded to a CAN FD length. Each frame's
+    /// bytes become CAN FD frames (`ENCODE_FD_FLAGS`), padded to a CAN FD length. Each frame's
     /// time is `sample.time_s`. A mapped status signal carries `sample.status.raw` where the
     /// sample is flagged, else 0.
     pub fn encode(&self, sample: &Sample, counter: u64) -> Vec<CanFrame> {

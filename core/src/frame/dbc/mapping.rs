@@ -12,25 +12,25 @@ use crate::frame::can::CanFrame;
 use crate::frame::units::{DEG, STANDARD_GRAVITY_M_S2};
 
 /// Default `gyro_x`, matching `config/imu.dbc`.
-pub const DEFAULT_GYRO_X: &str = "IMU_RATE.RATE_X";
+pub(super) const DEFAULT_GYRO_X: &str = "IMU_RATE.RATE_X";
 /// Default `gyro_y`.
-pub const DEFAULT_GYRO_Y: &str = "IMU_RATE.RATE_Y";
+pub(super) const DEFAULT_GYRO_Y: &str = "IMU_RATE.RATE_Y";
 /// Default `gyro_z`.
-pub const DEFAULT_GYRO_Z: &str = "IMU_RATE.RATE_Z";
+pub(super) const DEFAULT_GYRO_Z: &str = "IMU_RATE.RATE_Z";
 /// Default `accel_x`.
-pub const DEFAULT_ACCEL_X: &str = "IMU_ACCEL.ACCEL_X";
+pub(super) const DEFAULT_ACCEL_X: &str = "IMU_ACCEL.ACCEL_X";
 /// Default `accel_y`.
-pub const DEFAULT_ACCEL_Y: &str = "IMU_ACCEL.ACCEL_Y";
+pub(super) const DEFAULT_ACCEL_Y: &str = "IMU_ACCEL.ACCEL_Y";
 /// Default `accel_z`.
-pub const DEFAULT_ACCEL_Z: &str = "IMU_ACCEL.ACCEL_Z";
+pub(super) const DEFAULT_ACCEL_Z: &str = "IMU_ACCEL.ACCEL_Z";
 /// The message attribute giving the cycle time, ms (Vector's convention).
-pub const CYCLE_TIME_ATTRIBUTE: &str = "GenMsgCycleTime";
+pub(super) const CYCLE_TIME_ATTRIBUTE: &str = "GenMsgCycleTime";
 /// Gyro signal units: rates, and angle increments per sample.
-pub const GYRO_UNITS: [&str; 10] = [
+pub(super) const GYRO_UNITS: [&str; 10] = [
     "rad/s", "deg/s", "°/s", "deg/h", "°/h", "rad", "deg", "°", "mrad", "urad",
 ];
 /// Accelerometer signal units: specific force, and velocity increments per sample.
-pub const ACCEL_UNITS: [&str; 6] = ["m/s2", "m/s^2", "m/s²", "g", "mg", "m/s"];
+pub(super) const ACCEL_UNITS: [&str; 6] = ["m/s2", "m/s^2", "m/s²", "g", "mg", "m/s"];
 
 /// Config `[source.can_signals]`: `"MESSAGE.SIGNAL"` names from the DBC (INTERFACE.md §2).
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
@@ -655,12 +655,12 @@ impl DbcMapping {
     }
 
     /// Gyro and accelerometer signals are in the same message.
-    pub fn single_message(&self) -> bool {
+    pub(crate) fn single_message(&self) -> bool {
         self.gyro_msg == self.accel_msg
     }
 
     /// Counter bits (the counter wraps at 2^bits), if a counter is mapped.
-    pub fn counter_bits(&self) -> Option<u32> {
+    pub(crate) fn counter_bits(&self) -> Option<u32> {
         self.counter.as_ref().map(|(g, _)| g.size)
     }
 }

@@ -18,13 +18,13 @@
 //!
 //! `+` unsigned, `-` signed (two's complement); `SIG_VALTYPE_ … : 1;` makes a 32-bit IEEE float,
 //! `: 2;` a 64-bit one. Physical value = raw × factor + offset, in the signal's unit, which must
-//! be one of [`GYRO_UNITS`] or [`ACCEL_UNITS`]; angle and velocity units (`rad`, `deg`, `m/s`)
+//! be one of `GYRO_UNITS` or `ACCEL_UNITS`; angle and velocity units (`rad`, `deg`, `m/s`)
 //! are increments per sample and are divided by the sample period.
 //!
 //! The gyro signals must sit in one message and the accelerometer signals in one message (the
 //! same one, or another). A sample is assembled from the two: by the counter signal when one is
 //! mapped (it must then be in both messages, under the same signal name), else by arrival: the
-//! two halves pair when their frame times are within [`PAIR_WINDOW_PERIODS`] of a period. That
+//! two halves pair when their frame times are within `PAIR_WINDOW_PERIODS` of a period. That
 //! is half a period, not a whole one: after one lost message, a whole-period window would pair
 //! one sample's accelerometer with the next sample's gyro, and keep doing so. A half that loses
 //! its partner counts one `dropped`; with a counter, samples whose messages were both lost count
@@ -51,11 +51,5 @@ mod signal;
 #[cfg(test)]
 mod tests;
 
-pub use crate::frame::can::{CANFD_LENGTHS, CanFrame, CanKind};
-pub use decoder::{DbcDecoder, PAIR_WINDOW_PERIODS};
-pub use encode::ENCODE_FD_FLAGS;
-pub use mapping::{
-    ACCEL_UNITS, CYCLE_TIME_ATTRIBUTE, CanSignals, DEFAULT_ACCEL_X, DEFAULT_ACCEL_Y,
-    DEFAULT_ACCEL_Z, DEFAULT_GYRO_X, DEFAULT_GYRO_Y, DEFAULT_GYRO_Z, DbcError, DbcMapping,
-    GYRO_UNITS,
-};
+pub use decoder::DbcDecoder;
+pub use mapping::{CanSignals, DbcError, DbcMapping};

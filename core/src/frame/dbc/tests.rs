@@ -2,9 +2,11 @@ use can_dbc::Dbc;
 use nalgebra::Vector3;
 use proptest::prelude::*;
 
+use super::decoder::*;
 use super::mapping::Quantity;
+use super::mapping::*;
 use super::signal::{Field, Kind, Order};
-use super::*;
+use crate::frame::can::{CANFD_LENGTHS, CanFrame, CanKind};
 use crate::frame::units::{DEG, STANDARD_GRAVITY_M_S2};
 use crate::sample::Sample;
 
@@ -227,7 +229,7 @@ fn a_status_signal_flags_the_sample() {
         );
         // The report names every channel (the word flags the sample whole) for a second of
         // the device's time, and carries the word.
-        let h = d.health().report(1.0);
+        let h = d.health().report();
         assert_eq!(h.kind, "dbc");
         assert_eq!(h.invalid.len(), 6, "{h:?}");
         assert!(h.status_word.is_some());

@@ -1,7 +1,7 @@
 //! The KVH decoder: bytes to [`Record`]s, by the shared resynchronising rule
 //! ([`crate::frame::resync`]).
 
-use bytes::{Buf, BytesMut};
+use bytes::BytesMut;
 use nalgebra::Vector3;
 
 use super::settings::KvhSettings;
@@ -70,7 +70,7 @@ impl Units {
 /// nothing). `dt_s` is always `1 / rate_hz`: an increment covers one device period, even after
 /// a gap.
 #[derive(Clone, Debug)]
-pub struct KvhCodec {
+pub(crate) struct KvhCodec {
     units: Units,
     period_us: u64,
     sequence: Counter,
@@ -82,7 +82,7 @@ pub struct KvhCodec {
 
 impl KvhCodec {
     /// A decoder for a device with these settings.
-    pub fn new(settings: &KvhSettings) -> KvhCodec {
+    pub(crate) fn new(settings: &KvhSettings) -> KvhCodec {
         let period_s = 1.0 / settings.rate_hz;
         KvhCodec {
             units: Units {
@@ -99,12 +99,12 @@ impl KvhCodec {
     }
 
     /// The counts since this decoder was made.
-    pub fn counts(&self) -> FrameCounts {
+    pub(crate) fn counts(&self) -> FrameCounts {
         self.counts
     }
 
     /// What the device has said of itself: status, temperature, built-in test.
-    pub fn health(&self) -> DeviceHealth {
+    pub(crate) fn health(&self) -> DeviceHealth {
         self.health
     }
 
@@ -183,15 +183,16 @@ impl KvhCodec {
     /// The next item from the start of `buf`, which loses the bytes it took; `None` when
     /// `buf` holds no whole frame (what is left is the start of one).
     #[inline]
-    pub fn decode(&mut self, buf: &mut BytesMut) -> Option<Record> {
+    #[cfg(test)]
+    pub(crate) fn decode(&mut self, buf: &mut BytesMut) -> Option<Record> {
         let (record, used) = self.decode_slice(buf);
-        buf.advance(used);
+        bytes::Buf::advance(buf, used);
         record
     }
 
     /// As [`Self::decode`] at the end of the stream: a frame cut short is counted
     /// (`length`) and dropped, so that `buf` ends empty.
-    pub fn decode_eof(&mut self, buf: &mut BytesMut) -> Option<Record> {
+    pub(crate) fn decode_eof(&mut self, buf: &mut BytesMut) -> Option<Record> {
         resync::decode_eof(self, buf)
     }
 }

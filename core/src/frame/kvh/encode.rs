@@ -7,12 +7,12 @@ use crate::frame::crc::CRC32_MPEG2;
 use crate::sample::Sample;
 
 /// Temperature written by [`encode`] (the `Sample` carries none), °C.
-pub const ENCODE_TEMPERATURE_C: i16 = 25;
+pub(super) const ENCODE_TEMPERATURE_C: i16 = 25;
 
 /// Writes `sample` as one IMU frame of `format`, as the device would send it with `settings`:
 /// the inverse of the decoder, with f32 quantisation. `sequence` is taken modulo 128. Format B's
 /// timestamp is `time_s` in µs (modulo 2^32); Format C's aux field carries the temperature
-/// ([`ENCODE_TEMPERATURE_C`]) when `sequence % 4 == 0`, else a zero magnetometer reading. The
+/// (`ENCODE_TEMPERATURE_C`) when `sequence % 4 == 0`, else a zero magnetometer reading. The
 /// status byte comes from the valid flags.
 pub fn encode(
     sample: &Sample,
@@ -63,7 +63,7 @@ pub fn encode(
     out.extend_from_slice(&crc.to_be_bytes());
 }
 
-/// Writes an extended BIT message with these result bytes (padded with [`BIT_ALL_PASS`] or cut
+/// Writes an extended BIT message with these result bytes (padded with `BIT_ALL_PASS` or cut
 /// to the message's 6 or 8) and its checksum.
 pub fn encode_bit(message: BitMessage, results: &[u8], out: &mut Vec<u8>) {
     let start = out.len();

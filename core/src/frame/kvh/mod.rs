@@ -39,8 +39,8 @@
 //! `[source.kvh1750]`). Acceleration is "+1 g on the axis pointing up", i.e. specific force,
 //! which is what [`Sample::accel`](crate::sample::Sample::accel) holds: no sign flip.
 //!
-//! Files: `wire.rs` the formats ([`parse`], [`KvhFrame`], headers and lengths), `settings.rs`
-//! the device settings, `codec.rs` the decoder ([`KvhCodec`]), `encode.rs` the encoder.
+//! Files: `wire.rs` the formats (`parse`, `KvhFrame`, headers and lengths), `settings.rs`
+//! the device settings, `codec.rs` the decoder (`KvhCodec`), `encode.rs` the encoder.
 
 mod codec;
 mod encode;
@@ -50,14 +50,9 @@ mod wire;
 #[cfg(test)]
 mod tests;
 
-pub use codec::KvhCodec;
-pub use encode::{ENCODE_TEMPERATURE_C, encode, encode_bit};
-pub use settings::{
-    DEFAULT_ACCELERATION, DEFAULT_RATE_HZ, DEFAULT_ROTATION, KvhAcceleration, KvhRotation,
-    KvhSettings,
-};
-pub use wire::{
-    BIT_ALL_PASS, BitMessage, BitReport, HEADER_BIT, HEADER_BIT2, HEADER_FORMAT_A, HEADER_FORMAT_B,
-    HEADER_FORMAT_C, KvhError, KvhFormat, KvhFrame, KvhMessage, LEN_BIT, LEN_BIT2, LEN_FORMAT_A,
-    LEN_FORMAT_B, LEN_FORMAT_C, MAX_FRAME_LEN, SEQUENCE_MODULUS, STATUS_ALL_VALID, SYNC, parse,
-};
+// The device's settings and the encoder are the embedder's; the wire layout (headers,
+// lengths, the parser) is the codec's own, reached through `SerialCodec`.
+pub(crate) use codec::KvhCodec;
+pub use encode::{encode, encode_bit};
+pub use settings::{KvhAcceleration, KvhRotation, KvhSettings};
+pub use wire::{BitMessage, BitReport, KvhFormat};

@@ -7,11 +7,11 @@ use crate::frame::settings::{SettingsError, check_rate};
 use crate::frame::units::{DEG, STANDARD_GRAVITY_M_S2};
 
 /// Default `rotation`: delta angles in radians, the KVH factory setting.
-pub const DEFAULT_ROTATION: KvhRotation = KvhRotation::DeltaRad;
+pub(super) const DEFAULT_ROTATION: KvhRotation = KvhRotation::DeltaRad;
 /// Default `acceleration`: g.
-pub const DEFAULT_ACCELERATION: KvhAcceleration = KvhAcceleration::G;
+pub(super) const DEFAULT_ACCELERATION: KvhAcceleration = KvhAcceleration::G;
 /// Default `rate_hz`: 1000 samples/s (the most 921600 baud carries).
-pub const DEFAULT_RATE_HZ: f64 = 1000.0;
+pub(super) const DEFAULT_RATE_HZ: f64 = 1000.0;
 
 /// What the rotation fields hold (a device setting, `=rotfmt` and `=rotunits`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Deserialize, Serialize)]

@@ -2,7 +2,8 @@ use bytes::BytesMut;
 use nalgebra::Vector3;
 use proptest::prelude::*;
 
-use super::wire::HEADERS;
+use super::settings::*;
+use super::wire::*;
 use super::*;
 use crate::sample::{DeviceStatus, Record, Sample};
 
@@ -183,7 +184,7 @@ fn the_device_names_an_invalid_channel_its_temperature_and_a_failed_bit() {
     let mut bytes = gyro_z_invalid_at_71_c(0);
     bytes.extend_from_slice(&BIT2_SAMPLE);
     decode_all(&mut codec, &bytes);
-    let d = codec.health().report(1.0);
+    let d = codec.health().report();
     assert_eq!(d.kind, "kvh1750");
     assert_eq!(d.invalid, ["gyro_z"]);
     assert_eq!((d.status_word, d.temperature_c), (Some(0x73), Some(71.0)));
@@ -204,7 +205,7 @@ fn the_device_names_an_invalid_channel_its_temperature_and_a_failed_bit() {
     }
     bytes.extend_from_slice(&BIT_NORMAL);
     decode_all(&mut codec, &bytes);
-    let d = codec.health().report(1.0);
+    let d = codec.health().report();
     assert!(d.invalid.is_empty(), "{:?}", d.invalid);
     assert_eq!((d.status_word, d.temperature_c), (Some(0x77), Some(29.0)));
     assert!(d.bit.unwrap().passed);

@@ -4,37 +4,33 @@
 use crate::frame::crc::{CRC32_MPEG2, crc32_mpeg2_32};
 
 /// First byte of every KVH header; the decoder resynchronises on it.
-pub const SYNC: u8 = 0xFE;
+pub(super) const SYNC: u8 = 0xFE;
 /// Format A header (PROTOCOLS.md, "Format A"; manual table 5-2).
-pub const HEADER_FORMAT_A: [u8; 4] = [0xFE, 0x81, 0xFF, 0x55];
+pub(super) const HEADER_FORMAT_A: [u8; 4] = [0xFE, 0x81, 0xFF, 0x55];
 /// Format B header.
-pub const HEADER_FORMAT_B: [u8; 4] = [0xFE, 0x81, 0xFF, 0x56];
+pub(super) const HEADER_FORMAT_B: [u8; 4] = [0xFE, 0x81, 0xFF, 0x56];
 /// Format C header.
-pub const HEADER_FORMAT_C: [u8; 4] = [0xFE, 0x81, 0xFF, 0x57];
+pub(super) const HEADER_FORMAT_C: [u8; 4] = [0xFE, 0x81, 0xFF, 0x57];
 /// Extended BIT (`?bit`) header.
-pub const HEADER_BIT: [u8; 4] = [0xFE, 0x81, 0x00, 0xAA];
+pub(super) const HEADER_BIT: [u8; 4] = [0xFE, 0x81, 0x00, 0xAA];
 /// Extended BIT 2 (`?bit,2`) header.
-pub const HEADER_BIT2: [u8; 4] = [0xFE, 0x81, 0x00, 0xAB];
+pub(super) const HEADER_BIT2: [u8; 4] = [0xFE, 0x81, 0x00, 0xAB];
 /// Format A length, bytes.
-pub const LEN_FORMAT_A: usize = 36;
+pub(super) const LEN_FORMAT_A: usize = 36;
 /// Offset of a Format A frame's sequence number (after its status byte).
 const SEQUENCE_AT_A: usize = 29;
 /// Format B length, bytes.
-pub const LEN_FORMAT_B: usize = 40;
+pub(super) const LEN_FORMAT_B: usize = 40;
 /// Format C length, bytes.
-pub const LEN_FORMAT_C: usize = 38;
+pub(super) const LEN_FORMAT_C: usize = 38;
 /// Extended BIT length, bytes (4 header + 6 results + 1 checksum).
-pub const LEN_BIT: usize = 11;
+pub(super) const LEN_BIT: usize = 11;
 /// Extended BIT 2 length, bytes (4 header + 8 results + 1 checksum).
-pub const LEN_BIT2: usize = 13;
-/// The longest KVH message: the decoder never waits for more than this after a header.
-pub const MAX_FRAME_LEN: usize = LEN_FORMAT_B;
+pub(super) const LEN_BIT2: usize = 13;
 /// Sequence numbers count 0 … 127 (manual table 5-2).
-pub const SEQUENCE_MODULUS: u32 = 128;
-/// The status byte with every channel valid.
-pub const STATUS_ALL_VALID: u8 = 0x77;
+pub(super) const SEQUENCE_MODULUS: u32 = 128;
 /// A BIT result byte with every test passed (bit 7 is always 0).
-pub const BIT_ALL_PASS: u8 = 0x7F;
+pub(super) const BIT_ALL_PASS: u8 = 0x7F;
 
 /// Every header the decoder knows.
 pub(super) const HEADERS: [[u8; 4]; 5] = [
@@ -57,11 +53,8 @@ pub enum KvhFormat {
 }
 
 impl KvhFormat {
-    /// Every format, for tests and tools.
-    pub const ALL: [KvhFormat; 3] = [KvhFormat::A, KvhFormat::B, KvhFormat::C];
-
     /// The 4-byte header.
-    pub fn header(self) -> [u8; 4] {
+    pub(crate) fn header(self) -> [u8; 4] {
         match self {
             KvhFormat::A => HEADER_FORMAT_A,
             KvhFormat::B => HEADER_FORMAT_B,
@@ -70,7 +63,7 @@ impl KvhFormat {
     }
 
     /// The whole frame's length, bytes.
-    pub fn frame_len(self) -> usize {
+    pub const fn frame_len(self) -> usize {
         match self {
             KvhFormat::A => LEN_FORMAT_A,
             KvhFormat::B => LEN_FORMAT_B,
@@ -98,7 +91,7 @@ pub enum BitMessage {
 
 impl BitMessage {
     /// The 4-byte header.
-    pub fn header(self) -> [u8; 4] {
+    pub(crate) fn header(self) -> [u8; 4] {
         match self {
             BitMessage::Bit => HEADER_BIT,
             BitMessage::Bit2 => HEADER_BIT2,
@@ -106,7 +99,7 @@ impl BitMessage {
     }
 
     /// The whole message's length, bytes.
-    pub fn frame_len(self) -> usize {
+    pub(crate) fn frame_len(self) -> usize {
         match self {
             BitMessage::Bit => LEN_BIT,
             BitMessage::Bit2 => LEN_BIT2,
@@ -114,7 +107,7 @@ impl BitMessage {
     }
 
     /// Result bytes between header and checksum: 6 or 8.
-    pub fn result_len(self) -> usize {
+    pub(crate) fn result_len(self) -> usize {
         self.frame_len() - 5
     }
 }
@@ -135,7 +128,7 @@ pub struct BitReport {
 
 impl BitReport {
     /// A report from the test-result bytes (at most 8 are kept).
-    pub fn new(message: BitMessage, results: &[u8]) -> BitReport {
+    pub(crate) fn new(message: BitMessage, results: &[u8]) -> BitReport {
         let mut r = [0u8; 8];
         let n = results.len().min(8).min(message.result_len());
         r[..n].copy_from_slice(&results[..n]);
@@ -149,7 +142,7 @@ impl BitReport {
     }
 
     /// The test-result bytes as sent (6 for `?bit`, 8 for `?bit,2`), without header and checksum.
-    pub fn results(&self) -> &[u8] {
+    pub(crate) fn results(&self) -> &[u8] {
         &self.results[..self.message.result_len()]
     }
 
@@ -172,7 +165,7 @@ impl BitReport {
 /// C:     |head | rot XYZ    | acc XYZ    |aux f32  |st sq|CRC        |
 /// ```
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct KvhFrame {
+pub(crate) struct KvhFrame {
     /// Which format.
     pub format: KvhFormat,
     /// Rotation X, Y, Z (rad or °, delta or rate: [`KvhSettings::rotation`](super::KvhSettings::rotation)).
@@ -196,7 +189,7 @@ pub struct KvhFrame {
 
 /// One KVH message.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub enum KvhMessage {
+pub(crate) enum KvhMessage {
     /// An IMU frame.
     Imu(KvhFrame),
     /// An extended BIT report.
@@ -205,7 +198,7 @@ pub enum KvhMessage {
 
 impl KvhMessage {
     /// Its length on the wire, bytes.
-    pub fn frame_len(&self) -> usize {
+    pub(crate) fn frame_len(&self) -> usize {
         match self {
             KvhMessage::Imu(f) => f.format.frame_len(),
             KvhMessage::Bit(b) => b.message.frame_len(),
@@ -215,7 +208,7 @@ impl KvhMessage {
 
 /// Why bytes are not a KVH message.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-pub enum KvhError {
+pub(super) enum KvhError {
     /// The bytes so far are a header, or a prefix of one, but the message is not complete.
     #[error("incomplete: need {needed} bytes, have {available}")]
     Incomplete {
@@ -345,7 +338,7 @@ fn parse_bit(message: BitMessage, frame: &[u8]) -> Result<BitReport, KvhError> {
 
 /// Parses the KVH message at the start of `bytes` (two-phase, like mini-redis: first checks that
 /// a whole message is there, then parses it). Bytes after the message are ignored.
-pub fn parse(bytes: &[u8]) -> Result<KvhMessage, KvhError> {
+pub(super) fn parse(bytes: &[u8]) -> Result<KvhMessage, KvhError> {
     let Some(head) = bytes.first_chunk::<4>() else {
         return if HEADERS.iter().any(|h| h.starts_with(bytes)) {
             Err(KvhError::Incomplete {

@@ -30,7 +30,7 @@ fn valid(status: u8) -> [bool; 3] {
 /// A byte that is not a known ID right after a good datagram (the decoder was in step) counts
 /// one `unknown_id`; while searching, such bytes are just garbage.
 #[derive(Clone, Debug)]
-pub struct Stim300Codec {
+pub(crate) struct Stim300Codec {
     gyro_scale: f64,
     accel_scale: f64,
     period_s: f64,
@@ -46,7 +46,7 @@ pub struct Stim300Codec {
 
 impl Stim300Codec {
     /// A decoder for a device with these settings.
-    pub fn new(settings: &Stim300Settings) -> Stim300Codec {
+    pub(crate) fn new(settings: &Stim300Settings) -> Stim300Codec {
         Stim300Codec {
             gyro_scale: settings.gyro_scale(),
             accel_scale: settings.accel_scale(),
@@ -60,12 +60,12 @@ impl Stim300Codec {
     }
 
     /// The counts since this decoder was made.
-    pub fn counts(&self) -> FrameCounts {
+    pub(crate) fn counts(&self) -> FrameCounts {
         self.counts
     }
 
     /// What the device has said of itself: status bytes, temperatures.
-    pub fn health(&self) -> DeviceHealth {
+    pub(crate) fn health(&self) -> DeviceHealth {
         self.health
     }
 
@@ -139,13 +139,14 @@ impl Stim300Codec {
 impl Stim300Codec {
     /// The next item from the start of `buf`, which loses the bytes it took; `None` when
     /// `buf` holds no whole frame (what is left is the start of one).
-    pub fn decode(&mut self, buf: &mut BytesMut) -> Option<Record> {
+    #[cfg(test)]
+    pub(crate) fn decode(&mut self, buf: &mut BytesMut) -> Option<Record> {
         resync::decode(self, buf)
     }
 
     /// As [`Self::decode`] at the end of the stream: a frame cut short is counted
     /// (`length`) and dropped, so that `buf` ends empty.
-    pub fn decode_eof(&mut self, buf: &mut BytesMut) -> Option<Record> {
+    pub(crate) fn decode_eof(&mut self, buf: &mut BytesMut) -> Option<Record> {
         resync::decode_eof(self, buf)
     }
 }

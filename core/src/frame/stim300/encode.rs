@@ -9,9 +9,9 @@ use crate::frame::units::STANDARD_GRAVITY_M_S2;
 use crate::sample::Sample;
 
 /// Temperature written by [`encode`] (a `Sample` carries none), °C.
-pub const ENCODE_TEMPERATURE_C: f64 = 25.0;
+pub(super) const ENCODE_TEMPERATURE_C: f64 = 25.0;
 /// Latency written by [`encode`], µs.
-pub const ENCODE_LATENCY_US: u16 = 0;
+pub(super) const ENCODE_LATENCY_US: u16 = 0;
 
 fn quantise(x: f64, scale: f64) -> i32 {
     const MAX: f64 = 8_388_607.0; // 2^23 − 1
@@ -28,7 +28,7 @@ fn status_byte(valid: [bool; 3]) -> u8 {
 
 /// The counter's step per datagram at `rate_hz`: it counts the unit's internal
 /// [`SAMPLE_CLOCK_HZ`] samples per second (module doc), at least 1, at most 255.
-pub fn counter_step(rate_hz: f64) -> u8 {
+pub(crate) fn counter_step(rate_hz: f64) -> u8 {
     (SAMPLE_CLOCK_HZ / rate_hz).round().clamp(1.0, 255.0) as u8
 }
 
@@ -45,7 +45,7 @@ pub enum LineEnd {
 /// Writes `sample` as datagram `id`, as the device would with `settings`: the inverse of the
 /// decoder, quantised to the datasheet's LSBs (and saturated at ±2^23). The inclinometer group,
 /// where the ID has one, carries the accelerometer's reading (both measure specific force);
-/// temperatures are [`ENCODE_TEMPERATURE_C`], the PPS/AUX value 0. Status bytes flag the invalid
+/// temperatures are `ENCODE_TEMPERATURE_C`, the PPS/AUX value 0. Status bytes flag the invalid
 /// channels. Returns `UnknownId` for an ID outside the table.
 pub fn encode(
     sample: &Sample,

@@ -42,8 +42,8 @@
 //! is learned from the stream (the smallest forward step) and only deviations from it count as
 //! dropped. Time is the unwrapped counter × 1/2000 s.
 //!
-//! Files: `wire.rs` the datagrams ([`parse`], [`Layout`], the datasheet's scales), `settings.rs`
-//! the device settings, `codec.rs` the decoder ([`Stim300Codec`]), `encode.rs` the encoder.
+//! Files: `wire.rs` the datagrams (`parse`, [`Layout`], the datasheet's scales), `settings.rs`
+//! the device settings, `codec.rs` the decoder (`Stim300Codec`), `encode.rs` the encoder.
 
 mod codec;
 mod encode;
@@ -53,14 +53,10 @@ mod wire;
 #[cfg(test)]
 mod tests;
 
-pub use codec::Stim300Codec;
-pub use encode::{ENCODE_LATENCY_US, ENCODE_TEMPERATURE_C, LineEnd, counter_step, encode};
-pub use settings::{
-    AccelOutput, AccelRange, DEFAULT_ACCEL_OUTPUT, DEFAULT_ACCEL_RANGE, DEFAULT_GYRO_OUTPUT,
-    DEFAULT_RATE_HZ, GyroOutput, Stim300Settings,
-};
-pub use wire::{
-    GYRO_INCREMENT_DEG_PER_LSB, GYRO_RATE_DEG_S_PER_LSB, IDS, INCL_G_PER_LSB, Layout,
-    MAX_FRAME_LEN, SAMPLE_CLOCK_HZ, STATUS_TRIAD_BITS, Stim300Error, Stim300Frame,
-    TEMPERATURE_C_PER_LSB, Triad, parse,
-};
+// The device's settings and the encoder are the embedder's; the wire layout (scales, the
+// datagram IDs, the parser) is the codec's own, reached through `SerialCodec`.
+pub(crate) use codec::Stim300Codec;
+pub(crate) use encode::counter_step;
+pub use encode::{LineEnd, encode};
+pub use settings::{AccelOutput, AccelRange, GyroOutput, Stim300Settings};
+pub use wire::{Layout, Stim300Error};

@@ -8,13 +8,13 @@ use crate::frame::settings::{SettingsError, check_rate};
 use crate::frame::units::{DEG, STANDARD_GRAVITY_M_S2};
 
 /// Default `gyro_output`.
-pub const DEFAULT_GYRO_OUTPUT: GyroOutput = GyroOutput::Rate;
+pub(super) const DEFAULT_GYRO_OUTPUT: GyroOutput = GyroOutput::Rate;
 /// Default `accel_output`.
-pub const DEFAULT_ACCEL_OUTPUT: AccelOutput = AccelOutput::Acceleration;
+pub(super) const DEFAULT_ACCEL_OUTPUT: AccelOutput = AccelOutput::Acceleration;
 /// Default `accel_range_g`: 10 g, the most common part number.
-pub const DEFAULT_ACCEL_RANGE: AccelRange = AccelRange::G10;
+pub(super) const DEFAULT_ACCEL_RANGE: AccelRange = AccelRange::G10;
 /// Default `rate_hz`: 2000 samples/s, the factory setting.
-pub const DEFAULT_RATE_HZ: f64 = 2000.0;
+pub(super) const DEFAULT_RATE_HZ: f64 = 2000.0;
 
 /// What the gyro fields hold (a device setting).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Deserialize, Serialize)]
@@ -80,7 +80,7 @@ impl From<AccelRange> for u32 {
 
 impl AccelRange {
     /// Acceleration scale, g per LSB: 2^-20, 2^-19, 2^-18, 2^-16 (datasheet).
-    pub fn g_per_lsb(self) -> f64 {
+    pub(crate) fn g_per_lsb(self) -> f64 {
         match self {
             AccelRange::G5 => 1.0 / 1_048_576.0,
             AccelRange::G10 => 1.0 / 524_288.0,
@@ -90,7 +90,7 @@ impl AccelRange {
     }
 
     /// Velocity-increment scale, m/s per LSB per sample: 2^-23, 2^-22, 2^-21, 2^-19.
-    pub fn m_s_per_lsb(self) -> f64 {
+    pub(crate) fn m_s_per_lsb(self) -> f64 {
         match self {
             AccelRange::G5 => 1.0 / 8_388_608.0,
             AccelRange::G10 => 1.0 / 4_194_304.0,

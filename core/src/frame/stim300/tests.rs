@@ -2,6 +2,9 @@ use bytes::BytesMut;
 use nalgebra::Vector3;
 use proptest::prelude::*;
 
+use super::encode::*;
+use super::settings::*;
+use super::wire::*;
 use super::*;
 use crate::frame::units::STANDARD_GRAVITY_M_S2;
 use crate::sample::{DeviceStatus, Record, Sample};
@@ -178,7 +181,7 @@ fn the_device_names_flagged_channels_conditions_and_temperatures() {
     let bytes = datasheet_datagram(0xA7, &[&g, &a, &i, &hot, &t30, &t20], 0, 1);
     let mut codec = Stim300Codec::new(&Stim300Settings::default());
     assert_eq!(decode_all(&mut codec, &bytes).len(), 1);
-    let d = codec.health().report(1.0);
+    let d = codec.health().report();
     assert_eq!(d.kind, "stim300");
     assert_eq!(d.invalid, ["gyro_z", "accel_x", "accel_y", "accel_z"]);
     assert_eq!(d.status_word, Some(0x04 | 0x10 << 8 | 0x02 << 16));

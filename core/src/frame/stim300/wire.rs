@@ -4,20 +4,18 @@
 use crate::frame::crc::CRC32_MPEG2;
 
 /// The internal sample clock the counter counts, Hz (datasheet).
-pub const SAMPLE_CLOCK_HZ: f64 = 2000.0;
-/// The longest datagram (`0xF7`, 63 bytes) plus CR LF: the most the decoder ever waits for.
-pub const MAX_FRAME_LEN: usize = 63 + 2;
+pub(super) const SAMPLE_CLOCK_HZ: f64 = 2000.0;
 /// Gyro rate scale, °/s per LSB: 2^-14 (datasheet).
-pub const GYRO_RATE_DEG_S_PER_LSB: f64 = 1.0 / 16384.0;
+pub(super) const GYRO_RATE_DEG_S_PER_LSB: f64 = 1.0 / 16384.0;
 /// Gyro increment scale, ° per LSB per sample: 2^-21.
-pub const GYRO_INCREMENT_DEG_PER_LSB: f64 = 1.0 / 2_097_152.0;
+pub(super) const GYRO_INCREMENT_DEG_PER_LSB: f64 = 1.0 / 2_097_152.0;
 /// Inclinometer scale, g per LSB: 2^-22.
-pub const INCL_G_PER_LSB: f64 = 1.0 / 4_194_304.0;
+pub(super) const INCL_G_PER_LSB: f64 = 1.0 / 4_194_304.0;
 /// Temperature scale, °C per LSB: 2^-8.
-pub const TEMPERATURE_C_PER_LSB: f64 = 1.0 / 256.0;
+pub(super) const TEMPERATURE_C_PER_LSB: f64 = 1.0 / 256.0;
 /// Status bits that flag a whole triad (system integrity, start-up, outside operating
 /// conditions, overload, measurement-channel error): bits 3–7.
-pub const STATUS_TRIAD_BITS: u8 = 0xF8;
+pub(super) const STATUS_TRIAD_BITS: u8 = 0xF8;
 
 /// What a datagram ID carries.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -50,7 +48,8 @@ const BASE: [(u8, bool, bool, bool, usize); 8] = [
 
 /// Every datagram ID the decoder knows: the eight base IDs, their PPS twins `0xF0`–`0xF7` and
 /// their AUX twins `0x98`–`0x9C`, `0xAD`–`0xAF`.
-pub const IDS: [u8; 24] = [
+#[cfg(test)]
+pub(super) const IDS: [u8; 24] = [
     0x90, 0x91, 0x92, 0x93, 0x94, 0xA5, 0xA6, 0xA7, // base
     0xF0, 0xF1, 0xF2, 0xF3, 0xF4, 0xF5, 0xF6, 0xF7, // PPS
     0x98, 0x99, 0x9A, 0x9B, 0x9C, 0xAD, 0xAE, 0xAF, // AUX
@@ -84,7 +83,7 @@ impl Layout {
     }
 
     /// The datagram's length without CR LF, bytes.
-    pub fn frame_len(&self) -> usize {
+    pub(crate) fn frame_len(&self) -> usize {
         let temps = if self.temperature {
             7 * self.groups()
         } else {
@@ -96,7 +95,7 @@ impl Layout {
 
 /// A triad of 24-bit values and its status byte.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub struct Triad {
+pub(crate) struct Triad {
     /// X, Y, Z, raw LSBs.
     pub raw: [i32; 3],
     /// The group's status byte.
@@ -111,7 +110,7 @@ pub struct Triad {
 ///       3 × i24            3 × i24         3 × i24         u8  u16  + 2 dummy bytes in the CRC
 /// ```
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Stim300Frame {
+pub(crate) struct Stim300Frame {
     /// What the ID carries.
     pub layout: Layout,
     /// Gyro group.
@@ -183,7 +182,7 @@ pub(super) fn datagram_crc(covered: &[u8], dummy_bytes: usize) -> u32 {
 }
 
 /// Parses the datagram at the start of `bytes` (CR LF and anything after it are ignored).
-pub fn parse(bytes: &[u8]) -> Result<Stim300Frame, Stim300Error> {
+pub(super) fn parse(bytes: &[u8]) -> Result<Stim300Frame, Stim300Error> {
     let Some(&id) = bytes.first() else {
         return Err(Stim300Error::Incomplete {
             needed: 1,

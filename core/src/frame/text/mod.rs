@@ -11,7 +11,7 @@
 //! NMEA-style XOR of every byte before the `*`, two hex digits; when present it is verified and a
 //! mismatch counts as `crc`. A CR before the LF is ignored.
 //!
-//! Lines are capped at [`MAX_LINE_LEN`] bytes: a longer one counts one `length` and the decoder
+//! Lines are capped at `MAX_LINE_LEN` bytes: a longer one counts one `length` and the decoder
 //! resynchronises on the next newline without buffering the rest.
 //!
 //! # Time and dt
@@ -23,10 +23,10 @@
 //! - A `t` not greater than the previous good line's is a `parse` error; the line is dropped and
 //!   the previous time kept.
 //! - The typical period is learned from the steps between lines (the first step, then a slow
-//!   running mean of normal steps). A step over [`GAP_FACTOR`] periods is a gap: the
+//!   running mean of normal steps). A step over `GAP_FACTOR` periods is a gap: the
 //!   `round(step / period) − 1` missing lines count as `dropped`, and the line after the gap gets
 //!   one period as `dt_s` (its values are one sample's, not the gap's). A step under
-//!   1 / [`GAP_FACTOR`] periods means the learned period was itself a gap: it is learned anew.
+//!   1 / `GAP_FACTOR` periods means the learned period was itself a gap: it is learned anew.
 //! - Otherwise `dt_s` is the step itself, so jittery or coarsely printed times still add up to
 //!   the true span.
 
@@ -41,15 +41,15 @@ use crate::frame::units::{DEG, STANDARD_GRAVITY_M_S2};
 use crate::sample::{Record, Sample};
 
 /// The longest line accepted, bytes, without its newline. A full-precision line is under 200.
-pub const MAX_LINE_LEN: usize = 512;
+pub(crate) const MAX_LINE_LEN: usize = 512;
 /// A step between lines over this many periods is a gap (and under its inverse, a new period).
-pub const GAP_FACTOR: f64 = 1.5;
+pub(crate) const GAP_FACTOR: f64 = 1.5;
 /// Weight of a new step in the running mean of the period.
 const PERIOD_SMOOTHING: f64 = 1.0 / 8.0;
 /// Default `gyro_unit`: °/h, the natural unit of Earth rate.
-pub const DEFAULT_GYRO_UNIT: GyroUnit = GyroUnit::DegH;
+pub(crate) const DEFAULT_GYRO_UNIT: GyroUnit = GyroUnit::DegH;
 /// Default `accel_unit`: m/s².
-pub const DEFAULT_ACCEL_UNIT: AccelUnit = AccelUnit::MS2;
+pub(crate) const DEFAULT_ACCEL_UNIT: AccelUnit = AccelUnit::MS2;
 
 /// Unit of the gyro fields.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Deserialize, Serialize)]
@@ -95,7 +95,7 @@ pub enum AccelUnit {
     /// m/s².
     #[serde(rename = "m/s2")]
     MS2,
-    /// g (standard gravity, [`STANDARD_GRAVITY_M_S2`]).
+    /// g (standard gravity, `STANDARD_GRAVITY_M_S2`).
     #[serde(rename = "g")]
     G,
 }
@@ -148,7 +148,7 @@ impl Default for TextSettings {
 /// t       gx   gy    gz      ax    ay     az    checksum (optional)
 /// ```
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct TextLine {
+pub(crate) struct TextLine {
     /// Time, s.
     pub t: f64,
     /// Gyro x, y, z in the configured unit.
@@ -161,7 +161,7 @@ pub struct TextLine {
 
 /// Why a line is not a sample.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum TextError {
+pub(crate) enum TextError {
     /// Over [`MAX_LINE_LEN`].
     #[error("line of {len} bytes is over the {MAX_LINE_LEN}-byte cap")]
     TooLong {
@@ -222,7 +222,7 @@ pub enum TextError {
 
 /// Parses one line (without its LF; a trailing CR is ignored). `Ok(None)` for a blank or `#`
 /// line.
-pub fn parse_line(line: &[u8]) -> Result<Option<TextLine>, TextError> {
+pub(crate) fn parse_line(line: &[u8]) -> Result<Option<TextLine>, TextError> {
     if line.len() > MAX_LINE_LEN {
         return Err(TextError::TooLong { len: line.len() });
     }
@@ -279,7 +279,7 @@ pub fn parse_line(line: &[u8]) -> Result<Option<TextLine>, TextError> {
 
 /// The text decoder: lines to [`Record::Sample`]s, with the time rules of the module doc.
 #[derive(Clone, Debug)]
-pub struct TextCodec {
+pub(crate) struct TextCodec {
     gyro_scale: f64,
     accel_scale: f64,
     last_t: Option<f64>,
@@ -291,7 +291,7 @@ pub struct TextCodec {
 
 impl TextCodec {
     /// A decoder for lines in these units.
-    pub fn new(settings: &TextSettings) -> TextCodec {
+    pub(crate) fn new(settings: &TextSettings) -> TextCodec {
         TextCodec {
             gyro_scale: settings.gyro_unit.to_rad_s(),
             accel_scale: settings.accel_unit.to_m_s2(),
@@ -303,12 +303,12 @@ impl TextCodec {
     }
 
     /// The counts since this decoder was made.
-    pub fn counts(&self) -> FrameCounts {
+    pub(crate) fn counts(&self) -> FrameCounts {
         self.counts
     }
 
     /// What the device has said of itself: nothing, text lines carry no status.
-    pub fn health(&self) -> DeviceHealth {
+    pub(crate) fn health(&self) -> DeviceHealth {
         DeviceHealth::new(DeviceKind::Text)
     }
 
@@ -412,13 +412,14 @@ impl TextCodec {
 impl TextCodec {
     /// The next item from the start of `buf`, which loses the bytes it took; `None` when
     /// `buf` holds no whole frame (what is left is the start of one).
-    pub fn decode(&mut self, buf: &mut BytesMut) -> Option<Record> {
+    #[cfg(test)]
+    pub(crate) fn decode(&mut self, buf: &mut BytesMut) -> Option<Record> {
         lines::decode(self, buf)
     }
 
     /// As [`Self::decode`] at the end of the stream: a frame cut short is counted
     /// (`length`) and dropped, so that `buf` ends empty.
-    pub fn decode_eof(&mut self, buf: &mut BytesMut) -> Option<Record> {
+    pub(crate) fn decode_eof(&mut self, buf: &mut BytesMut) -> Option<Record> {
         lines::decode_eof(self, buf)
     }
 }
