@@ -418,9 +418,18 @@ fn calibration(c: &raw::RawCalibration) -> Result<Calibration, Invalid> {
     ))
 }
 
-/// `[averaging]`, `[convergence]`, `[sensor]` and `[checks]`: the estimator's settings.
+/// `[averaging]`, `[convergence]`, `[sensor]` and `[checks]`: the estimator's settings, checked
+/// in the order the keys are written in INTERFACE.md §2 (the first wrong key is the one named).
 fn estimator(raw: &RawConfig) -> Result<EstimatorConfig, Invalid> {
-    let a = &raw.averaging;
+    averaging(&raw.averaging)?;
+    for (key, v, range, unit) in bounds(raw) {
+        within(key, v, range, unit)?;
+    }
+    Ok(estimator_config(raw))
+}
+
+/// `[averaging]`'s window: its bounds, and how it holds its blocks.
+fn averaging(a: &raw::RawAveraging) -> Result<(), Invalid> {
     within("averaging.block_s", a.block_s, BLOCK_S, "s")?;
     within("averaging.window_s", a.window_s, (0.0, MAX_WINDOW_S), "s")?;
     within(
@@ -459,14 +468,19 @@ fn estimator(raw: &RawConfig) -> Result<EstimatorConfig, Invalid> {
             ),
         ));
     }
-    within(
-        "convergence.target_sigma_deg",
-        raw.convergence.target_sigma_deg,
-        (f64::MIN_POSITIVE, 90.0),
-        "°",
-    )?;
-    let (se, ch) = (&raw.sensor, &raw.checks);
-    for (key, v, range, unit) in [
+    Ok(())
+}
+
+/// The bounds of the estimator's other keys: key, value, the range it must be in, its unit.
+fn bounds(raw: &RawConfig) -> [(&'static str, f64, (f64, f64), &'static str); 14] {
+    let (a, se, ch) = (&raw.averaging, &raw.sensor, &raw.checks);
+    [
+        (
+            "convergence.target_sigma_deg",
+            raw.convergence.target_sigma_deg,
+            (f64::MIN_POSITIVE, 90.0),
+            "°",
+        ),
         (
             "sensor.gyro_arw_deg_rt_h",
             se.gyro_arw_deg_rt_h,
@@ -535,10 +549,13 @@ fn estimator(raw: &RawConfig) -> Result<EstimatorConfig, Invalid> {
             (f64::MIN_POSITIVE, 100.0),
             "m/s²",
         ),
-    ] {
-        within(key, v, range, unit)?;
-    }
-    Ok(EstimatorConfig {
+    ]
+}
+
+/// The estimator's settings in SI, from a checked file.
+fn estimator_config(raw: &RawConfig) -> EstimatorConfig {
+    let (a, se, ch) = (&raw.averaging, &raw.sensor, &raw.checks);
+    EstimatorConfig {
         window_s: a.window_s,
         block_s: a.block_s,
         min_duration_s: a.min_duration_s,
@@ -557,7 +574,7 @@ fn estimator(raw: &RawConfig) -> Result<EstimatorConfig, Invalid> {
         settle_s: ch.settle_s,
         motion_angle: ch.motion_deg.to_radians(),
         motion_accel: ch.motion_m_s2,
-    })
+    }
 }
 
 /// `[publish]`.
