@@ -61,7 +61,7 @@ fn run(config: Config, hooks: daemon::Hooks) -> anyhow::Result<()> {
         .enable_all()
         .build()
         .context("starting the runtime")?;
-    runtime.block_on(async {
+    let result = runtime.block_on(async {
         let (listener, socket_file) =
             match systemd::listener().context("taking the socket systemd passed")? {
                 Some(l) => {
@@ -94,5 +94,12 @@ fn run(config: Config, hooks: daemon::Hooks) -> anyhow::Result<()> {
         // Our socket file goes, if it is still ours.
         drop(socket_file);
         Ok(())
-    })
+    });
+    // A blocking task may still run: a client's reset check stuck in an NSS group lookup (a
+    // hung LDAP, say). The stop does not wait for it past this; the state is already written.
+    runtime.shutdown_timeout(EXIT_GRACE);
+    result
 }
+
+/// How long the stop waits for blocking tasks still running.
+const EXIT_GRACE: std::time::Duration = std::time::Duration::from_secs(2);
