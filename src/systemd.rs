@@ -95,3 +95,95 @@ pub fn listener() -> io::Result<Option<UnixListener>> {
     socket.set_nonblocking(true)?;
     UnixListener::from_std(socket.into()).map(Some)
 }
+
+/// The character-device groups (their `/proc/devices` names) the unit's `DeviceAllow=` lets the
+/// daemon open: PC and USB-adapter serial ports, ptys, and the UARTs of the SoCs in vehicle
+/// computers (as each kernel driver names its devices: `ttyAMA` Raspberry Pi and other PL011,
+/// `ttyTHS` NVIDIA Jetson, `ttymxc` and `ttyLP` NXP i.MX, `ttySAC` Samsung Exynos, `ttyMSM`
+/// Qualcomm, `ttyPS` Xilinx Zynq). A test holds it equal to `systemd/gyrolatd.service`.
+pub(crate) const ALLOWED_DEVICE_GROUPS: [&str; 12] = [
+    "ttyS", "ttyUSB", "ttyACM", "ttyAMA", "ttyXRUSB", "pts", "ttyTHS", "ttymxc", "ttyLP", "ttySAC",
+    "ttyMSM", "ttyPS",
+];
+
+/// Under systemd (`INVOCATION_ID` set), when `device` is a character device of a group the
+/// unit does not allow: the warning to log, with the drop-in that would allow it. The sandbox
+/// would refuse the port with nothing better than "permission denied".
+///
+/// The group is the kernel's name for the device less its number (`ttyTHS0`: `ttyTHS`), as
+/// `/sys/dev/char/MAJOR:MINOR/uevent` says it whatever link the config names: the name the
+/// driver registers, which is what `DeviceAllow=char-…` matches in `/proc/devices` (the unit's
+/// `ProcSubset=pid` hides that file from the daemon itself).
+pub(crate) fn device_policy_advice(device: &std::path::Path) -> Option<String> {
+    use nix::sys::stat::{major, minor};
+    use std::os::unix::fs::{FileTypeExt, MetadataExt};
+    std::env::var_os("INVOCATION_ID")?;
+    let meta = std::fs::metadata(device).ok()?;
+    if !meta.file_type().is_char_device() {
+        return None;
+    }
+    let (major, minor) = (major(meta.rdev()), minor(meta.rdev()));
+    let uevent = std::fs::read_to_string(format!("/sys/dev/char/{major}:{minor}/uevent")).ok()?;
+    let name = uevent.lines().find_map(|l| l.strip_prefix("DEVNAME="))?;
+    advice(device, name)
+}
+
+/// A device's group: its kernel name less the number (`ttyUSB0`, `pts/3`: `ttyUSB`, `pts`).
+fn group_of(devname: &str) -> &str {
+    devname
+        .trim_end_matches(|c: char| c.is_ascii_digit())
+        .trim_end_matches('/')
+}
+
+/// The advice for `device`, whose kernel name is `devname`; `None` when its group is allowed.
+fn advice(device: &std::path::Path, devname: &str) -> Option<String> {
+    let group = group_of(devname);
+    if group.is_empty() || ALLOWED_DEVICE_GROUPS.contains(&group) {
+        return None;
+    }
+    Some(format!(
+        "{} ({devname}): its device group {group} is not one the unit's DeviceAllow= lists, so \
+         the sandbox will refuse the port; to allow it, `systemctl edit gyrolatd` and add: \
+         [Service] DeviceAllow=char-{group} rw",
+        device.display()
+    ))
+}
+
+#[cfg(test)]
+mod device_tests {
+    use super::*;
+    use std::path::Path;
+
+    #[test]
+    fn the_unit_allows_exactly_the_groups_the_daemon_knows() {
+        let unit = include_str!("../systemd/gyrolatd.service");
+        let mut allowed: Vec<&str> = unit
+            .lines()
+            .filter_map(|l| l.strip_prefix("DeviceAllow=char-"))
+            .map(|l| l.trim_end_matches(" rw"))
+            .collect();
+        let mut known = ALLOWED_DEVICE_GROUPS.to_vec();
+        allowed.sort();
+        known.sort();
+        assert_eq!(allowed, known);
+    }
+
+    #[test]
+    fn a_device_s_group_is_its_name_less_the_number() {
+        assert_eq!(group_of("ttyTHS0"), "ttyTHS");
+        assert_eq!(group_of("ttymxc12"), "ttymxc");
+        assert_eq!(group_of("pts/3"), "pts");
+        assert_eq!(group_of("null"), "null");
+    }
+
+    #[test]
+    fn a_group_the_unit_does_not_allow_gets_its_drop_in() {
+        let dev = Path::new("/dev/imu");
+        let a = advice(dev, "ttyTCU0").expect("advice");
+        assert!(a.contains("systemctl edit gyrolatd"), "{a}");
+        assert!(a.contains("[Service] DeviceAllow=char-ttyTCU rw"), "{a}");
+        for allowed in ["ttyTHS1", "ttyS0", "ttyUSB0", "pts/7", "ttyAMA0", "ttyPS1"] {
+            assert_eq!(advice(dev, allowed), None, "{allowed}");
+        }
+    }
+}

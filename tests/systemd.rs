@@ -258,3 +258,46 @@ fn journald_logs_carry_no_timestamp() {
     assert!(log.contains("<6>listening on"), "{log}");
     assert!(!log.contains('\u{1b}'), "colour codes under journald");
 }
+
+/// Under systemd, a port of a device group the unit's `DeviceAllow=` does not list is named at
+/// start with the drop-in that would allow it (`/dev/null` stands for such a port: group `null`);
+/// a pty's group (`pts`) is allowed, and says nothing.
+#[test]
+fn a_port_the_sandbox_would_refuse_is_named_with_its_drop_in() {
+    let serial = |device: &str| {
+        format!("[source]\nkind = \"serial\"\ndevice = \"{device}\"\nprotocol = \"kvh1750\"\n")
+    };
+    let env = [("INVOCATION_ID", "0123456789abcdef0123456789abcdef")];
+    let mut d = Daemon::start_in(tempfile::tempdir().unwrap(), &serial("/dev/null"), &env);
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while !d.log_text().contains("DeviceAllow=") && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let log = d.log_text();
+    d.stop();
+    let line = log
+        .lines()
+        .find(|l| l.contains("DeviceAllow="))
+        .unwrap_or_else(|| panic!("no advice in:\n{log}"));
+    assert!(line.contains("WARN"), "{line}");
+    assert!(
+        line.contains("/dev/null (null)")
+            && line.contains("systemctl edit gyrolatd")
+            && line.contains("[Service] DeviceAllow=char-null rw"),
+        "{line}"
+    );
+    // It comes before the daemon is ready: among its first lines.
+    let at = log
+        .lines()
+        .position(|l| l.contains("DeviceAllow="))
+        .unwrap();
+    assert!(at < 3, "line {at} of:\n{log}");
+
+    let dir = tempfile::tempdir().unwrap();
+    let _pty = common::Pty::open(&dir.path().join("imu"));
+    let mut d = Daemon::start_in(dir, &serial("{dir}/imu"), &env);
+    std::thread::sleep(Duration::from_millis(500));
+    let log = d.log_text();
+    d.stop();
+    assert!(!log.contains("DeviceAllow="), "a pty is allowed:\n{log}");
+}

@@ -95,6 +95,11 @@ pub async fn run(
     hooks: Hooks,
 ) -> Result<(), DaemonError> {
     let notifier = Notifier::from_env();
+    if let SourceConfig::Serial { device, .. } = &config.source
+        && let Some(advice) = crate::systemd::device_policy_advice(device)
+    {
+        tracing::warn!("{advice}");
+    }
     let mut hangup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup())
         .map_err(|source| DaemonError::Signal {
             signal: "SIGHUP",
