@@ -301,3 +301,47 @@ fn a_port_the_sandbox_would_refuse_is_named_with_its_drop_in() {
     d.stop();
     assert!(!log.contains("DeviceAllow="), "a pty is allowed:\n{log}");
 }
+
+/// The example udev rule the package ships (`/usr/share/gyrolat/`): every line a rule of
+/// `KEY==value` matches and `KEY+=`/`KEY=` assignments that names the IMU `/dev/imu` in the
+/// group the unit reads serial ports as.
+#[test]
+fn the_example_udev_rule_is_well_formed_and_shipped() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let rules = std::fs::read_to_string(format!("{root}/config/99-gyrolat-imu.rules")).unwrap();
+    let unit = std::fs::read_to_string(format!("{root}/systemd/gyrolatd.service")).unwrap();
+    let group = unit
+        .lines()
+        .find_map(|l| l.strip_prefix("SupplementaryGroups="))
+        .unwrap();
+    let mut n = 0;
+    for line in rules
+        .lines()
+        .filter(|l| !l.trim().is_empty() && !l.starts_with('#'))
+    {
+        n += 1;
+        for pair in line.split(", ") {
+            let (key, value) = ["==", "+=", "="]
+                .iter()
+                .find_map(|op| pair.split_once(op))
+                .unwrap_or_else(|| panic!("no operator in {pair:?} of {line:?}"));
+            assert!(
+                key.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "{}_".contains(c)),
+                "key {key:?} in {line:?}"
+            );
+            assert!(
+                value.len() >= 2 && value.starts_with('"') && value.ends_with('"'),
+                "value {value:?} in {line:?}"
+            );
+        }
+        assert!(line.starts_with("SUBSYSTEM==\"tty\""), "{line}");
+        assert!(line.contains("SYMLINK+=\"imu\""), "{line}");
+        assert!(line.contains(&format!("GROUP=\"{group}\"")), "{line}");
+    }
+    assert!(n >= 2, "{n} rules");
+    let manifest = std::fs::read_to_string(format!("{root}/Cargo.toml")).unwrap();
+    assert!(
+        manifest.contains("[\"config/99-gyrolat-imu.rules\", \"usr/share/gyrolat/\", \"644\"]")
+    );
+}
