@@ -1,7 +1,7 @@
-//! The house rules the code is held to (issue 36): no source file over 800 lines, no function
-//! over 120 lines outside tests, and no module that imports another that imports it back.
-//! Tests are exempt from the first two: `tests/`, `tests.rs` files and `#[cfg(test)] mod`
-//! blocks.
+//! The house rules the code is held to (issue 36): no source file over 800 lines and no
+//! function over 120 lines outside tests (`tests/` and `tests.rs` files are exempt from both,
+//! `#[cfg(test)] mod` blocks from the second), in every crate, the evaluation, the benchmarks
+//! and the fuzz targets; and no import cycle among the modules of `gyrolat` or `gyrolat-core`.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -50,19 +50,30 @@ fn is_test_file(path: &Path) -> bool {
     path.file_name().is_some_and(|n| n == "tests.rs")
 }
 
-/// The non-test lines of a file: up to its `#[cfg(test)] mod … {` block, if any (a
-/// `mod tests;` is a file of its own).
+/// The non-test lines of a file: all but its `#[cfg(test)] mod … { … }` blocks (a
+/// `mod tests;` is a file of its own), each block skipped to the `}` at its own indent.
 fn code_lines(text: &str) -> Vec<&str> {
     let lines: Vec<&str> = text.lines().collect();
-    let end = (0..lines.len())
-        .find(|&i| {
-            lines[i].trim() == "#[cfg(test)]"
-                && lines
-                    .get(i + 1)
-                    .is_some_and(|l| l.trim().starts_with("mod ") && l.trim().ends_with('{'))
-        })
-        .unwrap_or(lines.len());
-    lines[..end].to_vec()
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < lines.len() {
+        let opens = lines[i].trim() == "#[cfg(test)]"
+            && lines
+                .get(i + 1)
+                .is_some_and(|l| l.trim().starts_with("mod ") && l.trim().ends_with('{'));
+        if opens {
+            let indent = lines[i + 1].len() - lines[i + 1].trim_start().len();
+            let close = (i + 2..lines.len()).find(|&j| {
+                let l = lines[j];
+                l.len() > indent && l[..indent].trim().is_empty() && l[indent..].starts_with('}')
+            });
+            i = close.map_or(lines.len(), |c| c + 1);
+            continue;
+        }
+        out.push(lines[i]);
+        i += 1;
+    }
+    out
 }
 
 /// Each function with a body: its name, first line (1-based) and length in lines, from its
@@ -167,41 +178,133 @@ fn module_of(path: &Path) -> Option<(&'static str, String)> {
     Some((krate, parts.join("::")))
 }
 
-/// The modules a file names within its crate, in `use` lines and in paths (`crate::a::b`,
-/// `super::c`), comments left out.
+/// The modules a file names within its crate, in `use` items (their `{…}` groups expanded,
+/// over as many lines as they take) and in paths (`crate::a::b`, `super::c`), comments left out.
 fn imports(text: &str, module: &str) -> BTreeSet<String> {
-    let mut out = BTreeSet::new();
+    let mut paths = Vec::new();
+    let mut statement: Option<String> = None;
     for line in code_lines(text) {
         let code = line.split("//").next().unwrap_or("");
-        for start in ["crate::", "super::"] {
-            for (at, _) in code.match_indices(start) {
-                // A path starts here, not inside a longer word (`my_crate::`).
-                let before = code[..at].chars().next_back();
-                if before.is_some_and(|c| c.is_alphanumeric() || c == '_' || c == ':') {
-                    continue;
-                }
-                let path: String = code[at..]
+        let t = code.trim_start();
+        let t = ["pub(crate) ", "pub(super) ", "pub "]
+            .iter()
+            .find_map(|p| t.strip_prefix(p))
+            .unwrap_or(t);
+        if statement.is_none()
+            && let Some(rest) = t.strip_prefix("use ")
+        {
+            statement = Some(String::new());
+            statement.as_mut().unwrap().push_str(rest);
+        } else if let Some(s) = statement.as_mut() {
+            s.push_str(code.trim());
+        } else {
+            paths.extend(inline_paths(code));
+            continue;
+        }
+        if let Some(s) = statement.take_if(|s| s.contains(';')) {
+            let s: String = s
+                .split(';')
+                .next()
+                .unwrap_or("")
+                .split_whitespace()
+                .collect();
+            expand(&s, &mut paths);
+        }
+    }
+    let mut out = BTreeSet::new();
+    for path in paths {
+        let segs: Vec<&str> = path.split("::").filter(|s| !s.is_empty()).collect();
+        let mut here: Vec<&str> = module.split("::").filter(|s| !s.is_empty()).collect();
+        let mut rest = &segs[..];
+        match rest.first() {
+            Some(&"crate") => {
+                here.clear();
+                rest = &rest[1..];
+            }
+            Some(&"super") | Some(&"self") => {}
+            _ => continue,
+        }
+        // `super` is the module's parent, whether the module is a file or a `mod.rs`.
+        while let Some(&s) = rest.first().filter(|s| **s == "super" || **s == "self") {
+            if s == "super" {
+                here.pop();
+            }
+            rest = &rest[1..];
+        }
+        let target: Vec<&str> = here.into_iter().chain(rest.iter().copied()).collect();
+        out.insert(target.join("::"));
+    }
+    out
+}
+
+/// The `crate::…` and `super::…` paths written inline in a line of code.
+fn inline_paths(code: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for start in ["crate::", "super::"] {
+        for (at, _) in code.match_indices(start) {
+            // A path starts here, not inside a longer word (`my_crate::`).
+            let before = code[..at].chars().next_back();
+            if before.is_some_and(|c| c.is_alphanumeric() || c == '_' || c == ':') {
+                continue;
+            }
+            out.push(
+                code[at..]
                     .chars()
                     .take_while(|c| c.is_alphanumeric() || *c == '_' || *c == ':')
-                    .collect();
-                let segs: Vec<&str> = path.split("::").filter(|s| !s.is_empty()).collect();
-                let mut here: Vec<&str> = module.split("::").filter(|s| !s.is_empty()).collect();
-                let mut rest = &segs[..];
-                if rest.first() == Some(&"crate") {
-                    here.clear();
-                    rest = &rest[1..];
-                }
-                // `super` is the module's parent, whether the module is a file or a `mod.rs`.
-                while rest.first() == Some(&"super") {
-                    here.pop();
-                    rest = &rest[1..];
-                }
-                let target: Vec<&str> = here.into_iter().chain(rest.iter().copied()).collect();
-                out.insert(target.join("::"));
-            }
+                    .collect(),
+            );
         }
     }
     out
+}
+
+/// The paths of one `use` tree, spaces taken out: `a::{b, c::{d, e}}` is `a::b`, `a::c::d`,
+/// `a::c::e` (an `as` rename is the path's own).
+fn expand(tree: &str, out: &mut Vec<String>) {
+    let Some(open) = tree.find('{') else {
+        let path = tree.split("as").next().unwrap_or(tree);
+        out.push(path.trim_end_matches("::*").to_string());
+        return;
+    };
+    let prefix = &tree[..open];
+    let inner = &tree[open + 1..tree.rfind('}').unwrap_or(tree.len())];
+    let (mut depth, mut from) = (0, 0);
+    for (k, c) in inner.char_indices().chain([(inner.len(), ',')]) {
+        match c {
+            '{' => depth += 1,
+            '}' => depth -= 1,
+            ',' if depth == 0 => {
+                let part = &inner[from..k];
+                if !part.is_empty() {
+                    expand(&format!("{prefix}{part}"), out);
+                }
+                from = k + 1;
+            }
+            _ => {}
+        }
+    }
+}
+
+#[test]
+fn a_use_tree_expands_to_its_paths() {
+    let mut out = Vec::new();
+    expand(
+        "super::{EstimatorConfig,MIN_BLOCKS,sway,a::{b,c}}",
+        &mut out,
+    );
+    assert_eq!(
+        out,
+        [
+            "super::EstimatorConfig",
+            "super::MIN_BLOCKS",
+            "super::sway",
+            "super::a::b",
+            "super::a::c"
+        ]
+    );
+    let text = "use super::{\n    x::Y,\n    z,\n};\nfn f() { crate::w::go(); }\n";
+    let got: Vec<String> = imports(text, "a::b").into_iter().collect();
+    assert_eq!(got, ["a::x::Y", "a::z", "w::go"]);
 }
 
 #[test]

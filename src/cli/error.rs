@@ -98,8 +98,9 @@ impl Stdout {
     }
 }
 
-/// Says `gyrolat TOOL: …` on stderr, for what is not a failure (progress, waiting). A stderr
-/// that cannot be written to is no reason to stop, nor to panic as `eprintln!` would.
+/// Writes `text` on stderr as it is (the callers write their `gyrolat TOOL: ` and newline), for
+/// what is not a failure (progress, waiting). A stderr that cannot be written to is no reason
+/// to stop, nor to panic as `eprintln!` would.
 pub fn note(text: impl fmt::Display) {
     let _ = write!(io::stderr(), "{text}");
 }

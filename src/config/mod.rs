@@ -418,8 +418,9 @@ fn calibration(c: &raw::RawCalibration) -> Result<Calibration, Invalid> {
     ))
 }
 
-/// `[averaging]`, `[convergence]`, `[sensor]` and `[checks]`: the estimator's settings, checked
-/// in the order the keys are written in INTERFACE.md §2 (the first wrong key is the one named).
+/// `[averaging]`, `[convergence]`, `[sensor]` and `[checks]`: the estimator's settings. The
+/// first wrong key is the one named: the window's keys first, then the bounds table's, in its
+/// order.
 fn estimator(raw: &RawConfig) -> Result<EstimatorConfig, Invalid> {
     averaging(&raw.averaging)?;
     for (key, v, range, unit) in bounds(raw) {

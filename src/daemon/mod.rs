@@ -663,25 +663,28 @@ impl Core {
 /// Runs `task` once `old`, the task it replaces (already told to stop), has ended: the old one
 /// may still hold what the new one opens. If the old one has not ended within
 /// [`HANDOVER_GRACE`], the new one starts anyway (and its own retries take over); if `cancel`
-/// comes first, it does not start.
+/// came meanwhile, it does not start.
+///
+/// The wait is kept even when `cancel` comes: two reloads in quick succession make a chain,
+/// and the third task waits for the second, which must not end before the first has.
 async fn after(
     old: Option<JoinHandle<()>>,
     what: &str,
     cancel: CancellationToken,
     task: impl Future<Output = ()>,
 ) {
-    if let Some(old) = old {
-        tokio::select! {
-            _ = cancel.cancelled() => return,
-            ended = tokio::time::timeout(HANDOVER_GRACE, old) => if ended.is_err() {
-                tracing::warn!(
-                    "{what}: the task being replaced did not stop within {HANDOVER_GRACE:?}; \
-                     starting the new one anyway"
-                );
-            },
-        }
+    if let Some(old) = old
+        && tokio::time::timeout(HANDOVER_GRACE, old).await.is_err()
+        && !cancel.is_cancelled()
+    {
+        tracing::warn!(
+            "{what}: the task being replaced did not stop within {HANDOVER_GRACE:?}; starting \
+             the new one anyway"
+        );
     }
-    task.await
+    if !cancel.is_cancelled() {
+        task.await
+    }
 }
 
 /// An interval whose first tick is one period from now (never, in effect, when there is none:

@@ -75,3 +75,21 @@ async fn a_new_task_cancelled_while_it_waits_never_starts() {
     cancel.cancel();
     assert_eq!(started.await.unwrap(), None);
 }
+
+#[tokio::test(start_paused = true)]
+async fn two_reloads_in_a_row_keep_the_third_task_waiting_for_the_first() {
+    // A holds its port for 1 s; B replaces it and is itself replaced (cancelled) at 100 ms by
+    // C. C must not start before A has let go, though B never ran.
+    let held = Arc::new(AtomicBool::new(false));
+    let a = old_task(&held, Some(Duration::from_secs(1)));
+    let cancel_b = CancellationToken::new();
+    let b = tokio::spawn(after(Some(a), "test", cancel_b.clone(), async {
+        panic!("B ran though it was replaced")
+    }));
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    cancel_b.cancel();
+    let started = new_task(&held, Some(b), CancellationToken::new());
+    let (at, a_held) = started.await.unwrap().expect("C did not start");
+    assert!(!a_held, "C started while A held the port");
+    assert_eq!(at, Duration::from_millis(900));
+}

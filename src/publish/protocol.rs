@@ -1,7 +1,8 @@
 //! The socket protocol's messages as the daemon makes them (INTERFACE.md §3; their types are
 //! `gyrolat-proto`'s, shared with the clients): newline-delimited JSON, one object a line, at
-//! most [`MAX_LINE`] bytes, every server object with a `class`. Pure: the time of a report is an
-//! argument.
+//! most [`MAX_LINE`] bytes, every server object with a `class`. Pure but for one reading: the
+//! time of a report is an argument, and a GNSS fix's age is taken on the monotonic clock at the
+//! call (a step of the wall clock must make a fix neither stale nor fresh).
 
 use crate::estimator::{Estimate, Status};
 use crate::frame::{DeviceHealth, FrameCounts};

@@ -326,7 +326,7 @@ impl Estimator {
     }
 
     /// Adds what a decoder yields, in order: samples, and built-in-test verdicts
-    /// (`Estimator::push_self_test`). Records by value (straight from a decoder) or borrowed
+    /// (a [`Record::SelfTest`]). Records by value (straight from a decoder) or borrowed
     /// (a batch).
     pub fn feed<R: Borrow<Record>>(&mut self, records: impl IntoIterator<Item = R>) {
         let mut c = self.cursor();

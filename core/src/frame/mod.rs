@@ -198,7 +198,8 @@ impl SerialCodec {
         }
     }
 
-    /// As `Self::decode` at the end of the stream: a frame cut short is counted
+    /// The next record from the start of `buf`, at the end of the stream (where
+    /// [`Self::records`] stops at a frame cut short): a frame cut short is counted
     /// (`length`) and dropped, so that `buf` ends empty.
     pub fn decode_eof(&mut self, buf: &mut BytesMut) -> Option<Record> {
         match &mut self.0 {

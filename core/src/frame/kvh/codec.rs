@@ -190,7 +190,7 @@ impl KvhCodec {
         record
     }
 
-    /// As [`Self::decode`] at the end of the stream: a frame cut short is counted
+    /// The next item of `buf` at the end of the stream: a frame cut short is counted
     /// (`length`) and dropped, so that `buf` ends empty.
     pub(crate) fn decode_eof(&mut self, buf: &mut BytesMut) -> Option<Record> {
         resync::decode_eof(self, buf)
