@@ -29,6 +29,8 @@ enum Command {
     Simulate(Box<cli::simulate::SimulateArgs>),
     /// The Allan deviation of every axis of a capture.
     Allan(cli::allan::AllanArgs),
+    /// What a serial port's IMU speaks (baud, protocol, rate, settings), or its udev rule.
+    Probe(cli::probe::ProbeArgs),
 }
 
 fn main() -> ExitCode {
@@ -39,6 +41,7 @@ fn main() -> ExitCode {
         Command::Replay(a) => cli::replay::run(&a),
         Command::Simulate(a) => cli::simulate::run(&a),
         Command::Allan(a) => cli::allan::run(&a),
+        Command::Probe(a) => cli::probe::run(&a),
     };
     match done {
         Ok(()) => ExitCode::SUCCESS,

@@ -4,13 +4,14 @@
 //!
 //! The modules import one another one way only, with no cycle: `allan` uses `plot` (which
 //! takes plain curves), `budget` uses `solve`'s formula choice, `replay` uses `watch`'s
-//! rendering; they use `error` and this module's shared arguments, and this module uses only
-//! `error`.
+//! rendering, `probe` uses `config` to write its section; they use `error` and this module's
+//! shared arguments, and this module uses only `error`.
 
 pub mod allan;
 pub mod budget;
 pub mod error;
 pub mod plot;
+pub mod probe;
 pub mod replay;
 pub mod simulate;
 pub mod solve;

@@ -423,6 +423,20 @@ impl SourceConfig {
         })
     }
 
+    /// The source as a config file's `[source]` section, with its protocol's section, as
+    /// `gyrolatd` reads it back (what `gyrolat probe --toml` prints): the same table as the
+    /// effective config's ([`super::Config::effective_toml`]).
+    pub fn to_toml(&self) -> String {
+        #[derive(serde::Serialize)]
+        struct Section {
+            source: RawSource,
+        }
+        toml::to_string(&Section {
+            source: self.to_raw(),
+        })
+        .unwrap_or_else(|e| format!("# cannot print the section: {e}\n"))
+    }
+
     /// The source as a `[source]` table: its kind's keys with their values (defaults filled
     /// in, paths resolved) and the section of the protocol it speaks, nothing of other kinds.
     pub(super) fn to_raw(&self) -> RawSource {
