@@ -15,6 +15,10 @@
 #   users       a member of group gyrolat reads reports; a non-member is refused
 #   uart        KVH on the PCI UART at 921600 baud: converged within 3σ
 #   stall       the daemon SIGSTOPped for 30 s (watchdog off for it): no frame lost, serving again
+#   policy      a port of a group the unit does not allow: the drop-in advised at start works
+#   usb         QEMU's usb-serial (FTDI) plugged in after the daemon started with no USB serial
+#               driver loaded: probed, named /dev/imu by the probe's udev rule, converged
+#   replug      unplugged and plugged in again (QEMU monitor): reading within 2 s, logged once
 #   can         vcan0 and canplayer through the sandbox: converged within 3σ
 #   record      [record] in /var/lib/gyrolat (StateDirectory): its candump -L log replays to the
 #               daemon's own report
@@ -55,7 +59,7 @@ mkdir -p "$work"
 
 # --- 1. Host tools -------------------------------------------------------------------------------
 . "$repo/tests/vm/lib.sh"
-vm_apt_need qemu-system-x86_64:qemu-system-x86 mmdebstrap:mmdebstrap cpio:cpio
+vm_apt_need qemu-system-x86_64:qemu-system-x86 mmdebstrap:mmdebstrap cpio:cpio depmod:kmod
 
 # --- 2. The package, and the host's gyrolat from it ----------------------------------------------
 if [[ -n ${GYROLAT_SDVM_DEB:-} ]]; then
@@ -119,6 +123,15 @@ mkdir -p "$root"
 tar -xf "$image" -C "$root"
 cp -r "$payload" "$root/root/payload"
 chmod +x "$root/root/payload/scenarios.sh"
+# The USB modules (and ttyprintk) where modprobe and udev find them, as a real system has them:
+# the xHCI controller's loads at boot, usbserial by the unit's modprobe@, ftdi_sio when the
+# adapter is plugged in.
+kver=$(basename "$kcache")
+kver=${kver#kernel-}
+mkdir -p "$root/lib/modules/$kver/kernel/extra"
+while read -r m; do cp "$kcache/$m" "$root/lib/modules/$kver/kernel/extra/"; done <"$kcache/modprobe"
+cp "$kcache/modules.builtin" "$kcache/modules.builtin.modinfo" "$kcache/modules.order" "$root/lib/modules/$kver/"
+depmod -b "$root" "$kver" || die "depmod of the modules for modprobe failed"
 sd=$root/etc/systemd/system
 cat >"$sd/gyrolat-test.service" <<'EOF'
 [Unit]
@@ -156,7 +169,30 @@ vm_accel "$accel" "$run"
 # its file system), the same image in both boots.
 disk=$run/state.img
 truncate -s 64M "$disk"
-mkfifo "$run/uart.in" "$run/uart.out"
+mkfifo "$run/uart.in" "$run/uart.out" "$run/usb.in" "$run/usb.out"
+# monitor COMMAND: one command to QEMU's monitor (the usb scenario's plugging), its answer kept.
+monitor() {
+  python3 - "$run/monitor.sock" "$1" >>"$run/monitor.log" 2>&1 <<'MONEOF'
+import socket, sys
+s = socket.socket(socket.AF_UNIX)
+s.connect(sys.argv[1])
+s.settimeout(2)
+def answer():
+    out = b""
+    try:
+        while not out.endswith(b"(qemu) "):
+            out += s.recv(4096)
+    except socket.timeout:
+        pass
+    return out.decode("utf-8", "replace")
+answer()
+s.sendall(sys.argv[2].encode() + b"\n")
+# The monitor echoes the command as a terminal would (cursor moves and all); the lines after the
+# echo are its answer (for device_add and device_del, an error or nothing).
+said = [l for l in answer().replace("(qemu) ", "").split("\r\n")[1:] if l.strip()]
+print(sys.argv[2], "->", " | ".join(said) or "ok")
+MONEOF
+}
 # boot N: boots the VM (its scenarios.sh reads gyrolat.boot=N), follows the console, feeds the
 # UART when asked, and kills QEMU outright (no shutdown: a power cut) when the guest says
 # POWERCUT, then sets powercut=yes. The console is $run/console-N.log.
@@ -166,8 +202,10 @@ boot() {
   say "boot $n (${accel_args[*]}); progress:"
   t_boot=$SECONDS
   timeout "$vm_timeout" qemu-system-x86_64 "${accel_args[@]}" -cpu max -smp 2 -m 2048 \
-    -display none -monitor none -no-reboot -serial "file:$console" -pidfile "$run/qemu.pid" \
+    -display none -monitor "unix:$run/monitor.sock,server=on,wait=off" -no-reboot \
+    -serial "file:$console" -pidfile "$run/qemu.pid" \
     -chardev "pipe,id=imu,path=$run/uart" -device pci-serial,chardev=imu \
+    -device qemu-xhci,id=xhci -chardev "pipe,id=usbimu,path=$run/usb" \
     -drive "file=$disk,if=virtio,format=raw,cache=writeback" \
     -kernel "$kcache/vmlinuz" -initrd "$run/initrd.gz" \
     -append "console=ttyS0 quiet loglevel=3 systemd.show_status=0 rdinit=/lib/systemd/systemd panic=-1 gyrolat.boot=$n" \
@@ -176,7 +214,9 @@ boot() {
   # What the guest writes to the UART: [nmea]'s sentences in the gnss scenario, checked below.
   cat "$run/uart.out" >>"$run/uart-out.bin" &
   drain=$!
-  trap 'kill ${qemu:-} ${drain:-} 2>/dev/null || true' EXIT
+  cat "$run/usb.out" >/dev/null &
+  drain_usb=$!
+  trap 'kill ${qemu:-} ${drain:-} ${drain_usb:-} 2>/dev/null || true' EXIT
   while IFS= read -r line; do
     line=${line%$'\r'}
     case $line in
@@ -188,6 +228,21 @@ boot() {
           --seed "$seed" --roll -3 --pitch 4 --heading 250 --duration "$seconds" --speed 1 \
           --out "$run/uart.in" 2>"$run/host/feed$feeds.err" &
         ;;
+      USBFEED\ *)
+        read -r _ seconds seed <<<"$line"
+        say "feeding the USB adapter: $seconds s of KVH at 1 kHz (seed $seed)"
+        "$gyrolat" simulate --protocol kvh1750 --rate 1000 --latitude "$truth_lat" --grade navigation \
+          --seed "$seed" --roll -3 --pitch 4 --heading 250 --duration "$seconds" --speed 1 \
+          --out "$run/usb.in" 2>"$run/host/usbfeed.err" &
+        ;;
+      USBPLUG*)
+        say "plugging the USB adapter in (QEMU monitor device_add)"
+        monitor "device_add usb-serial,id=adapter,chardev=usbimu,bus=xhci.0,serial=GYRO0042"
+        ;;
+      USBUNPLUG*)
+        say "unplugging the USB adapter (QEMU monitor device_del)"
+        monitor "device_del adapter"
+        ;;
       POWERCUT*)
         say "power cut: kill -9 of QEMU"
         cut=yes
@@ -198,7 +253,7 @@ boot() {
     esac
   done < <(tail -n +1 -F --pid=$qemu "$console" 2>/dev/null)
   wait $qemu || qemu_rc=$?
-  kill $drain 2>/dev/null || true
+  kill $drain $drain_usb 2>/dev/null || true
   say "boot $n ran $((SECONDS - t_boot)) s (qemu exit $qemu_rc${cut:+, killed})"
   powercut=$cut
 }
@@ -229,7 +284,7 @@ print(f"SCENARIO nmea {'PASS' if ok else 'FAIL'} {len(lines)} sentences on the U
       f"{len(good)} with a good checksum; THS mode S {len(ths_s)}, HDT {len(hdt)}, "
       f"PGYL within 4σ of 50.45 {len(pgyl)}; the last: {good[-3:]}")
 EOF
-names=(install users uart stall can record watchdog activation reload gnss nmea journal upgrade remove powercut)
+names=(install users uart stall policy usb replug can record watchdog activation reload gnss nmea journal upgrade remove powercut)
 consoles=("$run"/console-*.log)
 passed=0 failed=0
 echo

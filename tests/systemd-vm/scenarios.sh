@@ -186,6 +186,108 @@ check stall "a report $serving s after SIGCONT; host sent $sent frames, good + b
 rm -f /run/systemd/system/gyrolatd.service.d/stall.conf
 systemctl daemon-reload
 
+# --- policy: a port of a device group the unit does not allow is named in the first log lines,
+# with the drop-in that allows it; with that drop-in the sandbox opens it. ttyprintk (major 5,
+# minor 3, group ttyprintk) stands for a board's UART of a group the unit does not list.
+modprobe ttyprintk 2>/dev/null
+chmod 666 /dev/ttyprintk 2>/dev/null # its mode is not what is tested: the sandbox is
+restart_with "[source]
+kind = \"serial\"
+protocol = \"kvh1750\"
+device = \"/dev/ttyprintk\"
+$SENSOR"
+sleep 3
+pid=$(systemctl show -p MainPID --value gyrolatd.service)
+first=$(journalctl -u gyrolatd.service _PID="$pid" --no-pager -o cat | head -n 5)
+advice=$(grep -o 'DeviceAllow=char-[A-Za-z0-9_]* rw' <<<"$first" | head -n 1)
+refused=$(journalctl -u gyrolatd.service _PID="$pid" --no-pager -o cat | grep -c '/dev/ttyprintk: cannot open.*ermitted')
+mkdir -p /etc/systemd/system/gyrolatd.service.d
+printf '[Service]\n%s\n' "$advice" >/etc/systemd/system/gyrolatd.service.d/policy.conf
+systemctl daemon-reload
+systemctl restart gyrolatd.service
+sleep 3
+pid=$(systemctl show -p MainPID --value gyrolatd.service)
+opened=$(journalctl -u gyrolatd.service _PID="$pid" --no-pager -o cat | grep -c 'source open: /dev/ttyprintk')
+check policy "$(ls -l /dev/ttyprintk 2>&1 | cut -d' ' -f1,5,6); the first lines advise '${advice:-nothing}'; refused by the sandbox before: $refused; opened with the drop-in: $opened" \
+  test "$advice" = "DeviceAllow=char-ttyprintk rw" -a "$refused" -ge 1 -a "$opened" -ge 1
+rm -f /etc/systemd/system/gyrolatd.service.d/policy.conf
+systemctl daemon-reload
+
+# --- usb: an FTDI adapter (QEMU's usb-serial, driven by ftdi_sio) plugged into a system that had
+# none: probed, named by the rule probe --udev prints, read through the sandbox. First, what the
+# unit's modprobe@ is for: a unit with the same DevicePolicy started while no USB serial driver
+# is loaded (as at a boot with no adapter) is refused an adapter plugged in later.
+rmmod ftdi_sio usbserial 2>/dev/null
+drivers_before=$(grep -c '^usbserial ' /proc/modules)
+systemd-run --unit=nodriver -p DevicePolicy=closed -p 'DeviceAllow=char-ttyUSB rw' /bin/sh -c \
+  'until [ -e /dev/ttyUSB0 ]; do sleep 0.1; done; sleep 1; if timeout 3 sh -c ": <>/dev/ttyUSB0"; then echo NODRIVER opened; else echo NODRIVER refused; fi' >/dev/null 2>&1
+sleep 1
+echo USBPLUG
+for _ in $(seq 100); do [[ -e /dev/ttyUSB0 ]] && break; sleep 0.1; done
+usb_sent=240
+echo "USBFEED $usb_sent 11"
+sleep 3
+# (its own output: systemd's lines about it quote its command, both words included)
+nodriver=$(journalctl _SYSTEMD_UNIT=nodriver.service --no-pager -o cat | grep -o 'NODRIVER [a-z]*')
+# What the daemon is to read, found by the probe (the daemon is on ttyprintk still).
+gyrolat probe /dev/ttyUSB0 --toml >/tmp/probed.toml 2>/tmp/probe.err
+probed=$(grep -E '^(protocol|baud|rotation|acceleration|rate_hz) ' /tmp/probed.toml | tr '\n' ' ')
+gyrolat probe --udev /dev/ttyUSB0 >/etc/udev/rules.d/99-gyrolat-imu.rules 2>>/tmp/probe.err
+rule=$(tail -n 1 /etc/udev/rules.d/99-gyrolat-imu.rules)
+udevadm control --reload
+udevadm trigger --subsystem-match=tty --action=add
+udevadm settle
+imu=$(stat -L -c '%t:%T %G' /dev/imu 2>&1)
+# The probe's section as it is, the device by the rule's name.
+restart_with "$(sed 's|^device = .*|device = "/dev/imu"|' /tmp/probed.toml)
+$SENSOR"
+if wait_status converged 90 && within_3sigma "$REPORT"; then
+  conv="converged within 3σ: $(summary "$REPORT")"
+else
+  conv="not converged within 3σ in 90 s: $(summary "${REPORT:-}")"
+fi
+good_rate=$(grep -c 'protocol = "kvh1750"' /tmp/probed.toml)
+awk -v r="$(sed -n 's/^rate_hz = //p' /tmp/probed.toml)" 'BEGIN { exit !(r >= 950 && r <= 1050) }' || good_rate=0
+check usb "probe: $probed($(tail -n 1 /tmp/probe.err)); rule: $rule; /dev/imu $imu; $conv; drivers loaded before the adapter: $drivers_before, and a unit started then: ${nodriver:-nothing}" \
+  test "$drivers_before" = 0 -a "$good_rate" = 1 \
+  -a -n "$(grep 'ATTRS{serial}=="GYRO0042"' <<<"$rule")" -a "${imu#* }" = dialout \
+  -a "$nodriver" = "NODRIVER refused" -a "${conv%% *}" = converged
+
+# --- replug: unplugged and plugged in again while the daemon reads it: the outage said once,
+# reading again within 2 s; then again after a restart with no driver loaded (the unit loads it).
+replug() { # PID: unplugs, waits 3 s, plugs in; sets t_plug, after_s (plug to the first read)
+  echo USBUNPLUG
+  for _ in $(seq 50); do [[ -e /dev/ttyUSB0 ]] || break; sleep 0.1; done
+  sleep 3
+  [[ -n ${2:-} ]] && eval "$2"
+  local opened0 n
+  opened0=$(journalctl -u gyrolatd.service _PID="$(systemctl show -p MainPID --value gyrolatd.service)" --no-pager -o cat | grep -c 'open again\|source open: /dev/imu')
+  echo USBPLUG
+  for _ in $(seq 200); do [[ -e /dev/imu ]] && break; sleep 0.05; done
+  t_plug=$(now)
+  after_s=never
+  for _ in $(seq 100); do
+    n=$(journalctl -u gyrolatd.service _PID="$(systemctl show -p MainPID --value gyrolatd.service)" --no-pager -o cat | grep -c 'open again\|source open: /dev/imu')
+    if [[ $n -gt $opened0 ]]; then after_s=$(awk -v a="$t_plug" -v b="$(now)" 'BEGIN { printf "%.2f", b - a }'); break; fi
+    sleep 0.05
+  done
+}
+pid=$(systemctl show -p MainPID --value gyrolatd.service)
+r0=$(report root 3)
+replug "$pid"
+first_s=$after_s
+closed=$(journalctl -u gyrolatd.service _PID="$pid" --no-pager -o cat | grep -c '/dev/imu: closed')
+sleep 3
+r1=$(report root 3)
+# Again, and while it is away the daemon restarts with no USB serial driver loaded.
+replug "$pid" 'rmmod ftdi_sio usbserial 2>/dev/null; none=$(grep -c "^usbserial " /proc/modules); systemctl restart gyrolatd.service; loaded=$(grep -c "^usbserial " /proc/modules)'
+second_s=$after_s
+wait_status converged 60
+check replug "unplugged for 3 s: reading again $first_s s after /dev/imu came back, the outage logged $closed time(s); frames before $(summary "$r0" | sed 's/.*frames //'), after $(summary "$r1" | sed 's/.*frames //'); then away with a restart (drivers loaded $none before it, $loaded after): reading $second_s s after the plug; $(summary "$REPORT")" \
+  awk -v a="$first_s" -v b="$second_s" -v c="$closed" -v n="$none" -v l="$loaded" -v s="$(field status "$REPORT")" \
+  -v bad0="$(field bad "$r0")" -v bad1="$(field bad "$r1")" -v d0="$(field dropped "$r0")" -v d1="$(field dropped "$r1")" \
+  'BEGIN { exit !(a != "never" && a <= 2.0 && b != "never" && b <= 2.0 && c == 1 && n == 0 && l == 1 && bad1 - bad0 <= 10 && d1 == d0 && s == "converged") }'
+
 # --- can: SocketCAN through the sandbox (vcan0, canplayer of a simulated candump log) -------------
 # ... with [record] in the unit's StateDirectory, the one place the sandbox lets it write.
 ip link add dev vcan0 type vcan && ip link set vcan0 mtu 72 && ip link set vcan0 up

@@ -21,12 +21,16 @@ vm_apt_need() {
 
 # vm_kernel WORK: sets kcache to a folder under WORK holding vmlinuz, the CAN modules (vcan,
 # can-raw and what they need, uncompressed), the disk's (virtio-blk on PCI, ext4: the systemd
-# VM's power cut), `order` (the order to insmod them) and `package`.
+# VM's power cut), `order` (the order to insmod them) and `package`; and, listed in `modprobe`
+# (not in `order`: the systemd VM installs them for modprobe and udev to load, as a real system
+# does), the USB ones (the xHCI controller, usbserial with ftdi_sio: QEMU's usb-serial is an
+# FTDI; cdc-acm) and ttyprintk (a tty of a group the unit does not allow), with
+# `modules.builtin`, `modules.builtin.modinfo` and `modules.order` for depmod.
 vm_kernel() {
   local work=$1 pkg dl kver mdir new order
   mkdir -p "$work"
   kcache=$(ls -d "$work"/kernel-*/ 2>/dev/null | sort -V | tail -n 1 || true)
-  if [[ -z $kcache || ! -f $kcache/vmlinuz || ! -f $kcache/order || ! -f $kcache/ext4.ko ]]; then
+  if [[ -z $kcache || ! -f $kcache/vmlinuz || ! -f $kcache/order || ! -f $kcache/ext4.ko || ! -f $kcache/modprobe || ! -f $kcache/modules.builtin.modinfo ]]; then
     kpkg() { apt-cache depends linux-image-amd64 2>/dev/null | awk '/Depends: linux-image-[0-9]/ {print $2; exit}'; }
     pkg=$(kpkg)
     if [[ -z $pkg ]]; then apt-get update -qq; pkg=$(kpkg); fi
@@ -72,13 +76,20 @@ vm_kernel() {
     add_mod ext4
     add_mod crc32c_generic
     printf '%s\n' "${order[@]}" >"$new.tmp/order"
+    order=()
+    add_mod xhci-pci
+    add_mod ftdi_sio
+    add_mod cdc-acm
+    add_mod ttyprintk
+    printf '%s\n' "${order[@]}" >"$new.tmp/modprobe"
+    cp "$mdir/modules.builtin" "$mdir/modules.builtin.modinfo" "$mdir/modules.order" "$new.tmp/"
     echo "$pkg" >"$new.tmp/package"
     rm -rf "$new" && mv "$new.tmp" "$new"
     rm -rf "$dl"
     kcache=$new/
   fi
   kcache=${kcache%/}
-  say "kernel $(cat "$kcache/package") ($(basename "$kcache")), modules: $(tr '\n' ' ' <"$kcache/order")"
+  say "kernel $(cat "$kcache/package") ($(basename "$kcache")), modules: $(tr '\n' ' ' <"$kcache/order"); for modprobe: $(tr '\n' ' ' <"$kcache/modprobe")"
 
 }
 
