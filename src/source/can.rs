@@ -96,6 +96,37 @@ fn recv(
     Ok((msg.bytes, drops))
 }
 
+/// Every frame `interface` hears for `seconds`, each stamped with the seconds since the
+/// listening began (`gyrolat probe --dbc`): the same socket and parsing as a session's, blocking,
+/// without the reopening. Error frames and remote frames are kept; `Err` if the interface cannot
+/// be opened or read.
+pub(crate) fn listen(interface: &str, seconds: f64) -> std::io::Result<Vec<CanFrame>> {
+    use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
+    let socket = socketcan::CanFdSocket::open(interface)?;
+    socket.set_nonblocking(true)?;
+    let start = std::time::Instant::now();
+    let mut frames = Vec::new();
+    let mut buf = [0u8; CANFD_MTU];
+    while start.elapsed().as_secs_f64() < seconds {
+        match recv(socket.as_raw_fd(), &mut buf) {
+            Ok((n, _)) => frames.extend(parse(&buf[..n], start.elapsed().as_secs_f64())),
+            Err(e) if e.kind() == ErrorKind::WouldBlock => {
+                let mut fds = [PollFd::new(socket.as_fd(), PollFlags::POLLIN)];
+                match poll(&mut fds, PollTimeout::from(50u16)) {
+                    Ok(_) | Err(nix::errno::Errno::EINTR) => {}
+                    Err(e) => return Err(e.into()),
+                }
+            }
+            Err(e) if e.kind() == ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+        if let Some(e) = take_error(&socket).filter(|e| e.kind() != ErrorKind::NetworkDown) {
+            return Err(e);
+        }
+    }
+    Ok(frames)
+}
+
 /// A down interface is no reason to close: the socket stays bound and hears its frames again
 /// once it is up. Logged once per outage.
 fn went_down(interface: &str, down: &mut bool) {

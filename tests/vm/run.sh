@@ -15,6 +15,10 @@
 #      counted in frames.bad, latitude still within 3σ
 #   4. candump -L records the bus while the daemon reads it; here on the host, `gyrolat replay`
 #      (kind = "replay", protocol = "candump") of that log gives the daemon's very estimate
+#   5. the DBC's status signal flags gyro x: the sensor_status fault, then cleared
+#   6. the daemon falls behind: the kernel drops frames, and frames.dropped says how many
+#   7. gyrolat probe vcan0 --dbc: exit 1 on a silent bus; with the IMU playing, both messages at
+#      200/s and the example's [source.can_signals], in a section gyrolatd --check-config accepts
 #
 # Exit 0 when all pass; otherwise 1 and the VM console is printed. Environment:
 #   GYROLAT_VM_EXPECT_LAT  latitude the checks expect (default: the simulated truth, 50.45)
@@ -224,7 +228,7 @@ fi
 # --- 8. Verdict ----------------------------------------------------------------------------------
 passed=0 failed=0
 echo
-for n in 1 2 3 4 5 6; do
+for n in 1 2 3 4 5 6 7; do
   r=${result[$n]:-FAIL (no result from the VM)}
   echo "SCENARIO $n ${r}"
   if [[ $r == PASS* ]]; then passed=$((passed + 1)); else failed=$((failed + 1)); fi

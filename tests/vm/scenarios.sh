@@ -2,7 +2,7 @@
 # The SocketCAN scenarios, run by busybox sh inside the test VM (tests/vm/run.sh boots it with
 # vcan0 up, can-utils, gyrolatd and gyrolat on PATH, and this folder as /payload).
 #
-# One gyrolatd (config /payload/can.toml: config/can.toml on vcan0) runs through all six; one
+# One gyrolatd (config /payload/can.toml: config/can.toml on vcan0) runs through all of them; one
 # `gyrolat watch --json` subscriber logs every report to /tmp/out/reports.jsonl, and the checks
 # read that log. Each scenario prints `SCENARIO n PASS|FAIL what was seen` (4: `RECORDED`, the
 # host gives the verdict once it has replayed the log); the exit status is
@@ -412,12 +412,41 @@ s6() {
   fi
 }
 
+# --- 7. gyrolat probe: which of the DBC's messages arrive, and the mapping that fits ---------------
+s7() {
+  quiet
+  log "S7: gyrolat probe vcan0 --dbc: silent, then with canplayer playing l3.log"
+  gyrolat probe vcan0 --dbc /payload/imu.dbc --seconds 1 >/dev/null 2>"$OUT/s7-silent.err"
+  _silent=$?
+  start_player /payload/l3.log
+  sleep 1
+  gyrolat probe vcan0 --dbc /payload/imu.dbc --seconds 3 --toml >"$OUT/s7.toml" 2>"$OUT/s7.err"
+  _rc=$?
+  gyrolat probe vcan0 --dbc /payload/imu.dbc --seconds 3 --json >"$OUT/s7.json" 2>>"$OUT/s7.err"
+  stop_player
+  gyrolatd --check-config --config "$OUT/s7.toml" >/dev/null 2>"$OUT/s7.check"
+  _valid=$?
+  _signals=$(grep -E '^(gyro|accel)_[xyz] = |^counter = |^status = ' "$OUT/s7.toml" | tr -d '"' | tr '\n' ' ')
+  _want='gyro_x = IMU_RATE.RATE_X gyro_y = IMU_RATE.RATE_Y gyro_z = IMU_RATE.RATE_Z accel_x = IMU_ACCEL.ACCEL_X accel_y = IMU_ACCEL.ACCEL_Y accel_z = IMU_ACCEL.ACCEL_Z counter = IMU_RATE.COUNTER status = IMU_RATE.STATUS '
+  # Both messages heard at the DBC's 200 Hz, within 5 %.
+  _rates=$(grep -o '"name":"IMU_[A-Z]*","id":[0-9]*,"extended":false,"frames":[0-9]*,"rate_hz":[0-9.]*' "$OUT/s7.json" |
+    sed 's/.*"name":"\([A-Z_]*\)".*"rate_hz":\([0-9.]*\)/\1 \2/' | tr '\n' ' ')
+  _near=$(echo "$_rates" | awk '{ n = 0; for (i = 2; i <= NF; i += 2) if ($i > 190 && $i < 210) n++; print n }')
+  _what="silent bus: exit $_silent ($(tail -n 1 "$OUT/s7-silent.err")); playing: exit $_rc, rates $_rates, check-config $_valid, signals $_signals"
+  if [ "$_silent" = 1 ] && [ "$_rc" = 0 ] && [ "$_valid" = 0 ] && [ "$_signals" = "$_want" ] && [ "$_near" = 2 ]; then
+    pass 7 "$_what"
+  else
+    fail 7 "$_what; $(cat "$OUT/s7.err" "$OUT/s7.check" | tail -n 5)"
+  fi
+}
+
 s1
 s2
 s3
 s4
 s5
 s6
+s7
 
 stop_player
 kill -TERM "$DPID"

@@ -5,8 +5,11 @@
 //! decoder over what came ([`sniff`]), and stops at the first rate where one protocol explains
 //! nearly all of it. The settings the frames do not carry are chosen from the magnitudes of a
 //! still IMU, so the vehicle should be parked while it listens. `--udev` prints a udev rule
-//! for the port's USB adapter instead ([`udev`]).
+//! for the port's USB adapter instead ([`udev`]). With `--dbc`, DEVICE is a CAN interface: it
+//! listens there and says which of the DBC's messages arrive and which `[source.can_signals]`
+//! fit them ([`can`]).
 
+pub mod can;
 pub mod sniff;
 pub mod udev;
 
@@ -30,8 +33,11 @@ pub const BAUDS: [u32; 11] = [
 /// `gyrolat probe`.
 #[derive(Args, Debug)]
 pub struct ProbeArgs {
-    /// The serial device, e.g. /dev/ttyUSB0.
+    /// The serial device, e.g. /dev/ttyUSB0; with --dbc, the CAN interface, e.g. can0.
     pub device: PathBuf,
+    /// The DBC describing the IMU's CAN messages: DEVICE is then a CAN interface.
+    #[arg(long, conflicts_with_all = ["baud", "udev"])]
+    pub dbc: Option<PathBuf>,
     /// Seconds to listen at each baud rate.
     #[arg(long, default_value_t = 2.0)]
     pub seconds: f64,
@@ -75,6 +81,9 @@ pub fn run(args: &ProbeArgs) -> Result<(), CliError> {
             2,
         ));
     }
+    if let Some(dbc) = &args.dbc {
+        return run_can(args, dbc);
+    }
     let tries = hunt(args)?;
     let best = tries
         .iter()
@@ -107,7 +116,7 @@ fn hunt(args: &ProbeArgs) -> Result<Vec<Try>, CliError> {
     let mut port = tokio_serial::new(name.clone(), first)
         .timeout(Duration::from_millis(50))
         .open_native()
-        .map_err(|e| CliError::failed("probe", format!("{name}: {e}"), 1))?;
+        .map_err(|e| CliError::failed("probe", format!("{name}: {e}{}", open_hint(&e)), 1))?;
     let order = args
         .baud
         .into_iter()
@@ -144,6 +153,19 @@ fn hunt(args: &ProbeArgs) -> Result<Vec<Try>, CliError> {
         }
     }
     Ok(tries)
+}
+
+/// What may be done about a port that does not open: the daemon holding it (it opens ports
+/// exclusively), or a user without the port's group.
+fn open_hint(e: &tokio_serial::Error) -> &'static str {
+    let text = e.to_string();
+    if text.contains("busy") {
+        " (is gyrolatd reading it? systemctl stop gyrolatd, probe, and start it again)"
+    } else if text.contains("ermission") {
+        " (the port's group, often dialout, must be yours: sudo usermod -aG dialout $USER)"
+    } else {
+        ""
+    }
 }
 
 /// What the port gives in `seconds`, read by read, after dropping what it held before (bytes
@@ -327,4 +349,113 @@ fn nothing_found(device: &Path, tries: &[Try]) -> String {
 /// rad/s to °/h.
 fn deg_h(rad_s: f64) -> f64 {
     rad_s.to_degrees() * 3600.0
+}
+
+/// `gyrolat probe IFACE --dbc FILE`: listens `--seconds` on the interface.
+fn run_can(args: &ProbeArgs, dbc: &Path) -> Result<(), CliError> {
+    let interface = args.device.to_string_lossy().into_owned();
+    let failed = |m: String| CliError::failed("probe", m, 1);
+    let dbc_path = std::path::absolute(dbc).unwrap_or_else(|_| dbc.to_path_buf());
+    let text = std::fs::read_to_string(&dbc_path)
+        .map_err(|e| CliError::failed("probe", format!("{}: {e}", dbc.display()), 2))?;
+    let frames = crate::source::can::listen(&interface, args.seconds)
+        .map_err(|e| failed(format!("{interface}: {e}")))?;
+    let (seen, fit) = can::sniff(&text, &frames).map_err(|e| CliError::failed("probe", e, 2))?;
+    let source = fit
+        .as_ref()
+        .map(|f| {
+            crate::config::CanSpec::new(
+                dbc_path.clone(),
+                text.clone(),
+                f.signals.clone(),
+                f.rate_hz,
+            )
+            .map(|spec| SourceConfig::Can {
+                interface: interface.clone(),
+                can: Box::new(spec),
+            })
+        })
+        .transpose()
+        .map_err(|e| failed(format!("the mapping found does not make a decoder: {e}")))?;
+    let mut out = Stdout::new("probe");
+    let listed: Vec<String> = seen
+        .iter()
+        .map(|s| {
+            format!(
+                "{} (0x{:X}{}): {} frames, {}",
+                s.name.as_deref().unwrap_or("not in the DBC"),
+                s.id,
+                if s.extended { ", extended" } else { "" },
+                s.frames,
+                s.rate_hz
+                    .map_or("once".to_string(), |r| format!("{r:.1}/s"))
+            )
+        })
+        .collect();
+    if args.json {
+        let messages: Vec<_> = seen
+            .iter()
+            .map(|s| {
+                serde_json::json!({
+                    "name": s.name, "id": s.id, "extended": s.extended,
+                    "frames": s.frames, "rate_hz": s.rate_hz,
+                })
+            })
+            .collect();
+        let mut v = serde_json::json!({
+            "device": interface, "found": fit.is_some(), "messages": messages,
+        });
+        if let (Some(f), Some(src)) = (&fit, &source) {
+            let section: toml::Table = toml::from_str(&src.to_toml()).unwrap_or_default();
+            v["source"] = serde_json::to_value(section.get("source")).unwrap_or_default();
+            v["samples"] = f.samples.into();
+            v["gyro_deg_h"] = deg_h(f.gyro_rad_s).into();
+            v["accel_m_s2"] = f.accel_m_s2.into();
+            v["doubts"] = f.doubts.clone().into();
+        }
+        writeln!(out, "{v}")?;
+        out.flush()?;
+    }
+    let (Some(f), Some(src)) = (&fit, &source) else {
+        let heard = if seen.is_empty() {
+            "no frame".to_string()
+        } else {
+            listed.join("; ")
+        };
+        return Err(failed(format!(
+            "{interface}: no gyro and accelerometer triads of {} fit what was heard in {} s: {heard}",
+            dbc.display(),
+            args.seconds
+        )));
+    };
+    let summary = format!(
+        "{interface}: {} samples through {}; reads {:.2} °/h and {:.3} m/s²",
+        f.samples,
+        dbc.display(),
+        deg_h(f.gyro_rad_s),
+        f.accel_m_s2
+    );
+    if args.toml {
+        writeln!(out, "# gyrolat probe {summary}")?;
+        for l in &listed {
+            writeln!(out, "# heard {l}")?;
+        }
+        for d in &f.doubts {
+            writeln!(out, "# doubt: {d}")?;
+        }
+        write!(out, "{}", src.to_toml())?;
+    } else if !args.json {
+        writeln!(out, "{summary}")?;
+        for l in &listed {
+            writeln!(out, "  heard {l}")?;
+        }
+        for d in &f.doubts {
+            writeln!(out, "  doubt: {d}")?;
+        }
+        writeln!(out, "  the section for gyrolatd (--toml prints it alone):")?;
+        for line in src.to_toml().lines() {
+            writeln!(out, "    {line}")?;
+        }
+    }
+    out.flush()
 }

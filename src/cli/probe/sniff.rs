@@ -35,7 +35,7 @@ pub const SURE_SHARE: f64 = 0.9;
 const TELLS_APART: f64 = 0.1;
 /// A magnitude further than this from the expected one under every setting (a factor of 3)
 /// says the IMU is not still, or the stream is not what it seems.
-const PLAUSIBLE: f64 = 1.1;
+pub(super) const PLAUSIBLE: f64 = 1.1;
 
 /// One protocol's reading of the stream, with the settings that fit it best.
 #[derive(Clone, Debug)]
@@ -218,7 +218,7 @@ fn has_clock(base: &SerialProtocol, chunks: &[Chunk], pass: &Pass) -> bool {
 
 /// The rate a device is set to, from one measured: a round figure within 2 % (devices are set
 /// to 100, 125, 200, 250, … samples a second), else three significant figures.
-fn nominal_rate(measured: f64) -> f64 {
+pub(super) fn nominal_rate(measured: f64) -> f64 {
     let decade = 10f64.powf(measured.log10().floor());
     let round = [1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 7.5, 8.0, 10.0]
         .iter()
@@ -368,6 +368,12 @@ fn combine(gyro: &SerialProtocol, accel: &SerialProtocol) -> SerialProtocol {
     }
 }
 
+/// How far `seen` is from `expected`, as `|ln(seen / expected)|` (infinite for 0).
+pub(super) fn miss(seen: f64, expected: f64) -> f64 {
+    let m = (seen / expected).ln().abs();
+    if m.is_finite() { m } else { f64::INFINITY }
+}
+
 /// The variant whose magnitude (`which`: 0 the gyro's, 1 the accelerometer's) is nearest
 /// `expected`, and that magnitude; a close runner-up or no plausible one is a doubt.
 fn pick(
@@ -384,10 +390,7 @@ fn pick(
             if which == 0 { norms.0 } else { norms.1 }
         })
         .collect();
-    let miss = |v: f64| {
-        let m = (v / expected).ln().abs();
-        if m.is_finite() { m } else { f64::INFINITY }
-    };
+    let miss = |v: f64| miss(v, expected);
     let mut order: Vec<usize> = (0..seen.len()).collect();
     order.sort_by(|&a, &b| miss(seen[a]).total_cmp(&miss(seen[b])));
     let best = order[0];
