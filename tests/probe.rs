@@ -212,7 +212,7 @@ fn noise_is_not_named_and_what_was_seen_is_said() {
         .collect();
     // 12 bytes, 4000 times a second: 48 kB/s.
     let (stop, link) = feed(dir.path(), noise, 4000.0);
-    let (code, out, err) = probe(&[link.to_str().unwrap(), "--seconds", "0.3"]);
+    let (code, out, err) = probe(&[link.to_str().unwrap(), "--seconds", "0.5"]);
     stop.store(true, Ordering::Relaxed);
     assert_eq!(code, 1, "{out}{err}");
     assert!(err.contains("no protocol found"), "{err}");
@@ -226,9 +226,11 @@ fn noise_is_not_named_and_what_was_seen_is_said() {
 
 #[test]
 fn a_port_that_cannot_be_opened_is_said() {
-    let (code, _, err) = probe(&["/nonexistent/tty", "--seconds", "0.2"]);
+    let (code, _, err) = probe(&["/nonexistent/tty", "--seconds", "0.5"]);
     assert_eq!(code, 1);
     assert!(err.contains("/nonexistent/tty"), "{err}");
     let (code, _, err) = probe(&["/dev/null", "--seconds", "0"]);
+    assert_eq!(code, 2, "{err}");
+    let (code, _, err) = probe(&["/dev/null", "--baud", "0"]);
     assert_eq!(code, 2, "{err}");
 }

@@ -426,7 +426,8 @@ impl SourceConfig {
     /// The source as a config file's `[source]` section, with its protocol's section, as
     /// `gyrolatd` reads it back (what `gyrolat probe --toml` prints): the same table as the
     /// effective config's ([`super::Config::effective_toml`]).
-    pub fn to_toml(&self) -> String {
+    /// `Err` says why it cannot be written (a path that is not UTF-8).
+    pub fn to_toml(&self) -> Result<String, String> {
         #[derive(serde::Serialize)]
         struct Section {
             source: RawSource,
@@ -434,7 +435,7 @@ impl SourceConfig {
         toml::to_string(&Section {
             source: self.to_raw(),
         })
-        .unwrap_or_else(|e| format!("# cannot print the section: {e}\n"))
+        .map_err(|e| e.to_string())
     }
 
     /// The source as a `[source]` table: its kind's keys with their values (defaults filled

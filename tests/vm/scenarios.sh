@@ -429,8 +429,9 @@ s7() {
   _signals=$(grep -E '^(gyro|accel)_[xyz] = |^counter = |^status = ' "$OUT/s7.toml" | tr -d '"' | tr '\n' ' ')
   _want='gyro_x = IMU_RATE.RATE_X gyro_y = IMU_RATE.RATE_Y gyro_z = IMU_RATE.RATE_Z accel_x = IMU_ACCEL.ACCEL_X accel_y = IMU_ACCEL.ACCEL_Y accel_z = IMU_ACCEL.ACCEL_Z counter = IMU_RATE.COUNTER status = IMU_RATE.STATUS '
   # Both messages heard at the DBC's 200 Hz, within 5 %.
-  _rates=$(grep -o '"name":"IMU_[A-Z]*","id":[0-9]*,"extended":false,"frames":[0-9]*,"rate_hz":[0-9.]*' "$OUT/s7.json" |
-    sed 's/.*"name":"\([A-Z_]*\)".*"rate_hz":\([0-9.]*\)/\1 \2/' | tr '\n' ' ')
+  # (each message an object of its own; serde_json writes the keys in order: name before rate_hz)
+  _rates=$(grep -o '{[^{}]*"name":"IMU_[A-Z]*"[^{}]*}' "$OUT/s7.json" |
+    sed 's/.*"name":"\([A-Z_]*\)".*"rate_hz":\([0-9.]*\).*/\1 \2/' | tr '\n' ' ')
   _near=$(echo "$_rates" | awk '{ n = 0; for (i = 2; i <= NF; i += 2) if ($i > 190 && $i < 210) n++; print n }')
   _what="silent bus: exit $_silent ($(tail -n 1 "$OUT/s7-silent.err")); playing: exit $_rc, rates $_rates, check-config $_valid, signals $_signals"
   if [ "$_silent" = 1 ] && [ "$_rc" = 0 ] && [ "$_valid" = 0 ] && [ "$_signals" = "$_want" ] && [ "$_near" = 2 ]; then

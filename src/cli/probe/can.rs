@@ -6,10 +6,10 @@
 //! [`DbcMapping`] accepts or refuses each (units, layout), and of those it accepts the one whose
 //! decoded samples read nearest a still IMU's Earth rate and gravity is chosen.
 
-use super::sniff::{miss, nominal_rate};
-use crate::frame::FrameCounts;
+use super::sniff::{FOUND_SAMPLES, PLAUSIBLE, miss, nominal_rate};
 use crate::frame::can::{CanFrame, CanKind};
 use crate::frame::dbc::{CanSignals, DbcDecoder, DbcError, DbcMapping};
+use crate::frame::{FrameCounts, MAX_RATE_HZ};
 use crate::physics::{EARTH_RATE_RAD_S, STANDARD_GRAVITY};
 use can_dbc::{Dbc, Message, MessageId};
 use nalgebra::Vector3;
@@ -25,7 +25,8 @@ pub struct Seen {
     pub extended: bool,
     /// Frames heard.
     pub frames: u64,
-    /// Frames a second, from the first to the last heard (`None` for fewer than two).
+    /// Frames a second, from the first to the last heard: `None` for fewer than
+    /// [`FOUND_SAMPLES`] over less than 0.2 s, or beyond what a config takes.
     pub rate_hz: Option<f64>,
 }
 
@@ -44,6 +45,8 @@ pub struct Fit {
     pub gyro_rad_s: f64,
     /// The norm of the mean specific force, m/s².
     pub accel_m_s2: f64,
+    /// Channels the status signal flags as failed at the end of the listening.
+    pub flagged: bool,
     /// What the magnitudes could not settle.
     pub doubts: Vec<String>,
 }
@@ -84,8 +87,8 @@ pub fn sniff(dbc_text: &str, frames: &[CanFrame]) -> Result<(Vec<Seen>, Option<F
         && s1 - s0 < 0.1
     {
         b.doubts.push(format!(
-            "gyro {} and accelerometer {} read alike; the first is taken",
-            other.signals.gyro_x, other.signals.accel_x
+            "another mapping fits as well (gyro {}, accelerometer {}); this one (gyro {}, accelerometer {}) is taken",
+            other.signals.gyro_x, other.signals.accel_x, b.signals.gyro_x, b.signals.accel_x
         ));
     }
     if let Some(b) = &mut best {
@@ -101,7 +104,7 @@ pub fn sniff(dbc_text: &str, frames: &[CanFrame]) -> Result<(Vec<Seen>, Option<F
                 STANDARD_GRAVITY,
             ),
         ] {
-            if miss(v, expected) > super::sniff::PLAUSIBLE {
+            if miss(v, expected) > PLAUSIBLE {
                 b.doubts.push(format!(
                     "{what} reads {v:.3e} in SI units, far from a still IMU's: moving, or the DBC's units are wrong"
                 ));
@@ -142,8 +145,10 @@ fn heard(dbc: &Dbc, frames: &[CanFrame]) -> Vec<Seen> {
     let mut out: Vec<Seen> = seen
         .into_iter()
         .map(|(mut s, first, last)| {
-            s.rate_hz =
-                (s.frames > 1 && last > first).then(|| (s.frames - 1) as f64 / (last - first));
+            let span = last - first;
+            s.rate_hz = Some((s.frames - 1) as f64 / span).filter(|r| {
+                s.frames >= FOUND_SAMPLES && span >= 0.2 && r.is_finite() && *r <= MAX_RATE_HZ
+            });
             s
         })
         .collect();
@@ -203,7 +208,6 @@ fn fit(
 ) -> Option<Fit> {
     let counter = named(gm, &["COUNT", "CNT", "SEQ", "CTR"])
         .find(|c| am.signals.iter().any(|s| s.name == *c))
-        .filter(|_| gm.name != am.name)
         .map(|c| format!("{}.{c}", gm.name));
     let status = named(gm, &["STAT"])
         .next()
@@ -224,28 +228,58 @@ fn fit(
         status: None,
         ..CanSignals::default()
     };
-    // The fullest mapping the core takes: counter and status, either, or neither.
+    // The fullest mapping the core takes, and whose status word (read with the default masks,
+    // config/imu.dbc's) does not flag the channels: counter and status, either, or neither.
     let variants = [
         (counter.clone(), status.clone()),
         (counter, None),
         (None, status),
         (None, None),
     ];
-    let (signals, rate_hz, mapping) = variants.into_iter().find_map(|(counter, status)| {
+    let mut flagged = None;
+    for (counter, status) in variants {
         let signals = CanSignals {
             counter,
             status,
             ..base.clone()
         };
         // The DBC's cycle time first; without one, the rate heard.
-        match DbcMapping::new(dbc_text, &signals, None) {
-            Ok(m) => Some((signals, None, m)),
-            Err(DbcError::Period { .. }) => DbcMapping::new(dbc_text, &signals, measured_hz)
-                .ok()
-                .map(|m| (signals, measured_hz, m)),
-            Err(_) => None,
+        let (rate_hz, mapping) = match DbcMapping::new(dbc_text, &signals, None) {
+            Ok(m) => (None, m),
+            Err(DbcError::Period { .. }) => {
+                match DbcMapping::new(dbc_text, &signals, measured_hz) {
+                    Ok(m) => (measured_hz, m),
+                    Err(_) => continue,
+                }
+            }
+            Err(_) => continue,
+        };
+        let Some(mut fit) = decode(mapping, frames, signals, rate_hz) else {
+            continue;
+        };
+        if let Some(st) = &fit.signals.status
+            && fit.flagged
+        {
+            flagged.get_or_insert_with(|| st.clone());
+            continue;
         }
-    })?;
+        if let Some(st) = flagged {
+            fit.doubts.push(format!(
+                "{st} flags channels as failed with the default status_fault_mask (0x77): left out; set status and its masks from the device's manual"
+            ));
+        }
+        return Some(fit);
+    }
+    None
+}
+
+/// What `mapping` decodes of `frames`; `None` for fewer than [`FOUND_SAMPLES`] samples.
+fn decode(
+    mapping: DbcMapping,
+    frames: &[CanFrame],
+    signals: CanSignals,
+    rate_hz: Option<f64>,
+) -> Option<Fit> {
     let mut decoder = DbcDecoder::from_mapping(mapping);
     let (mut n, mut gyro, mut accel) = (0u64, Vector3::zeros(), Vector3::zeros());
     for f in frames {
@@ -256,13 +290,15 @@ fn fit(
         }
     }
     decoder.finish();
-    (n > 0).then(|| Fit {
+    (n >= FOUND_SAMPLES).then(|| Fit {
         signals,
         rate_hz,
         samples: n,
         counts: decoder.counts(),
         gyro_rad_s: (gyro / n as f64).norm(),
         accel_m_s2: (accel / n as f64).norm(),
+        // Channels still flagged at the end of the listening, as the device's health says.
+        flagged: decoder.health().invalid().next().is_some(),
         doubts: Vec::new(),
     })
 }
@@ -329,6 +365,34 @@ mod tests {
         assert_eq!(fit.rate_hz, None);
         assert_eq!(fit.samples, 1000);
         assert!(fit.doubts.is_empty(), "{:?}", fit.doubts);
+    }
+
+    #[test]
+    fn a_status_that_flags_every_sample_is_left_out_and_said() {
+        // The status word set on every frame: a device whose bits mean something else.
+        let flagged: Vec<CanFrame> = frames(2.0)
+            .into_iter()
+            .map(|f| {
+                if f.id() == 0x180 {
+                    let mut data = f.data().to_vec();
+                    data[13] = 0x01;
+                    CanFrame::new_fd(f.id(), false, 0, &data, f.time_s()).unwrap()
+                } else {
+                    f
+                }
+            })
+            .collect();
+        let (_, fit) = sniff(DBC, &flagged).unwrap();
+        let fit = fit.expect("a mapping");
+        assert_eq!(fit.signals.status, None);
+        assert_eq!(fit.signals.counter.as_deref(), Some("IMU_RATE.COUNTER"));
+        assert!(
+            fit.doubts
+                .iter()
+                .any(|d| d.contains("IMU_RATE.STATUS flags")),
+            "{:?}",
+            fit.doubts
+        );
     }
 
     #[test]

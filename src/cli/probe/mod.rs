@@ -42,7 +42,7 @@ pub struct ProbeArgs {
     #[arg(long, default_value_t = 2.0)]
     pub seconds: f64,
     /// A baud rate to try before the others (the one the device is thought to use).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub baud: Option<u32>,
     /// Print a `[source]` section that gyrolatd reads as it is.
     #[arg(long, conflicts_with_all = ["json", "udev"])]
@@ -74,10 +74,10 @@ pub fn run(args: &ProbeArgs) -> Result<(), CliError> {
         write!(out, "{rule}")?;
         return out.flush();
     }
-    if !(args.seconds.is_finite() && (0.2..=3600.0).contains(&args.seconds)) {
+    if !(args.seconds.is_finite() && (0.5..=60.0).contains(&args.seconds)) {
         return Err(CliError::failed(
             "probe",
-            format!("--seconds {}: must be 0.2 to 3600", args.seconds),
+            format!("--seconds {}: must be 0.5 to 60", args.seconds),
             2,
         ));
     }
@@ -90,10 +90,15 @@ pub fn run(args: &ProbeArgs) -> Result<(), CliError> {
         .filter(|t| t.guesses[0].found())
         .max_by(|a, b| a.guesses[0].good_share.total_cmp(&b.guesses[0].good_share));
     let mut out = Stdout::new("probe");
-    match best {
-        Some(t) if args.toml => write!(out, "{}", toml_section(&args.device, t))?,
-        Some(t) if args.json => writeln!(out, "{}", json(&args.device, Some(t), &tries))?,
-        Some(t) => write!(out, "{}", human(&args.device, t))?,
+    let found = best
+        .map(|t| section(&args.device, t).map(|s| (t, s)))
+        .transpose()?;
+    match &found {
+        Some((t, section)) if args.toml => {
+            write!(out, "{}", toml_section(&args.device, t, section))?
+        }
+        Some(found) if args.json => writeln!(out, "{}", json(&args.device, Some(found), &tries))?,
+        Some((t, section)) => write!(out, "{}", human(&args.device, t, section))?,
         None => {
             if args.json {
                 writeln!(out, "{}", json(&args.device, None, &tries))?;
@@ -203,15 +208,17 @@ fn protocol_name(p: &SerialProtocol) -> &'static str {
     }
 }
 
-/// The serial source that reads what was found, at the device's stable name where udev gives
-/// it one.
-fn source(device: &Path, t: &Try) -> SourceConfig {
+/// The `[source]` section of the serial source that reads what was found, at the device's
+/// stable name where udev gives it one.
+fn section(device: &Path, t: &Try) -> Result<String, CliError> {
     SourceConfig::Serial {
         device: stable_name(device).unwrap_or_else(|| device.to_path_buf()),
         baud: t.baud,
         // With the rate measured, rounded to the device's setting (sniff::nominal_rate).
         protocol: t.guesses[0].protocol.clone(),
     }
+    .to_toml()
+    .map_err(|e| CliError::failed("probe", format!("the section cannot be written: {e}"), 1))
 }
 
 /// A `/dev/serial/by-id` link to `device`, a name that survives replugging and renumbering.
@@ -250,16 +257,16 @@ fn summary(t: &Try) -> String {
 }
 
 /// The `--toml` output: a comment with the summary and the doubts, then the section.
-fn toml_section(device: &Path, t: &Try) -> String {
+fn toml_section(device: &Path, t: &Try, section: &str) -> String {
     let mut s = format!("# gyrolat probe {}: {}\n", device.display(), summary(t));
     for d in &t.guesses[0].doubts {
         s += &format!("# doubt: {d}\n");
     }
-    s + &source(device, t).to_toml()
+    s + section
 }
 
 /// The plain output.
-fn human(device: &Path, t: &Try) -> String {
+fn human(device: &Path, t: &Try, section: &str) -> String {
     let g = &t.guesses[0];
     let mut s = format!("{}: {}\n", device.display(), summary(t));
     s += &format!(
@@ -271,14 +278,14 @@ fn human(device: &Path, t: &Try) -> String {
         s += &format!("  doubt: {d}\n");
     }
     s += "  the section for gyrolatd (--toml prints it alone):\n";
-    for line in source(device, t).to_toml().lines() {
+    for line in section.lines() {
         s += &format!("    {line}\n");
     }
     s
 }
 
 /// The `--json` output.
-fn json(device: &Path, best: Option<&Try>, tries: &[Try]) -> serde_json::Value {
+fn json(device: &Path, best: Option<&(&Try, String)>, tries: &[Try]) -> serde_json::Value {
     let tried: Vec<_> = tries
         .iter()
         .map(|t| {
@@ -295,9 +302,9 @@ fn json(device: &Path, best: Option<&Try>, tries: &[Try]) -> serde_json::Value {
         "found": best.is_some(),
         "tried": tried,
     });
-    if let Some(t) = best {
+    if let Some((t, section)) = best {
         let g = &t.guesses[0];
-        let section: toml::Table = toml::from_str(&source(device, t).to_toml()).unwrap_or_default();
+        let section: toml::Table = toml::from_str(section).unwrap_or_default();
         v["baud"] = t.baud.into();
         v["protocol"] = protocol_name(&g.protocol).into();
         v["source"] = serde_json::to_value(section.get("source")).unwrap_or_default();
@@ -370,13 +377,18 @@ fn run_can(args: &ProbeArgs, dbc: &Path) -> Result<(), CliError> {
                 f.signals.clone(),
                 f.rate_hz,
             )
-            .map(|spec| SourceConfig::Can {
-                interface: interface.clone(),
-                can: Box::new(spec),
+            .map_err(|e| format!("the mapping found does not make a decoder: {e}"))
+            .and_then(|spec| {
+                SourceConfig::Can {
+                    interface: interface.clone(),
+                    can: Box::new(spec),
+                }
+                .to_toml()
+                .map_err(|e| format!("the section cannot be written: {e}"))
             })
         })
         .transpose()
-        .map_err(|e| failed(format!("the mapping found does not make a decoder: {e}")))?;
+        .map_err(failed)?;
     let mut out = Stdout::new("probe");
     let listed: Vec<String> = seen
         .iter()
@@ -406,7 +418,7 @@ fn run_can(args: &ProbeArgs, dbc: &Path) -> Result<(), CliError> {
             "device": interface, "found": fit.is_some(), "messages": messages,
         });
         if let (Some(f), Some(src)) = (&fit, &source) {
-            let section: toml::Table = toml::from_str(&src.to_toml()).unwrap_or_default();
+            let section: toml::Table = toml::from_str(src).unwrap_or_default();
             v["source"] = serde_json::to_value(section.get("source")).unwrap_or_default();
             v["samples"] = f.samples.into();
             v["gyro_deg_h"] = deg_h(f.gyro_rad_s).into();
@@ -418,7 +430,7 @@ fn run_can(args: &ProbeArgs, dbc: &Path) -> Result<(), CliError> {
     }
     let (Some(f), Some(src)) = (&fit, &source) else {
         let heard = if seen.is_empty() {
-            "no frame".to_string()
+            format!("no frame (is it up? ip link show {interface})")
         } else {
             listed.join("; ")
         };
@@ -443,7 +455,7 @@ fn run_can(args: &ProbeArgs, dbc: &Path) -> Result<(), CliError> {
         for d in &f.doubts {
             writeln!(out, "# doubt: {d}")?;
         }
-        write!(out, "{}", src.to_toml())?;
+        write!(out, "{src}")?;
     } else if !args.json {
         writeln!(out, "{summary}")?;
         for l in &listed {
@@ -453,7 +465,7 @@ fn run_can(args: &ProbeArgs, dbc: &Path) -> Result<(), CliError> {
             writeln!(out, "  doubt: {d}")?;
         }
         writeln!(out, "  the section for gyrolatd (--toml prints it alone):")?;
-        for line in src.to_toml().lines() {
+        for line in src.lines() {
             writeln!(out, "    {line}")?;
         }
     }

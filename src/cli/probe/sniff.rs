@@ -8,7 +8,7 @@
 use crate::frame::kvh::{KvhAcceleration, KvhRotation, KvhSettings};
 use crate::frame::stim300::{AccelOutput, AccelRange, GyroOutput, Stim300Settings};
 use crate::frame::text::{AccelUnit, GyroUnit, TextSettings};
-use crate::frame::{FrameCounts, SerialCodec, SerialProtocol};
+use crate::frame::{FrameCounts, MAX_RATE_HZ, SerialCodec, SerialProtocol};
 use crate::physics::{EARTH_RATE_RAD_S, STANDARD_GRAVITY};
 use crate::sample::Record;
 use bytes::BytesMut;
@@ -71,18 +71,21 @@ impl Guess {
     }
 
     /// The rate the settings take: the device's clock where the frames have one and it agrees
-    /// with the stream within 5 %, else the stream's.
+    /// with the stream within 5 %, else the stream's; either only within what a config takes
+    /// (`> 0 … MAX_RATE_HZ`).
     pub fn rate_hz(&self) -> Option<f64> {
-        match (self.device_rate_hz, self.stream_rate_hz) {
+        let r = match (self.device_rate_hz, self.stream_rate_hz) {
             (Some(d), Some(s)) if (d / s - 1.0).abs() <= 0.05 => Some(d),
             (_, Some(s)) => Some(s),
             (d, None) => d,
-        }
+        };
+        r.filter(|r| r.is_finite() && *r > 0.0 && *r <= MAX_RATE_HZ)
     }
 }
 
-/// Every protocol's reading of `chunks`, the best first (the largest share of the bytes
-/// explained, then the most samples).
+/// Every protocol's reading of `chunks`, the best first: those [found](Guess::found) before the
+/// others (a decoder that skipped only comment lines explains bytes, but no sample), then the
+/// largest share of the bytes explained, then the most samples.
 pub fn sniff(chunks: &[Chunk]) -> Vec<Guess> {
     let mut guesses: Vec<Guess> = [
         SerialProtocol::Kvh1750(KvhSettings::default()),
@@ -93,8 +96,9 @@ pub fn sniff(chunks: &[Chunk]) -> Vec<Guess> {
     .map(|p| guess(p, chunks))
     .collect();
     guesses.sort_by(|a, b| {
-        b.good_share
-            .total_cmp(&a.good_share)
+        b.found()
+            .cmp(&a.found())
+            .then(b.good_share.total_cmp(&a.good_share))
             .then(b.samples.cmp(&a.samples))
     });
     guesses
@@ -193,6 +197,12 @@ fn guess(base: &SerialProtocol, chunks: &[Chunk]) -> Guess {
         return guess;
     }
     let rate_hz = guess.rate_hz().map(nominal_rate);
+    if rate_hz.is_none() && !matches!(base, SerialProtocol::Text(_)) {
+        guess.doubts.push(
+            "the rate could not be measured (listen longer: --seconds): the factory rate_hz is assumed"
+                .to_string(),
+        );
+    }
     let (gyro, accel) = variants(base, rate_hz);
     let (g, gyro_rad_s) = pick(&gyro, chunks, 0, EARTH_RATE_RAD_S, &mut guess.doubts);
     let (a, accel_m_s2) = pick(&accel, chunks, 1, STANDARD_GRAVITY, &mut guess.doubts);
@@ -228,8 +238,16 @@ pub(super) fn nominal_rate(measured: f64) -> f64 {
     if (round / measured - 1.0).abs() <= 0.02 {
         round
     } else {
-        let unit = 10f64.powf(measured.log10().floor() - 2.0);
-        (measured / unit).round() * unit
+        // Three significant figures, by a power of ten that is exact (333.3: 333, not
+        // 333.00000000000006).
+        let digits = 2 - measured.log10().floor() as i32;
+        if digits >= 0 {
+            let k = 10f64.powi(digits);
+            (measured * k).round() / k
+        } else {
+            let k = 10f64.powi(-digits);
+            (measured / k).round() * k
+        }
     }
 }
 
@@ -418,6 +436,8 @@ fn pick(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::frame::kvh::{self, KvhFormat};
+    use crate::sim::{Grade, ImuSpec, Scenario, Simulator};
 
     #[test]
     fn rates_are_rounded_to_the_figure_a_device_is_set_to() {
@@ -425,7 +445,76 @@ mod tests {
         assert_eq!(nominal_rate(2031.0), 2000.0);
         assert_eq!(nominal_rate(124.0), 125.0);
         assert_eq!(nominal_rate(199.0), 200.0);
-        assert!((nominal_rate(333.3) - 333.0).abs() < 1e-9);
+        assert_eq!(nominal_rate(333.3), 333.0);
+        assert_eq!(nominal_rate(3.3333), 3.33);
+        assert_eq!(nominal_rate(13612.0), 13600.0);
+    }
+
+    /// A still IMU's KVH frames in `format` at `rate_hz` for `seconds`, read every 10 ms as
+    /// they came; `clock` scales the samples' times (the Format B timestamp) against the wall.
+    fn kvh(format: KvhFormat, rate_hz: f64, seconds: f64, clock: f64) -> Vec<Chunk> {
+        let sim = Simulator::new(
+            ImuSpec::grade(Grade::Navigation),
+            Scenario::still(40.0, 1.0, 1.0, 10.0),
+            rate_hz,
+            5,
+        );
+        let settings = KvhSettings {
+            rate_hz,
+            ..KvhSettings::default()
+        };
+        let mut chunks: Vec<Chunk> = Vec::new();
+        for (i, mut s) in sim.take((seconds * rate_hz) as usize).enumerate() {
+            let at_s = ((i as f64 / rate_hz) / 0.01).ceil() * 0.01;
+            if chunks.last().is_none_or(|c| c.at_s < at_s) {
+                chunks.push(Chunk {
+                    at_s,
+                    bytes: Vec::new(),
+                });
+            }
+            s.time_s *= clock;
+            let out = &mut chunks.last_mut().unwrap().bytes;
+            kvh::encode(&s, &settings, format, (i % 128) as u8, out);
+        }
+        chunks
+    }
+
+    #[test]
+    fn a_format_b_timestamp_gives_the_rate_and_format_a_the_stream() {
+        let b = &sniff(&kvh(KvhFormat::B, 500.0, 2.0, 1.0))[0];
+        assert!(b.found(), "{b:?}");
+        assert!((b.device_rate_hz.unwrap() - 500.0).abs() < 1e-6, "{b:?}");
+        assert!(
+            (b.stream_rate_hz.unwrap() / 500.0 - 1.0).abs() < 0.05,
+            "{b:?}"
+        );
+        let SerialProtocol::Kvh1750(k) = &b.protocol else {
+            panic!("{b:?}")
+        };
+        assert_eq!(k.rate_hz, 500.0);
+        assert_eq!(k.rotation, KvhRotation::DeltaRad);
+        assert!(b.doubts.is_empty(), "{:?}", b.doubts);
+        let a = &sniff(&kvh(KvhFormat::A, 250.0, 2.0, 1.0))[0];
+        assert_eq!(a.device_rate_hz, None, "{a:?}");
+        assert!(matches!(&a.protocol, SerialProtocol::Kvh1750(k) if k.rate_hz == 250.0));
+    }
+
+    #[test]
+    fn a_rate_not_measured_or_beyond_a_config_s_is_said_and_not_used() {
+        // 0.15 s: the second half of the listening is too short for the stream's rate.
+        let short = &sniff(&kvh(KvhFormat::A, 1000.0, 0.15, 1.0))[0];
+        assert!(short.found() && short.stream_rate_hz.is_none(), "{short:?}");
+        assert!(
+            short
+                .doubts
+                .iter()
+                .any(|d| d.contains("could not be measured"))
+        );
+        // A clock a thousand times the wall's: 500 kHz by the timestamps, over MAX_RATE_HZ.
+        let fast = &sniff(&kvh(KvhFormat::B, 500.0, 0.15, 1e-3))[0];
+        assert!(fast.device_rate_hz.unwrap() > MAX_RATE_HZ, "{fast:?}");
+        assert_eq!(fast.rate_hz(), None);
+        assert!(matches!(&fast.protocol, SerialProtocol::Kvh1750(k) if k.rate_hz == 1000.0));
     }
 
     #[test]

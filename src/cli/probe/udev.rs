@@ -30,18 +30,29 @@ pub fn rule(device: &Path, sys: &Path) -> Result<String, String> {
             .map(|s| s.trim().to_string())
             .filter(|s| !s.is_empty())
     };
-    let vendor = attr(usb, "idVendor")
-        .filter(|v| plain(v))
-        .ok_or("no idVendor")?;
-    let product = attr(usb, "idProduct")
-        .filter(|v| plain(v))
-        .ok_or("no idProduct")?;
-    let serial = attr(usb, "serial").filter(|v| plain(v));
+    let id = |file: &str| {
+        attr(usb, file)
+            .filter(|v| plain(v))
+            .ok_or_else(|| format!("{name}: its USB device {} has no {file}", usb.display()))
+    };
+    let (vendor, product) = (id("idVendor")?, id("idProduct")?);
+    let serial = attr(usb, "serial");
+    // The adapter's own words, for the comment only: anything but plain text (a line break
+    // would end the comment and start a rule) is replaced.
     let what = [attr(usb, "manufacturer"), attr(usb, "product")]
         .into_iter()
         .flatten()
         .collect::<Vec<_>>()
-        .join(" ");
+        .join(" ")
+        .chars()
+        .map(|c| {
+            if c == ' ' || plain(&c.to_string()) {
+                c
+            } else {
+                '?'
+            }
+        })
+        .collect::<String>();
     // An adapter of several ports (an FT4232H has four) tells them apart by the interface the
     // tty hangs from; its number is in the environment udev's serial rules set, since every
     // ATTRS of a rule must match on one device of the walk.
@@ -54,10 +65,17 @@ pub fn rule(device: &Path, sys: &Path) -> Result<String, String> {
         "# /etc/udev/rules.d/99-gyrolat-imu.rules: /dev/imu for {name}, {what} ({vendor}:{product}"
     );
     s += &match &serial {
-        Some(n) => format!(", serial {n})\n"),
-        None => ")\n# It has no serial number: the first adapter of this kind gets the name.\n"
+        Some(n) if plain(n) => format!(", serial {n})\n"),
+        Some(_) => {
+            ")\n# Its serial number has characters a rule cannot match as they are, so it is \
+                    left out: any adapter of this kind gets the name (the last one plugged in).\n"
+                .to_string()
+        }
+        None => ")\n# It has no serial number: any adapter of this kind gets the name (the last \
+                 one plugged in).\n"
             .to_string(),
     };
+    let serial = serial.filter(|n| plain(n));
     s += "# Then: udevadm control --reload && udevadm trigger --subsystem-match=tty, and set\n";
     s += "# [source] device = \"/dev/imu\".\n";
     s += &format!(
@@ -146,11 +164,33 @@ mod tests {
         let device = ftdi(dir.path(), None, "4");
         let r = rule(&device, dir.path()).unwrap();
         assert!(r.contains("no serial number"), "{r}");
+        assert!(
+            r.lines()
+                .all(|l| l.starts_with('#') || l.starts_with("SUBSYSTEM")),
+            "{r}"
+        );
         assert!(!r.contains("ATTRS{serial}"), "{r}");
         assert!(r.contains("ENV{ID_USB_INTERFACE_NUM}==\"00\""), "{r}");
         let dir = tempfile::tempdir().unwrap();
         let device = ftdi(dir.path(), Some("bad\"serial"), "1");
-        assert!(!rule(&device, dir.path()).unwrap().contains("ATTRS{serial}"));
+        let r = rule(&device, dir.path()).unwrap();
+        assert!(
+            !r.contains("ATTRS{serial}") && r.contains("cannot match"),
+            "{r}"
+        );
+        // A product string with a line break stays in its comment.
+        let usb = dir.path().join("devices/pci0000:00/0000:00:14.0/usb1/1-2");
+        std::fs::write(
+            usb.join("product"),
+            "FT232R\nSUBSYSTEM==\"tty\", RUN+=\"/bin/sh\"\n",
+        )
+        .unwrap();
+        let r = rule(&device, dir.path()).unwrap();
+        assert_eq!(r.lines().filter(|l| !l.starts_with('#')).count(), 1, "{r}");
+        assert!(
+            r.lines().all(|l| l.starts_with('#') || !l.contains("RUN")),
+            "{r}"
+        );
     }
 
     #[test]
