@@ -85,10 +85,7 @@ pub fn run(args: &ProbeArgs) -> Result<(), CliError> {
         return run_can(args, dbc);
     }
     let tries = hunt(args)?;
-    let best = tries
-        .iter()
-        .filter(|t| t.guesses[0].found())
-        .max_by(|a, b| a.guesses[0].good_share.total_cmp(&b.guesses[0].good_share));
+    let best = best(&tries);
     let mut out = Stdout::new("probe");
     let found = best
         .map(|t| section(&args.device, t).map(|s| (t, s)))
@@ -112,6 +109,16 @@ pub fn run(args: &ProbeArgs) -> Result<(), CliError> {
         }
     }
     out.flush()
+}
+
+/// The baud rate whose found protocol explains the largest share of the bytes; of equal ones,
+/// the one tried first (`max_by` keeps the last, so the tries are walked backwards).
+fn best(tries: &[Try]) -> Option<&Try> {
+    tries
+        .iter()
+        .filter(|t| t.guesses[0].found())
+        .rev()
+        .max_by(|a, b| a.guesses[0].good_share.total_cmp(&b.guesses[0].good_share))
 }
 
 /// Listens at each baud rate in turn until one protocol explains nearly everything.
@@ -326,6 +333,7 @@ fn json(device: &Path, best: Option<&(&Try, String)>, tries: &[Try]) -> serde_js
 fn nothing_found(device: &Path, tries: &[Try]) -> String {
     let Some(most) = tries
         .iter()
+        .rev()
         .max_by(|a, b| a.bytes_per_s.total_cmp(&b.bytes_per_s))
     else {
         return format!("{}: no baud rate could be set", device.display());
@@ -339,6 +347,7 @@ fn nothing_found(device: &Path, tries: &[Try]) -> String {
     }
     let best = tries
         .iter()
+        .rev()
         .max_by(|a, b| a.guesses[0].good_share.total_cmp(&b.guesses[0].good_share))
         .unwrap_or(most);
     format!(
@@ -470,4 +479,34 @@ fn run_can(args: &ProbeArgs, dbc: &Path) -> Result<(), CliError> {
         }
     }
     out.flush()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A try at `baud` whose best reading explains `share` of 1000 bytes with 100 samples.
+    fn try_at(baud: u32, share: f64) -> Try {
+        let mut guess = sniff::sniff(&[]).remove(0);
+        guess.good_share = share;
+        guess.samples = 100;
+        Try {
+            baud,
+            bytes_per_s: 1000.0,
+            guesses: vec![guess],
+        }
+    }
+
+    #[test]
+    fn the_largest_share_is_kept_and_of_equal_ones_the_first_tried() {
+        let tries = [
+            try_at(921_600, 0.8),
+            try_at(460_800, 0.85),
+            try_at(115_200, 0.85),
+        ];
+        assert_eq!(best(&tries).map(|t| t.baud), Some(460_800));
+        let none = [try_at(921_600, 0.2)];
+        assert!(best(&none).is_none());
+        assert!(nothing_found(Path::new("/dev/x"), &none).contains("at 921600 baud"));
+    }
 }
