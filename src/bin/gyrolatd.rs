@@ -62,6 +62,12 @@ fn run(config: Config, hooks: daemon::Hooks) -> anyhow::Result<()> {
         .build()
         .context("starting the runtime")?;
     let result = runtime.block_on(async {
+        // The stop's handlers before the socket: a client (or systemd) may signal as soon as it
+        // can connect, and a signal with no handler yet would kill the daemon, its socket file
+        // and state left behind.
+        use tokio::signal::unix::{SignalKind, signal};
+        let mut term = signal(SignalKind::terminate()).context("installing the SIGTERM handler")?;
+        let mut int = signal(SignalKind::interrupt()).context("installing the SIGINT handler")?;
         let (listener, socket_file) =
             match systemd::listener().context("taking the socket systemd passed")? {
                 Some(l) => {
@@ -81,12 +87,10 @@ fn run(config: Config, hooks: daemon::Hooks) -> anyhow::Result<()> {
             };
         let shutdown = CancellationToken::new();
         let on_signal = shutdown.clone();
-        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-            .context("installing the SIGTERM handler")?;
         tokio::spawn(async move {
             tokio::select! {
                 _ = term.recv() => tracing::info!("SIGTERM"),
-                _ = tokio::signal::ctrl_c() => tracing::info!("SIGINT"),
+                _ = int.recv() => tracing::info!("SIGINT"),
             }
             on_signal.cancel();
         });
