@@ -444,7 +444,7 @@ fn averaging(a: &raw::RawAveraging) -> Result<(), Invalid> {
         return Err(invalid(
             "averaging.window_s",
             format!(
-                "must be 0 (since the last reset) or at least {} × block_s = {min_window} s",
+                "must be 0 (since the last reset) or at least {} × averaging.block_s = {min_window} s",
                 estimator::MIN_BLOCKS
             ),
         ));
@@ -454,7 +454,7 @@ fn averaging(a: &raw::RawAveraging) -> Result<(), Invalid> {
         return Err(invalid(
             "averaging.window_s",
             format!(
-                "holds {:.0} blocks of block_s = {} s: at most {MAX_WINDOW_BLOCKS} (or 0, since the last reset, which holds none)",
+                "holds {:.0} blocks of averaging.block_s = {} s: at most {MAX_WINDOW_BLOCKS} (or 0, since the last reset, which holds none)",
                 a.window_s / a.block_s,
                 a.block_s
             ),
