@@ -1,6 +1,9 @@
 //! The daemon wired in one process, as `gyrolatd` wires it: a socket bound by the library,
 //! `daemon::run` serving it, a client on it, and shutdown by the token. On tokio's paused
 //! clock: the simulator's minutes pass as fast as the machine computes them.
+//!
+//! A test binary of its own, outside the three tiers (`tests/library`, `tests/daemon`,
+//! `tests/peers`): `daemon::run` installs the daemon's SIGHUP handler in the process that runs it.
 
 mod common;
 

@@ -26,7 +26,7 @@ mod shipped;
 mod sway;
 mod vehicle;
 
-// The real record's windows, as `tests/real_record.rs` replays them, for section (j).
+// The real record's windows, as `tests/library/real_record.rs` replays them, for section (j).
 #[path = "../../tests/common/record.rs"]
 mod record;
 

@@ -1,12 +1,12 @@
 //! Section (j) of the evaluation: the real record in `tests/data`, its windows replayed as
-//! `tests/real_record.rs` replays them, beside the model of it (section (g)).
+//! `tests/library/real_record.rs` replays them, beside the model of it (section (g)).
 
 use crate::common::Report;
 use crate::record;
 use gyrolat::estimator::Status;
 use std::fmt::Write as _;
 
-/// Section (j): the real record (`tests/data`), its windows replayed as `tests/real_record.rs`
+/// Section (j): the real record (`tests/data`), its windows replayed as `tests/library/real_record.rs`
 /// replays them, beside the model of it (section (g)).
 pub(crate) fn real_record(r: &mut Report, _runs: usize) {
     let lines = record::lines();

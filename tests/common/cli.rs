@@ -1,5 +1,5 @@
-//! The `gyrolat` tool run as a process, for the tests of its subcommands (`tests/cli*.rs`,
-//! each of which has `mod common;` beside it and uses part of this).
+//! The `gyrolat` tool run as a process, for the tests of its subcommands
+//! (`tests/daemon/cli*.rs`).
 #![allow(dead_code)]
 
 use crate::common::{GYROLAT, run};

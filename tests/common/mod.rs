@@ -2,6 +2,10 @@
 //! subscribers on its real socket, real ptys.
 #![allow(dead_code)]
 
+pub mod cli;
+pub mod markdown;
+pub mod record;
+
 use serde_json::Value;
 use std::io::{BufRead, BufReader, Write};
 use std::os::fd::{AsRawFd, OwnedFd};
@@ -117,6 +121,24 @@ impl Daemon {
 
     pub fn log_text(&self) -> String {
         std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    /// Waits until the log satisfies `pred`, and returns it; panics with the log after
+    /// `timeout`. For what the daemon says once it has done something (a reload, an open), where
+    /// a fixed sleep would guess how long that takes.
+    pub fn wait_for_log(&self, timeout: Duration, pred: impl Fn(&str) -> bool) -> String {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let log = self.log_text();
+            if pred(&log) {
+                return log;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "the log did not show it within {timeout:?}:\n{log}"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
     }
 
     pub fn client(&self) -> Client {

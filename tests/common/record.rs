@@ -2,8 +2,8 @@
 //! vehicle (PSINS `data/lasergyro.imu`, 100 Hz, 34.246048° N; `tests/data/README.md`), replayed
 //! in windows through the daemon's own pipeline (`gyrolat replay`), each window a capture of its
 //! own with `window_s = 0`: what a daemon started at the window's start reports at its end.
-//! Shared by `tests/real_record.rs` and the evaluation's section (j)
-//! (`examples/evaluate/real_record.rs`), each of which uses part of it.
+//! Shared by `tests/library/real_record.rs`, `tests/daemon/state.rs` and the evaluation's
+//! section (j) (`examples/evaluate/real_record.rs`), each of which uses part of it.
 #![allow(dead_code)]
 
 use gyrolat::cli::replay::replay;

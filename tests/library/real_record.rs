@@ -4,8 +4,7 @@
 //! error is: neither under it (every window's error within 3σ) nor far over it (a parked
 //! vehicle that never converges), and the estimate itself must not get worse.
 
-#[path = "common/record.rs"]
-mod record;
+use crate::common::record;
 
 use gyrolat::estimator::Status;
 use record::SENSOR;

@@ -1,8 +1,7 @@
 //! The `gyrolat` tool: solve, budget, watch.
 
-mod common;
-#[path = "common/cli.rs"]
-mod tool;
+use crate::common;
+use crate::common::cli as tool;
 
 use common::{Daemon, GYROLAT, run};
 use serde_json::Value;

@@ -1,9 +1,9 @@
-//! `[gnss]` against Debian's gpsd (from apt; .ci/run installs it), fed NMEA fixes over its
+//! `[gnss]` against Debian's gpsd (from apt; bash tests/run.sh installs it), fed NMEA fixes over its
 //! `udp://` source: an honest fix agrees with the inertial latitude, a spoofed one is found out
 //! within seconds without touching the inertial status, and gpsd killed and started again is
 //! followed without the reports missing a beat.
 
-mod common;
+use crate::common;
 
 use common::{Daemon, status};
 use serde_json::Value;
@@ -27,7 +27,7 @@ fn gpsd(tcp: u16, udp: u16) -> Child {
     let bin = ["/usr/sbin/gpsd", "/usr/bin/gpsd"]
         .into_iter()
         .find(|p| std::path::Path::new(p).exists())
-        .expect("gpsd is needed (.ci/run installs Debian's)");
+        .expect("gpsd is needed (bash tests/run.sh installs Debian's gpsd)");
     let child = Command::new(bin)
         .args(["-N", "-n", "-S", &tcp.to_string()])
         .arg(format!("udp://127.0.0.1:{udp}"))
@@ -193,11 +193,9 @@ fn a_reload_drops_the_old_gpsd_s_fix_for_good() {
     )
     .unwrap();
     daemon.signal(nix::sys::signal::Signal::SIGHUP);
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while !daemon.log_text().contains("config reloaded") {
-        assert!(Instant::now() < deadline, "{}", daemon.log_text());
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    daemon.wait_for_log(Duration::from_secs(10), |log| {
+        log.contains("config reloaded")
+    });
     // Reports queued before the reload may still carry the fix; from the first without it on,
     // none may (an old fix would show for its 10 s).
     sub.until(Duration::from_secs(5), |v| {

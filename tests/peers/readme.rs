@@ -1,14 +1,14 @@
 //! The README's examples work: its Python subscriber, with the Python client, against the real
 //! daemon.
 
-mod common;
+use crate::common;
 
 use common::Daemon;
 use std::time::Duration;
 
 #[test]
 fn the_python_subscriber_in_the_readme_runs() {
-    let readme = include_str!("../README.md");
+    let readme = include_str!("../../README.md");
     let code = readme
         .split("```python\n")
         .nth(1)
@@ -20,7 +20,7 @@ fn the_python_subscriber_in_the_readme_runs() {
          [sensor]\ngyro_arw_deg_rt_h = 0.002\ngyro_bias_instability_deg_h = 0.003\ngyro_turn_on_bias_deg_h = 0.0\naccel_turn_on_bias_m_s2 = 0.0\n",
     );
     let code = code.replace("/run/gyrolat/gyrolat.sock", daemon.socket.to_str().unwrap());
-    // The client from the source tree (tests/clients.rs installs it with pip).
+    // The client from the source tree (tests/peers/clients.rs installs it with pip).
     let client = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("clients/python");
     let mut child = std::process::Command::new("python3")
         .arg("-c")
@@ -29,7 +29,7 @@ fn the_python_subscriber_in_the_readme_runs() {
         .env("PYTHONDONTWRITEBYTECODE", "1")
         .stdout(std::process::Stdio::piped())
         .spawn()
-        .expect("python3 is needed (.ci/run installs it)");
+        .expect("python3 is needed (bash tests/run.sh installs it)");
     let deadline = std::time::Instant::now() + Duration::from_secs(60);
     while child.try_wait().unwrap().is_none() {
         assert!(
@@ -102,8 +102,7 @@ fn every_section_the_code_cites_is_a_heading_of_the_repository_s_documents() {
     assert!(cited > 50, "only {cited} citations found");
 }
 
-#[path = "common/markdown.rs"]
-mod markdown;
+use crate::common::markdown;
 
 /// The `.rs` files under `dir` (recursively), as paths from the repository's root.
 fn rust_files(root: &std::path::Path, dir: &str, out: &mut Vec<String>) {

@@ -1,6 +1,6 @@
 //! gyrolatd end to end over real ptys: KVH frames and text lines in, a subscriber's reports out.
 
-mod common;
+use crate::common;
 
 use common::{Daemon, Pty, status};
 use gyrolat::frame::kvh::{self, KvhFormat, KvhSettings};

@@ -2,7 +2,7 @@
 //! real pty, and a third-party parser (pynmea2, from PyPI, in a fresh venv) reads every line
 //! with its checksum.
 
-mod common;
+use crate::common;
 
 use common::{Daemon, Pty, status};
 use std::io::{BufRead, BufReader};

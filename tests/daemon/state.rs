@@ -2,7 +2,7 @@
 //! `[state]`): the window goes on, a moved base or an old file does not, and nothing that could
 //! be at the path stops it.
 
-mod common;
+use crate::common;
 
 use common::{Daemon, status};
 use nix::sys::signal::Signal;
@@ -38,40 +38,48 @@ fn num(v: &Value, key: &str) -> f64 {
     v[key].as_f64().unwrap_or_else(|| panic!("{key}: {v}"))
 }
 
-/// Killed (SIGKILL, no warning) or stopped (SIGTERM) 240 s into a 600 s window: the first
-/// report after the start has the window, σ and status it had, and says what it carried over.
+/// Killed (SIGKILL, no warning) 240 s into a 600 s window: the first report after the start
+/// has the window, σ and status it had, and says what it carried over.
 #[test]
-fn a_restart_goes_on_with_its_window() {
-    for sig in [Signal::SIGKILL, Signal::SIGTERM] {
-        let d = Daemon::start_in(folder(), &config(2.0, ""), &[]);
-        let before = d
-            .client()
-            .poll_until(Duration::from_secs(60), |v| num(v, "window_s") >= 240.0);
-        let dir = d.end_with(sig);
-        let t = Instant::now();
-        let d = Daemon::start_in(dir, &config(2.0, ""), &[]);
-        let (after, took) = first_report(&d, t);
-        assert!(took < Duration::from_secs(3), "{sig}: {took:?}");
-        assert!(
-            num(&after, "window_s") >= 0.9 * num(&before, "window_s"),
-            "{sig}: {before}\n{after}"
-        );
-        let ratio = num(&after, "sigma_deg") / num(&before, "sigma_deg");
-        assert!((ratio - 1.0).abs() <= 0.1, "{sig}: σ {ratio}");
-        assert_eq!(status(&after), status(&before), "{sig}");
-        assert!(num(&after, "resumed_s") > 0.0, "{sig}: {after}");
-        assert!(after["restored"].is_null(), "{sig}: {after}");
-        // And off probation, the base unmoved, after 30 s of new data.
-        let mut c = d.client();
-        c.poll_until(Duration::from_secs(10), |v| {
-            num(v, "window_s") >= num(&after, "window_s") + 35.0
-        });
-        assert!(
-            d.log_text().contains("the base has not moved"),
-            "{}",
-            d.log_text()
-        );
-    }
+fn a_restart_after_a_sigkill_goes_on_with_its_window() {
+    a_restart_goes_on_with_its_window(Signal::SIGKILL);
+}
+
+/// The same, stopped (SIGTERM).
+#[test]
+fn a_restart_after_a_sigterm_goes_on_with_its_window() {
+    a_restart_goes_on_with_its_window(Signal::SIGTERM);
+}
+
+fn a_restart_goes_on_with_its_window(sig: Signal) {
+    let d = Daemon::start_in(folder(), &config(2.0, ""), &[]);
+    let before = d
+        .client()
+        .poll_until(Duration::from_secs(60), |v| num(v, "window_s") >= 240.0);
+    let dir = d.end_with(sig);
+    let t = Instant::now();
+    let d = Daemon::start_in(dir, &config(2.0, ""), &[]);
+    let (after, took) = first_report(&d, t);
+    assert!(took < Duration::from_secs(3), "{sig}: {took:?}");
+    assert!(
+        num(&after, "window_s") >= 0.9 * num(&before, "window_s"),
+        "{sig}: {before}\n{after}"
+    );
+    let ratio = num(&after, "sigma_deg") / num(&before, "sigma_deg");
+    assert!((ratio - 1.0).abs() <= 0.1, "{sig}: σ {ratio}");
+    assert_eq!(status(&after), status(&before), "{sig}");
+    assert!(num(&after, "resumed_s") > 0.0, "{sig}: {after}");
+    assert!(after["restored"].is_null(), "{sig}: {after}");
+    // And off probation, the base unmoved, after 30 s of new data.
+    let mut c = d.client();
+    c.poll_until(Duration::from_secs(10), |v| {
+        num(v, "window_s") >= num(&after, "window_s") + 35.0
+    });
+    assert!(
+        d.log_text().contains("the base has not moved"),
+        "{}",
+        d.log_text()
+    );
 }
 
 /// The base tilted by 5° while the daemon was down: its window does not go on, and the last
@@ -238,8 +246,7 @@ fn twenty_kills_leave_a_state_to_go_on_from_and_nothing_piled_up() {
 /// passes the test.
 #[test]
 fn the_real_record_stopped_halfway_goes_on() {
-    #[path = "common/record.rs"]
-    mod record;
+    use crate::common::record;
     let lines = record::lines();
     let halves = tempfile::tempdir().unwrap();
     for (name, start) in [("first.txt", 0.0), ("second.txt", 600.0)] {

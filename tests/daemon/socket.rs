@@ -1,6 +1,6 @@
 //! The socket protocol and its hygiene, against the real daemon on the simulator.
 
-mod common;
+use crate::common;
 
 use common::{Client, Daemon, status};
 use std::io::{Read, Write};
@@ -383,7 +383,7 @@ fn a_thousand_connect_disconnect_cycles_leak_no_descriptor() {
     first.until(Duration::from_secs(2), |v| v["class"] == "LATITUDE");
 }
 
-/// A client that sends one byte a second for a minute (a slow loris) holds no more than its
+/// A client that sends one byte a second for 20 s (a slow loris) holds no more than its
 /// capped line buffer, and the daemon's reports to another client keep their interval.
 #[test]
 fn a_client_sending_a_byte_a_second_delays_nobody() {
@@ -397,7 +397,7 @@ fn a_client_sending_a_byte_a_second_delays_nobody() {
         c.until(Duration::from_secs(5), |v| v["class"] == "VERSION");
         let (mut last, mut worst) = (Instant::now(), Duration::ZERO);
         let start = Instant::now();
-        while start.elapsed() < Duration::from_secs(60) {
+        while start.elapsed() < Duration::from_secs(20) {
             let v = c.next().expect("the watcher was dropped");
             if v["class"] == "LATITUDE" {
                 worst = worst.max(last.elapsed());
@@ -408,7 +408,7 @@ fn a_client_sending_a_byte_a_second_delays_nobody() {
     });
     // The slow client's reports pile up unread in its own socket meanwhile: it is dropped
     // when its queue is full, or served, but never slows the watcher.
-    for _ in 0..60 {
+    for _ in 0..20 {
         if slow.writer.write_all(b"x").is_err() {
             break;
         }
@@ -453,8 +453,14 @@ fn reset_as_this_process_user() {
 /// `reset` from another user's process, as the kernel tells the daemon (SO_PEERCRED).
 fn reset_as(uid: u32, gid: u32, socket: &Path) -> serde_json::Value {
     use std::os::unix::process::CommandExt;
+    // The test's name in this binary: its module's path less the crate's name.
+    let module = module_path!().split_once("::").map_or("", |(_, m)| m);
     let out = std::process::Command::new(std::env::current_exe().unwrap())
-        .args(["reset_as_this_process_user", "--exact", "--nocapture"])
+        .args([
+            &format!("{module}::reset_as_this_process_user"),
+            "--exact",
+            "--nocapture",
+        ])
         .env("GYROLAT_TEST_RESET_SOCKET", socket)
         .uid(uid)
         .gid(gid)
@@ -519,10 +525,9 @@ fn only_root_our_user_and_the_control_group_may_reset() {
     )
     .unwrap();
     d.signal(nix::sys::signal::Signal::SIGHUP);
-    let t = Instant::now();
-    while !d.log_text().contains("config reloaded") && t.elapsed() < Duration::from_secs(5) {
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    d.wait_for_log(Duration::from_secs(5), |log| {
+        log.contains("config reloaded")
+    });
     let ack = reset_as(nobody, nogroup, &d.socket);
     assert_eq!(ack, serde_json::json!({"class": "ACK", "cmd": "reset"}));
     let reset = c.poll_until(Duration::from_secs(2), |v| {

@@ -3,7 +3,7 @@
 //! limits), gives exit 0 or 78 from `gyrolatd --check-config`, never a panic; and every such
 //! value it accepts outside `[source]` runs the daemon on the simulator without a panic.
 
-mod common;
+use crate::common;
 
 use common::GYROLATD;
 use std::path::Path;

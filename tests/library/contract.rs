@@ -14,8 +14,7 @@
 //! - every default the document writes is the effective config's, and the keys of §2 are those
 //!   of the effective configs of every kind and protocol, both ways.
 
-#[path = "common/markdown.rs"]
-mod markdown;
+use crate::common::markdown;
 
 use gyrolat::config::{Config, ConfigError};
 use std::collections::BTreeSet;

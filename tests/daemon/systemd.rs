@@ -1,6 +1,6 @@
 //! gyrolatd as systemd runs it: sd_notify, socket activation, SIGHUP reload, signals.
 
-mod common;
+use crate::common;
 
 use common::{Daemon, status};
 use nix::sys::signal::Signal;
@@ -128,12 +128,7 @@ fn sighup_reloads_and_keeps_the_old_config_if_the_new_one_is_bad() {
     // An invalid file: logged, the daemon keeps running on the old config.
     std::fs::write(&daemon.config, "[source]\nkind = \"warp\"\n").unwrap();
     daemon.signal(Signal::SIGHUP);
-    std::thread::sleep(Duration::from_millis(500));
-    assert!(
-        daemon.log_text().contains("reload failed"),
-        "{}",
-        daemon.log_text()
-    );
+    daemon.wait_for_log(Duration::from_secs(5), |log| log.contains("reload failed"));
     c.send(r#"{"cmd":"poll"}"#);
     let (v, _) = c.until(Duration::from_secs(2), |v| v["class"] == "LATITUDE");
     assert_eq!(status(&v), "converged");
@@ -182,13 +177,11 @@ fn a_bad_reload_keeps_the_old_config_whole() {
     {
         std::fs::write(&daemon.config, &bad).unwrap();
         daemon.signal(Signal::SIGHUP);
-        std::thread::sleep(Duration::from_millis(500));
-        let log = daemon.log_text();
+        let log = daemon.wait_for_log(Duration::from_secs(5), |log| {
+            log.matches("reload failed").count() == i + 1
+        });
         let name = key.split(" =").next().unwrap().rsplit('\n').next().unwrap();
-        assert!(
-            log.matches("reload failed").count() == i + 1 && log.contains(name),
-            "{key}: {log}"
-        );
+        assert!(log.contains(name), "{key}: {log}");
         // Still serving, at the old interval: several reports in a second.
         let start = std::time::Instant::now();
         let mut reports = 0;
@@ -202,8 +195,11 @@ fn a_bad_reload_keeps_the_old_config_whole() {
     // A file that cannot be read (a folder in its place).
     std::fs::remove_file(&daemon.config).unwrap();
     std::fs::create_dir(&daemon.config).unwrap();
+    let failed = daemon.log_text().matches("reload failed").count();
     daemon.signal(Signal::SIGHUP);
-    std::thread::sleep(Duration::from_millis(500));
+    daemon.wait_for_log(Duration::from_secs(5), |log| {
+        log.matches("reload failed").count() == failed + 1
+    });
     c.send(r#"{"cmd":"poll"}"#);
     let (v, _) = c.until(Duration::from_secs(2), |v| v["class"] == "LATITUDE");
     assert_eq!(status(&v), "converged", "{v}");
@@ -214,10 +210,10 @@ fn a_bad_reload_keeps_the_old_config_whole() {
         .replace("interval_s = 0.2", "interval_s = 0.5");
     std::fs::write(&daemon.config, moved).unwrap();
     daemon.signal(Signal::SIGHUP);
-    std::thread::sleep(Duration::from_millis(500));
-    let log = daemon.log_text();
+    let log = daemon.wait_for_log(Duration::from_secs(5), |log| {
+        log.contains("config reloaded")
+    });
     assert!(log.contains("take effect at the next start"), "{log}");
-    assert!(log.contains("config reloaded"), "{log}");
     assert!(daemon.socket.exists());
     let mut again = daemon.client();
     again.until(Duration::from_secs(5), |v| v["class"] == "LATITUDE");
@@ -240,7 +236,7 @@ fn journald_logs_carry_no_timestamp() {
         &common::sim_config(10.0, ""),
         &[("JOURNAL_STREAM", "8:1234")],
     );
-    std::thread::sleep(Duration::from_millis(300));
+    daemon.wait_for_log(Duration::from_secs(5), |log| log.contains("source open"));
     daemon.stop();
     let log = daemon.log_text();
     // Each line opens with its syslog priority, which journald takes off and keeps as the
@@ -269,11 +265,7 @@ fn a_port_the_sandbox_would_refuse_is_named_with_its_drop_in() {
     };
     let env = [("INVOCATION_ID", "0123456789abcdef0123456789abcdef")];
     let mut d = Daemon::start_in(tempfile::tempdir().unwrap(), &serial("/dev/null"), &env);
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while !d.log_text().contains("DeviceAllow=") && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let log = d.log_text();
+    let log = d.wait_for_log(Duration::from_secs(5), |log| log.contains("DeviceAllow="));
     d.stop();
     let line = log
         .lines()
@@ -296,8 +288,8 @@ fn a_port_the_sandbox_would_refuse_is_named_with_its_drop_in() {
     let dir = tempfile::tempdir().unwrap();
     let _pty = common::Pty::open(&dir.path().join("imu"));
     let mut d = Daemon::start_in(dir, &serial("{dir}/imu"), &env);
-    std::thread::sleep(Duration::from_millis(500));
-    let log = d.log_text();
+    // Any advice comes before the open.
+    let log = d.wait_for_log(Duration::from_secs(5), |log| log.contains("source open"));
     d.stop();
     assert!(!log.contains("DeviceAllow="), "a pty is allowed:\n{log}");
 }

@@ -3,7 +3,7 @@
 //! Python module installed with pip into a fresh venv. Both must keep reading across a daemon
 //! restart.
 
-mod common;
+use crate::common;
 
 use common::Daemon;
 use std::io::{BufRead, BufReader};
@@ -196,7 +196,7 @@ fn the_python_client_installs_with_pip_and_keeps_reading_across_a_daemon_restart
     );
     assert_eq!(
         code, 0,
-        "python3 -m venv (.ci/run installs python3-venv):\n{out}\n{err}"
+        "python3 -m venv (bash tests/run.sh installs python3-venv):\n{out}\n{err}"
     );
     let python = venv.path().join("bin/python");
     // pip builds a local folder in place (build/, *.egg-info): from a copy, so that the test

@@ -2,7 +2,7 @@
 //! names its key (and line) and exits 78; every example under `config/` is valid, and so is
 //! the effective config `--check-config` prints, which prints itself again.
 
-mod common;
+use crate::common;
 
 use common::{GYROLATD, run};
 use std::path::Path;

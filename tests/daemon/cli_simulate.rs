@@ -1,8 +1,7 @@
 //! The `gyrolat` tool: simulate, replay, and what they write down a pipe.
 
-mod common;
-#[path = "common/cli.rs"]
-mod tool;
+use crate::common;
+use crate::common::cli as tool;
 
 use common::{Daemon, GYROLAT};
 use serde_json::Value;

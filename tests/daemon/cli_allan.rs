@@ -1,8 +1,7 @@
 //! The `gyrolat` tool: allan.
 
-mod common;
-#[path = "common/cli.rs"]
-mod tool;
+use crate::common;
+use crate::common::cli as tool;
 
 use common::run;
 use serde_json::Value;

@@ -2,7 +2,7 @@
 //! 2000 Hz, text at 200 Hz, each named with its rate and settings in a `[source]` section that
 //! `gyrolatd --check-config` accepts; noise: exit 1, saying what it saw.
 
-mod common;
+use crate::common;
 
 use common::{GYROLAT, GYROLATD, Pty, run};
 use gyrolat::frame::kvh::{self, KvhFormat, KvhSettings};
