@@ -21,7 +21,9 @@ if [[ ! -x $venv/bin/python ]] || ! "$venv/bin/python" -c 'import allantools' 2>
   rm -rf "$venv"
   if ! python3 -m venv "$venv" 2>/dev/null; then
     # Debian's python3 keeps venv in a package of its own.
-    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq python3-venv >/dev/null
+    say() { echo "allan: $*"; }
+    . "$repo/tests/vm/lib.sh"
+    vm_apt_install python3-venv
     rm -rf "$venv" && python3 -m venv "$venv"
   fi
   if ! "$venv/bin/pip" install -q allantools==2024.6 numpy 2>"$work/pip.err"; then

@@ -5,7 +5,8 @@
 #
 # Builds the package (`cargo deb --locked --strip`, unless GYROLAT_SDVM_DEB names one), makes a
 # minimal Debian bookworm root with mmdebstrap (systemd, udev, kmod, iproute2, can-utils; no
-# procps, no /usr/share/doc: what a small vehicle image has; cached under target/systemd-vm/),
+# procps, no /usr/share/doc: what a small vehicle image has; cached under GYROLAT_CACHE,
+# default /var/cache/gyrolat),
 # adds the package, tests/systemd-vm/scenarios.sh and a candump log, and boots it as an
 # initramfs with systemd as PID 1 on the Debian kernel of tests/vm (KVM if it works, else TCG).
 # A QEMU pci-serial (the guest's 16550) is fed from here with `gyrolat simulate` KVH bytes at
@@ -83,19 +84,19 @@ gyrolat=$run/host/pkg/usr/bin/gyrolat
 say "package $(basename "$deb") ($(du -h "$deb" | cut -f1))"
 
 # --- 3. The kernel (shared with tests/vm) and the root image (cached) ----------------------------
-vm_kernel "$target/can-vm"
+vm_kernel "$vm_cache"
 include=systemd,systemd-sysv,udev,kmod,iproute2,can-utils,gpsd
 # Minimal images drop the documentation; so does this one, to show the package does not need it.
 excludes=(--dpkgopt='path-exclude=/usr/share/doc/*' --dpkgopt='path-exclude=/usr/share/man/*'
   --dpkgopt='path-exclude=/usr/share/locale/*' --dpkgopt='path-exclude=/usr/share/info/*')
 key=$(printf '%s ' bookworm minbase "$include" "${excludes[@]}" | sha256sum | cut -c1-12)
-image=$work/root-$key.tar
+image=$vm_cache/sdvm-root-$key.tar
 if [[ ! -s $image ]]; then
   say "mmdebstrap bookworm ($include), once; cached as $image"
-  rm -rf "$work"/root-*.tar "$work/partial.tar"
+  mkdir -p "$vm_cache"
   # (mmdebstrap tells a tarball from a folder by the name's .tar)
-  mmdebstrap --quiet --variant=minbase --include="$include" "${excludes[@]}" bookworm "$work/partial.tar"
-  mv "$work/partial.tar" "$image"
+  mmdebstrap --quiet --variant=minbase --include="$include" "${excludes[@]}" bookworm "$image.partial.tar"
+  mv "$image.partial.tar" "$image"
 fi
 
 # --- 4. Inputs and the initramfs -----------------------------------------------------------------

@@ -2,12 +2,28 @@
 # tests/systemd-vm/run.sh and tests/arm64/run.sh, which define say and die): installing the host
 # tools, the Debian kernel with its CAN modules, fetched once and cached, and KVM or TCG.
 
-# vm_apt_install PACKAGE...: apt-get install of them (after an update), quietly.
+# Where downloads are cached, keyed by their content (a Debian root, a kernel): outside the
+# clone, so that a fresh clone finds them.
+vm_cache=${GYROLAT_CACHE:-/var/cache/gyrolat}
+
+# vm_apt_install PACKAGE...: apt-get install of them (after an update), quietly. One apt at a
+# time: .ci/run's lanes install side by side, and apt-get fails outright on a held lock.
 vm_apt_install() {
   (($#)) || return 0
   say "installing $*"
-  apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "$@" >/dev/null
+  (
+    flock 8
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "$@" >/dev/null
+  ) 8>"${TMPDIR:-/tmp}/gyrolat-apt.lock"
+}
+
+# vm_apt_update: apt-get update, one apt at a time as above.
+vm_apt_update() {
+  (
+    flock 8
+    apt-get update -qq
+  ) 8>"${TMPDIR:-/tmp}/gyrolat-apt.lock"
 }
 
 # vm_apt_need COMMAND:PACKAGE...: installs the packages whose command is not on PATH.
@@ -19,7 +35,7 @@ vm_apt_need() {
   vm_apt_install "${missing[@]}"
 }
 
-# vm_kernel WORK: sets kcache to a folder under WORK holding vmlinuz, the CAN modules (vcan,
+# vm_kernel WORK: sets kcache to a folder under WORK (the cache, "$vm_cache") holding vmlinuz, the CAN modules (vcan,
 # can-raw and what they need, uncompressed), the disk's (virtio-blk on PCI, ext4: the systemd
 # VM's power cut), `order` (the order to insmod them) and `package`; and, listed in `modprobe`
 # (not in `order`: the systemd VM installs them for modprobe and udev to load, as a real system
@@ -33,13 +49,13 @@ vm_kernel() {
   if [[ -z $kcache || ! -f $kcache/vmlinuz || ! -f $kcache/order || ! -f $kcache/ext4.ko || ! -f $kcache/modprobe || ! -f $kcache/modules.builtin.modinfo ]]; then
     kpkg() { apt-cache depends linux-image-amd64 2>/dev/null | awk '/Depends: linux-image-[0-9]/ {print $2; exit}'; }
     pkg=$(kpkg)
-    if [[ -z $pkg ]]; then apt-get update -qq; pkg=$(kpkg); fi
+    if [[ -z $pkg ]]; then vm_apt_update; pkg=$(kpkg); fi
     [[ -n $pkg ]] || die "apt-cache finds no linux-image-amd64 kernel package"
     say "fetching the kernel $pkg (once; cached in $work)"
     rm -rf "$work"/download.*
     dl=$(mktemp -d "$work/download.XXXXXX")
     if ! (cd "$dl" && apt-get download "$pkg" >/dev/null 2>&1); then
-      apt-get update -qq
+      vm_apt_update
       (cd "$dl" && apt-get download "$pkg" >/dev/null) || die "apt-get download $pkg failed"
     fi
     dpkg -x "$dl"/*.deb "$dl/x"

@@ -4,7 +4,7 @@
 #   bash tests/vm/run.sh
 #
 # Installs what it needs with apt-get (qemu-system-x86, busybox-static, can-utils, cpio, iproute2),
-# fetches a Debian kernel once (`apt-get download` + `dpkg -x`, cached under target/can-vm/),
+# fetches a Debian kernel once (`apt-get download` + `dpkg -x`, cached under GYROLAT_CACHE),
 # builds the release gyrolatd and gyrolat (cargo build --release --locked), makes the scenario
 # inputs with `gyrolat simulate --protocol candump`, packs an initramfs with the binaries, their
 # shared libraries and can-utils, boots it, and runs tests/vm/scenarios.sh inside:
@@ -25,7 +25,8 @@
 #   GYROLAT_VM_ACCEL       auto (kvm if /dev/kvm is usable, else tcg) | kvm | tcg
 #   GYROLAT_VM_BIN         folder with prebuilt gyrolatd and gyrolat (skips cargo build)
 #   GYROLAT_VM_TIMEOUT     seconds before the VM is killed (default 600)
-#   GYROLAT_VM_WORK        work and cache folder (default target/can-vm)
+#   GYROLAT_VM_WORK        work folder (default target/can-vm)
+#   GYROLAT_CACHE          the kernel's cache folder (default /var/cache/gyrolat)
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
@@ -63,7 +64,7 @@ fi
 for b in gyrolatd gyrolat; do [[ -x $bindir/$b ]] || die "no $bindir/$b"; done
 
 # --- 3. The kernel (cached: only vmlinuz and the CAN modules are kept) ---------------------------
-vm_kernel "$work"
+vm_kernel "$vm_cache"
 
 # --- 4. Inputs -----------------------------------------------------------------------------------
 run=$work/run
