@@ -179,9 +179,7 @@ fn a_client_beyond_max_clients_is_told_and_closed() {
     assert!(c.next().is_none(), "the extra client was not closed");
     // The two admitted ones are unaffected; once one leaves, a new one gets in.
     drop(a);
-    std::thread::sleep(Duration::from_millis(200));
-    let mut d = daemon.client();
-    assert_eq!(d.next().unwrap()["class"], "VERSION");
+    let _d = admitted();
     b.send(r#"{"cmd":"poll"}"#);
     b.until(Duration::from_secs(2), |v| v["class"] == "LATITUDE");
 }

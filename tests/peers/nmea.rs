@@ -45,6 +45,9 @@ fn pynmea2() -> std::path::PathBuf {
         .status()
         .is_ok_and(|s| s.success());
     if !have {
+        // Made afresh: a venv another Python made (its links point at that Python) or a
+        // half-made one cannot be repaired by `venv` over it.
+        let _ = std::fs::remove_dir_all(&venv);
         let (code, out, err) =
             common::run(Command::new("python3").arg("-m").arg("venv").arg(&venv));
         assert_eq!(code, 0, "python3 -m venv:\n{out}\n{err}");
