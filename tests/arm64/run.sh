@@ -4,7 +4,7 @@
 #   bash tests/arm64/run.sh
 #
 # Builds `cargo deb --locked --strip --target aarch64-unknown-linux-gnu` (Debian's cross linker,
-# named in .cargo/config.toml), checks the package is arm64 with AArch64 binaries, and runs its
+# named in .cargo/config.toml; in target/arm64), checks the package is arm64 with AArch64 binaries, and runs its
 # gyrolat under qemu-aarch64-static beside the host's (target/release, built if missing):
 #
 #   solve    the paper's Kyiv input: the same latitude and σ
@@ -30,7 +30,10 @@ rustup target list --installed | grep -qx aarch64-unknown-linux-gnu ||
 
 say "cargo deb --locked --strip --target aarch64-unknown-linux-gnu"
 build_log=$(mktemp)
-deb=$(cd "$repo" && cargo deb --locked --strip --target aarch64-unknown-linux-gnu 2>"$build_log" | tail -n 1) || true
+# In a target folder of its own: a cross build keeps its build scripts and proc macros in the
+# host's release folder and holds that folder's lock for its whole length, which stalled the
+# host's own release build (cargo deb in .ci/run) for minutes.
+deb=$(cd "$repo" && CARGO_TARGET_DIR=$target/arm64 cargo deb --locked --strip --target aarch64-unknown-linux-gnu 2>"$build_log" | tail -n 1) || true
 if [[ ! -f $deb ]]; then
   grep -v '^ *\(Compiling\|Downloaded\|Downloading\)' "$build_log" | tail -n 20 >&2
   die "no package at '$deb' (the build's errors above)"
