@@ -10,6 +10,7 @@
 //! `select!`, so the watchdog it feeds proves the loop itself is alive.
 
 mod link;
+mod reload;
 mod state;
 
 use crate::config::{Config, SourceConfig};
@@ -431,6 +432,8 @@ impl Core {
         let mut summary_every = self.config.summary;
         let mut summary = interval_after(summary_every);
         let mut state_look = interval_after(Some(STATE_LOOK));
+        // A reload's read of its files, while one is under way (`reload.rs`).
+        let mut reading: Option<reload::Read> = None;
         loop {
             let stale_at = self.link.stale_at();
             // Armed at `at` when it would fire later (at first it waits for ever) or has fired
@@ -476,12 +479,37 @@ impl Core {
                     tracing::info!("{line}");
                     self.notifier.status(&line);
                 }
-                _ = hangup.recv() => {
-                    self.reload(hooks);
-                    publish = interval(self.config.publish.interval);
-                    publish.set_missed_tick_behavior(MissedTickBehavior::Delay);
-                    summary_every = self.config.summary;
-                    summary = interval_after(summary_every);
+                _ = hangup.recv() => match reading.as_mut() {
+                    Some(read) => {
+                        tracing::info!("SIGHUP during a reload: read again once this read ends");
+                        read.again = true;
+                    }
+                    None => {
+                        self.notifier.reloading();
+                        reading = Some(reload::Read::start(self.config.path.clone()));
+                    }
+                },
+                outcome = async { reading.as_mut().expect("only while reading").outcome().await },
+                    if reading.is_some() =>
+                {
+                    let again = reading.take().is_some_and(|r| r.again);
+                    match outcome {
+                        reload::Outcome::Loaded(new) => {
+                            self.reload(*new, hooks);
+                            publish = interval(self.config.publish.interval);
+                            publish.set_missed_tick_behavior(MissedTickBehavior::Delay);
+                            summary_every = self.config.summary;
+                            summary = interval_after(summary_every);
+                        }
+                        reload::Outcome::Refused(why) => {
+                            tracing::error!("reload failed, keeping the running config: {why}");
+                        }
+                    }
+                    if again {
+                        reading = Some(reload::Read::start(self.config.path.clone()));
+                    } else {
+                        self.notifier.ready(&self.status_line());
+                    }
                 }
             }
         }
@@ -610,53 +638,44 @@ impl Core {
         line
     }
 
-    fn reload(&mut self, hooks: &Hooks) {
-        self.notifier.reloading();
-        let path = self.config.path.clone();
-        match Config::load(&path) {
-            Err(e) => tracing::error!("reload failed, keeping the running config: {e}"),
-            Ok(new) => {
-                if let Err(e) = (hooks.set_log_level)(&new.log_level) {
-                    tracing::warn!("log level: {e}");
-                }
-                let old = std::mem::replace(&mut self.config, new);
-                let new = &self.config;
-                if new.publish.socket != old.publish.socket
-                    || new.publish.socket_mode != old.publish.socket_mode
-                {
-                    tracing::warn!(
-                        "publish.socket and publish.socket_mode take effect at the next start"
-                    );
-                }
-                if new.state != old.state {
-                    tracing::warn!("[state] takes effect at the next start");
-                }
-                self.hub.configure(&new.publish);
-                self.link.set_stale_after(new.stale);
-                if new.calibration != old.calibration || new.estimator != old.estimator {
-                    tracing::info!("calibration or averaging settings changed: averaging restarts");
-                    self.estimator =
-                        Estimator::new(new.estimator).with_calibration(new.calibration);
-                }
-                let nmea_changed = old.nmea != new.nmea || old.source != new.source;
-                let gnss_changed = old.gnss != new.gnss;
-                if old.source != new.source || old.record != new.record {
-                    tracing::info!("source settings changed: reopening the source");
-                    self.link.restart();
-                    self.estimator.reset();
-                    self.start_source();
-                }
-                if nmea_changed {
-                    self.start_nmea();
-                }
-                if gnss_changed {
-                    self.start_gnss();
-                }
-                tracing::info!("config reloaded from {}", path.display());
-                self.changed();
-            }
+    /// Applies `new`, read by a reload (`reload.rs`): what changed is restarted, the rest goes on.
+    fn reload(&mut self, new: Config, hooks: &Hooks) {
+        let path = new.path.clone();
+        if let Err(e) = (hooks.set_log_level)(&new.log_level) {
+            tracing::warn!("log level: {e}");
         }
-        self.notifier.ready(&self.status_line());
+        let old = std::mem::replace(&mut self.config, new);
+        let new = &self.config;
+        if new.publish.socket != old.publish.socket
+            || new.publish.socket_mode != old.publish.socket_mode
+        {
+            tracing::warn!("publish.socket and publish.socket_mode take effect at the next start");
+        }
+        if new.state != old.state {
+            tracing::warn!("[state] takes effect at the next start");
+        }
+        self.hub.configure(&new.publish);
+        self.link.set_stale_after(new.stale);
+        if new.calibration != old.calibration || new.estimator != old.estimator {
+            tracing::info!("calibration or averaging settings changed: averaging restarts");
+            self.estimator = Estimator::new(new.estimator).with_calibration(new.calibration);
+        }
+        let nmea_changed = old.nmea != new.nmea || old.source != new.source;
+        let gnss_changed = old.gnss != new.gnss;
+        if old.source != new.source || old.record != new.record {
+            tracing::info!("source settings changed: reopening the source");
+            self.link.restart();
+            self.estimator.reset();
+            self.start_source();
+        }
+        if nmea_changed {
+            self.start_nmea();
+        }
+        if gnss_changed {
+            self.start_gnss();
+        }
+        tracing::info!("config reloaded from {}", path.display());
+        self.changed();
     }
 }
 

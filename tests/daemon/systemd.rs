@@ -337,3 +337,122 @@ fn the_example_udev_rule_is_well_formed_and_shipped() {
         manifest.contains("[\"config/99-gyrolat-imu.rules\", \"usr/share/gyrolat/\", \"644\"]")
     );
 }
+
+/// A reload whose config is a FIFO that a writer holds open and never writes (the read blocks
+/// in the kernel): the reports keep their interval and the watchdog its pings while it hangs,
+/// the reload is refused once its time is up (5 s, INTERFACE.md §1) with the reason, the old
+/// config goes on, and a SIGTERM still stops the daemon at once.
+#[test]
+fn a_reload_that_never_reads_its_file_blocks_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let notify_path = dir.path().join("notify.sock");
+    let notify = UnixDatagram::bind(&notify_path).unwrap();
+    // Read all along, as systemd does (a full queue would hold up the daemon's notifications).
+    let said = std::sync::Arc::new(std::sync::Mutex::new(Vec::<(Instant, String)>::new()));
+    let reader = {
+        let said = said.clone();
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 4096];
+            while let Ok(n) = notify.recv(&mut buf) {
+                let now = Instant::now();
+                let text = String::from_utf8_lossy(&buf[..n]).into_owned();
+                let mut said = said.lock().unwrap();
+                said.extend(text.lines().map(|l| (now, l.to_owned())));
+                if text.contains("STOPPING=1") {
+                    break;
+                }
+            }
+        })
+    };
+    let env = [
+        ("NOTIFY_SOCKET", notify_path.to_str().unwrap()),
+        ("WATCHDOG_USEC", "400000"),
+    ];
+    let config = common::sim_config(
+        10.0,
+        "[publish]\ninterval_s = 0.2\nsocket = \"{dir}/gyrolat.sock\"",
+    );
+    let mut daemon = Daemon::start_in(dir, &config, &env);
+    let mut c = daemon.client();
+    c.until(Duration::from_secs(30), |v| status(v) == "converged");
+
+    std::fs::remove_file(&daemon.config).unwrap();
+    nix::unistd::mkfifo(
+        &daemon.config,
+        nix::sys::stat::Mode::from_bits_truncate(0o600),
+    )
+    .unwrap();
+    // Read and write: the open does not wait for a reader, and the daemon's read then waits for
+    // bytes that never come (no EOF while a writer holds it).
+    let _writer = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(&daemon.config)
+        .unwrap();
+    let sighup = Instant::now();
+    daemon.signal(Signal::SIGHUP);
+    let (mut last, mut worst, mut reports) = (Instant::now(), Duration::ZERO, 0);
+    while sighup.elapsed() < Duration::from_secs(7) {
+        let v = c.next().expect("the daemon stopped serving");
+        if v["class"] == "LATITUDE" {
+            worst = worst.max(last.elapsed());
+            last = Instant::now();
+            reports += 1;
+            assert_eq!(status(&v), "converged", "{v}");
+        }
+    }
+    assert!(
+        worst <= Duration::from_millis(300),
+        "a report came {worst:?} after the one before (interval 0.2 s)"
+    );
+    assert!(reports >= 30, "{reports} reports in 7 s at 0.2 s");
+    let log = daemon.log_text();
+    let refused = log
+        .lines()
+        .find(|l| l.contains("reload failed"))
+        .unwrap_or_else(|| panic!("no refusal:\n{log}"));
+    assert!(refused.contains("did not end within 5s"), "{refused}");
+    let stop = Instant::now();
+    assert_eq!(daemon.stop().code(), Some(0), "{}", daemon.log_text());
+    assert!(
+        stop.elapsed() < Duration::from_secs(5),
+        "{:?}",
+        stop.elapsed()
+    );
+    reader.join().unwrap();
+
+    // The watchdog was fed all along, half of WATCHDOG_USEC apart; the reload began, and the
+    // daemon said it was ready again once it was refused.
+    let said = said.lock().unwrap();
+    let after: Vec<&(Instant, String)> = said.iter().filter(|(t, _)| *t >= sighup).collect();
+    let pings: Vec<Instant> = after
+        .iter()
+        .filter(|(_, l)| l == "WATCHDOG=1")
+        .map(|(t, _)| *t)
+        .collect();
+    let gap = pings
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .max()
+        .unwrap_or(Duration::MAX);
+    assert!(
+        pings.len() >= 30 && gap <= Duration::from_millis(300),
+        "{} pings, the largest gap {gap:?}",
+        pings.len()
+    );
+    let at = |what: &str| {
+        after
+            .iter()
+            .find(|(_, l)| l.starts_with(what))
+            .map(|(t, _)| *t - sighup)
+    };
+    let (reloading, ready) = (at("RELOADING=1"), at("READY=1"));
+    assert!(
+        reloading.is_some_and(|t| t < Duration::from_secs(1)),
+        "RELOADING=1 at {reloading:?}"
+    );
+    assert!(
+        ready.is_some_and(|t| t >= Duration::from_secs(5) && t < Duration::from_secs(6)),
+        "READY=1 at {ready:?}"
+    );
+}
