@@ -115,12 +115,21 @@ while kill -0 $pid 2>/dev/null; do
   ((SECONDS < deadline)) || break
   sleep 0.5
 done
-# Ctrl-C: the whole chroot's process group is the background job's.
-pkill -INT -f 'target/release/gyrolatd --config config/demo.toml' 2>/dev/null || true
+# Ctrl-C: SIGINT to the daemon in the root (cargo run exits with its status), and to no other:
+# the one whose root is this root.
+in_root() { # SIGNAL
+  local p real
+  real=$(realpath "$root")
+  for p in $(pgrep -f 'target/release/gyrolatd --config config/demo.toml'); do
+    [[ $(readlink "/proc/$p/root") == "$real" ]] && kill "-$1" "$p" 2>/dev/null
+  done
+  return 0
+}
+in_root INT
 demo_rc=0
 for _ in $(seq 100); do kill -0 $pid 2>/dev/null || break; sleep 0.1; done
 if kill -0 $pid 2>/dev/null; then
-  pkill -KILL -f 'target/release/gyrolatd --config config/demo.toml' 2>/dev/null || true
+  in_root KILL
   demo_rc=stuck
 fi
 wait $pid || demo_rc=$?
