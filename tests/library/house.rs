@@ -1,4 +1,4 @@
-//! The house rules the code is held to (issue 36): no source file over 800 lines and no
+//! The house rules the code is held to: no source file over 800 lines and no
 //! function over 120 lines outside tests (`tests/` and `tests.rs` files are exempt from both,
 //! `#[cfg(test)] mod` blocks from the second), in every crate, the evaluation, the benchmarks
 //! and the fuzz targets; and no import cycle among the modules of `gyrolat` or `gyrolat-core`.

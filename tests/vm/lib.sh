@@ -11,19 +11,18 @@ vm_cache=${GYROLAT_CACHE:-/var/cache/gyrolat}
 vm_apt_install() {
   (($#)) || return 0
   say "installing $*"
-  (
-    flock 8
-    apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "$@" >/dev/null
-  ) 8>"${TMPDIR:-/tmp}/gyrolat-apt.lock"
+  vm_apt_locked bash -c 'apt-get update -qq;
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "$@" >/dev/null' _ "$@"
 }
 
 # vm_apt_update: apt-get update, one apt at a time as above.
 vm_apt_update() {
-  (
-    flock 8
-    apt-get update -qq
-  ) 8>"${TMPDIR:-/tmp}/gyrolat-apt.lock"
+  vm_apt_locked apt-get update -qq
+}
+
+# vm_apt_locked COMMAND...: COMMAND under the one lock every apt of these scripts takes.
+vm_apt_locked() {
+  flock "${TMPDIR:-/tmp}/gyrolat-apt.lock" "$@"
 }
 
 # vm_apt_need COMMAND:PACKAGE...: installs the packages whose command is not on PATH.
