@@ -88,6 +88,48 @@ fn fix_of(line: &[u8], now: Instant) -> Option<Fix> {
     })
 }
 
+/// An episode of the GNSS disagreeing with the inertial latitude: its start and its end are
+/// logged once each, a warning and not a fault of the estimate.
+#[derive(Debug, Default)]
+pub(crate) struct Episode {
+    inconsistent: bool,
+}
+
+impl Episode {
+    /// Looks at the latest fix beside the estimate, and logs an episode's start or end.
+    pub(crate) fn look(&mut self, fix: Option<Fix>, e: &Estimate) {
+        // No fix (gpsd gone, a stale fix): the episode, if any, is over; the next disagreement
+        // is news again.
+        let Some(g) = fix.and_then(|f| report(&f, e, Instant::now())) else {
+            self.inconsistent = false;
+            return;
+        };
+        match g.consistent {
+            Some(false) if !self.inconsistent => {
+                self.inconsistent = true;
+                tracing::warn!(
+                    "gnss: the GNSS latitude {:.4}° is {:+.4}° from the inertial {:.4}° ± {:.4}° \
+                     ({:.1} σ): the GNSS is not to be trusted (jammed, spoofed or a bad fix); \
+                     the inertial estimate goes on",
+                    g.lat_deg,
+                    g.diff_deg.unwrap_or(f64::NAN),
+                    e.lat_deg.unwrap_or(f64::NAN),
+                    e.sigma_deg.unwrap_or(f64::NAN),
+                    g.z.unwrap_or(f64::NAN),
+                );
+            }
+            Some(true) if self.inconsistent => {
+                self.inconsistent = false;
+                tracing::info!(
+                    "gnss: the GNSS latitude {:.4}° agrees with the inertial one again",
+                    g.lat_deg
+                );
+            }
+            _ => {}
+        }
+    }
+}
+
 /// Follows gpsd at `address` (`host:port`) until cancelled: each fix goes into `fixes`, and
 /// `None` whenever the connection is lost. Logged once per outage. The task owns `fixes`, and
 /// the daemon gives each task a channel of its own, so a task being stopped cannot publish

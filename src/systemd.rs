@@ -12,14 +12,35 @@ use tokio::net::UnixListener;
 #[derive(Clone, Debug)]
 pub(crate) struct Notifier {
     watchdog: Option<Duration>,
+    /// In a unit test: what would be sent, one line a state, with when, instead of sending it.
+    #[cfg(test)]
+    heard: Option<Heard>,
 }
+
+/// What a test's [`Notifier`] was told.
+#[cfg(test)]
+pub(crate) type Heard = std::sync::Arc<std::sync::Mutex<Vec<(std::time::Instant, String)>>>;
 
 impl Notifier {
     /// Reads `NOTIFY_SOCKET` and `WATCHDOG_USEC`/`WATCHDOG_PID` from the environment.
     pub(crate) fn from_env() -> Self {
         Notifier {
             watchdog: sd_notify::watchdog_enabled(),
+            #[cfg(test)]
+            heard: None,
         }
+    }
+
+    /// A notifier that keeps what it is told, as a service manager with `WatchdogSec=watchdog`
+    /// would hear it.
+    #[cfg(test)]
+    pub(crate) fn heard(watchdog: Duration) -> (Self, Heard) {
+        let heard = Heard::default();
+        let n = Notifier {
+            watchdog: Some(watchdog),
+            heard: Some(heard.clone()),
+        };
+        (n, heard)
     }
 
     /// How often to send `WATCHDOG=1`: half of `WatchdogSec`, as sd_watchdog_enabled(3) advises
@@ -31,6 +52,13 @@ impl Notifier {
     }
 
     fn send(&self, states: &[NotifyState]) {
+        #[cfg(test)]
+        if let Some(heard) = &self.heard {
+            let now = std::time::Instant::now();
+            let mut heard = heard.lock().unwrap_or_else(|e| e.into_inner());
+            heard.extend(states.iter().map(|s| (now, s.to_string())));
+            return;
+        }
         if let Err(e) = sd_notify::notify(states) {
             tracing::debug!("sd_notify: {e}");
         }

@@ -60,3 +60,36 @@ impl Read {
         }
     }
 }
+
+/// What a reload's new config changes, beside what is applied in place (`[log] level`, the
+/// clients' settings, the stale time); what takes effect only at the next start is logged.
+pub(super) struct Changes {
+    /// Calibration or averaging: the estimator starts afresh.
+    pub(super) averaging: bool,
+    /// The source or its recording: it is reopened.
+    pub(super) source: bool,
+    /// `[nmea]`, or the source (its THS mode): the writer is started again.
+    pub(super) nmea: bool,
+    /// `[gnss]`: gpsd's client is started again.
+    pub(super) gnss: bool,
+}
+
+impl Changes {
+    /// From `old` to `new`.
+    pub(super) fn between(old: &Config, new: &Config) -> Changes {
+        if new.publish.socket != old.publish.socket
+            || new.publish.socket_mode != old.publish.socket_mode
+        {
+            tracing::warn!("publish.socket and publish.socket_mode take effect at the next start");
+        }
+        if new.state != old.state {
+            tracing::warn!("[state] takes effect at the next start");
+        }
+        Changes {
+            averaging: new.calibration != old.calibration || new.estimator != old.estimator,
+            source: old.source != new.source || old.record != new.record,
+            nmea: old.nmea != new.nmea || old.source != new.source,
+            gnss: old.gnss != new.gnss,
+        }
+    }
+}

@@ -7,7 +7,9 @@
 //! renamed over the file, the folder fsynced; a kill at any moment leaves the old file or the
 //! new one, and at most that one temporary. The work is done on tokio's blocking pool, one write
 //! at a time, never on the daemon's thread; a write still going when the next is due makes the
-//! next wait for the one after.
+//! next wait for the one after. The stop's write waits for the one in flight and is itself
+//! waited for, both within [`STOP_WAIT`]: a disk that stalls longer keeps the write before it,
+//! and the process exits on time all the same.
 //!
 //! Only the daemon's own file is ever replaced: one that starts with our header line of a
 //! version we know, owned by us. Anything else at the path (a directory, another program's
@@ -23,6 +25,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
+use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 
 /// The header's first word.
 const MAGIC: &str = "gyrolat-state";
@@ -33,6 +36,13 @@ const VERSION: u32 = 1;
 const MAX_BYTES: u64 = 256 * 1024 * 1024;
 /// The CRC of the body.
 const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+/// How long the stop's write may take, with the wait for a write in flight: with the clients'
+/// 2 s grace (at the same time) and the runtime's 2 s at exit, well within the unit's
+/// `TimeoutStopSec=10s`.
+pub(crate) const STOP_WAIT: Duration = Duration::from_secs(4);
+
+/// How a state file is put on the disk: [`write`], or in a test, a writer of its own.
+pub(crate) type Disk = fn(&Path, &Stored) -> std::io::Result<()>;
 
 /// The body of a state file.
 #[derive(serde::Serialize, serde::Deserialize)]
@@ -50,20 +60,24 @@ pub(crate) struct Store {
     file: PathBuf,
     /// False when something not ours is at the path (logged): nothing is written.
     ours: bool,
-    busy: Arc<AtomicBool>,
+    /// One permit: held by the write in flight.
+    slot: Arc<Semaphore>,
     /// A write failed (logged once): the next success says so.
     failing: Arc<AtomicBool>,
+    disk: Disk,
 }
 
 impl Store {
-    /// The store at `config.file`, and what the file there held if it is ours and checks.
-    /// Nothing here fails the daemon: every problem is logged once and averaging starts afresh.
-    pub(crate) fn open(config: &StateConfig) -> (Store, Option<Stored>) {
+    /// The store at `config.file`, written by `disk`, and what the file there held if it is
+    /// ours and checks. Nothing here fails the daemon: every problem is logged once and
+    /// averaging starts afresh.
+    pub(crate) fn open(config: &StateConfig, disk: Disk) -> (Store, Option<Stored>) {
         let mut store = Store {
             file: config.file.clone(),
             ours: true,
-            busy: Arc::new(AtomicBool::new(false)),
+            slot: Arc::new(Semaphore::new(1)),
             failing: Arc::new(AtomicBool::new(false)),
+            disk,
         };
         let shown = config.file.display();
         let stored = match read(&config.file) {
@@ -89,50 +103,62 @@ impl Store {
     /// Writes `stored` in the background, unless a write is still going or the path is not
     /// ours (false then). Errors are logged once until a write works again.
     pub(crate) fn save(&self, stored: Stored) -> bool {
-        if !self.ours || self.busy.swap(true, Ordering::AcqRel) {
+        if !self.ours {
             return false;
         }
-        let writer = self.writer();
+        let Ok(slot) = self.slot.clone().try_acquire_owned() else {
+            return false;
+        };
+        let writer = self.writer(slot);
         tokio::task::spawn_blocking(move || writer.write(&stored));
         true
     }
 
-    /// Writes `stored` now, waiting at most `timeout` for a write in flight (at shutdown).
-    pub(crate) fn save_now(&self, stored: Stored, timeout: Duration) {
+    /// The stop's write of `stored`: once the write in flight has ended, and waited for, both
+    /// within [`STOP_WAIT`] (a warning if not: the file keeps the write before).
+    pub(crate) async fn save_last(&self, stored: Stored) {
         if !self.ours {
             return;
         }
-        let until = std::time::Instant::now() + timeout;
-        while self.busy.swap(true, Ordering::AcqRel) {
-            if std::time::Instant::now() >= until {
+        let write = async {
+            let Ok(slot) = self.slot.clone().acquire_owned().await else {
                 return;
-            }
-            std::thread::sleep(Duration::from_millis(5));
+            };
+            let writer = self.writer(slot);
+            let _ = tokio::task::spawn_blocking(move || writer.write(&stored)).await;
+        };
+        if tokio::time::timeout(STOP_WAIT, write).await.is_err() {
+            tracing::warn!(
+                "state: the last write to {} did not end within {STOP_WAIT:?} (a stalled \
+                 disk?); stopping without it",
+                self.file.display()
+            );
         }
-        self.writer().write(&stored);
     }
 
     /// What a write needs, to run on another thread.
-    fn writer(&self) -> Writer {
+    fn writer(&self, slot: OwnedSemaphorePermit) -> Writer {
         Writer {
             file: self.file.clone(),
-            busy: self.busy.clone(),
+            disk: self.disk,
             failing: self.failing.clone(),
+            _slot: slot,
         }
     }
 }
 
-/// One write of the state file, by whoever set `busy`.
+/// One write of the state file, holding the store's slot until it ends.
 struct Writer {
     file: PathBuf,
-    busy: Arc<AtomicBool>,
+    disk: Disk,
     failing: Arc<AtomicBool>,
+    _slot: OwnedSemaphorePermit,
 }
 
 impl Writer {
-    /// Writes `stored`, logs a failure once until a write works again, and clears `busy`.
+    /// Writes `stored`, logs a failure once until a write works again, and lets the slot go.
     fn write(self, stored: &Stored) {
-        match write(&self.file, stored) {
+        match (self.disk)(&self.file, stored) {
             Ok(()) if self.failing.swap(false, Ordering::AcqRel) => {
                 tracing::info!("state: writing {} again", self.file.display());
             }
@@ -145,7 +171,6 @@ impl Writer {
             }
             Err(_) => {}
         }
-        self.busy.store(false, Ordering::Release);
     }
 }
 
@@ -219,7 +244,7 @@ fn temporary(path: &Path) -> PathBuf {
 }
 
 /// Replaces `path` with `stored`, atomically (module doc).
-fn write(path: &Path, stored: &Stored) -> std::io::Result<()> {
+pub(crate) fn write(path: &Path, stored: &Stored) -> std::io::Result<()> {
     let body = serde_json::to_vec(stored).map_err(std::io::Error::other)?;
     let tmp = temporary(path);
     // A temporary left by a kill is ours to replace only if it is ours: empty (killed before

@@ -1,95 +1,129 @@
-//! The hand-over of a restarted task (`after`): the new one starts once the old one has ended,
-//! on a paused clock.
+//! The whole daemon in one process, on a real socket and tokio's real clock, with a `[state]`
+//! disk of the test's own: one whose every write takes 1.5 s.
 
 use super::*;
-use std::sync::Mutex;
-use std::sync::atomic::AtomicBool;
+use crate::config::Config;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+use tokio::io::{AsyncBufReadExt, BufReader};
+use tokio::net::UnixStream;
 
-/// A task standing for the old writer: it holds its port until `hold` has passed, or for
-/// ever.
-fn old_task(held: &Arc<AtomicBool>, hold: Option<Duration>) -> JoinHandle<()> {
-    let held = held.clone();
-    held.store(true, Ordering::SeqCst);
-    tokio::spawn(async move {
-        match hold {
-            Some(hold) => tokio::time::sleep(hold).await,
-            None => std::future::pending().await,
+/// How long each of [`slow_disk`]'s writes takes.
+const SLOW: Duration = Duration::from_millis(1500);
+/// Writes [`slow_disk`] has begun.
+static WRITES: AtomicUsize = AtomicUsize::new(0);
+
+fn slow_disk(path: &std::path::Path, stored: &state::Stored) -> std::io::Result<()> {
+    WRITES.fetch_add(1, Ordering::SeqCst);
+    std::thread::sleep(SLOW);
+    state::write(path, stored)
+}
+
+/// The state file's `written_unix_s` (its header line, then the JSON body).
+fn written_unix_s(path: &std::path::Path) -> f64 {
+    let text = std::fs::read_to_string(path).unwrap();
+    let body = text.split_once('\n').unwrap().1;
+    let v: serde_json::Value = serde_json::from_str(body).unwrap();
+    v["written_unix_s"].as_f64().unwrap()
+}
+
+fn largest_gap(times: &[Instant]) -> Duration {
+    (times.windows(2).map(|w| w[1] - w[0]).max()).unwrap_or(Duration::MAX)
+}
+
+/// With writes of 1.5 s always in flight, the reports keep their 0.2 s interval and the
+/// watchdog its pings (the writes are off the loop), and the stop still saves: after the write
+/// in flight, within `STOP_WAIT`, well inside the unit's `TimeoutStopSec=10s`; meanwhile
+/// systemd hears `STOPPING=1` and the clients are let go at once.
+#[tokio::test(flavor = "current_thread")]
+async fn a_slow_state_disk_delays_neither_the_reports_nor_the_stop() {
+    let dir = tempfile::tempdir().unwrap();
+    let state_file = dir.path().join("state");
+    let text = format!(
+        "[source]\nkind = \"simulator\"\nlatitude_deg = 45.0\nrate_hz = 100.0\nspeed = 10.0\n\
+         [averaging]\nwindow_s = 600.0\nmin_duration_s = 5.0\n\
+         [publish]\ninterval_s = 0.2\n[state]\nfile = \"{}\"\n",
+        state_file.display()
+    );
+    let config = Config::parse(&text, &dir.path().join("gyrolatd.toml")).unwrap();
+    let socket = dir.path().join("gyrolat.sock");
+    let (listener, _socket_file) = crate::publish::bind(&socket, 0o600).unwrap();
+    let (notifier, heard) = Notifier::heard(Duration::from_millis(400));
+    let shutdown = CancellationToken::new();
+    let daemon = tokio::spawn(serve(
+        config,
+        listener,
+        shutdown.clone(),
+        Hooks::default(),
+        notifier,
+        slow_disk,
+    ));
+
+    let stream = UnixStream::connect(&socket).await.unwrap();
+    let mut lines = BufReader::new(stream).lines();
+    let mut reports = Vec::new();
+    let started = Instant::now();
+    // 6 s: the window grows by 10 s of data a second at speed 10, so a write is due at every
+    // look and one is always in flight.
+    while started.elapsed() < Duration::from_secs(6) {
+        let line = lines.next_line().await.unwrap().expect("the daemon closed");
+        if line.contains("\"LATITUDE\"") {
+            reports.push(Instant::now());
         }
-        held.store(false, Ordering::SeqCst);
-    })
-}
+    }
+    let writes = WRITES.load(Ordering::SeqCst);
+    assert!(writes >= 3, "{writes} writes in 6 s");
+    let gap = largest_gap(&reports[1..]);
+    assert!(
+        gap <= Duration::from_millis(300),
+        "a report {gap:?} after the one before"
+    );
 
-/// The new task, started by [`after`]: when it started, and whether the old one held on.
-fn new_task(
-    held: &Arc<AtomicBool>,
-    old: Option<JoinHandle<()>>,
-    cancel: CancellationToken,
-) -> JoinHandle<Option<(Duration, bool)>> {
-    let held = held.clone();
-    let t0 = Instant::now();
-    let started = Arc::new(Mutex::new(None));
-    let task = {
-        let started = started.clone();
-        async move {
-            *started.lock().unwrap() = Some((t0.elapsed(), held.load(Ordering::SeqCst)));
-        }
-    };
-    tokio::spawn(async move {
-        after(old, "test", cancel, task).await;
-        *started.lock().unwrap()
-    })
-}
+    let stop = Instant::now();
+    let stop_unix_s = crate::publish::protocol::unix_s(std::time::SystemTime::now());
+    shutdown.cancel();
+    // The clients are let go at once, while the last write waits for the disk.
+    while let Ok(Some(_)) = lines.next_line().await {}
+    let let_go = stop.elapsed();
+    assert!(
+        let_go < Duration::from_millis(500),
+        "the client was let go after {let_go:?}"
+    );
+    tokio::time::timeout(Duration::from_secs(10), daemon)
+        .await
+        .expect("the stop took more than TimeoutStopSec")
+        .unwrap()
+        .unwrap();
+    let took = stop.elapsed();
+    // The write in flight (up to 1.5 s), then the stop's own (1.5 s).
+    assert!(
+        took >= SLOW && took <= state::STOP_WAIT,
+        "the stop took {took:?}"
+    );
+    assert!(
+        WRITES.load(Ordering::SeqCst) > writes,
+        "the stop wrote nothing"
+    );
+    let written = written_unix_s(&state_file);
+    assert!(written >= stop_unix_s, "the file is from before the stop");
 
-#[tokio::test(start_paused = true)]
-async fn a_new_task_starts_once_the_old_one_has_ended() {
-    let held = Arc::new(AtomicBool::new(false));
-    let old = old_task(&held, Some(Duration::from_millis(300)));
-    let started = new_task(&held, Some(old), CancellationToken::new());
-    let (at, old_held) = started.await.unwrap().expect("the new task did not start");
-    assert!(!old_held, "the new task started while the old one held on");
-    assert_eq!(at, Duration::from_millis(300));
-}
-
-#[tokio::test(start_paused = true)]
-async fn with_no_old_task_the_new_one_starts_at_once() {
-    let held = Arc::new(AtomicBool::new(false));
-    let started = new_task(&held, None, CancellationToken::new());
-    assert_eq!(started.await.unwrap(), Some((Duration::ZERO, false)));
-}
-
-#[tokio::test(start_paused = true)]
-async fn an_old_task_that_does_not_end_holds_the_new_one_up_for_the_grace_only() {
-    let held = Arc::new(AtomicBool::new(false));
-    let old = old_task(&held, None);
-    let started = new_task(&held, Some(old), CancellationToken::new());
-    assert_eq!(started.await.unwrap(), Some((HANDOVER_GRACE, true)));
-}
-
-#[tokio::test(start_paused = true)]
-async fn a_new_task_cancelled_while_it_waits_never_starts() {
-    let held = Arc::new(AtomicBool::new(false));
-    let old = old_task(&held, None);
-    let cancel = CancellationToken::new();
-    let started = new_task(&held, Some(old), cancel.clone());
-    tokio::time::sleep(Duration::from_millis(100)).await;
-    cancel.cancel();
-    assert_eq!(started.await.unwrap(), None);
-}
-
-#[tokio::test(start_paused = true)]
-async fn two_reloads_in_a_row_keep_the_third_task_waiting_for_the_first() {
-    // A holds its port for 1 s; B replaces it and is itself replaced (cancelled) at 100 ms by
-    // C. C must not start before A has let go, though B never ran.
-    let held = Arc::new(AtomicBool::new(false));
-    let a = old_task(&held, Some(Duration::from_secs(1)));
-    let cancel_b = CancellationToken::new();
-    let b = tokio::spawn(after(Some(a), "test", cancel_b.clone(), async {
-        panic!("B ran though it was replaced")
-    }));
-    tokio::time::sleep(Duration::from_millis(100)).await;
-    cancel_b.cancel();
-    let started = new_task(&held, Some(b), CancellationToken::new());
-    let (at, a_held) = started.await.unwrap().expect("C did not start");
-    assert!(!a_held, "C started while A held the port");
-    assert_eq!(at, Duration::from_millis(900));
+    let heard = heard.lock().unwrap();
+    let pings: Vec<Instant> = (heard.iter())
+        .filter(|(t, l)| l == "WATCHDOG=1" && *t < stop)
+        .map(|(t, _)| *t)
+        .collect();
+    let gap = largest_gap(&pings);
+    assert!(
+        pings.len() >= 25 && gap <= Duration::from_millis(300),
+        "{} pings, the largest gap {gap:?}",
+        pings.len()
+    );
+    let stopping = heard
+        .iter()
+        .find(|(_, l)| l == "STOPPING=1")
+        .map(|(t, _)| *t - stop);
+    assert!(
+        stopping.is_some_and(|t| t < Duration::from_millis(100)),
+        "STOPPING=1 at {stopping:?}"
+    );
 }

@@ -157,6 +157,9 @@ pub(crate) async fn run(interface: &str, can: &CanSpec, recorder: Option<Recorde
         session(socket, interface, can.decoder(), epoch, record, &sink)
     })
     .await;
+    if let Some(r) = recorder {
+        r.finish().await;
+    }
 }
 
 /// Reads one opened socket until its interface goes away (`None` if cancelled first).

@@ -191,8 +191,8 @@ pub(crate) struct Shared(std::sync::Arc<std::sync::Mutex<Queue>>);
 struct Queue {
     /// `None` once the writer thread is gone (it could not start, or it panicked).
     tx: Option<std::sync::mpsc::SyncSender<Job>>,
-    /// The thread's end, to wait for at the last handle's drop.
-    done: Option<std::sync::mpsc::Receiver<()>>,
+    /// The thread's end, for the source's end to wait for ([`Shared::finish`]).
+    done: Option<tokio::sync::oneshot::Receiver<()>>,
     /// Read, not yet queued, and since when.
     pending: Vec<u8>,
     since: Instant,
@@ -216,7 +216,7 @@ impl Shared {
     /// file when the queue's last handle goes.
     fn spawn(mut apply: impl FnMut(Job) + Send + 'static) -> Shared {
         let (tx, rx) = std::sync::mpsc::sync_channel::<Job>(QUEUE);
-        let (done_tx, done) = std::sync::mpsc::channel();
+        let (done_tx, done) = tokio::sync::oneshot::channel();
         let spawned = std::thread::Builder::new()
             .name("gyrolat-record".into())
             .spawn(move || {
@@ -255,6 +255,27 @@ impl Shared {
         q.send(Job::Start);
         drop(q);
         Session(self)
+    }
+
+    /// Closes the queue: what is in it is written out, and then the thread ends and says so
+    /// on the channel returned (`None` if there is no thread).
+    fn close(self) -> Option<tokio::sync::oneshot::Receiver<()>> {
+        let mut q = self.lock();
+        q.flush();
+        q.tx = None;
+        q.done.take()
+    }
+
+    /// The source's end: waits up to [`DRAIN`] for the queue to be written out, so that stopping
+    /// leaves whole files, without holding up the runtime's thread; a stalled disk is left to
+    /// the thread (logged).
+    pub(crate) async fn finish(self) {
+        let Some(done) = self.close() else { return };
+        if tokio::time::timeout(DRAIN, done).await.is_err() {
+            tracing::warn!(
+                "record: the disk did not take what was queued within {DRAIN:?}; left to it"
+            );
+        }
     }
 
     /// [`Recorder::write`], gathered and queued (the lock is never contended: one source task).
@@ -335,12 +356,9 @@ fn job_len(job: &Job) -> u64 {
 
 impl Drop for Queue {
     fn drop(&mut self) {
+        // What is gathered goes to the thread, which ends once its queue is empty and closed.
+        // Nothing waits for it here: the source's end does, off the runtime ([`Shared::finish`]).
         self.flush();
-        // The thread ends once its queue is empty and closed; a stalled disk is left to it.
-        self.tx = None;
-        if let Some(done) = self.done.take() {
-            let _ = done.recv_timeout(DRAIN);
-        }
     }
 }
 
@@ -530,7 +548,7 @@ mod tests {
         shared.write(&[201; 10]);
         drop(session);
         assert!(!shared.lock().broken);
-        drop(shared);
+        shared.close().unwrap().blocking_recv().unwrap();
         let rest: Vec<String> = seen.try_iter().collect();
         assert_eq!(rest, ["start", "201", "close"], "after the stall");
     }

@@ -114,6 +114,9 @@ pub(crate) async fn run(
         )
     })
     .await;
+    if let Some(r) = recorder {
+        r.finish().await;
+    }
 }
 
 /// Sets `O_NONBLOCK` on the port's descriptor. serialport opens the port non-blocking (so that
