@@ -5,6 +5,7 @@
 pub mod cli;
 pub mod markdown;
 pub mod record;
+pub mod table;
 
 use serde_json::Value;
 use std::io::{BufRead, BufReader, Write};
@@ -32,17 +33,21 @@ speed = 10.0
 [averaging]
 window_s = 60.0
 min_duration_s = 5.0
-[sensor]
-gyro_arw_deg_rt_h = 0.002
-gyro_bias_instability_deg_h = 0.003
-accel_vrw_m_s_rt_h = 0.01
-accel_bias_instability_m_s2 = 0.0002
-gyro_turn_on_bias_deg_h = 0.0      # the simulated IMU has no turn-on bias (as if calibrated)
-accel_turn_on_bias_m_s2 = 0.0
+{SIM_SENSOR}
 {extra}
 "#
     )
 }
+
+/// `[sensor]` for the simulator's navigation-grade IMU: its own datasheet figures, and no
+/// turn-on bias (the simulated IMU has none, as if calibrated).
+pub const SIM_SENSOR: &str = "[sensor]
+gyro_arw_deg_rt_h = 0.002
+gyro_bias_instability_deg_h = 0.003
+accel_vrw_m_s_rt_h = 0.01
+accel_bias_instability_m_s2 = 0.0002
+gyro_turn_on_bias_deg_h = 0.0
+accel_turn_on_bias_m_s2 = 0.0";
 
 /// A running daemon; killed (SIGKILL) on drop if still running.
 pub struct Daemon {

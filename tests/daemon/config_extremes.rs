@@ -6,6 +6,7 @@
 use crate::common;
 
 use common::GYROLATD;
+use common::table::{dotted_keys, set};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -30,32 +31,6 @@ fn shipped() -> Table {
     text.parse().unwrap()
 }
 
-/// The dotted paths of every number in `t`.
-fn numeric_keys(t: &Table, prefix: &str, out: &mut Vec<String>) {
-    for (k, v) in t {
-        let path = if prefix.is_empty() {
-            k.clone()
-        } else {
-            format!("{prefix}.{k}")
-        };
-        match v {
-            Value::Integer(_) | Value::Float(_) => out.push(path),
-            Value::Table(sub) => numeric_keys(sub, &path, out),
-            _ => {}
-        }
-    }
-}
-
-fn set(t: &mut Table, path: &str, value: Value) {
-    let mut parts: Vec<&str> = path.split('.').collect();
-    let last = parts.pop().unwrap();
-    let mut t = t;
-    for p in parts {
-        t = t.get_mut(p).unwrap().as_table_mut().unwrap();
-    }
-    t.insert(last.to_string(), value);
-}
-
 /// `gyrolatd --check-config` on `t`: its exit code and stderr.
 fn check(t: &Table, dir: &Path) -> (i32, String) {
     let f = dir.join("gyrolatd.toml");
@@ -76,8 +51,7 @@ fn check(t: &Table, dir: &Path) -> (i32, String) {
 fn every_numeric_key_at_every_extreme_exits_0_or_78_and_accepted_ones_run() {
     let dir = tempfile::tempdir().unwrap();
     let base = shipped();
-    let mut keys = Vec::new();
-    numeric_keys(&base, "", &mut keys);
+    let keys = dotted_keys(&base, &|v| v.is_integer() || v.is_float());
     assert!(
         keys.len() >= 20,
         "only {} numeric keys: {keys:?}",
@@ -175,8 +149,7 @@ proptest::proptest! {
         ],
     ) {
         let base = shipped();
-        let mut keys = Vec::new();
-        numeric_keys(&base, "", &mut keys);
+        let keys = dotted_keys(&base, &|v| v.is_integer() || v.is_float());
         let key = &keys[pick.index(keys.len())];
         let mut t = base.clone();
         set(&mut t, key, value.clone());

@@ -49,16 +49,11 @@ rate_hz = {RATE_HZ}
 [averaging]
 window_s = 60.0
 min_duration_s = 10.0
-[sensor]
-gyro_arw_deg_rt_h = 0.002
-gyro_bias_instability_deg_h = 0.003
-accel_vrw_m_s_rt_h = 0.01
-accel_bias_instability_m_s2 = 0.0002
-gyro_turn_on_bias_deg_h = 0.0      # the simulated IMU has no turn-on bias (as if calibrated)
-accel_turn_on_bias_m_s2 = 0.0
+{sensor}
 [checks]
 stale_s = 10.0
-"#
+"#,
+        sensor = common::SIM_SENSOR
     )
 }
 

@@ -15,6 +15,7 @@
 //!   of the effective configs of every kind and protocol, both ways.
 
 use crate::common::markdown;
+use crate::common::table::{dotted_keys, get, set};
 
 use gyrolat::config::{Config, ConfigError};
 use std::collections::BTreeSet;
@@ -351,29 +352,6 @@ fn contexts(dotted: &str) -> Vec<Vec<(&'static str, Value)>> {
     }
 }
 
-fn set(t: &mut Table, dotted: &str, value: Value) {
-    let mut parts: Vec<&str> = dotted.split('.').collect();
-    let last = parts.pop().unwrap();
-    let mut t = t;
-    for p in parts {
-        t = t
-            .entry(p)
-            .or_insert_with(|| Value::Table(Table::new()))
-            .as_table_mut()
-            .unwrap();
-    }
-    t.insert(last.to_owned(), value);
-}
-
-fn get<'a>(t: &'a Table, dotted: &str) -> Option<&'a Value> {
-    let (path, last) = dotted.rsplit_once('.')?;
-    let mut t = t;
-    for p in path.split('.') {
-        t = t.get(p)?.as_table()?;
-    }
-    t.get(last)
-}
-
 fn parse(t: &Table) -> Result<Config, ConfigError> {
     Config::parse(&toml::to_string(t).unwrap(), &config_path())
 }
@@ -635,23 +613,6 @@ fn every_default_interface_md_writes_is_the_effective_config_s() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
-/// The dotted keys of `t`, tables opened.
-fn dotted_keys(t: &Table, prefix: &str, out: &mut BTreeSet<String>) {
-    for (k, v) in t {
-        let path = if prefix.is_empty() {
-            k.clone()
-        } else {
-            format!("{prefix}.{k}")
-        };
-        match v {
-            Value::Table(sub) => dotted_keys(sub, &path, out),
-            _ => {
-                out.insert(path);
-            }
-        }
-    }
-}
-
 #[test]
 fn the_keys_of_interface_md_are_the_keys_of_the_code() {
     // Every kind, and every protocol's section; a CAN source with its optional signals set,
@@ -675,7 +636,7 @@ fn the_keys_of_interface_md_are_the_keys_of_the_code() {
     bases.push(can);
     let mut code = BTreeSet::new();
     for b in &bases {
-        dotted_keys(&effective(b), "", &mut code);
+        code.extend(dotted_keys(&effective(b), &|_| true));
     }
     let keys = keys();
     let documented: BTreeSet<String> = keys.iter().map(Key::dotted).collect();
