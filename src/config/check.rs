@@ -71,14 +71,3 @@ pub(super) fn show(v: f64) -> String {
         format!("{v:e}")
     }
 }
-
-/// `v` seconds within `lo ..= hi`, as the [`Duration`](std::time::Duration) the daemon waits
-/// for: the one place a period becomes one, so that nothing later builds it from an unchecked
-/// number.
-pub(super) fn seconds(
-    key: &str,
-    v: f64,
-    range: (f64, f64),
-) -> Result<std::time::Duration, Invalid> {
-    within(key, v, range, "s").map(std::time::Duration::from_secs_f64)
-}

@@ -10,14 +10,15 @@
 //! Relative paths in the file (`dbc`, `file`) are taken relative to the config file's folder.
 
 mod check;
+mod keys;
 mod raw;
 mod source;
 #[cfg(test)]
 mod tests;
 
 pub use raw::{
-    DEFAULT_INTERVAL_S, DEFAULT_LOG_LEVEL, DEFAULT_MAX_CLIENTS, DEFAULT_SOCKET,
-    DEFAULT_SOCKET_MODE, DEFAULT_STALE_S, DEFAULT_SUMMARY_S, Protocol, SourceKind,
+    DEFAULT_LOG_LEVEL, DEFAULT_MAX_CLIENTS, DEFAULT_SOCKET, DEFAULT_SOCKET_MODE, Protocol,
+    SourceKind,
 };
 pub use source::{
     CanSpec, DEFAULT_BAUD, DEFAULT_PROTOCOL, DEFAULT_SIM_ATTITUDE_DEG, DEFAULT_SIM_GRADE,
@@ -28,7 +29,8 @@ pub use source::{
 use crate::calibration::Calibration;
 use crate::estimator::{self, EstimatorConfig};
 use crate::physics;
-use check::{Invalid, invalid, seconds, within};
+use check::{Invalid, invalid};
+use keys::NUMBERS;
 use raw::RawConfig;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -122,12 +124,6 @@ pub struct StateConfig {
     /// A checkpoint at most this old continues its window.
     pub resume: Duration,
 }
-
-/// `[state] resume_s`: 0 (never resume, only show the last result) to a day.
-const RESUME_S: (f64, f64) = (0.0, DAY_S);
-
-/// `[record] max_mib`: 1 MiB to 1 TiB.
-const RECORD_MAX_MIB: (f64, f64) = (1.0, 1_048_576.0);
 
 /// An invalid config: the file, the dotted key, the position where known, and why.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -228,20 +224,9 @@ impl Config {
     }
 }
 
-/// A day, seconds.
-const DAY_S: f64 = 86_400.0;
-/// What a period the daemon waits for may be (`interval_s`, `stale_s`, `summary_s`): a
-/// millisecond to a day.
-const PERIOD_S: (f64, f64) = (0.001, DAY_S);
-/// `block_s`: a millisecond to an hour.
-const BLOCK_S: (f64, f64) = (0.001, 3600.0);
-/// The longest `window_s` or `min_duration_s`: a week.
-const MAX_WINDOW_S: f64 = 7.0 * DAY_S;
 /// The most blocks a sliding window may hold: some 22 MiB of blocks and Allan points (a day
 /// of 1 s blocks is 86 400).
 const MAX_WINDOW_BLOCKS: f64 = 100_000.0;
-/// `height_m`: from below the Dead Sea shore to well above any mountain.
-const HEIGHT_M: (f64, f64) = (-1_000.0, 20_000.0);
 /// The most clients `max_clients` may allow.
 const MAX_CLIENTS: usize = 65_536;
 
@@ -249,7 +234,7 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
     let source = SourceConfig::validate(&raw.source, raw.checks.height_m, base)?;
     let calibration = calibration(&raw.calibration)?;
     let estimator = estimator(&raw)?;
-    let stale = seconds("checks.stale_s", raw.checks.stale_s, PERIOD_S)?;
+    let stale = NUMBERS.checks.stale_s.seconds(raw.checks.stale_s)?;
     let publish = publish(&raw.publish)?;
     let (log_level, summary) = log(&raw.log)?;
     let record = record(&raw.record, base)?;
@@ -262,6 +247,7 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
         source: source.to_raw(),
         ..raw
     })
+    .map(|t| NUMBERS.annotate(&t))
     .unwrap_or_else(|e| format!("# cannot print the config: {e}\n"));
     Ok(Config {
         path: path.to_path_buf(),
@@ -350,7 +336,7 @@ fn nmea(n: &raw::RawNmea, base: &Path) -> Result<Option<NmeaConfig>, Invalid> {
             ),
         ));
     }
-    let interval = seconds("nmea.interval_s", n.interval_s, PERIOD_S)?;
+    let interval = NUMBERS.nmea_interval_s.seconds(n.interval_s)?;
     if n.device.as_os_str().is_empty() {
         return Ok(None);
     }
@@ -365,7 +351,7 @@ fn nmea(n: &raw::RawNmea, base: &Path) -> Result<Option<NmeaConfig>, Invalid> {
 /// `[state]`: off without a `file`. What is wrong with the file itself (missing folder,
 /// someone else's file) is the daemon's to log: a state file never stops the estimate.
 fn state(r: &raw::RawState, base: &Path) -> Result<Option<StateConfig>, Invalid> {
-    let resume_s = within("state.resume_s", r.resume_s, RESUME_S, "s")?;
+    let resume_s = NUMBERS.resume_s.check(r.resume_s)?;
     if r.file.as_os_str().is_empty() {
         return Ok(None);
     }
@@ -378,7 +364,7 @@ fn state(r: &raw::RawState, base: &Path) -> Result<Option<StateConfig>, Invalid>
 /// `[record]`: off without a `dir`; the folder need not exist yet (the daemon makes it, and a
 /// folder it cannot write is logged, not fatal: recording never stops the estimate).
 fn record(r: &raw::RawRecord, base: &Path) -> Result<Option<RecordConfig>, Invalid> {
-    let mib = within("record.max_mib", r.max_mib, RECORD_MAX_MIB, "MiB")?;
+    let mib = NUMBERS.max_mib.check(r.max_mib)?;
     if r.dir.as_os_str().is_empty() {
         return Ok(None);
     }
@@ -419,138 +405,80 @@ fn calibration(c: &raw::RawCalibration) -> Result<Calibration, Invalid> {
 }
 
 /// `[averaging]`, `[convergence]`, `[sensor]` and `[checks]`: the estimator's settings. The
-/// first wrong key is the one named: the window's keys first, then the bounds table's, in its
+/// first wrong key is the one named: the window's keys first, then the others in the table's
 /// order.
 fn estimator(raw: &RawConfig) -> Result<EstimatorConfig, Invalid> {
     averaging(&raw.averaging)?;
-    for (key, v, range, unit) in bounds(raw) {
-        within(key, v, range, unit)?;
+    let (a, c, se, ch) = (&raw.averaging, &raw.convergence, &raw.sensor, &raw.checks);
+    let (k, ks, kc) = (&*NUMBERS, &NUMBERS.sensor, &NUMBERS.checks);
+    for (key, v) in [
+        (&k.averaging.max_move_s, a.max_move_s),
+        (&k.target_sigma_deg, c.target_sigma_deg),
+        (&ks.gyro_arw_deg_rt_h, se.gyro_arw_deg_rt_h),
+        (
+            &ks.gyro_bias_instability_deg_h,
+            se.gyro_bias_instability_deg_h,
+        ),
+        (&ks.accel_vrw_m_s_rt_h, se.accel_vrw_m_s_rt_h),
+        (
+            &ks.accel_bias_instability_m_s2,
+            se.accel_bias_instability_m_s2,
+        ),
+        (&ks.gyro_turn_on_bias_deg_h, se.gyro_turn_on_bias_deg_h),
+        (&ks.accel_turn_on_bias_m_s2, se.accel_turn_on_bias_m_s2),
+        (
+            &kc.earth_rate_tolerance_deg_h,
+            ch.earth_rate_tolerance_deg_h,
+        ),
+        (&kc.gravity_tolerance_m_s2, ch.gravity_tolerance_m_s2),
+        (&kc.height_m, ch.height_m),
+        (&kc.settle_s, ch.settle_s),
+        (&kc.motion_deg, ch.motion_deg),
+        (&kc.motion_m_s2, ch.motion_m_s2),
+    ] {
+        key.check(v)?;
     }
     Ok(estimator_config(raw))
 }
 
 /// `[averaging]`'s window: its bounds, and how it holds its blocks.
 fn averaging(a: &raw::RawAveraging) -> Result<(), Invalid> {
-    within("averaging.block_s", a.block_s, BLOCK_S, "s")?;
-    within("averaging.window_s", a.window_s, (0.0, MAX_WINDOW_S), "s")?;
-    within(
-        "averaging.min_duration_s",
-        a.min_duration_s,
-        (0.0, MAX_WINDOW_S),
-        "s",
-    )?;
+    NUMBERS.averaging.block_s.check(a.block_s)?;
+    NUMBERS.averaging.window_s.check(a.window_s)?;
+    NUMBERS.averaging.min_duration_s.check(a.min_duration_s)?;
     let min_window = estimator::MIN_BLOCKS as f64 * a.block_s;
     if a.window_s > 0.0 && a.window_s < min_window {
         return Err(invalid(
-            "averaging.window_s",
+            NUMBERS.averaging.window_s.key,
             format!(
-                "must be 0 (since the last reset) or at least {} × averaging.block_s = {min_window} s",
-                estimator::MIN_BLOCKS
+                "must be 0 (since the last reset) or at least {} × {} = {min_window} s",
+                estimator::MIN_BLOCKS,
+                NUMBERS.averaging.block_s.key
             ),
         ));
     }
     // A sliding window holds its blocks (and their Allan points), a few hundred bytes each.
     if a.window_s / a.block_s > MAX_WINDOW_BLOCKS {
         return Err(invalid(
-            "averaging.window_s",
+            NUMBERS.averaging.window_s.key,
             format!(
-                "holds {:.0} blocks of averaging.block_s = {} s: at most {MAX_WINDOW_BLOCKS} (or 0, since the last reset, which holds none)",
+                "holds {:.0} blocks of {} = {} s: at most {MAX_WINDOW_BLOCKS} (or 0, since the last reset, which holds none)",
                 a.window_s / a.block_s,
+                NUMBERS.averaging.block_s.key,
                 a.block_s
             ),
         ));
     }
     if a.window_s > 0.0 && a.min_duration_s > a.window_s {
         return Err(invalid(
-            "averaging.min_duration_s",
+            NUMBERS.averaging.min_duration_s.key,
             format!(
-                "{} s is longer than the window (averaging.window_s, {} s): it could never be met",
-                a.min_duration_s, a.window_s
+                "{} s is longer than the window ({}, {} s): it could never be met",
+                a.min_duration_s, NUMBERS.averaging.window_s.key, a.window_s
             ),
         ));
     }
     Ok(())
-}
-
-/// The bounds of the estimator's other keys: key, value, the range it must be in, its unit.
-fn bounds(raw: &RawConfig) -> [(&'static str, f64, (f64, f64), &'static str); 14] {
-    let (a, se, ch) = (&raw.averaging, &raw.sensor, &raw.checks);
-    [
-        (
-            "convergence.target_sigma_deg",
-            raw.convergence.target_sigma_deg,
-            (f64::MIN_POSITIVE, 90.0),
-            "°",
-        ),
-        (
-            "sensor.gyro_arw_deg_rt_h",
-            se.gyro_arw_deg_rt_h,
-            (0.0, 100.0),
-            "°/√h",
-        ),
-        (
-            "sensor.gyro_bias_instability_deg_h",
-            se.gyro_bias_instability_deg_h,
-            (0.0, 3600.0),
-            "°/h",
-        ),
-        (
-            "sensor.accel_vrw_m_s_rt_h",
-            se.accel_vrw_m_s_rt_h,
-            (0.0, 100.0),
-            "m/s/√h",
-        ),
-        (
-            "sensor.accel_bias_instability_m_s2",
-            se.accel_bias_instability_m_s2,
-            (0.0, 10.0),
-            "m/s²",
-        ),
-        (
-            "sensor.gyro_turn_on_bias_deg_h",
-            se.gyro_turn_on_bias_deg_h,
-            (0.0, 3600.0),
-            "°/h",
-        ),
-        (
-            "sensor.accel_turn_on_bias_m_s2",
-            se.accel_turn_on_bias_m_s2,
-            (0.0, 10.0),
-            "m/s²",
-        ),
-        (
-            "averaging.max_move_s",
-            a.max_move_s,
-            (f64::MIN_POSITIVE, DAY_S),
-            "s",
-        ),
-        (
-            "checks.earth_rate_tolerance_deg_h",
-            ch.earth_rate_tolerance_deg_h,
-            (f64::MIN_POSITIVE, 3600.0),
-            "°/h",
-        ),
-        (
-            "checks.gravity_tolerance_m_s2",
-            ch.gravity_tolerance_m_s2,
-            (f64::MIN_POSITIVE, 10.0),
-            "m/s²",
-        ),
-        ("checks.height_m", ch.height_m, HEIGHT_M, "m"),
-        ("checks.settle_s", ch.settle_s, (0.0, DAY_S), "s"),
-        (
-            "checks.motion_deg",
-            ch.motion_deg,
-            (f64::MIN_POSITIVE, 180.0),
-            "°",
-        ),
-        (
-            "checks.motion_m_s2",
-            ch.motion_m_s2,
-            (f64::MIN_POSITIVE, 100.0),
-            "m/s²",
-        ),
-    ]
 }
 
 /// The estimator's settings in SI, from a checked file.
@@ -605,7 +533,7 @@ fn publish(p: &raw::RawPublish) -> Result<PublishConfig, Invalid> {
             "the owner needs read and write (0600) to serve it",
         ));
     }
-    let interval = seconds("publish.interval_s", p.interval_s, PERIOD_S)?;
+    let interval = NUMBERS.publish_interval_s.seconds(p.interval_s)?;
     if !(1..=MAX_CLIENTS).contains(&p.max_clients) {
         return Err(invalid(
             "publish.max_clients",
@@ -646,12 +574,10 @@ fn log(l: &raw::RawLog) -> Result<(String, Option<Duration>), Invalid> {
     let summary = if l.summary_s == 0.0 {
         None
     } else {
-        Some(
-            seconds("log.summary_s", l.summary_s, PERIOD_S).map_err(|mut e| {
-                e.message += " (or 0: no summary)";
-                e
-            })?,
-        )
+        Some(NUMBERS.summary_s.seconds(l.summary_s).map_err(|mut e| {
+            e.message += " (or 0: no summary)";
+            e
+        })?)
     };
     Ok((l.level.clone(), summary))
 }

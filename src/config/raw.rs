@@ -3,13 +3,15 @@
 //!
 //! `[source]` keeps every key an `Option`: which keys were written is what the per-kind check
 //! reads (`source.rs`), and the defaults of a source depend on its kind, so they are filled in
-//! there. The other tables fill their defaults here, from named constants.
+//! there. The other tables fill their defaults here: their numbers from the table of
+//! `keys.rs`, the rest from named constants.
 
+use super::keys::NUMBERS;
+use crate::estimator::EstimatorConfig;
 use crate::frame::dbc::CanSignals;
 use crate::frame::kvh::KvhSettings;
 use crate::frame::stim300::Stim300Settings;
 use crate::frame::text::TextSettings;
-use crate::physics::{Datasheet, STANDARD_GRAVITY};
 use crate::sim::Grade;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -18,8 +20,6 @@ use std::path::PathBuf;
 pub const DEFAULT_SOCKET: &str = "/run/gyrolat/gyrolat.sock";
 /// Default `[publish] socket_mode`.
 pub const DEFAULT_SOCKET_MODE: &str = "0660";
-/// Default `[publish] interval_s`.
-pub const DEFAULT_INTERVAL_S: f64 = 1.0;
 /// Default `[publish] max_clients`.
 pub const DEFAULT_MAX_CLIENTS: usize = 64;
 /// Default `[publish] control_group`: the group whose members may send `reset`, besides root
@@ -27,42 +27,6 @@ pub const DEFAULT_MAX_CLIENTS: usize = 64;
 pub(super) const DEFAULT_CONTROL_GROUP: &str = "gyrolat-admin";
 /// Default `[log] level`.
 pub const DEFAULT_LOG_LEVEL: &str = "info";
-/// Default `[log] summary_s`: a one-line summary in the log this often.
-pub const DEFAULT_SUMMARY_S: f64 = 60.0;
-/// Default `[record] max_mib`: the recordings kept, at most, MiB (at 5 kHz of KVH, 180 kB/s,
-/// about 25 minutes).
-pub(super) const DEFAULT_RECORD_MAX_MIB: f64 = 256.0;
-/// Default `[checks] stale_s`: no valid frame for this long is `no_data` with `stale`.
-pub const DEFAULT_STALE_S: f64 = 1.0;
-
-// The estimator's keys. `EstimatorConfig::default()` in the core holds the same figures in SI
-// for an embedder; `tests.rs` checks that the two agree.
-/// Default `[averaging] window_s`.
-const DEFAULT_WINDOW_S: f64 = 300.0;
-/// Default `[averaging] block_s`.
-const DEFAULT_BLOCK_S: f64 = 1.0;
-/// Default `[averaging] min_duration_s`.
-const DEFAULT_MIN_DURATION_S: f64 = 30.0;
-/// Default `[averaging] max_move_s`: a move longer than this starts afresh.
-const DEFAULT_MAX_MOVE_S: f64 = 120.0;
-/// Default `[convergence] target_sigma_deg`.
-const DEFAULT_TARGET_SIGMA_DEG: f64 = 0.1;
-/// Default `[sensor]` noise figures: a KVH 1750 class FOG.
-const DEFAULT_DATASHEET: Datasheet = Datasheet::TACTICAL;
-/// Default `[sensor] gyro_turn_on_bias_deg_h`: a tactical FOG's bias repeatability.
-const DEFAULT_GYRO_TURN_ON_BIAS_DEG_H: f64 = 1.0;
-/// Default `[sensor] accel_turn_on_bias_m_s2`: 1 mg.
-const DEFAULT_ACCEL_TURN_ON_BIAS_M_S2: f64 = 0.001 * STANDARD_GRAVITY;
-/// Default `[checks] earth_rate_tolerance_deg_h`.
-const DEFAULT_EARTH_RATE_TOLERANCE_DEG_H: f64 = 1.0;
-/// Default `[checks] gravity_tolerance_m_s2`.
-const DEFAULT_GRAVITY_TOLERANCE_M_S2: f64 = 0.05;
-/// Default `[checks] settle_s`.
-const DEFAULT_SETTLE_S: f64 = 5.0;
-/// Default `[checks] motion_deg`: an attitude change that is motion, not sway.
-const DEFAULT_MOTION_DEG: f64 = 0.5;
-/// Default `[checks] motion_m_s2`: a change of mean specific force that is motion.
-const DEFAULT_MOTION_M_S2: f64 = 0.2;
 
 /// `[source] kind`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
@@ -221,11 +185,15 @@ pub(super) struct RawAveraging {
 impl Default for RawAveraging {
     fn default() -> Self {
         RawAveraging {
-            window_s: DEFAULT_WINDOW_S,
-            block_s: DEFAULT_BLOCK_S,
-            min_duration_s: DEFAULT_MIN_DURATION_S,
-            positions: PositionsMode::Auto,
-            max_move_s: DEFAULT_MAX_MOVE_S,
+            window_s: NUMBERS.averaging.window_s.default,
+            block_s: NUMBERS.averaging.block_s.default,
+            min_duration_s: NUMBERS.averaging.min_duration_s.default,
+            positions: if EstimatorConfig::default().multi_position {
+                PositionsMode::Auto
+            } else {
+                PositionsMode::Single
+            },
+            max_move_s: NUMBERS.averaging.max_move_s.default,
         }
     }
 }
@@ -251,7 +219,7 @@ pub(super) struct RawConvergence {
 impl Default for RawConvergence {
     fn default() -> Self {
         RawConvergence {
-            target_sigma_deg: DEFAULT_TARGET_SIGMA_DEG,
+            target_sigma_deg: NUMBERS.target_sigma_deg.default,
         }
     }
 }
@@ -271,12 +239,12 @@ pub(super) struct RawSensor {
 impl Default for RawSensor {
     fn default() -> Self {
         RawSensor {
-            gyro_arw_deg_rt_h: DEFAULT_DATASHEET.gyro_arw_deg_rt_h,
-            gyro_bias_instability_deg_h: DEFAULT_DATASHEET.gyro_bias_instability_deg_h,
-            accel_vrw_m_s_rt_h: DEFAULT_DATASHEET.accel_vrw_m_s_rt_h,
-            accel_bias_instability_m_s2: DEFAULT_DATASHEET.accel_bias_instability_m_s2,
-            gyro_turn_on_bias_deg_h: DEFAULT_GYRO_TURN_ON_BIAS_DEG_H,
-            accel_turn_on_bias_m_s2: DEFAULT_ACCEL_TURN_ON_BIAS_M_S2,
+            gyro_arw_deg_rt_h: NUMBERS.sensor.gyro_arw_deg_rt_h.default,
+            gyro_bias_instability_deg_h: NUMBERS.sensor.gyro_bias_instability_deg_h.default,
+            accel_vrw_m_s_rt_h: NUMBERS.sensor.accel_vrw_m_s_rt_h.default,
+            accel_bias_instability_m_s2: NUMBERS.sensor.accel_bias_instability_m_s2.default,
+            gyro_turn_on_bias_deg_h: NUMBERS.sensor.gyro_turn_on_bias_deg_h.default,
+            accel_turn_on_bias_m_s2: NUMBERS.sensor.accel_turn_on_bias_m_s2.default,
         }
     }
 }
@@ -297,13 +265,13 @@ pub(super) struct RawChecks {
 impl Default for RawChecks {
     fn default() -> Self {
         RawChecks {
-            earth_rate_tolerance_deg_h: DEFAULT_EARTH_RATE_TOLERANCE_DEG_H,
-            gravity_tolerance_m_s2: DEFAULT_GRAVITY_TOLERANCE_M_S2,
-            height_m: 0.0,
-            settle_s: DEFAULT_SETTLE_S,
-            motion_deg: DEFAULT_MOTION_DEG,
-            motion_m_s2: DEFAULT_MOTION_M_S2,
-            stale_s: DEFAULT_STALE_S,
+            earth_rate_tolerance_deg_h: NUMBERS.checks.earth_rate_tolerance_deg_h.default,
+            gravity_tolerance_m_s2: NUMBERS.checks.gravity_tolerance_m_s2.default,
+            height_m: NUMBERS.checks.height_m.default,
+            settle_s: NUMBERS.checks.settle_s.default,
+            motion_deg: NUMBERS.checks.motion_deg.default,
+            motion_m_s2: NUMBERS.checks.motion_m_s2.default,
+            stale_s: NUMBERS.checks.stale_s.default,
         }
     }
 }
@@ -324,7 +292,7 @@ impl Default for RawPublish {
         RawPublish {
             socket: DEFAULT_SOCKET.into(),
             socket_mode: DEFAULT_SOCKET_MODE.into(),
-            interval_s: DEFAULT_INTERVAL_S,
+            interval_s: NUMBERS.publish_interval_s.default,
             max_clients: DEFAULT_MAX_CLIENTS,
             control_group: DEFAULT_CONTROL_GROUP.into(),
         }
@@ -343,14 +311,10 @@ impl Default for RawRecord {
     fn default() -> Self {
         RawRecord {
             dir: PathBuf::new(),
-            max_mib: DEFAULT_RECORD_MAX_MIB,
+            max_mib: NUMBERS.max_mib.default,
         }
     }
 }
-
-/// Default `[state] resume_s`: a checkpoint this young goes on (a restart, an upgrade, a
-/// watchdog's kill), an older one is only shown (`restored`).
-pub(super) const DEFAULT_RESUME_S: f64 = 120.0;
 
 /// `[state]`: off while `file` is empty.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -364,7 +328,7 @@ impl Default for RawState {
     fn default() -> Self {
         RawState {
             file: PathBuf::new(),
-            resume_s: DEFAULT_RESUME_S,
+            resume_s: NUMBERS.resume_s.default,
         }
     }
 }
@@ -373,8 +337,6 @@ impl Default for RawState {
 pub(super) const DEFAULT_NMEA_BAUD: u32 = 38_400;
 /// Default `[nmea] talker`: "heading, north-seeking gyro", as gyrocompasses send.
 pub(super) const DEFAULT_NMEA_TALKER: &str = "HE";
-/// Default `[nmea] interval_s`.
-pub(super) const DEFAULT_NMEA_INTERVAL_S: f64 = 1.0;
 
 /// `[nmea]`: off while `device` is empty.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -392,7 +354,7 @@ impl Default for RawNmea {
             device: PathBuf::new(),
             baud: DEFAULT_NMEA_BAUD,
             talker: DEFAULT_NMEA_TALKER.into(),
-            interval_s: DEFAULT_NMEA_INTERVAL_S,
+            interval_s: NUMBERS.nmea_interval_s.default,
         }
     }
 }
@@ -417,7 +379,7 @@ impl Default for RawLog {
     fn default() -> Self {
         RawLog {
             level: DEFAULT_LOG_LEVEL.into(),
-            summary_s: DEFAULT_SUMMARY_S,
+            summary_s: NUMBERS.summary_s.default,
         }
     }
 }

@@ -1,5 +1,6 @@
 //! Unit tests of the config: the per-kind `[source]`, captures, and the effective config.
 
+use super::keys::NUMBERS;
 use super::raw::RawSource;
 use super::source::KEYS;
 use super::*;
@@ -201,10 +202,11 @@ fn the_effective_config_has_the_files_numbers() {
     )
     .unwrap();
     let printed = c.effective_toml();
+    // Each as its line has it, before the comment of the number table's keys.
     for line in [
         "roll_deg = 0.1\n",
-        "gyro_arw_deg_rt_h = 0.012\n",
-        "target_sigma_deg = 0.3\n",
+        "gyro_arw_deg_rt_h = 0.012  # gyro angle random walk; °/√h, 0 … 100\n",
+        "target_sigma_deg = 0.3  # ",
         "rate_hz = 1000.0\n",
         "latitude_deg = 50.45\n",
     ] {
@@ -263,8 +265,143 @@ fn gpsd_is_loopback_unless_remote_is_allowed() {
 
 #[test]
 fn the_daemons_defaults_are_the_estimators() {
-    // The TOML keys' defaults live here, the estimator's for an embedder in the core: a
-    // config that writes none of the estimator's keys must be `EstimatorConfig::default()`.
+    // The file's defaults of the estimator's keys are the core's, brought back to the file's
+    // units (`keys.rs`): a config that writes none of them is `EstimatorConfig::default()`
+    // again, no conversion's last bit lost.
     let c = parse("[source]\nkind = \"simulator\"\n").expect("a minimal config");
     assert_eq!(c.estimator, crate::estimator::EstimatorConfig::default());
+}
+
+/// A number as INTERFACE.md writes it: `−1000`, `0.001`, `3600`, `86 400`, `1 048 576` (groups
+/// of three digits from five digits on).
+fn doc_number(v: f64) -> String {
+    let digits = format!("{}", v.abs());
+    let (int, frac) = digits.split_once('.').unwrap_or((&digits, ""));
+    let mut grouped = int.to_owned();
+    if int.len() >= 5 {
+        grouped.clear();
+        for (i, c) in int.chars().enumerate() {
+            if i > 0 && (int.len() - i) % 3 == 0 {
+                grouped.push(' ');
+            }
+            grouped.push(c);
+        }
+    }
+    let sign = if v < 0.0 { "−" } else { "" };
+    let frac = if frac.is_empty() {
+        String::new()
+    } else {
+        format!(".{frac}")
+    };
+    format!("{sign}{grouped}{frac}")
+}
+
+/// INTERFACE.md §2's float rows of the tables the number table covers: `(dotted key, default
+/// cell, meaning-and-range cell)`.
+fn documented_numbers() -> Vec<(String, String, String)> {
+    let doc =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/INTERFACE.md")).unwrap();
+    let section = doc
+        .split("\n## 2. ")
+        .nth(1)
+        .unwrap()
+        .split("\n## 3. ")
+        .next()
+        .unwrap();
+    let mut rows = Vec::new();
+    let mut table = None;
+    for line in section.lines() {
+        if let Some(name) = line
+            .strip_prefix("### `[")
+            .and_then(|l| l.strip_suffix("]`"))
+        {
+            // `[source]` and its sections are the per-kind table's (`source.rs`); `[calibration]`
+            // holds vectors and matrices.
+            table = (!name.starts_with("source") && name != "calibration").then(|| name.to_owned());
+            continue;
+        }
+        let Some(table) = &table else { continue };
+        let cells: Vec<&str> = line.split(" | ").collect();
+        if let [key, "float", default, meaning, ..] = cells[..]
+            && let Some(key) = key.strip_prefix("| `").and_then(|k| k.strip_suffix('`'))
+        {
+            rows.push((
+                format!("{table}.{key}"),
+                default.to_owned(),
+                meaning.to_owned(),
+            ));
+        }
+    }
+    rows
+}
+
+/// The number table and INTERFACE.md §2, both ways: every number of the table has its row, with
+/// the same default and the ends of its range; every float row of those tables is in the table.
+#[test]
+fn the_number_table_is_interface_md_s() {
+    let rows = documented_numbers();
+    assert!(rows.len() >= 20, "{} rows: {rows:?}", rows.len());
+    for n in NUMBERS.all() {
+        let Some((_, default, meaning)) = rows.iter().find(|(k, _, _)| k == n.key) else {
+            panic!("{}: no row in INTERFACE.md §2", n.key);
+        };
+        let written: f64 = default.split(' ').next().unwrap().parse().unwrap();
+        assert_eq!(
+            written, n.default,
+            "{}: INTERFACE.md's default {default}",
+            n.key
+        );
+        let (lo, hi) = n.range;
+        let lo = if lo == f64::MIN_POSITIVE {
+            "> 0".to_owned()
+        } else {
+            doc_number(lo)
+        };
+        for end in [lo, doc_number(hi)] {
+            assert!(
+                meaning.contains(&end),
+                "{}: {end:?} not in {meaning:?}",
+                n.key
+            );
+        }
+        let word = match n.unit {
+            "s" => "seconds",
+            "°" => "degrees",
+            "m" => "metres",
+            unit => unit,
+        };
+        assert!(
+            meaning.contains(word),
+            "{}: {word:?} not in {meaning:?}",
+            n.key
+        );
+    }
+    for (key, _, _) in &rows {
+        assert!(
+            NUMBERS.get(key).is_some(),
+            "{key}: in INTERFACE.md §2, not in the table"
+        );
+    }
+}
+
+/// The number table and the raw tables, both ways: each number is a key the file has, and each
+/// number the raw tables (outside `[source]` and `[calibration]`) have is in the table.
+#[test]
+fn the_number_table_is_the_raw_tables() {
+    let c = parse("[source]\nkind = \"simulator\"\n").unwrap();
+    let printed: toml::Table = toml::from_str(c.effective_toml()).unwrap();
+    let mut floats = Vec::new();
+    for (table, v) in &printed {
+        if table == "source" || table == "calibration" {
+            continue;
+        }
+        for (key, v) in v.as_table().unwrap() {
+            if v.is_float() {
+                floats.push(format!("{table}.{key}"));
+            }
+        }
+    }
+    let mut table: Vec<&str> = NUMBERS.all().iter().map(|n| n.key).collect();
+    table.sort();
+    assert_eq!(floats, table, "the raw tables' numbers, and the table's");
 }
