@@ -57,7 +57,7 @@ pub enum FormatArg {
 #[derive(Args, Debug)]
 pub struct SimulateArgs {
     /// Latitude, degrees.
-    #[arg(long, default_value_t = crate::config::DEFAULT_SIM_LATITUDE_DEG, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = crate::config::NUMBERS.source.latitude_deg.default, allow_hyphen_values = true)]
     pub latitude: f64,
     /// Roll, degrees.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
@@ -179,7 +179,9 @@ fn capture(args: &SimulateArgs) -> Result<(ReplayInput, Emit, f64), String> {
         None => None,
     };
     let capture = config.as_ref().map(Config::capture);
-    let rate = args.rate.unwrap_or(crate::config::DEFAULT_SIM_RATE_HZ);
+    let rate = args
+        .rate
+        .unwrap_or(crate::config::NUMBERS.source.rate_hz.default);
     if !(rate.is_finite() && rate > 0.0) {
         return Err(format!("--rate {rate}: must be positive"));
     }
@@ -340,7 +342,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
             "--fail-gyro-x takes FROM,TO: two times, seconds".into(),
         ));
     }
-    let (slowest, fastest) = crate::config::SPEED_RANGE;
+    let (slowest, fastest) = crate::config::NUMBERS.source.speed.range;
     if !(args.duration.is_finite()
         && args.duration >= 0.0
         && (args.speed == 0.0 || (slowest..=fastest).contains(&args.speed)))

@@ -17,40 +17,21 @@ pub(super) fn invalid(key: impl Into<String>, message: impl Into<String>) -> Inv
     }
 }
 
-/// `v` is a finite number.
-pub(super) fn finite(key: &str, v: f64) -> Result<(), Invalid> {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        Err(invalid(key, format!("must be a finite number, not {v}")))
-    }
-}
-
-/// `v` is finite and above 0.
-pub(super) fn positive(key: &str, v: f64) -> Result<(), Invalid> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(key, format!("must be greater than 0, not {v}")))
-    }
-}
-
-/// `v` is finite and 0 or more.
-pub(super) fn non_negative(key: &str, v: f64) -> Result<(), Invalid> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(key, format!("must be 0 or more, not {v}")))
-    }
-}
-
 /// `v` is finite and within `lo ..= hi` (`unit` names what it counts, for the message; a `lo`
-/// of [`f64::MIN_POSITIVE`] means "greater than 0").
+/// of [`f64::MIN_POSITIVE`] means "greater than 0", an infinite end no bound there).
 pub(super) fn within(key: &str, v: f64, (lo, hi): (f64, f64), unit: &str) -> Result<f64, Invalid> {
     if v.is_finite() && (lo..=hi).contains(&v) {
         return Ok(v);
     }
-    let range = if lo == 0.0 {
+    if lo == f64::NEG_INFINITY && hi == f64::INFINITY {
+        return Err(invalid(
+            key,
+            format!("must be a finite number, not {}", show(v)),
+        ));
+    }
+    let range = if hi == f64::INFINITY {
+        format!("{} or more", show(lo))
+    } else if lo == 0.0 {
         format!("0 or more, at most {hi} {unit}")
     } else if lo == f64::MIN_POSITIVE {
         format!("greater than 0, at most {hi} {unit}")

@@ -1,5 +1,7 @@
-//! The numbers of the config's fixed tables (all but `[source]` and `[calibration]`), each
-//! once: its dotted key, default, bounds, unit and meaning, INTERFACE.md §2's row in code.
+//! The numbers of the config (all but `[calibration]`'s vectors and matrices, and the protocol
+//! sections', which the core's settings check), each once: its dotted key, default, bounds,
+//! unit and meaning, INTERFACE.md §2's row in code. Which source kinds read a `[source]` key is
+//! `source.rs`'s; a `[source]` default here is the simulator's.
 //! The raw tables' defaults (`raw.rs`), the bound checks (`mod.rs`) and the comments of the
 //! printed effective config read it; `tests.rs` holds INTERFACE.md §2's rows and the raw
 //! tables' keys to it, both ways.
@@ -19,6 +21,8 @@ const DAY_S: f64 = 86_400.0;
 pub(super) const WEEK_S: f64 = 7.0 * DAY_S;
 /// "Greater than 0", as a lower bound ([`within`]'s convention).
 const ABOVE_0: f64 = f64::MIN_POSITIVE;
+/// No bound ([`within`]: a range of infinite ends is any finite number).
+const NONE: f64 = f64::INFINITY;
 /// What a period the daemon waits for may be (`interval_s`, `stale_s`, `summary_s`): a
 /// millisecond to a day.
 const PERIOD_S: (f64, f64) = (0.001, DAY_S);
@@ -45,15 +49,19 @@ impl Number {
         within(self.key, v, self.range, self.unit)
     }
 
-    /// The range as INTERFACE.md §2 writes it: `0.001 … 86400`, `> 0 … 90`.
+    /// The range as INTERFACE.md §2 writes it: `0.001 … 86400`, `> 0 … 90`, `≥ 0`, `finite`.
     fn range_text(&self) -> String {
-        let (lo, hi) = self.range;
-        let lo = if lo == ABOVE_0 {
-            "> 0".to_owned()
-        } else {
-            show(lo)
-        };
-        format!("{lo} … {}", show(hi))
+        match self.range {
+            (lo, NONE) if lo == -NONE => "finite".to_owned(),
+            (lo, NONE) => format!("≥ {}", show(lo)),
+            (ABOVE_0, hi) => format!("> 0 … {}", show(hi)),
+            (lo, hi) => format!("{} … {}", show(lo), show(hi)),
+        }
+    }
+
+    /// `v`, or the default where the file does not write it, checked.
+    pub(super) fn or_default(&self, v: Option<f64>) -> Result<f64, Invalid> {
+        self.check(v.unwrap_or(self.default))
     }
 
     /// `v` seconds, checked, as the [`Duration`] the daemon waits for: the one place a period
@@ -66,6 +74,7 @@ impl Number {
 /// The table: one field a key, a table of fields for each of the file's larger tables.
 #[derive(Debug)]
 pub(crate) struct Numbers {
+    pub source: Source,
     pub averaging: Averaging,
     pub target_sigma_deg: Number,
     pub sensor: Sensor,
@@ -75,6 +84,19 @@ pub(crate) struct Numbers {
     pub max_mib: Number,
     pub resume_s: Number,
     pub nmea_interval_s: Number,
+}
+
+/// `[source]`'s numbers.
+#[derive(Debug)]
+pub(crate) struct Source {
+    pub speed: Number,
+    pub latitude_deg: Number,
+    pub roll_deg: Number,
+    pub pitch_deg: Number,
+    pub heading_deg: Number,
+    pub rate_hz: Number,
+    pub gyro_turn_on_bias_deg_h: Number,
+    pub accel_turn_on_bias_m_s2: Number,
 }
 
 /// `[averaging]`'s numbers.
@@ -144,6 +166,55 @@ fn deg(rad: f64) -> f64 {
 /// °/h, from the core's rad/s.
 fn deg_h(rad_s: f64) -> f64 {
     file_unit(physics::rad_s_to_deg_h(rad_s))
+}
+
+impl Source {
+    fn new() -> Source {
+        let attitude = |key| n(key, 0.0, (-NONE, NONE), "°", "the simulated IMU's attitude");
+        Source {
+            speed: n(
+                "source.speed",
+                1.0,
+                // A thousandth of the recorded pace to a million times it, so that pacing a
+                // capture of any length stays a representable wait (and 0: as fast as possible).
+                (0.001, 1e6),
+                "×",
+                "times the recorded pace, or simulated seconds per second; 0 = as fast as possible",
+            ),
+            latitude_deg: n(
+                "source.latitude_deg",
+                // Kyiv, the paper's site.
+                50.45,
+                (-90.0, 90.0),
+                "°",
+                "the simulated site's latitude",
+            ),
+            roll_deg: attitude("source.roll_deg"),
+            pitch_deg: attitude("source.pitch_deg"),
+            heading_deg: attitude("source.heading_deg"),
+            rate_hz: n(
+                "source.rate_hz",
+                1000.0,
+                (ABOVE_0, crate::frame::MAX_RATE_HZ),
+                "Hz",
+                "the simulator's samples per second; through a DBC, the IMU message rate",
+            ),
+            gyro_turn_on_bias_deg_h: n(
+                "source.gyro_turn_on_bias_deg_h",
+                0.0,
+                (0.0, NONE),
+                "°/h",
+                "the simulated IMU's power-up gyro bias, 1-sigma per axis",
+            ),
+            accel_turn_on_bias_m_s2: n(
+                "source.accel_turn_on_bias_m_s2",
+                0.0,
+                (0.0, NONE),
+                "m/s²",
+                "the simulated IMU's power-up accelerometer bias, 1-sigma per axis",
+            ),
+        }
+    }
 }
 
 impl Averaging {
@@ -291,6 +362,7 @@ impl Numbers {
     fn new() -> Numbers {
         let e = EstimatorConfig::default();
         Numbers {
+            source: Source::new(),
             averaging: Averaging::new(&e),
             sensor: Sensor::new(&e),
             checks: Checks::new(&e),
@@ -342,9 +414,17 @@ impl Numbers {
     }
 
     /// Every number, in INTERFACE.md §2's order.
-    pub(crate) fn all(&self) -> [&Number; 23] {
-        let (a, se, ch) = (&self.averaging, &self.sensor, &self.checks);
+    pub(crate) fn all(&self) -> [&Number; 31] {
+        let (so, a, se, ch) = (&self.source, &self.averaging, &self.sensor, &self.checks);
         [
+            &so.speed,
+            &so.latitude_deg,
+            &so.roll_deg,
+            &so.pitch_deg,
+            &so.heading_deg,
+            &so.rate_hz,
+            &so.gyro_turn_on_bias_deg_h,
+            &so.accel_turn_on_bias_m_s2,
             &a.window_s,
             &a.block_s,
             &a.min_duration_s,

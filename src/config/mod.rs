@@ -16,21 +16,20 @@ mod source;
 #[cfg(test)]
 mod tests;
 
+pub(crate) use keys::NUMBERS;
 pub use raw::{
     DEFAULT_LOG_LEVEL, DEFAULT_MAX_CLIENTS, DEFAULT_SOCKET, DEFAULT_SOCKET_MODE, Protocol,
     SourceKind,
 };
 pub use source::{
-    CanSpec, DEFAULT_BAUD, DEFAULT_PROTOCOL, DEFAULT_SIM_ATTITUDE_DEG, DEFAULT_SIM_GRADE,
-    DEFAULT_SIM_LATITUDE_DEG, DEFAULT_SIM_RATE_HZ, DEFAULT_SIM_SEED, DEFAULT_SPEED,
-    MAX_SIM_RATE_HZ, ReplayInput, SPEED_RANGE, SimulatorConfig, SourceConfig,
+    CanSpec, DEFAULT_BAUD, DEFAULT_PROTOCOL, DEFAULT_SIM_GRADE, DEFAULT_SIM_SEED, ReplayInput,
+    SimulatorConfig, SourceConfig,
 };
 
 use crate::calibration::Calibration;
 use crate::estimator::{self, EstimatorConfig};
 use crate::physics;
 use check::{Invalid, invalid};
-use keys::NUMBERS;
 use raw::RawConfig;
 use std::path::{Path, PathBuf};
 use std::time::Duration;

@@ -13,7 +13,8 @@
 //! `dbc` belongs to whatever decodes through a DBC: a CAN source, and a replay or simulator with
 //! `protocol = "candump"`.
 
-use super::check::{Invalid, finite, invalid, non_negative, positive, show};
+use super::check::{Invalid, invalid, show};
+use super::keys::NUMBERS;
 use super::raw::{Protocol, RawSource, SourceKind};
 use crate::frame::dbc::{CanSignals, DbcDecoder, DbcError, DbcMapping};
 use crate::frame::stim300::Stim300Error;
@@ -27,23 +28,10 @@ use std::path::{Path, PathBuf};
 pub const DEFAULT_PROTOCOL: Protocol = Protocol::Kvh1750;
 /// Default `[source] baud`: the KVH 1750's and STIM300's default.
 pub const DEFAULT_BAUD: u32 = 921_600;
-/// Default `[source] speed`.
-pub const DEFAULT_SPEED: f64 = 1.0;
-/// What `speed` may be besides 0 (as fast as possible): a thousandth of the recorded pace to a
-/// million times it, so that pacing a capture of any length stays a representable wait.
-pub const SPEED_RANGE: (f64, f64) = (0.001, 1e6);
-/// Default `[source] latitude_deg` (Kyiv, the paper's site).
-pub const DEFAULT_SIM_LATITUDE_DEG: f64 = 50.45;
-/// Default `[source] roll_deg`, `pitch_deg` and `heading_deg`: level, facing north.
-pub const DEFAULT_SIM_ATTITUDE_DEG: f64 = 0.0;
 /// Default `[source] grade`.
 pub const DEFAULT_SIM_GRADE: Grade = Grade::Navigation;
-/// Default `[source] rate_hz` of the simulator.
-pub const DEFAULT_SIM_RATE_HZ: f64 = 1000.0;
 /// Default `[source] seed`.
 pub const DEFAULT_SIM_SEED: u64 = 1;
-/// Highest sample rate the simulator accepts, Hz.
-pub const MAX_SIM_RATE_HZ: f64 = 100_000.0;
 /// Longest Linux network interface name (`IFNAMSIZ` 16 with the terminating NUL).
 const MAX_INTERFACE_LEN: usize = 15;
 
@@ -502,40 +490,24 @@ fn simulator(
     height_m: f64,
     base: &Path,
 ) -> Result<SimulatorConfig, Invalid> {
-    let latitude_deg = s.latitude_deg.unwrap_or(DEFAULT_SIM_LATITUDE_DEG);
-    if !(-90.0..=90.0).contains(&latitude_deg) {
-        return Err(invalid(
-            "source.latitude_deg",
-            format!("must be within -90…90, not {latitude_deg}"),
-        ));
-    }
+    let k = &NUMBERS.source;
+    let latitude_deg = k.latitude_deg.or_default(s.latitude_deg)?;
     let attitude_deg = [
-        ("source.roll_deg", s.roll_deg),
-        ("source.pitch_deg", s.pitch_deg),
-        ("source.heading_deg", s.heading_deg),
-    ]
-    .map(|(key, v)| (key, v.unwrap_or(DEFAULT_SIM_ATTITUDE_DEG)));
-    for (key, v) in attitude_deg {
-        finite(key, v)?;
-    }
-    let rate_hz = s.rate_hz.unwrap_or(DEFAULT_SIM_RATE_HZ);
-    positive("source.rate_hz", rate_hz)?;
-    if rate_hz > MAX_SIM_RATE_HZ {
-        return Err(invalid(
-            "source.rate_hz",
-            format!("at most {MAX_SIM_RATE_HZ} Hz"),
-        ));
-    }
+        k.roll_deg.or_default(s.roll_deg)?,
+        k.pitch_deg.or_default(s.pitch_deg)?,
+        k.heading_deg.or_default(s.heading_deg)?,
+    ];
+    let rate_hz = k.rate_hz.or_default(s.rate_hz)?;
     let speed = speed(s)?;
     let turn_on_bias = (
-        s.gyro_turn_on_bias_deg_h.unwrap_or(0.0),
-        s.accel_turn_on_bias_m_s2.unwrap_or(0.0),
+        k.gyro_turn_on_bias_deg_h
+            .or_default(s.gyro_turn_on_bias_deg_h)?,
+        k.accel_turn_on_bias_m_s2
+            .or_default(s.accel_turn_on_bias_m_s2)?,
     );
-    non_negative("source.gyro_turn_on_bias_deg_h", turn_on_bias.0)?;
-    non_negative("source.accel_turn_on_bias_m_s2", turn_on_bias.1)?;
     Ok(SimulatorConfig {
         latitude_deg,
-        attitude_deg: attitude_deg.map(|(_, v)| v),
+        attitude_deg,
         grade: s.grade.unwrap_or(DEFAULT_SIM_GRADE),
         rate_hz,
         speed,
@@ -661,13 +633,7 @@ fn can_spec(s: &RawSource, rate_hz: Option<f64>, base: &Path) -> Result<CanSpec,
         )
     })?;
     if let Some(r) = rate_hz {
-        positive("source.rate_hz", r)?;
-        if r > crate::frame::MAX_RATE_HZ {
-            return Err(invalid(
-                "source.rate_hz",
-                format!("at most {} Hz, not {}", crate::frame::MAX_RATE_HZ, show(r)),
-            ));
-        }
+        NUMBERS.source.rate_hz.check(r)?;
     }
     CanSpec::new(dbc_path.clone(), dbc_text, signals, rate_hz).map_err(|e| match &e {
         DbcError::Name { key, .. }
@@ -686,15 +652,16 @@ fn can_spec(s: &RawSource, rate_hz: Option<f64>, base: &Path) -> Result<CanSpec,
     })
 }
 
-/// `speed`: 0 (as fast as possible) or within [`SPEED_RANGE`].
+/// `speed`: 0 (as fast as possible) or within its range.
 fn speed(s: &RawSource) -> Result<f64, Invalid> {
-    let v = s.speed.unwrap_or(DEFAULT_SPEED);
-    let (lo, hi) = SPEED_RANGE;
+    let n = &NUMBERS.source.speed;
+    let v = s.speed.unwrap_or(n.default);
+    let (lo, hi) = n.range;
     if v == 0.0 || (lo..=hi).contains(&v) {
         Ok(v)
     } else {
         Err(invalid(
-            "source.speed",
+            n.key,
             format!(
                 "must be 0 (as fast as possible) or between {lo} and {hi}, not {}",
                 show(v)

@@ -204,11 +204,11 @@ fn the_effective_config_has_the_files_numbers() {
     let printed = c.effective_toml();
     // Each as its line has it, before the comment of the number table's keys.
     for line in [
-        "roll_deg = 0.1\n",
+        "roll_deg = 0.1  # ",
         "gyro_arw_deg_rt_h = 0.012  # gyro angle random walk; °/√h, 0 … 100\n",
         "target_sigma_deg = 0.3  # ",
-        "rate_hz = 1000.0\n",
-        "latitude_deg = 50.45\n",
+        "rate_hz = 1000.0  # ",
+        "latitude_deg = 50.45  # ",
     ] {
         assert!(printed.contains(line), "{line:?} not in\n{printed}");
     }
@@ -296,8 +296,9 @@ fn doc_number(v: f64) -> String {
     format!("{sign}{grouped}{frac}")
 }
 
-/// INTERFACE.md §2's float rows of the tables the number table covers: `(dotted key, default
-/// cell, meaning-and-range cell)`.
+/// INTERFACE.md §2's float rows of the tables the number table covers (`[source]`'s without its
+/// "read by" column; a row of several keys gives each): `(dotted key, default cell,
+/// meaning-and-range cell)`.
 fn documented_numbers() -> Vec<(String, String, String)> {
     let doc =
         std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/INTERFACE.md")).unwrap();
@@ -315,21 +316,27 @@ fn documented_numbers() -> Vec<(String, String, String)> {
             .strip_prefix("### `[")
             .and_then(|l| l.strip_suffix("]`"))
         {
-            // `[source]` and its sections are the per-kind table's (`source.rs`); `[calibration]`
-            // holds vectors and matrices.
-            table = (!name.starts_with("source") && name != "calibration").then(|| name.to_owned());
+            // The protocol sections' numbers are the core's settings'; `[calibration]` holds
+            // vectors and matrices.
+            table =
+                (!name.starts_with("source.") && name != "calibration").then(|| name.to_owned());
             continue;
         }
         let Some(table) = &table else { continue };
-        let cells: Vec<&str> = line.split(" | ").collect();
-        if let [key, "float", default, meaning, ..] = cells[..]
-            && let Some(key) = key.strip_prefix("| `").and_then(|k| k.strip_suffix('`'))
-        {
-            rows.push((
-                format!("{table}.{key}"),
-                default.to_owned(),
-                meaning.to_owned(),
-            ));
+        let mut cells: Vec<&str> = line.split(" | ").collect();
+        if table == "source" && cells.len() > 3 {
+            cells.remove(3);
+        }
+        if let [keys, "float", default, meaning, ..] = cells[..] {
+            let keys = keys.strip_prefix("| ").unwrap_or(keys);
+            for key in keys.split(", ") {
+                let key = key.trim_matches('`');
+                rows.push((
+                    format!("{table}.{key}"),
+                    default.to_owned(),
+                    meaning.to_owned(),
+                ));
+            }
         }
     }
     rows
@@ -345,22 +352,34 @@ fn the_number_table_is_interface_md_s() {
         let Some((_, default, meaning)) = rows.iter().find(|(k, _, _)| k == n.key) else {
             panic!("{}: no row in INTERFACE.md §2", n.key);
         };
-        let written: f64 = default.split(' ').next().unwrap().parse().unwrap();
+        // The first number of the cell (`1.0`; `0.00980665 (1 mg)`; `simulator: 1000; …`).
+        let written = default
+            .split([' ', ';'])
+            .find_map(|w| w.parse::<f64>().ok())
+            .unwrap_or_else(|| panic!("{}: no default in {default:?}", n.key));
         assert_eq!(
             written, n.default,
             "{}: INTERFACE.md's default {default}",
             n.key
         );
         let (lo, hi) = n.range;
-        let lo = if lo == f64::MIN_POSITIVE {
-            "> 0".to_owned()
-        } else {
-            doc_number(lo)
+        let lo = match lo {
+            f64::MIN_POSITIVE => Some("> 0".to_owned()),
+            f64::NEG_INFINITY => None,
+            lo => Some(doc_number(lo)),
         };
-        for end in [lo, doc_number(hi)] {
+        let hi = (hi != f64::INFINITY).then(|| doc_number(hi));
+        for end in [lo, hi].into_iter().flatten() {
             assert!(
                 meaning.contains(&end),
                 "{}: {end:?} not in {meaning:?}",
+                n.key
+            );
+        }
+        if n.range == (f64::NEG_INFINITY, f64::INFINITY) {
+            assert!(
+                meaning.contains("any finite number"),
+                "{}: {meaning:?}",
                 n.key
             );
         }
@@ -368,6 +387,9 @@ fn the_number_table_is_interface_md_s() {
             "s" => "seconds",
             "°" => "degrees",
             "m" => "metres",
+            "Hz" => "per second",
+            // `speed`: the document says what it multiplies.
+            "×" => "pace",
             unit => unit,
         };
         assert!(
@@ -385,14 +407,15 @@ fn the_number_table_is_interface_md_s() {
 }
 
 /// The number table and the raw tables, both ways: each number is a key the file has, and each
-/// number the raw tables (outside `[source]` and `[calibration]`) have is in the table.
+/// number the raw tables have (`[calibration]`'s vectors and the protocol sections aside) is in
+/// the table. The simulator reads every `[source]` number.
 #[test]
 fn the_number_table_is_the_raw_tables() {
     let c = parse("[source]\nkind = \"simulator\"\n").unwrap();
     let printed: toml::Table = toml::from_str(c.effective_toml()).unwrap();
     let mut floats = Vec::new();
     for (table, v) in &printed {
-        if table == "source" || table == "calibration" {
+        if table == "calibration" {
             continue;
         }
         for (key, v) in v.as_table().unwrap() {
