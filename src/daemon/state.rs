@@ -39,7 +39,7 @@ const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 /// How long the stop's write may take, with the wait for a write in flight: with the clients'
 /// 2 s grace (at the same time) and the runtime's 2 s at exit, well within the unit's
 /// `TimeoutStopSec=10s`.
-pub(crate) const STOP_WAIT: Duration = Duration::from_secs(4);
+pub(super) const STOP_WAIT: Duration = Duration::from_secs(4);
 
 /// How a state file is put on the disk: [`write`], or in a test, a writer of its own.
 pub(crate) type Disk = fn(&Path, &Stored) -> std::io::Result<()>;

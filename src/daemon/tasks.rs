@@ -32,7 +32,7 @@ use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 
 /// How long a replacement waits for the task it replaces to end before it starts anyway.
-pub(super) const HANDOVER_GRACE: Duration = Duration::from_secs(2);
+const HANDOVER_GRACE: Duration = Duration::from_secs(2);
 /// How long after a panic a task is started again, the first time.
 const RESTART_FIRST: Duration = Duration::from_secs(1);
 /// The longest wait before a restart after panics in a row.
@@ -128,11 +128,7 @@ struct Supervised {
 
 impl Supervised {
     /// No task yet; the tasks started will be children of `parent`, tracked by `tracker`.
-    pub(super) fn new(
-        what: &'static str,
-        parent: &CancellationToken,
-        tracker: &TaskTracker,
-    ) -> Self {
+    fn new(what: &'static str, parent: &CancellationToken, tracker: &TaskTracker) -> Self {
         Supervised {
             what,
             parent: parent.clone(),
