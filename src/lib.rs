@@ -62,6 +62,7 @@ pub mod config;
 pub mod daemon;
 mod gnss;
 pub mod logging;
+mod port;
 pub mod publish;
 mod source;
 pub mod systemd;

@@ -159,7 +159,7 @@ fn open(config: &NmeaConfig) -> std::io::Result<Box<dyn Write + Send>> {
     let port = tokio_serial::new(config.device.to_string_lossy(), config.baud)
         .open_native()
         .map_err(std::io::Error::from)?;
-    crate::source::serial::set_nonblocking(&port)?;
+    crate::port::serial::set_nonblocking(&port)?;
     Ok(Box::new(port))
 }
 

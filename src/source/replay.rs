@@ -3,7 +3,7 @@
 //! [`ReplayReader`] serves `gyrolat replay`, so a replay and a live run of the same bytes decode
 //! the same samples.
 
-use super::{BATCH, Sink, SourceEvent};
+use super::event::{BATCH, Sink, SourceEvent};
 use crate::config::ReplayInput;
 use crate::frame::{CaptureDecoder, DeviceHealth, FrameCounts};
 use crate::sample::Record;
@@ -99,7 +99,7 @@ impl ReplayReader {
         if self.eof {
             return false;
         }
-        match super::read_into(self.file.as_raw_fd(), &mut self.buf, CHUNK) {
+        match crate::port::fd::read_into(self.file.as_raw_fd(), &mut self.buf, CHUNK) {
             Ok(n) => {
                 self.read += n as u64;
                 self.eof = n == 0;

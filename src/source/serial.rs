@@ -1,7 +1,7 @@
 //! The serial source: a port opened and configured by tokio-serial (raw, 8N1, exclusive), read
 //! at a pace into one buffer that the protocol's codec decodes ([`SerialCodec::records`]). On
 //! unplug, EOF or error it reports the outage once and tries again every
-//! [`super::RETRY_INTERVAL`].
+//! [`super::reopen::RETRY_INTERVAL`].
 //!
 //! Why a pace: a UART delivers bytes in small chunks (a fast one, every millisecond), and a
 //! reader that wakes for each costs more than the decoding. So while bytes flow the session
@@ -10,12 +10,15 @@
 //! more than half full at the rate the device sends, nor three quarters full at the line's full
 //! rate. A port found empty is waited on until it is readable.
 
+use super::event::{BATCH, CloseReason, Sink, SourceEvent};
 use super::record::{Recorder, Shared};
-use super::{BATCH, CloseReason, Sink, SourceEvent, read_into, readable, reopening};
+use super::reopen::reopening;
 use crate::frame::{FrameCounts, SerialCodec, SerialProtocol};
+use crate::port::fd::{read_into, readable};
+use crate::port::serial::set_nonblocking;
 use crate::sample::Record;
 use bytes::BytesMut;
-use std::os::fd::{AsRawFd, BorrowedFd};
+use std::os::fd::AsRawFd;
 use std::path::Path;
 use std::time::Duration;
 use tokio::time::Instant;
@@ -117,21 +120,6 @@ pub(crate) async fn run(
     if let Some(r) = recorder {
         r.finish().await;
     }
-}
-
-/// Sets `O_NONBLOCK` on the port's descriptor. serialport opens the port non-blocking (so that
-/// the open cannot wait for a carrier) and clears the flag once it has configured it, and
-/// `open_native` hands over serialport's port as it is. mio-serial sets the flag again (its
-/// `TryFrom<TTYPort>`), but only on the way to tokio-serial's stream, which registers the
-/// descriptor with the reactor for good: what the serial source's pace and the NMEA writer do
-/// without. So it is set here, as mio-serial does it.
-pub(crate) fn set_nonblocking(port: &impl AsRawFd) -> std::io::Result<()> {
-    use nix::fcntl::{FcntlArg, OFlag, fcntl};
-    // SAFETY: the port owns the descriptor and is alive for the call.
-    let fd = unsafe { BorrowedFd::borrow_raw(port.as_raw_fd()) };
-    let flags = OFlag::from_bits_retain(fcntl(fd, FcntlArg::F_GETFL)?);
-    fcntl(fd, FcntlArg::F_SETFL(flags | OFlag::O_NONBLOCK))?;
-    Ok(())
 }
 
 /// The UART's ioctls, in a module of their own as serialport-rs keeps its own: nix's macro

@@ -1,7 +1,7 @@
 //! The simulator source: the IMU model ([`crate::sim`]) at `speed` × real time, or as fast as
 //! the daemon takes it (speed 0).
 
-use super::{BATCH, Sink, SourceEvent};
+use super::event::{BATCH, Sink, SourceEvent};
 use crate::config::SimulatorConfig;
 use crate::frame::{DeviceHealth, DeviceKind, FrameCounts};
 use crate::sample::Record;

@@ -374,7 +374,7 @@ fn run_can(args: &ProbeArgs, dbc: &Path) -> Result<(), CliError> {
     let dbc_path = std::path::absolute(dbc).unwrap_or_else(|_| dbc.to_path_buf());
     let text = std::fs::read_to_string(&dbc_path)
         .map_err(|e| CliError::failed("probe", format!("{}: {e}", dbc.display()), 2))?;
-    let frames = crate::source::can::listen(&interface, args.seconds)
+    let frames = crate::port::can::listen(&interface, args.seconds)
         .map_err(|e| failed(format!("{interface}: {e}")))?;
     let (seen, fit) = can::sniff(&text, &frames).map_err(|e| CliError::failed("probe", e, 2))?;
     let source = fit
