@@ -21,6 +21,7 @@ use bytes::BytesMut;
 use super::can::CAN_MAX_LEN;
 use super::can::{CanFrame, CanFrameError, CanKind};
 use super::counts::FrameCounts;
+use super::settings::MAX_TIME_S;
 
 /// The longest line accepted, bytes, without its newline. The longest real line (a 64-byte
 /// CAN FD frame, a 9-digit timestamp, a 15-character interface name, a direction) is about 180.
@@ -100,7 +101,7 @@ fn timestamp(s: &str) -> Result<f64, CandumpError> {
     let frac: u64 = frac.parse().map_err(|_| CandumpError::Timestamp)?;
     let scale = if frac_len == 6 { 1e-6 } else { 1e-9 };
     let t = secs as f64 + frac as f64 * scale;
-    if t > super::MAX_TIME_S {
+    if t > MAX_TIME_S {
         return Err(CandumpError::Timestamp);
     }
     Ok(t)

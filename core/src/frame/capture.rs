@@ -4,11 +4,13 @@
 //! per direction, for the replay source, `gyrolat replay` and `gyrolat simulate`.
 
 use super::candump::{self, CandumpCodec};
+use super::counts::FrameCounts;
 use super::dbc::{DbcDecoder, DbcMapping};
+use super::health::DeviceHealth;
 use super::kvh::{self, KvhFormat};
+use super::serial::{SerialCodec, SerialProtocol};
 use super::stim300::{self, LineEnd, Stim300Error};
 use super::text::{self, Checksum};
-use super::{DeviceHealth, FrameCounts, SerialCodec, SerialProtocol};
 use crate::sample::{Record, Sample};
 use bytes::BytesMut;
 

@@ -30,3 +30,8 @@ pub(crate) fn check_rate(key: &'static str, rate_hz: f64) -> Result<(), Settings
         })
     }
 }
+
+/// The latest time a capture's timestamp may say, seconds: Unix time in the year 2286. Past it
+/// (or before 0) a timestamp is no clock's, and its line or frame is counted bad: pacing a
+/// replay by it would wait for ever.
+pub(crate) const MAX_TIME_S: f64 = 1e10;

@@ -13,6 +13,7 @@
 //! [`ImuSpec::real_record`] reproduce a real record.
 
 mod vehicle;
+mod wave;
 
 #[cfg(test)]
 pub(crate) use vehicle::Settling;
@@ -26,6 +27,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use std::f64::consts::PI;
 use vehicle::Motion;
+use wave::{Wave, sum};
 
 /// Correlation time of the modelled bias instability, seconds. Bias instability is flicker
 /// noise; a Gauss–Markov process with a correlation time as long as a typical window behaves
@@ -325,31 +327,6 @@ impl Scenario {
     fn moves(&self) -> bool {
         self.sway.is_some() || !self.turns.is_empty() || self.vehicle.is_some_and(|v| v.moves())
     }
-}
-
-/// One sinusoid of the sway or the vehicle's motion.
-#[derive(Clone, Copy, Debug)]
-struct Wave {
-    amplitude: f64,
-    omega: f64,
-    phase: f64,
-}
-
-impl Wave {
-    /// No motion.
-    const NONE: Wave = Wave {
-        amplitude: 0.0,
-        omega: 0.0,
-        phase: 0.0,
-    };
-}
-
-/// The sum of `waves` at `t`.
-fn sum(waves: &[Wave], t: f64) -> f64 {
-    waves
-        .iter()
-        .map(|w| w.amplitude * (w.omega * t + w.phase).sin())
-        .sum()
 }
 
 /// Sinusoids per axis in the sway.

@@ -16,7 +16,7 @@
 //! without tilt change. Every part draws from its own stream of the simulator's seed: switching
 //! one part off leaves the others as they were, sample for sample.
 
-use super::{Wave, sum};
+use super::wave::{Wave, sum};
 use nalgebra::{Rotation3, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;

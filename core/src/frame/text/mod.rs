@@ -188,7 +188,7 @@ pub(crate) enum TextError {
     /// A `*` not followed by exactly two hex digits.
     #[error("malformed checksum after '*'")]
     ChecksumField,
-    /// A time before 0 or after [`MAX_TIME_S`](crate::frame::MAX_TIME_S): no clock says it.
+    /// A time before 0 or after [`MAX_TIME_S`](crate::frame::settings::MAX_TIME_S): no clock says it.
     #[error("time {t} s is outside 0 … 1e10 s")]
     Time {
         /// The line's time.
@@ -338,7 +338,7 @@ impl TextCodec {
 
     /// Applies the time rules, then makes the sample.
     fn timed(&mut self, l: &TextLine) -> Result<Sample, TextError> {
-        if !(0.0..=crate::frame::MAX_TIME_S).contains(&l.t) {
+        if !(0.0..=crate::frame::settings::MAX_TIME_S).contains(&l.t) {
             return Err(TextError::Time { t: l.t });
         }
         let dt = match self.last_t {
