@@ -58,8 +58,9 @@ pub const MIN_BLOCKS: usize = 3;
 /// under 4 % (the data's part of it is under a third of the floor).
 pub(crate) const FLOOR_MARGIN: f64 = 0.05;
 
-// The defaults of [`EstimatorConfig::default`], in datasheet units. The daemon's config keeps
-// its own (its TOML keys' defaults, `gyrolat::config`), held equal to these by a test there.
+// The defaults of [`EstimatorConfig::default`], in datasheet units: the one place they are
+// written. The daemon's config takes its keys' defaults from `EstimatorConfig::default()`
+// (`gyrolat::config`, `keys.rs`).
 const DEFAULT_WINDOW_S: f64 = 300.0;
 const DEFAULT_BLOCK_S: f64 = 1.0;
 const DEFAULT_MIN_DURATION_S: f64 = 30.0;
