@@ -4,7 +4,7 @@
 //! rest only when a channel is flagged), and [`DeviceHealth::report`] turns it into a report's
 //! `device` object.
 
-use super::kvh::{BitMessage, BitReport};
+use super::bit::{BitMessage, BitReport};
 use crate::sample::{DeviceStatus, SENSOR_FAULT_HOLD_S};
 use gyrolat_proto::{Bit, Device};
 

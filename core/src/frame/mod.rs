@@ -51,6 +51,7 @@ pub mod kvh;
 pub mod stim300;
 pub mod text;
 
+mod bit;
 mod capture;
 mod health;
 

@@ -2,7 +2,8 @@
 //! round-trip tests').
 
 use super::settings::KvhSettings;
-use super::wire::{BIT_ALL_PASS, BitMessage, KvhFormat, SEQUENCE_MODULUS};
+use super::wire::{KvhFormat, SEQUENCE_MODULUS};
+use crate::frame::bit::{BIT_ALL_PASS, BitMessage};
 use crate::frame::crc::CRC32_MPEG2;
 use crate::sample::Sample;
 

@@ -52,7 +52,8 @@ mod tests;
 
 // The device's settings and the encoder are the embedder's; the wire layout (headers,
 // lengths, the parser) is the codec's own, reached through `SerialCodec`.
+pub use crate::frame::bit::{BitMessage, BitReport};
 pub(crate) use codec::KvhCodec;
 pub use encode::{encode, encode_bit};
 pub use settings::{KvhAcceleration, KvhRotation, KvhSettings};
-pub use wire::{BitMessage, BitReport, KvhFormat};
+pub use wire::KvhFormat;
