@@ -11,12 +11,14 @@
 //! A base that fails either was moved while the daemon was down: the carried-over part is
 //! dropped and the window goes on from the new data alone, which it kept apart meanwhile.
 
+use super::Estimator;
+use super::config::{EstimatorConfig, MIN_BLOCKS};
 use super::positions::Positions;
 use super::stats::BlockStats;
 use super::sums::Accum;
 use super::window::Window;
-use super::{Estimate, Estimator, EstimatorConfig, MIN_BLOCKS};
 use crate::calibration::Calibration;
+use gyrolat_proto::Estimate;
 use nalgebra::Vector3;
 
 /// Seconds of new data after which a resumed window is off probation.

@@ -18,7 +18,7 @@
 //! the data the stored segment holds to the start of the next segment, less the Earth rate
 //! as last estimated: a rotation vector per sub-block, exact for a turn about one axis.
 
-use super::EstimatorConfig;
+use super::config::EstimatorConfig;
 use super::sums::Accum;
 use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, Vector3};
 use std::ops::AddAssign;

@@ -3,12 +3,13 @@
 //! Jacobian of METHOD.md §4 floored by the datasheet figures, the scalar checks of METHOD.md §7, the
 //! attitude of METHOD.md §9 and the time still needed to converge.
 
+use super::config::{EstimatorConfig, FLOOR_MARGIN, MIN_BLOCKS};
 use super::noise::Series;
 use super::positions::{self, Combined, Positions, Segment};
+use super::sway;
 use super::window::Window;
-use super::{Estimate, Fault, Faults};
-use super::{EstimatorConfig, MIN_BLOCKS, sway};
 use crate::physics::{self, Solution};
+use gyrolat_proto::{Estimate, Fault, Faults};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use std::f64::consts::FRAC_PI_2;
 
@@ -116,8 +117,8 @@ pub(crate) fn solve(window: &Window, positions: &Positions, c: &EstimatorConfig)
         .and_then(|k| latitude(&k))
         .map_or(0.0, |(_, v)| v)
         .min(floor);
-    e.waited_out = settled + (var - floor)
-        <= (1.0 + super::FLOOR_MARGIN).powi(2) * (settled + (reachable - floor));
+    e.waited_out =
+        settled + (var - floor) <= (1.0 + FLOOR_MARGIN).powi(2) * (settled + (reachable - floor));
     e.earth_rate_deg_h = Some(physics::rad_s_to_deg_h(sol.earth_rate));
     e.gravity_m_s2 = Some(sol.gravity);
     e.lat_paper_deg = physics::solve_paper(&w, &g).ok().map(f64::to_degrees);

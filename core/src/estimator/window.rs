@@ -3,7 +3,7 @@
 //! O(window / block), never O(samples): a sliding window keeps its blocks (to take the oldest
 //! out), an unbounded one only running sums and the last points of its Allan sums.
 
-use super::EstimatorConfig;
+use super::config::EstimatorConfig;
 use super::noise::Allan;
 use super::stats::BlockStats;
 use super::sums::Accum;
