@@ -67,6 +67,7 @@
 pub mod allan;
 pub mod calibration;
 pub mod estimator;
+mod fit;
 pub mod frame;
 pub mod physics;
 pub mod sample;

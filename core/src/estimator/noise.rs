@@ -533,7 +533,7 @@ fn white_part(obs: &[Obs], parts: &Parts, known: f64) -> f64 {
         return fitted;
     }
     // A variance that is not a positive number (a singular fit) resolves nothing.
-    let resolved = crate::allan::part_variances(obs, parts)
+    let resolved = crate::fit::part_variances(obs, parts)
         .is_some_and(|v| v[0].is_finite() && v[0] > 0.0 && fitted - known > RESOLVED * v[0].sqrt());
     if resolved { fitted } else { known }
 }
@@ -545,11 +545,11 @@ fn form(g: &Vector3<f64>, x: &Vector3<f64>, t: f64) -> Z {
 
 /// The parts of an Allan variance: `white / τ + bounded / τ² + flat`, each ≥ 0.
 type Parts = [f64; 3];
-type Obs = crate::allan::Obs<3>;
+type Obs = crate::fit::Obs<3>;
 
-/// The non-negative weighted fit of the lags by the three [`Parts`] ([`crate::allan::fit_parts`]).
+/// The non-negative weighted fit of the lags by the three [`Parts`] ([`crate::fit::fit_parts`]).
 fn fit(obs: &[Obs]) -> Option<Parts> {
-    crate::allan::fit_parts(obs)
+    crate::fit::fit_parts(obs)
 }
 
 #[cfg(test)]
