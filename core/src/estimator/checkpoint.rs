@@ -11,7 +11,6 @@
 //! A base that fails either was moved while the daemon was down: the carried-over part is
 //! dropped and the window goes on from the new data alone, which it kept apart meanwhile.
 
-use super::Estimator;
 use super::config::{EstimatorConfig, MIN_BLOCKS};
 use super::positions::Positions;
 use super::stats::BlockStats;
@@ -28,6 +27,9 @@ pub(crate) const BASE_SIGMAS: f64 = 4.0;
 
 /// An estimator's averaging between blocks, to go on from after a restart
 /// ([`Estimator::checkpoint`], [`Estimator::resume`]); any serde format stores it.
+///
+/// [`Estimator::checkpoint`]: super::Estimator::checkpoint
+/// [`Estimator::resume`]: super::Estimator::resume
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Checkpoint {
     config: EstimatorConfig,
@@ -39,12 +41,13 @@ pub struct Checkpoint {
     solved: Estimate,
 }
 
-/// What [`Estimator::resume`] took up.
+/// What [`Estimator::resume`](super::Estimator::resume) took up.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Resumed {
     /// Seconds of still data in the resumed window.
     pub window_s: f64,
-    /// Seconds of new data the window is on probation for ([`Estimator::take_verdict`]).
+    /// Seconds of new data the window is on probation for
+    /// ([`Estimator::take_verdict`](super::Estimator::take_verdict)).
     pub probation_s: f64,
 }
 
@@ -94,100 +97,101 @@ pub(super) struct Probation {
     stats: BlockStats,
 }
 
-impl Estimator {
-    /// The averaging to go on from after a restart; `None` while there is no window (no data,
-    /// moving, settling).
-    pub fn checkpoint(&self) -> Option<Checkpoint> {
-        if self.window.stats().blocks < MIN_BLOCKS || self.phase != super::Phase::Averaging {
-            return None;
+/// What a checkpoint carries over besides the settings it was made under: the window and what
+/// goes with it, handed to and from the estimator whole.
+pub(super) struct Carried {
+    pub(super) window: Window,
+    pub(super) positions: Positions,
+    pub(super) earth_rate_body: Vector3<f64>,
+    /// Samples accepted since the last reset.
+    pub(super) seen: u64,
+    /// The window part of the estimate.
+    pub(super) solved: Estimate,
+}
+
+impl Checkpoint {
+    /// The checkpoint of an estimator of `config` and `calibration` whose averaging is `carried`.
+    pub(super) fn new(config: EstimatorConfig, calibration: Calibration, carried: Carried) -> Self {
+        let Carried {
+            window,
+            positions,
+            earth_rate_body,
+            seen,
+            solved,
+        } = carried;
+        Checkpoint {
+            config,
+            calibration,
+            window,
+            positions,
+            earth_rate_body,
+            seen,
+            solved,
         }
-        // On probation the window holds the carried-over part and the new data together: a restart
-        // then carries both on, and the next start's probation tests them as one.
-        Some(Checkpoint {
-            config: self.config,
-            calibration: self.calibration,
-            window: self.window.clone(),
-            positions: self.positions.clone(),
-            earth_rate_body: self.earth_rate_body,
-            seen: self.seen,
-            solved: self.solved,
-        })
     }
 
-    /// Goes on from `c` (made by [`Estimator::checkpoint`] under this estimator's settings): its
-    /// window and estimate at once, on probation ([`Estimator::take_verdict`] says when it ends,
-    /// and how). What this estimator had averaged is replaced. `Err` leaves it as it was.
-    pub fn resume(&mut self, c: Checkpoint) -> Result<Resumed, Refused> {
-        if c.config != self.config || c.calibration != self.calibration {
+    /// Takes the checkpoint up for an estimator of `config` and `calibration`: what it carries
+    /// over, the probation that window stands on, and what was taken up; `Err` if it was made
+    /// under other settings or holds no usable window.
+    pub(super) fn take_up(
+        self,
+        config: &EstimatorConfig,
+        calibration: &Calibration,
+    ) -> Result<(Carried, Probation, Resumed), Refused> {
+        if self.config != *config || self.calibration != *calibration {
             return Err(Refused::Settings);
         }
-        let t = c.window.stats().weight;
-        let mean = c.window.stats().mean();
+        let t = self.window.stats().weight;
+        let mean = self.window.stats().mean();
         let up = Vector3::new(mean[3], mean[4], mean[5]);
-        if c.window.stats().blocks < MIN_BLOCKS
+        if self.window.stats().blocks < MIN_BLOCKS
             || !(t.is_finite() && t > 0.0)
             || !mean.iter().all(|v| v.is_finite())
             || up.norm() == 0.0
-            || !c.window.is_sane(&self.config)
+            || !self.window.is_sane(config)
         {
             return Err(Refused::Unusable);
         }
-        self.reset();
-        self.probation = Some(Box::new(Probation {
+        let probation = Probation {
             up: up.normalize(),
-            earth_rate: c.earth_rate_body,
+            earth_rate: self.earth_rate_body,
             fresh: Vec::new(),
             stats: BlockStats::default(),
-        }));
-        self.window = c.window;
-        self.window.reserve(&self.config);
-        self.positions = c.positions;
-        self.earth_rate_body = c.earth_rate_body;
-        self.seen = c.seen;
-        self.solved = c.solved;
-        self.resumed_s = t;
-        self.solved.resumed_s = t;
-        self.refresh();
-        Ok(Resumed {
+        };
+        let carried = Carried {
+            window: self.window,
+            positions: self.positions,
+            earth_rate_body: self.earth_rate_body,
+            seen: self.seen,
+            solved: self.solved,
+        };
+        let resumed = Resumed {
             window_s: t,
             probation_s: PROBATION_S,
-        })
-    }
-
-    /// What the probation of a resumed window decided, once, when it has (for the caller's
-    /// log); `None` meanwhile and afterwards.
-    pub fn take_verdict(&mut self) -> Option<Verdict> {
-        self.verdict.take()
-    }
-
-    /// A block closed during probation: kept in the new data too, and the base tested.
-    pub(super) fn on_probation(&mut self, block: &Accum) {
-        let Some(p) = &mut self.probation else {
-            return;
         };
-        p.fresh.push(*block);
-        p.stats.push(block);
-        let verdict = p.test(&self.config, self.resumed_s);
-        if let Some(v) = verdict {
-            if !matches!(v, Verdict::Kept { .. }) {
-                // Moved: only the new data is of this base.
-                self.window = Window::new(self.config.window_s, self.config.block_s);
-                for b in &p.fresh {
-                    self.window.push(*b);
-                }
-                self.positions.clear();
-                self.resumed_s = 0.0;
-            }
-            self.probation = None;
-            self.verdict = Some(v);
-        }
+        Ok((carried, probation, resumed))
     }
 }
 
 impl Probation {
+    /// A block closed during probation: kept in the new data too.
+    pub(super) fn push(&mut self, block: &Accum) {
+        self.fresh.push(*block);
+        self.stats.push(block);
+    }
+
+    /// The window of the new blocks alone: the one to go on from if the base moved.
+    pub(super) fn fresh_window(&self, c: &EstimatorConfig) -> Window {
+        let mut window = Window::new(c.window_s, c.block_s);
+        for b in &self.fresh {
+            window.push(*b);
+        }
+        window
+    }
+
     /// The base test on the new data so far: a verdict once it fails, or once it has passed for
     /// [`PROBATION_S`] (`resumed_s`: the seconds carried over, for the verdict).
-    fn test(&self, c: &EstimatorConfig, resumed_s: f64) -> Option<Verdict> {
+    pub(super) fn test(&self, c: &EstimatorConfig, resumed_s: f64) -> Option<Verdict> {
         let stats = &self.stats;
         let m = stats.mean();
         let (w, f) = (
@@ -225,158 +229,5 @@ impl Probation {
             }
         }
         (stats.weight >= PROBATION_S * (1.0 - 1e-9)).then_some(Verdict::Kept { resumed_s })
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::sim::{Grade, ImuSpec, Scenario, Simulator};
-
-    const RATE_HZ: f64 = 50.0;
-
-    fn config() -> EstimatorConfig {
-        EstimatorConfig::for_calibrated_imu().with_datasheet(Grade::Tactical.datasheet())
-    }
-
-    /// `seconds` of the tactical model at 40° from `start_s`, the IMU at `roll`°, heading `h`°.
-    fn data(seed: u64, roll: f64, h: f64, seconds: f64) -> Vec<crate::sample::Sample> {
-        let n = (seconds * RATE_HZ).round() as usize;
-        Simulator::new(
-            ImuSpec::grade(Grade::Tactical),
-            Scenario::still(40.0, roll, 3.0, h),
-            RATE_HZ,
-            seed,
-        )
-        .take(n)
-        .collect()
-    }
-
-    /// A checkpoint of 200 s, through JSON and back.
-    fn saved(c: EstimatorConfig) -> (Estimator, Checkpoint) {
-        let mut e = Estimator::new(c);
-        e.extend(data(1, 2.0, 30.0, 200.0));
-        let text = serde_json::to_string(&e.checkpoint().unwrap()).unwrap();
-        (e, serde_json::from_str(&text).unwrap())
-    }
-
-    #[test]
-    fn a_resumed_window_goes_on_as_if_nothing_had_happened() {
-        let (mut before, c) = saved(config());
-        let mut after = Estimator::new(config());
-        after.resume(c).unwrap();
-        // At once: the window, σ and status it had.
-        let (b, a) = (before.estimate(), after.estimate());
-        assert_eq!(a.window_s, b.window_s);
-        assert_eq!(a.sigma_deg, b.sigma_deg);
-        assert_eq!(a.status, b.status);
-        assert_eq!(a.resumed_s, b.window_s);
-        assert_eq!(b.resumed_s, 0.0);
-        // The same data on: the same estimate (to rounding), and off probation after 30 s.
-        let more = data(2, 2.0, 30.0, 60.0);
-        before.extend(&more);
-        after.extend(&more);
-        let (b, a) = (before.estimate(), after.estimate());
-        assert!(
-            (a.lat_deg.unwrap() - b.lat_deg.unwrap()).abs() < 1e-9,
-            "{a:?}\n{b:?}"
-        );
-        assert!((a.sigma_deg.unwrap() / b.sigma_deg.unwrap() - 1.0).abs() < 1e-9);
-        match after.take_verdict() {
-            Some(Verdict::Kept { resumed_s }) => assert!((resumed_s - 200.0).abs() < 1e-9),
-            v => panic!("{v:?}"),
-        }
-        assert_eq!(after.take_verdict(), None);
-        assert!((a.resumed_s - 200.0).abs() < 1e-9, "{a:?}");
-    }
-
-    #[test]
-    fn a_base_tilted_while_down_is_not_resumed() {
-        let (_, c) = saved(config());
-        let mut after = Estimator::new(config());
-        after.resume(c).unwrap();
-        after.extend(data(2, 7.0, 30.0, 5.0));
-        match after.take_verdict() {
-            Some(Verdict::Tilted { deg, .. }) => assert!((deg - 5.0).abs() < 0.1, "{deg}"),
-            v => panic!("{v:?}"),
-        }
-        let e = after.estimate();
-        assert!(e.window_s < 6.0 && e.resumed_s == 0.0, "{e:?}");
-    }
-
-    #[test]
-    fn a_base_turned_while_down_is_not_resumed() {
-        let (_, c) = saved(config());
-        let mut after = Estimator::new(config());
-        after.resume(c).unwrap();
-        after.extend(data(2, 2.0, 120.0, 30.0));
-        assert!(
-            matches!(after.take_verdict(), Some(Verdict::Turned { .. })),
-            "a 90° turn"
-        );
-        assert_eq!(after.estimate().resumed_s, 0.0);
-    }
-
-    /// A parked vehicle rocks, its tilt wanders: not a move. Ten restarts of the record's model,
-    /// each resumed.
-    #[test]
-    fn a_rocking_parked_vehicle_is_resumed() {
-        use crate::sim::Vehicle;
-        let c = config();
-        for seed in 0..10 {
-            let mut sc = Scenario::still(40.0, 2.0, 3.0, 30.0 * seed as f64);
-            sc.vehicle = Some(Vehicle::REAL_RECORD);
-            let mut sim = Simulator::new(ImuSpec::real_record(seed), sc, 100.0, seed);
-            let mut e = Estimator::new(c);
-            e.extend(sim.by_ref().take(20_000));
-            let mut after = Estimator::new(c);
-            after.resume(e.checkpoint().unwrap()).unwrap();
-            after.extend(sim.take(4_000));
-            assert!(
-                matches!(after.take_verdict(), Some(Verdict::Kept { .. })),
-                "seed {seed}: {:?}",
-                after.estimate()
-            );
-        }
-    }
-
-    #[test]
-    fn other_settings_are_refused_and_change_nothing() {
-        let (_, c) = saved(config());
-        let mut other = Estimator::new(EstimatorConfig {
-            target_sigma: 0.01,
-            ..config()
-        });
-        other.extend(data(3, 2.0, 30.0, 10.0));
-        let before = other.estimate();
-        assert_eq!(other.resume(c), Err(Refused::Settings));
-        assert_eq!(other.estimate(), before);
-    }
-
-    /// Flipped bits anywhere in a stored checkpoint: an error, a refusal, or a window that goes
-    /// on; never a panic.
-    #[test]
-    fn a_damaged_checkpoint_never_panics() {
-        let (_, c) = saved(EstimatorConfig {
-            window_s: 60.0,
-            ..config()
-        });
-        let text = serde_json::to_vec(&c).unwrap();
-        let more = data(4, 2.0, 30.0, 3.0);
-        for i in (0..text.len()).step_by(text.len() / 400 + 1) {
-            let mut bad = text.clone();
-            bad[i] ^= 1 << (i % 7);
-            let Ok(c) = serde_json::from_slice::<Checkpoint>(&bad) else {
-                continue;
-            };
-            let mut e = Estimator::new(EstimatorConfig {
-                window_s: 60.0,
-                ..config()
-            });
-            if e.resume(c).is_ok() {
-                e.extend(&more);
-                let _ = e.estimate();
-            }
-        }
     }
 }

@@ -628,7 +628,7 @@ fn a_sliding_window_under_sway_is_the_last_window_s_of_data() {
     let spec = ImuSpec::white_only(Grade::Navigation);
     let mut scenario = Scenario::still(50.0, 0.5, -0.3, 40.0);
     scenario.sway = Some(Sway::WIND);
-    let samples: Vec<Sample> = Simulator::new(spec, scenario, rate, 3)
+    let samples: Vec<crate::sample::Sample> = Simulator::new(spec, scenario, rate, 3)
         .take((150.0 * rate) as usize)
         .collect();
     let sliding_config = EstimatorConfig {
@@ -709,7 +709,7 @@ fn the_sums_do_not_depend_on_how_the_input_is_cut() {
             rate_hz,
             3,
         );
-        let mut samples: Vec<Sample> = sim.take(20_000).collect();
+        let mut samples: Vec<crate::sample::Sample> = sim.take(20_000).collect();
         for s in &mut samples {
             s.dt_s = match rand() % 1000 {
                 0 | 1 => dt * 1.5,
