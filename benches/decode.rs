@@ -21,9 +21,9 @@ use std::time::Duration;
 
 use bytes::BytesMut;
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
+use gyrolat::Record;
 use gyrolat::estimator::{Estimator, EstimatorConfig};
 use gyrolat::frame::{SerialCodec, SerialProtocol, kvh, stim300};
-use gyrolat::sample::Record;
 
 /// A protocol's benchmark input.
 struct Stream {

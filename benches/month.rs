@@ -10,9 +10,9 @@
 //! A benchmark, not a test: it reports, and exits 1 only if a check fails (the agreement
 //! within 1e-6°, the memory within 1 %).
 
+use gyrolat::Sample;
 use gyrolat::estimator::{Estimator, EstimatorConfig};
 use gyrolat::physics;
-use gyrolat::sample::Sample;
 use gyrolat::sim::{Grade, ImuSpec, Scenario, Simulator};
 use nalgebra::Vector3;
 use std::collections::VecDeque;

@@ -19,10 +19,10 @@
 //!
 //! A KVH frame is read from a serial port by the serial source (`source/serial.rs`, a timer:
 //! it drains the port every few milliseconds) and decoded by [`frame::kvh`] through
-//! [`frame::SerialCodec::records`] into a [`sample::Record`]: a [`sample::Sample`] in SI rates,
+//! [`frame::SerialCodec::records`] into a [`Record`]: a [`Sample`] in SI rates,
 //! body axes, with the device's status. The source sends a batch of them to the `daemon`'s
 //! core, which feeds them to the [`estimator::Estimator`]: it sums each into a sub-block,
-//! applies the [`calibration`] to the sums, looks for motion and sway, closes 1-second blocks
+//! applies the [`Calibration`] to the sums, looks for motion and sway, closes 1-second blocks
 //! into the window and solves the latitude and its σ with [`physics`]. The core folds in what
 //! it knows of the source (closed, silent, ended) and [`publish`] sends the `LATITUDE` report
 //! to every subscriber. `gyrolat replay` and the evaluation take the same path from bytes to
@@ -35,10 +35,10 @@
 //! names so that one path reaches every item; a program that only wants bytes in and a
 //! latitude out depends on it alone:
 //!
-//! - [`sample`]: what every layer shares: [`sample::Sample`], [`sample::Record`].
+//! - [`Sample`], [`Record`], [`DeviceStatus`]: what every layer shares.
 //! - [`physics`]: Earth rate, normal gravity, the two latitude forms, error model, budget.
 //! - [`frame`]: device decoders and encoders (pure; bad input counted, never an error).
-//! - [`calibration`]: `M (x − b)` per triad, and its sum form.
+//! - [`Calibration`]: `M (x − b)` per triad, and its sum form.
 //! - [`estimator`]: sums, blocks, window, σ, motion and sway, the status machine (pure).
 //! - [`sim`]: the seeded IMU model.
 //!
@@ -49,16 +49,19 @@
 //! - [`publish`]: the socket protocol and the server, with its socket hygiene.
 //! - [`systemd`]: sd_notify and the socket of socket activation; [`logging`]: tracing for
 //!   terminals and journald.
-//! - `daemon` and `cli` (public for the two binaries, not part of the library's interface): the
-//!   wiring of `gyrolatd` and the subcommands of `gyrolat`.
+//! - [`daemon`] and [`cli`]: the wiring of `gyrolatd` and the subcommands of `gyrolat`, whose
+//!   insides are private. What reaches them from outside is deliberate and small: the two
+//!   binaries' mains ([`daemon::main`], [`cli::main`]), the daemon in one process for tests
+//!   ([`daemon::run`], [`daemon::Hooks`]), and the offline tools' functions the evaluation and
+//!   the tests call ([`cli::tools`]).
 #![warn(missing_docs, unreachable_pub)]
 
-pub use gyrolat_core::{allan, calibration, estimator, frame, physics, sample, sim};
+pub use gyrolat_core::{
+    Calibration, DeviceStatus, Record, Sample, allan, estimator, frame, physics, sim,
+};
 
-#[doc(hidden)]
 pub mod cli;
 pub mod config;
-#[doc(hidden)]
 pub mod daemon;
 mod gnss;
 pub mod logging;

@@ -8,7 +8,8 @@
 mod common;
 
 use gyrolat::config::Config;
-use gyrolat::{daemon, publish};
+use gyrolat::daemon::{self, Hooks};
+use gyrolat::publish;
 use serde_json::Value;
 use std::time::Duration;
 use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
@@ -33,7 +34,7 @@ async fn the_daemon_runs_in_process_on_a_paused_clock() {
         config,
         listener,
         shutdown.clone(),
-        daemon::Hooks::default(),
+        Hooks::default(),
     ));
 
     let (rd, mut wr) = UnixStream::connect(&socket).await.unwrap().into_split();

@@ -1,9 +1,9 @@
 //! What the benchmarks share: the input samples, the KVH stream and the calibration.
 #![allow(dead_code)]
 
-use gyrolat::calibration::Calibration;
+use gyrolat::Calibration;
+use gyrolat::Sample;
 use gyrolat::frame::kvh;
-use gyrolat::sample::Sample;
 use nalgebra::Vector3;
 
 /// One KVH Format A frame, bytes.

@@ -22,6 +22,7 @@ pub struct Calibration {
     pub accel_matrix: Matrix3<f64>,
 }
 
+/// No correction.
 impl Default for Calibration {
     fn default() -> Self {
         Calibration::IDENTITY
@@ -29,8 +30,8 @@ impl Default for Calibration {
 }
 
 impl Calibration {
-    /// No correction.
-    pub const IDENTITY: Calibration = Calibration {
+    /// No correction, as a constant.
+    pub(crate) const IDENTITY: Calibration = Calibration {
         gyro_bias: Vector3::new(0.0, 0.0, 0.0),
         gyro_matrix: Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
         accel_bias: Vector3::new(0.0, 0.0, 0.0),

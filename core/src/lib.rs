@@ -27,11 +27,11 @@
 //! }
 //!
 //! // The decoder for the device's settings, and an estimator told what the IMU is: here one
-//! // whose turn-on biases [`calibration`] has taken out, with its datasheet's noise.
+//! // whose turn-on biases [`Calibration`] has taken out, with its datasheet's noise.
 //! let mut codec = SerialCodec::new(&SerialProtocol::Kvh1750(settings));
-//! let mut estimator = Estimator::new(EstimatorConfig::for_calibrated_imu().with_datasheet(
-//!     gyrolat_core::Datasheet::NAVIGATION,
-//! ));
+//! let mut estimator = Estimator::new(
+//!     EstimatorConfig::for_calibrated_imu().with_datasheet(Grade::Navigation.datasheet()),
+//! );
 //! let mut buf = bytes::BytesMut::from(&bytes[..]);
 //! estimator.feed(codec.records(&mut buf));
 //!
@@ -53,10 +53,10 @@
 //!
 //! # Modules
 //!
-//! - [`sample`]: what every layer shares: [`Sample`], [`Record`].
+//! - [`Sample`], [`Record`], [`DeviceStatus`]: what every layer shares, at the crate's root.
 //! - [`physics`]: Earth rate, normal gravity, the two latitude forms, error model, budget.
 //! - [`frame`]: device decoders and encoders (bad input counted, never an error).
-//! - [`calibration`]: `M (x − b)` per triad, and its sum form.
+//! - [`Calibration`]: `M (x − b)` per triad, and its sum form.
 //! - [`estimator`]: sums, blocks, window, σ, motion and sway, the status machine.
 //! - [`allan`]: the overlapping Allan deviation of a record, one pass, bounded memory.
 //! - [`sim`] (feature `sim`, on by default): the seeded IMU model.
@@ -65,12 +65,12 @@
 #![warn(unreachable_pub)]
 
 pub mod allan;
-pub mod calibration;
+mod calibration;
 pub mod estimator;
 mod fit;
 pub mod frame;
 pub mod physics;
-pub mod sample;
+mod sample;
 #[cfg(feature = "sim")]
 pub mod sim;
 
@@ -82,4 +82,4 @@ pub use calibration::Calibration;
 pub use estimator::{ConvergedBy, Estimate, Estimator, EstimatorConfig, Status};
 pub use frame::{FrameCounts, SerialCodec, SerialProtocol};
 pub use physics::Datasheet;
-pub use sample::{Record, Sample};
+pub use sample::{DeviceStatus, Record, Sample};

@@ -53,12 +53,12 @@ pub fn rad_s_to_deg_h(x: f64) -> f64 {
 }
 
 /// Converts an angle random walk in °/√h to rad/√s (METHOD.md §4).
-pub fn arw_deg_rt_h_to_rad_rt_s(x: f64) -> f64 {
+pub(crate) fn arw_deg_rt_h_to_rad_rt_s(x: f64) -> f64 {
     x.to_radians() / 60.0
 }
 
 /// Converts a velocity random walk in m/s/√h to m/s/√s (METHOD.md §4).
-pub fn vrw_m_s_rt_h_to_m_s_rt_s(x: f64) -> f64 {
+pub(crate) fn vrw_m_s_rt_h_to_m_s_rt_s(x: f64) -> f64 {
     x / 60.0
 }
 
@@ -597,28 +597,28 @@ pub struct Datasheet {
 
 impl Datasheet {
     /// No noise at all.
-    pub const IDEAL: Datasheet = Datasheet {
+    pub(crate) const IDEAL: Datasheet = Datasheet {
         gyro_arw_deg_rt_h: 0.0,
         gyro_bias_instability_deg_h: 0.0,
         accel_vrw_m_s_rt_h: 0.0,
         accel_bias_instability_m_s2: 0.0,
     };
     /// A navigation-grade IMU (ring-laser gyros; accelerometers of 20 µg).
-    pub const NAVIGATION: Datasheet = Datasheet {
+    pub(crate) const NAVIGATION: Datasheet = Datasheet {
         gyro_arw_deg_rt_h: 0.002,
         gyro_bias_instability_deg_h: 0.003,
         accel_vrw_m_s_rt_h: 0.01,
         accel_bias_instability_m_s2: 0.0002,
     };
     /// A tactical FOG IMU of the KVH 1750 class (the daemon's default `[sensor]`).
-    pub const TACTICAL: Datasheet = Datasheet {
+    pub(crate) const TACTICAL: Datasheet = Datasheet {
         gyro_arw_deg_rt_h: 0.012,
         gyro_bias_instability_deg_h: 0.05,
         accel_vrw_m_s_rt_h: 0.03,
         accel_bias_instability_m_s2: 0.0005,
     };
     /// A MEMS IMU of the STIM300 class.
-    pub const MEMS: Datasheet = Datasheet {
+    pub(crate) const MEMS: Datasheet = Datasheet {
         gyro_arw_deg_rt_h: 0.15,
         gyro_bias_instability_deg_h: 0.5,
         accel_vrw_m_s_rt_h: 0.07,
@@ -626,17 +626,17 @@ impl Datasheet {
     };
 
     /// Gyro angle random walk, rad/√s.
-    pub fn gyro_arw(&self) -> f64 {
+    pub(crate) fn gyro_arw(&self) -> f64 {
         arw_deg_rt_h_to_rad_rt_s(self.gyro_arw_deg_rt_h)
     }
 
     /// Gyro bias instability, rad/s.
-    pub fn gyro_bias_instability(&self) -> f64 {
+    pub(crate) fn gyro_bias_instability(&self) -> f64 {
         deg_h_to_rad_s(self.gyro_bias_instability_deg_h)
     }
 
     /// Accelerometer velocity random walk, m/s/√s.
-    pub fn accel_vrw(&self) -> f64 {
+    pub(crate) fn accel_vrw(&self) -> f64 {
         vrw_m_s_rt_h_to_m_s_rt_s(self.accel_vrw_m_s_rt_h)
     }
 }

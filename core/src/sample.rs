@@ -11,7 +11,13 @@ use nalgebra::Vector3;
 /// of device time.
 pub(crate) const SENSOR_FAULT_HOLD_S: f64 = 1.0;
 
-/// One IMU sample, decoded to SI units.
+/// One IMU sample, decoded to SI units, body axes: decoders produce them, [`Calibration`]
+/// corrects them in place and the [`Estimator`](crate::Estimator) averages them. Rates and
+/// increments are carried the same way, as the mean rate over the interval the sample covers
+/// (`dt_s`): an increment device's `Δθ` becomes `Δθ / dt`, so the estimator's window mean
+/// `Σ(x·dt) / Σdt` is exactly `ΣΔθ / ΣΔt` (METHOD.md §5).
+///
+/// [`Calibration`]: crate::Calibration
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sample {
     /// End of the interval the sample covers, seconds, on the device's clock (timestamp, counter

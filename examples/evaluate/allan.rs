@@ -2,7 +2,7 @@
 //! `[sensor]` section it writes, fed back to the estimator on fresh runs of the same model.
 
 use crate::common::{Report, attitude, encode_next, mean, par_map, rms, session, site_latitude};
-use gyrolat::cli::allan::{AllanReport, Fitted};
+use gyrolat::cli::tools::{AllanReport, Fitted};
 use gyrolat::estimator::EstimatorConfig;
 use gyrolat::frame::kvh::KvhSettings;
 use gyrolat::sim::{Grade, ImuSpec, Scenario, Simulator};
@@ -45,9 +45,9 @@ fn allan_of(grade: Grade, seed: u64) -> (AllanReport, String) {
     );
     let config =
         gyrolat::config::Config::parse(&text, Path::new("allan.toml")).expect("a replay config");
-    let report = gyrolat::cli::allan::allan(&config, &file, false).expect("gyrolat allan");
+    let report = gyrolat::cli::tools::allan(&config, &file, false).expect("gyrolat allan");
     let _ = std::fs::remove_file(&file);
-    let toml = gyrolat::cli::allan::sensor_toml(&report);
+    let toml = gyrolat::cli::tools::sensor_toml(&report);
     (report, toml)
 }
 
@@ -69,7 +69,7 @@ pub(crate) fn allan_presets(r: &mut Report, runs: usize) {
          the gyro triad's (its `[sensor]` key), within 30 % | the accel triad's | fed back: 2σ \
          coverage at 300 s / 600 s, σ / RMS at 600 s | the model's own datasheet, the same \
          |\n|---|---|---|---|---|---|---|---|---|---|---|",
-        gyrolat::sim::BIAS_CORRELATION_S
+        ImuSpec::grade(Grade::Navigation).gyro.bias_correlation_s
     );
     for grade in [Grade::Navigation, Grade::Tactical, Grade::Mems] {
         allan_grade(r, grade, captures, runs);

@@ -101,11 +101,11 @@ fn converge_runs(
     lat: f64,
     runs: usize,
 ) -> (Option<f64>, Vec<Option<(f64, f64)>>) {
-    let d = grade.datasheet();
+    let ImuSpec { gyro, accel } = ImuSpec::grade(grade);
     let g = physics::normal_gravity(lat.to_radians(), 0.0);
-    let floor = (d.gyro_bias_instability() / EARTH_RATE_RAD_S).powi(2)
-        + (d.accel_bias_instability_m_s2 / g).powi(2);
-    let white = (d.gyro_arw() / EARTH_RATE_RAD_S).powi(2) + (d.accel_vrw() / g).powi(2);
+    let floor =
+        (gyro.bias_instability / EARTH_RATE_RAD_S).powi(2) + (accel.bias_instability / g).powi(2);
+    let white = (gyro.white / EARTH_RATE_RAD_S).powi(2) + (accel.white / g).powi(2);
     let t2 = target.to_radians().powi(2);
     let theory = (floor < t2).then(|| (white / (t2 - floor)).max(30.0));
     let res = par_map(runs, |i| {

@@ -55,7 +55,7 @@ const SECTIONS: [(&str, Section, usize); 10] = [
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let scale = |n: usize| if quick { (n / 10).max(20) } else { n };
-    gyrolat::cli::plot::register_font().expect("a font for the plots");
+    gyrolat::cli::tools::register_font().expect("a font for the plots");
     std::fs::create_dir_all(OUT).expect("creating docs/accuracy");
     let started = std::time::Instant::now();
     let mut r = Report::new();

@@ -106,9 +106,9 @@ fn positions_run(layout: &Layout, lat: f64, seed: u64) -> Option<PositionsRun> {
 /// vertical holds the unobserved turn-on bias, and weighs in the vertical where that is better
 /// (near the equator): `1/σ² = Ω² (sin²φ / var_h + cos²φ / var_v)`.
 fn positions_bound(count: usize, lat: f64) -> (f64, f64) {
-    let d = Grade::Tactical.datasheet();
-    let white = d.gyro_arw().powi(2) / 300.0;
-    let b = d.gyro_bias_instability();
+    let gyro = ImuSpec::grade(Grade::Tactical).gyro;
+    let white = gyro.white.powi(2) / 300.0;
+    let b = gyro.bias_instability;
     let q = (0.664 * b).powi(2);
     let var_h = (white + q) / count as f64;
     let var_v = physics::deg_h_to_rad_s(1.0).powi(2) + (1.0 - 0.664f64.powi(2)) * b * b + var_h;

@@ -7,7 +7,6 @@ use crate::common::{
 };
 use crate::plot::{Line, plot_lines};
 use gyrolat::estimator::EstimatorConfig;
-use gyrolat::physics;
 use gyrolat::sim::{Grade, ImuSpec, Scenario, Sway, Vehicle};
 use std::fmt::Write as _;
 
@@ -49,8 +48,9 @@ fn vehicle_run(base: Base, grade: Grade, seed: u64) -> VehicleRun {
         Base::Vehicle => sc.vehicle = Some(Vehicle::REAL_RECORD),
     }
     let (spec, cfg) = if grade == Grade::Navigation {
-        let turn_on = physics::deg_h_to_rad_s(gyrolat::sim::REAL_RECORD_GYRO_BIAS_DEG_H);
         let mut spec = ImuSpec::real_record(seed);
+        // The record's turn-on gyro bias: the spec's, the same on each axis but for its sign.
+        let turn_on = spec.gyro.bias.x.abs();
         spec.gyro.bias = nalgebra::Vector3::zeros();
         (
             spec.with_turn_on(turn_on, 0.0, seed),

@@ -6,7 +6,7 @@
 
 use gyrolat_core::frame::can::CanFrame;
 use gyrolat_core::frame::dbc::{CanSignals, DbcDecoder, DbcMapping};
-use gyrolat_core::sample::Sample;
+use gyrolat_core::Sample;
 use libfuzzer_sys::fuzz_target;
 
 /// Three different values from one (converted to the sample's vectors with `into`).

@@ -4,7 +4,7 @@
 
 use bytes::BytesMut;
 use gyrolat_core::frame::{SerialCodec, SerialProtocol};
-use gyrolat_core::sample::Record;
+use gyrolat_core::Record;
 
 fn run(
     protocol: &SerialProtocol,

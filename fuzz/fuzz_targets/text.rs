@@ -6,7 +6,7 @@ use bytes::BytesMut;
 use gyrolat_core::frame::text::{AccelUnit, GyroUnit, TextSettings};
 use gyrolat_core::frame::{SerialCodec, SerialProtocol};
 use gyrolat_core::fuzzing::{self, MAX_SAMPLE_TIME_S};
-use gyrolat_core::sample::Record;
+use gyrolat_core::Record;
 use libfuzzer_sys::fuzz_target;
 
 #[path = "serial.rs"]

@@ -4,9 +4,9 @@
 
 use super::error::{CliError, Stdout, note};
 use super::plot::{Curve, Panel};
+use crate::Record;
 use crate::allan::{AllanPoint, AllanStream, NoiseTerms, Term};
 use crate::config::Config;
-use crate::sample::Record;
 use crate::source::replay::ReplayReader;
 use clap::Args;
 use serde::Serialize;
@@ -16,10 +16,10 @@ use std::time::{Duration, Instant};
 
 /// `gyrolat allan`.
 #[derive(Args, Debug)]
-pub struct AllanArgs {
+pub(crate) struct AllanArgs {
     /// The config and the capture.
     #[command(flatten)]
-    pub capture: super::CaptureArgs,
+    pub capture: super::args::CaptureArgs,
     /// Print one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -430,7 +430,7 @@ fn plot(r: &AllanReport, png: &Path) -> Result<(), String> {
 
 /// Runs the subcommand. `Err` exits 78 for an invalid config, 2 for no capture, 1 when the
 /// capture cannot be read, holds no samples, or the plot cannot be written.
-pub fn run(args: &AllanArgs) -> Result<(), CliError> {
+pub(crate) fn run(args: &AllanArgs) -> Result<(), CliError> {
     let (config, file) = args.capture.load("allan")?;
     let r = allan(&config, &file, std::io::stderr().is_terminal())
         .map_err(|e| CliError::failed("allan", e, 1))?;

@@ -9,7 +9,7 @@ use clap::{ArgGroup, Args};
 /// `gyrolat budget`.
 #[derive(Args, Debug)]
 #[command(group(ArgGroup::new("error").args(["error_deg", "error_arcmin", "error_m"])))]
-pub struct BudgetArgs {
+pub(crate) struct BudgetArgs {
     /// Latitude, degrees.
     #[arg(
         long,
@@ -47,7 +47,7 @@ fn error_rad(args: &BudgetArgs) -> Option<f64> {
 
 /// Runs the subcommand. `Err` exits 2 without a latitude and an error, or with one out of
 /// range.
-pub fn run(args: &BudgetArgs) -> Result<(), CliError> {
+pub(crate) fn run(args: &BudgetArgs) -> Result<(), CliError> {
     let mut out = Stdout::new("budget");
     if args.paper_table {
         let rows = physics::paper_table();

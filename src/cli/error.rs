@@ -9,7 +9,7 @@ use std::io::{self, Write};
 /// [`CliError::code`] is the exit code. A broken pipe (see [`CliError::is_broken_pipe`]) is
 /// not a failure: the reader of the output has what it wanted.
 #[derive(Debug, thiserror::Error)]
-pub enum CliError {
+pub(crate) enum CliError {
     /// The subcommand cannot do what it was asked: an invalid argument or config, an
     /// unreadable capture, no converged report in time.
     #[error("gyrolat {tool}: {message}")]
@@ -37,7 +37,7 @@ pub enum CliError {
 
 impl CliError {
     /// A [`CliError::Failed`].
-    pub fn failed(tool: &'static str, message: impl Into<String>, code: u8) -> CliError {
+    pub(crate) fn failed(tool: &'static str, message: impl Into<String>, code: u8) -> CliError {
         CliError::Failed {
             tool,
             message: message.into(),
@@ -46,7 +46,7 @@ impl CliError {
     }
 
     /// The process's exit code.
-    pub fn code(&self) -> u8 {
+    pub(crate) fn code(&self) -> u8 {
         match self {
             CliError::Failed { code, .. } | CliError::Write { code, .. } => *code,
         }
@@ -55,7 +55,7 @@ impl CliError {
     /// Whether the output's reader went away (a pipe to `head` that has read enough). The tool
     /// then exits 0 and says nothing: SIGPIPE is ignored (Rust's runtime does so, and it must
     /// stay so for `watch`'s socket), so a closed pipe shows as this error instead.
-    pub fn is_broken_pipe(&self) -> bool {
+    pub(crate) fn is_broken_pipe(&self) -> bool {
         matches!(self, CliError::Write { source, .. } if source.kind() == io::ErrorKind::BrokenPipe)
     }
 }
@@ -63,14 +63,14 @@ impl CliError {
 /// The process's stdout for one subcommand: what it prints goes through here, so that a write
 /// that fails is a [`CliError`] naming the subcommand (exit 1) rather than `println!`'s panic.
 /// `write!` and `writeln!` work on it and return `Result<(), CliError>`.
-pub struct Stdout {
+pub(crate) struct Stdout {
     tool: &'static str,
     out: io::StdoutLock<'static>,
 }
 
 impl Stdout {
     /// Locks stdout for `tool`'s output.
-    pub fn new(tool: &'static str) -> Stdout {
+    pub(crate) fn new(tool: &'static str) -> Stdout {
         Stdout {
             tool,
             out: io::stdout().lock(),
@@ -78,13 +78,13 @@ impl Stdout {
     }
 
     /// What `write!` calls.
-    pub fn write_fmt(&mut self, args: fmt::Arguments<'_>) -> Result<(), CliError> {
+    pub(crate) fn write_fmt(&mut self, args: fmt::Arguments<'_>) -> Result<(), CliError> {
         self.out.write_fmt(args).map_err(|e| self.error(e))
     }
 
     /// Hands everything written so far on: stdout is only line-buffered, and an error of the
     /// last write must be seen before the subcommand says it succeeded.
-    pub fn flush(&mut self) -> Result<(), CliError> {
+    pub(crate) fn flush(&mut self) -> Result<(), CliError> {
         self.out.flush().map_err(|e| self.error(e))
     }
 
@@ -101,7 +101,7 @@ impl Stdout {
 /// Writes `text` on stderr as it is (the callers write their `gyrolat TOOL: ` and newline), for
 /// what is not a failure (progress, waiting). A stderr that cannot be written to is no reason
 /// to stop, nor to panic as `eprintln!` would.
-pub fn note(text: impl fmt::Display) {
+pub(crate) fn note(text: impl fmt::Display) {
     let _ = write!(io::stderr(), "{text}");
 }
 

@@ -1,91 +1,85 @@
 //! The `gyrolat` tool's subcommands (INTERFACE.md §4). Each module has a clap `Args` struct and a
-//! `run` that prints through [`error::Stdout`] and returns a [`CliError`] when it fails;
-//! `src/bin/gyrolat.rs` only dispatches, and says the error.
+//! `run` that prints through `error::Stdout` and returns a `CliError` when it fails; [`main`]
+//! only dispatches, and says the error.
 //!
 //! The modules import one another one way only, with no cycle: `allan` uses `plot` (which
 //! takes plain curves), `budget` uses `solve`'s formula choice, `replay` uses `watch`'s
-//! rendering, `probe` uses `config` to write its section; they use `error` and this module's
-//! shared arguments, and this module uses only `error`.
+//! rendering, `probe` uses `config` to write its section; they use `error` and `args` (the
+//! arguments several share). This module is the front door: [`main`], which dispatches, and
+//! [`tools`], what the evaluation and the tests call of the subcommands' code.
 
-pub mod allan;
-pub mod budget;
-pub mod error;
-pub mod plot;
-pub mod probe;
-pub mod replay;
-pub mod simulate;
-pub mod solve;
-pub mod watch;
+mod allan;
+mod args;
+mod budget;
+mod error;
+mod plot;
+mod probe;
+mod replay;
+mod simulate;
+mod solve;
+mod watch;
 
-pub use error::CliError;
-
-/// The config and the capture a tool reads (`replay`, `allan`), flattened into its arguments.
-#[derive(clap::Args, Debug)]
-pub struct CaptureArgs {
-    /// A gyrolatd config: its protocol settings and calibration are used (by `replay`, its
-    /// averaging too).
-    #[arg(long)]
-    pub config: std::path::PathBuf,
-    /// The capture (default: the config's replay `file`).
-    #[arg(long)]
-    pub file: Option<std::path::PathBuf>,
+/// The offline tools' code, as `gyrolat allan` and `gyrolat replay` run it, for the evaluation
+/// and the tests that check those tools' results without a process between.
+pub mod tools {
+    pub use super::allan::{AllanReport, Fitted, allan, sensor_toml};
+    pub use super::plot::register_font;
+    pub use super::replay::replay;
 }
 
-impl CaptureArgs {
-    /// The config, and `--file` or else the config's replay `file`. `Err` exits 78 for an
-    /// invalid config, 2 for no capture.
-    pub fn load(
-        &self,
-        tool: &'static str,
-    ) -> Result<(crate::config::Config, std::path::PathBuf), CliError> {
-        use crate::config::{Config, SourceConfig};
-        let config = Config::load(&self.config)
-            .map_err(|e| CliError::failed(tool, format!("invalid config: {e}"), 78))?;
-        let file = match (&self.file, &config.source) {
-            (Some(f), _) => f.clone(),
-            (None, SourceConfig::Replay { file, .. }) => file.clone(),
-            (None, _) => {
-                return Err(CliError::failed(
-                    tool,
-                    "the config has no replay file: give --file",
-                    2,
-                ));
-            }
-        };
-        Ok((config, file))
-    }
+use clap::{Parser, Subcommand};
+use std::io::Write;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    version,
+    about = "Latitude from an IMU: watch gyrolatd, solve and budget by hand, simulate"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
 }
 
-/// Parses `X,Y,Z` (commas and/or spaces) into three numbers.
-pub fn parse_triple(s: &str) -> Result<[f64; 3], String> {
-    let parts: Vec<&str> = s
-        .split(|c: char| c == ',' || c.is_whitespace())
-        .filter(|p| !p.is_empty())
-        .collect();
-    if parts.len() != 3 {
-        return Err(format!("expected X,Y,Z (three numbers), got {s:?}"));
-    }
-    let mut out = [0.0; 3];
-    for (o, p) in out.iter_mut().zip(parts) {
-        *o = p
-            .parse::<f64>()
-            .ok()
-            .filter(|x| x.is_finite())
-            .ok_or_else(|| format!("{p:?} is not a finite number"))?;
-    }
-    Ok(out)
+#[derive(Subcommand)]
+enum Command {
+    /// Watch the daemon's reports.
+    Watch(watch::WatchArgs),
+    /// Latitude from averaged gyro and accelerometer vectors.
+    Solve(solve::SolveArgs),
+    /// The sensor accuracy a latitude error needs.
+    Budget(budget::BudgetArgs),
+    /// Run the daemon's pipeline over a capture and print the final report.
+    Replay(replay::ReplayArgs),
+    /// Write a synthetic IMU stream in any protocol.
+    Simulate(Box<simulate::SimulateArgs>),
+    /// The Allan deviation of every axis of a capture.
+    Allan(allan::AllanArgs),
+    /// What a serial port's IMU speaks (baud, protocol, rate, settings), or its udev rule.
+    Probe(probe::ProbeArgs),
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn triples() {
-        assert_eq!(parse_triple("1,2,3").unwrap(), [1.0, 2.0, 3.0]);
-        assert_eq!(parse_triple(" -1.5 , 2e-3 4").unwrap(), [-1.5, 0.002, 4.0]);
-        assert!(parse_triple("1,2").is_err());
-        assert!(parse_triple("1,2,x").is_err());
-        assert!(parse_triple("1,2,nan").is_err());
+/// `gyrolat`'s whole main: parses the arguments, runs the subcommand and says its error (the
+/// exit codes of INTERFACE.md §4). The binary only calls this.
+pub fn main() -> ExitCode {
+    let done = match Cli::parse().command {
+        Command::Solve(a) => solve::run(&a),
+        Command::Budget(a) => budget::run(&a),
+        Command::Watch(a) => watch::run(&a),
+        Command::Replay(a) => replay::run(&a),
+        Command::Simulate(a) => simulate::run(&a),
+        Command::Allan(a) => allan::run(&a),
+        Command::Probe(a) => probe::run(&a),
+    };
+    match done {
+        Ok(()) => ExitCode::SUCCESS,
+        // The reader of the output went away (a pipe to `head` that has read enough): nothing
+        // is wrong and nothing more is wanted.
+        Err(e) if e.is_broken_pipe() => ExitCode::SUCCESS,
+        Err(e) => {
+            // Said here and only here; a stderr that cannot take it leaves the exit code.
+            let _ = writeln!(std::io::stderr(), "{e}");
+            ExitCode::from(e.code())
+        }
     }
 }

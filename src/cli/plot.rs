@@ -47,7 +47,7 @@ const COLOURS: [RGBColor; 3] = [
 
 /// One curve of a log–log panel: measured points with 1σ bars, and the line fitted to them.
 #[derive(Clone, Debug)]
-pub struct Curve {
+pub(crate) struct Curve {
     /// Its name in the legend (`x`: `x: fit`, `x: data, 1σ bars`).
     pub name: String,
     /// Each measured point: (τ, σ, the 1σ relative uncertainty of σ). A point whose σ is not
@@ -59,7 +59,7 @@ pub struct Curve {
 
 /// One panel: a caption, the axes' descriptions, and its curves.
 #[derive(Clone, Debug)]
-pub struct Panel {
+pub(crate) struct Panel {
     /// Above the chart.
     pub caption: String,
     /// Under the x axis.
@@ -73,7 +73,7 @@ pub struct Panel {
 /// Writes `panels` side by side, log–log, as a PNG of `size` pixels at `path`. The x axis spans
 /// the points' τ, the y axis their bars (half an octave more each way); a panel with nothing
 /// to show is left blank. `Err` names the path, or the font package.
-pub fn log_log(path: &Path, size: (u32, u32), panels: &[Panel]) -> Result<(), String> {
+pub(crate) fn log_log(path: &Path, size: (u32, u32), panels: &[Panel]) -> Result<(), String> {
     register_font()?;
     let root = BitMapBackend::new(path, size).into_drawing_area();
     let fail = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());

@@ -11,10 +11,10 @@ use std::time::SystemTime;
 
 /// `gyrolat replay`.
 #[derive(Args, Debug)]
-pub struct ReplayArgs {
+pub(crate) struct ReplayArgs {
     /// The config and the capture.
     #[command(flatten)]
-    pub capture: super::CaptureArgs,
+    pub capture: super::args::CaptureArgs,
     /// Print the report as one JSON line.
     #[arg(long)]
     pub json: bool,
@@ -41,7 +41,7 @@ pub fn replay(config: &Config, file: &std::path::Path) -> Result<Latitude, Strin
 
 /// Runs the subcommand. `Err` exits 78 for an invalid config, 2 for no capture, 1 when the
 /// capture cannot be read.
-pub fn run(args: &ReplayArgs) -> Result<(), CliError> {
+pub(crate) fn run(args: &ReplayArgs) -> Result<(), CliError> {
     let (config, file) = args.capture.load("replay")?;
     let report = replay(&config, &file).map_err(|e| CliError::failed("replay", e, 1))?;
     let mut out = Stdout::new("replay");

@@ -2,13 +2,13 @@
 //! or stdout, at a given speed.
 
 use super::error::{CliError, note};
+use crate::DeviceStatus;
 use crate::config::{CanSpec, Config, Protocol, ReplayInput};
 use crate::frame::kvh::{KvhFormat, KvhSettings};
 use crate::frame::stim300::{self, LineEnd, Stim300Settings};
 use crate::frame::text::{Checksum, TextSettings};
 use crate::frame::{Emit, SerialProtocol};
 use crate::physics;
-use crate::sample::DeviceStatus;
 use crate::sim::{Grade, ImuSpec, Scenario, Simulator, Sway, Turn, Vehicle};
 use clap::{Args, ValueEnum};
 use std::io::Write;
@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 
 /// What the simulated vehicle does.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum ScenarioArg {
+pub(crate) enum ScenarioArg {
     /// Parked, still.
     Still,
     /// Parked in the wind: quasi-static tilts (±--sway-deg at 0.2–2 Hz).
@@ -36,7 +36,7 @@ pub enum ScenarioArg {
 
 /// An IMU preset, in place of a grade's figures.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum ImuPreset {
+pub(crate) enum ImuPreset {
     /// The parked-vehicle record's ring-laser-gyro IMU: navigation-grade noise, increments in
     /// quanta of 0.1″ and 125 µg·s, a ±0.03 °/h gyro bias per axis (signs from --seed).
     RealRecord,
@@ -44,7 +44,7 @@ pub enum ImuPreset {
 
 /// KVH message format.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum FormatArg {
+pub(crate) enum FormatArg {
     /// Format A.
     A,
     /// Format B (timestamp).
@@ -55,7 +55,7 @@ pub enum FormatArg {
 
 /// `gyrolat simulate`.
 #[derive(Args, Debug)]
-pub struct SimulateArgs {
+pub(crate) struct SimulateArgs {
     /// Latitude, degrees.
     #[arg(long, default_value_t = crate::config::NUMBERS.source.latitude_deg.default, allow_hyphen_values = true)]
     pub latitude: f64,
@@ -169,7 +169,7 @@ fn parse_id(s: &str) -> Result<u8, String> {
 }
 
 /// Base of candump timestamps: a fixed epoch, so the same seed gives the same file.
-pub const CANDUMP_EPOCH_S: f64 = 1_700_000_000.0;
+pub(crate) const CANDUMP_EPOCH_S: f64 = 1_700_000_000.0;
 
 /// What the output is, with the choices of the arguments, and its sample rate: the config's
 /// settings serve the protocol it speaks; any other protocol has its defaults.
@@ -329,7 +329,7 @@ fn open(args: &SimulateArgs) -> Result<Box<dyn Write>, String> {
 /// Runs the subcommand. `Err` exits 2 for an invalid argument, an unreadable `--config` or
 /// `--dbc`, an output that cannot be opened, or a write error; a write whose reader went
 /// away is a broken pipe (exit 0, with no summary).
-pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
+pub(crate) fn run(args: &SimulateArgs) -> Result<(), CliError> {
     let fail = |e: String| CliError::failed("simulate", e, 2);
     if !(-90.0..=90.0).contains(&args.latitude) {
         return Err(fail(format!(

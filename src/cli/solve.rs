@@ -26,12 +26,12 @@ impl From<FormArg> for Form {
 
 /// `gyrolat solve`.
 #[derive(Args, Debug)]
-pub struct SolveArgs {
+pub(crate) struct SolveArgs {
     /// Mean angular rate X,Y,Z.
-    #[arg(long, value_parser = super::parse_triple, allow_hyphen_values = true)]
+    #[arg(long, value_parser = super::args::parse_triple, allow_hyphen_values = true)]
     pub gyro: [f64; 3],
     /// Mean specific force X,Y,Z.
-    #[arg(long, value_parser = super::parse_triple, allow_hyphen_values = true)]
+    #[arg(long, value_parser = super::args::parse_triple, allow_hyphen_values = true)]
     pub accel: [f64; 3],
     /// Unit of --gyro: deg/h, deg/s or rad/s (the text protocol's units).
     #[arg(long, default_value = "deg/h")]
@@ -49,7 +49,7 @@ pub struct SolveArgs {
 
 /// What `solve` prints.
 #[derive(Debug, serde::Serialize)]
-pub struct SolveOutput {
+pub(crate) struct SolveOutput {
     /// Latitude, degrees.
     pub lat_deg: f64,
     /// Latitude in degrees, minutes, seconds.
@@ -61,7 +61,7 @@ pub struct SolveOutput {
 }
 
 /// Computes the output, or the reason there is none.
-pub fn solve(args: &SolveArgs) -> Result<SolveOutput, physics::SolveError> {
+pub(crate) fn solve(args: &SolveArgs) -> Result<SolveOutput, physics::SolveError> {
     let omega = Vector3::from(args.gyro) * args.gyro_unit.to_rad_s();
     let f = Vector3::from(args.accel) * args.accel_unit.to_m_s2();
     let sol = physics::solve(&omega, &f)?;
@@ -79,7 +79,7 @@ pub fn solve(args: &SolveArgs) -> Result<SolveOutput, physics::SolveError> {
 }
 
 /// Runs the subcommand. `Err` exits 1 when there is no latitude.
-pub fn run(args: &SolveArgs) -> Result<(), CliError> {
+pub(crate) fn run(args: &SolveArgs) -> Result<(), CliError> {
     let out = solve(args).map_err(|e| CliError::failed("solve", e.to_string(), 1))?;
     let mut stdout = Stdout::new("solve");
     if args.json {

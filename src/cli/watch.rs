@@ -9,15 +9,15 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 /// Exit code when `--timeout` passes before a `converged` report.
-pub const EXIT_TIMEOUT: u8 = 3;
+pub(crate) const EXIT_TIMEOUT: u8 = 3;
 /// Exit code when the socket refuses this user (not in the socket's group).
-pub const EXIT_REFUSED: u8 = 1;
+pub(crate) const EXIT_REFUSED: u8 = 1;
 /// How often a lost daemon is tried again.
 const RECONNECT: Duration = Duration::from_millis(500);
 
 /// `gyrolat watch`.
 #[derive(Args, Debug)]
-pub struct WatchArgs {
+pub(crate) struct WatchArgs {
     /// The daemon's socket.
     #[arg(long, default_value = crate::config::DEFAULT_SOCKET)]
     pub socket: PathBuf,
@@ -33,7 +33,7 @@ pub struct WatchArgs {
 }
 
 /// One report, readably.
-pub fn render(r: &Latitude) -> String {
+pub(crate) fn render(r: &Latitude) -> String {
     let e = &r.estimate;
     let num = |v: Option<f64>, prec: usize| v.map_or("-".to_string(), |x| format!("{x:.prec$}"));
     let mut s = format!("{}  {:<10}", r.time, e.status.as_str());
@@ -100,7 +100,7 @@ pub fn render(r: &Latitude) -> String {
 /// `--timeout` passes without it. `Err` exits [`EXIT_TIMEOUT`] when the timeout passes first
 /// with `--until-converged`, [`EXIT_REFUSED`] when the socket refuses this user; a stdout
 /// whose reader went away is a broken pipe (exit 0).
-pub fn run(args: &WatchArgs) -> Result<(), CliError> {
+pub(crate) fn run(args: &WatchArgs) -> Result<(), CliError> {
     let deadline = args
         .timeout
         // A timeout no clock can hold (inf, 1e300) is none.

@@ -26,9 +26,9 @@ pub use source::{
     SimulatorConfig, SourceConfig,
 };
 
-use crate::calibration::Calibration;
+use crate::Calibration;
 use crate::estimator::{self, EstimatorConfig};
-use crate::physics;
+use crate::physics::{self, Datasheet};
 use check::{Invalid, invalid};
 use raw::RawConfig;
 use std::path::{Path, PathBuf};
@@ -483,15 +483,17 @@ fn averaging(a: &raw::RawAveraging) -> Result<(), Invalid> {
 /// The estimator's settings in SI, from a checked file.
 fn estimator_config(raw: &RawConfig) -> EstimatorConfig {
     let (a, se, ch) = (&raw.averaging, &raw.sensor, &raw.checks);
+    let sheet = Datasheet {
+        gyro_arw_deg_rt_h: se.gyro_arw_deg_rt_h,
+        gyro_bias_instability_deg_h: se.gyro_bias_instability_deg_h,
+        accel_vrw_m_s_rt_h: se.accel_vrw_m_s_rt_h,
+        accel_bias_instability_m_s2: se.accel_bias_instability_m_s2,
+    };
     EstimatorConfig {
         window_s: a.window_s,
         block_s: a.block_s,
         min_duration_s: a.min_duration_s,
         target_sigma: raw.convergence.target_sigma_deg.to_radians(),
-        gyro_arw: physics::arw_deg_rt_h_to_rad_rt_s(se.gyro_arw_deg_rt_h),
-        gyro_bias_instability: physics::deg_h_to_rad_s(se.gyro_bias_instability_deg_h),
-        accel_vrw: physics::vrw_m_s_rt_h_to_m_s_rt_s(se.accel_vrw_m_s_rt_h),
-        accel_bias_instability: se.accel_bias_instability_m_s2,
         gyro_turn_on_bias: physics::deg_h_to_rad_s(se.gyro_turn_on_bias_deg_h),
         accel_turn_on_bias: se.accel_turn_on_bias_m_s2,
         multi_position: a.positions == raw::PositionsMode::Auto,
@@ -502,6 +504,7 @@ fn estimator_config(raw: &RawConfig) -> EstimatorConfig {
         settle_s: ch.settle_s,
         motion_angle: ch.motion_deg.to_radians(),
         motion_accel: ch.motion_m_s2,
+        ..EstimatorConfig::default().with_datasheet(sheet)
     }
 }
 

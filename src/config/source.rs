@@ -16,11 +16,11 @@
 use super::check::{Invalid, invalid, show};
 use super::keys::NUMBERS;
 use super::raw::{Protocol, RawSource, SourceKind};
+use crate::Sample;
 use crate::frame::dbc::{CanSignals, DbcDecoder, DbcError, DbcMapping};
 use crate::frame::stim300::Stim300Error;
 use crate::frame::{CaptureDecoder, Emit, SerialProtocol, write_candump};
 use crate::physics;
-use crate::sample::Sample;
 use crate::sim::{Grade, ImuSpec};
 use std::path::{Path, PathBuf};
 
@@ -585,19 +585,9 @@ fn serial_protocol(
     protocol: Protocol,
     what: &str,
 ) -> Result<SerialProtocol, Invalid> {
-    Ok(match protocol {
-        Protocol::Kvh1750 => {
-            let k = s.kvh1750.clone().unwrap_or_default();
-            k.validate()
-                .map_err(|e| invalid(format!("source.kvh1750.{}", e.key), e.message))?;
-            SerialProtocol::Kvh1750(k)
-        }
-        Protocol::Stim300 => {
-            let st = s.stim300.clone().unwrap_or_default();
-            st.validate()
-                .map_err(|e| invalid(format!("source.stim300.{}", e.key), e.message))?;
-            SerialProtocol::Stim300(st)
-        }
+    let serial = match protocol {
+        Protocol::Kvh1750 => SerialProtocol::Kvh1750(s.kvh1750.clone().unwrap_or_default()),
+        Protocol::Stim300 => SerialProtocol::Stim300(s.stim300.clone().unwrap_or_default()),
         Protocol::Text => SerialProtocol::Text(s.text.clone().unwrap_or_default()),
         Protocol::Candump => {
             return Err(invalid(
@@ -607,7 +597,11 @@ fn serial_protocol(
                 ),
             ));
         }
-    })
+    };
+    serial
+        .validate()
+        .map_err(|e| invalid(format!("source.{}.{}", protocol.as_str(), e.key), e.message))?;
+    Ok(serial)
 }
 
 /// `dbc`, read and mapped through `[source.can_signals]`; `rate_hz` (the key's value, or the

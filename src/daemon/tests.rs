@@ -3,6 +3,7 @@
 
 use super::*;
 use crate::config::Config;
+use crate::daemon::state;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 use tokio::io::{AsyncBufReadExt, BufReader};

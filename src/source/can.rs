@@ -18,13 +18,13 @@
 use super::event::{BATCH, CloseReason, Sink, SourceEvent};
 use super::record::{Recorder, Shared};
 use super::reopen::reopening;
+use crate::Record;
 use crate::config::CanSpec;
 use crate::frame::FrameCounts;
-use crate::frame::candump;
+use crate::frame::candump_line;
 use crate::frame::dbc::DbcDecoder;
 use crate::port::can::{parse, recv, take_error};
 use crate::port::fd::readable;
-use crate::sample::Record;
 // `struct canfd_frame`'s size: the most one read returns, bytes.
 use nix::libc::CANFD_MTU;
 use nix::sys::socket::{setsockopt, sockopt};
@@ -126,7 +126,7 @@ async fn session(
                     if let Some(f) = parse(&buf[..n], now) {
                         if let Some((_, wall)) = &record {
                             let at = f.with_time(f.time_s() + wall);
-                            lines += &candump::format_line(&at, interface);
+                            lines += &candump_line(&at, interface);
                             lines.push('\n');
                         }
                         if let Some(s) = decoder.push(&f) {

@@ -1,8 +1,8 @@
 //! What a source tells the daemon, and the channel it tells it on, with the cancellation every
 //! source obeys.
 
+use crate::Record;
 use crate::frame::{DeviceHealth, FrameCounts};
-use crate::sample::Record;
 use tokio::sync::mpsc;
 use tokio::time::Instant;
 use tokio_util::sync::CancellationToken;

@@ -4,9 +4,9 @@
 //! the same samples.
 
 use super::event::{BATCH, Sink, SourceEvent};
+use crate::Record;
 use crate::config::ReplayInput;
 use crate::frame::{CaptureDecoder, DeviceHealth, FrameCounts};
-use crate::sample::Record;
 use bytes::BytesMut;
 use std::os::fd::AsRawFd;
 use std::path::Path;

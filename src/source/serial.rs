@@ -13,10 +13,10 @@
 use super::event::{BATCH, CloseReason, Sink, SourceEvent};
 use super::record::{Recorder, Shared};
 use super::reopen::reopening;
+use crate::Record;
 use crate::frame::{FrameCounts, SerialCodec, SerialProtocol};
 use crate::port::fd::{read_into, readable};
 use crate::port::serial::set_nonblocking;
-use crate::sample::Record;
 use bytes::BytesMut;
 use std::os::fd::AsRawFd;
 use std::path::Path;
@@ -344,8 +344,8 @@ async fn send(codec: &mut SerialCodec, buf: &mut BytesMut, overrun: u64, sink: &
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::Sample;
     use crate::frame::kvh::{self, KvhFormat, KvhSettings};
-    use crate::sample::Sample;
     use nalgebra::Vector3;
 
     /// `frames` KVH Format A frames at 1 kHz, with `lost` bytes cut out at byte `at`, decoded

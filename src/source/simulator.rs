@@ -2,9 +2,9 @@
 //! the daemon takes it (speed 0).
 
 use super::event::{BATCH, Sink, SourceEvent};
+use crate::Record;
 use crate::config::SimulatorConfig;
 use crate::frame::{DeviceHealth, DeviceKind, FrameCounts};
-use crate::sample::Record;
 use crate::sim::{Scenario, Simulator};
 use std::time::Duration;
 use tokio::time::Instant;

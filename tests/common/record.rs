@@ -6,7 +6,7 @@
 //! section (j) (`examples/evaluate/real_record.rs`), each of which uses part of it.
 #![allow(dead_code)]
 
-use gyrolat::cli::replay::replay;
+use gyrolat::cli::tools::replay;
 use gyrolat::config::Config;
 use gyrolat::estimator::Estimate;
 use std::io::Read;

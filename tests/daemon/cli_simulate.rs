@@ -209,8 +209,8 @@ fn simulate_is_reproducible_and_writes_candump() {
 #[test]
 fn simulate_writes_to_a_pty_and_to_stdout() {
     use bytes::BytesMut;
+    use gyrolat::Record;
     use gyrolat::frame::{SerialCodec, SerialProtocol, kvh::KvhSettings};
-    use gyrolat::sample::Record;
     use std::io::Read;
     let decode = |bytes: &[u8]| {
         let settings = KvhSettings {

@@ -5,10 +5,10 @@
 use crate::common;
 
 use common::{GYROLAT, GYROLATD, Pty, run};
+use gyrolat::Sample;
 use gyrolat::frame::kvh::{self, KvhFormat, KvhSettings};
 use gyrolat::frame::stim300::{self, AccelRange, GyroOutput, LineEnd, Stim300Settings};
 use gyrolat::frame::text::{self, AccelUnit, GyroUnit, TextSettings};
-use gyrolat::sample::Sample;
 use gyrolat::sim::{Grade, ImuSpec, Scenario, Simulator};
 use std::io::Write;
 use std::os::fd::AsFd;

@@ -12,7 +12,7 @@ use std::time::Duration;
 const RATE_HZ: f64 = 200.0;
 
 /// Navigation-grade IMU frames at `lat` in a seeded random attitude, `seconds` long.
-fn samples(lat: f64, seconds: f64, seed: u64) -> Vec<gyrolat::sample::Sample> {
+fn samples(lat: f64, seconds: f64, seed: u64) -> Vec<gyrolat::Sample> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let scenario = Scenario::still(
         lat,
@@ -25,7 +25,7 @@ fn samples(lat: f64, seconds: f64, seed: u64) -> Vec<gyrolat::sample::Sample> {
         .collect()
 }
 
-fn kvh_bytes(samples: &[gyrolat::sample::Sample]) -> Vec<u8> {
+fn kvh_bytes(samples: &[gyrolat::Sample]) -> Vec<u8> {
     let settings = KvhSettings {
         rate_hz: RATE_HZ,
         ..KvhSettings::default()

@@ -8,7 +8,7 @@
 //! sensors' bias allows.
 
 use gyrolat::estimator::{Estimate, Estimator, EstimatorConfig, Status};
-use gyrolat::physics;
+use gyrolat::physics::{self, Datasheet};
 use gyrolat::sim::{ImuSpec, Scenario, Simulator, Vehicle};
 
 const RATE_HZ: f64 = 100.0;
@@ -17,13 +17,14 @@ const RATE_HZ: f64 = 100.0;
 fn config() -> EstimatorConfig {
     EstimatorConfig {
         window_s: 0.0,
-        gyro_arw: physics::arw_deg_rt_h_to_rad_rt_s(0.002),
-        accel_vrw: physics::vrw_m_s_rt_h_to_m_s_rt_s(0.01),
-        gyro_bias_instability: physics::deg_h_to_rad_s(0.003),
-        accel_bias_instability: 0.0002,
         // The record's own turn-on bias, per axis.
         gyro_turn_on_bias: physics::deg_h_to_rad_s(0.03),
-        ..EstimatorConfig::default()
+        ..EstimatorConfig::default().with_datasheet(Datasheet {
+            gyro_arw_deg_rt_h: 0.002,
+            gyro_bias_instability_deg_h: 0.003,
+            accel_vrw_m_s_rt_h: 0.01,
+            accel_bias_instability_m_s2: 0.0002,
+        })
     }
 }
 
@@ -44,7 +45,7 @@ fn run(vehicle: Option<Vehicle>, seed: u64, seconds: f64) -> (Estimate, f64, boo
     let n = (seconds * RATE_HZ) as usize;
     let sim = Simulator::new(ImuSpec::real_record(seed), scenario, RATE_HZ, seed);
     for (i, s) in sim.take(n).enumerate() {
-        est.push(&s);
+        est.extend([s]);
         if i % 10 == 0 {
             moving |= est.status() == Status::Moving;
         }

@@ -4,9 +4,9 @@
 //! frame.
 
 use bytes::BytesMut;
+use gyrolat::Record;
+use gyrolat::Sample;
 use gyrolat::frame::{SerialCodec, SerialProtocol, kvh, stim300, text};
-use gyrolat::sample::Record;
-use gyrolat::sample::Sample;
 use nalgebra::Vector3;
 
 fn sample(i: usize) -> Sample {

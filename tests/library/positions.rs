@@ -147,9 +147,9 @@ fn summary(headings: &[f64], moves: Moves) -> Summary {
 
 /// The bounds of `positions` equally spaced positions, degrees: latitude and heading.
 fn bounds(positions: f64) -> (f64, f64) {
-    let d = Grade::Tactical.datasheet();
-    let white = d.gyro_arw().powi(2) / DWELL_S;
-    let q = (0.664 * d.gyro_bias_instability()).powi(2);
+    let gyro = ImuSpec::grade(Grade::Tactical).gyro;
+    let white = gyro.white.powi(2) / DWELL_S;
+    let q = (0.664 * gyro.bias_instability).powi(2);
     // Each horizontal component of W is the mean of the positions' rates turned back.
     let h = ((white + q) / positions).sqrt();
     let lat = LAT.to_radians();

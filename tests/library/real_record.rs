@@ -82,7 +82,7 @@ fn allan_reads_the_record_as_its_readme_says() {
     let lines = record::lines();
     let (_dir, config, capture) = record::capture(&lines, 0.0, record::LENGTH_S, "");
     let r =
-        gyrolat::cli::allan::allan(&config, &capture, false).expect("the record's Allan deviation");
+        gyrolat::cli::tools::allan(&config, &capture, false).expect("the record's Allan deviation");
     assert!((r.tau0_s - 0.01).abs() < 1e-9, "τ0 {}", r.tau0_s);
     for row in README {
         let k = r

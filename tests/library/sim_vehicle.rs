@@ -3,12 +3,9 @@
 //! 30 minutes. The spreads of the samples and of their block means, the tilt and the heading it
 //! wanders through, whole quanta, and the Earth rate still there under it all.
 
+use gyrolat::Sample;
 use gyrolat::physics::{self, EARTH_RATE_DEG_H, rad_s_to_deg_h};
-use gyrolat::sample::Sample;
-use gyrolat::sim::{
-    Grade, ImuSpec, REAL_RECORD_ACCEL_QUANTUM_M_S, REAL_RECORD_GYRO_QUANTUM_RAD, Scenario,
-    Simulator, Vehicle,
-};
+use gyrolat::sim::{Grade, ImuSpec, Scenario, Simulator, Vehicle};
 use nalgebra::{Rotation3, Vector3};
 use std::sync::OnceLock;
 
@@ -217,11 +214,9 @@ fn the_heading_wanders_by_at_most_0_07_deg() {
 
 #[test]
 fn increments_are_whole_quanta() {
+    let spec = ImuSpec::real_record(SEED);
     for s in &record().samples {
-        for (rate, q) in [
-            (s.gyro, REAL_RECORD_GYRO_QUANTUM_RAD),
-            (s.accel, REAL_RECORD_ACCEL_QUANTUM_M_S),
-        ] {
+        for (rate, q) in [(s.gyro, spec.gyro.quantum), (s.accel, spec.accel.quantum)] {
             for counts in (rate * s.dt_s / q).iter() {
                 assert!((counts - counts.round()).abs() < 1e-6, "{counts} quanta");
             }
@@ -318,5 +313,7 @@ fn the_record_s_imu_has_its_bias_and_noise() {
     // The signs are drawn from the seed: not all seeds alike.
     let signs = |seed| ImuSpec::real_record(seed).gyro.bias.map(f64::signum);
     assert!((0..8).any(|seed| signs(seed) != signs(0)));
-    assert!((REAL_RECORD_GYRO_QUANTUM_RAD * RATE_HZ - physics::deg_h_to_rad_s(10.0)).abs() < 1e-15);
+    // 0.1″ and 125 µg·s per increment: 10 °/h and 12.5 mg per count at 100 Hz.
+    assert!((spec.gyro.quantum * RATE_HZ - physics::deg_h_to_rad_s(10.0)).abs() < 1e-15);
+    assert!((spec.accel.quantum - 125e-6 * physics::STANDARD_GRAVITY).abs() < 1e-15);
 }

@@ -78,8 +78,8 @@ pub struct EstimatorConfig {
 }
 
 /// The daemon's defaults, for an uncalibrated IMU: a turn-on bias of 1 °/h and 1 mg per axis in
-/// σ wherever no turn observes it (in one position: 3.8° of latitude); noise figures of
-/// [`Datasheet::TACTICAL`].
+/// σ wherever no turn observes it (in one position: 3.8° of latitude); the noise figures of a
+/// tactical FOG of the KVH 1750 class (the simulator's tactical grade's datasheet).
 impl Default for EstimatorConfig {
     fn default() -> Self {
         EstimatorConfig {
@@ -108,7 +108,7 @@ impl Default for EstimatorConfig {
 impl EstimatorConfig {
     /// The daemon's defaults for an IMU whose turn-on biases `[calibration]` has taken out
     /// (this power-up's, measured): no turn-on bias in σ, so one still position can reach the
-    /// datasheet's floors. Noise figures: [`Datasheet::TACTICAL`] until [`Self::with_datasheet`].
+    /// datasheet's floors. Noise figures: the default's until [`Self::with_datasheet`].
     pub fn for_calibrated_imu() -> Self {
         EstimatorConfig::default().calibrated()
     }

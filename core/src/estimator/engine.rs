@@ -165,8 +165,9 @@ impl Estimator {
         self.put(&c);
     }
 
-    /// Adds one decoded sample (calibrated here, in the sums: see [`Estimator::with_calibration`]).
-    pub fn push(&mut self, s: &Sample) {
+    /// Adds one decoded sample, for the tests ([`Estimator::extend`] is the one way in).
+    #[cfg(test)]
+    pub(crate) fn push(&mut self, s: &Sample) {
         self.extend(std::iter::once(s));
     }
 

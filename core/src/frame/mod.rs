@@ -1,10 +1,10 @@
 //! Device frames: bytes in, [`Sample`](crate::sample::Sample)s out. Pure code, no I/O, no clock, no logging.
 //!
-//! Each serial protocol is a codec whose `decode` yields [`Record`]s, never consumes bytes it
+//! Each serial protocol is a codec whose `decode` yields [`Record`](crate::Record)s, never consumes bytes it
 //! has not decoded, caps the frame length, and resynchronises after garbage or a bad checksum by
 //! skipping one byte and counting it ([`FrameCounts`]). Decoding problems are counted, never
 //! returned as errors. CAN frames are decoded through a DBC ([`dbc`]); candump logs are read by
-//! [`candump`].
+//! [`CaptureDecoder::candump`] and written line by line by [`candump_line`].
 //!
 //! | module | device | wire |
 //! |---|---|---|
@@ -12,7 +12,7 @@
 //! | [`stim300`] | Sensonor STIM300 (MEMS) | RS-422 binary datagrams |
 //! | [`text`] | anything that prints lines | ASCII `t gx gy gz ax ay az [*hh]` |
 //! | [`dbc`] | a CAN IMU described by a DBC file | CAN / CAN FD frames |
-//! | [`candump`] | can-utils logs | `(t) can0 123#DEADBEEF` lines |
+//! | `candump` ([`CaptureDecoder`]) | can-utils logs | `(t) can0 123#DEADBEEF` lines |
 //! | [`can`] | (shared) | the pure [`can::CanFrame`] type both of the above use |
 //!
 //! Every decoder also has an encoder (the inverse, with the format's quantisation), used by the
@@ -45,7 +45,7 @@
 //!   CAN samples that lost their partner message). See each module for how a counter is read.
 
 pub mod can;
-pub mod candump;
+pub(crate) mod candump;
 pub mod dbc;
 pub mod kvh;
 pub mod stim300;
@@ -67,13 +67,14 @@ mod units;
 #[cfg(test)]
 mod tests;
 
+pub use candump::candump_line;
 pub use capture::{CaptureDecoder, Emit, write_candump};
 
 pub use counts::FrameCounts;
 #[cfg(test)]
 use crc::crc32_mpeg2;
 pub use health::{DeviceHealth, DeviceKind};
-pub use serial::{Records, SerialCodec, SerialProtocol};
+pub use serial::{SerialCodec, SerialProtocol};
 #[cfg(fuzzing)]
 pub(crate) use settings::MAX_TIME_S;
 pub use settings::{MAX_RATE_HZ, SettingsError};

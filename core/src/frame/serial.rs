@@ -3,6 +3,7 @@
 
 use super::counts::FrameCounts;
 use super::health::DeviceHealth;
+use super::settings::SettingsError;
 use super::{kvh, stim300, text};
 use crate::sample::Record;
 use bytes::{Buf, BytesMut};
@@ -17,6 +18,18 @@ pub enum SerialProtocol {
     Stim300(stim300::Stim300Settings),
     /// The line-based text protocol.
     Text(text::TextSettings),
+}
+
+impl SerialProtocol {
+    /// Checks the settings serde cannot (a rate finite, positive and at most
+    /// [`MAX_RATE_HZ`](super::MAX_RATE_HZ)); the error names the key in the protocol's table.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        match self {
+            SerialProtocol::Kvh1750(k) => k.validate(),
+            SerialProtocol::Stim300(s) => s.validate(),
+            SerialProtocol::Text(_) => Ok(()),
+        }
+    }
 }
 
 /// A decoder for any [`SerialProtocol`].
@@ -65,7 +78,7 @@ impl SerialCodec {
     /// is dropped: what is left then is the start of a frame. Bad input is counted, never an
     /// error. The one way from serial bytes to records, for the serial and replay sources,
     /// `gyrolat replay`, the evaluation and the benchmarks.
-    pub fn records<'a>(&'a mut self, buf: &'a mut BytesMut) -> Records<'a> {
+    pub fn records<'a>(&'a mut self, buf: &'a mut BytesMut) -> impl Iterator<Item = Record> + 'a {
         Records {
             codec: self,
             buf,
@@ -86,7 +99,7 @@ impl SerialCodec {
 
 /// The records of a buffer's whole frames: [`SerialCodec::records`]. The bytes they came from
 /// are taken out of the buffer in one step, when this is dropped.
-pub struct Records<'a> {
+struct Records<'a> {
     codec: &'a mut SerialCodec,
     buf: &'a mut BytesMut,
     /// Bytes of `buf` decoded so far.

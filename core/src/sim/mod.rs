@@ -32,7 +32,7 @@ use wave::{Wave, sum};
 /// Correlation time of the modelled bias instability, seconds. Bias instability is flicker
 /// noise; a Gauss–Markov process with a correlation time as long as a typical window behaves
 /// like it over that window.
-pub const BIAS_CORRELATION_S: f64 = 300.0;
+pub(crate) const BIAS_CORRELATION_S: f64 = 300.0;
 
 /// A sensor grade: the noise figures of METHOD.md §4.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -155,9 +155,9 @@ impl ImuSpec {
     }
 
     /// The IMU of the parked-vehicle record ([`Vehicle::REAL_RECORD`]): a ring-laser-gyro IMU
-    /// with navigation-grade noise, increments in quanta of [`REAL_RECORD_GYRO_QUANTUM_RAD`]
-    /// and [`REAL_RECORD_ACCEL_QUANTUM_M_S`], and a turn-on gyro bias of
-    /// [`REAL_RECORD_GYRO_BIAS_DEG_H`] on each axis, its signs drawn from `seed`.
+    /// with navigation-grade noise, increments in quanta of 0.1″ (gyro) and 125 µg·s
+    /// (accelerometer), and a turn-on gyro bias of 0.03 °/h on each axis, its signs drawn from
+    /// `seed`. The figures are the spec's own fields (`gyro.quantum`, `gyro.bias`, …).
     pub fn real_record(seed: u64) -> Self {
         let mut s = ImuSpec::grade(Grade::Navigation);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -181,13 +181,13 @@ impl ImuSpec {
 }
 
 /// The record's gyro quantum: 0.1″ per increment (10 °/h per count at 100 Hz).
-pub const REAL_RECORD_GYRO_QUANTUM_RAD: f64 = 0.1 / 3600.0 * PI / 180.0;
+pub(crate) const REAL_RECORD_GYRO_QUANTUM_RAD: f64 = 0.1 / 3600.0 * PI / 180.0;
 
 /// The record's accelerometer quantum: 125 µg·s per increment (12.5 mg per count at 100 Hz).
-pub const REAL_RECORD_ACCEL_QUANTUM_M_S: f64 = 125e-6 * physics::STANDARD_GRAVITY;
+pub(crate) const REAL_RECORD_ACCEL_QUANTUM_M_S: f64 = 125e-6 * physics::STANDARD_GRAVITY;
 
 /// The record's gyro bias, °/h per axis.
-pub const REAL_RECORD_GYRO_BIAS_DEG_H: f64 = 0.03;
+pub(crate) const REAL_RECORD_GYRO_BIAS_DEG_H: f64 = 0.03;
 
 /// The seed's stream for [`ImuSpec::real_record`]'s bias signs (0 is the simulator's noise,
 /// 1–4 the vehicle's parts).
@@ -402,11 +402,6 @@ impl Simulator {
             sim.still = Some((c.inverse() * earth_rate_nav, c.inverse() * force_nav));
         }
         sim
-    }
-
-    /// The sample interval, seconds.
-    pub fn dt(&self) -> f64 {
-        self.dt
     }
 
     /// Body-to-NED rotation at time `t`: the initial attitude, turned about the vertical by the

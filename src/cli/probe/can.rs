@@ -7,16 +7,16 @@
 //! decoded samples read nearest a still IMU's Earth rate and gravity is chosen.
 
 use super::sniff::{FOUND_SAMPLES, PLAUSIBLE, miss, nominal_rate};
+use crate::frame::MAX_RATE_HZ;
 use crate::frame::can::{CanFrame, CanKind};
 use crate::frame::dbc::{CanSignals, DbcDecoder, DbcError, DbcMapping};
-use crate::frame::{FrameCounts, MAX_RATE_HZ};
 use crate::physics::{EARTH_RATE_RAD_S, STANDARD_GRAVITY};
 use can_dbc::{Dbc, Message, MessageId};
 use nalgebra::Vector3;
 
 /// A message seen on the bus: the DBC's name for it, if it has one.
 #[derive(Clone, Debug)]
-pub struct Seen {
+pub(crate) struct Seen {
     /// The DBC's name, `None` for an identifier the DBC does not describe.
     pub name: Option<String>,
     /// The identifier.
@@ -32,15 +32,13 @@ pub struct Seen {
 
 /// The mapping that fits, with what it decoded.
 #[derive(Clone, Debug)]
-pub struct Fit {
+pub(crate) struct Fit {
     /// `[source.can_signals]`.
     pub signals: CanSignals,
     /// `[source] rate_hz`: the gyro message's rate, measured, where the DBC gives no cycle time.
     pub rate_hz: Option<f64>,
     /// Samples decoded.
     pub samples: u64,
-    /// The decoder's counts.
-    pub counts: FrameCounts,
     /// The norm of the mean rate, rad/s.
     pub gyro_rad_s: f64,
     /// The norm of the mean specific force, m/s².
@@ -53,7 +51,10 @@ pub struct Fit {
 
 /// The messages heard (the DBC's first, by name; then the others, by identifier) and the
 /// mapping that fits, if any. `Err` for a DBC that does not parse.
-pub fn sniff(dbc_text: &str, frames: &[CanFrame]) -> Result<(Vec<Seen>, Option<Fit>), String> {
+pub(crate) fn sniff(
+    dbc_text: &str,
+    frames: &[CanFrame],
+) -> Result<(Vec<Seen>, Option<Fit>), String> {
     let dbc = Dbc::try_from(dbc_text).map_err(|e| format!("the DBC does not parse: {e}"))?;
     let seen = heard(&dbc, frames);
     let arrived: Vec<&Message> = dbc
@@ -294,7 +295,6 @@ fn decode(
         signals,
         rate_hz,
         samples: n,
-        counts: decoder.counts(),
         gyro_rad_s: (gyro / n as f64).norm(),
         accel_m_s2: (accel / n as f64).norm(),
         // Channels still flagged at the end of the listening, as the device's health says.

@@ -9,9 +9,9 @@
 //! listens there and says which of the DBC's messages arrive and which `[source.can_signals]`
 //! fit them ([`can`]).
 
-pub mod can;
-pub mod sniff;
-pub mod udev;
+pub(crate) mod can;
+pub(crate) mod sniff;
+pub(crate) mod udev;
 
 use super::error::{CliError, Stdout, note};
 use crate::config::SourceConfig;
@@ -25,14 +25,14 @@ use tokio_serial::{ClearBuffer, SerialPort};
 /// The baud rates tried, in this order after the one given with `--baud`: the KVH's and the
 /// STIM300's default first, then the rates their manuals list, the common ones before the
 /// rare (KVH 1750: 9600 … 4 147 200; STIM300: 374 400, 460 800, 921 600, 1 843 200).
-pub const BAUDS: [u32; 11] = [
+pub(crate) const BAUDS: [u32; 11] = [
     921_600, 460_800, 115_200, 230_400, 1_843_200, 374_400, 57_600, 38_400, 19_200, 9_600,
     4_147_200,
 ];
 
 /// `gyrolat probe`.
 #[derive(Args, Debug)]
-pub struct ProbeArgs {
+pub(crate) struct ProbeArgs {
     /// The serial device, e.g. /dev/ttyUSB0; with --dbc, the CAN interface, e.g. can0.
     pub device: PathBuf,
     /// The DBC describing the IMU's CAN messages: DEVICE is then a CAN interface.
@@ -66,7 +66,7 @@ struct Try {
 
 /// Runs the subcommand. Exit 1 when nothing is found or the port cannot be read, 2 for a bad
 /// argument.
-pub fn run(args: &ProbeArgs) -> Result<(), CliError> {
+pub(crate) fn run(args: &ProbeArgs) -> Result<(), CliError> {
     if args.udev {
         let rule = udev::rule(&args.device, Path::new("/sys"))
             .map_err(|e| CliError::failed("probe", e, 1))?;

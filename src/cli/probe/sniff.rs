@@ -5,18 +5,18 @@
 //! settings the frames do not carry (units, increments or rates, the STIM300's range) are chosen
 //! by the magnitudes a still IMU must show: the Earth's rate and gravity.
 
+use crate::Record;
 use crate::frame::kvh::{KvhAcceleration, KvhRotation, KvhSettings};
 use crate::frame::stim300::{AccelOutput, AccelRange, GyroOutput, Stim300Settings};
 use crate::frame::text::{AccelUnit, GyroUnit, TextSettings};
 use crate::frame::{FrameCounts, MAX_RATE_HZ, SerialCodec, SerialProtocol};
 use crate::physics::{EARTH_RATE_RAD_S, STANDARD_GRAVITY};
-use crate::sample::Record;
 use bytes::BytesMut;
 use nalgebra::Vector3;
 
 /// What one read of the port gave, and when.
 #[derive(Clone, Debug)]
-pub struct Chunk {
+pub(crate) struct Chunk {
     /// Seconds since the listening began, when the read returned.
     pub at_s: f64,
     /// The bytes.
@@ -24,11 +24,11 @@ pub struct Chunk {
 }
 
 /// The least share of the bytes a protocol's good frames must explain to be named.
-pub const FOUND_SHARE: f64 = 0.5;
+pub(crate) const FOUND_SHARE: f64 = 0.5;
 /// The least good samples a protocol must give to be named.
-pub const FOUND_SAMPLES: u64 = 10;
+pub(crate) const FOUND_SAMPLES: u64 = 10;
 /// A share at which no other baud rate need be tried.
-pub const SURE_SHARE: f64 = 0.9;
+pub(crate) const SURE_SHARE: f64 = 0.9;
 
 /// Two magnitudes closer than this in `|ln(seen / expected)|` cannot tell their settings apart
 /// (10 %).
@@ -39,7 +39,7 @@ pub(super) const PLAUSIBLE: f64 = 1.1;
 
 /// One protocol's reading of the stream, with the settings that fit it best.
 #[derive(Clone, Debug)]
-pub struct Guess {
+pub(crate) struct Guess {
     /// The protocol, with the settings that fit.
     pub protocol: SerialProtocol,
     /// Bytes seen.
@@ -66,14 +66,14 @@ pub struct Guess {
 
 impl Guess {
     /// Whether this reading names the stream ([`FOUND_SHARE`], [`FOUND_SAMPLES`]).
-    pub fn found(&self) -> bool {
+    pub(crate) fn found(&self) -> bool {
         self.good_share >= FOUND_SHARE && self.samples >= FOUND_SAMPLES
     }
 
     /// The rate the settings take: the device's clock where the frames have one and it agrees
     /// with the stream within 5 %, else the stream's; either only within what a config takes
     /// (`> 0 … MAX_RATE_HZ`).
-    pub fn rate_hz(&self) -> Option<f64> {
+    pub(crate) fn rate_hz(&self) -> Option<f64> {
         let r = match (self.device_rate_hz, self.stream_rate_hz) {
             (Some(d), Some(s)) if (d / s - 1.0).abs() <= 0.05 => Some(d),
             (_, Some(s)) => Some(s),
@@ -86,7 +86,7 @@ impl Guess {
 /// Every protocol's reading of `chunks`, the best first: those [found](Guess::found) before the
 /// others (a decoder that skipped only comment lines explains bytes, but no sample), then the
 /// largest share of the bytes explained, then the most samples.
-pub fn sniff(chunks: &[Chunk]) -> Vec<Guess> {
+pub(crate) fn sniff(chunks: &[Chunk]) -> Vec<Guess> {
     let mut guesses: Vec<Guess> = [
         SerialProtocol::Kvh1750(KvhSettings::default()),
         SerialProtocol::Stim300(Stim300Settings::default()),

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 /// The rule for `device` (a tty, or a link to one), reading sysfs at `sys` (`/sys`; a copy of
 /// its shape in tests). `Err` says why there is none: not a tty sysfs knows, not on USB.
-pub fn rule(device: &Path, sys: &Path) -> Result<String, String> {
+pub(crate) fn rule(device: &Path, sys: &Path) -> Result<String, String> {
     let real = fs::canonicalize(device).map_err(|e| format!("{}: {e}", device.display()))?;
     let name = real
         .file_name()

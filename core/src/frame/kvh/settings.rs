@@ -66,7 +66,7 @@ impl Default for KvhSettings {
 
 impl KvhSettings {
     /// Checks the values serde cannot: `rate_hz` finite and positive.
-    pub fn validate(&self) -> Result<(), SettingsError> {
+    pub(crate) fn validate(&self) -> Result<(), SettingsError> {
         check_rate("rate_hz", self.rate_hz)
     }
 

@@ -127,7 +127,7 @@ impl Default for Stim300Settings {
 
 impl Stim300Settings {
     /// Checks the values serde cannot: `rate_hz` finite and positive.
-    pub fn validate(&self) -> Result<(), SettingsError> {
+    pub(crate) fn validate(&self) -> Result<(), SettingsError> {
         check_rate("rate_hz", self.rate_hz)
     }
 
