@@ -31,8 +31,8 @@
 //!
 //! # Modules
 //!
-//! The pure part is the crate `gyrolat-core` (folder `core/`), re-exported here under the same
-//! names so that one path reaches every item; a program that only wants bytes in and a
+//! The pure part is the crate `gyrolat-core` (folder `core/`), its modules and root items
+//! re-exported here under the same names so that one path reaches every item; a program that only wants bytes in and a
 //! latitude out depends on it alone:
 //!
 //! - [`Sample`], [`Record`], [`DeviceStatus`]: what every layer shares.

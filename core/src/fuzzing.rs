@@ -14,7 +14,7 @@ pub fn candump_line(line: &str) {
     if let Ok(Some(frame)) = candump::parse_line(line) {
         // A timestamp no clock says (after 1e10 s) is a bad line, never a frame.
         assert!((0.0..=MAX_TIME_S).contains(&frame.time_s()));
-        let again = candump::parse_line(&candump::candump_line(&frame, "can0"))
+        let again = candump::parse_line(&candump::format_candump_line(&frame, "can0"))
             .expect("a formatted line parses")
             .expect("a formatted line is a frame");
         assert_eq!(

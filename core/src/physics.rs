@@ -596,32 +596,13 @@ pub struct Datasheet {
 }
 
 impl Datasheet {
-    /// No noise at all.
-    pub(crate) const IDEAL: Datasheet = Datasheet {
-        gyro_arw_deg_rt_h: 0.0,
-        gyro_bias_instability_deg_h: 0.0,
-        accel_vrw_m_s_rt_h: 0.0,
-        accel_bias_instability_m_s2: 0.0,
-    };
-    /// A navigation-grade IMU (ring-laser gyros; accelerometers of 20 µg).
-    pub(crate) const NAVIGATION: Datasheet = Datasheet {
-        gyro_arw_deg_rt_h: 0.002,
-        gyro_bias_instability_deg_h: 0.003,
-        accel_vrw_m_s_rt_h: 0.01,
-        accel_bias_instability_m_s2: 0.0002,
-    };
-    /// A tactical FOG IMU of the KVH 1750 class (the daemon's default `[sensor]`).
+    /// A tactical FOG IMU of the KVH 1750 class: the estimator's default noise figures (the
+    /// daemon's default `[sensor]`), and the simulator's tactical grade. The other grades'
+    /// figures are the simulator's alone (`sim::Grade::datasheet`).
     pub(crate) const TACTICAL: Datasheet = Datasheet {
         gyro_arw_deg_rt_h: 0.012,
         gyro_bias_instability_deg_h: 0.05,
         accel_vrw_m_s_rt_h: 0.03,
-        accel_bias_instability_m_s2: 0.0005,
-    };
-    /// A MEMS IMU of the STIM300 class.
-    pub(crate) const MEMS: Datasheet = Datasheet {
-        gyro_arw_deg_rt_h: 0.15,
-        gyro_bias_instability_deg_h: 0.5,
-        accel_vrw_m_s_rt_h: 0.07,
         accel_bias_instability_m_s2: 0.0005,
     };
 

@@ -22,7 +22,7 @@ mod watch;
 /// The offline tools' code, as `gyrolat allan` and `gyrolat replay` run it, for the evaluation
 /// and the tests that check those tools' results without a process between.
 pub mod tools {
-    pub use super::allan::{AllanReport, Fitted, allan, sensor_toml};
+    pub use super::allan::{AccelFit, AllanReport, Fitted, GyroFit, allan, sensor_toml};
     pub use super::plot::register_font;
     pub use super::replay::replay;
 }

@@ -483,17 +483,23 @@ fn averaging(a: &raw::RawAveraging) -> Result<(), Invalid> {
 /// The estimator's settings in SI, from a checked file.
 fn estimator_config(raw: &RawConfig) -> EstimatorConfig {
     let (a, se, ch) = (&raw.averaging, &raw.sensor, &raw.checks);
-    let sheet = Datasheet {
+    // The datasheet's units become SI in one place, the core's.
+    let floors = EstimatorConfig::default().with_datasheet(Datasheet {
         gyro_arw_deg_rt_h: se.gyro_arw_deg_rt_h,
         gyro_bias_instability_deg_h: se.gyro_bias_instability_deg_h,
         accel_vrw_m_s_rt_h: se.accel_vrw_m_s_rt_h,
         accel_bias_instability_m_s2: se.accel_bias_instability_m_s2,
-    };
+    });
+    // Every field named: a new one must be given its key here.
     EstimatorConfig {
         window_s: a.window_s,
         block_s: a.block_s,
         min_duration_s: a.min_duration_s,
         target_sigma: raw.convergence.target_sigma_deg.to_radians(),
+        gyro_arw: floors.gyro_arw,
+        gyro_bias_instability: floors.gyro_bias_instability,
+        accel_vrw: floors.accel_vrw,
+        accel_bias_instability: floors.accel_bias_instability,
         gyro_turn_on_bias: physics::deg_h_to_rad_s(se.gyro_turn_on_bias_deg_h),
         accel_turn_on_bias: se.accel_turn_on_bias_m_s2,
         multi_position: a.positions == raw::PositionsMode::Auto,
@@ -504,7 +510,6 @@ fn estimator_config(raw: &RawConfig) -> EstimatorConfig {
         settle_s: ch.settle_s,
         motion_angle: ch.motion_deg.to_radians(),
         motion_accel: ch.motion_m_s2,
-        ..EstimatorConfig::default().with_datasheet(sheet)
     }
 }
 

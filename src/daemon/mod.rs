@@ -3,11 +3,12 @@
 //! [`main`] (`process.rs`, all the binary calls) decides where the listening socket comes from
 //! (bound by [`crate::publish::bind`], or passed by systemd: [`crate::systemd::listener`]), the
 //! runtime and the signals; [`run`] (`serve.rs`) serves it, so a test can wire the whole daemon
-//! in one process. Those two, with [`Hooks`], are what reaches the daemon from outside.
+//! in one process. Those two, with their [`DaemonError`] and [`Hooks`] ([`SetLogLevel`]), are
+//! what reaches the daemon from outside.
 //!
 //! The stop: `STOPPING=1`, then the clients and the tasks are told to stop and given
 //! `serve.rs`'s `SHUTDOWN_GRACE`, while `[state]`'s last write is made (within `state.rs`'s `STOP_WAIT`),
-//! all off the runtime's thread; the binary's runtime then gives what is still blocked 2 s
+//! all off the runtime's thread; `process.rs`'s runtime then gives what is still blocked 2 s
 //! more. The whole stays within the unit's `TimeoutStopSec=10s`.
 
 mod core_loop;

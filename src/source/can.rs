@@ -21,8 +21,8 @@ use super::reopen::reopening;
 use crate::Record;
 use crate::config::CanSpec;
 use crate::frame::FrameCounts;
-use crate::frame::candump_line;
 use crate::frame::dbc::DbcDecoder;
+use crate::frame::format_candump_line;
 use crate::port::can::{parse, recv, take_error};
 use crate::port::fd::readable;
 // `struct canfd_frame`'s size: the most one read returns, bytes.
@@ -126,7 +126,7 @@ async fn session(
                     if let Some(f) = parse(&buf[..n], now) {
                         if let Some((_, wall)) = &record {
                             let at = f.with_time(f.time_s() + wall);
-                            lines += &candump_line(&at, interface);
+                            lines += &format_candump_line(&at, interface);
                             lines.push('\n');
                         }
                         if let Some(s) = decoder.push(&f) {

@@ -165,7 +165,8 @@ impl Estimator {
         self.put(&c);
     }
 
-    /// Adds one decoded sample, for the tests ([`Estimator::extend`] is the one way in).
+    /// Adds one decoded sample, for the tests (samples come in by [`Estimator::extend`], a
+    /// decoder's records by [`Estimator::feed`]).
     #[cfg(test)]
     pub(crate) fn push(&mut self, s: &Sample) {
         self.extend(std::iter::once(s));

@@ -196,7 +196,7 @@ pub(crate) fn parse_line(line: &str) -> Result<Option<CanFrame>, CandumpError> {
 
 /// Formats a frame as a candump log line (without newline), with a 6-digit timestamp, as
 /// `candump -l` writes it. A negative or non-finite time is written as 0.
-pub fn candump_line(frame: &CanFrame, iface: &str) -> String {
+pub fn format_candump_line(frame: &CanFrame, iface: &str) -> String {
     use std::fmt::Write;
     let t = if frame.time_s().is_finite() && frame.time_s() > 0.0 {
         frame.time_s()
@@ -405,10 +405,10 @@ mod tests {
         ] {
             let f = parse_line(line).unwrap().unwrap();
             let iface = line.split(' ').nth(1).unwrap();
-            assert_eq!(candump_line(&f, iface), line);
+            assert_eq!(format_candump_line(&f, iface), line);
         }
         let f = CanFrame::new(1, false, &[], 2.999_999_9).unwrap();
-        assert_eq!(candump_line(&f, "can0"), "(3.000000) can0 001#");
+        assert_eq!(format_candump_line(&f, "can0"), "(3.000000) can0 001#");
     }
 
     #[test]
@@ -604,7 +604,7 @@ mod tests {
                 log.extend_from_slice(g);
                 log.push(b'\n');
                 let f = CanFrame::new(*id, false, data, i as f64).unwrap();
-                log.extend_from_slice(candump_line(&f, "can0").as_bytes());
+                log.extend_from_slice(format_candump_line(&f, "can0").as_bytes());
                 log.push(b'\n');
                 sent.push(f);
             }
@@ -627,7 +627,7 @@ mod tests {
 
         /// Every valid line, built from its parts in every form the grammar allows, parses to
         /// exactly the frame of those parts; and that frame formats to a line that parses back
-        /// to it (the time to the microsecond `candump_line` writes).
+        /// to it (the time to the microsecond `format_candump_line` writes).
         #[test]
         fn built_lines_give_back_their_parts(b in built_line()) {
             prop_assert!(b.line.len() <= MAX_LINE_LEN, "the generator made {} bytes", b.line.len());
@@ -643,7 +643,7 @@ mod tests {
                 (got.time_s() - b.frame.time_s()).abs() <= tolerance,
                 "{:?}: {} s, want {} s", b.line, got.time_s(), b.frame.time_s()
             );
-            let formatted = candump_line(&got, &b.iface);
+            let formatted = format_candump_line(&got, &b.iface);
             let again = parse_line(&formatted).unwrap().unwrap();
             prop_assert_eq!(again.with_time(0.0), got.with_time(0.0), "{:?}", formatted);
             prop_assert!((again.time_s() - got.time_s()).abs() <= 0.5e-6 + tolerance, "{:?}", formatted);
@@ -654,7 +654,7 @@ mod tests {
             let id = if extended { id } else { id & 0x7FF };
             let t = secs as f64 + micros as f64 * 1e-6;
             let f = CanFrame::new(id, extended, &data, t).unwrap();
-            let line = candump_line(&f, "can0");
+            let line = format_candump_line(&f, "can0");
             prop_assert!(line.starts_with(&format!("({secs}.{micros:06}) ")), "{}", line);
             let g = parse_line(&line).unwrap().unwrap();
             prop_assert_eq!(g.data(), f.data());

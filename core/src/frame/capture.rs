@@ -79,7 +79,7 @@ pub fn write_candump(
     let mut shifted = *sample;
     shifted.time_s += emit.candump_epoch_s;
     for f in mapping.encode(&shifted, n) {
-        out.extend_from_slice(candump::candump_line(&f, &emit.can_interface).as_bytes());
+        out.extend_from_slice(candump::format_candump_line(&f, &emit.can_interface).as_bytes());
         out.push(b'\n');
     }
 }

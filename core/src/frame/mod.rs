@@ -1,10 +1,10 @@
-//! Device frames: bytes in, [`Sample`](crate::sample::Sample)s out. Pure code, no I/O, no clock, no logging.
+//! Device frames: bytes in, [`Sample`](crate::Sample)s out. Pure code, no I/O, no clock, no logging.
 //!
 //! Each serial protocol is a codec whose `decode` yields [`Record`](crate::Record)s, never consumes bytes it
 //! has not decoded, caps the frame length, and resynchronises after garbage or a bad checksum by
 //! skipping one byte and counting it ([`FrameCounts`]). Decoding problems are counted, never
 //! returned as errors. CAN frames are decoded through a DBC ([`dbc`]); candump logs are read by
-//! [`CaptureDecoder::candump`] and written line by line by [`candump_line`].
+//! [`CaptureDecoder::candump`] and written line by line by [`format_candump_line`].
 //!
 //! | module | device | wire |
 //! |---|---|---|
@@ -67,7 +67,7 @@ mod units;
 #[cfg(test)]
 mod tests;
 
-pub use candump::candump_line;
+pub use candump::format_candump_line;
 pub use capture::{CaptureDecoder, Emit, write_candump};
 
 pub use counts::FrameCounts;

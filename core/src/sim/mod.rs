@@ -71,10 +71,29 @@ impl Grade {
     /// typical of the same classes (navigation: 20 µg; KVH 1750 and STIM300: 0.05 mg).
     pub fn datasheet(self) -> Datasheet {
         match self {
-            Grade::Ideal => Datasheet::IDEAL,
-            Grade::Navigation => Datasheet::NAVIGATION,
+            // No noise at all.
+            Grade::Ideal => Datasheet {
+                gyro_arw_deg_rt_h: 0.0,
+                gyro_bias_instability_deg_h: 0.0,
+                accel_vrw_m_s_rt_h: 0.0,
+                accel_bias_instability_m_s2: 0.0,
+            },
+            // Ring-laser gyros; accelerometers of 20 µg.
+            Grade::Navigation => Datasheet {
+                gyro_arw_deg_rt_h: 0.002,
+                gyro_bias_instability_deg_h: 0.003,
+                accel_vrw_m_s_rt_h: 0.01,
+                accel_bias_instability_m_s2: 0.0002,
+            },
+            // A FOG of the KVH 1750 class: the estimator's default.
             Grade::Tactical => Datasheet::TACTICAL,
-            Grade::Mems => Datasheet::MEMS,
+            // A MEMS IMU of the STIM300 class.
+            Grade::Mems => Datasheet {
+                gyro_arw_deg_rt_h: 0.15,
+                gyro_bias_instability_deg_h: 0.5,
+                accel_vrw_m_s_rt_h: 0.07,
+                accel_bias_instability_m_s2: 0.0005,
+            },
         }
     }
 }

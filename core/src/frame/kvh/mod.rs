@@ -37,7 +37,7 @@
 //!
 //! Units are device settings that the frame does not carry ([`KvhSettings`], config
 //! `[source.kvh1750]`). Acceleration is "+1 g on the axis pointing up", i.e. specific force,
-//! which is what [`Sample::accel`](crate::sample::Sample::accel) holds: no sign flip.
+//! which is what [`Sample::accel`](crate::Sample::accel) holds: no sign flip.
 //!
 //! Files: `wire.rs` the formats (`parse`, `KvhFrame`, headers and lengths), `settings.rs`
 //! the device settings, `codec.rs` the decoder (`KvhCodec`), `encode.rs` the encoder.
