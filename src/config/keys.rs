@@ -1,15 +1,17 @@
 //! The numbers of the config (all but `[calibration]`'s vectors and matrices, and the protocol
 //! sections', which the core's settings check), each once: its dotted key, default, bounds,
-//! unit and meaning, INTERFACE.md §2's row in code. Which source kinds read a `[source]` key is
+//! unit and meaning, INTERFACE.md §2's row in code; every other key is `words.rs`'s, and the
+//! two tables are every key of the file. Which source kinds read a `[source]` key is
 //! `source.rs`'s; a `[source]` default here is the simulator's.
 //! The raw tables' defaults (`raw.rs`), the bound checks (`mod.rs`) and the comments of the
 //! printed effective config read it; `tests.rs` holds INTERFACE.md §2's rows and the raw
-//! tables' keys to it, both ways.
+//! tables' keys to both tables, both ways.
 //!
 //! The estimator's defaults are the core's, `EstimatorConfig::default()`, brought back to the
 //! file's units: they are written once, there.
 
 use super::check::{Invalid, show, within};
+use super::words::WORDS;
 use crate::estimator::EstimatorConfig;
 use crate::physics;
 use std::sync::LazyLock;
@@ -456,8 +458,9 @@ impl Numbers {
         self.all().into_iter().find(|n| n.key == dotted)
     }
 
-    /// `toml`, a config as `toml` writes one, with each of the table's numbers followed by a
-    /// comment saying what it is, its unit and its range (what `gyrolatd --check-config` shows).
+    /// `toml`, a config as `toml` writes one, with each key followed by a comment saying what it
+    /// is: a number's unit and range, another key's type and what it may be ([`WORDS`]); what
+    /// `gyrolatd --check-config` shows.
     pub(super) fn annotate(&self, toml: &str) -> String {
         let mut table = String::new();
         let mut out = String::with_capacity(toml.len() * 2);
@@ -465,10 +468,13 @@ impl Numbers {
             out += line;
             if let Some(name) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
                 table = name.to_owned();
-            } else if let Some((key, _)) = line.split_once(" = ")
-                && let Some(n) = self.get(&format!("{table}.{key}"))
-            {
-                out += &format!("  # {}; {}, {}", n.help, n.unit, n.range_text());
+            } else if let Some((key, _)) = line.split_once(" = ") {
+                let dotted = format!("{table}.{key}");
+                if let Some(n) = self.get(&dotted) {
+                    out += &format!("  # {}; {}, {}", n.help, n.unit, n.range_text());
+                } else if let Some(w) = WORDS.get(&dotted) {
+                    out += &format!("  # {}; {}, {}", w.help, w.ty.doc(), w.values);
+                }
             }
             out.push('\n');
         }

@@ -15,15 +15,14 @@ mod raw;
 mod source;
 #[cfg(test)]
 mod tests;
+mod words;
 
 pub(crate) use keys::NUMBERS;
-pub use raw::{
-    DEFAULT_LOG_LEVEL, DEFAULT_MAX_CLIENTS, DEFAULT_SOCKET, DEFAULT_SOCKET_MODE, Protocol,
-    SourceKind,
-};
-pub use source::{
-    CanSpec, DEFAULT_BAUD, DEFAULT_PROTOCOL, DEFAULT_SIM_GRADE, DEFAULT_SIM_SEED, ReplayInput,
-    SimulatorConfig, SourceConfig,
+pub use source::{CanSpec, ReplayInput, SimulatorConfig, SourceConfig};
+use words::WORDS;
+pub use words::{
+    DEFAULT_BAUD, DEFAULT_LOG_LEVEL, DEFAULT_MAX_CLIENTS, DEFAULT_PROTOCOL, DEFAULT_SIM_GRADE,
+    DEFAULT_SIM_SEED, DEFAULT_SOCKET, DEFAULT_SOCKET_MODE, Protocol, SourceKind,
 };
 
 use crate::Calibration;
@@ -273,7 +272,7 @@ fn gnss(g: &raw::RawGnss) -> Result<Option<GnssConfig>, Invalid> {
     }
     let bad = |why: &str| {
         invalid(
-            "gnss.gpsd",
+            WORDS.gpsd.key,
             format!("{:?} {why}, e.g. \"127.0.0.1:2947\"", g.gpsd),
         )
     };
@@ -316,7 +315,7 @@ fn gnss(g: &raw::RawGnss) -> Result<Option<GnssConfig>, Invalid> {
 fn nmea(n: &raw::RawNmea, base: &Path) -> Result<Option<NmeaConfig>, Invalid> {
     if n.baud == 0 {
         return Err(invalid(
-            "nmea.baud",
+            WORDS.nmea.baud.key,
             "must be a positive baud rate, e.g. 38400",
         ));
     }
@@ -328,7 +327,7 @@ fn nmea(n: &raw::RawNmea, base: &Path) -> Result<Option<NmeaConfig>, Invalid> {
             .all(|b| b.is_ascii_uppercase() || b.is_ascii_digit())
     {
         return Err(invalid(
-            "nmea.talker",
+            WORDS.nmea.talker.key,
             format!(
                 "{:?} is not two upper-case letters or digits, e.g. \"HE\"",
                 n.talker
@@ -376,16 +375,16 @@ fn record(r: &raw::RawRecord, base: &Path) -> Result<Option<RecordConfig>, Inval
 /// `[calibration]`: finite biases, invertible matrices.
 fn calibration(c: &raw::RawCalibration) -> Result<Calibration, Invalid> {
     for (key, v) in [
-        ("calibration.gyro_bias_deg_h", c.gyro_bias_deg_h),
-        ("calibration.accel_bias_m_s2", c.accel_bias_m_s2),
+        (WORDS.calibration.gyro_bias_deg_h.key, c.gyro_bias_deg_h),
+        (WORDS.calibration.accel_bias_m_s2.key, c.accel_bias_m_s2),
     ] {
         if !v.iter().all(|x| x.is_finite()) {
             return Err(invalid(key, "must be three finite numbers"));
         }
     }
     for (key, m) in [
-        ("calibration.gyro_matrix", c.gyro_matrix),
-        ("calibration.accel_matrix", c.accel_matrix),
+        (WORDS.calibration.gyro_matrix.key, c.gyro_matrix),
+        (WORDS.calibration.accel_matrix.key, c.accel_matrix),
     ] {
         let mat = nalgebra::Matrix3::from_fn(|i, j| m[i][j]);
         if !mat.iter().all(|x| x.is_finite()) || mat.determinant().abs() < 1e-6 {
@@ -502,7 +501,7 @@ fn estimator_config(raw: &RawConfig) -> EstimatorConfig {
         accel_bias_instability: floors.accel_bias_instability,
         gyro_turn_on_bias: physics::deg_h_to_rad_s(se.gyro_turn_on_bias_deg_h),
         accel_turn_on_bias: se.accel_turn_on_bias_m_s2,
-        multi_position: a.positions == raw::PositionsMode::Auto,
+        multi_position: a.positions == words::PositionsMode::Auto,
         max_move_s: a.max_move_s,
         earth_rate_tolerance: physics::deg_h_to_rad_s(ch.earth_rate_tolerance_deg_h),
         gravity_tolerance: ch.gravity_tolerance_m_s2,
@@ -516,12 +515,12 @@ fn estimator_config(raw: &RawConfig) -> EstimatorConfig {
 /// `[publish]`.
 fn publish(p: &raw::RawPublish) -> Result<PublishConfig, Invalid> {
     if p.socket.as_os_str().is_empty() {
-        return Err(invalid("publish.socket", "must be a path"));
+        return Err(invalid(WORDS.publish.socket.key, "must be a path"));
     }
     // sockaddr_un holds 108 bytes with the terminating NUL.
     if p.socket.as_os_str().len() > 107 {
         return Err(invalid(
-            "publish.socket",
+            WORDS.publish.socket.key,
             "longer than the 107 bytes a Unix socket path may have",
         ));
     }
@@ -530,20 +529,20 @@ fn publish(p: &raw::RawPublish) -> Result<PublishConfig, Invalid> {
         .filter(|m| *m <= 0o777 && !p.socket_mode.is_empty())
         .ok_or_else(|| {
             invalid(
-                "publish.socket_mode",
+                WORDS.publish.socket_mode.key,
                 format!("{:?} is not an octal mode like \"0660\"", p.socket_mode),
             )
         })?;
     if socket_mode & 0o600 != 0o600 {
         return Err(invalid(
-            "publish.socket_mode",
+            WORDS.publish.socket_mode.key,
             "the owner needs read and write (0600) to serve it",
         ));
     }
     let interval = NUMBERS.publish_interval_s.seconds(p.interval_s)?;
     if !(1..=MAX_CLIENTS).contains(&p.max_clients) {
         return Err(invalid(
-            "publish.max_clients",
+            WORDS.publish.max_clients.key,
             format!(
                 "must be at least 1, at most {MAX_CLIENTS}, not {}",
                 p.max_clients
@@ -554,7 +553,7 @@ fn publish(p: &raw::RawPublish) -> Result<PublishConfig, Invalid> {
     // separators), and no longer than any system allows.
     if p.control_group.len() > 256 || p.control_group.contains(['\0', ':', '\n']) {
         return Err(invalid(
-            "publish.control_group",
+            WORDS.publish.control_group.key,
             format!("{:?} is not a group name", p.control_group),
         ));
     }
@@ -571,7 +570,7 @@ fn publish(p: &raw::RawPublish) -> Result<PublishConfig, Invalid> {
 fn log(l: &raw::RawLog) -> Result<(String, Option<Duration>), Invalid> {
     if !is_log_filter(&l.level) {
         return Err(invalid(
-            "log.level",
+            WORDS.log_level.key,
             format!(
                 "{:?} is not a level (error, warn, info, debug, trace) or filter",
                 l.level

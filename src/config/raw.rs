@@ -4,10 +4,14 @@
 //! `[source]` keeps every key an `Option`: which keys were written is what the per-kind check
 //! reads (`source.rs`), and the defaults of a source depend on its kind, so they are filled in
 //! there. The other tables fill their defaults here: their numbers from the table of
-//! `keys.rs`, the rest from named constants.
+//! `keys.rs`, the rest from `words.rs`.
 
 use super::keys::NUMBERS;
-use crate::estimator::EstimatorConfig;
+use super::words::{
+    DEFAULT_CONTROL_GROUP, DEFAULT_LOG_LEVEL, DEFAULT_MAX_CLIENTS, DEFAULT_NMEA_BAUD,
+    DEFAULT_NMEA_TALKER, DEFAULT_SOCKET, DEFAULT_SOCKET_MODE, IDENTITY, NO_BIAS, PositionsMode,
+    Protocol, SourceKind, WORDS,
+};
 use crate::frame::dbc::CanSignals;
 use crate::frame::kvh::KvhSettings;
 use crate::frame::stim300::Stim300Settings;
@@ -15,70 +19,6 @@ use crate::frame::text::TextSettings;
 use crate::sim::Grade;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
-
-/// Default `[publish] socket`.
-pub const DEFAULT_SOCKET: &str = "/run/gyrolat/gyrolat.sock";
-/// Default `[publish] socket_mode`.
-pub const DEFAULT_SOCKET_MODE: &str = "0660";
-/// Default `[publish] max_clients`.
-pub const DEFAULT_MAX_CLIENTS: usize = 64;
-/// Default `[publish] control_group`: the group whose members may send `reset`, besides root
-/// and the daemon's own user (the package creates it, empty).
-pub(super) const DEFAULT_CONTROL_GROUP: &str = "gyrolat-admin";
-/// Default `[log] level`.
-pub const DEFAULT_LOG_LEVEL: &str = "info";
-
-/// `[source] kind`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SourceKind {
-    /// A serial port.
-    Serial,
-    /// SocketCAN.
-    Can,
-    /// A recorded capture.
-    Replay,
-    /// The built-in IMU model.
-    Simulator,
-}
-
-impl SourceKind {
-    /// The name the file uses.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            SourceKind::Serial => "serial",
-            SourceKind::Can => "can",
-            SourceKind::Replay => "replay",
-            SourceKind::Simulator => "simulator",
-        }
-    }
-}
-
-/// `[source] protocol`, and `gyrolat simulate --protocol`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "snake_case")]
-pub enum Protocol {
-    /// KVH 1750 / 1775 frames.
-    Kvh1750,
-    /// Sensonor STIM300 datagrams.
-    Stim300,
-    /// Text lines.
-    Text,
-    /// A candump log (replays, and the simulator's captures), decoded with the DBC.
-    Candump,
-}
-
-impl Protocol {
-    /// The name the file uses.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Protocol::Kvh1750 => "kvh1750",
-            Protocol::Stim300 => "stim300",
-            Protocol::Text => "text",
-            Protocol::Candump => "candump",
-        }
-    }
-}
 
 /// The whole file. Serialised, it is also the printed effective config (with a `[source]`
 /// rebuilt from the validated source, so that it holds only what that source reads).
@@ -148,8 +88,6 @@ pub(super) struct RawSource {
     pub can_signals: Option<CanSignals>,
 }
 
-const IDENTITY: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-
 /// `[calibration]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -163,9 +101,9 @@ pub(super) struct RawCalibration {
 impl Default for RawCalibration {
     fn default() -> Self {
         RawCalibration {
-            gyro_bias_deg_h: [0.0; 3],
+            gyro_bias_deg_h: NO_BIAS,
             gyro_matrix: IDENTITY,
-            accel_bias_m_s2: [0.0; 3],
+            accel_bias_m_s2: NO_BIAS,
             accel_matrix: IDENTITY,
         }
     }
@@ -188,25 +126,10 @@ impl Default for RawAveraging {
             window_s: NUMBERS.averaging.window_s.default,
             block_s: NUMBERS.averaging.block_s.default,
             min_duration_s: NUMBERS.averaging.min_duration_s.default,
-            positions: if EstimatorConfig::default().multi_position {
-                PositionsMode::Auto
-            } else {
-                PositionsMode::Single
-            },
+            positions: PositionsMode::default_of_the_estimator(),
             max_move_s: NUMBERS.averaging.max_move_s.default,
         }
     }
-}
-
-/// `[averaging] positions`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub(super) enum PositionsMode {
-    /// Keep still positions across the vehicle's moves and combine them: a turn cancels the
-    /// horizontal gyro bias.
-    Auto,
-    /// Every move starts afresh (one position at a time).
-    Single,
 }
 
 /// `[convergence]`.
@@ -310,7 +233,7 @@ pub(super) struct RawRecord {
 impl Default for RawRecord {
     fn default() -> Self {
         RawRecord {
-            dir: PathBuf::new(),
+            dir: WORDS.record_dir.text().into(),
             max_mib: NUMBERS.max_mib.default,
         }
     }
@@ -327,16 +250,11 @@ pub(super) struct RawState {
 impl Default for RawState {
     fn default() -> Self {
         RawState {
-            file: PathBuf::new(),
+            file: WORDS.state_file.text().into(),
             resume_s: NUMBERS.resume_s.default,
         }
     }
 }
-
-/// Default `[nmea] baud`: a common rate of gyrocompasses' NMEA outputs.
-pub(super) const DEFAULT_NMEA_BAUD: u32 = 38_400;
-/// Default `[nmea] talker`: "heading, north-seeking gyro", as gyrocompasses send.
-pub(super) const DEFAULT_NMEA_TALKER: &str = "HE";
 
 /// `[nmea]`: off while `device` is empty.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -351,7 +269,7 @@ pub(super) struct RawNmea {
 impl Default for RawNmea {
     fn default() -> Self {
         RawNmea {
-            device: PathBuf::new(),
+            device: WORDS.nmea.device.text().into(),
             baud: DEFAULT_NMEA_BAUD,
             talker: DEFAULT_NMEA_TALKER.into(),
             interval_s: NUMBERS.nmea_interval_s.default,
@@ -360,11 +278,20 @@ impl Default for RawNmea {
 }
 
 /// `[gnss]`: off while `gpsd` is empty.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub(super) struct RawGnss {
     pub gpsd: String,
     pub allow_remote: bool,
+}
+
+impl Default for RawGnss {
+    fn default() -> Self {
+        RawGnss {
+            gpsd: WORDS.gpsd.text(),
+            allow_remote: WORDS.allow_remote.flag(),
+        }
+    }
 }
 
 /// `[log]`.

@@ -15,7 +15,11 @@
 
 use super::check::{Invalid, invalid, show};
 use super::keys::NUMBERS;
-use super::raw::{Protocol, RawSource, SourceKind};
+use super::raw::RawSource;
+use super::words::{
+    COUNTER, DEFAULT_BAUD, DEFAULT_PROTOCOL, DEFAULT_SIM_GRADE, DEFAULT_SIM_SEED, Protocol,
+    SourceKind, WORDS,
+};
 use crate::Sample;
 use crate::frame::dbc::{CanSignals, DbcDecoder, DbcError, DbcMapping};
 use crate::frame::stim300::Stim300Error;
@@ -24,14 +28,6 @@ use crate::physics;
 use crate::sim::{Grade, ImuSpec};
 use std::path::{Path, PathBuf};
 
-/// Default `[source] protocol`.
-pub const DEFAULT_PROTOCOL: Protocol = Protocol::Kvh1750;
-/// Default `[source] baud`: the KVH 1750's and STIM300's default.
-pub const DEFAULT_BAUD: u32 = 921_600;
-/// Default `[source] grade`.
-pub const DEFAULT_SIM_GRADE: Grade = Grade::Navigation;
-/// Default `[source] seed`.
-pub const DEFAULT_SIM_SEED: u64 = 1;
 /// Longest Linux network interface name (`IFNAMSIZ` 16 with the terminating NUL).
 const MAX_INTERFACE_LEN: usize = 15;
 
@@ -339,7 +335,7 @@ impl SourceConfig {
     ) -> Result<SourceConfig, Invalid> {
         let kind = s.kind.ok_or_else(|| {
             invalid(
-                "source.kind",
+                WORDS.source.kind.key,
                 "missing: one of \"serial\", \"can\", \"replay\", \"simulator\"",
             )
         })?;
@@ -349,14 +345,14 @@ impl SourceConfig {
             Serial => {
                 let device = s.device.clone().ok_or_else(|| {
                     invalid(
-                        "source.device",
+                        WORDS.source.device.key,
                         "missing: the serial device, e.g. \"/dev/ttyUSB0\"",
                     )
                 })?;
                 let baud = s.baud.unwrap_or(DEFAULT_BAUD);
                 if baud == 0 {
                     return Err(invalid(
-                        "source.baud",
+                        WORDS.source.baud.key,
                         "must be a positive baud rate, e.g. 921600",
                     ));
                 }
@@ -369,7 +365,7 @@ impl SourceConfig {
             Can => {
                 let interface = s.interface.clone().ok_or_else(|| {
                     invalid(
-                        "source.interface",
+                        WORDS.source.interface.key,
                         "missing: the CAN interface, e.g. \"can0\"",
                     )
                 })?;
@@ -378,7 +374,7 @@ impl SourceConfig {
                     || interface.contains(['/', ' '])
                 {
                     return Err(invalid(
-                        "source.interface",
+                        WORDS.source.interface.key,
                         format!("{interface:?} is not an interface name"),
                     ));
                 }
@@ -390,13 +386,13 @@ impl SourceConfig {
             Replay => {
                 let file = resolve(
                     base,
-                    s.file
-                        .as_ref()
-                        .ok_or_else(|| invalid("source.file", "missing: the capture to replay"))?,
+                    s.file.as_ref().ok_or_else(|| {
+                        invalid(WORDS.source.file.key, "missing: the capture to replay")
+                    })?,
                 );
                 if let Err(e) = std::fs::File::open(&file) {
                     return Err(invalid(
-                        "source.file",
+                        WORDS.source.file.key,
                         format!("cannot open {}: {e}", file.display()),
                     ));
                 }
@@ -591,7 +587,7 @@ fn serial_protocol(
         Protocol::Text => SerialProtocol::Text(s.text.clone().unwrap_or_default()),
         Protocol::Candump => {
             return Err(invalid(
-                "source.protocol",
+                WORDS.source.protocol.key,
                 format!(
                     "\"candump\" is for replays; {what} speaks \"kvh1750\", \"stim300\" or \"text\""
                 ),
@@ -609,14 +605,14 @@ fn serial_protocol(
 fn can_spec(s: &RawSource, rate_hz: Option<f64>, base: &Path) -> Result<CanSpec, Invalid> {
     let dbc = s.dbc.as_ref().ok_or_else(|| {
         invalid(
-            "source.dbc",
+            WORDS.source.dbc.key,
             "missing: the DBC file describing the IMU's CAN messages",
         )
     })?;
     let dbc_path = resolve(base, dbc);
     let dbc_text = std::fs::read_to_string(&dbc_path).map_err(|e| {
         invalid(
-            "source.dbc",
+            WORDS.source.dbc.key,
             format!("cannot read {}: {e}", dbc_path.display()),
         )
     })?;
@@ -638,11 +634,11 @@ fn can_spec(s: &RawSource, rate_hz: Option<f64>, base: &Path) -> Result<CanSpec,
         | DbcError::Layout { key, .. } => {
             invalid(format!("source.can_signals.{key}"), e.to_string())
         }
-        DbcError::Counter { .. } => invalid("source.can_signals.counter", e.to_string()),
+        DbcError::Counter { .. } => invalid(COUNTER, e.to_string()),
         DbcError::Period { .. } | DbcError::RateContradicts { .. } => {
-            invalid("source.rate_hz", e.to_string())
+            invalid(NUMBERS.source.rate_hz.key, e.to_string())
         }
-        _ => invalid("source.dbc", format!("{}: {e}", dbc_path.display())),
+        _ => invalid(WORDS.source.dbc.key, format!("{}: {e}", dbc_path.display())),
     })
 }
 

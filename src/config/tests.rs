@@ -3,6 +3,7 @@
 use super::keys::NUMBERS;
 use super::raw::RawSource;
 use super::source::KEYS;
+use super::words::{self, WORDS};
 use super::*;
 use crate::frame::SerialProtocol;
 use crate::frame::dbc::CanSignals;
@@ -296,10 +297,10 @@ fn doc_number(v: f64) -> String {
     format!("{sign}{grouped}{frac}")
 }
 
-/// INTERFACE.md §2's float rows of the tables the number table covers (`[source]`'s without its
-/// "read by" column; a row of several keys gives each): `(dotted key, default cell,
-/// meaning-and-range cell)`.
-fn documented_numbers() -> Vec<(String, String, String)> {
+/// INTERFACE.md §2's table rows, each with the name of the table it documents (`source`,
+/// `source.kvh1750`, …) and its cells: key(s), type, default, meaning (`[source]`'s "read by"
+/// column left out).
+fn section_2_rows() -> Vec<(String, Vec<String>)> {
     let doc =
         std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/INTERFACE.md")).unwrap();
     let section = doc
@@ -310,32 +311,61 @@ fn documented_numbers() -> Vec<(String, String, String)> {
         .next()
         .unwrap();
     let mut rows = Vec::new();
-    let mut table = None;
+    let mut table = String::new();
     for line in section.lines() {
         if let Some(name) = line
             .strip_prefix("### `[")
             .and_then(|l| l.strip_suffix("]`"))
         {
-            // The protocol sections' numbers are the core's settings'; `[calibration]` holds
-            // vectors and matrices.
-            table =
-                (!name.starts_with("source.") && name != "calibration").then(|| name.to_owned());
+            table = name.to_owned();
             continue;
         }
-        let Some(table) = &table else { continue };
-        let mut cells: Vec<&str> = line.split(" | ").collect();
+        let Some(line) = line.strip_prefix("| `") else {
+            continue;
+        };
+        let mut cells: Vec<String> = line.split(" | ").map(str::to_owned).collect();
         if table == "source" && cells.len() > 3 {
             cells.remove(3);
         }
-        if let [keys, "float", default, meaning, ..] = cells[..] {
-            let keys = keys.strip_prefix("| ").unwrap_or(keys);
-            for key in keys.split(", ") {
-                let key = key.trim_matches('`');
-                rows.push((
-                    format!("{table}.{key}"),
-                    default.to_owned(),
-                    meaning.to_owned(),
-                ));
+        if !table.is_empty() && cells.len() >= 4 {
+            rows.push((table.clone(), cells));
+        }
+    }
+    rows
+}
+
+/// Whether `table`'s numbers are the number table's: the protocol sections' are the core's
+/// settings', and `[calibration]` holds vectors and matrices.
+fn numbers_table(table: &str) -> bool {
+    !table.starts_with("source.") && table != "calibration"
+}
+
+/// `cells`' keys (a row of several keys gives each), with the default cell of each (its own
+/// where the cell lists one per key).
+fn keys_of(table: &str, cells: &[String]) -> Vec<(String, String)> {
+    let keys: Vec<&str> = cells[0].split(", ").map(|k| k.trim_matches('`')).collect();
+    let defaults: Vec<&str> = cells[2].split(", ").collect();
+    keys.iter()
+        .enumerate()
+        .map(|(i, key)| {
+            let default = if defaults.len() == keys.len() {
+                defaults[i]
+            } else {
+                &cells[2]
+            };
+            (format!("{table}.{key}"), default.to_owned())
+        })
+        .collect()
+}
+
+/// INTERFACE.md §2's float rows of the tables the number table covers: `(dotted key, default
+/// cell, meaning-and-range cell)`.
+fn documented_numbers() -> Vec<(String, String, String)> {
+    let mut rows = Vec::new();
+    for (table, cells) in section_2_rows() {
+        if numbers_table(&table) && cells[1] == "float" {
+            for (key, _) in keys_of(&table, &cells) {
+                rows.push((key, cells[2].clone(), cells[3].clone()));
             }
         }
     }
@@ -427,4 +457,129 @@ fn the_number_table_is_the_raw_tables() {
     let mut table: Vec<&str> = NUMBERS.all().iter().map(|n| n.key).collect();
     table.sort();
     assert_eq!(floats, table, "the raw tables' numbers, and the table's");
+}
+
+/// INTERFACE.md §2's rows of the keys the word table covers (every row but the number table's
+/// floats): `(dotted key, type cell, default cell, meaning-and-range cell)`.
+fn documented_words() -> Vec<(String, String, String, String)> {
+    let mut rows = Vec::new();
+    for (table, cells) in section_2_rows() {
+        if !(numbers_table(&table) && cells[1] == "float") {
+            for (key, default) in keys_of(&table, &cells) {
+                rows.push((key, cells[1].clone(), default, cells[3].clone()));
+            }
+        }
+    }
+    rows
+}
+
+/// A default cell as a TOML value: `None` for a key with none (`required …`, `unset`).
+fn documented_default(cell: &str) -> Option<toml::Value> {
+    if cell.starts_with("required") || cell == "unset" {
+        return None;
+    }
+    if cell == "identity" {
+        return toml::Value::try_from(words::IDENTITY).ok();
+    }
+    let text = format!("v = {}", cell.trim_matches('`'));
+    let table: toml::Table = toml::from_str(&text).unwrap_or_else(|e| panic!("{cell:?}: {e}"));
+    table.get("v").cloned()
+}
+
+/// The word table and INTERFACE.md §2, both ways: every word has its row, of its type and
+/// default, and what the table says it may be is the row's (each quoted choice, each range);
+/// every row that is not the number table's is a word.
+#[test]
+fn the_word_table_is_interface_md_s() {
+    let rows = documented_words();
+    assert!(rows.len() >= 40, "{} rows: {rows:?}", rows.len());
+    for w in WORDS.all() {
+        let Some((_, ty, default, meaning)) = rows.iter().find(|(k, ..)| k == w.key) else {
+            panic!("{}: no row in INTERFACE.md §2", w.key);
+        };
+        let quoted = w.values.split('"').skip(1).step_by(2);
+        let ranges = w.values.split([';', ',']).filter(|v| v.contains('…'));
+        for said in quoted
+            .map(|q| format!("\"{q}\""))
+            .chain(ranges.map(|r| r.trim().to_owned()))
+        {
+            assert!(
+                meaning.contains(&said),
+                "{}: {said:?} not in {meaning:?}",
+                w.key
+            );
+        }
+        assert_eq!(ty, w.ty.doc(), "{}: INTERFACE.md's type", w.key);
+        assert_eq!(
+            documented_default(default),
+            w.default,
+            "{}: INTERFACE.md's default {default}",
+            w.key
+        );
+    }
+    for (key, ..) in &rows {
+        assert!(
+            WORDS.get(key).is_some(),
+            "{key}: in INTERFACE.md §2, in neither table"
+        );
+    }
+}
+
+/// The two tables together are every key of the raw tables, each once: a file that writes
+/// every key (every kind's, every protocol section's) has exactly their keys.
+#[test]
+fn the_two_tables_are_every_key_of_the_file() {
+    let every = raw::RawConfig {
+        source: RawSource {
+            kind: Some(SourceKind::Simulator),
+            protocol: Some(Protocol::Kvh1750),
+            device: Some("/dev/ttyUSB0".into()),
+            baud: Some(9600),
+            interface: Some("can0".into()),
+            dbc: Some("imu.dbc".into()),
+            file: Some("capture".into()),
+            speed: Some(1.0),
+            latitude_deg: Some(0.0),
+            roll_deg: Some(0.0),
+            pitch_deg: Some(0.0),
+            heading_deg: Some(0.0),
+            grade: Some(crate::sim::Grade::Mems),
+            rate_hz: Some(100.0),
+            seed: Some(1),
+            gyro_turn_on_bias_deg_h: Some(0.0),
+            accel_turn_on_bias_m_s2: Some(0.0),
+            kvh1750: Some(KvhSettings::default()),
+            stim300: Some(Default::default()),
+            text: Some(Default::default()),
+            can_signals: Some(CanSignals {
+                counter: Some("M.C".into()),
+                status: Some("M.S".into()),
+                ..CanSignals::default()
+            }),
+        },
+        ..raw::RawConfig::default()
+    };
+    let file = toml::Value::try_from(&every).unwrap();
+    let mut keys = Vec::new();
+    let mut todo = vec![(String::new(), &file)];
+    while let Some((at, v)) = todo.pop() {
+        match v.as_table() {
+            Some(t) => todo.extend(t.iter().map(|(k, v)| {
+                (
+                    if at.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{at}.{k}")
+                    },
+                    v,
+                )
+            })),
+            None => keys.push(at),
+        }
+    }
+    keys.sort();
+    let mut table: Vec<&str> = NUMBERS.all().iter().map(|n| n.key).collect();
+    table.extend(WORDS.all().iter().map(|w| w.key));
+    table.sort();
+    assert_eq!(keys, table, "the file's keys, and the two tables'");
 }
