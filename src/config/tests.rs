@@ -56,31 +56,41 @@ fn one_of_each_kind() -> Vec<String> {
     ]
 }
 
-#[test]
-fn every_source_key_says_who_reads_it() {
-    let every = RawSource {
-        kind: Some(SourceKind::Serial),
-        protocol: Some(Protocol::Text),
-        device: Some("d".into()),
-        baud: Some(1),
-        interface: Some("i".into()),
-        dbc: Some("x.dbc".into()),
-        file: Some("f".into()),
+/// A `[source]` that writes every key: every kind's, and every protocol section with its
+/// optional signals set.
+fn every_source_key() -> RawSource {
+    RawSource {
+        kind: Some(SourceKind::Simulator),
+        protocol: Some(Protocol::Kvh1750),
+        device: Some("/dev/ttyUSB0".into()),
+        baud: Some(9600),
+        interface: Some("can0".into()),
+        dbc: Some("imu.dbc".into()),
+        file: Some("capture".into()),
         speed: Some(1.0),
-        latitude_deg: Some(1.0),
-        roll_deg: Some(1.0),
-        pitch_deg: Some(1.0),
-        heading_deg: Some(1.0),
+        latitude_deg: Some(0.0),
+        roll_deg: Some(0.0),
+        pitch_deg: Some(0.0),
+        heading_deg: Some(0.0),
         grade: Some(crate::sim::Grade::Mems),
-        rate_hz: Some(1.0),
+        rate_hz: Some(100.0),
         seed: Some(1),
-        gyro_turn_on_bias_deg_h: Some(1.0),
-        accel_turn_on_bias_m_s2: Some(0.01),
-        kvh1750: Some(Default::default()),
+        gyro_turn_on_bias_deg_h: Some(0.0),
+        accel_turn_on_bias_m_s2: Some(0.0),
+        kvh1750: Some(KvhSettings::default()),
         stim300: Some(Default::default()),
         text: Some(Default::default()),
-        can_signals: Some(Default::default()),
-    };
+        can_signals: Some(CanSignals {
+            counter: Some("M.C".into()),
+            status: Some("M.S".into()),
+            ..CanSignals::default()
+        }),
+    }
+}
+
+#[test]
+fn every_source_key_says_who_reads_it() {
+    let every = every_source_key();
     let written = toml::Table::try_from(&every).unwrap();
     let mut fields: Vec<&str> = written.keys().map(String::as_str).collect();
     let mut keys: Vec<&str> = KEYS.iter().map(|(k, _)| *k).collect();
@@ -530,33 +540,7 @@ fn the_word_table_is_interface_md_s() {
 #[test]
 fn the_two_tables_are_every_key_of_the_file() {
     let every = raw::RawConfig {
-        source: RawSource {
-            kind: Some(SourceKind::Simulator),
-            protocol: Some(Protocol::Kvh1750),
-            device: Some("/dev/ttyUSB0".into()),
-            baud: Some(9600),
-            interface: Some("can0".into()),
-            dbc: Some("imu.dbc".into()),
-            file: Some("capture".into()),
-            speed: Some(1.0),
-            latitude_deg: Some(0.0),
-            roll_deg: Some(0.0),
-            pitch_deg: Some(0.0),
-            heading_deg: Some(0.0),
-            grade: Some(crate::sim::Grade::Mems),
-            rate_hz: Some(100.0),
-            seed: Some(1),
-            gyro_turn_on_bias_deg_h: Some(0.0),
-            accel_turn_on_bias_m_s2: Some(0.0),
-            kvh1750: Some(KvhSettings::default()),
-            stim300: Some(Default::default()),
-            text: Some(Default::default()),
-            can_signals: Some(CanSignals {
-                counter: Some("M.C".into()),
-                status: Some("M.S".into()),
-                ..CanSignals::default()
-            }),
-        },
+        source: every_source_key(),
         ..raw::RawConfig::default()
     };
     let file = toml::Value::try_from(&every).unwrap();

@@ -212,10 +212,19 @@ fn value(v: impl serde::Serialize) -> Option<toml::Value> {
     toml::Value::try_from(v).ok()
 }
 
-/// The field `key` of `section` as serde writes it (a protocol section's default, from the
-/// core's `Default`); `None` where it is not written (an optional signal left unset).
-fn field(section: &impl serde::Serialize, key: &str) -> Option<toml::Value> {
-    toml::Value::try_from(section).ok()?.get(key).cloned()
+/// A protocol section's word, its default the field of the core's `settings` (as the file
+/// writes them) that the key's last part names; `None` where it is not written (an optional
+/// signal left unset).
+fn setting(
+    settings: &Option<toml::Value>,
+    key: &'static str,
+    ty: Type,
+    values: &'static str,
+    help: &'static str,
+) -> Word {
+    let name = key.rsplit('.').next().unwrap_or(key);
+    let default = settings.as_ref().and_then(|t| t.get(name)).cloned();
+    w(key, ty, default, values, help)
 }
 
 /// `[source]`'s words.
@@ -360,26 +369,26 @@ const RATE: &str = "> 0 and ≤ 100 000";
 /// `[source.kvh1750]`.
 fn kvh1750() -> Vec<Word> {
     use Type::*;
-    let k = KvhSettings::default();
+    let k = value(KvhSettings::default());
     vec![
-        w(
+        setting(
+            &k,
             "source.kvh1750.rotation",
             Text,
-            field(&k, "rotation"),
             "\"delta_rad\", \"delta_deg\", \"rate_rad_s\" or \"rate_deg_s\"",
             "what the rotation fields hold",
         ),
-        w(
+        setting(
+            &k,
             "source.kvh1750.acceleration",
             Text,
-            field(&k, "acceleration"),
             "\"g\" or \"delta_m_s\"",
             "what the acceleration fields hold",
         ),
-        w(
+        setting(
+            &k,
             "source.kvh1750.rate_hz",
             Float,
-            field(&k, "rate_hz"),
             RATE,
             "the output rate, Hz",
         ),
@@ -389,33 +398,33 @@ fn kvh1750() -> Vec<Word> {
 /// `[source.stim300]`.
 fn stim300() -> Vec<Word> {
     use Type::*;
-    let s = Stim300Settings::default();
+    let s = value(Stim300Settings::default());
     vec![
-        w(
+        setting(
+            &s,
             "source.stim300.gyro_output",
             Text,
-            field(&s, "gyro_output"),
             "\"rate\" or \"increment\"",
             "what the gyro fields hold",
         ),
-        w(
+        setting(
+            &s,
             "source.stim300.accel_output",
             Text,
-            field(&s, "accel_output"),
             "\"acceleration\" or \"increment\"",
             "what the accelerometer fields hold",
         ),
-        w(
+        setting(
+            &s,
             "source.stim300.accel_range_g",
             Integer,
-            field(&s, "accel_range_g"),
             "5, 10, 30 or 80",
             "the accelerometers' range, g",
         ),
-        w(
+        setting(
+            &s,
             "source.stim300.rate_hz",
             Float,
-            field(&s, "rate_hz"),
             RATE,
             "the output rate, Hz",
         ),
@@ -425,19 +434,19 @@ fn stim300() -> Vec<Word> {
 /// `[source.text]`.
 fn text() -> Vec<Word> {
     use Type::*;
-    let t = TextSettings::default();
+    let t = value(TextSettings::default());
     vec![
-        w(
+        setting(
+            &t,
             "source.text.gyro_unit",
             Text,
-            field(&t, "gyro_unit"),
             "\"rad/s\", \"deg/s\" or \"deg/h\"",
             "the gyro columns' unit",
         ),
-        w(
+        setting(
+            &t,
             "source.text.accel_unit",
             Text,
-            field(&t, "accel_unit"),
             "\"m/s2\" or \"g\"",
             "the accelerometer columns' unit",
         ),
@@ -447,75 +456,75 @@ fn text() -> Vec<Word> {
 /// `[source.can_signals]`.
 fn can_signals() -> Vec<Word> {
     use Type::*;
-    let c = CanSignals::default();
+    let c = value(CanSignals::default());
     vec![
-        w(
+        setting(
+            &c,
             "source.can_signals.gyro_x",
             Text,
-            field(&c, "gyro_x"),
             "MESSAGE.SIGNAL",
             "the gyro signals, in one message",
         ),
-        w(
+        setting(
+            &c,
             "source.can_signals.gyro_y",
             Text,
-            field(&c, "gyro_y"),
             "MESSAGE.SIGNAL",
             "the gyro signals, in one message",
         ),
-        w(
+        setting(
+            &c,
             "source.can_signals.gyro_z",
             Text,
-            field(&c, "gyro_z"),
             "MESSAGE.SIGNAL",
             "the gyro signals, in one message",
         ),
-        w(
+        setting(
+            &c,
             "source.can_signals.accel_x",
             Text,
-            field(&c, "accel_x"),
             "MESSAGE.SIGNAL",
             "the accelerometer signals, in one message",
         ),
-        w(
+        setting(
+            &c,
             "source.can_signals.accel_y",
             Text,
-            field(&c, "accel_y"),
             "MESSAGE.SIGNAL",
             "the accelerometer signals, in one message",
         ),
-        w(
+        setting(
+            &c,
             "source.can_signals.accel_z",
             Text,
-            field(&c, "accel_z"),
             "MESSAGE.SIGNAL",
             "the accelerometer signals, in one message",
         ),
-        w(
+        setting(
+            &c,
             COUNTER,
             Text,
-            field(&c, "counter"),
             "a signal in both messages; unset = none",
             "the sample counter",
         ),
-        w(
+        setting(
+            &c,
             "source.can_signals.status",
             Text,
-            field(&c, "status"),
             "a signal; unset = none",
             "the device's status word",
         ),
-        w(
+        setting(
+            &c,
             "source.can_signals.status_fault_mask",
             Integer,
-            field(&c, "status_fault_mask"),
             "≥ 0",
             "status bits that say a fault when set",
         ),
-        w(
+        setting(
+            &c,
             "source.can_signals.status_valid_mask",
             Integer,
-            field(&c, "status_valid_mask"),
             "≥ 0",
             "status bits that must be set for a valid sample",
         ),
