@@ -287,11 +287,12 @@ print(f"SCENARIO nmea {'PASS' if ok else 'FAIL'} {len(lines)} sentences on the U
 EOF
 names=(install users uart stall policy usb replug can record watchdog activation reload gnss nmea journal upgrade remove powercut)
 consoles=("$run"/console-*.log)
-passed=0 failed=0
+passed=0 failed=0 verdicts=()
 echo
 for n in "${names[@]}"; do
   r=$(cat "${consoles[@]}" "$run/host.verdicts" | vm_clean /dev/stdin | sed -n "s/^SCENARIO $n \(PASS\|FAIL\)/\1/p" | tail -n 1)
-  echo "SCENARIO $n ${r:-FAIL (no result from the VM)}"
+  verdicts+=("SCENARIO $n ${r:-FAIL (no result from the VM)}")
+  echo "${verdicts[-1]}"
   if [[ $r == PASS* ]]; then passed=$((passed + 1)); else failed=$((failed + 1)); fi
 done
 # Every boot says how many of its scenarios failed.
@@ -304,5 +305,7 @@ if ((failed)) || [[ $vm_exit != 0 ]]; then
   for c in "${consoles[@]}"; do vm_show_console "$c" "$run/qemu-$(basename "$c" .log | cut -d- -f2).log"; done
 fi
 say "done in $((SECONDS - t_start)) s"
+# The failures again, last: a log cut to its tail (CI's) still shows what failed and why.
+for v in "${verdicts[@]}"; do [[ $v == "SCENARIO "*" PASS"* ]] || echo "$v"; done
 echo "systemd-vm scenarios: $passed passed, $failed failed"
 ((failed == 0)) && [[ $vm_exit == 0 ]]

@@ -255,20 +255,30 @@ check usb "probe: $probed($(tail -n 1 /tmp/probe.err)); rule: $rule; /dev/imu $i
 
 # --- replug: unplugged and plugged in again while the daemon reads it: the outage said once,
 # reading again within 2 s; then again after a restart with no driver loaded (the unit loads it).
+# The daemon's lines that say it opened /dev/imu, with their journal (monotonic) times.
+opens() {
+  journalctl -u gyrolatd.service _PID="$(systemctl show -p MainPID --value gyrolatd.service)" --no-pager -o short-monotonic |
+    grep 'open again\|source open: /dev/imu'
+}
 replug() { # PID: unplugs, waits 3 s, plugs in; sets t_plug, after_s (plug to the first read)
   echo USBUNPLUG
   for _ in $(seq 50); do [[ -e /dev/ttyUSB0 ]] || break; sleep 0.1; done
   sleep 3
   [[ -n ${2:-} ]] && eval "$2"
-  local opened0 n
-  opened0=$(journalctl -u gyrolatd.service _PID="$(systemctl show -p MainPID --value gyrolatd.service)" --no-pager -o cat | grep -c 'open again\|source open: /dev/imu')
+  local opened0 line
+  opened0=$(opens | wc -l)
   echo USBPLUG
   for _ in $(seq 200); do [[ -e /dev/imu ]] && break; sleep 0.05; done
   t_plug=$(now)
   after_s=never
-  for _ in $(seq 100); do
-    n=$(journalctl -u gyrolatd.service _PID="$(systemctl show -p MainPID --value gyrolatd.service)" --no-pager -o cat | grep -c 'open again\|source open: /dev/imu')
-    if [[ $n -gt $opened0 ]]; then after_s=$(awk -v a="$t_plug" -v b="$(now)" 'BEGIN { printf "%.2f", b - a }'); break; fi
+  # The delay is the daemon's, from its own line's time: not how long journalctl took to show it
+  # (under TCG a poll of the journal alone can take most of a second).
+  for _ in $(seq 200); do
+    line=$(opens | sed -n "$((opened0 + 1))p")
+    if [[ -n $line ]]; then
+      after_s=$(awk -v a="$t_plug" -v l="$line" 'BEGIN { sub(/^\[ */, "", l); sub(/\].*/, "", l); printf "%.2f", l - a }')
+      break
+    fi
     sleep 0.05
   done
 }
