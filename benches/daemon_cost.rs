@@ -6,6 +6,8 @@
 //!     GYROLAT_BENCH_SECONDS=600 cargo bench --bench daemon_cost    # the 10-minute run
 //!     GYROLAT_BENCH_RECORD=1 cargo bench --bench daemon_cost       # with [record] on
 //!     GYROLAT_BENCH_STATE=1 cargo bench --bench daemon_cost        # with [state] on
+//!     GYROLAT_BENCH_SAMPLES=1 cargo bench --bench daemon_cost      # and a second daemon,
+//!                                                                  # with a sample reader
 //!
 //! The stream: KVH 1750 Format A at 5000 Hz, written every millisecond in chunks of 5 frames
 //! (180 bytes), as a fast UART delivers it, to two ptys at once. `gyrolatd` reads one (serial
@@ -14,6 +16,11 @@
 //! (`/proc/PID/task/*/schedstat`, ns), its context switches (`voluntary_ctxt_switches` +
 //! `nonvoluntary_ctxt_switches` of every thread) and its resident memory are taken over the
 //! rest of the run. At the end, `frames.good` must equal the frames written.
+//!
+//! With `GYROLAT_BENCH_SAMPLES=1` a second `gyrolatd`, the same config and subscribers, reads a
+//! third pty of the same stream with one more client reading its sample stream (every sample):
+//! the cost of the stream is that daemon's CPU over the first's, in the same run. The reader
+//! must get every sample written after it asked, and be told of no loss.
 
 use nix::sys::termios;
 use std::io::{BufRead, BufReader, Write};
@@ -169,6 +176,33 @@ fn kvh_stream(frames: usize) -> Vec<u8> {
     stream
 }
 
+/// A client of `socket` that sends `request` (if any), then gives each line it reads to `each`
+/// until `stop`.
+fn client(
+    socket: &Path,
+    request: &[u8],
+    stop: &Arc<AtomicBool>,
+    mut each: impl FnMut(&str) + Send + 'static,
+) -> std::thread::JoinHandle<()> {
+    let s = UnixStream::connect(socket).unwrap();
+    s.set_read_timeout(Some(Duration::from_millis(500)))
+        .unwrap();
+    (&s).write_all(request).unwrap();
+    let stop = stop.clone();
+    std::thread::spawn(move || {
+        let mut r = BufReader::new(s);
+        let mut line = String::new();
+        while !stop.load(Ordering::Relaxed) {
+            line.clear();
+            match r.read_line(&mut line) {
+                Ok(0) => break,
+                Ok(_) => each(&line),
+                Err(_) => {}
+            }
+        }
+    })
+}
+
 /// [`SUBSCRIBERS`] clients of `socket`, each counting the lines it reads into `lines` until
 /// `stop`.
 fn subscribe(
@@ -178,52 +212,42 @@ fn subscribe(
 ) -> Vec<std::thread::JoinHandle<()>> {
     (0..SUBSCRIBERS)
         .map(|_| {
-            let s = UnixStream::connect(socket).unwrap();
-            s.set_read_timeout(Some(Duration::from_millis(500)))
-                .unwrap();
-            let (stop, lines) = (stop.clone(), lines.clone());
-            std::thread::spawn(move || {
-                let mut r = BufReader::new(s);
-                let mut line = String::new();
-                while !stop.load(Ordering::Relaxed) {
-                    line.clear();
-                    match r.read_line(&mut line) {
-                        Ok(0) => break,
-                        Ok(_) => {
-                            lines.fetch_add(1, Ordering::Relaxed);
-                        }
-                        Err(_) => {}
-                    }
-                }
+            let lines = lines.clone();
+            client(socket, b"", stop, move |_| {
+                lines.fetch_add(1, Ordering::Relaxed);
             })
         })
         .collect()
 }
 
-/// Prints the run: the daemon against `cat`, and the daemon's counts; exits 1 if it lost
-/// frames.
+/// Prints the run: the daemons against `cat` (`paced.measured[0]`), and each daemon's counts;
+/// exits 1 if one lost frames.
 fn report_run(
-    report: &serde_json::Value,
+    reports: &[serde_json::Value],
     frames: usize,
-    d: &Measured,
-    c: &Measured,
-    (measured_s, late): (f64, Duration),
+    paced: &Paced,
     lines: u64,
-    log: &Path,
+    logs: &[std::path::PathBuf],
 ) {
-    let good = report["frames"]["good"].as_u64().unwrap_or(0);
     println!(
         "daemon cost: KVH Format A at {RATE_HZ} Hz in 1 ms chunks of {CHUNK_LEN} bytes, \
-         {SUBSCRIBERS} subscribers, window_s 600; {measured_s:.0} s measured after {:.0} s of \
+         {SUBSCRIBERS} subscribers, window_s 600; {:.0} s measured after {:.0} s of \
          warm-up (the writer was at most {:.1} ms late)",
+        paced.measured_s,
         WARM_UP.as_secs_f64(),
-        late.as_secs_f64() * 1e3
+        paced.late.as_secs_f64() * 1e3
     );
     println!(
         "  {:10} {:>14} {:>18} {:>10} {:>10}",
         "", "CPU % of a core", "context switches/s", "RSS MiB", "peak MiB"
     );
-    for (name, m) in [("gyrolatd", d), ("cat", c)] {
+    let names = ["cat", "gyrolatd", "+ samples"];
+    for (name, m) in names
+        .iter()
+        .zip(&paced.measured)
+        .skip(1)
+        .chain(std::iter::once((&names[0], &paced.measured[0])))
+    {
         println!(
             "  {name:10} {:>14.2} {:>18.0} {:>10.1} {:>10.1}",
             m.cpu_share * 100.0,
@@ -232,25 +256,29 @@ fn report_run(
             m.peak_kib as f64 / 1024.0
         );
     }
+    let (d, c) = (&paced.measured[1], &paced.measured[0]);
     println!(
         "  gyrolatd / cat: CPU {:.2}×, context switches {:.2}×",
         d.cpu_share / c.cpu_share,
         d.switches_per_s / c.switches_per_s
     );
-    println!(
-        "  frames written {frames}, good {good}, bad {}, dropped {}; {} report lines read by \
-         the subscribers; status {}",
-        report["frames"]["bad"], report["frames"]["dropped"], lines, report["status"]
-    );
-    if good != frames as u64 {
-        println!("  FRAMES LOST: {} of {frames}", frames as u64 - good);
-        println!("{}", std::fs::read_to_string(log).unwrap_or_default());
-        std::process::exit(1);
+    for (report, log) in reports.iter().zip(logs) {
+        let good = report["frames"]["good"].as_u64().unwrap_or(0);
+        println!(
+            "  frames written {frames}, good {good}, bad {}, dropped {}; {} report lines read \
+             by the subscribers; status {}",
+            report["frames"]["bad"], report["frames"]["dropped"], lines, report["status"]
+        );
+        if good != frames as u64 {
+            println!("  FRAMES LOST: {} of {frames}", frames as u64 - good);
+            println!("{}", std::fs::read_to_string(log).unwrap_or_default());
+            std::process::exit(1);
+        }
     }
 }
 
 /// The daemon's config: the serial source on `tty`, the socket at `socket`, [`SUBSCRIBERS`]
-/// and one more client, and `[record]` and `[state]` into `dir` when the environment asks.
+/// and two more clients (a poll, a sample reader), and `[record]` and `[state]` into `dir` when the environment asks.
 fn daemon_config(dir: &Path, tty: &str, socket: &Path) -> String {
     format!(
         "[source]\nkind = \"serial\"\ndevice = \"{tty}\"\nbaud = 4147200\n\
@@ -258,7 +286,7 @@ fn daemon_config(dir: &Path, tty: &str, socket: &Path) -> String {
          [checks]\nstale_s = 5.0\n[publish]\nsocket = \"{}\"\nmax_clients = {}\n\
          [log]\nsummary_s = 0.0\n{}{}",
         socket.display(),
-        SUBSCRIBERS + 1,
+        SUBSCRIBERS + 2,
         // GYROLAT_BENCH_RECORD=1: [record] on, into the run's folder.
         if std::env::var_os("GYROLAT_BENCH_RECORD").is_some() {
             format!("[record]\ndir = \"{}\"\n", dir.join("record").display())
@@ -300,22 +328,17 @@ fn wait_listening(socket: &Path) {
     }
 }
 
-/// What [`write_paced`] measured: the daemon's and `cat`'s use after the warm-up, how long
-/// that was, seconds, and how late the writer was at worst.
+/// What [`write_paced`] measured: each process's use after the warm-up, how long that was,
+/// seconds, and how late the writer was at worst.
 struct Paced {
-    daemon: Measured,
-    cat: Measured,
+    measured: Vec<Measured>,
     measured_s: f64,
     late: Duration,
 }
 
-/// The writer: every millisecond, the same chunk of `stream` to both ptys; the daemon's and
-/// `cat`'s use from the end of the warm-up to the last chunk.
-fn write_paced(
-    stream: &[u8],
-    (daemon_master, cat_master): (&mut std::fs::File, &mut std::fs::File),
-    (daemon, cat): (u32, u32),
-) -> Paced {
+/// The writer: every millisecond, the same chunk of `stream` to every pty; the use of each of
+/// `pids` (the reader of each pty) from the end of the warm-up to the last chunk.
+fn write_paced(stream: &[u8], masters: &mut [std::fs::File], pids: &[u32]) -> Paced {
     let start = Instant::now();
     let (mut before, mut began) = (None, start);
     let mut late = Duration::ZERO;
@@ -327,22 +350,76 @@ fn write_paced(
         } else {
             late = late.max(now - due);
         }
-        daemon_master.write_all(chunk).unwrap();
-        cat_master.write_all(chunk).unwrap();
+        for m in masters.iter_mut() {
+            m.write_all(chunk).unwrap();
+        }
         if before.is_none() && start.elapsed() >= WARM_UP {
             began = Instant::now();
-            before = Some((usage(daemon), usage(cat)));
+            before = Some(pids.iter().map(|&p| usage(p)).collect::<Vec<_>>());
         }
     }
-    let after = (usage(daemon), usage(cat));
+    let after: Vec<_> = pids.iter().map(|&p| usage(p)).collect();
     let measured_s = began.elapsed().as_secs_f64();
-    let (d0, c0) = before.expect("the run outlasts its warm-up");
+    let before = before.expect("the run outlasts its warm-up");
     Paced {
-        daemon: measure(daemon, d0, after.0, measured_s),
-        cat: measure(cat, c0, after.1, measured_s),
+        measured: (pids.iter().zip(before).zip(after))
+            .map(|((&p, b), a)| measure(p, b, a, measured_s))
+            .collect(),
         measured_s,
         late,
     }
+}
+
+/// One client of `socket` reading its sample stream until `stop`: the samples it read (the
+/// `n` of each `SAMPLES` line) into `samples`, the largest `lost` it was told into `lost`.
+fn read_samples(
+    socket: &Path,
+    stop: &Arc<AtomicBool>,
+    (samples, lost): (&Arc<AtomicU64>, &Arc<AtomicU64>),
+) -> std::thread::JoinHandle<()> {
+    let (samples, lost) = (samples.clone(), lost.clone());
+    client(socket, b"{\"cmd\":\"samples\"}\n", stop, move |line| {
+        if line.starts_with(r#"{"class":"SAMPLES","#) {
+            let v: serde_json::Value = serde_json::from_str(line).unwrap();
+            samples.fetch_add(v["n"].as_u64().unwrap_or(0), Ordering::Relaxed);
+            lost.fetch_max(v["lost"].as_u64().unwrap_or(0), Ordering::Relaxed);
+        }
+    })
+}
+
+/// A daemon on a pty of its own with its [`SUBSCRIBERS`]: its pty's master, the daemon, its
+/// socket and log.
+struct Run {
+    master: std::fs::File,
+    _slave: OwnedFd,
+    daemon: Killed,
+    socket: std::path::PathBuf,
+    log: std::path::PathBuf,
+}
+
+/// Starts a daemon named `name` in `dir` and subscribes its [`SUBSCRIBERS`].
+fn start(
+    dir: &Path,
+    name: &str,
+    stop: &Arc<AtomicBool>,
+    lines: &Arc<AtomicU64>,
+) -> (Run, Vec<std::thread::JoinHandle<()>>) {
+    let (master, slave, tty) = pty();
+    let socket = dir.join(format!("{name}.sock"));
+    let config = dir.join(format!("{name}.toml"));
+    std::fs::write(&config, daemon_config(dir, &tty, &socket)).unwrap();
+    let log = dir.join(format!("{name}.log"));
+    let daemon = spawn_daemon(&config, &log);
+    wait_listening(&socket);
+    let subscribers = subscribe(&socket, stop, lines);
+    let run = Run {
+        master,
+        _slave: slave,
+        daemon,
+        socket,
+        log,
+    };
+    (run, subscribers)
 }
 
 fn main() {
@@ -362,13 +439,25 @@ fn main() {
     let stream = kvh_stream(frames);
 
     let dir = tempfile::tempdir().unwrap();
-    let (mut daemon_master, _daemon_slave, daemon_tty) = pty();
-    let (mut cat_master, _cat_slave, cat_tty) = pty();
-    let socket = dir.path().join("gyrolat.sock");
-    let config = dir.path().join("gyrolatd.toml");
-    std::fs::write(&config, daemon_config(dir.path(), &daemon_tty, &socket)).unwrap();
-    let log = dir.path().join("gyrolatd.log");
-    let gyrolatd = spawn_daemon(&config, &log);
+    let (stop, lines) = (
+        Arc::new(AtomicBool::new(false)),
+        Arc::new(AtomicU64::new(0)),
+    );
+    let (plain, mut threads) = start(dir.path(), "gyrolatd", &stop, &lines);
+    // GYROLAT_BENCH_SAMPLES=1: the same daemon again, with a sample reader.
+    let (sampled, read, lost) = (
+        std::env::var_os("GYROLAT_BENCH_SAMPLES").map(|_| {
+            let (run, more) = start(dir.path(), "sampled", &stop, &lines);
+            threads.extend(more);
+            run
+        }),
+        Arc::new(AtomicU64::new(0)),
+        Arc::new(AtomicU64::new(0)),
+    );
+    if let Some(run) = &sampled {
+        threads.push(read_samples(&run.socket, &stop, (&read, &lost)));
+    }
+    let (cat_master, cat_slave, cat_tty) = pty();
     let cat = Killed(
         Command::new("cat")
             .arg(&cat_tty)
@@ -377,34 +466,64 @@ fn main() {
             .spawn()
             .unwrap(),
     );
-    wait_listening(&socket);
-    // 64 subscribers, each reading every line.
-    let stop = Arc::new(AtomicBool::new(false));
-    let lines = Arc::new(AtomicU64::new(0));
-    let subscribers = subscribe(&socket, &stop, &lines);
-
-    let paced = write_paced(
-        &stream,
-        (&mut daemon_master, &mut cat_master),
-        (gyrolatd.id(), cat.id()),
-    );
-
-    // Let the daemon read the tail, then ask for its counts.
-    std::thread::sleep(Duration::from_millis(500));
-    let report = poll(&socket);
-    stop.store(true, Ordering::Relaxed);
-    drop((gyrolatd, cat));
-    for s in subscribers {
-        let _ = s.join();
+    let mut runs: Vec<Run> = std::iter::once(plain).chain(sampled).collect();
+    let mut masters = vec![cat_master];
+    let mut pids = vec![cat.id()];
+    for r in &mut runs {
+        masters.push(r.master.try_clone().unwrap());
+        pids.push(r.daemon.id());
     }
+    let paced = write_paced(&stream, &mut masters, &pids);
 
+    // Let the daemons read the tail, then ask for their counts.
+    std::thread::sleep(Duration::from_millis(500));
+    let reports: Vec<_> = runs.iter().map(|r| poll(&r.socket)).collect();
+    // The sample reader is behind the reports by its socket's buffer at most.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while runs.len() > 1
+        && read.load(Ordering::Relaxed) < frames as u64
+        && Instant::now() < deadline
+    {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    stop.store(true, Ordering::Relaxed);
+    drop((cat, cat_slave));
+    let logs: Vec<_> = runs.iter().map(|r| r.log.clone()).collect();
+    drop(runs);
+    for t in threads {
+        let _ = t.join();
+    }
     report_run(
-        &report,
+        &reports,
         frames,
-        &paced.daemon,
-        &paced.cat,
-        (paced.measured_s, paced.late),
+        &paced,
         lines.load(Ordering::Relaxed),
-        &log,
+        &logs,
     );
+    if reports.len() > 1 {
+        report_samples(
+            &paced,
+            frames,
+            read.load(Ordering::Relaxed),
+            lost.load(Ordering::Relaxed),
+        );
+    }
+}
+
+/// The sample stream's cost: the second daemon's CPU over the first's; exits 1 if its reader
+/// lost samples or missed more than the frames written before it asked.
+fn report_samples(paced: &Paced, frames: usize, read: u64, lost: u64) {
+    let (plain, sampled) = (&paced.measured[1], &paced.measured[2]);
+    println!(
+        "  with a sample reader / without: CPU {:.2}×, context switches {:.2}×, RSS {:+.1} MiB; \
+         the reader read {read} samples of {frames} written, lost {lost}",
+        sampled.cpu_share / plain.cpu_share,
+        sampled.switches_per_s / plain.switches_per_s,
+        (sampled.rss_kib as f64 - plain.rss_kib as f64) / 1024.0
+    );
+    // It asked before the first frame was written: it must have read every one.
+    if lost > 0 || read != frames as u64 {
+        println!("  SAMPLES LOST: read {read} of {frames}, told of {lost} lost");
+        std::process::exit(1);
+    }
 }

@@ -21,7 +21,7 @@
 //! # tokio::spawn(async move {
 //! #     let (mut s, _) = listener.accept().await.unwrap();
 //! #     s.write_all(concat!(
-//! #         r#"{"class":"VERSION","release":"0.1.0","proto_major":1,"proto_minor":3}"#, "\n",
+//! #         r#"{"class":"VERSION","release":"0.1.0","proto_major":1,"proto_minor":4}"#, "\n",
 //! #         r#"{"class":"LATITUDE","time":"2026-12-22T08:00:00.000Z","status":"converged","#,
 //! #         r#""lat_deg":50.4501,"sigma_deg":0.021,"lat_dms":"50°27'00.4\"N","window_s":300.0,"#,
 //! #         r#""samples":300000,"faults":[],"frames":{"good":300000,"bad":0,"dropped":0}}"#, "\n",
@@ -59,8 +59,8 @@
 #![warn(missing_docs, unreachable_pub)]
 
 pub use gyrolat_proto::{
-    self as proto, ConvergedBy, Estimate, Fault, Faults, Frames, PROTO_MAJOR, RestoredReport,
-    Status, Version,
+    self as proto, ConvergedBy, Decimation, Estimate, Fault, Faults, Frames, ImuSample,
+    PROTO_MAJOR, RestoredReport, SampleBatch, SamplesInfo, Status, Version,
 };
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -146,6 +146,8 @@ impl std::error::Error for Error {
 enum Message {
     Version(Version),
     Report(Box<Report>),
+    SamplesInfo(Box<SamplesInfo>),
+    Samples(Box<SampleBatch>),
     Ack(String),
     Error(String),
     /// A class this version does not know: ignored.
@@ -164,6 +166,8 @@ impl Message {
         Ok(match v.get("class").and_then(|c| c.as_str()) {
             Some("VERSION") => Message::Version(serde_json::from_value(v)?),
             Some("LATITUDE") => Message::Report(Box::new(serde_json::from_value(v)?)),
+            Some("SAMPLES_INFO") => Message::SamplesInfo(Box::new(serde_json::from_value(v)?)),
+            Some("SAMPLES") => Message::Samples(Box::new(serde_json::from_value(v)?)),
             Some("ACK") => Message::Ack(text("cmd")),
             Some("ERROR") => Message::Error(text("message")),
             _ => Message::Other,
@@ -183,8 +187,9 @@ impl Conn {
     /// Cancel-safe: a line cut short by a dropped future goes on at the next call.
     async fn read(&mut self) -> std::io::Result<Result<Message, serde_json::Error>> {
         use std::io::{Error, ErrorKind};
-        // One byte over the longest line, and its newline, so that a longer line is seen.
-        let limit = gyrolat_proto::MAX_LINE + 2;
+        // One byte over the longest line (the sample stream's), and its newline, so that a
+        // longer line is seen.
+        let limit = gyrolat_proto::MAX_SAMPLE_LINE + 2;
         let room = limit.saturating_sub(self.line.len()) as u64;
         let n = (&mut self.reader)
             .take(room)
@@ -258,6 +263,9 @@ pub struct Subscriber {
     reconnects: u64,
     /// Set after [`Error::Incompatible`]: nothing more to read.
     ended: bool,
+    /// The connection (by [`Self::reconnects`]) a [`Samples`] asked the stream on, to be
+    /// stopped once it is gone.
+    streaming: Option<u64>,
 }
 
 impl std::fmt::Debug for Subscriber {
@@ -287,6 +295,7 @@ impl Subscriber {
             next_attempt: None,
             reconnects: 0,
             ended: false,
+            streaming: None,
         })
     }
 
@@ -311,6 +320,9 @@ impl Subscriber {
             return None;
         }
         loop {
+            // A sample stream asked for by a `Samples` now gone: stopped, so that its lines
+            // do not go on coming for nothing (a new connection has none).
+            let stop = self.conn.is_some() && self.streaming.take() == Some(self.reconnects);
             let conn = match &mut self.conn {
                 Some(c) => c,
                 None => match self.reconnect().await {
@@ -318,6 +330,10 @@ impl Subscriber {
                     Err(e) => return Some(Err(e)),
                 },
             };
+            if stop && let Err(e) = conn.send(r#"{"cmd":"samples","enable":false}"#).await {
+                self.conn = None;
+                return Some(Err(Error::Disconnected(e)));
+            }
             match conn.read().await {
                 Ok(Ok(Message::Report(r))) => return Some(Ok(*r)),
                 Ok(Ok(Message::Error(m))) => return Some(Err(Error::Server(m))),
@@ -395,6 +411,29 @@ impl Subscriber {
         }
     }
 
+    /// The calibrated samples of the daemon's IMU, every one of them: see [`Samples`].
+    pub fn samples(&mut self) -> Samples<'_> {
+        self.samples_with(1, Decimation::Pick)
+    }
+
+    /// Every `decimate`-th sample (1 to [`proto::MAX_DECIMATE`]), picked or the mean of
+    /// `decimate` (INTERFACE.md §3, "Samples", says what each does to the noise).
+    pub fn samples_with(&mut self, decimate: u32, mode: Decimation) -> Samples<'_> {
+        Samples {
+            request: format!(
+                r#"{{"cmd":"samples","decimate":{decimate},"mode":"{}"}}"#,
+                mode.as_str()
+            ),
+            sub: self,
+            asked_on: None,
+            pending: VecDeque::new(),
+            info: None,
+            lost: 0,
+            told_lost: 0,
+            report: None,
+        }
+    }
+
     /// Waits for the daemon and connects again, doubling the wait after each failure.
     async fn reconnect(&mut self) -> Result<&mut Conn, Error> {
         loop {
@@ -420,12 +459,112 @@ impl Subscriber {
     }
 }
 
+/// The sample stream of a [`Subscriber`] ([`Subscriber::samples`]): the daemon's calibrated
+/// samples one by one, for as long as it is read, across daemon restarts (the request is made
+/// again on each new connection; `seq` starts again from 0 in a new run of the daemon, whose
+/// [`SamplesInfo::run`] is another). The stream's [`SamplesInfo`] is in [`Self::info`], the
+/// latest `LATITUDE` report that came meanwhile in [`Self::report`]. Cancel-safe: a `next` cut
+/// short loses nothing. When dropped, the stream is stopped at the subscriber's next call.
+pub struct Samples<'a> {
+    sub: &'a mut Subscriber,
+    request: String,
+    /// The connection the request was made on.
+    asked_on: Option<u64>,
+    pending: VecDeque<ImuSample>,
+    info: Option<SamplesInfo>,
+    lost: u64,
+    /// The connection's own count, as its last line told it.
+    told_lost: u64,
+    report: Option<Report>,
+}
+
+impl std::fmt::Debug for Samples<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Samples")
+            .field("request", &self.request)
+            .field("info", &self.info)
+            .field("lost", &self.lost)
+            .finish()
+    }
+}
+
+impl Samples<'_> {
+    /// The next sample, or what kept it: `None` only after [`Error::Incompatible`]. A lost
+    /// connection gives one [`Error::Disconnected`], and the next call reconnects and asks
+    /// again; a refused request is [`Error::Server`].
+    pub async fn next(&mut self) -> Option<Result<ImuSample, Error>> {
+        loop {
+            if let Some(s) = self.pending.pop_front() {
+                return Some(Ok(s));
+            }
+            if self.sub.ended {
+                return None;
+            }
+            if self.sub.conn.is_none()
+                && let Err(e) = self.sub.reconnect().await
+            {
+                return Some(Err(e));
+            }
+            let on = self.sub.reconnects;
+            let conn = self.sub.conn.as_mut().expect("connected above");
+            if self.asked_on != Some(on) {
+                if let Err(e) = conn.send(&self.request).await {
+                    self.sub.conn = None;
+                    return Some(Err(Error::Disconnected(e)));
+                }
+                (self.asked_on, self.told_lost) = (Some(on), 0);
+                self.sub.streaming = Some(on);
+                continue;
+            }
+            match conn.read().await {
+                Ok(Ok(Message::Samples(b))) => {
+                    self.lost += b.lost.saturating_sub(self.told_lost);
+                    self.told_lost = self.told_lost.max(b.lost);
+                    match b.samples() {
+                        Some(samples) => self.pending.extend(samples),
+                        None => {
+                            let e = "a SAMPLES line whose arrays do not fit its n";
+                            return Some(Err(Error::Parse(serde::de::Error::custom(e))));
+                        }
+                    }
+                }
+                Ok(Ok(Message::SamplesInfo(i))) => self.info = Some(*i),
+                Ok(Ok(Message::Report(r))) => self.report = Some(*r),
+                Ok(Ok(Message::Error(m))) => return Some(Err(Error::Server(m))),
+                Ok(Ok(_)) => {}
+                Ok(Err(e)) => return Some(Err(Error::Parse(e))),
+                Err(e) => {
+                    self.sub.conn = None;
+                    return Some(Err(Error::Disconnected(e)));
+                }
+            }
+        }
+    }
+
+    /// The stream's latest `SAMPLES_INFO`: rate, axes, device, noise figures.
+    pub fn info(&self) -> Option<&SamplesInfo> {
+        self.info.as_ref()
+    }
+
+    /// The device's samples (before decimation) the daemon said this reader lost (it did not
+    /// read fast enough), over every connection. A device's own losses are not in it: they are
+    /// gaps in `seq`, as these are.
+    pub fn lost(&self) -> u64 {
+        self.lost
+    }
+
+    /// The latest `LATITUDE` report that came with the samples.
+    pub fn report(&self) -> Option<&Report> {
+        self.report.as_ref()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use tokio::io::AsyncWriteExt;
 
-    const VERSION: &str = r#"{"class":"VERSION","release":"t","proto_major":1,"proto_minor":3}"#;
+    const VERSION: &str = r#"{"class":"VERSION","release":"t","proto_major":1,"proto_minor":4}"#;
     const REPORT: &str = r#"{"class":"LATITUDE","time":"t","status":"converging"}"#;
 
     /// A stand-in daemon at `path`: greets each connection, sends one report, then hangs up.

@@ -95,6 +95,14 @@ impl DeviceStatus {
         self.valid = self.valid & !(1 << bit) | (valid as u8) << bit;
     }
 
+    /// The channels flagged invalid, one bit each: bits 0–2 gyro x, y, z, bits 3–5
+    /// accelerometer x, y, z (the sample stream's order); 0 when all are valid.
+    #[inline(always)]
+    pub fn invalid_mask(&self) -> u8 {
+        let invalid = !self.valid & Self::ALL;
+        invalid & 0x07 | (invalid >> 1) & 0x38
+    }
+
     /// True when every gyro and accelerometer channel is valid. All three axes of both triads
     /// are used by the latitude, so one invalid channel spoils the sample.
     #[inline(always)]
@@ -121,4 +129,22 @@ pub enum Record {
         /// Every test passed.
         passed: bool,
     },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::DeviceStatus;
+
+    #[test]
+    fn the_invalid_mask_names_each_channel_once() {
+        assert_eq!(DeviceStatus::OK.invalid_mask(), 0);
+        let gyro_y = DeviceStatus::new([true, false, true], [true; 3], 0);
+        assert_eq!(gyro_y.invalid_mask(), 0b000_010);
+        let accel_z = DeviceStatus::new([true; 3], [true, true, false], 0);
+        assert_eq!(accel_z.invalid_mask(), 0b100_000);
+        assert_eq!(
+            DeviceStatus::new([false; 3], [false; 3], 0).invalid_mask(),
+            0x3f
+        );
+    }
 }

@@ -4,8 +4,9 @@
 //!
 //! The protocol is newline-delimited JSON on a Unix socket, one object a line, at most
 //! [`MAX_LINE`] bytes, every server object with a `class`: [`Version`] on connect, then a
-//! [`Latitude`] report per `[publish] interval_s`, `ACK` and `ERROR` replies to requests. This
-//! crate only holds the types and needs serde alone; `gyrolat-client` speaks the socket with
+//! [`Latitude`] report per `[publish] interval_s`, `ACK` and `ERROR` replies to requests, and,
+//! for a client that asks, the calibrated samples ([`SamplesInfo`], [`SampleBatch`], lines of up
+//! to [`MAX_SAMPLE_LINE`] bytes). This crate only holds the types and needs serde alone; `gyrolat-client` speaks the socket with
 //! them, and `gyrolat-core` computes the [`Estimate`] a report carries.
 //!
 //! Reading is lenient in the way a client of a newer daemon needs: a field a report leaves out
@@ -14,18 +15,24 @@
 #![warn(missing_docs, unreachable_pub)]
 
 mod estimate;
+mod samples;
 
 pub use estimate::{ConvergedBy, Estimate, Fault, Faults, Status};
+pub use samples::{
+    CHANNELS, Decimation, ImuSample, MAX_DECIMATE, MAX_SAMPLE_LINE, MAX_SAMPLES_PER_LINE,
+    SampleBatch, SampleNoise, SamplesInfo,
+};
 use serde::{Deserialize, Serialize};
 
-/// Longest line either side may send, bytes, without the newline.
+/// Longest line either side may send, bytes, without the newline; the sample stream's own lines
+/// may be up to [`MAX_SAMPLE_LINE`].
 pub const MAX_LINE: usize = 4096;
 /// Protocol version, major: changes that break clients.
 pub const PROTO_MAJOR: u32 = 1;
 /// Protocol version, minor: how many times the protocol has gained something since 1.0 (keys,
 /// fields, requests, replies; INTERFACE.md §5 lists each step). A client may rely on what its
 /// minor had, and ignores what it does not know.
-pub const PROTO_MINOR: u32 = 3;
+pub const PROTO_MINOR: u32 = 4;
 
 /// `{"class":"VERSION",...}`, the first line on every connection.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]

@@ -17,6 +17,7 @@ use crate::estimator::{Estimator, Status};
 use crate::frame::DeviceHealth;
 use crate::gnss::{self, Fix};
 use crate::publish::protocol::{self, Snapshot};
+use crate::publish::samples::SampleFeed;
 use crate::publish::server::{Command, Hub};
 use crate::source::SourceEvent;
 use crate::systemd::Notifier;
@@ -83,6 +84,8 @@ pub(super) struct Core {
     keep: Option<Keeper>,
     /// What the source's device has said of itself; `None` while it is closed.
     device: Option<DeviceHealth>,
+    /// The calibrated samples, for the clients that read them.
+    samples: SampleFeed,
 }
 
 impl Core {
@@ -98,7 +101,9 @@ impl Core {
     ) -> Self {
         let mut estimator = Estimator::new(config.estimator).with_calibration(config.calibration);
         let keep = (config.state.as_ref()).map(|c| Keeper::open(c, disk, &mut estimator));
+        let samples = SampleFeed::new(hub.samples().clone(), &config, &run_name(SystemTime::now()));
         Core {
+            samples,
             estimator,
             link: SourceLink::new(config.stale),
             config,
@@ -261,10 +266,13 @@ impl Core {
             SourceEvent::Opened(what) => {
                 tracing::info!("source open: {what}");
                 self.link.opened(now);
+                self.samples.opened();
             }
             SourceEvent::Records(records, counts, health) => {
                 let samples = records.iter().any(|r| matches!(r, Record::Sample(_)));
                 self.device = Some(health);
+                self.samples
+                    .feed(&records, health.kind.as_str(), unix_ns(SystemTime::now()));
                 self.estimator.feed(&records);
                 if let (Some(v), Some(keep)) = (self.estimator.take_verdict(), &mut self.keep) {
                     keep.verdict(v);
@@ -351,6 +359,7 @@ impl Core {
         self.config = new;
         let new = &self.config;
         self.hub.configure(&new.publish);
+        self.samples.configure(new);
         self.link.set_stale_after(new.stale);
         if changed.averaging {
             tracing::info!("calibration or averaging settings changed: averaging restarts");
@@ -370,5 +379,18 @@ impl Core {
         }
         tracing::info!("config reloaded from {}", self.config.path.display());
         self.changed();
+    }
+}
+
+/// This run of the daemon, as the sample stream names it: its pid and start time.
+fn run_name(start: SystemTime) -> String {
+    format!("{}@{}", std::process::id(), unix_ns(start))
+}
+
+/// Nanoseconds since the Unix epoch (negative before it; saturating centuries away).
+fn unix_ns(t: SystemTime) -> i64 {
+    match t.duration_since(SystemTime::UNIX_EPOCH) {
+        Ok(d) => i64::try_from(d.as_nanos()).unwrap_or(i64::MAX),
+        Err(e) => i64::try_from(e.duration().as_nanos()).map_or(i64::MIN, |n| -n),
     }
 }

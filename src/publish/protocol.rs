@@ -12,8 +12,10 @@ use serde::Serialize;
 use std::time::SystemTime;
 use tokio::time::Instant;
 
+pub use super::samples::Subscription;
 pub use gyrolat_proto::{
-    Frames, Latitude, MAX_LINE, PROTO_MAJOR, PROTO_MINOR, RestoredReport, Version,
+    Decimation, Frames, Latitude, MAX_DECIMATE, MAX_LINE, PROTO_MAJOR, PROTO_MINOR, RestoredReport,
+    Version,
 };
 
 /// `{"class":"VERSION",...}`, sent on connect.
@@ -172,6 +174,9 @@ pub enum Request {
     Poll,
     /// `{"cmd":"reset"}`: averaging restarts.
     Reset,
+    /// `{"cmd":"samples","decimate":N,"mode":"pick"|"mean"}`: the sample stream, from now on,
+    /// as asked; `{"cmd":"samples","enable":false}` (`None`): no more of it.
+    Samples(Option<Subscription>),
 }
 
 /// Why a request line was refused; the text goes into the `ERROR` reply.
@@ -184,8 +189,11 @@ pub enum RequestError {
     #[error("a request is an object with a string \"cmd\", e.g. {{\"cmd\":\"poll\"}}")]
     Shape,
     /// A `cmd` the server does not know.
-    #[error("unknown command {0:?} (poll, reset)")]
+    #[error("unknown command {0:?} (poll, reset, samples)")]
     Unknown(String),
+    /// A `samples` request whose options are wrong: what is.
+    #[error("samples: {0}")]
+    Samples(String),
     /// Over [`MAX_LINE`] bytes.
     #[error("request line longer than {MAX_LINE} bytes")]
     TooLong,
@@ -205,8 +213,31 @@ pub fn parse_request(line: &str) -> Result<Request, RequestError> {
     match cmd {
         "poll" => Ok(Request::Poll),
         "reset" => Ok(Request::Reset),
+        "samples" => samples_request(&v).map_err(RequestError::Samples),
         other => Err(RequestError::Unknown(other.chars().take(64).collect())),
     }
+}
+
+/// A `samples` request's options: `enable` (true), `decimate` (1), `mode` (`"pick"`).
+fn samples_request(v: &serde_json::Value) -> Result<Request, String> {
+    match v.get("enable") {
+        None => {}
+        Some(serde_json::Value::Bool(true)) => {}
+        Some(serde_json::Value::Bool(false)) => return Ok(Request::Samples(None)),
+        Some(other) => return Err(format!("\"enable\" is true or false, not {other}")),
+    }
+    let decimate = match v.get("decimate") {
+        None => 1,
+        Some(d) => d.as_u64().ok_or_else(|| {
+            format!("\"decimate\" is an integer from 1 to {MAX_DECIMATE}, not {d}")
+        })?,
+    };
+    let mode = match v.get("mode") {
+        None => Decimation::Pick,
+        Some(m) => serde_json::from_value(m.clone())
+            .map_err(|_| format!("\"mode\" is \"pick\" or \"mean\", not {m}"))?,
+    };
+    Subscription::new(decimate, mode).map(|s| Request::Samples(Some(s)))
 }
 
 /// RFC 3339 UTC with milliseconds: `2026-12-13T08:48:35.123Z`.
@@ -442,5 +473,40 @@ mod tests {
         assert_eq!(v["class"], "ERROR");
         assert!(v["message"].as_str().unwrap().contains("fly"));
         assert_eq!(ack_line("reset"), r#"{"class":"ACK","cmd":"reset"}"#);
+    }
+
+    #[test]
+    fn sample_requests() {
+        let sub = |decimate, mode| Ok(Request::Samples(Some(Subscription { decimate, mode })));
+        assert_eq!(
+            parse_request(r#"{"cmd":"samples"}"#),
+            sub(1, Decimation::Pick)
+        );
+        assert_eq!(
+            parse_request(r#"{"cmd":"samples","decimate":10,"mode":"mean"}"#),
+            sub(10, Decimation::Mean)
+        );
+        assert_eq!(
+            parse_request(r#"{"cmd":"samples","enable":false,"decimate":0}"#),
+            Ok(Request::Samples(None))
+        );
+        for (bad, says) in [
+            (
+                r#"{"cmd":"samples","decimate":0}"#,
+                "from 1 to 10000, not 0",
+            ),
+            (r#"{"cmd":"samples","decimate":2.5}"#, "not 2.5"),
+            (r#"{"cmd":"samples","decimate":10001}"#, "not 10001"),
+            (
+                r#"{"cmd":"samples","mode":"median"}"#,
+                "\"pick\" or \"mean\", not \"median\"",
+            ),
+            (r#"{"cmd":"samples","enable":"yes"}"#, "true or false"),
+        ] {
+            match parse_request(bad) {
+                Err(RequestError::Samples(why)) => assert!(why.contains(says), "{bad}: {why}"),
+                other => panic!("{bad}: {other:?}"),
+            }
+        }
     }
 }

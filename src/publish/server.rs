@@ -4,8 +4,10 @@
 //! writing it to the socket. A client that stops reading fills its socket buffer, then its
 //! queue; the next report that does not fit drops it. Nobody else waits for it.
 
+use super::client_io::ClientSocket;
 use super::control::{self, Peer};
 use super::protocol::{self, MAX_LINE, Request, RequestError, Snapshot};
+use super::samples::{self, Reader, SampleRing};
 use crate::config::PublishConfig;
 use bytes::BytesMut;
 use futures::StreamExt;
@@ -194,6 +196,8 @@ pub(crate) struct Hub {
     control_group: Mutex<Arc<str>>,
     snapshot: watch::Receiver<Snapshot>,
     commands: mpsc::Sender<Command>,
+    /// The sample stream's samples, for the clients that ask.
+    samples: Arc<SampleRing>,
 }
 
 impl Hub {
@@ -211,7 +215,13 @@ impl Hub {
             control_group: Mutex::new(Arc::from(publish.control_group.as_str())),
             snapshot,
             commands,
+            samples: Arc::default(),
         })
+    }
+
+    /// The sample stream's ring, for the core to fill.
+    pub(crate) fn samples(&self) -> &Arc<SampleRing> {
+        &self.samples
     }
 
     /// Takes up a reloaded `[publish]`'s client limit and control group. Clients already
@@ -388,12 +398,30 @@ async fn client(
     mut queue: mpsc::Receiver<Line>,
     stop: CancellationToken,
 ) {
-    let (rd, mut wr) = stream.into_split();
-    let mut requests = FramedRead::new(rd, RequestCodec(LinesCodec::new_with_max_length(MAX_LINE)));
+    let socket = match ClientSocket::new(stream) {
+        Ok(s) => s,
+        Err(e) => {
+            tracing::warn!(client = id, "a client's socket: {e}");
+            hub.lock().remove(&id);
+            return;
+        }
+    };
+    let wr = &socket;
+    let mut requests = FramedRead::new(
+        socket.reader(),
+        RequestCodec(LinesCodec::new_with_max_length(MAX_LINE)),
+    );
     // A refused reset is logged once a client: one that repeats it must not flood the journal.
     let mut refused = false;
+    // The sample stream, once asked for; its lines are made here, only when the socket has
+    // taken the last ones.
+    let mut samples: Option<Reader> = None;
+    let mut lines = Vec::new();
+    let mut next_write = tokio::time::Instant::now();
     loop {
+        // Reports and replies first: a sample reader's reports keep the rule of every client's.
         tokio::select! {
+            biased;
             _ = stop.cancelled() => break,
             line = queue.recv() => {
                 let Some(line) = line else { break };
@@ -431,11 +459,37 @@ async fn client(
                             }
                         }
                     }
+                    Ok(Request::Samples(sub)) => {
+                        if let Some(old) = samples.take().filter(|r| r.lost() > 0) {
+                            tracing::info!(client = id, "sample reader lost {} samples", old.lost());
+                        }
+                        samples = sub.map(|sub| Reader::new(&hub.samples, sub));
+                        tracing::debug!(client = id, ?sub, "sample stream");
+                        protocol::ack_line("samples")
+                    }
                     Err(e) => protocol::error_line(&e.to_string()),
                 };
                 hub.send_to(id, reply);
             }
+            () = async { samples.as_ref().expect("only with a reader").due(next_write).await }, if samples.is_some() => {
+                next_write = tokio::time::Instant::now() + samples::GAP;
+                let reader = samples.as_mut().expect("only with a reader");
+                let lost = reader.lost();
+                lines.clear();
+                reader.next_lines(&mut lines);
+                if reader.lost() > lost && lost == 0 {
+                    // Once a subscription: the count goes on in its lines.
+                    tracing::info!(client = id, "a sample reader is behind: it loses the oldest samples");
+                }
+                tokio::select! {
+                    _ = stop.cancelled() => break,
+                    r = wr.write_all(&lines) => if r.is_err() { break },
+                }
+            }
         }
+    }
+    if let Some(r) = samples.filter(|r| r.lost() > 0) {
+        tracing::info!(client = id, "sample reader lost {} samples", r.lost());
     }
     hub.lock().remove(&id);
     tracing::debug!(client = id, "client gone");

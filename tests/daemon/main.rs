@@ -12,6 +12,7 @@ mod cli_simulate;
 mod config;
 mod config_extremes;
 mod probe;
+mod samples;
 mod serial_pty;
 mod socket;
 mod state;

@@ -59,11 +59,38 @@ fn restart(d: Daemon, config: &str) -> Daemon {
 }
 
 const PROGRAM: &str = r#"
-// Prints the reports of gyrolatd until three have come after a reconnection.
+// Prints the reports of gyrolatd until three have come after a reconnection; with a second
+// argument `samples`, every 50th of its samples (and the first of each run) until three of a
+// second run have come.
 #[tokio::main(flavor = "current_thread")]
 async fn main() {
     let path = std::env::args().nth(1).expect("the socket's path");
     let mut sub = gyrolat_client::Subscriber::connect(&path).await.expect("subscribe");
+    if std::env::args().nth(2).as_deref() == Some("samples") {
+        let mut samples = sub.samples();
+        let (mut runs, mut run, mut printed) = (0, String::new(), 0);
+        while let Some(s) = samples.next().await {
+            match s {
+                Ok(s) => {
+                    let info = samples.info().expect("an info before the samples");
+                    if info.run != run {
+                        (run, runs) = (info.run.clone(), runs + 1);
+                    } else if s.seq % 50 != 0 {
+                        continue;
+                    }
+                    println!("sample {} {} {} {} {}", info.run, s.seq, s.time_ns, s.gyro[0], samples.lost());
+                    if runs == 2 {
+                        printed += 1;
+                        if printed == 3 {
+                            return;
+                        }
+                    }
+                }
+                Err(e) => println!("error {e}"),
+            }
+        }
+        return;
+    }
     println!("version {}", sub.version().proto_major);
     // The daemon runs as this program's user, which may reset.
     let polled = sub.poll().await.expect("poll");
@@ -159,6 +186,60 @@ fn an_external_rust_program_keeps_reading_across_a_daemon_restart() {
     drop(d);
 }
 
+/// Reads `sample <run> <seq> <time_ns> <gyro x> <lost>` lines from a client across a daemon
+/// restart: every 50th sample, the run's first, and the seq counting again in the new run.
+fn samples_across_a_restart(rx: &mpsc::Receiver<String>, d: Daemon, config: &str) -> Daemon {
+    let parse = |line: String| {
+        let f: Vec<String> = line.split(' ').map(String::from).collect();
+        let seq: u64 = f[2].parse().unwrap();
+        let time_ns: i64 = f[3].parse().unwrap();
+        assert!(f[4].parse::<f64>().unwrap().is_finite(), "{line}");
+        assert_eq!(f[5], "0", "nothing lost: {line}");
+        (f[1].clone(), seq, time_ns)
+    };
+    let (run, first, _) = parse(expect_line(rx, "sample ", Duration::from_secs(10)));
+    let mut last = first;
+    for _ in 0..4 {
+        let (r, seq, time_ns) = parse(expect_line(rx, "sample ", Duration::from_secs(10)));
+        let now_ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos() as i64;
+        assert!(
+            (now_ns - time_ns).abs() < 2_000_000_000,
+            "time {time_ns} at {now_ns}"
+        );
+        assert_eq!((r.as_str(), seq % 50), (run.as_str(), 0));
+        assert!(seq > last);
+        last = seq;
+    }
+    let d = restart(d, config);
+    let (r, again, _) = parse(expect_line(rx, "sample ", Duration::from_secs(15)));
+    assert_ne!(r, run, "a new run of the daemon");
+    assert!(
+        again < last,
+        "seq counts again in a new run: {again} after {last}"
+    );
+    for _ in 0..2 {
+        let (r2, seq, _) = parse(expect_line(rx, "sample ", Duration::from_secs(10)));
+        assert_eq!(r2, r);
+        assert!(seq > again);
+    }
+    d
+}
+
+#[test]
+fn the_rust_client_s_samples_go_on_across_a_daemon_restart() {
+    let program = build_external_program();
+    let config = demo();
+    let d = Daemon::start(&config);
+    let (mut child, rx) = spawn_lines(Command::new(&program).arg(&d.socket).arg("samples"));
+    let d = samples_across_a_restart(&rx, d, &config);
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{status}");
+    drop(d);
+}
+
 const SCRIPT: &str = r#"
 import sys, gyrolat_client
 from gyrolat_client import Client, Report
@@ -185,8 +266,8 @@ for r in client.reports():
             break
 "#;
 
-#[test]
-fn the_python_client_installs_with_pip_and_keeps_reading_across_a_daemon_restart() {
+/// A fresh venv with the Python client installed in it by pip; the venv and its python.
+fn python_client() -> (tempfile::TempDir, PathBuf) {
     let venv = tempfile::tempdir().unwrap();
     let (code, out, err) = common::run(
         Command::new("python3")
@@ -219,6 +300,12 @@ fn the_python_client_installs_with_pip_and_keeps_reading_across_a_daemon_restart
     );
     assert_eq!(code, 0, "pip install ./clients/python:\n{out}\n{err}");
 
+    (venv, python)
+}
+
+#[test]
+fn the_python_client_installs_with_pip_and_keeps_reading_across_a_daemon_restart() {
+    let (venv, python) = python_client();
     let config = demo();
     let d = Daemon::start(&config);
     // From another folder, so that the module comes from the venv, not the source tree.
@@ -243,6 +330,43 @@ fn the_python_client_installs_with_pip_and_keeps_reading_across_a_daemon_restart
     for _ in 0..3 {
         expect_line(&rx, "report 1 ", Duration::from_secs(15));
     }
+    let status = child.wait().unwrap();
+    assert!(status.success(), "the script failed: {status}");
+    drop(d);
+}
+
+const SAMPLES_SCRIPT: &str = r#"
+import sys
+from gyrolat_client import Client, Sample
+
+client = Client(sys.argv[1])
+runs, run, printed = 0, None, 0
+for s in client.samples(decimate=1):
+    assert isinstance(s, Sample) and len(s.gyro) == 3 and len(s.accel) == 3 and s.invalid == ()
+    info = client.samples_info
+    if info["run"] != run:
+        run, runs = info["run"], runs + 1
+    elif s.seq % 50 != 0:
+        continue
+    print("sample", run, s.seq, s.time_ns, s.gyro[0], client.lost, flush=True)
+    if runs == 2:
+        printed += 1
+        if printed == 3:
+            break
+"#;
+
+#[test]
+fn the_python_client_s_samples_go_on_across_a_daemon_restart() {
+    let (venv, python) = python_client();
+    let config = demo();
+    let d = Daemon::start(&config);
+    let (mut child, rx) = spawn_lines(
+        Command::new(&python)
+            .args(["-c", SAMPLES_SCRIPT])
+            .arg(&d.socket)
+            .current_dir(venv.path()),
+    );
+    let d = samples_across_a_restart(&rx, d, &config);
     let status = child.wait().unwrap();
     assert!(status.success(), "the script failed: {status}");
     drop(d);

@@ -6,6 +6,21 @@ use crate::common;
 use common::Daemon;
 use std::time::Duration;
 
+/// A README example running against `daemon`'s socket, with the Python client from the source
+/// tree (tests/peers/clients.rs installs it with pip), its stdout piped.
+fn python(code: &str, daemon: &Daemon) -> std::process::Child {
+    let code = code.replace("/run/gyrolat/gyrolat.sock", daemon.socket.to_str().unwrap());
+    let client = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("clients/python");
+    std::process::Command::new("python3")
+        .arg("-c")
+        .arg(&code)
+        .env("PYTHONPATH", client)
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("python3 is needed (bash tests/run.sh installs it)")
+}
+
 #[test]
 fn the_python_subscriber_in_the_readme_runs() {
     let readme = include_str!("../../README.md");
@@ -19,17 +34,7 @@ fn the_python_subscriber_in_the_readme_runs() {
         "[source]\nkind = \"simulator\"\nrate_hz = 100.0\nspeed = 10.0\n[averaging]\nmin_duration_s = 5.0\n\
          [sensor]\ngyro_arw_deg_rt_h = 0.002\ngyro_bias_instability_deg_h = 0.003\ngyro_turn_on_bias_deg_h = 0.0\naccel_turn_on_bias_m_s2 = 0.0\n",
     );
-    let code = code.replace("/run/gyrolat/gyrolat.sock", daemon.socket.to_str().unwrap());
-    // The client from the source tree (tests/peers/clients.rs installs it with pip).
-    let client = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("clients/python");
-    let mut child = std::process::Command::new("python3")
-        .arg("-c")
-        .arg(&code)
-        .env("PYTHONPATH", client)
-        .env("PYTHONDONTWRITEBYTECODE", "1")
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .expect("python3 is needed (bash tests/run.sh installs it)");
+    let mut child = python(code, &daemon);
     let deadline = std::time::Instant::now() + Duration::from_secs(60);
     while child.try_wait().unwrap().is_none() {
         assert!(
@@ -43,6 +48,38 @@ fn the_python_subscriber_in_the_readme_runs() {
     let text = String::from_utf8_lossy(&out.stdout);
     let last = text.lines().last().unwrap_or_default();
     assert!(last.starts_with("converged 50°"), "{text}");
+}
+
+#[test]
+fn the_python_sample_logger_in_the_readme_runs() {
+    let readme = include_str!("../../README.md");
+    let code = (readme.split("```python\n"))
+        .find(|b| b.contains(".samples("))
+        .and_then(|rest| rest.split("```").next())
+        .expect("the README has a python logger of samples");
+    assert!(
+        code.lines().count() <= 8,
+        "the example should stay a few lines"
+    );
+    let daemon = Daemon::start(&common::sim_config(50.45, ""));
+    let mut child = python(code, &daemon);
+    // The simulator at 100 Hz × 10: a thousand samples a second, a hundred lines of the logger.
+    std::thread::sleep(Duration::from_secs(2));
+    child.kill().unwrap();
+    let out = child.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<Vec<&str>> = text.lines().map(|l| l.split(' ').collect()).collect();
+    assert!(lines.len() >= 50, "{text}");
+    let seqs: Vec<u64> = lines.iter().map(|f| f[0].parse().unwrap()).collect();
+    assert!(seqs.iter().all(|s| s % 10 == 9), "{seqs:?}");
+    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 10), "{seqs:?}");
+    for f in &lines {
+        // seq, time, three gyro, three accelerometer, and no channel flagged.
+        assert_eq!(f.len(), 9, "{f:?}");
+        let accel_z: f64 = f[7].parse().unwrap();
+        assert!(f[1].parse::<i64>().unwrap() > 1_700_000_000_000_000_000 && accel_z.abs() > 5.0);
+        assert_eq!(f[8], "");
+    }
 }
 
 /// The repository's text files under `dir` (recursively), with their contents.
