@@ -320,9 +320,9 @@ impl Subscriber {
             return None;
         }
         loop {
-            // A sample stream asked for by a `Samples` now gone: stopped, so that its lines
-            // do not go on coming for nothing (a new connection has none).
-            let stop = self.conn.is_some() && self.streaming.take() == Some(self.reconnects);
+            if let Err(e) = self.stop_samples().await {
+                return Some(Err(e));
+            }
             let conn = match &mut self.conn {
                 Some(c) => c,
                 None => match self.reconnect().await {
@@ -330,10 +330,6 @@ impl Subscriber {
                     Err(e) => return Some(Err(e)),
                 },
             };
-            if stop && let Err(e) = conn.send(r#"{"cmd":"samples","enable":false}"#).await {
-                self.conn = None;
-                return Some(Err(Error::Disconnected(e)));
-            }
             match conn.read().await {
                 Ok(Ok(Message::Report(r))) => return Some(Ok(*r)),
                 Ok(Ok(Message::Error(m))) => return Some(Err(Error::Server(m))),
@@ -378,6 +374,19 @@ impl Subscriber {
         answer
     }
 
+    /// Stops a sample stream that a [`Samples`] now gone asked for on this connection, so that
+    /// its lines do not go on coming for nothing (a new connection has none).
+    async fn stop_samples(&mut self) -> Result<(), Error> {
+        if self.streaming.take() == Some(self.reconnects)
+            && let Some(conn) = &mut self.conn
+            && let Err(e) = conn.send(r#"{"cmd":"samples","enable":false}"#).await
+        {
+            self.conn = None;
+            return Err(Error::Disconnected(e));
+        }
+        Ok(())
+    }
+
     /// Sends `{"cmd":cmd}` and reads until `answer` says what came back; reports read on the way
     /// are the callback's to keep or drop.
     async fn request<T>(
@@ -385,6 +394,7 @@ impl Subscriber {
         cmd: &str,
         mut answer: impl FnMut(Message) -> Option<Result<T, Error>>,
     ) -> Result<T, Error> {
+        self.stop_samples().await?;
         if self.conn.is_none() {
             let (conn, version) = open(&self.path).await?;
             (self.conn, self.version) = (Some(conn), version);
@@ -426,6 +436,7 @@ impl Subscriber {
             ),
             sub: self,
             asked_on: None,
+            awaiting_ack: false,
             pending: VecDeque::new(),
             info: None,
             lost: 0,
@@ -463,13 +474,17 @@ impl Subscriber {
 /// samples one by one, for as long as it is read, across daemon restarts (the request is made
 /// again on each new connection; `seq` starts again from 0 in a new run of the daemon, whose
 /// [`SamplesInfo::run`] is another). The stream's [`SamplesInfo`] is in [`Self::info`], the
-/// latest `LATITUDE` report that came meanwhile in [`Self::report`]. Cancel-safe: a `next` cut
-/// short loses nothing. When dropped, the stream is stopped at the subscriber's next call.
+/// latest `LATITUDE` report that came meanwhile in [`Self::report`]. Cancel-safe once its
+/// request is written: a `next` cut short while reading loses nothing (one cut short in the
+/// request's own write of some 50 bytes may leave a broken line, which the daemon refuses with
+/// an `ERROR`). When dropped, the stream is stopped at the subscriber's next call.
 pub struct Samples<'a> {
     sub: &'a mut Subscriber,
     request: String,
     /// The connection the request was made on.
     asked_on: Option<u64>,
+    /// Its `ACK` has not come yet: sample lines before it are an earlier stream's.
+    awaiting_ack: bool,
     pending: VecDeque<ImuSample>,
     info: Option<SamplesInfo>,
     lost: u64,
@@ -512,11 +527,14 @@ impl Samples<'_> {
                     self.sub.conn = None;
                     return Some(Err(Error::Disconnected(e)));
                 }
-                (self.asked_on, self.told_lost) = (Some(on), 0);
+                (self.asked_on, self.told_lost, self.awaiting_ack) = (Some(on), 0, true);
                 self.sub.streaming = Some(on);
                 continue;
             }
             match conn.read().await {
+                Ok(Ok(Message::Ack(cmd))) if cmd == "samples" => self.awaiting_ack = false,
+                // An earlier stream's last lines, on a connection that had one.
+                Ok(Ok(Message::Samples(_) | Message::SamplesInfo(_))) if self.awaiting_ack => {}
                 Ok(Ok(Message::Samples(b))) => {
                     self.lost += b.lost.saturating_sub(self.told_lost);
                     self.told_lost = self.told_lost.max(b.lost);
@@ -562,7 +580,7 @@ impl Samples<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tokio::io::AsyncWriteExt;
+    use tokio::io::{AsyncBufReadExt, AsyncWriteExt};
 
     const VERSION: &str = r#"{"class":"VERSION","release":"t","proto_major":1,"proto_minor":4}"#;
     const REPORT: &str = r#"{"class":"LATITUDE","time":"t","status":"converging"}"#;
@@ -573,6 +591,53 @@ mod tests {
         s.write_all(format!("{VERSION}\n{REPORT}\n").as_bytes())
             .await
             .unwrap();
+    }
+
+    /// Sample lines that come before the request's `ACK` are an earlier stream's: not handed
+    /// out, and their `lost` not counted.
+    #[tokio::test(flavor = "current_thread")]
+    async fn samples_before_the_ack_are_an_earlier_stream_s() {
+        let dir = std::env::temp_dir().join(format!("gyrolat-client-ack-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("s.sock");
+        let _ = std::fs::remove_file(&path);
+        let listener = tokio::net::UnixListener::bind(&path).unwrap();
+        let batch = |seq: u64, lost: u64| {
+            format!(
+                r#"{{"class":"SAMPLES","seq":{seq},"n":1,"step":1,"time_ns":5,"time_step_ns":[],"device_s":1.0,"device_step_ns":[],"gyro":[1,2,3],"accel":[0,0,9.8],"invalid":[0],"lost":{lost}}}"#
+            )
+        };
+        let server = async {
+            let (s, _) = listener.accept().await.unwrap();
+            let (r, mut w) = s.into_split();
+            w.write_all(format!("{VERSION}\n").as_bytes())
+                .await
+                .unwrap();
+            let mut r = BufReader::new(r);
+            let mut request = String::new();
+            r.read_line(&mut request).await.unwrap();
+            assert!(request.contains(r#""cmd":"samples""#), "{request}");
+            let lines = [
+                batch(999, 7),
+                r#"{"class":"ACK","cmd":"samples"}"#.into(),
+                batch(0, 0),
+                batch(1, 2),
+            ];
+            for l in lines {
+                w.write_all(format!("{l}\n").as_bytes()).await.unwrap();
+            }
+            let _ = r.read_line(&mut request).await;
+        };
+        let reader = async {
+            let mut sub = Subscriber::connect(&path).await.unwrap();
+            let mut samples = sub.samples();
+            let a = samples.next().await.unwrap().unwrap();
+            let b = samples.next().await.unwrap().unwrap();
+            ((a.seq, b.seq), samples.lost())
+        };
+        let (got, ()) = tokio::join!(reader, server);
+        assert_eq!(got, ((0, 1), 2));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     /// A caller that gives `next()` only a short while each time (a timer in its select!) still

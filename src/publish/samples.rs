@@ -210,6 +210,7 @@ impl SampleFeed {
         self.session += 1;
         self.interval_s = None;
         self.info = None;
+        self.stamped.clear();
     }
 
     /// A reload: the calibration and `[sensor]` as they are now.
@@ -229,8 +230,9 @@ impl SampleFeed {
             Record::SelfTest { .. } => None,
         });
         if self.ring.readers() == 0 {
-            // Nobody reads: only the count and the clock go on, at the cost of one sample.
+            // Nobody reads: only the count and the clock go on.
             self.stamper.skip(samples, wall_ns);
+            self.stamped.clear();
             self.ring.release();
             return;
         }
@@ -242,26 +244,34 @@ impl SampleFeed {
         for s in &mut self.scratch {
             self.calibration.apply(s);
         }
-        self.stamped.clear();
+        // What came before the session's first interval (a text source's first line has none)
+        // waits for it: an info's rate is never 0.
+        if self.interval_s.is_none() && self.stamped.len() >= SAMPLE_QUEUE {
+            self.stamped.clear();
+        }
         self.stamper
             .stamp(self.scratch.iter(), wall_ns, &mut self.stamped);
-        let info = self.info_for(kind);
+        let Some(info) = self.info_for(kind) else {
+            return;
+        };
         self.ring.push(&self.stamped, &info);
+        self.stamped.clear();
     }
 
     /// The info in force for this batch: a new one when the device, its rate (by over
-    /// [`RATE_CHANGE`]) or the figures changed.
-    fn info_for(&mut self, kind: &'static str) -> Arc<StreamInfo> {
+    /// [`RATE_CHANGE`]) or the figures changed; `None` before any sample of the session has
+    /// had an interval.
+    fn info_for(&mut self, kind: &'static str) -> Option<Arc<StreamInfo>> {
         for s in self.scratch.iter().filter(|s| s.dt_s > 0.0) {
             let mean = self.interval_s.get_or_insert(s.dt_s);
             *mean += (s.dt_s - *mean) * RATE_SMOOTHING;
         }
-        let rate = self.interval_s.map_or(0.0, |i| 1.0 / i);
+        let rate = 1.0 / self.interval_s?;
         if let Some(info) = &self.info
             && info.device == kind
             && (rate - info.device_rate_hz).abs() <= RATE_CHANGE * info.device_rate_hz
         {
-            return info.clone();
+            return Some(info.clone());
         }
         let info = Arc::new(StreamInfo {
             run: self.run.clone(),
@@ -271,7 +281,7 @@ impl SampleFeed {
             noise: self.noise,
         });
         self.info = Some(info.clone());
-        info
+        Some(info)
     }
 }
 
@@ -422,8 +432,8 @@ impl Reader {
 
     /// Waits until there is something to send and `not_before` has come. Cancel-safe. Until
     /// then the lines wait for a later batch, not for a timer of their own, which would wake
-    /// the daemon for them alone: a timer only when no batch comes for [`GAP`] (the source went
-    /// quiet).
+    /// the daemon for them alone: a timer only when no batch comes for [`GAP`] after
+    /// `not_before` (the source went quiet).
     pub(crate) async fn due(&self, not_before: Instant) {
         self.ready().await;
         while Instant::now() < not_before {
@@ -471,7 +481,10 @@ impl Reader {
                 if !self.line.is_empty() {
                     break;
                 }
-                self.thinning = Thinning::new(self.thinning.decimate, self.thinning.mode);
+                // A mean goes on across a new rate or reload; a new session starts afresh.
+                if self.sent.as_ref().is_none_or(|s| s.session != info.session) {
+                    self.thinning = Thinning::new(self.thinning.decimate, self.thinning.mode);
+                }
                 info_line = Some(info.for_reader(self.thinning.decimate, self.thinning.mode));
                 self.sent = Some(info);
             }

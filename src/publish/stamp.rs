@@ -18,8 +18,9 @@
 //! device's clock: across a counter's or a timestamp's wrap (unwrapped by the decoders) they
 //! keep their spacing. A new, lower offset is slewed in at most a tenth of a sample's interval
 //! per sample, so times never go back and their spacing stays within 10 % of the device's; a
-//! jump of the system clock (every read [`STEP`] off for [`STEP_AFTER`]) is followed at once.
-//! Each session of the device starts afresh (its clock may have restarted).
+//! jump of the system clock (every read [`STEP`] late for [`STEP_AFTER`], or one [`STEP`] early)
+//! is followed at once. Each session of the device starts afresh (its clock may have restarted,
+//! the system's may have stepped meanwhile).
 
 use crate::Sample;
 
@@ -104,19 +105,21 @@ impl Clock {
                 applied: read,
                 wall,
                 high: None,
-                last_time: self.last_time,
+                last_time: None,
             };
             return;
         };
-        let crept = target.saturating_add((wall - self.wall).max(0) * CREEP_PPM / 1_000_000);
+        // Up to an hour between batches creeps (a clock set years ahead must not overflow it).
+        let elapsed = wall.saturating_sub(self.wall).clamp(0, 3_600_000_000_000);
+        let crept = target.saturating_add(elapsed * CREEP_PPM / 1_000_000);
         self.wall = wall;
-        if read < target - STEP {
+        if read < target.saturating_sub(STEP) {
             // No read is early: the system clock went back.
             self.jump(read);
-        } else if read > target + STEP {
+        } else if read > target.saturating_add(STEP) {
             let (since, least) = self.high.get_or_insert((wall, read));
             *least = (*least).min(read);
-            if wall - *since >= STEP_AFTER {
+            if wall.saturating_sub(*since) >= STEP_AFTER {
                 let least = *least;
                 self.jump(least);
             } else {
@@ -140,10 +143,11 @@ impl Clock {
     fn time(&mut self, device: i64, dt: i64) -> i64 {
         let target = self.target.unwrap_or(self.applied);
         let slew = (dt / 10).max(1);
-        self.applied += (target - self.applied).clamp(-slew, slew);
+        self.applied =
+            (self.applied).saturating_add(target.saturating_sub(self.applied).clamp(-slew, slew));
         let t = device.saturating_add(self.applied);
         let t = match self.last_time {
-            Some(last) if t <= last => last + 1,
+            Some(last) if t <= last => last.saturating_add(1),
             _ => t,
         };
         self.last_time = Some(t);
@@ -152,13 +156,11 @@ impl Clock {
 }
 
 impl Stamper {
-    /// The device opened again: its clock may have started afresh, and `seq` goes on.
+    /// The device opened again: its clock may have started afresh (and the system's may have
+    /// stepped meanwhile), and `seq` goes on.
     pub(crate) fn new_session(&mut self) {
         self.last = None;
-        self.clock = Clock {
-            last_time: self.clock.last_time,
-            ..Clock::default()
-        };
+        self.clock = Clock::default();
     }
 
     /// The `seq` a sample at device time `t` of interval `dt_s` takes.
@@ -193,19 +195,18 @@ impl Stamper {
         }));
     }
 
-    /// Counts a batch nobody reads: its `seq` and the clock advance as [`Self::stamp`] would
-    /// (the `seq` steps summed over the batch at once), at the cost of one sample.
+    /// Counts a batch nobody reads: its `seq` as [`Self::stamp`] would give them (one division
+    /// a sample), and the clock at its last sample.
     pub(crate) fn skip<'a>(&mut self, samples: impl Iterator<Item = &'a Sample>, wall_ns: i64) {
-        let (n, last) = samples.fold((0u64, None), |(n, _), s| (n + 1, Some(s)));
-        let Some(last) = last else { return };
-        self.clock.observe(wall_ns, ns(last.time_s));
-        let seq = match self.last {
-            None => self.next_seq + n - 1,
-            Some((t, seq)) => seq.saturating_add(step(t, last.time_s, last.dt_s).max(n)),
-        };
-        self.last = Some((last.time_s, seq));
-        self.next_seq = seq.saturating_add(1);
-        self.clock.time(ns(last.time_s), ns(last.dt_s));
+        let mut last = None;
+        for s in samples {
+            self.seq(s.time_s, s.dt_s);
+            last = Some(s);
+        }
+        if let Some(last) = last {
+            self.clock.observe(wall_ns, ns(last.time_s));
+            self.clock.time(ns(last.time_s), ns(last.dt_s));
+        }
     }
 }
 
@@ -281,6 +282,51 @@ mod tests {
         st.stamp(samples(7.0, 2, 0.01).iter(), 1_400_000_000, &mut out);
         assert_eq!(out[out.len() - 2].seq, 16);
         assert!(out.windows(2).all(|w| w[1].time_ns > w[0].time_ns));
+    }
+
+    /// Whether anyone reads or not, `seq` is the same: a text source's jittery intervals and a
+    /// gap inside a session's first batch included.
+    #[test]
+    fn skip_counts_as_stamp_does() {
+        let jittery: Vec<Sample> = (0..40)
+            .map(|i| {
+                let t = i as f64 * 0.01 + if i == 20 { 0.05 } else { 0.0 } + (i % 3) as f64 * 0.002;
+                Sample::new(
+                    t,
+                    0.01 + (i % 3) as f64 * 0.004,
+                    Vector3::zeros(),
+                    Vector3::zeros(),
+                )
+            })
+            .collect();
+        let (mut a, mut b) = (Stamper::default(), Stamper::default());
+        let mut out = Vec::new();
+        for (k, chunk) in jittery.chunks(7).enumerate() {
+            let wall = 1_000_000_000 * (k as i64 + 1);
+            a.stamp(chunk.iter(), wall, &mut out);
+            b.skip(chunk.iter(), wall);
+        }
+        assert_eq!(a.next_seq, b.next_seq);
+        assert_eq!(a.last, b.last);
+    }
+
+    /// Times and clocks no sane device has: counted, never a panic.
+    #[test]
+    fn absurd_times_do_not_panic() {
+        let mut st = Stamper::default();
+        let mut out = Vec::new();
+        for (t, wall) in [
+            (-1e10, 0),
+            (1e300, i64::MAX),
+            (f64::NAN, i64::MIN),
+            (0.0, 1_000),
+            (1e-9, i64::MAX),
+            (f64::INFINITY, 0),
+        ] {
+            st.stamp(samples(t, 3, 1e-3).iter(), wall, &mut out);
+            st.skip(samples(t, 3, 0.0).iter(), wall);
+        }
+        assert!(out.windows(2).all(|w| w[1].seq > w[0].seq));
     }
 
     #[test]
