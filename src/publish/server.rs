@@ -406,7 +406,6 @@ async fn client(
             return;
         }
     };
-    let wr = &socket;
     let mut requests = FramedRead::new(
         socket.reader(),
         RequestCodec(LinesCodec::new_with_max_length(MAX_LINE)),
@@ -429,7 +428,7 @@ async fn client(
                 // when the client is dropped or the daemon stops.
                 tokio::select! {
                     _ = stop.cancelled() => break,
-                    r = wr.write_all(line.as_bytes()) => if r.is_err() { break },
+                    r = socket.write_all(line.as_bytes()) => if r.is_err() { break },
                 }
             }
             req = requests.next() => {
@@ -483,7 +482,7 @@ async fn client(
                 }
                 tokio::select! {
                     _ = stop.cancelled() => break,
-                    r = wr.write_all(&lines) => if r.is_err() { break },
+                    r = socket.write_all(&lines) => if r.is_err() { break },
                 }
             }
         }

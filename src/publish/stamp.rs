@@ -177,7 +177,7 @@ impl Stamper {
     /// Stamps a batch of calibrated samples read at system time `wall_ns` into `out`.
     pub(crate) fn stamp<'a>(
         &mut self,
-        samples: impl ExactSizeIterator<Item = &'a Sample> + Clone,
+        samples: impl Iterator<Item = &'a Sample> + Clone,
         wall_ns: i64,
         out: &mut Vec<Stamped>,
     ) {
