@@ -19,11 +19,11 @@ mod words;
 
 pub(crate) use keys::NUMBERS;
 pub use source::{CanSpec, ReplayInput, SimulatorConfig, SourceConfig};
-use words::WORDS;
 pub use words::{
     DEFAULT_BAUD, DEFAULT_LOG_LEVEL, DEFAULT_MAX_CLIENTS, DEFAULT_PROTOCOL, DEFAULT_SIM_GRADE,
     DEFAULT_SIM_SEED, DEFAULT_SOCKET, DEFAULT_SOCKET_MODE, Protocol, SourceKind,
 };
+use words::{MAX_CLIENTS, MAX_SOCKET_PATH, WORDS};
 
 use crate::Calibration;
 use crate::estimator::{self, EstimatorConfig};
@@ -225,8 +225,6 @@ impl Config {
 /// The most blocks a sliding window may hold: some 22 MiB of blocks and Allan points (a day
 /// of 1 s blocks is 86 400).
 const MAX_WINDOW_BLOCKS: f64 = 100_000.0;
-/// The most clients `max_clients` may allow.
-const MAX_CLIENTS: usize = 65_536;
 
 fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid> {
     let source = SourceConfig::validate(&raw.source, raw.checks.height_m, base)?;
@@ -517,11 +515,10 @@ fn publish(p: &raw::RawPublish) -> Result<PublishConfig, Invalid> {
     if p.socket.as_os_str().is_empty() {
         return Err(invalid(WORDS.publish.socket.key, "must be a path"));
     }
-    // sockaddr_un holds 108 bytes with the terminating NUL.
-    if p.socket.as_os_str().len() > 107 {
+    if p.socket.as_os_str().len() > MAX_SOCKET_PATH {
         return Err(invalid(
             WORDS.publish.socket.key,
-            "longer than the 107 bytes a Unix socket path may have",
+            format!("longer than the {MAX_SOCKET_PATH} bytes a Unix socket path may have"),
         ));
     }
     let socket_mode = u32::from_str_radix(&p.socket_mode, 8)

@@ -19,6 +19,7 @@ use crate::frame::stim300::Stim300Settings;
 use crate::frame::text::TextSettings;
 use crate::sim::Grade;
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::sync::LazyLock;
 
 /// Default `[publish] socket`.
@@ -27,6 +28,10 @@ pub const DEFAULT_SOCKET: &str = "/run/gyrolat/gyrolat.sock";
 pub const DEFAULT_SOCKET_MODE: &str = "0660";
 /// Default `[publish] max_clients`.
 pub const DEFAULT_MAX_CLIENTS: usize = 64;
+/// The most clients `[publish] max_clients` may allow.
+pub(super) const MAX_CLIENTS: usize = 65_536;
+/// The longest `[publish] socket`, bytes: `sockaddr_un` holds 108 with the terminating NUL.
+pub(super) const MAX_SOCKET_PATH: usize = 107;
 /// Default `[publish] control_group`: the group whose members may send `reset`, besides root
 /// and the daemon's own user (the package creates it, empty).
 pub(super) const DEFAULT_CONTROL_GROUP: &str = "gyrolat-admin";
@@ -169,8 +174,9 @@ pub(crate) struct Word {
     /// Its value when the file does not write it, as the effective config prints it (TOML);
     /// `None`: none, the key is required by the kinds that read it, or optional and unset.
     pub default: Option<toml::Value>,
-    /// What it may be, in a few words (what `--check-config` shows beside it).
-    pub values: &'static str,
+    /// What it may be, in a few words (what `--check-config` shows beside it); written from
+    /// the bound's constant where the check has one.
+    pub values: Cow<'static, str>,
     /// What it means, in a few words.
     pub help: &'static str,
 }
@@ -195,16 +201,29 @@ fn w(
     key: &'static str,
     ty: Type,
     default: Option<toml::Value>,
-    values: &'static str,
+    values: impl Into<Cow<'static, str>>,
     help: &'static str,
 ) -> Word {
     Word {
         key,
         ty,
         default,
-        values,
+        values: values.into(),
         help,
     }
+}
+
+/// `n` with its digits in groups of three, as INTERFACE.md writes numbers: `65 536`.
+fn grouped(n: usize) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, d) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
+            out.push(' ');
+        }
+        out.push(d);
+    }
+    out
 }
 
 /// `v` as the file writes it.
@@ -219,7 +238,7 @@ fn setting(
     settings: &Option<toml::Value>,
     key: &'static str,
     ty: Type,
-    values: &'static str,
+    values: impl Into<Cow<'static, str>>,
     help: &'static str,
 ) -> Word {
     let name = key.rsplit('.').next().unwrap_or(key);
@@ -595,7 +614,7 @@ impl Words {
                     "publish.socket",
                     Path,
                     value(DEFAULT_SOCKET),
-                    "not empty, at most 107 bytes",
+                    format!("not empty, at most {MAX_SOCKET_PATH} bytes"),
                     "the Unix socket",
                 ),
                 socket_mode: w(
@@ -609,7 +628,7 @@ impl Words {
                     "publish.max_clients",
                     Integer,
                     value(DEFAULT_MAX_CLIENTS),
-                    "1 … 65 536",
+                    format!("1 … {}", grouped(MAX_CLIENTS)),
                     "most clients at once",
                 ),
                 control_group: w(

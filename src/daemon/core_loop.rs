@@ -35,13 +35,18 @@ const SOURCE_QUEUE: usize = 64;
 /// Far enough ahead to stand for "never" in a timer.
 const NEVER: Duration = Duration::from_secs(365 * 24 * 3600);
 
-/// An interval whose first tick is one period from now (never, in effect, when there is none:
-/// the branch using it is disabled then).
-fn interval_after(period: Option<Duration>) -> tokio::time::Interval {
-    let period = period.unwrap_or(NEVER);
-    let mut i = tokio::time::interval_at(Instant::now() + period, period);
+/// Ticks every `period` from `first`, a late tick delayed rather than bunched with the next.
+fn ticks(first: Instant, period: Duration) -> tokio::time::Interval {
+    let mut i = tokio::time::interval_at(first, period);
     i.set_missed_tick_behavior(MissedTickBehavior::Delay);
     i
+}
+
+/// Ticks whose first is one period from now (never, in effect, when there is none: the
+/// branch using it is disabled then).
+fn interval_after(period: Option<Duration>) -> tokio::time::Interval {
+    let period = period.unwrap_or(NEVER);
+    ticks(Instant::now() + period, period)
 }
 
 /// Applies a new `[log] level`; `Err` with the reason if it cannot.
@@ -167,8 +172,7 @@ impl Core {
         hangup: &mut tokio::signal::unix::Signal,
         hooks: &Hooks,
     ) {
-        let mut publish = interval(self.config.publish.interval);
-        publish.set_missed_tick_behavior(MissedTickBehavior::Delay);
+        let mut publish = ticks(Instant::now(), self.config.publish.interval);
         // Armed for when the source goes stale if nothing comes; looked at only then, so a
         // source that sends all the time costs no wake-ups for it.
         let mut stale_check = pin!(tokio::time::sleep(NEVER));
@@ -241,8 +245,7 @@ impl Core {
                     match outcome {
                         reload::Outcome::Loaded(new) => {
                             self.reload(*new, hooks);
-                            publish = interval(self.config.publish.interval);
-                            publish.set_missed_tick_behavior(MissedTickBehavior::Delay);
+                            publish = ticks(Instant::now(), self.config.publish.interval);
                             summary_every = self.config.summary;
                             summary = interval_after(summary_every);
                         }

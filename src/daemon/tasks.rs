@@ -171,7 +171,10 @@ where
     let mut wait = RESTART_FIRST;
     loop {
         let started = Instant::now();
-        let Err(panic) = AssertUnwindSafe(make(cancel.clone())).catch_unwind().await else {
+        // `make` is called inside the guard too: a panic while building the task is the
+        // task's.
+        let run = async { make(cancel.clone()).await };
+        let Err(panic) = AssertUnwindSafe(run).catch_unwind().await else {
             return;
         };
         if cancel.is_cancelled() {

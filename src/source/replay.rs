@@ -114,7 +114,7 @@ impl ReplayReader {
     }
 }
 
-/// Reads the capture, paced by the samples' times. The file is local and read 64 KiB at a
+/// Reads the capture, paced by the samples' times. The file is local and read 1 MiB at a
 /// time, which takes microseconds: no blocking thread for it.
 pub(crate) async fn run(file: &Path, speed: f64, input: &ReplayInput, sink: Sink) {
     let name = file.display().to_string();
