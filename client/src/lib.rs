@@ -257,6 +257,8 @@ pub struct Subscriber {
     /// Reports that came while a request waited for its answer, next out of [`Self::next`].
     queued: VecDeque<Report>,
     backoff: Duration,
+    /// The longest wait between two attempts ([`BACKOFF_MAX`] unless set).
+    backoff_max: Duration,
     /// When the next attempt to reconnect is due: kept across calls, so that a caller that
     /// drops [`Self::next`] (a timeout around it) does not start the wait again each time.
     next_attempt: Option<tokio::time::Instant>,
@@ -292,11 +294,19 @@ impl Subscriber {
             version,
             queued: VecDeque::new(),
             backoff: BACKOFF_MIN,
+            backoff_max: BACKOFF_MAX,
             next_attempt: None,
             reconnects: 0,
             ended: false,
             streaming: None,
         })
+    }
+
+    /// Caps the wait between two attempts to reconnect at `max` (at least [`BACKOFF_MIN`];
+    /// [`BACKOFF_MAX`] by default): a bridge that must be back within a few seconds of the
+    /// daemon's return sets it lower.
+    pub fn set_backoff_max(&mut self, max: Duration) {
+        self.backoff_max = max.max(BACKOFF_MIN);
     }
 
     /// The daemon's `VERSION`, from the latest connection.
@@ -464,7 +474,7 @@ impl Subscriber {
                     self.ended = true;
                     return Err(e);
                 }
-                Err(_) => self.backoff = (self.backoff * 2).min(BACKOFF_MAX),
+                Err(_) => self.backoff = (self.backoff * 2).min(self.backoff_max),
             }
         }
     }

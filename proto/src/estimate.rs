@@ -215,7 +215,21 @@ pub struct Estimate {
     pub accel_residual_m_s2: Option<[f64; 3]>,
 }
 
+/// The heading is valid (INTERFACE.md §2, `[nmea]`: `HDT` sent) when the
+/// estimate is `converged` and the heading's σ is at most this, degrees: what a marine
+/// gyrocompass's heading holds to.
+pub const HEADING_VALID_SIGMA_DEG: f64 = 1.0;
+
 impl Estimate {
+    /// The heading, degrees, if it is valid ([`HEADING_VALID_SIGMA_DEG`]): the one rule for
+    /// every output that says whether it has a heading.
+    pub fn valid_heading_deg(&self) -> Option<f64> {
+        match (self.status, self.heading_deg, self.heading_sigma_deg) {
+            (Status::Converged, Some(h), Some(s)) if s <= HEADING_VALID_SIGMA_DEG => Some(h),
+            _ => None,
+        }
+    }
+
     /// The estimate before any data.
     pub const EMPTY: Estimate = Estimate {
         status: Status::NoData,

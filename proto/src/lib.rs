@@ -17,7 +17,7 @@
 mod estimate;
 mod samples;
 
-pub use estimate::{ConvergedBy, Estimate, Fault, Faults, Status};
+pub use estimate::{ConvergedBy, Estimate, Fault, Faults, HEADING_VALID_SIGMA_DEG, Status};
 pub use samples::{
     CHANNELS, Decimation, ImuSample, MAX_DECIMATE, MAX_SAMPLE_LINE, MAX_SAMPLES_PER_LINE,
     SampleBatch, SampleNoise, SamplesInfo,

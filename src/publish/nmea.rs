@@ -6,7 +6,6 @@
 
 use super::protocol::Snapshot;
 use crate::config::NmeaConfig;
-use crate::estimator::{Estimate, Status};
 use std::io::Write;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -15,20 +14,8 @@ use tokio::sync::watch;
 use tokio::time::{Instant, MissedTickBehavior};
 use tokio_util::sync::CancellationToken;
 
-/// The heading is valid (`HDT` sent, `THS` mode `A` or `S`) when the estimate is `converged` and
-/// the heading's σ is at most this, degrees: what a marine gyrocompass's heading holds to.
-pub(crate) const HEADING_VALID_SIGMA_DEG: f64 = 1.0;
-
 /// How often a port that is missing or went away is tried again.
 const RETRY: Duration = Duration::from_secs(1);
-
-/// The heading to send as valid, degrees, if it is.
-fn valid_heading(e: &Estimate) -> Option<f64> {
-    match (e.status, e.heading_deg, e.heading_sigma_deg) {
-        (Status::Converged, Some(h), Some(s)) if s <= HEADING_VALID_SIGMA_DEG => Some(h),
-        _ => None,
-    }
-}
 
 /// `$` + `body` + `*` + the XOR of the body's bytes in two hex digits + CR LF.
 pub(crate) fn sentence(body: &str) -> String {
@@ -40,7 +27,7 @@ pub(crate) fn sentence(body: &str) -> String {
 /// `S` when valid and the source is the simulator or a replay, `V` otherwise) and `$PGYL`.
 pub(crate) fn sentences(s: &Snapshot, talker: &str, simulated: bool) -> Vec<String> {
     let e = &s.estimate;
-    let valid = valid_heading(e);
+    let valid = e.valid_heading_deg();
     let fixed =
         |v: Option<f64>, places: usize| v.map_or(String::new(), |x| format!("{x:.places$}"));
     let mut out = Vec::with_capacity(3);
@@ -166,6 +153,7 @@ fn open(config: &NmeaConfig) -> std::io::Result<Box<dyn Write + Send>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::estimator::{Estimate, Status};
 
     fn converged(heading_sigma_deg: f64) -> Snapshot {
         Snapshot {
