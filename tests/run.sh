@@ -20,6 +20,7 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 # PACKAGE: what needs it.
 packages=(
   gpsd              # tests/peers/gnss.rs: [gnss] against Debian's gpsd, run in the foreground
+  iproute2          # ip: the network namespace of the ROS 2 bridge's DDS tests (ros2/tests/netns.sh)
   python3           # the README's Python subscriber, the Python client, pynmea2
   python3-venv      # the venvs the Python client and pynmea2 are installed into (ensurepip)
   systemd           # systemd-socket-activate: socket activation (tests/daemon/systemd.rs)

@@ -216,7 +216,7 @@ fn the_readme_s_module_table_names_every_module_and_nothing_else() {
         })
         .collect();
     let mut files = Vec::new();
-    for dir in ["src", "core/src", "proto/src", "client/src"] {
+    for dir in ["src", "core/src", "proto/src", "client/src", "ros2/src"] {
         rust_files(root, dir, &mut files);
     }
     files.retain(|f| !f.ends_with("/tests.rs"));

@@ -1,0 +1,286 @@
+//! The node and its loop: the daemon's sample stream in, `imu/data_raw` for every sample of it
+//! and `imu/data` for every report out.
+
+use crate::config::Config;
+use crate::msg::{Header, Imu, NO_ORIENTATION, NO_ROTATION, Time, Vector3, diagonal};
+use crate::orient;
+use gyrolat_client::{Error, ImuSample, Report, SamplesInfo, Subscriber};
+use ros2_client::qos::{Durability, History, WhenFull};
+use ros2_client::{
+    Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions, Publisher, QosProfile,
+};
+use std::time::Duration;
+use tokio_util::sync::CancellationToken;
+
+/// The longest wait between two attempts to reach the daemon: the bridge publishes again
+/// within this (and the daemon's first sample) of the daemon's return.
+pub const RECONNECT_MOST: Duration = Duration::from_secs(1);
+
+/// The DDS side: the node and its writers. Dropping it leaves the graph (the node's spinner,
+/// on its own thread, ends with it).
+pub struct Dds {
+    raw: Publisher<Imu>,
+    data: Publisher<Imu>,
+    _node: ros2_client::Node,
+}
+
+/// `ROS_DOMAIN_ID`, as ROS 2 reads it: unset or empty is 0; ROS 2 allows 0 to 232 on Linux.
+pub fn domain_id() -> Result<u16, String> {
+    match std::env::var("ROS_DOMAIN_ID") {
+        Err(_) => Ok(0),
+        Ok(v) if v.trim().is_empty() => Ok(0),
+        Ok(v) => v
+            .trim()
+            .parse::<u16>()
+            .ok()
+            .filter(|d| *d <= 232)
+            .ok_or_else(|| format!("ROS_DOMAIN_ID={v:?} is not a domain (0 to 232)")),
+    }
+}
+
+/// A topic's name under `namespace` (absolute, `/` for the root): `imu/data_raw` under
+/// `/robot1` is `/robot1/imu/data_raw`. Built absolute, so that the node's namespace is not
+/// put before it a second time.
+fn topic(namespace: &str, path: &str) -> Result<Name, String> {
+    let (dir, base) = path.rsplit_once('/').unwrap_or(("", path));
+    let mut ns = namespace.trim_end_matches('/').to_owned();
+    if !dir.is_empty() {
+        ns = format!("{ns}/{dir}");
+    }
+    if ns.is_empty() {
+        ns.push('/');
+    }
+    Name::new(&ns, base).map_err(|e| format!("{ns}/{base}: {e:?}"))
+}
+
+impl Dds {
+    /// Joins the graph as the config's node, with both writers (README, "QoS").
+    pub fn open(config: &Config) -> Result<Dds, String> {
+        let domain = domain_id()?;
+        let context = Context::with_options(ContextOptions::new().domain_id(domain))
+            .map_err(|e| format!("DDS: {e:?}"))?;
+        let ns = config.namespace();
+        let name = NodeName::new(&ns, &config.ros2.node).map_err(|e| format!("{e:?}"))?;
+        let options = NodeOptions::new()
+            .enable_rosout(false)
+            .start_parameter_services(false);
+        let mut node = context
+            .new_node(name, options)
+            .map_err(|e| format!("DDS node: {e:?}"))?;
+        let spinner = node.spinner().map_err(|e| format!("DDS spinner: {e:?}"))?;
+        std::thread::Builder::new()
+            .name("dds-spinner".into())
+            .spawn(move || {
+                if let Err(e) = futures::executor::block_on(spinner.spin()) {
+                    tracing::error!("the DDS spinner ended: {e:?}");
+                }
+            })
+            .map_err(|e| format!("the DDS spinner's thread: {e}"))?;
+        // Reliable, so that a reliable reader is served (a best-effort one is too); a full
+        // window refuses the sample at once rather than waiting, so that a reader that stops
+        // taking costs it samples and never stalls the bridge; keep-last so that memory is
+        // bounded whatever the readers do.
+        let raw_qos = QosProfile::publisher_default()
+            .reliability_reliable(WhenFull::Fail)
+            .durability(Durability::Volatile)
+            .history(History::KeepLast {
+                depth: config.ros2.raw_depth as usize,
+            });
+        let data_qos = raw_qos.clone().history(History::KeepLast { depth: 10 });
+        let imu = MessageTypeName::new("sensor_msgs", "Imu");
+        let mut writer = |path: &str, qos: &QosProfile| -> Result<Publisher<Imu>, String> {
+            let t = node
+                .create_topic(&topic(&ns, path)?, imu.clone(), qos)
+                .map_err(|e| format!("{path}: {e:?}"))?;
+            node.create_publisher(&t, None)
+                .map_err(|e| format!("{path}: {e:?}"))
+        };
+        let raw = writer("imu/data_raw", &raw_qos)?;
+        let data = writer("imu/data", &data_qos)?;
+        tracing::info!(
+            "node {}/{} on DDS domain {domain}",
+            ns.trim_end_matches('/'),
+            config.ros2.node
+        );
+        Ok(Dds {
+            raw,
+            data,
+            _node: node,
+        })
+    }
+}
+
+/// The sums of the samples since the last `imu/data`, for its mean rate and force.
+#[derive(Default)]
+struct Mean {
+    n: u32,
+    gyro: [f64; 3],
+    accel: [f64; 3],
+}
+
+impl Mean {
+    fn add(&mut self, s: &ImuSample) {
+        self.n += 1;
+        for k in 0..3 {
+            self.gyro[k] += s.gyro[k];
+            self.accel[k] += s.accel[k];
+        }
+    }
+
+    /// The means, and how many samples they are of; the sums start again.
+    fn take(&mut self) -> ([f64; 3], [f64; 3], u32) {
+        let n = f64::from(self.n.max(1));
+        let out = (self.gyro.map(|v| v / n), self.accel.map(|v| v / n), self.n);
+        *self = Mean::default();
+        out
+    }
+}
+
+/// `imu/data_raw`'s message for sample `s` of a stream that `info` describes.
+pub fn raw_message(s: &ImuSample, info: &SamplesInfo, frame_id: &str) -> Imu {
+    let (g, a) = (info.noise.gyro_sigma_rad_s, info.noise.accel_sigma_m_s2);
+    Imu {
+        header: Header {
+            stamp: Time::from_unix_ns(s.time_ns),
+            frame_id: frame_id.to_owned(),
+        },
+        orientation: NO_ROTATION,
+        orientation_covariance: NO_ORIENTATION,
+        angular_velocity: s.gyro.into(),
+        angular_velocity_covariance: diagonal([g * g; 3]),
+        linear_acceleration: s.accel.into(),
+        linear_acceleration_covariance: diagonal([a * a; 3]),
+    }
+}
+
+/// The report's `time` (RFC 3339), ns since the Unix epoch: `imu/data`'s stamp, the time of
+/// the window its attitude is of.
+pub fn report_ns(r: &Report) -> Option<i64> {
+    let t = time::OffsetDateTime::parse(&r.time, &time::format_description::well_known::Rfc3339);
+    i64::try_from(t.ok()?.unix_timestamp_nanos()).ok()
+}
+
+/// `imu/data`'s message for report `r`, stamped `time_ns`, with the mean rate and force of `n`
+/// samples of a stream that `info` describes.
+pub fn data_message(
+    r: &Report,
+    (gyro, accel, n): ([f64; 3], [f64; 3], u32),
+    time_ns: i64,
+    info: &SamplesInfo,
+    frame_id: &str,
+) -> Imu {
+    let e = &r.estimate;
+    let (orientation, orientation_covariance) = match (e.roll_deg, e.pitch_deg, e.heading_deg) {
+        (Some(roll), Some(pitch), Some(heading)) => {
+            let q = orient::quaternion(&orient::imu_to_enu(roll, pitch, heading));
+            let cov = match (e.valid_heading_deg(), e.tilt_sigma_deg, e.heading_sigma_deg) {
+                (Some(_), Some(t), Some(h)) => orient::covariance(t, h),
+                _ => NO_ORIENTATION,
+            };
+            (q, cov)
+        }
+        _ => (NO_ROTATION, NO_ORIENTATION),
+    };
+    let n = f64::from(n.max(1));
+    let (g, a) = (info.noise.gyro_sigma_rad_s, info.noise.accel_sigma_m_s2);
+    Imu {
+        header: Header {
+            stamp: Time::from_unix_ns(time_ns),
+            frame_id: frame_id.to_owned(),
+        },
+        orientation,
+        orientation_covariance,
+        angular_velocity: Vector3::from(gyro),
+        angular_velocity_covariance: diagonal([g * g / n; 3]),
+        linear_acceleration: Vector3::from(accel),
+        linear_acceleration_covariance: diagonal([a * a / n; 3]),
+    }
+}
+
+/// Connects to the daemon, waiting for it as long as it takes (once connected, the subscriber
+/// reconnects by itself).
+async fn connect(config: &Config, shutdown: &CancellationToken) -> Option<Subscriber> {
+    let socket = &config.daemon.socket;
+    let mut told = false;
+    loop {
+        match Subscriber::connect(socket).await {
+            Ok(mut s) => {
+                s.set_backoff_max(RECONNECT_MOST);
+                tracing::info!("connected to gyrolatd at {}", socket.display());
+                return Some(s);
+            }
+            Err(e @ Error::Incompatible { .. }) => {
+                tracing::error!("{}: {e}", socket.display());
+                return None;
+            }
+            Err(e) if !told => {
+                tracing::warn!("waiting for gyrolatd: {e}");
+                told = true;
+            }
+            Err(_) => {}
+        }
+        tokio::select! {
+            _ = shutdown.cancelled() => return None,
+            _ = tokio::time::sleep(RECONNECT_MOST) => {}
+        }
+    }
+}
+
+/// Publishes until `shutdown`; `Err` only when the daemon speaks a protocol this bridge cannot
+/// read.
+pub async fn run(config: &Config, dds: &Dds, shutdown: &CancellationToken) -> Result<(), String> {
+    let Some(mut sub) = connect(config, shutdown).await else {
+        return if shutdown.is_cancelled() {
+            Ok(())
+        } else {
+            Err("the daemon speaks another major version of the protocol".into())
+        };
+    };
+    let r = &config.ros2;
+    let mut samples = sub.samples_with(r.decimate, r.mode);
+    let (mut mean, mut last_report) = (Mean::default(), None::<String>);
+    let (mut away, mut refused) = (false, 0u64);
+    loop {
+        let next = tokio::select! {
+            _ = shutdown.cancelled() => return Ok(()),
+            n = samples.next() => n,
+        };
+        let s = match next {
+            None => return Err("the daemon speaks another major version of the protocol".into()),
+            Some(Ok(s)) => s,
+            Some(Err(Error::Disconnected(e))) => {
+                if !away {
+                    tracing::warn!("gyrolatd went away ({e}); publishing again once it is back");
+                    away = true;
+                }
+                continue;
+            }
+            Some(Err(e)) => {
+                tracing::warn!("gyrolatd: {e}");
+                continue;
+            }
+        };
+        if away {
+            tracing::info!("gyrolatd is back: publishing again");
+            away = false;
+        }
+        let Some(info) = samples.info() else { continue };
+        if let Err(e) = dds.raw.publish(raw_message(&s, info, &r.frame_id)) {
+            refused += 1;
+            if refused.is_power_of_two() {
+                tracing::warn!("imu/data_raw: {refused} samples not sent so far ({e})");
+            }
+        }
+        mean.add(&s);
+        if let Some(report) = samples.report()
+            && last_report.as_deref() != Some(report.time.as_str())
+        {
+            last_report = Some(report.time.clone());
+            let at = report_ns(report).unwrap_or(s.time_ns);
+            let m = data_message(report, mean.take(), at, info, &r.frame_id);
+            if let Err(e) = dds.data.publish(m) {
+                tracing::warn!("imu/data: {e}");
+            }
+        }
+    }
+}

@@ -1,0 +1,156 @@
+//! `gyrolat-ros2`: gyrolatd's IMU and attitude on ROS 2 topics, for a ROS 2 graph whose IMU
+//! port the daemon owns (README, "In a ROS 2 graph"). It reads the daemon's sample stream and
+//! reports on its Unix socket and publishes, over RustDDS (no ROS install):
+//!
+//! - `imu/data_raw` (`sensor_msgs/msg/Imu`): every sample (or every `decimate`-th), in the
+//!   IMU's axes, stamped with the stream's system-clock time;
+//! - `imu/data` (`sensor_msgs/msg/Imu`): at each report, the orientation the gyrocompass
+//!   found, IMU axes to ENU, with the mean rate and force since the report before.
+//!
+//! Exit status: 0 on SIGTERM or SIGINT; 78 (`EX_CONFIG`) for a config it refuses; 69
+//! (`EX_UNAVAILABLE`) when DDS cannot start; 76 (`EX_PROTOCOL`) for a daemon of another
+//! protocol.
+
+mod bridge;
+mod config;
+mod msg;
+mod orient;
+
+use clap::Parser;
+use config::Config;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use tokio_util::sync::CancellationToken;
+
+/// gyrolatd's IMU and attitude on ROS 2 topics (imu/data_raw, imu/data).
+#[derive(Parser, Debug)]
+#[command(version, about)]
+struct Args {
+    /// The daemon's socket (overrides `[daemon] socket`; default /run/gyrolat/gyrolat.sock).
+    #[arg(long, value_name = "PATH")]
+    socket: Option<PathBuf>,
+    /// The config file (`[daemon]`, `[ros2]`); without one, every default.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// The ROS 2 namespace of the node and its relative topics (overrides `[ros2] namespace`).
+    #[arg(long, value_name = "NS")]
+    namespace: Option<String>,
+    /// Check the config, print it with every default filled in, and exit (0 if valid, 78 if
+    /// not).
+    #[arg(long)]
+    check_config: bool,
+}
+
+const EX_CONFIG: u8 = 78;
+const EX_UNAVAILABLE: u8 = 69;
+const EX_PROTOCOL: u8 = 76;
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    logging();
+    let config = match load(&args) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("gyrolat-ros2: {e}");
+            return ExitCode::from(EX_CONFIG);
+        }
+    };
+    if args.check_config {
+        print!("{}", config.effective());
+        return ExitCode::SUCCESS;
+    }
+    let dds = match bridge::Dds::open(&config) {
+        Ok(d) => d,
+        Err(e) => {
+            tracing::error!("{e}");
+            return ExitCode::from(EX_UNAVAILABLE);
+        }
+    };
+    let runtime = match tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+    {
+        Ok(r) => r,
+        Err(e) => {
+            tracing::error!("the runtime: {e}");
+            return ExitCode::from(EX_UNAVAILABLE);
+        }
+    };
+    let outcome = runtime.block_on(async {
+        let shutdown = CancellationToken::new();
+        tokio::spawn(stop_on_signal(shutdown.clone()));
+        bridge::run(&config, &dds, &shutdown).await
+    });
+    match outcome {
+        Ok(()) => {
+            tracing::info!("stopped");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            tracing::error!("{e}");
+            ExitCode::from(EX_PROTOCOL)
+        }
+    }
+}
+
+/// The config file, with the command line's overrides, checked.
+fn load(args: &Args) -> Result<Config, config::Invalid> {
+    let mut text = match &args.config {
+        Some(path) => std::fs::read_to_string(path)
+            .map_err(|e| config::Invalid(format!("{}: {e}", path.display())))?,
+        None => String::new(),
+    };
+    let mut config: Config = Config::parse(&text).map_err(|config::Invalid(e)| {
+        let file = args.config.as_deref().unwrap_or("(no file)".as_ref());
+        config::Invalid(format!("{}: {e}", file.display()))
+    })?;
+    if args.socket.is_some() || args.namespace.is_some() {
+        if let Some(s) = &args.socket {
+            config.daemon.socket = s.clone();
+        }
+        if let Some(ns) = &args.namespace {
+            config.ros2.namespace = ns.clone();
+        }
+        // Checked again with the overrides, as a file would be.
+        text = config.effective();
+        config = Config::parse(&text)
+            .map_err(|config::Invalid(e)| config::Invalid(format!("the command line: {e}")))?;
+    }
+    Ok(config)
+}
+
+/// Cancels `shutdown` at SIGTERM or SIGINT.
+async fn stop_on_signal(shutdown: CancellationToken) {
+    use tokio::signal::unix::{SignalKind, signal};
+    let (Ok(mut term), Ok(mut int)) = (
+        signal(SignalKind::terminate()),
+        signal(SignalKind::interrupt()),
+    ) else {
+        tracing::error!("cannot listen for SIGTERM and SIGINT");
+        return;
+    };
+    tokio::select! {
+        _ = term.recv() => {}
+        _ = int.recv() => {}
+    }
+    shutdown.cancel();
+}
+
+/// Logs to stderr; under journald (`JOURNAL_STREAM`) without a time of its own, which the
+/// journal adds. `RUST_LOG` filters (default `info`; RustDDS's own chatter at `warn`, and
+/// not ros2-client's note that `ROS_DISTRO` is unset, which it is without a ROS install).
+fn logging() {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        EnvFilter::new("info,rustdds=warn,ros2_client=warn,ros2_client::distributions=error")
+    });
+    let fmt = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false);
+    if std::env::var_os("JOURNAL_STREAM").is_some() {
+        fmt.without_time().init();
+    } else {
+        fmt.init();
+    }
+}

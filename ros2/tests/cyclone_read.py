@@ -1,0 +1,102 @@
+"""Reads a gyrolat-ros2 topic with Eclipse Cyclone DDS (PyPI's cyclonedds, not ours), by the
+ROS 2 type names, and prints each message as a JSON line on stdout.
+
+    python cyclone_read.py TOPIC SECONDS [reliable|best_effort] [DEPTH]
+
+TOPIC is the DDS name (rt/imu/data_raw). The reader ends SECONDS after it starts.
+"""
+import json
+import sys
+import time
+from dataclasses import dataclass
+
+from cyclonedds.core import Policy, Qos
+from cyclonedds.domain import DomainParticipant
+from cyclonedds.idl import IdlStruct
+from cyclonedds.idl.types import array, float64, int32, uint32
+from cyclonedds.sub import DataReader
+from cyclonedds.topic import Topic
+from cyclonedds.util import duration
+
+
+@dataclass
+class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
+    sec: int32
+    nanosec: uint32
+
+
+@dataclass
+class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
+    stamp: Time
+    frame_id: str
+
+
+@dataclass
+class Quaternion(IdlStruct, typename="geometry_msgs::msg::dds_::Quaternion_"):
+    x: float64
+    y: float64
+    z: float64
+    w: float64
+
+
+@dataclass
+class Vector3(IdlStruct, typename="geometry_msgs::msg::dds_::Vector3_"):
+    x: float64
+    y: float64
+    z: float64
+
+
+@dataclass
+class Imu(IdlStruct, typename="sensor_msgs::msg::dds_::Imu_"):
+    header: Header
+    orientation: Quaternion
+    orientation_covariance: array[float64, 9]
+    angular_velocity: Vector3
+    angular_velocity_covariance: array[float64, 9]
+    linear_acceleration: Vector3
+    linear_acceleration_covariance: array[float64, 9]
+
+
+def vec(v):
+    return [v.x, v.y, v.z]
+
+
+def main():
+    name, seconds = sys.argv[1], float(sys.argv[2])
+    kind = sys.argv[3] if len(sys.argv) > 3 else "reliable"
+    depth = int(sys.argv[4]) if len(sys.argv) > 4 else 1000
+    reliability = (
+        Policy.Reliability.Reliable(duration(seconds=1))
+        if kind == "reliable"
+        else Policy.Reliability.BestEffort
+    )
+    qos = Qos(reliability, Policy.History.KeepLast(depth))
+    dp = DomainParticipant(0)
+    reader = DataReader(dp, Topic(dp, name, Imu), qos=qos)
+    print(json.dumps({"started": time.time()}), flush=True)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        for m in reader.take(N=depth):
+            q = m.orientation
+            print(
+                json.dumps(
+                    {
+                        "received": time.time(),
+                        "sec": m.header.stamp.sec,
+                        "nanosec": m.header.stamp.nanosec,
+                        "frame_id": m.header.frame_id,
+                        "orientation": [q.x, q.y, q.z, q.w],
+                        "orientation_covariance": list(m.orientation_covariance),
+                        "gyro": vec(m.angular_velocity),
+                        "gyro_covariance": list(m.angular_velocity_covariance),
+                        "accel": vec(m.linear_acceleration),
+                        "accel_covariance": list(m.linear_acceleration_covariance),
+                    }
+                ),
+                flush=True,
+            )
+        time.sleep(0.01)
+
+
+if __name__ == "__main__":
+    main()
