@@ -1,9 +1,10 @@
 """Reads a gyrolat-ros2 topic with Eclipse Cyclone DDS (PyPI's cyclonedds, not ours), by the
 ROS 2 type names, and prints each message as a JSON line on stdout.
 
-    python cyclone_read.py TOPIC SECONDS [reliable|best_effort] [DEPTH]
+    python cyclone_read.py TOPIC SECONDS [reliable|best_effort|stalled] [DEPTH]
 
-TOPIC is the DDS name (rt/imu/data_raw). The reader ends SECONDS after it starts.
+TOPIC is the DDS name (rt/imu/data_raw). The reader ends SECONDS after it starts. A `stalled`
+reader is a reliable one that never takes a sample: its history fills and stays full.
 """
 import json
 import sys
@@ -66,9 +67,9 @@ def main():
     kind = sys.argv[3] if len(sys.argv) > 3 else "reliable"
     depth = int(sys.argv[4]) if len(sys.argv) > 4 else 1000
     reliability = (
-        Policy.Reliability.Reliable(duration(seconds=1))
-        if kind == "reliable"
-        else Policy.Reliability.BestEffort
+        Policy.Reliability.BestEffort
+        if kind == "best_effort"
+        else Policy.Reliability.Reliable(duration(seconds=1))
     )
     qos = Qos(reliability, Policy.History.KeepLast(depth))
     dp = DomainParticipant(0)
@@ -76,6 +77,9 @@ def main():
     print(json.dumps({"started": time.time()}), flush=True)
     end = time.monotonic() + seconds
     while time.monotonic() < end:
+        if kind == "stalled":
+            time.sleep(0.1)
+            continue
         for m in reader.take(N=depth):
             q = m.orientation
             print(

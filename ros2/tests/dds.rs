@@ -118,14 +118,17 @@ fn start(dir: &Path) -> Child {
     child
 }
 
-/// Runs, in a namespace of its own, the bridge on `socket` and a Cyclone reader of `topic` for
-/// `seconds`; the reader's JSON lines, and the bridge's log.
-fn read_in_netns(socket: &Path, topic: &str, seconds: f64, qos: &str) -> (Vec<Value>, String) {
+/// Runs, in a namespace of its own, the bridge on `socket` with the config `bridge` and a
+/// reliable Cyclone reader of `topic` for `seconds`; the reader's JSON lines, and the bridge's
+/// log.
+fn read_in_netns(socket: &Path, topic: &str, seconds: f64, bridge: &str) -> (Vec<Value>, String) {
     let netns = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/netns.sh");
     let reader = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cyclone_read.py");
+    let config = socket.with_file_name("gyrolat-ros2.toml");
+    std::fs::write(&config, bridge).unwrap();
     let script = format!(
-        "{BRIDGE:?} --socket {socket:?} 2>&1 & bridge=$!\n\
-         {python:?} {reader:?} {topic} {seconds} {qos}\n\
+        "{BRIDGE:?} --socket {socket:?} --config {config:?} 2>&1 & bridge=$!\n\
+         {python:?} {reader:?} {topic} {seconds} reliable\n\
          kill -TERM $bridge; wait $bridge",
         python = cyclone(),
     );
@@ -206,7 +209,7 @@ fn a_cyclone_reader_gets_every_sample_at_its_rate_and_equal_to_the_stream() {
         let (socket, stop) = (socket.clone(), stop.clone());
         std::thread::spawn(move || samples(&socket, &stop))
     };
-    let (got, log) = read_in_netns(&socket, "rt/imu/data_raw", 8.0, "reliable");
+    let (got, log) = read_in_netns(&socket, "rt/imu/data_raw", 8.0, "");
     stop.store(true, Ordering::Relaxed);
     let (direct, info) = direct.join().unwrap();
     let _ = gyrolatd.kill();
@@ -302,7 +305,9 @@ fn imu_data_turns_the_imu_s_axes_to_enu_by_the_report_s_attitude() {
         let (socket, stop) = (socket.clone(), stop.clone());
         std::thread::spawn(move || reports(&socket, &stop, Duration::from_secs(8)))
     };
-    let (got, log) = read_in_netns(&socket, "rt/imu/data", 25.0, "reliable");
+    // imu/data_raw, which nobody reads here, at 200 /s rather than the simulator's 4000.
+    let bridge = "[ros2]\ndecimate = 20\nmode = \"mean\"\n";
+    let (got, log) = read_in_netns(&socket, "rt/imu/data", 25.0, bridge);
     stop.store(true, Ordering::Relaxed);
     let reports = direct.join().unwrap();
     let _ = gyrolatd.kill();
@@ -393,7 +398,7 @@ fn the_bridge_publishes_again_within_5_s_of_the_daemon_s_return() {
             (again, back)
         })
     };
-    let (got, log) = read_in_netns(&socket, "rt/imu/data_raw", 16.0, "reliable");
+    let (got, log) = read_in_netns(&socket, "rt/imu/data_raw", 16.0, "");
     let (mut gyrolatd, back) = restart.join().unwrap();
     let _ = gyrolatd.kill();
     let _ = gyrolatd.wait();
@@ -414,4 +419,61 @@ fn the_bridge_publishes_again_within_5_s_of_the_daemon_s_return() {
     assert_eq!(log.matches("gyrolatd went away").count(), 1, "{log}");
     assert_eq!(log.matches("gyrolatd is back").count(), 1, "{log}");
     eprintln!("imu/data_raw again {delay:.2} s after the daemon's return");
+}
+
+/// Three Cyclone readers of `imu/data_raw` at once: a reliable one, a best-effort one, and a
+/// reliable one that never takes and is frozen (SIGSTOP) after a second, so that it stops
+/// acknowledging too. The two others both get the samples at their rate: the stalled one slows
+/// neither them nor the bridge.
+#[test]
+fn a_reliable_and_a_best_effort_reader_are_served_beside_one_that_stalls() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut gyrolatd = daemon(dir.path(), 200.0, "");
+    let socket = dir.path().join("gyrolat.sock");
+    let netns = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/netns.sh");
+    let reader = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cyclone_read.py");
+    let out = |kind: &str| dir.path().join(format!("{kind}.jsonl"));
+    let script = format!(
+        "{BRIDGE:?} --socket {socket:?} 2>&1 & bridge=$!\n\
+         {python:?} {reader:?} rt/imu/data_raw 10 stalled 10 > {stalled:?} & stalled=$!\n\
+         (sleep 1; kill -STOP $stalled) &\n\
+         {python:?} {reader:?} rt/imu/data_raw 10 best_effort > {best:?} & best=$!\n\
+         {python:?} {reader:?} rt/imu/data_raw 10 reliable > {reliable:?}\n\
+         kill -CONT $stalled; wait $stalled $best; kill -TERM $bridge; wait $bridge",
+        python = cyclone(),
+        stalled = out("stalled"),
+        best = out("best_effort"),
+        reliable = out("reliable"),
+    );
+    let run = Command::new("bash")
+        .arg(netns)
+        .args(["bash", "-c", &script])
+        .output()
+        .expect("netns.sh");
+    let _ = gyrolatd.kill();
+    let _ = gyrolatd.wait();
+    let log = String::from_utf8_lossy(&run.stdout);
+    assert!(run.status.success(), "{}\n{log}", run.status);
+    for kind in ["reliable", "best_effort"] {
+        let text = std::fs::read_to_string(out(kind)).unwrap();
+        let stamps: Vec<i64> = text
+            .lines()
+            .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+            .filter(|v| v.get("sec").is_some())
+            .map(|m| stamp_ns(&m))
+            .collect();
+        assert!(
+            stamps.len() > 1000,
+            "{kind}: {} messages\n{log}",
+            stamps.len()
+        );
+        let span_s = (stamps[stamps.len() - 1] - stamps[0]) as f64 / 1e9;
+        let per_s = (stamps.len() - 1) as f64 / span_s;
+        // Every sample of its span, give or take a few a best-effort reader may lose.
+        assert!(per_s > 195.0, "{kind}: {per_s:.1} /s\n{log}");
+        eprintln!(
+            "{kind}: {} messages, {per_s:.1} /s beside a stalled reader",
+            stamps.len()
+        );
+    }
 }
