@@ -43,6 +43,19 @@ pub(super) fn within(key: &str, v: f64, (lo, hi): (f64, f64), unit: &str) -> Res
     Err(invalid(key, format!("must be {range}, not {}", show(v))))
 }
 
+/// `n` with its digits in groups of three, as INTERFACE.md writes numbers: `65 536`.
+pub(super) fn grouped(n: usize) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, d) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
+            out.push(' ');
+        }
+        out.push(d);
+    }
+    out
+}
+
 /// A number as a message shows it: plainly where that is short, else with an exponent (`1e300`,
 /// not three hundred digits).
 pub(super) fn show(v: f64) -> String {

@@ -12,6 +12,7 @@
 //! are here too, so that the file's tables (`raw.rs`) and the per-kind check (`source.rs`)
 //! stand on this one.
 
+use super::check::grouped;
 use crate::estimator::EstimatorConfig;
 use crate::frame::dbc::CanSignals;
 use crate::frame::kvh::KvhSettings;
@@ -211,19 +212,6 @@ fn w(
         values: values.into(),
         help,
     }
-}
-
-/// `n` with its digits in groups of three, as INTERFACE.md writes numbers: `65 536`.
-fn grouped(n: usize) -> String {
-    let digits = n.to_string();
-    let mut out = String::new();
-    for (i, d) in digits.chars().enumerate() {
-        if i > 0 && (digits.len() - i).is_multiple_of(3) {
-            out.push(' ');
-        }
-        out.push(d);
-    }
-    out
 }
 
 /// `v` as the file writes it.
