@@ -1,8 +1,8 @@
 //! The node and its loop: the daemon's sample stream in, `imu/data_raw` for every sample of it
-//! and `imu/data` for every report out.
+//! and `imu/data` and `gyrolat/latitude` for every report out.
 
 use crate::config::Config;
-use crate::msg::{Header, Imu, NO_ORIENTATION, NO_ROTATION, Time, Vector3, diagonal};
+use crate::msg::{Header, Imu, Latitude, NO_ORIENTATION, NO_ROTATION, Time, Vector3, diagonal};
 use crate::orient;
 use gyrolat_client::{Error, ImuSample, Report, SamplesInfo, Subscriber};
 use ros2_client::qos::{Durability, History, WhenFull};
@@ -21,6 +21,7 @@ pub const RECONNECT_MOST: Duration = Duration::from_secs(1);
 pub struct Dds {
     raw: Publisher<Imu>,
     data: Publisher<Imu>,
+    latitude: Publisher<Latitude>,
     _node: ros2_client::Node,
 }
 
@@ -97,6 +98,22 @@ impl Dds {
         };
         let raw = writer("imu/data_raw", &raw_qos)?;
         let data = writer("imu/data", &data_qos)?;
+        // Transient local, the last one kept: a node that starts later gets the latest report
+        // at once.
+        let latitude_qos = raw_qos
+            .clone()
+            .durability(Durability::TransientLocal)
+            .history(History::KeepLast { depth: 1 });
+        let t = node
+            .create_topic(
+                &topic(&ns, "gyrolat/latitude")?,
+                MessageTypeName::new("gyrolat_msgs", "Latitude"),
+                &latitude_qos,
+            )
+            .map_err(|e| format!("gyrolat/latitude: {e:?}"))?;
+        let latitude = node
+            .create_publisher(&t, None)
+            .map_err(|e| format!("gyrolat/latitude: {e:?}"))?;
         tracing::info!(
             "node {}/{} on DDS domain {domain}",
             ns.trim_end_matches('/'),
@@ -105,6 +122,7 @@ impl Dds {
         Ok(Dds {
             raw,
             data,
+            latitude,
             _node: node,
         })
     }
@@ -197,6 +215,27 @@ pub fn data_message(
     }
 }
 
+/// `gyrolat/latitude`'s message for report `r`, stamped `time_ns`.
+pub fn latitude_message(r: &Report, time_ns: i64, frame_id: &str) -> Latitude {
+    let e = &r.estimate;
+    let nan = |v: Option<f64>| v.unwrap_or(f64::NAN);
+    Latitude {
+        header: Header {
+            stamp: Time::from_unix_ns(time_ns),
+            frame_id: frame_id.to_owned(),
+        },
+        status: e.status.as_str().to_owned(),
+        latitude_deg: nan(e.lat_deg),
+        sigma_deg: nan(e.sigma_deg),
+        sigma_floor_deg: nan(e.sigma_floor_deg),
+        converged_by: e.converged_by.map_or("", |c| c.as_str()).to_owned(),
+        heading_deg: nan(e.heading_deg),
+        heading_sigma_deg: nan(e.heading_sigma_deg),
+        positions: e.positions,
+        advice: r.advice.clone().unwrap_or_default(),
+    }
+}
+
 /// Connects to the daemon, waiting for it as long as it takes (once connected, the subscriber
 /// reconnects by itself).
 async fn connect(config: &Config, shutdown: &CancellationToken) -> Option<Subscriber> {
@@ -281,6 +320,31 @@ pub async fn run(config: &Config, dds: &Dds, shutdown: &CancellationToken) -> Re
             if let Err(e) = dds.data.publish(m) {
                 tracing::warn!("imu/data: {e}");
             }
+            if let Err(e) = dds
+                .latitude
+                .publish(latitude_message(report, at, &r.frame_id))
+            {
+                tracing::warn!("gyrolat/latitude: {e}");
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A topic under the root namespace or another, absolute either way, as DDS names it.
+    #[test]
+    fn a_topic_is_put_under_the_namespace_once() {
+        let node = NodeName::new("/robot1", "gyrolat").unwrap();
+        for (ns, path, want) in [
+            ("/", "imu/data_raw", "rt/imu/data_raw"),
+            ("/robot1", "imu/data_raw", "rt/robot1/imu/data_raw"),
+            ("/a/b", "gyrolat/latitude", "rt/a/b/gyrolat/latitude"),
+        ] {
+            let name = topic(ns, path).unwrap();
+            assert_eq!(name.to_dds_name("rt", &node, ""), want);
         }
     }
 }

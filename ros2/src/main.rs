@@ -1,23 +1,14 @@
-//! `gyrolat-ros2`: gyrolatd's IMU and attitude on ROS 2 topics, for a ROS 2 graph whose IMU
-//! port the daemon owns (README, "In a ROS 2 graph"). It reads the daemon's sample stream and
-//! reports on its Unix socket and publishes, over RustDDS (no ROS install):
+//! `gyrolat-ros2`: the bridge's process: its command line, logging and signals (the crate's
+//! library is the rest).
 //!
-//! - `imu/data_raw` (`sensor_msgs/msg/Imu`): every sample (or every `decimate`-th), in the
-//!   IMU's axes, stamped with the stream's system-clock time;
-//! - `imu/data` (`sensor_msgs/msg/Imu`): at each report, the orientation the gyrocompass
-//!   found, IMU axes to ENU, with the mean rate and force since the report before.
-//!
-//! Exit status: 0 on SIGTERM or SIGINT; 78 (`EX_CONFIG`) for a config it refuses; 69
+//! Exit status: 0 on SIGTERM or SIGINT; 78 (`EX_CONFIG`) for a config it refuses (or a
+//! `ROS_DOMAIN_ID` that is not a domain); 69
 //! (`EX_UNAVAILABLE`) when DDS cannot start; 76 (`EX_PROTOCOL`) for a daemon of another
 //! protocol.
 
-mod bridge;
-mod config;
-mod msg;
-mod orient;
-
 use clap::Parser;
-use config::Config;
+use gyrolat_ros2::bridge;
+use gyrolat_ros2::config::{self, Config};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use tokio_util::sync::CancellationToken;
@@ -55,6 +46,10 @@ fn main() -> ExitCode {
             return ExitCode::from(EX_CONFIG);
         }
     };
+    if let Err(e) = bridge::domain_id() {
+        eprintln!("gyrolat-ros2: {e}");
+        return ExitCode::from(EX_CONFIG);
+    }
     if args.check_config {
         print!("{}", config.effective());
         return ExitCode::SUCCESS;

@@ -91,6 +91,32 @@ pub struct Imu {
     pub linear_acceleration_covariance: [f64; 9],
 }
 
+/// `gyrolat_msgs/msg/Latitude` (`ros2/gyrolat_msgs/msg/Latitude.msg`): the report, a null
+/// number as NaN and a null text as "".
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Latitude {
+    /// The report's time; the IMU's frame.
+    pub header: Header,
+    /// `no_data`, `moving`, `converging`, `converged` or `fault`.
+    pub status: String,
+    /// Degrees.
+    pub latitude_deg: f64,
+    /// 1σ, degrees.
+    pub sigma_deg: f64,
+    /// The σ more averaging can reach at best, degrees.
+    pub sigma_floor_deg: f64,
+    /// `target`, `floor`, or "" while not converged.
+    pub converged_by: String,
+    /// The true heading of the IMU's x axis, degrees.
+    pub heading_deg: f64,
+    /// Its 1σ, degrees.
+    pub heading_sigma_deg: f64,
+    /// Still positions combined.
+    pub positions: u8,
+    /// What would make it better, or "".
+    pub advice: String,
+}
+
 /// The identity rotation, for a message that carries none.
 pub const NO_ROTATION: Quaternion = Quaternion {
     x: 0.0,

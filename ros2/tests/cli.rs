@@ -60,4 +60,12 @@ fn a_bad_config_is_refused_with_its_key_and_exit_78() {
     let (code, _, err) = run(&["--namespace", "a b", "--check-config"]);
     assert_eq!(code, 78, "{err}");
     assert!(err.contains("ros2.namespace"), "{err}");
+    let out = Command::new(BRIDGE)
+        .arg("--check-config")
+        .env("ROS_DOMAIN_ID", "233")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(78), "{err}");
+    assert!(err.contains("ROS_DOMAIN_ID"), "{err}");
 }

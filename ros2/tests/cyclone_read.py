@@ -4,7 +4,9 @@ ROS 2 type names, and prints each message as a JSON line on stdout.
     python cyclone_read.py TOPIC SECONDS [reliable|best_effort|stalled] [DEPTH]
 
 TOPIC is the DDS name (rt/imu/data_raw). The reader ends SECONDS after it starts. A `stalled`
-reader is a reliable one that never takes a sample: its history fills and stays full.
+reader is a reliable one that never takes a sample: its history fills and stays full. On
+rt/gyrolat/latitude the type is gyrolat_msgs' Latitude and the reader is transient local, so
+that it is given the last message published before it started.
 """
 import json
 import sys
@@ -14,7 +16,7 @@ from dataclasses import dataclass
 from cyclonedds.core import Policy, Qos
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
-from cyclonedds.idl.types import array, float64, int32, uint32
+from cyclonedds.idl.types import array, float64, int32, uint8, uint32
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
@@ -58,6 +60,20 @@ class Imu(IdlStruct, typename="sensor_msgs::msg::dds_::Imu_"):
     linear_acceleration_covariance: array[float64, 9]
 
 
+@dataclass
+class Latitude(IdlStruct, typename="gyrolat_msgs::msg::dds_::Latitude_"):
+    header: Header
+    status: str
+    latitude_deg: float64
+    sigma_deg: float64
+    sigma_floor_deg: float64
+    converged_by: str
+    heading_deg: float64
+    heading_sigma_deg: float64
+    positions: uint8
+    advice: str
+
+
 def vec(v):
     return [v.x, v.y, v.z]
 
@@ -65,15 +81,19 @@ def vec(v):
 def main():
     name, seconds = sys.argv[1], float(sys.argv[2])
     kind = sys.argv[3] if len(sys.argv) > 3 else "reliable"
-    depth = int(sys.argv[4]) if len(sys.argv) > 4 else 1000
+    latitude = name.endswith("gyrolat/latitude")
+    # A latched topic's reader keeps the last one, as a ROS 2 transient-local subscriber does.
+    depth = int(sys.argv[4]) if len(sys.argv) > 4 else 1 if latitude else 1000
     reliability = (
         Policy.Reliability.BestEffort
         if kind == "best_effort"
         else Policy.Reliability.Reliable(duration(seconds=1))
     )
-    qos = Qos(reliability, Policy.History.KeepLast(depth))
+    policies = [reliability, Policy.History.KeepLast(depth)]
+    if latitude:
+        policies.append(Policy.Durability.TransientLocal)
     dp = DomainParticipant(0)
-    reader = DataReader(dp, Topic(dp, name, Imu), qos=qos)
+    reader = DataReader(dp, Topic(dp, name, Latitude if latitude else Imu), qos=Qos(*policies))
     print(json.dumps({"started": time.time()}), flush=True)
     end = time.monotonic() + seconds
     while time.monotonic() < end:
@@ -81,6 +101,20 @@ def main():
             time.sleep(0.1)
             continue
         for m in reader.take(N=depth):
+            if latitude:
+                fields = {k: getattr(m, k) for k in Latitude.__annotations__ if k != "header"}
+                # JSON has no NaN: a null value is null.
+                fields = {k: None if v != v else v for k, v in fields.items()}
+                stamp = m.header.stamp
+                print(
+                    json.dumps(
+                        {"received": time.time(), "sec": stamp.sec, "nanosec": stamp.nanosec}
+                        | {"frame_id": m.header.frame_id}
+                        | fields
+                    ),
+                    flush=True,
+                )
+                continue
             q = m.orientation
             print(
                 json.dumps(

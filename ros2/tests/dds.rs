@@ -1,11 +1,16 @@
 //! gyrolat-ros2 read by another DDS: Eclipse Cyclone DDS (PyPI's `cyclonedds`, whose wheel
 //! carries the C library), by the ROS 2 type names, in a network namespace this test makes
 //! (`netns.sh`): DDS discovers by multicast, and nothing of it may reach the machine's own
-//! interfaces. The daemon runs outside; its Unix socket reaches in. Needs root (`unshare`,
-//! `ip`) and network access to PyPI once (the venv is kept under `target/`).
+//! interfaces. The daemon runs outside; its Unix socket reaches in. `rosbags` (PyPI, ROS 2's
+//! CDR in pure Python) holds one payload to the bytes ROS 2 would write. Needs `unshare`, `ip`
+//! (`netns.sh`), and PyPI once (the venv is kept under `target/`).
 
 use gyrolat_client::{Estimate, ImuSample, SamplesInfo, Subscriber};
+use gyrolat_ros2::msg::{self, Header, Imu, Latitude, Time};
+use gyrolat_ros2::orient;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use rustdds::CDRSerializerAdapter;
+use rustdds::no_key::SerializerAdapter;
 use serde_json::Value;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -40,14 +45,16 @@ fn gyrolatd() -> PathBuf {
     bin
 }
 
-/// A Python with cyclonedds, in a venv of its own under `target/`, made once.
-fn cyclone() -> &'static Path {
+/// A Python with cyclonedds and rosbags, in a venv of its own under `target/`, made once. Each
+/// test asks for it before it starts anything it times: on a fresh machine pip takes a while.
+fn python() -> &'static Path {
     static PYTHON: OnceLock<PathBuf> = OnceLock::new();
     PYTHON.get_or_init(|| {
         let venv = target().join("dds-venv");
         let python = venv.join("bin/python");
         let have = Command::new(&python)
-            .args(["-c", "import cyclonedds"])
+            .args(["-c", "import cyclonedds, rosbags"])
+            .stderr(Stdio::null())
             .status()
             .is_ok_and(|s| s.success());
         if !have {
@@ -69,10 +76,10 @@ fn cyclone() -> &'static Path {
                     "--quiet",
                     "--disable-pip-version-check",
                 ])
-                .arg("cyclonedds==11.0.1")
+                .args(["cyclonedds==11.0.1", "rosbags==0.11.9"])
                 .status()
                 .is_ok_and(|s| s.success());
-            assert!(ok, "pip install cyclonedds==11.0.1");
+            assert!(ok, "pip install cyclonedds==11.0.1 rosbags==0.11.9");
         }
         python
     })
@@ -118,19 +125,24 @@ fn start(dir: &Path) -> Child {
     child
 }
 
-/// Runs, in a namespace of its own, the bridge on `socket` with the config `bridge` and a
-/// reliable Cyclone reader of `topic` for `seconds`; the reader's JSON lines, and the bridge's
-/// log.
-fn read_in_netns(socket: &Path, topic: &str, seconds: f64, bridge: &str) -> (Vec<Value>, String) {
+/// Runs, in a namespace of its own, the bridge on `socket` with the config `bridge` and, `late`
+/// seconds after it, a reliable Cyclone reader of `topic` for `seconds`; the reader's JSON
+/// lines (its "started" line first), and the bridge's log.
+fn read_in_netns(
+    socket: &Path,
+    topic: &str,
+    (late, seconds): (f64, f64),
+    bridge: &str,
+) -> (Vec<Value>, String) {
     let netns = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/netns.sh");
     let reader = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cyclone_read.py");
     let config = socket.with_file_name("gyrolat-ros2.toml");
     std::fs::write(&config, bridge).unwrap();
     let script = format!(
         "{BRIDGE:?} --socket {socket:?} --config {config:?} 2>&1 & bridge=$!\n\
-         {python:?} {reader:?} {topic} {seconds} reliable\n\
+         sleep {late}; {python:?} {reader:?} {topic} {seconds} reliable\n\
          kill -TERM $bridge; wait $bridge",
-        python = cyclone(),
+        python = python(),
     );
     let out = Command::new("bash")
         .arg(netns)
@@ -142,8 +154,7 @@ fn read_in_netns(socket: &Path, topic: &str, seconds: f64, bridge: &str) -> (Vec
     let (mut lines, mut log) = (Vec::new(), String::new());
     for line in text.lines() {
         match serde_json::from_str::<Value>(line) {
-            Ok(v) if v.get("sec").is_some() => lines.push(v),
-            Ok(_) => {}
+            Ok(v) if v.is_object() => lines.push(v),
             _ => log.push_str(&format!("{line}\n")),
         }
     }
@@ -182,6 +193,14 @@ fn samples(socket: &Path, stop: &AtomicBool) -> (HashMap<i64, ImuSample>, Sample
     })
 }
 
+/// The reader's messages, without its "started" line.
+fn messages(lines: Vec<Value>) -> Vec<Value> {
+    lines
+        .into_iter()
+        .filter(|v| v.get("sec").is_some())
+        .collect()
+}
+
 /// A row-major 3×3 with `v` on its diagonal.
 fn diagonal(v: f64) -> Vec<f64> {
     vec![v, 0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0, v]
@@ -201,6 +220,7 @@ fn floats(v: &Value) -> Vec<f64> {
 
 #[test]
 fn a_cyclone_reader_gets_every_sample_at_its_rate_and_equal_to_the_stream() {
+    python();
     let dir = tempfile::tempdir().unwrap();
     let mut gyrolatd = daemon(dir.path(), 200.0, "");
     let socket = dir.path().join("gyrolat.sock");
@@ -209,7 +229,8 @@ fn a_cyclone_reader_gets_every_sample_at_its_rate_and_equal_to_the_stream() {
         let (socket, stop) = (socket.clone(), stop.clone());
         std::thread::spawn(move || samples(&socket, &stop))
     };
-    let (got, log) = read_in_netns(&socket, "rt/imu/data_raw", 8.0, "");
+    let (got, log) = read_in_netns(&socket, "rt/imu/data_raw", (0.0, 8.0), "");
+    let got = messages(got);
     stop.store(true, Ordering::Relaxed);
     let (direct, info) = direct.join().unwrap();
     let _ = gyrolatd.kill();
@@ -293,6 +314,7 @@ fn rotation(m: &Value) -> UnitQuaternion<f64> {
 /// is valid.
 #[test]
 fn imu_data_turns_the_imu_s_axes_to_enu_by_the_report_s_attitude() {
+    python();
     let dir = tempfile::tempdir().unwrap();
     let more = "speed = 20.0\n\n[sensor]\ngyro_arw_deg_rt_h = 0.002\n\
                 gyro_bias_instability_deg_h = 0.003\naccel_vrw_m_s_rt_h = 0.01\n\
@@ -307,7 +329,8 @@ fn imu_data_turns_the_imu_s_axes_to_enu_by_the_report_s_attitude() {
     };
     // imu/data_raw, which nobody reads here, at 200 /s rather than the simulator's 4000.
     let bridge = "[ros2]\ndecimate = 20\nmode = \"mean\"\n";
-    let (got, log) = read_in_netns(&socket, "rt/imu/data", 25.0, bridge);
+    let (got, log) = read_in_netns(&socket, "rt/imu/data", (0.0, 25.0), bridge);
+    let got = messages(got);
     stop.store(true, Ordering::Relaxed);
     let reports = direct.join().unwrap();
     let _ = gyrolatd.kill();
@@ -382,6 +405,7 @@ fn imu_data_turns_the_imu_s_axes_to_enu_by_the_report_s_attitude() {
 /// again within 5 s of the daemon's return, and says once that it went and once that it is back.
 #[test]
 fn the_bridge_publishes_again_within_5_s_of_the_daemon_s_return() {
+    python();
     let dir = tempfile::tempdir().unwrap();
     let mut gyrolatd = daemon(dir.path(), 200.0, "");
     let socket = dir.path().join("gyrolat.sock");
@@ -398,7 +422,8 @@ fn the_bridge_publishes_again_within_5_s_of_the_daemon_s_return() {
             (again, back)
         })
     };
-    let (got, log) = read_in_netns(&socket, "rt/imu/data_raw", 16.0, "");
+    let (got, log) = read_in_netns(&socket, "rt/imu/data_raw", (0.0, 16.0), "");
+    let got = messages(got);
     let (mut gyrolatd, back) = restart.join().unwrap();
     let _ = gyrolatd.kill();
     let _ = gyrolatd.wait();
@@ -427,6 +452,7 @@ fn the_bridge_publishes_again_within_5_s_of_the_daemon_s_return() {
 /// neither them nor the bridge.
 #[test]
 fn a_reliable_and_a_best_effort_reader_are_served_beside_one_that_stalls() {
+    python();
     let dir = tempfile::tempdir().unwrap();
     let mut gyrolatd = daemon(dir.path(), 200.0, "");
     let socket = dir.path().join("gyrolat.sock");
@@ -440,7 +466,7 @@ fn a_reliable_and_a_best_effort_reader_are_served_beside_one_that_stalls() {
          {python:?} {reader:?} rt/imu/data_raw 10 best_effort > {best:?} & best=$!\n\
          {python:?} {reader:?} rt/imu/data_raw 10 reliable > {reliable:?}\n\
          kill -CONT $stalled; wait $stalled $best; kill -TERM $bridge; wait $bridge",
-        python = cyclone(),
+        python = python(),
         stalled = out("stalled"),
         best = out("best_effort"),
         reliable = out("reliable"),
@@ -476,4 +502,121 @@ fn a_reliable_and_a_best_effort_reader_are_served_beside_one_that_stalls() {
             stamps.len()
         );
     }
+}
+
+/// One message as RustDDS puts it on the wire (the CDR_LE encapsulation header, then what its
+/// CDR serialiser, the one ros2-client's writers use, makes of it) is byte for byte what
+/// `rosbags` serialises for the same values as a `sensor_msgs/msg/Imu`.
+#[test]
+fn a_message_s_payload_is_what_rosbags_serialises() {
+    let m = Imu {
+        header: Header {
+            stamp: Time::from_unix_ns(1_766_640_000_123_456_789),
+            frame_id: "imu_link".into(),
+        },
+        orientation: orient::quaternion(&orient::imu_to_enu(3.0, -2.0, 137.0)),
+        orientation_covariance: [1e-6, 0.0, 0.0, 0.0, 1e-6, 0.0, 0.0, 0.0, 3e-4],
+        angular_velocity: [5.7e-5, -3.1e-5, 4.4e-5].into(),
+        angular_velocity_covariance: msg::diagonal([6.77e-11; 3]),
+        linear_acceleration: [0.34, -0.51, 9.79].into(),
+        linear_acceleration_covariance: msg::diagonal([2.5e-7; 3]),
+    };
+    let ours = payload(&m);
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/rosbags_cdr.py");
+    let out = Command::new(python())
+        .arg(script)
+        .arg(serde_json::to_string(&m).unwrap())
+        .output()
+        .expect("rosbags_cdr.py");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "rosbags_cdr.py: {err}");
+    let theirs = String::from_utf8_lossy(&out.stdout).trim().to_owned();
+    assert_eq!(ours, theirs, "RustDDS's payload against rosbags'");
+    eprintln!(
+        "a sensor_msgs/Imu: {} bytes, the same as rosbags'",
+        ours.len() / 2
+    );
+}
+
+/// The CDR payload of `m` as RustDDS writes it (the CDR_LE header, then its serialiser's
+/// bytes), in hex.
+fn payload<M: serde::Serialize>(m: &M) -> String {
+    let body = <CDRSerializerAdapter<M> as SerializerAdapter<M>>::to_bytes(m).unwrap();
+    [0u8, 1, 0, 0]
+        .iter()
+        .chain(body.iter())
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// A `gyrolat/latitude` payload as RustDDS writes it reads with `rosbags`, its type taken from
+/// the ROS package's own `.msg` file, as the same values.
+#[test]
+fn a_latitude_reads_with_rosbags_from_the_package_s_msg_file() {
+    let m = Latitude {
+        header: Header {
+            stamp: Time::from_unix_ns(1_766_640_000_250_000_000),
+            frame_id: "imu_link".into(),
+        },
+        status: "converged".into(),
+        latitude_deg: 50.4512,
+        sigma_deg: 0.0213,
+        sigma_floor_deg: 0.0071,
+        converged_by: "target".into(),
+        heading_deg: 137.25,
+        heading_sigma_deg: 0.42,
+        positions: 2,
+        advice: "turn 180° and hold still".into(),
+    };
+    let msg = Path::new(env!("CARGO_MANIFEST_DIR")).join("gyrolat_msgs/msg/Latitude.msg");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/rosbags_msg.py");
+    let out = Command::new(python())
+        .arg(script)
+        .arg(msg)
+        .arg(payload(&m))
+        .output()
+        .expect("rosbags_msg.py");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "rosbags_msg.py: {err}");
+    let theirs: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(theirs, serde_json::to_value(&m).unwrap());
+}
+
+/// `gyrolat/latitude` is transient local: a reader that starts 10 s late, after the daemon has
+/// stopped (so that no report is on its way), is given the last one at once (keeping the last
+/// one, as a ROS 2 transient-local subscriber does).
+#[test]
+fn a_reader_started_late_gets_the_last_latitude_at_once() {
+    python();
+    let dir = tempfile::tempdir().unwrap();
+    let gyrolatd = daemon(dir.path(), 200.0, "");
+    let socket = dir.path().join("gyrolat.sock");
+    let stop = Arc::new(AtomicBool::new(false));
+    let direct = {
+        let (socket, stop) = (socket.clone(), stop.clone());
+        std::thread::spawn(move || reports(&socket, &stop, Duration::from_secs(3600)))
+    };
+    let stopper = std::thread::spawn(move || {
+        let mut gyrolatd = gyrolatd;
+        std::thread::sleep(Duration::from_secs(5));
+        let pid = nix::unistd::Pid::from_raw(gyrolatd.id() as i32);
+        nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).unwrap();
+        gyrolatd.wait().unwrap();
+    });
+    let (lines, log) = read_in_netns(&socket, "rt/gyrolat/latitude", (10.0, 3.0), "");
+    stopper.join().unwrap();
+    stop.store(true, Ordering::Relaxed);
+    let reports = direct.join().unwrap();
+    let started = lines[0]["started"].as_f64().expect("the reader's start");
+    let got = messages(lines);
+    let m = got.last().unwrap_or_else(|| panic!("nothing\n{log}"));
+    let delay = m["received"].as_f64().unwrap() - started;
+    assert!(delay < 1.0, "given {delay:.2} s after the reader started");
+    let e = reports
+        .get(&stamp_ns(m))
+        .expect("the message is a report of the daemon's");
+    assert_eq!(m["status"], e.status.as_str());
+    assert_eq!(m["latitude_deg"].as_f64(), e.lat_deg);
+    assert_eq!(m["frame_id"], "imu_link");
+    eprintln!("gyrolat/latitude to a reader 10 s late: {delay:.2} s after it started");
 }
