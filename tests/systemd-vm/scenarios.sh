@@ -255,6 +255,9 @@ check usb "probe: $probed($(tail -n 1 /tmp/probe.err)); rule: $rule; /dev/imu $i
 
 # --- replug: unplugged and plugged in again while the daemon reads it: the outage said once,
 # reading again within 2 s; then again after a restart with no driver loaded (the unit loads it).
+# At the plug the emulated adapter may lose a few bytes under TCG: up to 10 bad frames, and no
+# more dropped ones than bad (a frame its bytes lost is bad, and the counter's gap after it
+# counts it dropped: the same frame, once each), so that nothing is lost beyond those.
 # The daemon's lines that say it opened /dev/imu, with their journal (monotonic) times.
 opens() {
   journalctl -u gyrolatd.service _PID="$(systemctl show -p MainPID --value gyrolatd.service)" --no-pager -o short-monotonic |
@@ -296,7 +299,7 @@ wait_status converged 60
 check replug "unplugged for 3 s: reading again $first_s s after /dev/imu came back, the outage logged $closed time(s); frames before $(summary "$r0" | sed 's/.*frames //'), after $(summary "$r1" | sed 's/.*frames //'); then away with a restart (drivers loaded $none before it, $loaded after): reading $second_s s after the plug; $(summary "$REPORT")" \
   awk -v a="$first_s" -v b="$second_s" -v c="$closed" -v n="$none" -v l="$loaded" -v s="$(field status "$REPORT")" \
   -v bad0="$(field bad "$r0")" -v bad1="$(field bad "$r1")" -v d0="$(field dropped "$r0")" -v d1="$(field dropped "$r1")" \
-  'BEGIN { exit !(a != "never" && a <= 2.0 && b != "never" && b <= 2.0 && c == 1 && n == 0 && l == 1 && bad1 - bad0 <= 10 && d1 == d0 && s == "converged") }'
+  'BEGIN { exit !(a != "never" && a <= 2.0 && b != "never" && b <= 2.0 && c == 1 && n == 0 && l == 1 && bad1 - bad0 <= 10 && d1 - d0 <= bad1 - bad0 && s == "converged") }'
 
 # --- can: SocketCAN through the sandbox (vcan0, canplayer of a simulated candump log) -------------
 # ... with [record] in the unit's StateDirectory, the one place the sandbox lets it write.
