@@ -114,6 +114,38 @@ impl ReplayReader {
     }
 }
 
+/// The longest a part of a paced batch spans, in wall-clock time: well under the least
+/// `[checks] stale_s` a vehicle would set, and few enough wake-ups (20 a second).
+const PACE_STEP: Duration = Duration::from_millis(50);
+
+/// The time of the last sample among `records`, s.
+fn last_sample_time(records: &[Record]) -> Option<f64> {
+    records.iter().rev().find_map(|r| match r {
+        Record::Sample(s) => Some(s.time_s),
+        _ => None,
+    })
+}
+
+/// Where to cut `records` so that the first part's samples span [`PACE_STEP`] at `speed` at
+/// most: the index of the first sample past it, or the end (never 0).
+fn paced_cut(records: &[Record], speed: f64) -> usize {
+    let span = PACE_STEP.as_secs_f64() * speed;
+    let mut first = None;
+    for (i, r) in records.iter().enumerate() {
+        if let Record::Sample(s) = r {
+            let t0 = *first.get_or_insert(s.time_s);
+            // A time that is not a number cuts too, rather than holding everything.
+            let within = (s.time_s - t0)
+                .partial_cmp(&span)
+                .is_some_and(|o| o.is_le());
+            if i > 0 && !within {
+                return i;
+            }
+        }
+    }
+    records.len()
+}
+
 /// Reads the capture, paced by the samples' times. The file is local and read 1 MiB at a
 /// time, which takes microseconds: no blocking thread for it.
 pub(crate) async fn run(file: &Path, speed: f64, input: &ReplayInput, sink: Sink) {
@@ -136,18 +168,26 @@ pub(crate) async fn run(file: &Path, speed: f64, input: &ReplayInput, sink: Sink
     }
     let start = Instant::now();
     let mut first_time = None;
+    let mut batch = Vec::with_capacity(BATCH);
     loop {
-        let mut batch = Vec::with_capacity(BATCH);
         reader.next_batch(&mut batch, BATCH);
         if batch.is_empty() {
             break;
         }
-        if speed > 0.0 {
-            // Wait until the last sample of the batch is due at `speed` × the recorded pace.
-            if let Some(t) = batch.iter().rev().find_map(|r| match r {
-                Record::Sample(s) => Some(s.time_s),
-                _ => None,
-            }) {
+        // Paced, a batch goes in parts of at most PACE_STEP each, every part when its last
+        // sample is due: a whole batch of a 200 Hz capture is 2.6 s, which the daemon would
+        // take for a silent source.
+        let mut rest = std::mem::take(&mut batch);
+        while !rest.is_empty() {
+            let part = if speed > 0.0 {
+                let tail = rest.split_off(paced_cut(&rest, speed));
+                std::mem::replace(&mut rest, tail)
+            } else {
+                std::mem::take(&mut rest)
+            };
+            if let Some(t) = last_sample_time(&part)
+                && speed > 0.0
+            {
                 let t0 = *first_time.get_or_insert(t);
                 // Checked: a time the decoders let through still makes no wait a clock
                 // cannot hold (backwards: none at all).
@@ -160,16 +200,11 @@ pub(crate) async fn run(file: &Path, speed: f64, input: &ReplayInput, sink: Sink
                     return;
                 }
             }
-        }
-        if !sink
-            .send(SourceEvent::Records(
-                batch,
-                reader.counts(),
-                reader.health(),
-            ))
-            .await
-        {
-            return;
+            // The counts are the whole batch's: ahead of this part by PACE_STEP at most.
+            let event = SourceEvent::Records(part, reader.counts(), reader.health());
+            if !sink.send(event).await {
+                return;
+            }
         }
     }
     if let Some(e) = reader.error() {

@@ -269,6 +269,34 @@ fn a_replay_of_the_bytes_gives_the_live_latitude() {
 }
 
 /// `[record]`: the bytes the port gave, in a file that replays to the live report, bit for bit.
+/// A capture of a 200 Hz KVH replayed at its recorded pace is never taken for a silent
+/// source: the samples come in parts well under `stale_s` (1 s by default), not in the
+/// decoder's batches of 512 (2.6 s of this device), and the window grows.
+#[test]
+fn a_capture_replayed_at_its_pace_never_goes_stale() {
+    let bytes = kvh_bytes(&samples(45.0, 8.0, 17));
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("capture.bin"), &bytes).unwrap();
+    let cfg = config("kvh1750")
+        .replace(
+            "kind = \"serial\"\ndevice = \"{dir}/imu\"",
+            "kind = \"replay\"\nfile = \"capture.bin\"\nspeed = 1.0",
+        )
+        .replace("stale_s = 10.0", "stale_s = 1.0");
+    let daemon = Daemon::start_in(dir, &cfg, &[]);
+    let mut sub = daemon.client();
+    sub.until(Duration::from_secs(5), |v| status(v) == "converging");
+    let (last, seen) = sub.until(Duration::from_secs(10), |v| {
+        v["window_s"].as_f64().is_some_and(|w| w >= 5.0)
+    });
+    assert!(
+        seen.iter().all(|v| status(v) == "converging"),
+        "{seen:?}\n{}",
+        daemon.log_text()
+    );
+    assert_eq!(status(&last), "converging", "{last}");
+}
+
 #[test]
 fn the_recording_is_the_bytes_read_and_replays_to_the_live_report() {
     let lat = 41.0;
