@@ -52,6 +52,11 @@
 //! # }
 //! ```
 //!
+//! A process that may start before the daemon (a service ordered after it, which systemd does
+//! not hold back until the socket is there) makes its subscriber with [`Subscriber::waiting`]:
+//! the first connection is then waited for as a reconnection is, and
+//! [`Subscriber::unreachable`] says why meanwhile.
+//!
 //! Besides the stream, [`Subscriber::poll`] asks for a report now and [`Subscriber::reset`]
 //! restarts the daemon's averaging (which the daemon grants only to root, its own user and the
 //! members of its `[publish] control_group`). The protocol itself is in the daemon's
@@ -263,6 +268,11 @@ pub struct Subscriber {
     /// drops [`Self::next`] (a timeout around it) does not start the wait again each time.
     next_attempt: Option<tokio::time::Instant>,
     reconnects: u64,
+    /// A connection has been made (a [`Self::waiting`] subscriber has none at first): the
+    /// next one is a reconnection.
+    connected_once: bool,
+    /// Why the latest attempt to reach the daemon failed, while none has succeeded since.
+    unreachable: Option<Error>,
     /// Set after [`Error::Incompatible`]: nothing more to read.
     ended: bool,
     /// The connection (by [`Self::reconnects`]) a [`Samples`] asked the stream on, to be
@@ -277,6 +287,7 @@ impl std::fmt::Debug for Subscriber {
             .field("connected", &self.conn.is_some())
             .field("version", &self.version)
             .field("reconnects", &self.reconnects)
+            .field("unreachable", &self.unreachable)
             .finish()
     }
 }
@@ -297,9 +308,49 @@ impl Subscriber {
             backoff_max: BACKOFF_MAX,
             next_attempt: None,
             reconnects: 0,
+            connected_once: true,
+            unreachable: None,
             ended: false,
             streaming: None,
         })
+    }
+
+    /// A subscriber to the daemon's socket at `path` that connects at its first call (of
+    /// [`Self::next`] or a [`Samples`]'), at once if the daemon is there, and otherwise waits
+    /// for it as a reconnection does (the same backoff, as long as it takes): for a process that
+    /// may start before the daemon. Meanwhile [`Self::unreachable`] says why it is waiting, and
+    /// [`Self::version`] is empty (`proto_major` 0).
+    pub fn waiting(path: impl AsRef<Path>) -> Subscriber {
+        Subscriber {
+            path: path.as_ref().to_path_buf(),
+            conn: None,
+            version: Version {
+                class: String::new(),
+                release: String::new(),
+                proto_major: 0,
+                proto_minor: 0,
+            },
+            queued: VecDeque::new(),
+            backoff: BACKOFF_MIN,
+            backoff_max: BACKOFF_MAX,
+            next_attempt: Some(tokio::time::Instant::now()),
+            reconnects: 0,
+            connected_once: false,
+            unreachable: None,
+            ended: false,
+            streaming: None,
+        }
+    }
+
+    /// Whether a connection to the daemon is open now.
+    pub fn is_connected(&self) -> bool {
+        self.conn.is_some()
+    }
+
+    /// Why the latest attempt to reach the daemon failed ([`Error::Connect`]: no socket, a
+    /// refused connection, a user not in group `gyrolat`), while no attempt has succeeded since.
+    pub fn unreachable(&self) -> Option<&Error> {
+        self.unreachable.as_ref()
     }
 
     /// Caps the wait between two attempts to reconnect at `max` (at least [`BACKOFF_MIN`];
@@ -314,7 +365,8 @@ impl Subscriber {
         &self.version
     }
 
-    /// How many times the subscriber has reconnected.
+    /// How many times the subscriber has reconnected (a [`Self::waiting`] one's first
+    /// connection is not a reconnection).
     pub fn reconnects(&self) -> u64 {
         self.reconnects
     }
@@ -408,7 +460,7 @@ impl Subscriber {
         if self.conn.is_none() {
             let (conn, version) = open(&self.path).await?;
             (self.conn, self.version) = (Some(conn), version);
-            self.reconnects += 1;
+            self.connected();
         }
         let conn = self.conn.as_mut().expect("connected above");
         let exchange = async {
@@ -466,7 +518,7 @@ impl Subscriber {
             match open(&self.path).await {
                 Ok((conn, version)) => {
                     self.backoff = BACKOFF_MIN;
-                    self.reconnects += 1;
+                    self.connected();
                     self.version = version;
                     return Ok(self.conn.insert(conn));
                 }
@@ -474,9 +526,21 @@ impl Subscriber {
                     self.ended = true;
                     return Err(e);
                 }
-                Err(_) => self.backoff = (self.backoff * 2).min(self.backoff_max),
+                Err(e) => {
+                    self.backoff = (self.backoff * 2).min(self.backoff_max);
+                    self.unreachable = Some(e);
+                }
             }
         }
+    }
+
+    /// Counts a new connection: a reconnection unless it is the first.
+    fn connected(&mut self) {
+        if self.connected_once {
+            self.reconnects += 1;
+        }
+        self.connected_once = true;
+        self.unreachable = None;
     }
 }
 
@@ -585,6 +649,11 @@ impl Samples<'_> {
     pub fn report(&self) -> Option<&Report> {
         self.report.as_ref()
     }
+
+    /// The subscriber the stream reads on (whether it is connected, why not).
+    pub fn subscriber(&self) -> &Subscriber {
+        self.sub
+    }
 }
 
 #[cfg(test)]
@@ -690,6 +759,37 @@ mod tests {
         let (r, ()) = tokio::join!(back, serve_once(&listener));
         assert!(matches!(r, Some(Ok(_))), "{r:?}");
         assert_eq!(sub.reconnects(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A subscriber made before the daemon is there says why it cannot reach it, waits with
+    /// the reconnection's backoff (capped here), and connects once the daemon comes: its first
+    /// connection, not a reconnection.
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_waiting_subscriber_connects_once_the_daemon_comes() {
+        let dir = std::env::temp_dir().join(format!("gyrolat-client-wait-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("s.sock");
+        let _ = std::fs::remove_file(&path);
+        let mut sub = Subscriber::waiting(&path);
+        sub.set_backoff_max(Duration::from_millis(400));
+        assert!(!sub.is_connected() && sub.unreachable().is_none());
+        assert_eq!(sub.version().proto_major, 0);
+        let cut = Duration::from_millis(300);
+        for _ in 0..4 {
+            assert!(tokio::time::timeout(cut, sub.next()).await.is_err());
+        }
+        let why = sub.unreachable().expect("why it waits").to_string();
+        assert!(why.contains("s.sock"), "{why}");
+        let listener = tokio::net::UnixListener::bind(&path).unwrap();
+        let (r, ()) = tokio::join!(
+            tokio::time::timeout(Duration::from_secs(2), sub.next()),
+            serve_once(&listener)
+        );
+        assert!(matches!(r, Ok(Some(Ok(_)))), "{r:?}");
+        assert!(sub.unreachable().is_none());
+        assert_eq!(sub.version().proto_major, 1);
+        assert_eq!(sub.reconnects(), 0);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
