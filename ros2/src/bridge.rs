@@ -2,9 +2,12 @@
 //! and `imu/data` and `gyrolat/latitude` for every report out.
 
 use crate::config::Config;
-use crate::msg::{Header, Imu, Latitude, NO_ORIENTATION, NO_ROTATION, Time, Vector3, diagonal};
+use crate::diag::{self, Link};
+use crate::msg::{
+    DiagnosticArray, Header, Imu, Latitude, NO_ORIENTATION, NO_ROTATION, Time, Vector3, diagonal,
+};
 use crate::orient;
-use gyrolat_client::{Error, ImuSample, Report, SamplesInfo, Subscriber};
+use gyrolat_client::{Error, ImuSample, Report, Samples, SamplesInfo, Subscriber};
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{
     Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions, Publisher, QosProfile,
@@ -22,6 +25,7 @@ pub struct Dds {
     raw: Publisher<Imu>,
     data: Publisher<Imu>,
     latitude: Publisher<Latitude>,
+    diagnostics: Publisher<DiagnosticArray>,
     _node: ros2_client::Node,
 }
 
@@ -52,6 +56,21 @@ fn topic(namespace: &str, path: &str) -> Result<Name, String> {
         ns.push('/');
     }
     Name::new(&ns, base).map_err(|e| format!("{ns}/{base}: {e:?}"))
+}
+
+/// A writer of `M` on the topic `name`, of type `kind`, with `qos`.
+fn writer<M: serde::Serialize>(
+    node: &mut ros2_client::Node,
+    name: Name,
+    kind: MessageTypeName,
+    qos: &QosProfile,
+) -> Result<Publisher<M>, String> {
+    let path = name.to_string();
+    let t = node
+        .create_topic(&name, kind, qos)
+        .map_err(|e| format!("{path}: {e:?}"))?;
+    node.create_publisher(&t, None)
+        .map_err(|e| format!("{path}: {e:?}"))
 }
 
 impl Dds {
@@ -88,32 +107,29 @@ impl Dds {
                 depth: config.ros2.raw_depth as usize,
             });
         let data_qos = raw_qos.clone().history(History::KeepLast { depth: 10 });
-        let imu = MessageTypeName::new("sensor_msgs", "Imu");
-        let mut writer = |path: &str, qos: &QosProfile| -> Result<Publisher<Imu>, String> {
-            let t = node
-                .create_topic(&topic(&ns, path)?, imu.clone(), qos)
-                .map_err(|e| format!("{path}: {e:?}"))?;
-            node.create_publisher(&t, None)
-                .map_err(|e| format!("{path}: {e:?}"))
-        };
-        let raw = writer("imu/data_raw", &raw_qos)?;
-        let data = writer("imu/data", &data_qos)?;
+        let imu = || MessageTypeName::new("sensor_msgs", "Imu");
+        let raw = writer(&mut node, topic(&ns, "imu/data_raw")?, imu(), &raw_qos)?;
+        let data = writer(&mut node, topic(&ns, "imu/data")?, imu(), &data_qos)?;
         // Transient local, the last one kept: a node that starts later gets the latest report
         // at once.
         let latitude_qos = raw_qos
             .clone()
             .durability(Durability::TransientLocal)
             .history(History::KeepLast { depth: 1 });
-        let t = node
-            .create_topic(
-                &topic(&ns, "gyrolat/latitude")?,
-                MessageTypeName::new("gyrolat_msgs", "Latitude"),
-                &latitude_qos,
-            )
-            .map_err(|e| format!("gyrolat/latitude: {e:?}"))?;
-        let latitude = node
-            .create_publisher(&t, None)
-            .map_err(|e| format!("gyrolat/latitude: {e:?}"))?;
+        let latitude = writer(
+            &mut node,
+            topic(&ns, "gyrolat/latitude")?,
+            MessageTypeName::new("gyrolat_msgs", "Latitude"),
+            &latitude_qos,
+        )?;
+        // Absolute, where diagnostic aggregators look, whatever the namespace; QoS as
+        // diagnostic_updater's (reliable, volatile, keep last 10).
+        let diagnostics = writer(
+            &mut node,
+            topic("/", "diagnostics")?,
+            MessageTypeName::new("diagnostic_msgs", "DiagnosticArray"),
+            &data_qos,
+        )?;
         tracing::info!(
             "node {}/{} on DDS domain {domain}",
             ns.trim_end_matches('/'),
@@ -123,8 +139,23 @@ impl Dds {
             raw,
             data,
             latitude,
+            diagnostics,
             _node: node,
         })
+    }
+
+    /// Publishes the daemon's state on `/diagnostics`, stamped now.
+    fn diagnose(&self, name: &str, link: &Link, report: Option<&Report>, lost: u64) {
+        let m = DiagnosticArray {
+            header: Header {
+                stamp: Time::from_unix_ns(now_ns()),
+                frame_id: String::new(),
+            },
+            status: vec![diag::status(name, link, report, lost)],
+        };
+        if let Err(e) = self.diagnostics.publish(m) {
+            tracing::warn!("/diagnostics: {e}");
+        }
     }
 }
 
@@ -236,57 +267,93 @@ pub fn latitude_message(r: &Report, time_ns: i64, frame_id: &str) -> Latitude {
     }
 }
 
-/// Connects to the daemon, waiting for it as long as it takes (once connected, the subscriber
-/// reconnects by itself).
-async fn connect(config: &Config, shutdown: &CancellationToken) -> Option<Subscriber> {
-    let socket = &config.daemon.socket;
-    let mut told = false;
-    loop {
-        match Subscriber::connect(socket).await {
-            Ok(mut s) => {
-                s.set_backoff_max(RECONNECT_MOST);
-                tracing::info!("connected to gyrolatd at {}", socket.display());
-                return Some(s);
-            }
-            Err(e @ Error::Incompatible { .. }) => {
-                tracing::error!("{}: {e}", socket.display());
-                return None;
-            }
-            Err(e) if !told => {
-                tracing::warn!("waiting for gyrolatd: {e}");
-                told = true;
-            }
-            Err(_) => {}
+/// How often `/diagnostics` is published (REP 107's 1 Hz, as `diagnostic_updater` does).
+pub const DIAGNOSTICS_EVERY: Duration = Duration::from_secs(1);
+
+/// How long the daemon may go without a report, at least, before `/diagnostics` calls it
+/// silent: three report intervals, as it was last seen, if longer.
+pub const SILENT_AFTER: Duration = Duration::from_secs(5);
+
+/// When reports came: enough to tell a daemon that hangs from one that reports seldom.
+#[derive(Default)]
+struct Reports {
+    last: Option<(String, tokio::time::Instant)>,
+    spacing: Duration,
+}
+
+impl Reports {
+    /// Notes the latest report, if there is one and it is new.
+    fn note(&mut self, report: Option<&Report>) {
+        let Some(report) = report else { return };
+        if self.last.as_ref().is_some_and(|(t, _)| *t == report.time) {
+            return;
         }
-        tokio::select! {
-            _ = shutdown.cancelled() => return None,
-            _ = tokio::time::sleep(RECONNECT_MOST) => {}
+        let now = tokio::time::Instant::now();
+        if let Some((_, at)) = &self.last {
+            self.spacing = now - *at;
         }
+        self.last = Some((report.time.clone(), now));
+    }
+
+    /// How long since the last report, if longer than the daemon's silence may be.
+    fn silent(&self) -> Option<Duration> {
+        let (_, at) = self.last.as_ref()?;
+        Some(at.elapsed()).filter(|a| *a > SILENT_AFTER.max(self.spacing * 3))
     }
 }
 
 /// Publishes until `shutdown`; `Err` only when the daemon speaks a protocol this bridge cannot
-/// read.
+/// read. The daemon may be away at first, and may go and come back: `/diagnostics` says so
+/// meanwhile, and the rest is published again once it is back.
 pub async fn run(config: &Config, dds: &Dds, shutdown: &CancellationToken) -> Result<(), String> {
-    let Some(mut sub) = connect(config, shutdown).await else {
-        return if shutdown.is_cancelled() {
-            Ok(())
-        } else {
-            Err("the daemon speaks another major version of the protocol".into())
-        };
-    };
+    let socket = &config.daemon.socket;
+    let mut sub = Subscriber::waiting(socket);
+    sub.set_backoff_max(RECONNECT_MOST);
     let r = &config.ros2;
+    let name = format!("{}: latitude", r.node);
     let mut samples = sub.samples_with(r.decimate, r.mode);
-    let (mut mean, mut last_report) = (Mean::default(), None::<String>);
-    let (mut away, mut refused) = (false, 0u64);
+    let (mut mean, mut reports, mut published) = (Mean::default(), Reports::default(), None);
+    // Whether the daemon has been reached yet, and whether it is away now.
+    let (mut reached, mut away, mut refused) = (false, false, 0u64);
+    let mut tick = tokio::time::interval(DIAGNOSTICS_EVERY);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
         let next = tokio::select! {
             _ = shutdown.cancelled() => return Ok(()),
-            n = samples.next() => n,
+            _ = tick.tick() => None,
+            n = samples.next() => Some(n),
+        };
+        let Some(next) = next else {
+            // The tick: the daemon's state on /diagnostics, and a report that came without a
+            // sample (a device gone silent) on gyrolat/latitude.
+            reports.note(samples.report());
+            let sub = samples.subscriber();
+            let link = if !sub.is_connected() {
+                let why = match sub.unreachable() {
+                    Some(e) => e.to_string(),
+                    None if reached => "the connection was lost".to_owned(),
+                    None => "not connected yet".to_owned(),
+                };
+                if !reached && !away && sub.unreachable().is_some() {
+                    tracing::warn!("waiting for gyrolatd: {why}");
+                    away = true;
+                }
+                Link::Unreachable(why)
+            } else if let Some(s) = reports.silent() {
+                Link::Silent(s.as_secs_f64())
+            } else {
+                Link::Up
+            };
+            dds.diagnose(&name, &link, samples.report(), samples.lost());
+            publish_report(dds, &samples, &mut mean, &mut published, &r.frame_id);
+            continue;
         };
         let s = match next {
             None => return Err("the daemon speaks another major version of the protocol".into()),
             Some(Ok(s)) => s,
+            Some(Err(e @ Error::Incompatible { .. })) => {
+                return Err(format!("{}: {e}", socket.display()));
+            }
             Some(Err(Error::Disconnected(e))) => {
                 if !away {
                     tracing::warn!("gyrolatd went away ({e}); publishing again once it is back");
@@ -299,7 +366,10 @@ pub async fn run(config: &Config, dds: &Dds, shutdown: &CancellationToken) -> Re
                 continue;
             }
         };
-        if away {
+        if !reached {
+            tracing::info!("connected to gyrolatd at {}", socket.display());
+            (reached, away) = (true, false);
+        } else if away {
             tracing::info!("gyrolatd is back: publishing again");
             away = false;
         }
@@ -311,23 +381,46 @@ pub async fn run(config: &Config, dds: &Dds, shutdown: &CancellationToken) -> Re
             }
         }
         mean.add(&s);
-        if let Some(report) = samples.report()
-            && last_report.as_deref() != Some(report.time.as_str())
-        {
-            last_report = Some(report.time.clone());
-            let at = report_ns(report).unwrap_or(s.time_ns);
-            let m = data_message(report, mean.take(), at, info, &r.frame_id);
-            if let Err(e) = dds.data.publish(m) {
-                tracing::warn!("imu/data: {e}");
-            }
-            if let Err(e) = dds
-                .latitude
-                .publish(latitude_message(report, at, &r.frame_id))
-            {
-                tracing::warn!("gyrolat/latitude: {e}");
-            }
+        reports.note(samples.report());
+        publish_report(dds, &samples, &mut mean, &mut published, &r.frame_id);
+    }
+}
+
+/// `imu/data` (once there are samples to average) and `gyrolat/latitude` for the stream's
+/// latest report, if it is not `published` yet.
+fn publish_report(
+    dds: &Dds,
+    samples: &Samples<'_>,
+    mean: &mut Mean,
+    published: &mut Option<String>,
+    frame_id: &str,
+) {
+    let Some(report) = samples.report() else {
+        return;
+    };
+    if published.as_deref() == Some(report.time.as_str()) {
+        return;
+    }
+    *published = Some(report.time.clone());
+    let at = report_ns(report).unwrap_or_else(now_ns);
+    if let Some(info) = samples.info()
+        && mean.n > 0
+    {
+        let m = data_message(report, mean.take(), at, info, frame_id);
+        if let Err(e) = dds.data.publish(m) {
+            tracing::warn!("imu/data: {e}");
         }
     }
+    if let Err(e) = dds.latitude.publish(latitude_message(report, at, frame_id)) {
+        tracing::warn!("gyrolat/latitude: {e}");
+    }
+}
+
+/// The system clock, ns since the Unix epoch: `/diagnostics`' stamp.
+fn now_ns() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
 }
 
 #[cfg(test)]

@@ -117,6 +117,46 @@ pub struct Latitude {
     pub advice: String,
 }
 
+/// `diagnostic_msgs/msg/KeyValue`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KeyValue {
+    /// What the value is.
+    pub key: String,
+    /// The value, as text.
+    pub value: String,
+}
+
+/// `diagnostic_msgs/msg/DiagnosticStatus`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DiagnosticStatus {
+    /// [`OK`], [`WARN`], [`ERROR`] (or `STALE`, 3, which aggregators set themselves).
+    pub level: u8,
+    /// What is checked: `<node>: latitude`.
+    pub name: String,
+    /// The status in a few words.
+    pub message: String,
+    /// The device: its decoder's kind (`kvh1750`), "" before the daemon said it.
+    pub hardware_id: String,
+    /// The values behind it.
+    pub values: Vec<KeyValue>,
+}
+
+/// `diagnostic_msgs/msg/DiagnosticArray`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DiagnosticArray {
+    /// When the statuses were taken; no frame.
+    pub header: Header,
+    /// One per thing checked.
+    pub status: Vec<DiagnosticStatus>,
+}
+
+/// `DiagnosticStatus.level`: all is well.
+pub const OK: u8 = 0;
+/// `DiagnosticStatus.level`: working, but not as it should in the end.
+pub const WARN: u8 = 1;
+/// `DiagnosticStatus.level`: not working.
+pub const ERROR: u8 = 2;
+
 /// The identity rotation, for a message that carries none.
 pub const NO_ROTATION: Quaternion = Quaternion {
     x: 0.0,

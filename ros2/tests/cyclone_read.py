@@ -3,7 +3,8 @@ ROS 2 type names, and prints each message as a JSON line on stdout.
 
     python cyclone_read.py TOPIC SECONDS [reliable|best_effort|stalled] [DEPTH]
 
-TOPIC is the DDS name (rt/imu/data_raw). The reader ends SECONDS after it starts. A `stalled`
+TOPIC is the DDS name (rt/imu/data_raw; rt/diagnostics is read as a DiagnosticArray, each
+status a JSON object with its key/values as one). The reader ends SECONDS after it starts. A `stalled`
 reader is a reliable one that never takes a sample: its history fills and stays full. On
 rt/gyrolat/latitude the type is gyrolat_msgs' Latitude and the reader is transient local, so
 that it is given the last message published before it started.
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 from cyclonedds.core import Policy, Qos
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
-from cyclonedds.idl.types import array, float64, int32, uint8, uint32
+from cyclonedds.idl.types import array, float64, int32, sequence, uint8, uint32
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
@@ -74,6 +75,27 @@ class Latitude(IdlStruct, typename="gyrolat_msgs::msg::dds_::Latitude_"):
     advice: str
 
 
+@dataclass
+class KeyValue(IdlStruct, typename="diagnostic_msgs::msg::dds_::KeyValue_"):
+    key: str
+    value: str
+
+
+@dataclass
+class DiagnosticStatus(IdlStruct, typename="diagnostic_msgs::msg::dds_::DiagnosticStatus_"):
+    level: uint8
+    name: str
+    message: str
+    hardware_id: str
+    values: sequence[KeyValue]
+
+
+@dataclass
+class DiagnosticArray(IdlStruct, typename="diagnostic_msgs::msg::dds_::DiagnosticArray_"):
+    header: Header
+    status: sequence[DiagnosticStatus]
+
+
 def vec(v):
     return [v.x, v.y, v.z]
 
@@ -82,6 +104,7 @@ def main():
     name, seconds = sys.argv[1], float(sys.argv[2])
     kind = sys.argv[3] if len(sys.argv) > 3 else "reliable"
     latitude = name.endswith("gyrolat/latitude")
+    diagnostics = name.endswith("/diagnostics")
     # A latched topic's reader keeps the last one, as a ROS 2 transient-local subscriber does.
     depth = int(sys.argv[4]) if len(sys.argv) > 4 else 1 if latitude else 1000
     reliability = (
@@ -93,7 +116,8 @@ def main():
     if latitude:
         policies.append(Policy.Durability.TransientLocal)
     dp = DomainParticipant(0)
-    reader = DataReader(dp, Topic(dp, name, Latitude if latitude else Imu), qos=Qos(*policies))
+    kind_of = Latitude if latitude else DiagnosticArray if diagnostics else Imu
+    reader = DataReader(dp, Topic(dp, name, kind_of), qos=Qos(*policies))
     print(json.dumps({"started": time.time()}), flush=True)
     end = time.monotonic() + seconds
     while time.monotonic() < end:
@@ -101,6 +125,26 @@ def main():
             time.sleep(0.1)
             continue
         for m in reader.take(N=depth):
+            if diagnostics:
+                stamp = m.header.stamp
+                statuses = [
+                    {
+                        "level": s.level,
+                        "name": s.name,
+                        "message": s.message,
+                        "hardware_id": s.hardware_id,
+                        "values": {kv.key: kv.value for kv in s.values},
+                    }
+                    for s in m.status
+                ]
+                print(
+                    json.dumps(
+                        {"received": time.time(), "sec": stamp.sec, "nanosec": stamp.nanosec}
+                        | {"status": statuses}
+                    ),
+                    flush=True,
+                )
+                continue
             if latitude:
                 fields = {k: getattr(m, k) for k in Latitude.__annotations__ if k != "header"}
                 # JSON has no NaN: a null value is null.
