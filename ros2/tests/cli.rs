@@ -69,3 +69,18 @@ fn a_bad_config_is_refused_with_its_key_and_exit_78() {
     assert_eq!(out.status.code(), Some(78), "{err}");
     assert!(err.contains("ROS_DOMAIN_ID"), "{err}");
 }
+
+/// The packaged config (`/etc/gyrolat/gyrolat-ros2.toml`) writes every key with its default:
+/// read, it is the config of no file at all.
+#[test]
+fn the_packaged_config_is_every_default() {
+    let packaged = concat!(env!("CARGO_MANIFEST_DIR"), "/gyrolat-ros2.toml");
+    let (code, from_file, err) = run(&["--check-config", "--config", packaged]);
+    assert_eq!(code, 0, "{err}");
+    let (_, defaults, _) = run(&["--check-config"]);
+    assert_eq!(from_file, defaults);
+    let text = std::fs::read_to_string(packaged).unwrap();
+    for line in defaults.lines().filter(|l| l.contains(" = ")) {
+        assert!(text.contains(line), "{line} is not in {packaged}");
+    }
+}

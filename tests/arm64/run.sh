@@ -9,6 +9,8 @@
 #
 #   solve    the paper's Kyiv input: the same latitude and σ
 #   replay   a simulated 60 s KVH capture through the daemon's pipeline: the same report
+#   ros2     the ROS 2 bridge's package (`cargo deb -p gyrolat-ros2`, the same target): arm64,
+#            AArch64, and its `--check-config` the host's, byte for byte
 #
 # Needs root: installs gcc-aarch64-linux-gnu, libc6-dev-arm64-cross and qemu-user-static with
 # apt-get and the Rust target with rustup. Exit 0 when all pass.
@@ -95,6 +97,26 @@ b=$("${arm[@]}" replay --config "$work/replay.toml" --json 2>&1) || true
 ok=no why=$(same "$a" "$b" lat_deg sigma_deg samples good) && ok=yes
 verdict replay $ok "amd64 lat $(sed -n 's/.*"lat_deg":\([^,]*\).*/\1/p' <<<"$a") sigma $(sed -n 's/.*"sigma_deg":\([^,]*\).*/\1/p' <<<"$a"); arm64 $(sed -n 's/.*"lat_deg":\([^,]*\).*"sigma_deg":\([^,]*\).*/lat \1 sigma \2/p' <<<"$b") ${why:-}"
 
+say "cargo deb --locked --strip -p gyrolat-ros2 --target aarch64-unknown-linux-gnu"
+build_log=$(mktemp)
+ros2=$(cd "$repo" && CARGO_TARGET_DIR=$target/arm64 cargo deb --locked --strip -p gyrolat-ros2 --target aarch64-unknown-linux-gnu 2>"$build_log" | tail -n 1) || true
+if [[ -f $ros2 ]]; then
+  rm -f "$build_log"
+  [[ -x $target/release/gyrolat-ros2 ]] || (cd "$repo" && cargo build --release --locked --bin gyrolat-ros2)
+  dpkg-deb -x "$ros2" "$work/ros2"
+  arch=$(dpkg-deb -f "$ros2" Architecture)
+  machine=$(readelf -h "$work/ros2/usr/bin/gyrolat-ros2" | sed -n 's/ *Machine: *//p')
+  check=(--check-config --config "$work/ros2/etc/gyrolat/gyrolat-ros2.toml" --namespace robot1)
+  a=$("$target/release/gyrolat-ros2" "${check[@]}")
+  b=$(qemu-aarch64-static -L /usr/aarch64-linux-gnu "$work/ros2/usr/bin/gyrolat-ros2" "${check[@]}" 2>&1) || true
+  ok=no
+  [[ $arch == arm64 && $machine == AArch64 && -n $a && $a == "$b" ]] && ok=yes
+  verdict ros2 $ok "$(basename "$ros2"): Architecture $arch, binary $machine; --check-config $( [[ $a == "$b" ]] && echo "the host's" || echo "amd64 ${a//$'\n'/ } | arm64 ${b//$'\n'/ }")"
+else
+  grep -v '^ *\(Compiling\|Downloaded\|Downloading\)' "$build_log" | tail -n 20 >&2
+  verdict ros2 no "no package at '$ros2' (the build's errors above)"
+fi
+
 say "done in $((SECONDS - t_start)) s"
-echo "arm64 checks: $((3 - failed)) passed, $failed failed"
+echo "arm64 checks: $((4 - failed)) passed, $failed failed"
 ((failed == 0))
