@@ -31,6 +31,10 @@
 #   nmea        [nmea] on the PCI UART: every sentence the host reads there has a good checksum,
 #               THS mode S and HDT once converged, $PGYL with the latitude (checked on the host)
 #   journal     systemd-analyze security ≤ 2.0; status changes with priorities; no doubled time
+#   ros2        the ROS 2 bridge's package beside it: its unit active under its sandbox (a
+#               dynamic user in group gyrolat, exposure ≤ 2.0), read back on a veth pair of the
+#               guest's own (the VM has no other network) by a DDS reader of ours
+#               (ros2/examples/dds_listen.rs): imu/data_raw at the daemon's rate, /diagnostics
 #   upgrade     a newer package over the installed one while converged: converged again
 #               within 5 s of the new daemon's start ([state])
 #   remove      apt remove stops it and keeps the config; purge removes the config
@@ -40,6 +44,7 @@
 # Exit 0 when all pass; otherwise 1, with the VM console (journal excerpts included). Needs
 # root: installs qemu-system-x86, mmdebstrap and cpio with apt-get. Environment:
 #   GYROLAT_SDVM_DEB       a prebuilt .deb (skips cargo deb)
+#   GYROLAT_SDVM_ROS2_DEB  a prebuilt gyrolat-ros2 .deb (skips cargo deb -p gyrolat-ros2)
 #   GYROLAT_SDVM_BREAK     a line for a drop-in [Service] section, to see a scenario fail, e.g.
 #                          'SystemCallFilter=~read'
 #   GYROLAT_VM_ACCEL       auto (kvm if /dev/kvm is usable, else tcg) | kvm | tcg
@@ -79,6 +84,17 @@ deb=$run/host/gyrolat.deb
 upgrade=$run/host/gyrolat-upgrade.deb
 (cd "$repo" && cargo deb --locked --strip --deb-version "$(dpkg-deb -f "$deb" Version)+upgrade" \
   -o "$upgrade" >/dev/null 2>&1) || die "cargo deb of the upgrade package failed"
+if [[ -n ${GYROLAT_SDVM_ROS2_DEB:-} ]]; then
+  ros2_deb=$GYROLAT_SDVM_ROS2_DEB
+else
+  say "cargo deb --locked --strip -p gyrolat-ros2"
+  ros2_deb=$(cd "$repo" && cargo deb --locked --strip -p gyrolat-ros2 2>/dev/null | tail -n 1)
+fi
+[[ -f $ros2_deb ]] || die "no gyrolat-ros2 package at '$ros2_deb'"
+cp "$ros2_deb" "$run/host/gyrolat-ros2.deb"
+# The DDS reader of the ros2 scenario: ours, on the bridge's own DDS (the guest has no PyPI).
+(cd "$repo" && cargo build --release --locked -p gyrolat-ros2 --example dds_listen >/dev/null 2>&1) ||
+  die "cargo build --example dds_listen failed"
 dpkg-deb -x "$deb" "$run/host/pkg"
 gyrolat=$run/host/pkg/usr/bin/gyrolat
 say "package $(basename "$deb") ($(du -h "$deb" | cut -f1))"
@@ -103,6 +119,8 @@ fi
 payload=$run/payload
 cp "$deb" "$payload/gyrolat.deb"
 cp "$upgrade" "$payload/gyrolat-upgrade.deb"
+cp "$run/host/gyrolat-ros2.deb" "$payload/gyrolat-ros2.deb"
+cp "$target/release/examples/dds_listen" "$payload/dds_listen"
 cp "$here/scenarios.sh" "$payload/scenarios.sh"
 while read -r m; do cp "$kcache/$m" "$payload/mods/"; done <"$kcache/order"
 cp "$kcache/order" "$payload/mods/order"
@@ -203,7 +221,7 @@ boot() {
   say "boot $n (${accel_args[*]}); progress:"
   t_boot=$SECONDS
   timeout "$vm_timeout" qemu-system-x86_64 "${accel_args[@]}" -cpu max -smp 2 -m 2048 \
-    -display none -monitor "unix:$run/monitor.sock,server=on,wait=off" -no-reboot \
+    -nic none -display none -monitor "unix:$run/monitor.sock,server=on,wait=off" -no-reboot \
     -serial "file:$console" -pidfile "$run/qemu.pid" \
     -chardev "pipe,id=imu,path=$run/uart" -device pci-serial,chardev=imu \
     -device qemu-xhci,id=xhci -chardev "pipe,id=usbimu,path=$run/usb" \
@@ -285,7 +303,7 @@ print(f"SCENARIO nmea {'PASS' if ok else 'FAIL'} {len(lines)} sentences on the U
       f"{len(good)} with a good checksum; THS mode S {len(ths_s)}, HDT {len(hdt)}, "
       f"PGYL within 4σ of 50.45 {len(pgyl)}; the last: {good[-3:]}")
 EOF
-names=(install users uart stall policy usb replug can record watchdog activation reload gnss nmea journal upgrade remove powercut)
+names=(install users uart stall policy usb replug can record watchdog activation reload gnss nmea journal ros2 upgrade remove powercut)
 consoles=("$run"/console-*.log)
 passed=0 failed=0 verdicts=()
 echo

@@ -443,6 +443,43 @@ doubled=$(journalctl -u gyrolatd.service --no-pager -o cat | grep -cE '^\[?[0-9]
 check journal "exposure $exposure; $changes status changes at priorities ${prios:-none}($wrong at the wrong one); lines with their own timestamp $doubled" \
   awk -v e="$exposure" -v c="$changes" -v w="$wrong" -v d="$doubled" 'BEGIN { exit !(e != "" && e <= 2.0 && c >= 1 && w == 0 && d == 0) }'
 
+# --- ros2: the bridge's own package beside the daemon's; its unit under its sandbox, read back ----
+# by a DDS reader of ours on a veth pair of the guest's own (RustDDS does not discover over
+# loopback, and the VM has no other network: nothing leaves it).
+ip link add dds0 type veth peer name dds1 &&
+  ip addr add 10.77.0.1/24 dev dds0 && ip addr add 10.77.0.2/24 dev dds1 &&
+  ip link set dds0 multicast on up && ip link set dds1 multicast on up &&
+  ip route add 224.0.0.0/4 dev dds0 || log "the veth pair failed: $(ip -br link 2>&1 | tr '\n' ' ')"
+restart_with "$SIMULATOR"
+log "apt-get install $P/gyrolat-ros2.deb"
+DEBIAN_FRONTEND=noninteractive apt-get install -y -q "$P/gyrolat-ros2.deb" >/tmp/apt-ros2.log 2>&1 ||
+  tail -n 20 /tmp/apt-ros2.log
+sleep 2
+state=$(systemctl show -p ActiveState --value gyrolat-ros2.service)
+pid=$(systemctl show -p MainPID --value gyrolat-ros2.service)
+uid=$(awk '/^Uid:/ { print $2 }' "/proc/$pid/status" 2>/dev/null)
+in_group=$(awk -v g="$(getent group gyrolat | cut -d: -f3)" '/^Groups:/ { for (i = 2; i <= NF; i++) if ($i == g) print "yes" }' "/proc/$pid/status" 2>/dev/null)
+exposure=$(systemd-analyze security gyrolat-ros2.service 2>/dev/null | sed -n 's/.*exposure level for gyrolat-ros2.service: \([0-9.]*\).*/\1/p')
+heard=$(timeout 40 "$P/dds_listen" 15 2>&1 | tail -n 1)
+n=$(grep -o '"imu_data_raw":[0-9]*' <<<"$heard" | cut -d: -f2)
+rate=$(grep -o '"rate_hz":[0-9.]*' <<<"$heard" | cut -d: -f2)
+diags=$(grep -o '"diagnostics":[0-9]*' <<<"$heard" | cut -d: -f2)
+hw=$(field hardware_id "$heard")
+said=$(journalctl -u gyrolat-ros2.service --no-pager -o cat | grep -c 'connected to gyrolatd')
+ros2_ok=no
+if [[ $state == active && -n $uid && $uid != 0 && $in_group == yes && $said -ge 1 && $hw == simulator ]] &&
+  awk -v e="$exposure" -v n="${n:-0}" -v r="${rate:-0}" -v d="${diags:-0}" \
+    'BEGIN { exit !(e != "" && e <= 2.0 && n >= 1000 && r >= 190 && r <= 210 && d >= 5) }'; then
+  ros2_ok=yes
+fi
+if [[ $ros2_ok == yes ]]; then
+  pass ros2 "active as uid $uid in group gyrolat, exposure $exposure; the reader heard: $heard"
+else
+  fail ros2 "state $state, uid '$uid', in group gyrolat '$in_group', exposure '$exposure', 'connected' logged $said; the reader heard: $heard"
+  echo "---- journal of gyrolat-ros2 (last 30 lines) ----"
+  journalctl -u gyrolat-ros2.service --no-pager -n 30 -o short-monotonic
+fi
+
 # --- upgrade: a newer package over the installed one, while converged: the new daemon goes on ----
 # with the window `[state]` kept (the unit's StateDirectory), converged again within 5 s.
 restart_with "$STATE_CONF"

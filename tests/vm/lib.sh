@@ -39,13 +39,14 @@ vm_apt_need() {
 # VM's power cut), `order` (the order to insmod them) and `package`; and, listed in `modprobe`
 # (not in `order`: the systemd VM installs them for modprobe and udev to load, as a real system
 # does), the USB ones (the xHCI controller, usbserial with ftdi_sio: QEMU's usb-serial is an
-# FTDI; cdc-acm) and ttyprintk (a tty of a group the unit does not allow), with
+# FTDI; cdc-acm), ttyprintk (a tty of a group the unit does not allow) and veth (the ROS 2
+# bridge's DDS, on a pair of the guest's own), with
 # `modules.builtin`, `modules.builtin.modinfo` and `modules.order` for depmod.
 vm_kernel() {
   local work=$1 pkg dl kver mdir new order
   mkdir -p "$work"
   kcache=$(ls -d "$work"/kernel-*/ 2>/dev/null | sort -V | tail -n 1 || true)
-  if [[ -z $kcache || ! -f $kcache/vmlinuz || ! -f $kcache/order || ! -f $kcache/ext4.ko || ! -f $kcache/modprobe || ! -f $kcache/modules.builtin.modinfo ]]; then
+  if [[ -z $kcache || ! -f $kcache/vmlinuz || ! -f $kcache/order || ! -f $kcache/ext4.ko || ! -f $kcache/modprobe || ! -f $kcache/veth.ko || ! -f $kcache/modules.builtin.modinfo ]]; then
     kpkg() { apt-cache depends linux-image-amd64 2>/dev/null | awk '/Depends: linux-image-[0-9]/ {print $2; exit}'; }
     pkg=$(kpkg)
     if [[ -z $pkg ]]; then vm_apt_update; pkg=$(kpkg); fi
@@ -96,6 +97,7 @@ vm_kernel() {
     add_mod ftdi_sio
     add_mod cdc-acm
     add_mod ttyprintk
+    add_mod veth
     printf '%s\n' "${order[@]}" >"$new.tmp/modprobe"
     cp "$mdir/modules.builtin" "$mdir/modules.builtin.modinfo" "$mdir/modules.order" "$new.tmp/"
     echo "$pkg" >"$new.tmp/package"
