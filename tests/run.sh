@@ -51,6 +51,26 @@ else
     "hold: ${packages[*]}" >&2
 fi
 
+# PACKAGE: what needs it; unpacked into target/peer-debs/root, not installed (installing them
+# would start their services).
+unpack=(
+  prometheus-node-exporter # tests/peers/prometheus.rs: node_exporter's textfile collector
+  prometheus               # tests/peers/prometheus.rs: promtool check metrics
+)
+peer=target/peer-debs
+for p in "${unpack[@]}"; do
+  [[ -e $peer/$p.done ]] && continue
+  command -v apt-get >/dev/null || { echo "tests/run.sh: no apt-get to fetch $p" >&2; exit 1; }
+  mkdir -p "$peer/root"
+  rm -f "$peer/${p}"_*.deb
+  if ! (cd "$peer" && apt-get download -qq "$p" 2>/dev/null); then
+    [[ $(id -u) == 0 ]] && apt-get update -qq
+    (cd "$peer" && apt-get download -qq "$p")
+  fi
+  dpkg-deb -x "$peer/${p}"_*.deb "$peer/root"
+  touch "$peer/$p.done"
+done
+
 # Most of the daemon's tests wait on real time (reports at their interval, a simulator at 10×
 # real time, a pty fed at a device's pace) far more than they compute: four tests a core.
 export RUST_TEST_THREADS=${RUST_TEST_THREADS:-$(($(nproc) * 4))}

@@ -86,6 +86,7 @@ pub(crate) struct Numbers {
     pub max_mib: Number,
     pub resume_s: Number,
     pub nmea_interval_s: Number,
+    pub metrics_interval_s: Number,
 }
 
 /// `[source]`'s numbers.
@@ -412,11 +413,19 @@ impl Numbers {
                 "s",
                 "time between the sentences",
             ),
+            metrics_interval_s: n(
+                "metrics.interval_s",
+                // node_exporter's own scrapes are commonly 15 s apart.
+                10.0,
+                PERIOD_S,
+                "s",
+                "time between writes of the textfile",
+            ),
         }
     }
 
     /// Every number, in INTERFACE.md §2's order.
-    pub(crate) fn all(&self) -> [&Number; 31] {
+    pub(crate) fn all(&self) -> [&Number; 32] {
         let (so, a, se, ch) = (&self.source, &self.averaging, &self.sensor, &self.checks);
         [
             &so.speed,
@@ -450,6 +459,7 @@ impl Numbers {
             &self.max_mib,
             &self.resume_s,
             &self.nmea_interval_s,
+            &self.metrics_interval_s,
         ]
     }
 

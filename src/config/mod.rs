@@ -65,6 +65,15 @@ pub struct NmeaConfig {
     pub interval: Duration,
 }
 
+/// A validated `[metrics]`: node_exporter's textfile the daemon writes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MetricsConfig {
+    /// The file, ending in `.prom` (the textfile collector reads no other).
+    pub textfile: PathBuf,
+    /// Time between writes.
+    pub interval: Duration,
+}
+
 /// A validated `[gnss]`: where gpsd listens.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GnssConfig {
@@ -100,6 +109,8 @@ pub struct Config {
     pub nmea: Option<NmeaConfig>,
     /// The GNSS cross-check through gpsd (`[gnss]`); `None` when off.
     pub gnss: Option<GnssConfig>,
+    /// node_exporter's textfile (`[metrics]`); `None` when off.
+    pub metrics: Option<MetricsConfig>,
     /// The effective config as TOML, rendered at validation ([`Config::effective_toml`]).
     effective: String,
 }
@@ -237,6 +248,7 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
     let state = state(&raw.state, base)?;
     let nmea = nmea(&raw.nmea, base)?;
     let gnss = gnss(&raw.gnss)?;
+    let metrics = metrics(&raw.metrics, base)?;
     // The file's own values (no unit conversions, so no float noise), with the source rebuilt
     // from its validated form.
     let effective = toml::to_string(&RawConfig {
@@ -258,8 +270,32 @@ fn validate(raw: RawConfig, path: &Path, base: &Path) -> Result<Config, Invalid>
         state,
         nmea,
         gnss,
+        metrics,
         effective,
     })
+}
+
+/// `[metrics]`: off without a `textfile`; one that is named, a `.prom` file (node_exporter's
+/// textfile collector reads no other), relative to the config's folder.
+fn metrics(m: &raw::RawMetrics, base: &Path) -> Result<Option<MetricsConfig>, Invalid> {
+    let interval = NUMBERS.metrics_interval_s.seconds(m.interval_s)?;
+    if m.textfile.as_os_str().is_empty() {
+        return Ok(None);
+    }
+    if m.textfile.extension().is_none_or(|e| e != "prom") {
+        return Err(invalid(
+            WORDS.metrics_textfile.key,
+            format!(
+                "{} does not end in .prom, the only files node_exporter's textfile collector \
+                 reads, e.g. \"/var/lib/prometheus/node-exporter/gyrolat.prom\"",
+                m.textfile.display()
+            ),
+        ));
+    }
+    Ok(Some(MetricsConfig {
+        textfile: source::resolve(base, &m.textfile),
+        interval,
+    }))
 }
 
 /// `[gnss]`: off without `gpsd`; `host:port`, and unless `allow_remote`, a loopback host

@@ -37,6 +37,7 @@ pub(super) struct RawConfig {
     pub state: RawState,
     pub nmea: RawNmea,
     pub gnss: RawGnss,
+    pub metrics: RawMetrics,
 }
 
 /// `[source]`: the keys of every kind in one flat table, as the file has them; `None` where a
@@ -273,6 +274,23 @@ impl Default for RawNmea {
             baud: DEFAULT_NMEA_BAUD,
             talker: DEFAULT_NMEA_TALKER.into(),
             interval_s: NUMBERS.nmea_interval_s.default,
+        }
+    }
+}
+
+/// `[metrics]`: off while `textfile` is empty.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(super) struct RawMetrics {
+    pub textfile: PathBuf,
+    pub interval_s: f64,
+}
+
+impl Default for RawMetrics {
+    fn default() -> Self {
+        RawMetrics {
+            textfile: WORDS.metrics_textfile.text().into(),
+            interval_s: NUMBERS.metrics_interval_s.default,
         }
     }
 }

@@ -323,11 +323,12 @@ fn section_2_rows() -> Vec<(String, Vec<String>)> {
     let mut rows = Vec::new();
     let mut table = String::new();
     for line in section.lines() {
-        if let Some(name) = line
-            .strip_prefix("### `[")
-            .and_then(|l| l.strip_suffix("]`"))
-        {
-            table = name.to_owned();
+        // A subsection that is not a table's (`### The textfile's metrics`) has no keys.
+        if let Some(heading) = line.strip_prefix("### ") {
+            let name = heading
+                .strip_prefix("`[")
+                .and_then(|l| l.strip_suffix("]`"));
+            table = name.unwrap_or_default().to_owned();
             continue;
         }
         let Some(line) = line.strip_prefix("| `") else {

@@ -281,6 +281,7 @@ pub(crate) struct Words {
     pub nmea: Nmea,
     pub gpsd: Word,
     pub allow_remote: Word,
+    pub metrics_textfile: Word,
 }
 
 /// The table, built once (the protocol sections' defaults are computed from the core's).
@@ -685,6 +686,13 @@ impl Words {
                 "true or false",
                 "allow a gpsd that is not loopback",
             ),
+            metrics_textfile: w(
+                "metrics.textfile",
+                Path,
+                off(),
+                "a file ending in .prom; \"\" = off",
+                "node_exporter's textfile the daemon writes",
+            ),
         }
     }
 
@@ -722,6 +730,7 @@ impl Words {
             &n.talker,
             &self.gpsd,
             &self.allow_remote,
+            &self.metrics_textfile,
         ]);
         all
     }

@@ -130,6 +130,7 @@ impl Core {
     pub(super) fn start(&mut self) {
         self.start_source();
         self.tasks.nmea(&self.config, &self.snapshot);
+        self.tasks.metrics(&self.config, &self.hub);
         self.start_gnss();
     }
 
@@ -379,6 +380,9 @@ impl Core {
         }
         if changed.gnss {
             self.start_gnss();
+        }
+        if changed.metrics {
+            self.tasks.metrics(&self.config, &self.hub);
         }
         tracing::info!("config reloaded from {}", self.config.path.display());
         self.changed();

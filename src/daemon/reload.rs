@@ -72,6 +72,8 @@ pub(super) struct Changes {
     pub(super) nmea: bool,
     /// `[gnss]`: gpsd's client is started again.
     pub(super) gnss: bool,
+    /// `[metrics]`: the textfile's writer is started again.
+    pub(super) metrics: bool,
 }
 
 impl Changes {
@@ -90,6 +92,7 @@ impl Changes {
             source: old.source != new.source || old.record != new.record,
             nmea: old.nmea != new.nmea || old.source != new.source,
             gnss: old.gnss != new.gnss,
+            metrics: old.metrics != new.metrics,
         }
     }
 }

@@ -1,5 +1,5 @@
 //! The tasks the daemon runs beside its loop: the source, the `[nmea]` writer, gpsd's client,
-//! and whatever comes next. [`Supervised`] is the one way to start, replace and stop them.
+//! the `[metrics]` textfile's writer, and whatever comes next. [`Supervised`] is the one way to start, replace and stop them.
 //!
 //! - **Hand-over.** A replacement starts once the task it replaces has ended ([`after`]): a
 //!   serial port is opened exclusive (TIOCEXCL), so the same device reopened with new settings
@@ -18,8 +18,10 @@
 
 use crate::config::{Config, SourceConfig};
 use crate::gnss::{self, Fix};
+use crate::publish::metrics;
 use crate::publish::nmea::{self, NmeaCounts};
 use crate::publish::protocol::Snapshot;
+use crate::publish::server::Hub;
 use crate::source::{self, Sink, SourceEvent};
 use futures::FutureExt;
 use std::panic::AssertUnwindSafe;
@@ -43,6 +45,7 @@ pub(super) struct Tasks {
     source: Supervised,
     nmea: Supervised,
     gnss: Supervised,
+    metrics: Supervised,
     /// What the `[nmea]` writers have written and lost, over all of them.
     nmea_counts: Arc<NmeaCounts>,
 }
@@ -54,6 +57,7 @@ impl Tasks {
             source: Supervised::new("source", parent, tracker),
             nmea: Supervised::new("nmea", parent, tracker),
             gnss: Supervised::new("gnss", parent, tracker),
+            metrics: Supervised::new("metrics", parent, tracker),
             nmea_counts: Arc::default(),
         }
     }
@@ -89,6 +93,18 @@ impl Tasks {
                 cancel,
             )
         });
+    }
+
+    /// (Re)starts `config`'s `[metrics]` writer on what `hub` serves, or stops it if there is
+    /// none.
+    pub(super) fn metrics(&mut self, config: &Config, hub: &Arc<Hub>) {
+        let Some(m) = config.metrics.clone() else {
+            self.metrics.stop();
+            return;
+        };
+        let hub = hub.clone();
+        self.metrics
+            .replace(move |cancel| metrics::run(m.clone(), hub.clone(), cancel));
     }
 
     /// What the `[nmea]` writers have written and lost.

@@ -187,6 +187,15 @@ struct Client {
     stop: CancellationToken,
 }
 
+/// What the socket serves, as the metrics' textfile tells it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct Served {
+    /// Clients connected to the socket.
+    pub(crate) clients: usize,
+    /// Samples the sample readers lost (they read too slowly), over every reader since the start.
+    pub(crate) samples_lost: u64,
+}
+
 /// The set of connected clients.
 pub(crate) struct Hub {
     clients: Mutex<HashMap<u64, Client>>,
@@ -198,6 +207,8 @@ pub(crate) struct Hub {
     commands: mpsc::Sender<Command>,
     /// The sample stream's samples, for the clients that ask.
     samples: Arc<SampleRing>,
+    /// Samples the sample readers lost by reading too slowly, over every reader since the start.
+    samples_lost: AtomicU64,
 }
 
 impl Hub {
@@ -216,7 +227,21 @@ impl Hub {
             snapshot,
             commands,
             samples: Arc::default(),
+            samples_lost: AtomicU64::new(0),
         })
+    }
+
+    /// The latest snapshot, as a poll is answered from.
+    pub(crate) fn snapshot(&self) -> Snapshot {
+        *self.snapshot.borrow()
+    }
+
+    /// What the socket serves now: its clients, and the samples its readers have lost.
+    pub(crate) fn served(&self) -> Served {
+        Served {
+            clients: self.clients(),
+            samples_lost: self.samples_lost.load(Ordering::Relaxed),
+        }
     }
 
     /// The sample stream's ring, for the core to fill.
@@ -476,6 +501,7 @@ async fn client(
                 let lost = reader.lost();
                 lines.clear();
                 reader.next_lines(&mut lines);
+                hub.samples_lost.fetch_add(reader.lost() - lost, Ordering::Relaxed);
                 if reader.lost() > lost && lost == 0 {
                     // Once a subscription: the count goes on in its lines.
                     tracing::info!(client = id, "a sample reader is behind: it loses the oldest samples");

@@ -350,3 +350,44 @@ pub fn run(cmd: &mut Command) -> (i32, String, String) {
         String::from_utf8_lossy(&out.stderr).into_owned(),
     )
 }
+
+/// A port nobody listens on now (on 127.0.0.1).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// Writes `capture.bin` into `dir`: 30 s of a navigation-grade KVH 1750 at 200 Hz (`gyrolat
+/// simulate`, seed `seed`); returns a config that replays it as fast as possible (so that the
+/// estimate then stays), with the simulated IMU's own `[sensor]` figures and `extra` after.
+pub fn kvh_replay(dir: &Path, seed: u64, extra: &str) -> String {
+    let (code, _, err) = run(Command::new(GYROLAT)
+        .args([
+            "simulate",
+            "--protocol",
+            "kvh1750",
+            "--rate",
+            "200",
+            "--duration",
+            "30",
+        ])
+        .args([
+            "--seed",
+            &seed.to_string(),
+            "--pitch",
+            "3",
+            "--heading",
+            "75",
+            "--out",
+        ])
+        .arg(dir.join("capture.bin")));
+    assert_eq!(code, 0, "gyrolat simulate: {err}");
+    format!(
+        "[source]\nkind = \"replay\"\nfile = \"capture.bin\"\nprotocol = \"kvh1750\"\n\
+         speed = 0.0\n[source.kvh1750]\nrate_hz = 200.0\n[averaging]\nwindow_s = 60.0\n\
+         min_duration_s = 5.0\n{SIM_SENSOR}\n{extra}"
+    )
+}

@@ -11,6 +11,7 @@ mod cli_allan;
 mod cli_simulate;
 mod config;
 mod config_extremes;
+mod metrics;
 mod probe;
 mod samples;
 mod serial_pty;

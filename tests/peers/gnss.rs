@@ -5,22 +5,13 @@
 
 use crate::common;
 
-use common::{Daemon, status};
+use common::{Daemon, free_port, status};
 use serde_json::Value;
 use std::net::UdpSocket;
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
 use std::time::{Duration, Instant};
-
-/// A port nobody listens on now.
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
 
 /// gpsd in the foreground on `tcp`, reading NMEA from UDP port `udp`; returns once it listens.
 fn gpsd(tcp: u16, udp: u16) -> Child {
