@@ -1,5 +1,6 @@
 //! The tasks the daemon runs beside its loop: the source, the `[nmea]` writer, gpsd's client,
-//! the `[metrics]` textfile's writer, and whatever comes next. [`Supervised`] is the one way to start, replace and stop them.
+//! the `[metrics]` textfile's writer, and whatever comes next. [`Supervised`] is the one way to
+//! start, replace and stop them.
 //!
 //! - **Hand-over.** A replacement starts once the task it replaces has ended ([`after`]): a
 //!   serial port is opened exclusive (TIOCEXCL), so the same device reopened with new settings
@@ -132,7 +133,7 @@ impl Tasks {
 
 /// One task the daemon runs, and may replace or stop.
 struct Supervised {
-    /// What it is, for the log (`source`, `nmea`, `gnss`).
+    /// What it is, for the log (`source`, `nmea`, `gnss`, `metrics`).
     what: &'static str,
     /// The daemon's tasks: a task's token is a child of this, and the tracker waits for it.
     parent: CancellationToken,
