@@ -297,22 +297,11 @@ impl Subscriber {
     /// cannot be reached (a wrong path, or a user not in group `gyrolat`), or when the daemon
     /// speaks another major version; later losses are reconnected by [`Self::next`].
     pub async fn connect(path: impl AsRef<Path>) -> Result<Subscriber, Error> {
-        let path = path.as_ref().to_path_buf();
-        let (conn, version) = open(&path).await?;
-        Ok(Subscriber {
-            path,
-            conn: Some(conn),
-            version,
-            queued: VecDeque::new(),
-            backoff: BACKOFF_MIN,
-            backoff_max: BACKOFF_MAX,
-            next_attempt: None,
-            reconnects: 0,
-            connected_once: true,
-            unreachable: None,
-            ended: false,
-            streaming: None,
-        })
+        let mut sub = Subscriber::waiting(path);
+        let (conn, version) = open(&sub.path).await?;
+        (sub.conn, sub.version) = (Some(conn), version);
+        (sub.next_attempt, sub.connected_once) = (None, true);
+        Ok(sub)
     }
 
     /// A subscriber to the daemon's socket at `path` that connects at its first call (of
