@@ -282,17 +282,18 @@ struct Reports {
 }
 
 impl Reports {
-    /// Notes the latest report, if there is one and it is new.
-    fn note(&mut self, report: Option<&Report>) {
-        let Some(report) = report else { return };
+    /// Notes the latest report, if there is one and it is new; true when it is.
+    fn note(&mut self, report: Option<&Report>) -> bool {
+        let Some(report) = report else { return false };
         if self.last.as_ref().is_some_and(|(t, _)| *t == report.time) {
-            return;
+            return false;
         }
         let now = tokio::time::Instant::now();
         if let Some((_, at)) = &self.last {
             self.spacing = now - *at;
         }
         self.last = Some((report.time.clone(), now));
+        true
     }
 
     /// How long since the last report, if longer than the daemon's silence may be.
@@ -312,7 +313,7 @@ pub async fn run(config: &Config, dds: &Dds, shutdown: &CancellationToken) -> Re
     let r = &config.ros2;
     let name = format!("{}: latitude", r.node);
     let mut samples = sub.samples_with(r.decimate, r.mode);
-    let (mut mean, mut reports, mut published) = (Mean::default(), Reports::default(), None);
+    let (mut mean, mut reports) = (Mean::default(), Reports::default());
     // Whether the daemon has been reached yet, and whether it is away now.
     let (mut reached, mut away, mut refused) = (false, false, 0u64);
     let mut tick = tokio::time::interval(DIAGNOSTICS_EVERY);
@@ -326,7 +327,7 @@ pub async fn run(config: &Config, dds: &Dds, shutdown: &CancellationToken) -> Re
         let Some(next) = next else {
             // The tick: the daemon's state on /diagnostics, and a report that came without a
             // sample (a device gone silent) on gyrolat/latitude.
-            reports.note(samples.report());
+            let new = reports.note(samples.report());
             let sub = samples.subscriber();
             let link = if !sub.is_connected() {
                 let why = match sub.unreachable() {
@@ -345,7 +346,9 @@ pub async fn run(config: &Config, dds: &Dds, shutdown: &CancellationToken) -> Re
                 Link::Up
             };
             dds.diagnose(&name, &link, samples.report(), samples.lost());
-            publish_report(dds, &samples, &mut mean, &mut published, &r.frame_id);
+            if new {
+                publish_report(dds, &samples, &mut mean, &r.frame_id);
+            }
             continue;
         };
         let s = match next {
@@ -381,27 +384,18 @@ pub async fn run(config: &Config, dds: &Dds, shutdown: &CancellationToken) -> Re
             }
         }
         mean.add(&s);
-        reports.note(samples.report());
-        publish_report(dds, &samples, &mut mean, &mut published, &r.frame_id);
+        if reports.note(samples.report()) {
+            publish_report(dds, &samples, &mut mean, &r.frame_id);
+        }
     }
 }
 
 /// `imu/data` (once there are samples to average) and `gyrolat/latitude` for the stream's
-/// latest report, if it is not `published` yet.
-fn publish_report(
-    dds: &Dds,
-    samples: &Samples<'_>,
-    mean: &mut Mean,
-    published: &mut Option<String>,
-    frame_id: &str,
-) {
+/// latest report (a new one: [`Reports::note`] says so).
+fn publish_report(dds: &Dds, samples: &Samples<'_>, mean: &mut Mean, frame_id: &str) {
     let Some(report) = samples.report() else {
         return;
     };
-    if published.as_deref() == Some(report.time.as_str()) {
-        return;
-    }
-    *published = Some(report.time.clone());
     let at = report_ns(report).unwrap_or_else(now_ns);
     if let Some(info) = samples.info()
         && mean.n > 0
