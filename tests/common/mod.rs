@@ -351,6 +351,12 @@ pub fn run(cmd: &mut Command) -> (i32, String, String) {
     )
 }
 
+/// The value of the sample `name` (its labels included) in a Prometheus text exposition.
+pub fn metric(text: &str, name: &str) -> Option<f64> {
+    text.lines()
+        .find_map(|l| l.strip_prefix(name)?.strip_prefix(' ')?.parse().ok())
+}
+
 /// A port nobody listens on now (on 127.0.0.1).
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")

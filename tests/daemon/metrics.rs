@@ -2,16 +2,10 @@
 
 use crate::common;
 
-use common::{Daemon, status};
+use common::{Daemon, metric, status};
 use std::os::unix::fs::PermissionsExt;
 use std::path::Path;
 use std::time::{Duration, Instant};
-
-/// The value of the sample `name` (with its labels) in the textfile `text`.
-fn metric(text: &str, name: &str) -> Option<f64> {
-    text.lines()
-        .find_map(|l| l.strip_prefix(name)?.strip_prefix(' ')?.parse().ok())
-}
 
 /// Waits until the file at `path` satisfies `pred`; its text.
 fn wait_for_file(path: &Path, timeout: Duration, pred: impl Fn(&str) -> bool) -> String {

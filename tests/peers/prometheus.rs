@@ -6,7 +6,7 @@
 
 use crate::common;
 
-use common::{Daemon, free_port, status};
+use common::{Daemon, free_port, metric, status};
 use serde_json::Value;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -61,12 +61,6 @@ fn scrape(port: u16) -> String {
         "{head}"
     );
     body.to_owned()
-}
-
-/// The value of the sample `name` (labels included) in an exposition.
-fn metric(text: &str, name: &str) -> Option<f64> {
-    text.lines()
-        .find_map(|l| l.strip_prefix(name)?.strip_prefix(' ')?.parse().ok())
 }
 
 /// The metrics INTERFACE.md §2 names, each with the report's field it is of (a JSON pointer;
