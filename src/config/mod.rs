@@ -287,7 +287,7 @@ fn metrics(m: &raw::RawMetrics, base: &Path) -> Result<Option<MetricsConfig>, In
             WORDS.metrics_textfile.key,
             format!(
                 "{} does not end in .prom, the only files node_exporter's textfile collector \
-                 reads, e.g. \"/var/lib/prometheus/node-exporter/gyrolat.prom\"",
+                 reads, e.g. \"/run/gyrolat-metrics/gyrolat.prom\"",
                 m.textfile.display()
             ),
         ));

@@ -31,10 +31,17 @@
 #   nmea        [nmea] on the PCI UART: every sentence the host reads there has a good checksum,
 #               THS mode S and HDT once converged, $PGYL with the latitude (checked on the host)
 #   journal     systemd-analyze security ≤ 2.0; status changes with priorities; no doubled time
+#   metrics     [metrics] in the package's folder for it: the unit writes the textfile, Debian's
+#               node_exporter (its own unit and user) reads it through the package's link and
+#               serves the report's values; remove takes the file and the link away
 #   ros2        the ROS 2 bridge's package beside it: its unit active under its sandbox (a
 #               dynamic user in group gyrolat, exposure ≤ 2.0), read back on a veth pair of the
 #               guest's own (the VM has no other network) by a DDS reader of ours
 #               (ros2/examples/dds_listen.rs): imu/data_raw at the daemon's rate, /diagnostics
+#   mqtt        the MQTT bridge's package beside it: not enabled until configured; then its unit
+#               under its sandbox (a dynamic user in group gyrolat, the password a credential)
+#               publishes over TLS to Debian's mosquitto in the VM: retained latitude, fix and
+#               status online for a late mosquitto_sub, offline at a stop
 #   upgrade     a newer package over the installed one while converged: converged again
 #               within 5 s of the new daemon's start ([state])
 #   remove      apt remove stops it and keeps the config; purge removes the config
@@ -101,7 +108,9 @@ say "package $(basename "$deb") ($(du -h "$deb" | cut -f1))"
 
 # --- 3. The kernel (shared with tests/vm) and the root image (cached) ----------------------------
 vm_kernel "$vm_cache"
-include=systemd,systemd-sysv,udev,kmod,iproute2,can-utils,gpsd
+# Debian's node_exporter reads [metrics]' textfile (its own unit, as its own user); mosquitto is
+# the broker a fleet's bridge publishes to, mosquitto_sub the fleet's subscriber.
+include=systemd,systemd-sysv,udev,kmod,iproute2,can-utils,gpsd,prometheus-node-exporter,mosquitto,mosquitto-clients
 # Minimal images drop the documentation; so does this one, to show the package does not need it.
 excludes=(--dpkgopt='path-exclude=/usr/share/doc/*' --dpkgopt='path-exclude=/usr/share/man/*'
   --dpkgopt='path-exclude=/usr/share/locale/*' --dpkgopt='path-exclude=/usr/share/info/*')

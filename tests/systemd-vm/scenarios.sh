@@ -443,6 +443,37 @@ doubled=$(journalctl -u gyrolatd.service --no-pager -o cat | grep -cE '^\[?[0-9]
 check journal "exposure $exposure; $changes status changes at priorities ${prios:-none}($wrong at the wrong one); lines with their own timestamp $doubled" \
   awk -v e="$exposure" -v c="$changes" -v w="$wrong" -v d="$doubled" 'BEGIN { exit !(e != "" && e <= 2.0 && c >= 1 && w == 0 && d == 0) }'
 
+# --- metrics: [metrics] through the unit's sandbox, read by Debian's node_exporter (its own unit, --
+# as user prometheus) through the link the package's tmpfiles made in its folder.
+link=/var/lib/prometheus/node-exporter/gyrolat.prom
+linked=$(readlink "$link")
+restart_with "$SIMULATOR
+[metrics]
+textfile = \"/run/gyrolat-metrics/gyrolat.prom\"
+interval_s = 1.0"
+scrape() { # node_exporter's /metrics, by bash's /dev/tcp (the image has no curl)
+  (exec 3<>/dev/tcp/127.0.0.1/9100 && printf 'GET /metrics HTTP/1.0\r\nHost: localhost\r\n\r\n' >&3 &&
+    timeout 10 cat <&3) 2>/dev/null
+}
+end=$(($(date +%s) + 60))
+scraped=
+while (($(date +%s) < end)); do
+  scraped=$(scrape)
+  grep -q '^gyrolat_latitude_degrees ' <<<"$scraped" && break
+  sleep 1
+done
+file=$(stat -c '%a %U' /run/gyrolat-metrics/gyrolat.prom 2>/dev/null)
+as_prometheus=$(runuser -u prometheus -- grep -c '^gyrolat_' "$link" 2>&1)
+scrape_error=$(sed -n 's/^node_textfile_scrape_error \(.*\)$/\1/p' <<<"$scraped")
+served=$(grep -c '^gyrolat_' <<<"$scraped")
+# How old the report in the file is, by its own timestamp metric (written every second).
+age=$(awk -v now="$(date +%s)" '/^gyrolat_report_timestamp_seconds / { printf "%.0f", now - $2 }' <<<"$scraped")
+lat=$(sed -n 's/^gyrolat_latitude_degrees \(.*\)$/\1/p' <<<"$scraped")
+sigma=$(sed -n 's/^gyrolat_latitude_sigma_degrees \(.*\)$/\1/p' <<<"$scraped")
+check metrics "link → '$linked'; file $file; lines of gyrolat_ prometheus reads: $as_prometheus; node_exporter $(systemctl show -p ActiveState --value prometheus-node-exporter.service), scrape_error '$scrape_error', $served gyrolat_ samples, report ${age:-?} s old, latitude ${lat:-none} σ ${sigma:-none}" \
+  awk -v l="$linked" -v f="$file" -v p="$as_prometheus" -v e="$scrape_error" -v n="$served" -v a="${age:-999}" -v lat="${lat:-0}" -v s="${sigma:-0}" -v t="$EXPECT_LAT" \
+  'BEGIN { d = lat - t; if (d < 0) d = -d; exit !(l == "/run/gyrolat-metrics/gyrolat.prom" && f == "644 gyrolat" && p >= 10 && e == "0" && n >= 10 && a <= 5 && s > 0 && d <= 3 * s) }'
+
 # --- ros2: the bridge's own package beside the daemon's; its unit under its sandbox, read back ----
 # by a DDS reader of ours on a veth pair of the guest's own (RustDDS does not discover over
 # loopback, and the VM has no other network: nothing leaves it).
@@ -512,10 +543,11 @@ cp /tmp/good.toml "$CONF"
 apt-get remove -y -q gyrolat >/tmp/apt-remove.log 2>&1
 state=$(systemctl show -p ActiveState --value gyrolatd.service)
 kept=$([[ -f $CONF ]] && echo kept || echo gone)
+metrics_left=$([[ -L /var/lib/prometheus/node-exporter/gyrolat.prom || -e /run/gyrolat-metrics ]] && echo kept || echo gone)
 apt-get purge -y -q gyrolat >/tmp/apt-purge.log 2>&1
 purged=$([[ -e $CONF ]] && echo still there || echo gone)
-check remove "after remove: service $state, config $kept; after purge: config $purged" \
-  test "$state" = inactive -a "$kept" = kept -a "$purged" = gone
+check remove "after remove: service $state, config $kept, metrics link and file $metrics_left; after purge: config $purged" \
+  test "$state" = inactive -a "$kept" = kept -a "$purged" = gone -a "$metrics_left" = gone
 
 # --- powercut, before it: the package again, /var/lib/gyrolat on a disk, averaging; then the host
 # kills QEMU (no shutdown, nothing synced but what the daemon fsynced) and boots it again (above).
