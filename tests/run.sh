@@ -25,6 +25,9 @@ packages=(
   python3-venv      # the venvs the Python client and pynmea2 are installed into (ensurepip)
   systemd           # systemd-socket-activate: socket activation (tests/daemon/systemd.rs)
   fonts-dejavu-core # DejaVu Sans, the text of `gyrolat allan --plot` (tests/daemon/cli_allan.rs)
+  mosquitto         # the broker of the MQTT bridge's tests (mqtt/tests/mosquitto.rs), run by them
+  mosquitto-clients # mosquitto_sub and mosquitto_passwd: the fleet's subscriber, the password file
+  openssl           # the tests' CA and the broker's certificate (mqtt/tests/common)
 )
 if [[ -n ${GYROLAT_TEST_PACKAGES+set} ]]; then
   read -r -a packages <<<"$GYROLAT_TEST_PACKAGES"

@@ -63,6 +63,10 @@
 //! `docs/INTERFACE.md` §3; [`gyrolat_proto`] holds its types.
 #![warn(missing_docs, unreachable_pub)]
 
+#[cfg(feature = "bridge")]
+pub mod bridge;
+mod cadence;
+pub use cadence::{Cadence, SILENT_AFTER};
 pub use gyrolat_proto::{
     self as proto, ConvergedBy, Decimation, Estimate, Fault, Faults, Frames, ImuSample,
     PROTO_MAJOR, RestoredReport, SampleBatch, SamplesInfo, Status, Version,

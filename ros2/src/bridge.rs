@@ -7,7 +7,7 @@ use crate::msg::{
     DiagnosticArray, Header, Imu, Latitude, NO_ORIENTATION, NO_ROTATION, Time, Vector3, diagonal,
 };
 use crate::orient;
-use gyrolat_client::{Error, ImuSample, Report, Samples, SamplesInfo, Subscriber};
+use gyrolat_client::{Cadence, Error, ImuSample, Report, Samples, SamplesInfo, Subscriber};
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{
     Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions, Publisher, QosProfile,
@@ -270,39 +270,6 @@ pub fn latitude_message(r: &Report, time_ns: i64, frame_id: &str) -> Latitude {
 /// How often `/diagnostics` is published (REP 107's 1 Hz, as `diagnostic_updater` does).
 pub const DIAGNOSTICS_EVERY: Duration = Duration::from_secs(1);
 
-/// How long the daemon may go without a report, at least, before `/diagnostics` calls it
-/// silent: three report intervals, as it was last seen, if longer.
-pub const SILENT_AFTER: Duration = Duration::from_secs(5);
-
-/// When reports came: enough to tell a daemon that hangs from one that reports seldom.
-#[derive(Default)]
-struct Reports {
-    last: Option<(String, tokio::time::Instant)>,
-    spacing: Duration,
-}
-
-impl Reports {
-    /// Notes the latest report, if there is one and it is new; true when it is.
-    fn note(&mut self, report: Option<&Report>) -> bool {
-        let Some(report) = report else { return false };
-        if self.last.as_ref().is_some_and(|(t, _)| *t == report.time) {
-            return false;
-        }
-        let now = tokio::time::Instant::now();
-        if let Some((_, at)) = &self.last {
-            self.spacing = now - *at;
-        }
-        self.last = Some((report.time.clone(), now));
-        true
-    }
-
-    /// How long since the last report, if longer than the daemon's silence may be.
-    fn silent(&self) -> Option<Duration> {
-        let (_, at) = self.last.as_ref()?;
-        Some(at.elapsed()).filter(|a| *a > SILENT_AFTER.max(self.spacing * 3))
-    }
-}
-
 /// Publishes until `shutdown`; `Err` only when the daemon speaks a protocol this bridge cannot
 /// read. The daemon may be away at first, and may go and come back: `/diagnostics` says so
 /// meanwhile, and the rest is published again once it is back.
@@ -313,7 +280,7 @@ pub async fn run(config: &Config, dds: &Dds, shutdown: &CancellationToken) -> Re
     let r = &config.ros2;
     let name = format!("{}: latitude", r.node);
     let mut samples = sub.samples_with(r.decimate, r.mode);
-    let (mut mean, mut reports) = (Mean::default(), Reports::default());
+    let (mut mean, mut reports) = (Mean::default(), Cadence::default());
     // Whether the daemon has been reached yet, and whether it is away now.
     let (mut reached, mut away, mut refused) = (false, false, 0u64);
     let mut tick = tokio::time::interval(DIAGNOSTICS_EVERY);
@@ -327,7 +294,9 @@ pub async fn run(config: &Config, dds: &Dds, shutdown: &CancellationToken) -> Re
         let Some(next) = next else {
             // The tick: the daemon's state on /diagnostics, and a report that came without a
             // sample (a device gone silent) on gyrolat/latitude.
-            let new = reports.note(samples.report());
+            let new = samples
+                .report()
+                .is_some_and(|r| reports.note(r, tokio::time::Instant::now()));
             let sub = samples.subscriber();
             let link = if !sub.is_connected() {
                 let why = match sub.unreachable() {
@@ -340,7 +309,7 @@ pub async fn run(config: &Config, dds: &Dds, shutdown: &CancellationToken) -> Re
                     away = true;
                 }
                 Link::Unreachable(why)
-            } else if let Some(s) = reports.silent() {
+            } else if let Some(s) = reports.silent(tokio::time::Instant::now()) {
                 Link::Silent(s.as_secs_f64())
             } else {
                 Link::Up
@@ -384,14 +353,17 @@ pub async fn run(config: &Config, dds: &Dds, shutdown: &CancellationToken) -> Re
             }
         }
         mean.add(&s);
-        if reports.note(samples.report()) {
+        if samples
+            .report()
+            .is_some_and(|r| reports.note(r, tokio::time::Instant::now()))
+        {
             publish_report(dds, &samples, &mut mean, &r.frame_id);
         }
     }
 }
 
 /// `imu/data` (once there are samples to average) and `gyrolat/latitude` for the stream's
-/// latest report (a new one: [`Reports::note`] says so).
+/// latest report (a new one: [`Cadence::note`] says so).
 fn publish_report(dds: &Dds, samples: &Samples<'_>, mean: &mut Mean, frame_id: &str) {
     let Some(report) = samples.report() else {
         return;

@@ -5,35 +5,17 @@
 use gyrolat_client::Decimation;
 use gyrolat_client::proto::MAX_DECIMATE;
 use serde::{Deserialize, Serialize};
-use std::path::PathBuf;
 
-/// The daemon's socket, as its own default (`[publish] socket`).
-pub const DEFAULT_SOCKET: &str = "/run/gyrolat/gyrolat.sock";
+pub use gyrolat_client::bridge::{DEFAULT_SOCKET, DaemonSection};
 
 /// The whole file.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
     /// `[daemon]`.
-    pub daemon: Daemon,
+    pub daemon: DaemonSection,
     /// `[ros2]`.
     pub ros2: Ros2,
-}
-
-/// `[daemon]`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct Daemon {
-    /// `socket`: the daemon's Unix socket.
-    pub socket: PathBuf,
-}
-
-impl Default for Daemon {
-    fn default() -> Daemon {
-        Daemon {
-            socket: DEFAULT_SOCKET.into(),
-        }
-    }
 }
 
 /// `[ros2]`.

@@ -73,7 +73,7 @@ fn main() -> ExitCode {
     };
     let outcome = runtime.block_on(async {
         let shutdown = CancellationToken::new();
-        tokio::spawn(stop_on_signal(shutdown.clone()));
+        tokio::spawn(gyrolat_client::bridge::stop_on_signal(shutdown.clone()));
         bridge::run(&config, &dds, &shutdown).await
     });
     match outcome {
@@ -114,38 +114,11 @@ fn load(args: &Args) -> Result<Config, config::Invalid> {
     Ok(config)
 }
 
-/// Cancels `shutdown` at SIGTERM or SIGINT.
-async fn stop_on_signal(shutdown: CancellationToken) {
-    use tokio::signal::unix::{SignalKind, signal};
-    let (Ok(mut term), Ok(mut int)) = (
-        signal(SignalKind::terminate()),
-        signal(SignalKind::interrupt()),
-    ) else {
-        tracing::error!("cannot listen for SIGTERM and SIGINT");
-        return;
-    };
-    tokio::select! {
-        _ = term.recv() => {}
-        _ = int.recv() => {}
-    }
-    shutdown.cancel();
-}
-
 /// Logs to stderr; under journald (`JOURNAL_STREAM`) without a time of its own, which the
 /// journal adds. `RUST_LOG` filters (default `info`; RustDDS's own chatter at `warn`, and
 /// not ros2-client's note that `ROS_DISTRO` is unset, which it is without a ROS install).
 fn logging() {
-    use tracing_subscriber::EnvFilter;
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-        EnvFilter::new("info,rustdds=warn,ros2_client=warn,ros2_client::distributions=error")
-    });
-    let fmt = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_target(false);
-    if std::env::var_os("JOURNAL_STREAM").is_some() {
-        fmt.without_time().init();
-    } else {
-        fmt.init();
-    }
+    gyrolat_client::bridge::logging(
+        "info,rustdds=warn,ros2_client=warn,ros2_client::distributions=error",
+    );
 }

@@ -11,6 +11,8 @@
 #   replay   a simulated 60 s KVH capture through the daemon's pipeline: the same report
 #   ros2     the ROS 2 bridge's package (`cargo deb -p gyrolat-ros2`, the same target): arm64,
 #            AArch64, and its `--check-config` the host's, byte for byte
+#   mqtt     the MQTT bridge's package likewise: arm64, and --check-config (with the TLS config
+#            on the system's CA store) the same as the host's
 #
 # Needs root: installs gcc-aarch64-linux-gnu, libc6-dev-arm64-cross and qemu-user-static with
 # apt-get and the Rust target with rustup. Exit 0 when all pass.
@@ -117,6 +119,29 @@ else
   verdict ros2 no "no package at '$ros2' (the build's errors above)"
 fi
 
+say "cargo deb --locked --strip -p gyrolat-mqtt --target aarch64-unknown-linux-gnu"
+build_log=$(mktemp)
+mqtt=$(cd "$repo" && CARGO_TARGET_DIR=$target/arm64 cargo deb --locked --strip -p gyrolat-mqtt --target aarch64-unknown-linux-gnu 2>"$build_log" | tail -n 1) || true
+if [[ -f $mqtt ]]; then
+  rm -f "$build_log"
+  [[ -x $target/release/gyrolat-mqtt ]] || (cd "$repo" && cargo build --release --locked --bin gyrolat-mqtt)
+  dpkg-deb -x "$mqtt" "$work/mqtt"
+  arch=$(dpkg-deb -f "$mqtt" Architecture)
+  machine=$(readelf -h "$work/mqtt/usr/bin/gyrolat-mqtt" | sed -n 's/ *Machine: *//p')
+  # The packaged config with a broker set: its check builds the TLS config on the system's CA
+  # store, so aws-lc's arm64 build runs too.
+  sed -e 's|^url = ""|url = "mqtts://broker.example:8883"|' -e 's|^# id = .*|id = "arm"|' \
+    "$work/mqtt/etc/gyrolat/gyrolat-mqtt.toml" >"$work/mqtt.toml"
+  a=$("$target/release/gyrolat-mqtt" --check-config --config "$work/mqtt.toml")
+  b=$(qemu-aarch64-static -L /usr/aarch64-linux-gnu "$work/mqtt/usr/bin/gyrolat-mqtt" --check-config --config "$work/mqtt.toml" 2>&1) || true
+  ok=no
+  [[ $arch == arm64 && $machine == AArch64 && -n $a && $a == "$b" ]] && ok=yes
+  verdict mqtt $ok "$(basename "$mqtt"): Architecture $arch, binary $machine; --check-config $( [[ $a == "$b" ]] && echo "the host's" || echo "amd64 ${a//$'\n'/ } | arm64 ${b//$'\n'/ }")"
+else
+  grep -v '^ *\(Compiling\|Downloaded\|Downloading\)' "$build_log" | tail -n 20 >&2
+  verdict mqtt no "no package at '$mqtt' (the build's errors above)"
+fi
+
 say "done in $((SECONDS - t_start)) s"
-echo "arm64 checks: $((4 - failed)) passed, $failed failed"
+echo "arm64 checks: $((5 - failed)) passed, $failed failed"
 ((failed == 0))

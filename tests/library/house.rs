@@ -9,13 +9,15 @@ use std::path::{Path, PathBuf};
 const MAX_FILE_LINES: usize = 800;
 const MAX_FN_LINES: usize = 120;
 /// Where the code lives: every crate's sources, the evaluation, the benchmarks, the fuzz targets.
-const ROOTS: [&str; 9] = [
+const ROOTS: [&str; 11] = [
     "src",
     "core/src",
     "proto/src",
     "client/src",
     "ros2/src",
     "ros2/tests",
+    "mqtt/src",
+    "mqtt/tests",
     "examples",
     "benches",
     "fuzz/fuzz_targets",

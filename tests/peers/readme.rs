@@ -100,7 +100,7 @@ fn every_section_the_code_cites_is_a_heading_of_the_repository_s_documents() {
     let mut files = Vec::new();
     for dir in [
         "src", "core", "proto", "client", "clients", "tests", "examples", "benches", "fuzz",
-        "config", "systemd", "docs",
+        "config", "systemd", "docs", "ros2", "mqtt",
     ] {
         if root.join(dir).is_dir() {
             texts(&root.join(dir), &mut files);
@@ -216,7 +216,14 @@ fn the_readme_s_module_table_names_every_module_and_nothing_else() {
         })
         .collect();
     let mut files = Vec::new();
-    for dir in ["src", "core/src", "proto/src", "client/src", "ros2/src"] {
+    for dir in [
+        "src",
+        "core/src",
+        "proto/src",
+        "client/src",
+        "ros2/src",
+        "mqtt/src",
+    ] {
         rust_files(root, dir, &mut files);
     }
     files.retain(|f| !f.ends_with("/tests.rs"));

@@ -52,6 +52,7 @@
 # root: installs qemu-system-x86, mmdebstrap and cpio with apt-get. Environment:
 #   GYROLAT_SDVM_DEB       a prebuilt .deb (skips cargo deb)
 #   GYROLAT_SDVM_ROS2_DEB  a prebuilt gyrolat-ros2 .deb (skips cargo deb -p gyrolat-ros2)
+#   GYROLAT_SDVM_MQTT_DEB  a prebuilt gyrolat-mqtt .deb (skips cargo deb -p gyrolat-mqtt)
 #   GYROLAT_SDVM_BREAK     a line for a drop-in [Service] section, to see a scenario fail, e.g.
 #                          'SystemCallFilter=~read'
 #   GYROLAT_VM_ACCEL       auto (kvm if /dev/kvm is usable, else tcg) | kvm | tcg
@@ -72,7 +73,7 @@ mkdir -p "$work"
 
 # --- 1. Host tools -------------------------------------------------------------------------------
 . "$repo/tests/vm/lib.sh"
-vm_apt_need qemu-system-x86_64:qemu-system-x86 mmdebstrap:mmdebstrap cpio:cpio depmod:kmod
+vm_apt_need qemu-system-x86_64:qemu-system-x86 mmdebstrap:mmdebstrap cpio:cpio depmod:kmod openssl:openssl
 
 # --- 2. The package, and the host's gyrolat from it ----------------------------------------------
 if [[ -n ${GYROLAT_SDVM_DEB:-} ]]; then
@@ -99,6 +100,14 @@ else
 fi
 [[ -f $ros2_deb ]] || die "no gyrolat-ros2 package at '$ros2_deb'"
 cp "$ros2_deb" "$run/host/gyrolat-ros2.deb"
+if [[ -n ${GYROLAT_SDVM_MQTT_DEB:-} ]]; then
+  mqtt_deb=$GYROLAT_SDVM_MQTT_DEB
+else
+  say "cargo deb --locked --strip -p gyrolat-mqtt"
+  mqtt_deb=$(cd "$repo" && cargo deb --locked --strip -p gyrolat-mqtt 2>/dev/null | tail -n 1)
+fi
+[[ -f $mqtt_deb ]] || die "no gyrolat-mqtt package at '$mqtt_deb'"
+cp "$mqtt_deb" "$run/host/gyrolat-mqtt.deb"
 # The DDS reader of the ros2 scenario: ours, on the bridge's own DDS (the guest has no PyPI).
 (cd "$repo" && cargo build --release --locked -p gyrolat-ros2 --example dds_listen >/dev/null 2>&1) ||
   die "cargo build --example dds_listen failed"
@@ -129,6 +138,20 @@ payload=$run/payload
 cp "$deb" "$payload/gyrolat.deb"
 cp "$upgrade" "$payload/gyrolat-upgrade.deb"
 cp "$run/host/gyrolat-ros2.deb" "$payload/gyrolat-ros2.deb"
+cp "$run/host/gyrolat-mqtt.deb" "$payload/gyrolat-mqtt.deb"
+# The mqtt scenario's broker certificate: a CA and a server certificate for IP 127.0.0.1 (the
+# guest has no openssl).
+mkdir -p "$payload/mqtt"
+openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:P-256 -nodes -days 2 \
+  -subj "/CN=gyrolat VM test CA" -addext "basicConstraints=critical,CA:TRUE" \
+  -addext "keyUsage=critical,keyCertSign,cRLSign" \
+  -keyout "$run/host/ca.key" -out "$payload/mqtt/ca.pem" 2>/dev/null
+openssl req -newkey ec -pkeyopt ec_paramgen_curve:P-256 -nodes -subj "/CN=127.0.0.1" \
+  -keyout "$payload/mqtt/server.key" -out "$run/host/server.csr" 2>/dev/null
+printf 'subjectAltName=IP:127.0.0.1\nbasicConstraints=CA:FALSE\n' >"$run/host/server.ext"
+openssl x509 -req -days 2 -in "$run/host/server.csr" -CA "$payload/mqtt/ca.pem" \
+  -CAkey "$run/host/ca.key" -CAcreateserial -extfile "$run/host/server.ext" \
+  -out "$payload/mqtt/server.pem" 2>/dev/null || die "openssl: the broker's certificate"
 cp "$target/release/examples/dds_listen" "$payload/dds_listen"
 cp "$here/scenarios.sh" "$payload/scenarios.sh"
 while read -r m; do cp "$kcache/$m" "$payload/mods/"; done <"$kcache/order"

@@ -511,6 +511,60 @@ else
   journalctl -u gyrolat-ros2.service --no-pager -n 30 -o short-monotonic
 fi
 
+# --- mqtt: the MQTT bridge's own package beside the daemon's: not enabled until configured; ----
+# then its unit, sandboxed, its password a systemd credential, publishes over TLS to Debian's
+# mosquitto in the VM (a TLS listener with a password file), read back by mosquitto_sub.
+M=/etc/mosquitto
+install -o mosquitto -g mosquitto -m 0600 "$P/mqtt/server.key" "$M/certs/gyrolat-test.key"
+install -m 0644 "$P/mqtt/server.pem" "$M/certs/gyrolat-test.pem"
+install -m 0644 "$P/mqtt/ca.pem" /etc/gyrolat/mqtt-ca.pem
+mosquitto_passwd -c -b "$M/gyrolat-test.passwd" vm1 vm1-secret-pw
+chown mosquitto:mosquitto "$M/gyrolat-test.passwd"
+printf '%s\n' 'per_listener_settings false' 'allow_anonymous false' \
+  "password_file $M/gyrolat-test.passwd" 'listener 8883 127.0.0.1' \
+  "cafile /etc/gyrolat/mqtt-ca.pem" "certfile $M/certs/gyrolat-test.pem" \
+  "keyfile $M/certs/gyrolat-test.key" >"$M/conf.d/gyrolat-test.conf"
+systemctl restart mosquitto.service
+restart_with "$SIMULATOR"
+log "apt-get install $P/gyrolat-mqtt.deb"
+DEBIAN_FRONTEND=noninteractive apt-get install -y -q "$P/gyrolat-mqtt.deb" >/tmp/apt-mqtt.log 2>&1 ||
+  tail -n 20 /tmp/apt-mqtt.log
+enabled_at_install=$(systemctl is-enabled gyrolat-mqtt.service 2>&1)
+MQ=/etc/gyrolat/gyrolat-mqtt.toml
+sed -i -e 's|^url = ""|url = "mqtts://127.0.0.1:8883"|' -e 's|^ca_file = ""|ca_file = "/etc/gyrolat/mqtt-ca.pem"|' \
+  -e 's|^username = ""|username = "vm1"|' -e 's|^# id = .*|id = "vm1"|' "$MQ"
+install -m 0600 /dev/null /etc/gyrolat/mqtt-password && echo vm1-secret-pw >/etc/gyrolat/mqtt-password
+mkdir -p /etc/systemd/system/gyrolat-mqtt.service.d
+printf '[Service]\nLoadCredential=mqtt-password:/etc/gyrolat/mqtt-password\n' \
+  >/etc/systemd/system/gyrolat-mqtt.service.d/credential.conf
+systemctl daemon-reload
+systemctl enable --now gyrolat-mqtt.service 2>/dev/null
+sleep 3
+state=$(systemctl show -p ActiveState --value gyrolat-mqtt.service)
+pid=$(systemctl show -p MainPID --value gyrolat-mqtt.service)
+uid=$(awk '/^Uid:/ { print $2 }' "/proc/$pid/status" 2>/dev/null)
+exposure=$(systemd-analyze security gyrolat-mqtt.service 2>/dev/null | sed -n 's/.*exposure level for gyrolat-mqtt.service: \([0-9.]*\).*/\1/p')
+sub() { # TOPICS SECONDS COUNT [OPTION]: what a late subscriber gets, "topic payload" lines
+  timeout "$2" mosquitto_sub -V mqttv5 -h 127.0.0.1 -p 8883 --cafile /etc/gyrolat/mqtt-ca.pem \
+    -u vm1 -P vm1-secret-pw -t "$1" -v -C "$3" ${4:+"$4"} 2>&1
+}
+# The retained messages alone (mosquitto_sub ends at the first live one).
+got=$(sub 'gyrolat/vm1/#' 20 10 --retained-only)
+lat_json=$(sed -n 's|^gyrolat/vm1/latitude ||p' <<<"$got" | head -n 1)
+online=$(grep -c '^gyrolat/vm1/status online$' <<<"$got")
+systemctl stop gyrolat-mqtt.service
+offline=$(sub 'gyrolat/vm1/status' 5 1)
+said=$(journalctl -u gyrolat-mqtt.service --no-pager -o cat | grep -c 'connected to the broker')
+if [[ $enabled_at_install == disabled && $state == active && -n $uid && $uid != 0 && $online == 1 &&
+  $(field class "$lat_json") == LATITUDE && $offline == "gyrolat/vm1/status offline" && $said -ge 1 ]] &&
+  awk -v e="$exposure" 'BEGIN { exit !(e != "" && e <= 2.0) }'; then
+  pass mqtt "enabled at install: $enabled_at_install; active as uid $uid, exposure $exposure; a late subscriber: status online $online, latitude $(field status "$lat_json") $(field lat_deg "$lat_json"); after stop: '$offline'"
+else
+  fail mqtt "enabled at install '$enabled_at_install', state $state, uid '$uid', exposure '$exposure', 'connected' logged $said; got: $(tr '\n' '|' <<<"$got" | cut -c1-400); after stop: '$offline'"
+  echo "---- journal of gyrolat-mqtt (last 30 lines) ----"
+  journalctl -u gyrolat-mqtt.service -u mosquitto.service --no-pager -n 30 -o short-monotonic
+fi
+
 # --- upgrade: a newer package over the installed one, while converged: the new daemon goes on ----
 # with the window `[state]` kept (the unit's StateDirectory), converged again within 5 s.
 restart_with "$STATE_CONF"
