@@ -62,9 +62,11 @@ broker_start() {
   while ! (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null; do sleep 0.05; done
 }
 broker_stop() { kill "$broker" && wait "$broker" 2>/dev/null || true; }
-sub() { # ARGS...: mosquitto_sub on the broker, as the fleet's subscriber
-  mosquitto_sub -V mqttv5 -h 127.0.0.1 -p "$port" --cafile "$work/ca.pem" -u fleet \
-    -P bench-password "$@"
+sub() { # SECONDS ARGS...: mosquitto_sub on the broker, as the fleet's subscriber, for SECONDS
+  local secs=$1
+  shift
+  timeout "$secs" mosquitto_sub -V mqttv5 -h 127.0.0.1 -p "$port" --cafile "$work/ca.pem" \
+    -u fleet -P bench-password "$@" || true
 }
 
 # --- a vehicle: a daemon and its bridge ------------------------------------------------------------
@@ -112,7 +114,7 @@ outage)
   bridge=$(cat "$work/v1/bridge.pid")
   sleep 60
   rss_up=$(rss_kib "$bridge")
-  got=$(timeout 5 sub -t 'gyrolat/vehicle-1/latitude' -C 20 | wc -l)
+  got=$(sub 5 -t 'gyrolat/vehicle-1/latitude' -C 20 | wc -l)
   echo "broker up: the bridge's RSS ${rss_up} KiB; a subscriber got $got latitudes in 5 s at most"
   broker_stop
   t0=$SECONDS c0=$(ticks "$bridge")
@@ -127,7 +129,7 @@ outage)
   echo "broker away $minutes min: RSS first ${first} KiB, last ${last} KiB, most ${max} KiB; CPU ${cpu} % of a core"
   broker_start
   back=$(date +%s.%N)
-  at=$(timeout 10 sub -t 'gyrolat/vehicle-1/latitude' -C 1 -F '%U' | head -n 1)
+  at=$(sub 10 -t 'gyrolat/vehicle-1/latitude' -C 1 -F '%U' | head -n 1)
   awk -v a="$back" -v b="${at:-0}" 'BEGIN { if (b == 0) print "nothing within 10 s of the broker'"'"'s return"; else printf "broker back: the first latitude %.2f s after its start\n", b - a }'
   echo "the bridge's log:"
   sed 's/^/  /' "$work/v1/mqtt.log"
@@ -138,7 +140,7 @@ fleet)
   broker_start
   for ((i = 1; i <= n; i++)); do vehicle "$i" 1.0 1; done
   sleep 40
-  retained=$(timeout 20 sub -t 'gyrolat/+/+' --retained-only -F '%t' | sort -u)
+  retained=$(sub 20 -t 'gyrolat/+/+' --retained-only -F '%t' | sort -u)
   status=$(grep -c '/status$' <<<"$retained" || true)
   latitude=$(grep -c '/latitude$' <<<"$retained" || true)
   fix=$(grep -c '/fix$' <<<"$retained" || true)
@@ -149,7 +151,30 @@ fleet)
     c0[d$i]=$(ticks "$(cat "$work/v$i/daemon.pid")")
   done
   t0=$(date +%s.%N)
-  timeout 60 sub -t 'gyrolat/+/latitude' -F '%U %p' >"$work/latency.txt" || true
+  # The yardstick: the same reports of every vehicle straight from their sockets, stamped on
+  # arrival by the same clock.
+  python3 - "$work" "$n" >"$work/direct.txt" <<'EOF2' &
+import json, selectors, socket, sys, time
+work, n = sys.argv[1], int(sys.argv[2])
+sel = selectors.DefaultSelector()
+for i in range(1, n + 1):
+    s = socket.socket(socket.AF_UNIX)
+    s.connect(f"{work}/v{i}/gyrolat.sock")
+    sel.register(s, selectors.EVENT_READ, [b""])
+end = time.time() + 60
+while time.time() < end:
+    for key, _ in sel.select(timeout=1):
+        data = key.fileobj.recv(65536)
+        at = time.time()
+        buf = key.data[0] + data
+        *lines, key.data[0] = buf.split(b"\n")
+        for line in lines:
+            if b'"LATITUDE"' in line:
+                print(f"{at:.6f} {line.decode()}")
+EOF2
+  direct=$!
+  sub 60 -t 'gyrolat/+/latitude' -F '%U %p' >"$work/latency.txt"
+  wait "$direct" || true
   t1=$(date +%s.%N)
   bcpu=0 dcpu=0 brss=0 drss=0
   for ((i = 1; i <= n; i++)); do
@@ -161,19 +186,22 @@ fleet)
     s = t1 - t0
     printf "per vehicle over %.0f s: bridge %.2f %% of a core, RSS %.1f MiB; daemon %.2f %% of a core, RSS %.1f MiB\n",
       s, bc / s / n, br / n / 1024, dc / s / n, dr / n / 1024 }'
-  python3 - "$work/latency.txt" "$n" <<'EOF'
+  python3 - "$work/latency.txt" "$work/direct.txt" <<'EOF'
 import datetime, json, sys
-lat = []
-for line in open(sys.argv[1]):
-    at, _, payload = line.partition(" ")
-    r = json.loads(payload)
-    t = datetime.datetime.fromisoformat(r["time"].replace("Z", "+00:00")).timestamp()
-    lat.append(float(at) - t)
-lat.sort()
-n = len(lat)
-print(f"latency of {n} latitudes (report to subscriber): median {lat[n // 2]:.3f} s, "
-      f"99th {lat[int(n * 0.99)]:.3f} s, worst {lat[-1]:.3f} s")
-sys.exit(0 if lat[-1] < 2.0 else 1)
+def latencies(path):
+    lat = []
+    for line in open(path):
+        at, _, payload = line.partition(" ")
+        r = json.loads(payload)
+        t = datetime.datetime.fromisoformat(r["time"].replace("Z", "+00:00")).timestamp()
+        lat.append(float(at) - t)
+    return sorted(lat)
+for name, path in (("through the broker", sys.argv[1]), ("from the sockets", sys.argv[2])):
+    lat = latencies(path)
+    n = len(lat)
+    print(f"{name}: {n} reports, report time to arrival: median {lat[n // 2]:.3f} s, "
+          f"99th {lat[int(n * 0.99)]:.3f} s, worst {lat[-1]:.3f} s")
+sys.exit(0 if latencies(sys.argv[1])[-1] < 2.0 else 1)
 EOF
   ;;
 *)

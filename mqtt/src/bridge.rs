@@ -11,9 +11,8 @@ use std::time::Duration;
 use tokio::time::Instant;
 use tokio_util::sync::CancellationToken;
 
-/// How often the outbox is looked at besides on a report: a throttled report's turn, and a
-/// daemon gone silent.
-const TICK: Duration = Duration::from_millis(250);
+/// How often the bridge looks for a daemon gone silent (or not reached yet).
+const TICK: Duration = Duration::from_millis(500);
 /// How long a clean stop waits for `offline` and the disconnect to go out.
 const STOP_WAIT: Duration = Duration::from_secs(3);
 
@@ -36,8 +35,12 @@ pub async fn run(
     let mut tick = tokio::time::interval(TICK);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let outcome = loop {
+        // A latitude the interval holds goes when the interval ends, not at the next tick (one
+        // already due that the queue had no room for waits for the next event).
+        let held = outbox.held_until().filter(|t| up && *t > Instant::now());
         tokio::select! {
             _ = shutdown.cancelled() => break Ok(()),
+            _ = tokio::time::sleep_until(held.unwrap_or_else(Instant::now)), if held.is_some() => {}
             _ = tick.tick() => {
                 if let (false, Some(e)) = (daemon_said, sub.unreachable()) {
                     tracing::warn!("waiting for gyrolatd ({e}): {} published", Online::DaemonUnreachable.text());
@@ -111,7 +114,7 @@ fn flush(client: &rumqttc::v5::AsyncClient, config: &Config, outbox: &mut Outbox
         if !broker::publish(client, config, &m) {
             break;
         }
-        outbox.sent(&m, now);
+        outbox.sent(&m);
     }
 }
 

@@ -59,7 +59,8 @@ pub struct Outbox {
     fix_due: bool,
     status: Online,
     status_due: bool,
-    /// When a `latitude` last went out, and its status: a change of status goes at once.
+    /// When the report of the last `latitude` that went out came, and its status: a change of
+    /// status goes at once.
     sent: Option<(Instant, Status)>,
     /// The daemon's pace: the time between its last two reports, and its silence.
     cadence: Cadence,
@@ -170,15 +171,25 @@ impl Outbox {
         out
     }
 
-    /// `m` has gone to the broker at `now`.
-    pub fn sent(&mut self, m: &Message, now: Instant) {
+    /// When a `latitude` held by the interval is due: the end of the interval, if one waits.
+    pub fn held_until(&self) -> Option<Instant> {
+        let (Some((r, _)), Some((t, s))) = (&self.latest, self.sent) else {
+            return None;
+        };
+        (self.latest_due && s == r.estimate.status).then_some(t + self.interval)
+    }
+
+    /// `m` has gone to the broker.
+    pub fn sent(&mut self, m: &Message) {
         match m.leaf {
             "status" => self.status_due = false,
             "fix" => self.fix_due = false,
             _ => {
                 self.latest_due = false;
-                if let Some((r, _)) = &self.latest {
-                    self.sent = Some((now, r.estimate.status));
+                // The interval runs from when that report came, not from when it went: a held
+                // one going late does not push the next one later still.
+                if let Some((r, at)) = &self.latest {
+                    self.sent = Some((*at, r.estimate.status));
                 }
             }
         }
@@ -219,7 +230,7 @@ mod tests {
     fn send_all(o: &mut Outbox, now: Instant) -> Vec<Message> {
         let due = o.due(now);
         for m in &due {
-            o.sent(m, now);
+            o.sent(m);
         }
         due
     }
@@ -274,6 +285,11 @@ mod tests {
         assert!(
             o.due(t2 + Duration::from_secs(1)).is_empty(),
             "the fix too waits"
+        );
+        assert_eq!(o.held_until(), Some(t2 + Duration::from_secs(10)));
+        assert_eq!(
+            leaves(&o.due(t2 + Duration::from_secs(10))),
+            ["fix", "latitude"]
         );
         let t3 = t2 + Duration::from_secs(10);
         o.report(report("converged", "d"), t3);

@@ -84,10 +84,15 @@ fn a_late_subscriber_gets_the_retained_state_as_the_socket_has_it() {
     let direct = direct.join().unwrap();
     for g in [&latitude, &fix] {
         let v: Value = serde_json::from_str(&g.payload).unwrap();
-        let same = direct.iter().find(|d| d["time"] == v["time"]);
-        let same =
-            same.unwrap_or_else(|| panic!("{} of {}: not on the socket", g.topic, v["time"]));
-        assert_eq!(&v, same, "{} and the socket's report", g.topic);
+        // Two reports may share a time to the millisecond (one at a change of status, one at
+        // the interval): the payload is one of them, whole.
+        let same: Vec<&Value> = direct.iter().filter(|d| d["time"] == v["time"]).collect();
+        assert!(
+            same.contains(&&v),
+            "{} of {}: not on the socket as it is: {v}\nthe socket's of that time: {same:?}",
+            g.topic,
+            v["time"]
+        );
     }
     let f: Value = serde_json::from_str(&fix.payload).unwrap();
     assert_eq!(f["status"], "converged");
@@ -114,15 +119,15 @@ fn offline_however_the_bridge_ends() {
     let n = sub.count();
     let frozen = Instant::now();
     signal(&bridge.child, Signal::SIGSTOP);
-    let offline = status(n, "offline", 16.0).map(|g| g.at - frozen);
+    let offline = status(n, "offline", 18.0).map(|g| g.at - frozen);
     signal(&bridge.child, Signal::SIGCONT);
     let offline = offline.expect("no offline after SIGSTOP");
     eprintln!("offline {offline:?} after SIGSTOP (keep-alive 5 s)");
-    // 1.5 keep-alives as mosquitto 2.0.11 counts them: whole seconds (7 s of silence for 5 s),
-    // checked in a sweep every 6 s (its keepalive.c: `last_keepalive_check + 5 < now`), so 8 to
-    // 14 s; not before the keep-alive's 1.5.
+    // 1.5 keep-alives as mosquitto 2.0.11 counts them: whole seconds (over 7 s of silence for
+    // 5 s), checked in a sweep every 6 s (its keepalive.c: `last_keepalive_check + 5 < now`),
+    // so 8 to 14 s, and a second for its clock's whole seconds; never before the 1.5.
     assert!(
-        (Duration::from_millis(7000)..=Duration::from_millis(14_000)).contains(&offline),
+        (Duration::from_millis(7000)..=Duration::from_millis(15_000)).contains(&offline),
         "offline {offline:?} after SIGSTOP, keep-alive 5 s"
     );
     assert!(

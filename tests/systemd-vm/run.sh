@@ -335,7 +335,7 @@ print(f"SCENARIO nmea {'PASS' if ok else 'FAIL'} {len(lines)} sentences on the U
       f"{len(good)} with a good checksum; THS mode S {len(ths_s)}, HDT {len(hdt)}, "
       f"PGYL within 4σ of 50.45 {len(pgyl)}; the last: {good[-3:]}")
 EOF
-names=(install users uart stall policy usb replug can record watchdog activation reload gnss nmea journal ros2 upgrade remove powercut)
+names=(install users uart stall policy usb replug can record watchdog activation reload gnss nmea journal metrics ros2 mqtt upgrade remove powercut)
 consoles=("$run"/console-*.log)
 passed=0 failed=0 verdicts=()
 echo
