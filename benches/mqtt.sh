@@ -3,7 +3,7 @@
 # made here with openssl), two measures, each beside its yardstick in the same run.
 #
 #   bash benches/mqtt.sh outage [MINUTES]   # default 10
-#   bash benches/mqtt.sh fleet [N]          # default 50
+#   bash benches/mqtt.sh fleet [N [SPEED]]  # default 50 vehicles, the simulator at 1× real time
 #
 # outage: one daemon reporting 10 times a second ([publish] interval_s = 0.1), its bridge at
 #   interval_s 0 (every report). 60 s with the broker up (the yardstick: the bridge's RSS while
@@ -11,7 +11,8 @@
 #   10 s, and its CPU share over the outage; then the broker started again and the time to the
 #   first message a subscriber gets. Flat memory: the last RSS of the outage within 1 MiB of
 #   the first.
-# fleet: N daemons (the simulator at 100 Hz, distinct seeds) and N bridges (distinct ids,
+# fleet: N daemons (the simulator at 100 Hz, distinct seeds, SPEED× real time: at 10 they
+#   converge within the 40 s, so that the late subscriber finds a fix) and N bridges (distinct ids,
 #   interval_s 1) on one broker. After 40 s, a late subscriber with --retained-only counts the
 #   vehicles whose status, latitude and fix it holds; then for 60 s a subscriber to every
 #   latitude takes each message's arrival (its clock) against the report's own time: the
@@ -70,6 +71,7 @@ sub() { # SECONDS ARGS...: mosquitto_sub on the broker, as the fleet's subscribe
 }
 
 # --- a vehicle: a daemon and its bridge ------------------------------------------------------------
+speed=1.0
 vehicle() { # N REPORT_INTERVAL BRIDGE_INTERVAL
   local d=$work/v$1
   mkdir -p "$d"
@@ -79,6 +81,7 @@ kind = "simulator"
 rate_hz = 100.0
 latitude_deg = 50.45
 seed = $1
+speed = $speed
 [publish]
 socket = "$d/gyrolat.sock"
 interval_s = $2
@@ -136,7 +139,7 @@ outage)
   awk -v f="$first" -v l="$last" 'BEGIN { exit !(l - f <= 1024) }'
   ;;
 fleet)
-  n=${2:-50}
+  n=${2:-50} speed=${3:-1.0}
   broker_start
   for ((i = 1; i <= n; i++)); do vehicle "$i" 1.0 1; done
   sleep 40
