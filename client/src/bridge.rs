@@ -1,6 +1,6 @@
 //! What a bridge process built on this client shares (feature `bridge`): the `[daemon]` section
-//! of its config, its logging, and its stop at SIGTERM or SIGINT. `gyrolat-ros2` and
-//! `gyrolat-mqtt` are two; a fleet's own would be a third.
+//! of its config and the error a refused config is, its logging, and its stop at SIGTERM or
+//! SIGINT. `gyrolat-ros2` and `gyrolat-mqtt` are two; a fleet's own would be a third.
 
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -24,6 +24,19 @@ impl Default for DaemonSection {
         }
     }
 }
+
+/// What is wrong with a bridge's config: the message names the key (and, for the file's syntax, the
+/// line and column).
+#[derive(Debug)]
+pub struct Invalid(pub String);
+
+impl std::fmt::Display for Invalid {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Invalid {}
 
 /// Logs to stderr, filtered by `RUST_LOG` or else `default` (an `EnvFilter` directive, e.g.
 /// `"info,rumqttc=warn"`); under journald (`JOURNAL_STREAM` set) without a time of its own,

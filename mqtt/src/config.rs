@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-pub use gyrolat_client::bridge::{DEFAULT_SOCKET, DaemonSection};
+pub use gyrolat_client::bridge::{DEFAULT_SOCKET, DaemonSection, Invalid};
 
 /// The systemd credential the password is read from when `password_file` is `""`
 /// (`LoadCredential=mqtt-password:/etc/gyrolat/mqtt-password` in the unit).
@@ -88,19 +88,6 @@ fn host_name() -> String {
         .and_then(|h| h.into_string().ok())
         .unwrap_or_default()
 }
-
-/// What is wrong with a config: the message names the key (and, for the file's syntax, the
-/// line and column).
-#[derive(Debug)]
-pub struct Invalid(pub String);
-
-impl std::fmt::Display for Invalid {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for Invalid {}
 
 /// The broker's address, from `url`.
 #[derive(Clone, Debug, PartialEq)]

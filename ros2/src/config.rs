@@ -6,7 +6,7 @@ use gyrolat_client::Decimation;
 use gyrolat_client::proto::MAX_DECIMATE;
 use serde::{Deserialize, Serialize};
 
-pub use gyrolat_client::bridge::{DEFAULT_SOCKET, DaemonSection};
+pub use gyrolat_client::bridge::{DEFAULT_SOCKET, DaemonSection, Invalid};
 
 /// The whole file.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -50,19 +50,6 @@ impl Default for Ros2 {
         }
     }
 }
-
-/// What is wrong with a config: the message names the key (and, for the file's syntax, the
-/// line and column).
-#[derive(Debug)]
-pub struct Invalid(pub String);
-
-impl std::fmt::Display for Invalid {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for Invalid {}
 
 impl Config {
     /// A config's text, checked.
